@@ -1,0 +1,26 @@
+cmake_minimum_required(VERSION 3.20)
+# C is needed: Halide's CMake package pulls in LLVM's config, which uses it.
+project(etac C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+find_package(ONNX REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(GTest REQUIRED)
+
+enable_testing()
+
+# Layers, bottom up: ir (IR + reference evaluator), frontend, passes, codegen,
+# tools. runtime/ stands alone: generated code links it, not the compiler.
+add_subdirectory(runtime)
+add_subdirectory(ir)
+add_subdirectory(frontend)
+add_subdirectory(tools)
+add_subdirectory(tests)

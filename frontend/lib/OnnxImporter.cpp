@@ -1,0 +1,454 @@
+#include "etac/frontend/OnnxImporter.h"
+
+#include <onnx/onnx_pb.h>
+#include <onnx/version_converter/convert.h>
+
+#include <fstream>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include "ExternalData.h"
+#include "etac/ir/Error.h"
+#include "etac/ir/OpRegistry.h"
+#include "etac/ir/Verifier.h"
+
+namespace etac {
+
+namespace {
+
+using onnx_import::ExternalDataResolver;
+using onnx_import::MappedFile;
+
+std::optional<DType> dtypeFromOnnx(int32_t t) {
+  using TP = ::onnx::TensorProto;
+  switch (t) {
+    case TP::FLOAT: return DType::F32;
+    case TP::DOUBLE: return DType::F64;
+    case TP::FLOAT16: return DType::F16;
+    case TP::BFLOAT16: return DType::BF16;
+    case TP::INT8: return DType::I8;
+    case TP::INT16: return DType::I16;
+    case TP::INT32: return DType::I32;
+    case TP::INT64: return DType::I64;
+    case TP::UINT8: return DType::U8;
+    case TP::UINT16: return DType::U16;
+    case TP::UINT32: return DType::U32;
+    case TP::UINT64: return DType::U64;
+    case TP::BOOL: return DType::Bool;
+    default: return std::nullopt;
+  }
+}
+
+const char *onnxTypeName(int32_t t) {
+  const auto *d = ::onnx::TensorProto::DataType_descriptor()->FindValueByNumber(t);
+  return d ? d->name().c_str() : "INVALID";
+}
+
+// Internal value names: ONNX names from torch look like
+// "/llm/layers.0/Add_output_0"; keep them recognisable but bare.
+std::string sanitizeName(const std::string &n) {
+  std::string r;
+  for (char c : n) {
+    bool ok = isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.';
+    char out = ok ? c : '.';
+    if (out == '.' && (r.empty() || r.back() == '.')) continue;
+    r += out;
+  }
+  while (!r.empty() && r.back() == '.') r.pop_back();
+  return r.empty() ? "v" : r;
+}
+
+std::string sanitizeSymbol(const std::string &n) {
+  std::string r;
+  for (char c : n) r += isalnum(static_cast<unsigned char>(c)) ? c : '_';
+  if (r.empty() || isdigit(static_cast<unsigned char>(r[0]))) r = "_" + r;
+  return r;
+}
+
+class Importer {
+ public:
+  Importer(std::string path, const ImportOptions &opts)
+      : path_(std::move(path)), opts_(opts), ext_(path_) {}
+
+  std::unique_ptr<Graph> run() {
+    readModel();
+    checkOpset();
+    g_ = std::make_unique<Graph>();
+    const auto &graph = model_.graph();
+    g_->name = graph.name().empty() ? "main" : graph.name();
+    for (const auto &p : model_.metadata_props()) g_->metadata[p.key()] = p.value();
+
+    checkSupported();
+    std::set<std::string> outputNames;
+    for (const auto &o : graph.output()) outputNames.insert(o.name());
+
+    for (const auto &init : graph.initializer()) {
+      if (values_.count(init.name())) fail(path_, ": initializer '", init.name(), "' is defined twice");
+      Tensor t = loadTensor(init, "initializer '" + init.name() + "'");
+      Op *op = g_->addOp("Constant", {}, {{"value", t}}, {{valueName(init.name(), outputNames), t.type()}});
+      values_[init.name()] = op->output();
+    }
+    for (const auto &in : graph.input()) {
+      if (values_.count(in.name())) continue;  // an initializer with a declared input (IR < 4)
+      if (g_->findValue(in.name())) fail(path_, ": graph input '", in.name(), "' is defined twice");
+      values_[in.name()] = g_->addInput(in.name(), typeOf(in, "graph input '" + in.name() + "'"));
+    }
+    for (const ::onnx::NodeProto *node : sortedNodes()) importNode(*node, outputNames);
+
+    for (const auto &o : graph.output()) {
+      auto it = values_.find(o.name());
+      if (it == values_.end()) fail(path_, ": graph output '", o.name(), "' is not produced by any node");
+      refineOutputType(*it->second, o);
+      g_->outputs.push_back(it->second);
+    }
+    if (g_->outputs.empty()) fail(path_, ": the graph has no outputs");
+    verifyOrThrow(*g_);
+    return std::move(g_);
+  }
+
+ private:
+  std::string path_;
+  ImportOptions opts_;
+  ExternalDataResolver ext_;
+  ::onnx::ModelProto model_;
+  std::unique_ptr<Graph> g_;
+  std::map<std::string, Value *> values_;  // ONNX name -> value
+
+  [[noreturn]] void failNode(const ::onnx::NodeProto &n, const std::string &msg) const {
+    fail(path_, ": node '", n.name(), "' (", n.op_type(), "): ", msg);
+  }
+
+  void readModel() {
+    std::ifstream f(path_, std::ios::binary);
+    if (!f) fail(path_, ": cannot open file");
+    std::stringstream ss;
+    ss << f.rdbuf();
+    std::string bytes = ss.str();
+    if (bytes.empty()) fail(path_, ": file is empty");
+    if (!model_.ParseFromString(bytes))
+      fail(path_, ": not a valid ONNX model (protobuf parse failed: truncated or corrupted file?)");
+    if (!model_.has_graph()) fail(path_, ": the model has no graph (truncated or not an ONNX model?)");
+  }
+
+  void checkOpset() {
+    int opset = -1;
+    for (const auto &imp : model_.opset_import())
+      if (imp.domain().empty() || imp.domain() == "ai.onnx") opset = static_cast<int>(imp.version());
+    if (opset < 0) fail(path_, ": the model imports no opset of the default ONNX domain");
+    if (opset > kMaxOpset)
+      fail(path_, ": opset ", opset, " is newer than supported (etac supports opsets ", kMinOpset, "-",
+           kMaxOpset, ")");
+    if (opset >= kMinOpset) return;
+    try {
+      model_ = ::onnx::version_conversion::ConvertVersion(model_, kMinOpset);
+    } catch (const std::exception &e) {
+      fail(path_, ": opset ", opset, " is older than supported (", kMinOpset, "-", kMaxOpset,
+           ") and ONNX's version converter could not upgrade it: ", e.what());
+    }
+  }
+
+  // One error listing every unsupported op type, with a node that uses it.
+  void checkSupported() {
+    std::map<std::string, std::string> unsupported;
+    for (const auto &n : model_.graph().node()) {
+      bool defaultDomain = n.domain().empty() || n.domain() == "ai.onnx";
+      if (defaultDomain && OpRegistry::get().find(n.op_type())) continue;
+      std::string key = defaultDomain ? n.op_type() : n.domain() + "." + n.op_type();
+      if (!unsupported.count(key)) unsupported[key] = n.name().empty() ? "<unnamed>" : n.name();
+    }
+    if (unsupported.empty()) return;
+    std::ostringstream os;
+    os << path_ << ": unsupported op" << (unsupported.size() > 1 ? "s" : "") << ": ";
+    bool first = true;
+    for (const auto &[op, node] : unsupported) {
+      os << (first ? "" : ", ") << op << " (node '" << node << "')";
+      first = false;
+    }
+    throw Error(os.str());
+  }
+
+  std::string valueName(const std::string &onnxName, const std::set<std::string> &outputNames) {
+    return outputNames.count(onnxName) ? onnxName : sanitizeName(onnxName);
+  }
+
+  TensorType typeOf(const ::onnx::ValueInfoProto &vi, const std::string &what) {
+    if (!vi.type().has_tensor_type()) fail(path_, ": ", what, " is not a tensor");
+    const auto &tt = vi.type().tensor_type();
+    auto dt = dtypeFromOnnx(tt.elem_type());
+    if (!dt) fail(path_, ": ", what, " has unsupported element type ", onnxTypeName(tt.elem_type()));
+    if (!tt.has_shape()) return TensorType::unranked(*dt);
+    std::vector<Dim> dims;
+    for (const auto &d : tt.shape().dim()) {
+      if (d.has_dim_value()) {
+        if (d.dim_value() < 0) fail(path_, ": ", what, " has negative dim ", d.dim_value());
+        dims.push_back(Dim(d.dim_value()));
+      } else if (d.has_dim_param() && !d.dim_param().empty()) {
+        dims.push_back(Dim::symbol(sanitizeSymbol(d.dim_param())));
+      } else {
+        dims.push_back(Dim::unknown());
+      }
+    }
+    return TensorType(*dt, dims);
+  }
+
+  Tensor loadTensor(const ::onnx::TensorProto &tp, const std::string &what) {
+    auto bad = [&](const std::string &msg) { fail(path_, ": ", what, ": ", msg); };
+    auto dt = dtypeFromOnnx(tp.data_type());
+    if (!dt) bad(std::string("unsupported element type ") + onnxTypeName(tp.data_type()));
+    if (tp.has_segment()) bad("segmented tensors are not supported");
+    std::vector<int64_t> shape(tp.dims().begin(), tp.dims().end());
+    for (int64_t d : shape)
+      if (d < 0) bad("negative dim " + std::to_string(d));
+    int64_t numel = 0;
+    try {
+      numel = checkedNumel(shape);
+    } catch (const Error &) {
+      bad("element count overflows");
+    }
+    size_t nbytes = 0;
+    if (__builtin_mul_overflow(static_cast<size_t>(numel), dtypeSize(*dt), &nbytes) ||
+        nbytes > (size_t(1) << 40))
+      bad("byte size is beyond what can be stored");
+
+    if (tp.data_location() == ::onnx::TensorProto::EXTERNAL) return loadExternal(tp, *dt, shape, nbytes, what);
+    Tensor t(*dt, shape);
+    if (tp.has_raw_data()) {
+      if (tp.raw_data().size() != nbytes)
+        bad("raw data has " + std::to_string(tp.raw_data().size()) + " bytes, its shape needs " +
+            std::to_string(nbytes));
+      std::memcpy(t.raw(), tp.raw_data().data(), nbytes);
+      return t;
+    }
+    auto need = [&](int64_t have) {
+      if (have != numel)
+        bad("has " + std::to_string(have) + " values, its shape needs " + std::to_string(numel));
+    };
+    switch (*dt) {
+      case DType::F32:
+        need(tp.float_data_size());
+        std::memcpy(t.raw(), tp.float_data().data(), nbytes);
+        break;
+      case DType::F64:
+        need(tp.double_data_size());
+        std::memcpy(t.raw(), tp.double_data().data(), nbytes);
+        break;
+      case DType::I64:
+        need(tp.int64_data_size());
+        std::memcpy(t.raw(), tp.int64_data().data(), nbytes);
+        break;
+      case DType::U32:
+      case DType::U64:
+        need(tp.uint64_data_size());
+        for (int64_t i = 0; i < numel; ++i) {
+          if (*dt == DType::U32) t.data<uint32_t>()[i] = static_cast<uint32_t>(tp.uint64_data(i));
+          else t.data<uint64_t>()[i] = tp.uint64_data(i);
+        }
+        break;
+      case DType::F16:
+      case DType::BF16:
+        // Stored as their bit patterns in int32_data.
+        need(tp.int32_data_size());
+        for (int64_t i = 0; i < numel; ++i) t.data<uint16_t>()[i] = static_cast<uint16_t>(tp.int32_data(i));
+        break;
+      default:  // i8, i16, i32, u8, u16, bool: int32_data
+        need(tp.int32_data_size());
+        for (int64_t i = 0; i < numel; ++i) t.setDouble(i, tp.int32_data(i));
+        if (*dt == DType::I32) std::memcpy(t.raw(), tp.int32_data().data(), nbytes);
+        break;
+    }
+    return t;
+  }
+
+  Tensor loadExternal(const ::onnx::TensorProto &tp, DType dt, const std::vector<int64_t> &shape,
+                      size_t nbytes, const std::string &what) {
+    auto bad = [&](const std::string &msg) { fail(path_, ": ", what, ": ", msg); };
+    std::string location;
+    int64_t offset = 0, length = -1;
+    for (const auto &kv : tp.external_data()) {
+      auto parseNum = [&](const std::string &s) {
+        char *end = nullptr;
+        errno = 0;
+        long long v = std::strtoll(s.c_str(), &end, 10);
+        if (s.empty() || *end || errno == ERANGE || v < 0)
+          bad("external data " + kv.key() + " '" + s + "' is not a valid non-negative integer");
+        return static_cast<int64_t>(v);
+      };
+      if (kv.key() == "location") location = kv.value();
+      else if (kv.key() == "offset") offset = parseNum(kv.value());
+      else if (kv.key() == "length") length = parseNum(kv.value());
+    }
+    if (location.empty()) bad("external data has no location");
+    if (length >= 0 && static_cast<size_t>(length) != nbytes)
+      bad("external data length " + std::to_string(length) + " does not match its shape (" +
+          std::to_string(nbytes) + " bytes)");
+    std::shared_ptr<MappedFile> file = ext_.open(location, what);
+    size_t end = 0;
+    if (__builtin_add_overflow(static_cast<size_t>(offset), nbytes, &end) || end > file->size)
+      bad("external data [" + std::to_string(offset) + ", +" + std::to_string(nbytes) +
+          ") lies beyond the end of '" + location + "' (" + std::to_string(file->size) + " bytes)");
+    if (!opts_.loadExternalData) return Tensor(dt, shape);
+    return Tensor(dt, shape, file, file->data + offset);
+  }
+
+  // The nodes in a topological order. ONNX requires the file to be sorted
+  // already; sorting here turns a cycle or a dangling input into a clear error.
+  std::vector<const ::onnx::NodeProto *> sortedNodes() {
+    const auto &nodes = model_.graph().node();
+    std::map<std::string, int> producer;
+    for (int i = 0; i < nodes.size(); ++i)
+      for (const auto &o : nodes[i].output()) {
+        if (o.empty()) continue;
+        if (values_.count(o) || producer.count(o))
+          failNode(nodes[i], "output '" + o + "' is already defined " +
+                                 (values_.count(o) ? std::string("as a graph input or initializer")
+                                                   : "by node '" + nodes[producer[o]].name() + "'"));
+        producer[o] = i;
+      }
+    std::vector<int> state(nodes.size(), 0);  // 0 new, 1 on stack, 2 done
+    std::vector<const ::onnx::NodeProto *> order;
+    // Iterative DFS: the graphs are deep (thousands of chained nodes).
+    for (int root = 0; root < nodes.size(); ++root) {
+      if (state[root]) continue;
+      std::vector<std::pair<int, int>> stack{{root, 0}};
+      state[root] = 1;
+      while (!stack.empty()) {
+        auto &[n, next] = stack.back();
+        const auto &node = nodes[n];
+        if (next < node.input_size()) {
+          const std::string &in = node.input(next++);
+          if (in.empty() || values_.count(in)) continue;
+          auto it = producer.find(in);
+          if (it == producer.end()) failNode(node, "input '" + in + "' is not produced by any node, initializer or graph input");
+          if (state[it->second] == 1) failNode(node, "the graph has a cycle through input '" + in + "'");
+          if (state[it->second] == 0) {
+            state[it->second] = 1;
+            stack.push_back({it->second, 0});
+          }
+          continue;
+        }
+        state[n] = 2;
+        order.push_back(&node);
+        stack.pop_back();
+      }
+    }
+    return order;
+  }
+
+  Attribute convertAttr(const ::onnx::NodeProto &n, const ::onnx::AttributeProto &a) {
+    using AP = ::onnx::AttributeProto;
+    if (!a.ref_attr_name().empty()) failNode(n, "attribute '" + a.name() + "' refers to a function attribute");
+    auto asDType = [&](int64_t code) {
+      auto dt = dtypeFromOnnx(static_cast<int32_t>(code));
+      if (!dt) failNode(n, "attribute '" + a.name() + "': unsupported element type " + onnxTypeName(static_cast<int32_t>(code)));
+      return *dt;
+    };
+    bool isTypeAttr = (n.op_type() == "Cast" && a.name() == "to") || (n.op_type() == "EyeLike" && a.name() == "dtype");
+    switch (a.type()) {
+      case AP::INT:
+        if (isTypeAttr) return asDType(a.i());
+        return static_cast<int64_t>(a.i());
+      case AP::FLOAT: return static_cast<double>(a.f());
+      case AP::STRING: return a.s();
+      case AP::INTS: return std::vector<int64_t>(a.ints().begin(), a.ints().end());
+      case AP::FLOATS: return std::vector<double>(a.floats().begin(), a.floats().end());
+      case AP::STRINGS: return std::vector<std::string>(a.strings().begin(), a.strings().end());
+      case AP::TENSOR: return loadTensor(a.t(), "node '" + n.name() + "' (" + n.op_type() + ") attribute '" + a.name() + "'");
+      default: failNode(n, "attribute '" + a.name() + "' has an unsupported kind (" + AP::AttributeType_Name(a.type()) + ")");
+    }
+  }
+
+  // Constant's value_* forms all become one `value` tensor attribute.
+  Tensor constantValue(const ::onnx::NodeProto &n) {
+    if (n.attribute_size() != 1) failNode(n, "needs exactly one value attribute");
+    const auto &a = n.attribute(0);
+    const std::string &k = a.name();
+    if (k == "value") {
+      if (a.type() != ::onnx::AttributeProto::TENSOR) failNode(n, "attribute 'value' must be a tensor");
+      return loadTensor(a.t(), "node '" + n.name() + "' (Constant) value");
+    }
+    if (k == "value_float") return Tensor::fromVector<float>(DType::F32, {}, {a.f()});
+    if (k == "value_floats") return Tensor::fromVector<float>(DType::F32, {a.floats_size()}, {a.floats().begin(), a.floats().end()});
+    if (k == "value_int") return Tensor::fromVector<int64_t>(DType::I64, {}, {a.i()});
+    if (k == "value_ints") return Tensor::fromVector<int64_t>(DType::I64, {a.ints_size()}, {a.ints().begin(), a.ints().end()});
+    failNode(n, "attribute '" + k + "' is not supported (string and sparse constants are not)");
+  }
+
+  void importNode(const ::onnx::NodeProto &n, const std::set<std::string> &outputNames) {
+    std::map<std::string, Attribute> attrs;
+    if (n.op_type() == "Constant") {
+      attrs["value"] = constantValue(n);
+    } else {
+      for (const auto &a : n.attribute()) {
+        if (attrs.count(a.name())) failNode(n, "attribute '" + a.name() + "' is given twice");
+        attrs[a.name()] = convertAttr(n, a);
+      }
+    }
+    std::vector<Value *> ins;
+    for (const auto &in : n.input()) ins.push_back(in.empty() ? nullptr : values_.at(in));
+    while (!ins.empty() && !ins.back()) ins.pop_back();  // trailing absent inputs
+
+    // Absent outputs in the middle still get a (never used) value; trailing
+    // ones are dropped so that output counts mean what the op means.
+    int numOuts = n.output_size();
+    while (numOuts > 0 && n.output(numOuts - 1).empty()) --numOuts;
+    if (numOuts == 0) failNode(n, "has no outputs");
+    std::vector<std::pair<std::string, TensorType>> outs;
+    for (int i = 0; i < numOuts; ++i) {
+      const std::string &o = n.output(i);
+      outs.push_back({o.empty() ? sanitizeName(n.name()) + ".unused" : valueName(o, outputNames), TensorType()});
+    }
+    Op *op = g_->addOp(n.op_type(), ins, attrs, outs);
+    std::vector<TensorType> types;
+    try {
+      types = inferOpTypes(*op);
+    } catch (const Error &e) {
+      // The type function's message names the op by its IR value; name the
+      // ONNX node instead.
+      std::string msg = e.what();
+      std::string prefix = op->describe() + ": ";
+      if (msg.rfind(prefix, 0) == 0) msg = msg.substr(prefix.size());
+      failNode(n, msg);
+    }
+    for (int i = 0; i < numOuts; ++i) {
+      op->outputs[i]->type = types[i];
+      if (!n.output(i).empty()) values_[n.output(i)] = op->outputs[i];
+    }
+  }
+
+  // The declared output type may know dims our inference left unknown; it
+  // must not contradict what we inferred.
+  void refineOutputType(Value &v, const ::onnx::ValueInfoProto &vi) {
+    if (!vi.has_type() || !vi.type().has_tensor_type()) return;
+    const auto &tt = vi.type().tensor_type();
+    if (tt.elem_type() == 0) return;
+    TensorType declared = typeOf(vi, "graph output '" + vi.name() + "'");
+    if (declared.dtype != v.type.dtype)
+      fail(path_, ": graph output '", vi.name(), "' is declared ", dtypeName(declared.dtype),
+           " but computed as ", dtypeName(v.type.dtype));
+    if (!declared.ranked) return;
+    if (!v.type.ranked) {
+      v.type = declared;
+      return;
+    }
+    if (declared.rank() != v.type.rank())
+      fail(path_, ": graph output '", vi.name(), "' is declared ", declared.str(), " but computed as ",
+           v.type.str());
+    for (size_t i = 0; i < declared.rank(); ++i) {
+      Dim &have = v.type.dims[i];
+      const Dim &want = declared.dims[i];
+      if (have.isUnknown() && want.isConstant()) have = want;
+      else if (have.isConstant() && want.isConstant() && have != want)
+        fail(path_, ": graph output '", vi.name(), "' is declared ", declared.str(), " but computed as ",
+             v.type.str());
+    }
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Graph> importOnnx(const std::string &path, const ImportOptions &opts) {
+  return Importer(path, opts).run();
+}
+
+}  // namespace etac

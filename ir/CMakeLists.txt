@@ -1,0 +1,22 @@
+# etac_ir: types, graph, op registry with the op definitions, verifier,
+# printer and parser.
+file(GLOB ETAC_OP_DEFS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/ops/*.cpp)
+add_library(etac_ir STATIC
+  lib/Type.cpp
+  lib/Tensor.cpp
+  lib/Graph.cpp
+  lib/OpRegistry.cpp
+  lib/Verifier.cpp
+  lib/Printer.cpp
+  lib/Parser.cpp
+  ${ETAC_OP_DEFS})
+target_include_directories(etac_ir PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+
+# etac_eval: the reference evaluator, one kernel per op.
+file(GLOB ETAC_KERNELS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/eval/kernels/*.cpp)
+add_library(etac_eval STATIC
+  eval/Evaluator.cpp
+  eval/KernelUtil.cpp
+  ${ETAC_KERNELS})
+target_link_libraries(etac_eval PUBLIC etac_ir PRIVATE Eigen3::Eigen)
+target_include_directories(etac_eval PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/eval)

@@ -1,0 +1,51 @@
+// The reference evaluator: a plain, obviously-correct interpreter of every IR
+// op on concrete tensors. It is the numerical ground truth for constant
+// folding, for checking passes, for kernel tests and for `etac run
+// --interpret`. Clarity beats speed here; Eigen does the matrix products.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "etac/ir/Graph.h"
+
+namespace etac {
+
+// Computes an op's outputs from its inputs (null = absent optional input).
+using Kernel =
+    std::function<std::vector<Tensor>(const Op &op, const std::vector<const Tensor *> &in)>;
+
+class KernelRegistry {
+ public:
+  static KernelRegistry &get();
+  void add(const std::string &op, Kernel k);
+  const Kernel *find(const std::string &op) const;
+
+ private:
+  std::map<std::string, Kernel> kernels_;
+};
+
+// Each eval/kernels/<Family>.cpp defines register<Family>Kernels(); the
+// families are those of the op definitions (etac/ir/Families.def).
+#define ETAC_OP_FAMILY(F) void register##F##Kernels(KernelRegistry &r);
+#include "etac/ir/Families.def"
+#undef ETAC_OP_FAMILY
+
+struct EvalOptions {
+  // Check every computed tensor against the value's static type (dtype, rank,
+  // constant dims, consistent symbol bindings): catches wrong shape functions.
+  bool checkTypes = true;
+};
+
+// Runs one op. Throws etac::Error naming the op on failure.
+std::vector<Tensor> evaluateOp(const Op &op, const std::vector<const Tensor *> &in);
+
+// Runs the whole graph on named inputs; returns the graph outputs by name.
+// Every graph input must be given, with a matching dtype and shape.
+std::map<std::string, Tensor> evaluateGraph(const Graph &g,
+                                            const std::map<std::string, Tensor> &inputs,
+                                            const EvalOptions &opts = {});
+
+}  // namespace etac

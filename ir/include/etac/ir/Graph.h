@@ -1,0 +1,106 @@
+// The IR: a graph in SSA form. A Graph owns Values and Ops; each Op reads
+// input Values (or nothing, for an absent optional input) and defines output
+// Values. Ops are kept in a topological order. Op semantics are those of the
+// op's definition in the registry (OpRegistry.h): the ONNX ops keep their ONNX
+// names and attribute names, etac's own fused ops are defined beside them.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <set>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "etac/ir/Tensor.h"
+#include "etac/ir/Type.h"
+
+namespace etac {
+
+class Op;
+
+using Attribute = std::variant<int64_t, double, std::string, std::vector<int64_t>,
+                               std::vector<double>, std::vector<std::string>,
+                               Tensor, DType>;
+
+enum class AttrKind { Int, Float, String, Ints, Floats, Strings, Tensor, Type };
+AttrKind attrKind(const Attribute &a);
+const char *attrKindName(AttrKind k);
+
+struct Value {
+  std::string name;  // unique within the graph
+  TensorType type;
+  Op *producer = nullptr;  // null for graph inputs
+  int resultIndex = 0;
+};
+
+class Op {
+ public:
+  std::string kind;  // op name in the registry: "MatMul", "Conv", ...
+  std::vector<Value *> inputs;  // null = absent optional input
+  std::vector<Value *> outputs;
+  std::map<std::string, Attribute> attrs;
+
+  bool hasAttr(const std::string &n) const { return attrs.count(n) != 0; }
+  // Typed attribute access; throw etac::Error naming the op if the attribute
+  // is missing or of another kind.
+  int64_t getInt(const std::string &n) const;
+  int64_t getInt(const std::string &n, int64_t dflt) const;
+  double getFloat(const std::string &n, double dflt) const;
+  std::string getString(const std::string &n, const std::string &dflt) const;
+  std::vector<int64_t> getInts(const std::string &n) const;
+  std::vector<int64_t> getInts(const std::string &n,
+                               const std::vector<int64_t> &dflt) const;
+  const Tensor &getTensor(const std::string &n) const;
+  DType getType(const std::string &n) const;
+
+  Value *input(size_t i) const { return i < inputs.size() ? inputs[i] : nullptr; }
+  Value *output(size_t i = 0) const { return outputs.at(i); }
+  // "MatMul %x" - for messages.
+  std::string describe() const;
+};
+
+class Graph {
+ public:
+  std::string name = "main";
+  std::vector<Value *> inputs;
+  std::vector<Value *> outputs;
+  std::map<std::string, std::string> metadata;
+
+  Graph() = default;
+  Graph(const Graph &) = delete;
+  Graph &operator=(const Graph &) = delete;
+
+  const std::vector<std::unique_ptr<Op>> &ops() const { return ops_; }
+
+  // A new value named `hint`, made unique with a numeric suffix if taken.
+  Value *newValue(const std::string &hint, TensorType type);
+  Value *addInput(const std::string &name, TensorType type);
+  // Appends an op at the end of the order and creates its outputs.
+  Op *addOp(const std::string &kind, std::vector<Value *> inputs,
+            std::map<std::string, Attribute> attrs,
+            const std::vector<std::pair<std::string, TensorType>> &outputs);
+  // Finds a value by name, or null.
+  Value *findValue(const std::string &name) const;
+  // Renames a value, keeping names unique; returns false if taken.
+  bool rename(Value *v, const std::string &name);
+
+  // Every use of `from` (as op input or graph output) now reads `to`.
+  void replaceAllUsesWith(Value *from, Value *to);
+  // Removes ops whose outputs are unused and not graph outputs. Returns count.
+  size_t eraseDeadOps();
+  // Re-sorts ops topologically (stable); throws if there is a cycle.
+  void topoSort();
+
+  size_t numValues() const { return values_.size(); }
+
+ private:
+  std::vector<std::unique_ptr<Op>> ops_;
+  std::vector<std::unique_ptr<Value>> values_;
+  std::map<std::string, Value *> byName_;
+};
+
+// "x.1" style uniquifying of a name against a set.
+std::string uniqueName(const std::string &hint, const std::map<std::string, Value *> &taken);
+
+}  // namespace etac

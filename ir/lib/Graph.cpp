@@ -1,0 +1,186 @@
+#include "etac/ir/Graph.h"
+
+#include <algorithm>
+#include <set>
+#include <unordered_map>
+
+#include "etac/ir/Error.h"
+
+namespace etac {
+
+AttrKind attrKind(const Attribute &a) { return static_cast<AttrKind>(a.index()); }
+
+const char *attrKindName(AttrKind k) {
+  static const char *names[] = {"int", "float", "string", "ints", "floats", "strings", "tensor", "type"};
+  return names[static_cast<int>(k)];
+}
+
+std::string Op::describe() const {
+  std::string s = kind;
+  if (!outputs.empty() && outputs[0]) s += " %" + outputs[0]->name;
+  return s;
+}
+
+namespace {
+template <typename T>
+const T &getAs(const Op &op, const std::string &n, AttrKind want) {
+  auto it = op.attrs.find(n);
+  if (it == op.attrs.end()) fail(op.describe(), ": missing attribute '", n, "'");
+  if (attrKind(it->second) != want)
+    fail(op.describe(), ": attribute '", n, "' must be ", attrKindName(want), ", got ",
+         attrKindName(attrKind(it->second)));
+  return std::get<T>(it->second);
+}
+}  // namespace
+
+int64_t Op::getInt(const std::string &n) const { return getAs<int64_t>(*this, n, AttrKind::Int); }
+int64_t Op::getInt(const std::string &n, int64_t dflt) const {
+  return hasAttr(n) ? getInt(n) : dflt;
+}
+double Op::getFloat(const std::string &n, double dflt) const {
+  return hasAttr(n) ? getAs<double>(*this, n, AttrKind::Float) : dflt;
+}
+std::string Op::getString(const std::string &n, const std::string &dflt) const {
+  return hasAttr(n) ? getAs<std::string>(*this, n, AttrKind::String) : dflt;
+}
+std::vector<int64_t> Op::getInts(const std::string &n) const {
+  return getAs<std::vector<int64_t>>(*this, n, AttrKind::Ints);
+}
+std::vector<int64_t> Op::getInts(const std::string &n, const std::vector<int64_t> &dflt) const {
+  return hasAttr(n) ? getInts(n) : dflt;
+}
+const Tensor &Op::getTensor(const std::string &n) const {
+  return getAs<Tensor>(*this, n, AttrKind::Tensor);
+}
+DType Op::getType(const std::string &n) const { return getAs<DType>(*this, n, AttrKind::Type); }
+
+std::string uniqueName(const std::string &hint, const std::map<std::string, Value *> &taken) {
+  std::string base = hint.empty() ? "v" : hint;
+  if (!taken.count(base)) return base;
+  for (size_t i = 1;; ++i) {
+    std::string cand = base + "_" + std::to_string(i);
+    if (!taken.count(cand)) return cand;
+  }
+}
+
+Value *Graph::newValue(const std::string &hint, TensorType type) {
+  auto v = std::make_unique<Value>();
+  v->name = uniqueName(hint, byName_);
+  v->type = std::move(type);
+  byName_[v->name] = v.get();
+  values_.push_back(std::move(v));
+  return values_.back().get();
+}
+
+Value *Graph::addInput(const std::string &name, TensorType type) {
+  check(!byName_.count(name), "duplicate graph input name '", name, "'");
+  Value *v = newValue(name, std::move(type));
+  inputs.push_back(v);
+  return v;
+}
+
+Op *Graph::addOp(const std::string &kind, std::vector<Value *> ins,
+                 std::map<std::string, Attribute> attrs,
+                 const std::vector<std::pair<std::string, TensorType>> &outs) {
+  auto op = std::make_unique<Op>();
+  op->kind = kind;
+  op->inputs = std::move(ins);
+  op->attrs = std::move(attrs);
+  for (size_t i = 0; i < outs.size(); ++i) {
+    Value *v = newValue(outs[i].first, outs[i].second);
+    v->producer = op.get();
+    v->resultIndex = static_cast<int>(i);
+    op->outputs.push_back(v);
+  }
+  ops_.push_back(std::move(op));
+  return ops_.back().get();
+}
+
+Value *Graph::findValue(const std::string &name) const {
+  auto it = byName_.find(name);
+  return it == byName_.end() ? nullptr : it->second;
+}
+
+bool Graph::rename(Value *v, const std::string &name) {
+  if (v->name == name) return true;
+  if (byName_.count(name)) return false;
+  byName_.erase(v->name);
+  v->name = name;
+  byName_[name] = v;
+  return true;
+}
+
+void Graph::replaceAllUsesWith(Value *from, Value *to) {
+  for (auto &op : ops_)
+    for (auto &in : op->inputs)
+      if (in == from) in = to;
+  for (auto &out : outputs)
+    if (out == from) out = to;
+}
+
+size_t Graph::eraseDeadOps() {
+  std::set<const Value *> live(outputs.begin(), outputs.end());
+  std::vector<bool> keep(ops_.size(), false);
+  for (size_t i = ops_.size(); i-- > 0;) {
+    const Op &op = *ops_[i];
+    bool used = std::any_of(op.outputs.begin(), op.outputs.end(),
+                            [&](const Value *v) { return live.count(v) != 0; });
+    if (!used) continue;
+    keep[i] = true;
+    for (const Value *in : op.inputs)
+      if (in) live.insert(in);
+  }
+  size_t erased = 0;
+  std::vector<std::unique_ptr<Op>> kept;
+  std::set<const Value *> dead;
+  for (size_t i = 0; i < ops_.size(); ++i) {
+    if (keep[i]) {
+      kept.push_back(std::move(ops_[i]));
+      continue;
+    }
+    ++erased;
+    for (const Value *v : ops_[i]->outputs) dead.insert(v);
+  }
+  ops_ = std::move(kept);
+  // Drop the dead ops' values too, so names become free again.
+  std::erase_if(values_, [&](const std::unique_ptr<Value> &v) {
+    if (!dead.count(v.get())) return false;
+    byName_.erase(v->name);
+    return true;
+  });
+  return erased;
+}
+
+void Graph::topoSort() {
+  std::unordered_map<const Op *, size_t> index;
+  for (size_t i = 0; i < ops_.size(); ++i) index[ops_[i].get()] = i;
+  // Kahn's algorithm, always taking the earliest ready op to keep the order stable.
+  std::vector<size_t> pending(ops_.size(), 0);
+  std::vector<std::vector<size_t>> users(ops_.size());
+  for (size_t i = 0; i < ops_.size(); ++i)
+    for (const Value *in : ops_[i]->inputs)
+      if (in && in->producer) {
+        auto it = index.find(in->producer);
+        check(it != index.end(), "internal: operand produced by an op outside the graph");
+        users[it->second].push_back(i);
+        ++pending[i];
+      }
+  std::set<size_t> ready;
+  for (size_t i = 0; i < ops_.size(); ++i)
+    if (!pending[i]) ready.insert(i);
+  std::vector<std::unique_ptr<Op>> sorted;
+  while (!ready.empty()) {
+    size_t i = *ready.begin();
+    ready.erase(ready.begin());
+    for (size_t u : users[i])
+      if (--pending[u] == 0) ready.insert(u);
+    sorted.push_back(std::move(ops_[i]));
+  }
+  if (sorted.size() != ops_.size()) {
+    for (size_t i = 0; i < ops_.size(); ++i)
+      if (ops_[i]) fail("the graph has a cycle through ", ops_[i]->describe());
+  }
+  ops_ = std::move(sorted);
+}
+
+}  // namespace etac

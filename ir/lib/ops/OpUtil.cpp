@@ -1,0 +1,71 @@
+#include "OpUtil.h"
+
+namespace etac::ops {
+
+Dim broadcastDim(const Dim &a, const Dim &b, InferContext &c) {
+  if (a == b) return a;
+  if (a.isConstant() && a.value() == 1) return b;
+  if (b.isConstant() && b.value() == 1) return a;
+  if (a.isConstant() && b.isConstant())
+    c.error("cannot broadcast dims " + a.str() + " and " + b.str());
+  // A symbolic dim against another: they must be equal at run time (or one
+  // of them 1), which we cannot tell here.
+  return Dim::unknown();
+}
+
+TensorType broadcastTypes(InferContext &c, size_t first, size_t last) {
+  last = std::min(last, c.numInputs());
+  std::optional<TensorType> result;
+  for (size_t i = first; i < last; ++i) {
+    if (!c.has(i)) continue;
+    const TensorType &t = c.in(i);
+    if (!result) {
+      result = t;
+      continue;
+    }
+    if (!result->ranked || !t.ranked) {
+      *result = TensorType::unranked(result->dtype);
+      continue;
+    }
+    std::vector<Dim> a = result->dims, b = t.dims;
+    size_t n = std::max(a.size(), b.size());
+    a.insert(a.begin(), n - a.size(), Dim(1));
+    b.insert(b.begin(), n - b.size(), Dim(1));
+    for (size_t k = 0; k < n; ++k) a[k] = broadcastDim(a[k], b[k], c);
+    result->dims = a;
+  }
+  if (!result) c.error("no operands to broadcast");
+  return *result;
+}
+
+TensorType withDType(const TensorType &t, DType d) {
+  TensorType r = t;
+  r.dtype = d;
+  return r;
+}
+
+int64_t normAxis(InferContext &c, int64_t axis, int64_t rank) {
+  if (axis < -rank || axis >= rank)
+    c.error("axis " + std::to_string(axis) + " is out of range for rank " + std::to_string(rank));
+  return axis < 0 ? axis + rank : axis;
+}
+
+void requireSameDType(InferContext &c, size_t first, size_t last) {
+  last = std::min(last, c.numInputs());
+  std::optional<DType> dt;
+  for (size_t i = first; i < last; ++i) {
+    if (!c.has(i)) continue;
+    if (!dt) dt = c.in(i).dtype;
+    else if (*dt != c.in(i).dtype)
+      c.error(std::string("operands must have the same element type, got ") + dtypeName(*dt) +
+              " and " + dtypeName(c.in(i).dtype));
+  }
+}
+
+std::optional<std::vector<int64_t>> constInts(InferContext &c, size_t i) {
+  const Tensor *t = c.constant(i);
+  if (!t) return std::nullopt;
+  return t->toInts();
+}
+
+}  // namespace etac::ops
