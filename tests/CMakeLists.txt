@@ -4,3 +4,23 @@ add_executable(etac_unit_tests ${ETAC_UNIT_TESTS})
 target_link_libraries(etac_unit_tests PRIVATE etac_frontend etac_eval etac_runtime GTest::gtest_main)
 include(GoogleTest)
 gtest_discover_tests(etac_unit_tests DISCOVERY_TIMEOUT 60)
+
+# ONNX conformance over the backend node tests of libonnx-testdata.
+add_executable(onnx_conformance conformance/OnnxConformance.cpp)
+target_link_libraries(onnx_conformance PRIVATE etac_frontend etac_eval)
+add_test(NAME onnx_conformance
+         COMMAND onnx_conformance --expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/expected_failures.txt)
+
+# lit + FileCheck tests (tests/lit), reported through CTest.
+find_package(LLVM 14 REQUIRED CONFIG)
+set(ETAC_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with torch, onnx and numpy (Debian's)")
+set(LLVM_TOOLS_BINARY_DIR ${LLVM_TOOLS_BINARY_DIR})
+configure_file(lit/lit.site.cfg.py.in ${CMAKE_BINARY_DIR}/tests/lit/lit.site.cfg.py @ONLY)
+add_test(NAME lit
+         COMMAND ${ETAC_PYTHON} ${LLVM_TOOLS_BINARY_DIR}/../build/utils/lit/lit.py -sv
+                 ${CMAKE_BINARY_DIR}/tests/lit)
+
+# End to end: PyTorch export of `tiny` -> import -> reference evaluator.
+add_test(NAME tiny_e2e
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/tiny_e2e.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e)
+set_tests_properties(tiny_e2e PROPERTIES TIMEOUT 600)

@@ -27,8 +27,7 @@ ExternalDataResolver::ExternalDataResolver(std::string modelPath) : modelPath_(s
   modelDir_ = fs::weakly_canonical(fs::absolute(dir, ec), ec).string();
 }
 
-std::shared_ptr<MappedFile> ExternalDataResolver::open(const std::string &location,
-                                                       const std::string &what) {
+std::shared_ptr<MappedFile> ExternalDataResolver::open(const std::string &location, const std::string &what) {
   auto bad = [&](const std::string &why) {
     fail(modelPath_, ": initializer '", what, "': external data location '", location, "' ", why);
   };
@@ -61,7 +60,8 @@ std::shared_ptr<MappedFile> ExternalDataResolver::open(const std::string &locati
   }
   if (st.st_nlink > 1) {
     ::close(fd);
-    bad("is a hard link (" + std::to_string(st.st_nlink) + " links); refusing data that may live outside the model folder");
+    bad("is a hard link (" + std::to_string(st.st_nlink) +
+        " links); refusing data that may live outside the model folder");
   }
   auto mf = std::make_shared<MappedFile>();
   mf->size = static_cast<size_t>(st.st_size);

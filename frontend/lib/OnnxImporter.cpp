@@ -23,20 +23,34 @@ using onnx_import::MappedFile;
 std::optional<DType> dtypeFromOnnx(int32_t t) {
   using TP = ::onnx::TensorProto;
   switch (t) {
-    case TP::FLOAT: return DType::F32;
-    case TP::DOUBLE: return DType::F64;
-    case TP::FLOAT16: return DType::F16;
-    case TP::BFLOAT16: return DType::BF16;
-    case TP::INT8: return DType::I8;
-    case TP::INT16: return DType::I16;
-    case TP::INT32: return DType::I32;
-    case TP::INT64: return DType::I64;
-    case TP::UINT8: return DType::U8;
-    case TP::UINT16: return DType::U16;
-    case TP::UINT32: return DType::U32;
-    case TP::UINT64: return DType::U64;
-    case TP::BOOL: return DType::Bool;
-    default: return std::nullopt;
+    case TP::FLOAT:
+      return DType::F32;
+    case TP::DOUBLE:
+      return DType::F64;
+    case TP::FLOAT16:
+      return DType::F16;
+    case TP::BFLOAT16:
+      return DType::BF16;
+    case TP::INT8:
+      return DType::I8;
+    case TP::INT16:
+      return DType::I16;
+    case TP::INT32:
+      return DType::I32;
+    case TP::INT64:
+      return DType::I64;
+    case TP::UINT8:
+      return DType::U8;
+    case TP::UINT16:
+      return DType::U16;
+    case TP::UINT32:
+      return DType::U32;
+    case TP::UINT64:
+      return DType::U64;
+    case TP::BOOL:
+      return DType::Bool;
+    default:
+      return std::nullopt;
   }
 }
 
@@ -66,10 +80,118 @@ std::string sanitizeSymbol(const std::string &n) {
   return r;
 }
 
+Tensor loadExternal(const ::onnx::TensorProto &tp, DType dt, const std::vector<int64_t> &shape, size_t nbytes,
+                    const std::string &what, ExternalDataResolver &ext) {
+  auto bad = [&](const std::string &msg) { fail(what, ": ", msg); };
+  std::string location;
+  int64_t offset = 0, length = -1;
+  for (const auto &kv : tp.external_data()) {
+    auto parseNum = [&](const std::string &s) {
+      char *end = nullptr;
+      errno = 0;
+      long long v = std::strtoll(s.c_str(), &end, 10);
+      if (s.empty() || *end || errno == ERANGE || v < 0)
+        bad("external data " + kv.key() + " '" + s + "' is not a valid non-negative integer");
+      return static_cast<int64_t>(v);
+    };
+    if (kv.key() == "location")
+      location = kv.value();
+    else if (kv.key() == "offset")
+      offset = parseNum(kv.value());
+    else if (kv.key() == "length")
+      length = parseNum(kv.value());
+  }
+  if (location.empty()) bad("external data has no location");
+  if (length >= 0 && static_cast<size_t>(length) != nbytes)
+    bad("external data length " + std::to_string(length) + " does not match its shape (" +
+        std::to_string(nbytes) + " bytes)");
+  std::shared_ptr<MappedFile> file = ext.open(location, what);
+  size_t end = 0;
+  if (__builtin_add_overflow(static_cast<size_t>(offset), nbytes, &end) || end > file->size)
+    bad("external data [" + std::to_string(offset) + ", +" + std::to_string(nbytes) +
+        ") lies beyond the end of '" + location + "' (" + std::to_string(file->size) + " bytes)");
+  return Tensor(dt, shape, file, file->data + offset);
+}
+
+// Converts a TensorProto; `what` prefixes error messages. External data is
+// resolved through `ext`; with no resolver, external tensors become zeros of
+// the right type (after the same bounds checks are skipped: nothing is read).
+Tensor tensorFromProto(const ::onnx::TensorProto &tp, const std::string &what, ExternalDataResolver *ext) {
+  auto bad = [&](const std::string &msg) { fail(what, ": ", msg); };
+  auto dt = dtypeFromOnnx(tp.data_type());
+  if (!dt) bad(std::string("unsupported element type ") + onnxTypeName(tp.data_type()));
+  if (tp.has_segment()) bad("segmented tensors are not supported");
+  std::vector<int64_t> shape(tp.dims().begin(), tp.dims().end());
+  for (int64_t d : shape)
+    if (d < 0) bad("negative dim " + std::to_string(d));
+  int64_t numel = 0;
+  try {
+    numel = checkedNumel(shape);
+  } catch (const Error &) {
+    bad("element count overflows");
+  }
+  size_t nbytes = 0;
+  if (__builtin_mul_overflow(static_cast<size_t>(numel), dtypeSize(*dt), &nbytes) ||
+      nbytes > (size_t(1) << 40))
+    bad("byte size is beyond what can be stored");
+
+  if (tp.data_location() == ::onnx::TensorProto::EXTERNAL) {
+    if (!ext) return Tensor(*dt, shape);
+    return loadExternal(tp, *dt, shape, nbytes, what, *ext);
+  }
+  Tensor t(*dt, shape);
+  if (tp.has_raw_data()) {
+    if (tp.raw_data().size() != nbytes)
+      bad("raw data has " + std::to_string(tp.raw_data().size()) + " bytes, its shape needs " +
+          std::to_string(nbytes));
+    std::memcpy(t.raw(), tp.raw_data().data(), nbytes);
+    return t;
+  }
+  auto need = [&](int64_t have) {
+    if (have != numel)
+      bad("has " + std::to_string(have) + " values, its shape needs " + std::to_string(numel));
+  };
+  switch (*dt) {
+    case DType::F32:
+      need(tp.float_data_size());
+      std::memcpy(t.raw(), tp.float_data().data(), nbytes);
+      break;
+    case DType::F64:
+      need(tp.double_data_size());
+      std::memcpy(t.raw(), tp.double_data().data(), nbytes);
+      break;
+    case DType::I64:
+      need(tp.int64_data_size());
+      std::memcpy(t.raw(), tp.int64_data().data(), nbytes);
+      break;
+    case DType::U32:
+    case DType::U64:
+      need(tp.uint64_data_size());
+      for (int64_t i = 0; i < numel; ++i) {
+        if (*dt == DType::U32)
+          t.data<uint32_t>()[i] = static_cast<uint32_t>(tp.uint64_data(i));
+        else
+          t.data<uint64_t>()[i] = tp.uint64_data(i);
+      }
+      break;
+    case DType::F16:
+    case DType::BF16:
+      // Stored as their bit patterns in int32_data.
+      need(tp.int32_data_size());
+      for (int64_t i = 0; i < numel; ++i) t.data<uint16_t>()[i] = static_cast<uint16_t>(tp.int32_data(i));
+      break;
+    default:  // i8, i16, i32, u8, u16, bool: int32_data
+      need(tp.int32_data_size());
+      for (int64_t i = 0; i < numel; ++i) t.setDouble(i, tp.int32_data(i));
+      if (*dt == DType::I32) std::memcpy(t.raw(), tp.int32_data().data(), nbytes);
+      break;
+  }
+  return t;
+}
+
 class Importer {
  public:
-  Importer(std::string path, const ImportOptions &opts)
-      : path_(std::move(path)), opts_(opts), ext_(path_) {}
+  Importer(std::string path, const ImportOptions &opts) : path_(std::move(path)), opts_(opts), ext_(path_) {}
 
   std::unique_ptr<Graph> run() {
     readModel();
@@ -193,102 +315,7 @@ class Importer {
   }
 
   Tensor loadTensor(const ::onnx::TensorProto &tp, const std::string &what) {
-    auto bad = [&](const std::string &msg) { fail(path_, ": ", what, ": ", msg); };
-    auto dt = dtypeFromOnnx(tp.data_type());
-    if (!dt) bad(std::string("unsupported element type ") + onnxTypeName(tp.data_type()));
-    if (tp.has_segment()) bad("segmented tensors are not supported");
-    std::vector<int64_t> shape(tp.dims().begin(), tp.dims().end());
-    for (int64_t d : shape)
-      if (d < 0) bad("negative dim " + std::to_string(d));
-    int64_t numel = 0;
-    try {
-      numel = checkedNumel(shape);
-    } catch (const Error &) {
-      bad("element count overflows");
-    }
-    size_t nbytes = 0;
-    if (__builtin_mul_overflow(static_cast<size_t>(numel), dtypeSize(*dt), &nbytes) ||
-        nbytes > (size_t(1) << 40))
-      bad("byte size is beyond what can be stored");
-
-    if (tp.data_location() == ::onnx::TensorProto::EXTERNAL) return loadExternal(tp, *dt, shape, nbytes, what);
-    Tensor t(*dt, shape);
-    if (tp.has_raw_data()) {
-      if (tp.raw_data().size() != nbytes)
-        bad("raw data has " + std::to_string(tp.raw_data().size()) + " bytes, its shape needs " +
-            std::to_string(nbytes));
-      std::memcpy(t.raw(), tp.raw_data().data(), nbytes);
-      return t;
-    }
-    auto need = [&](int64_t have) {
-      if (have != numel)
-        bad("has " + std::to_string(have) + " values, its shape needs " + std::to_string(numel));
-    };
-    switch (*dt) {
-      case DType::F32:
-        need(tp.float_data_size());
-        std::memcpy(t.raw(), tp.float_data().data(), nbytes);
-        break;
-      case DType::F64:
-        need(tp.double_data_size());
-        std::memcpy(t.raw(), tp.double_data().data(), nbytes);
-        break;
-      case DType::I64:
-        need(tp.int64_data_size());
-        std::memcpy(t.raw(), tp.int64_data().data(), nbytes);
-        break;
-      case DType::U32:
-      case DType::U64:
-        need(tp.uint64_data_size());
-        for (int64_t i = 0; i < numel; ++i) {
-          if (*dt == DType::U32) t.data<uint32_t>()[i] = static_cast<uint32_t>(tp.uint64_data(i));
-          else t.data<uint64_t>()[i] = tp.uint64_data(i);
-        }
-        break;
-      case DType::F16:
-      case DType::BF16:
-        // Stored as their bit patterns in int32_data.
-        need(tp.int32_data_size());
-        for (int64_t i = 0; i < numel; ++i) t.data<uint16_t>()[i] = static_cast<uint16_t>(tp.int32_data(i));
-        break;
-      default:  // i8, i16, i32, u8, u16, bool: int32_data
-        need(tp.int32_data_size());
-        for (int64_t i = 0; i < numel; ++i) t.setDouble(i, tp.int32_data(i));
-        if (*dt == DType::I32) std::memcpy(t.raw(), tp.int32_data().data(), nbytes);
-        break;
-    }
-    return t;
-  }
-
-  Tensor loadExternal(const ::onnx::TensorProto &tp, DType dt, const std::vector<int64_t> &shape,
-                      size_t nbytes, const std::string &what) {
-    auto bad = [&](const std::string &msg) { fail(path_, ": ", what, ": ", msg); };
-    std::string location;
-    int64_t offset = 0, length = -1;
-    for (const auto &kv : tp.external_data()) {
-      auto parseNum = [&](const std::string &s) {
-        char *end = nullptr;
-        errno = 0;
-        long long v = std::strtoll(s.c_str(), &end, 10);
-        if (s.empty() || *end || errno == ERANGE || v < 0)
-          bad("external data " + kv.key() + " '" + s + "' is not a valid non-negative integer");
-        return static_cast<int64_t>(v);
-      };
-      if (kv.key() == "location") location = kv.value();
-      else if (kv.key() == "offset") offset = parseNum(kv.value());
-      else if (kv.key() == "length") length = parseNum(kv.value());
-    }
-    if (location.empty()) bad("external data has no location");
-    if (length >= 0 && static_cast<size_t>(length) != nbytes)
-      bad("external data length " + std::to_string(length) + " does not match its shape (" +
-          std::to_string(nbytes) + " bytes)");
-    std::shared_ptr<MappedFile> file = ext_.open(location, what);
-    size_t end = 0;
-    if (__builtin_add_overflow(static_cast<size_t>(offset), nbytes, &end) || end > file->size)
-      bad("external data [" + std::to_string(offset) + ", +" + std::to_string(nbytes) +
-          ") lies beyond the end of '" + location + "' (" + std::to_string(file->size) + " bytes)");
-    if (!opts_.loadExternalData) return Tensor(dt, shape);
-    return Tensor(dt, shape, file, file->data + offset);
+    return tensorFromProto(tp, path_ + ": " + what, opts_.loadExternalData ? &ext_ : nullptr);
   }
 
   // The nodes in a topological order. ONNX requires the file to be sorted
@@ -319,7 +346,8 @@ class Importer {
           const std::string &in = node.input(next++);
           if (in.empty() || values_.count(in)) continue;
           auto it = producer.find(in);
-          if (it == producer.end()) failNode(node, "input '" + in + "' is not produced by any node, initializer or graph input");
+          if (it == producer.end())
+            failNode(node, "input '" + in + "' is not produced by any node, initializer or graph input");
           if (state[it->second] == 1) failNode(node, "the graph has a cycle through input '" + in + "'");
           if (state[it->second] == 0) {
             state[it->second] = 1;
@@ -337,24 +365,37 @@ class Importer {
 
   Attribute convertAttr(const ::onnx::NodeProto &n, const ::onnx::AttributeProto &a) {
     using AP = ::onnx::AttributeProto;
-    if (!a.ref_attr_name().empty()) failNode(n, "attribute '" + a.name() + "' refers to a function attribute");
+    if (!a.ref_attr_name().empty())
+      failNode(n, "attribute '" + a.name() + "' refers to a function attribute");
     auto asDType = [&](int64_t code) {
       auto dt = dtypeFromOnnx(static_cast<int32_t>(code));
-      if (!dt) failNode(n, "attribute '" + a.name() + "': unsupported element type " + onnxTypeName(static_cast<int32_t>(code)));
+      if (!dt)
+        failNode(n, "attribute '" + a.name() + "': unsupported element type " +
+                        onnxTypeName(static_cast<int32_t>(code)));
       return *dt;
     };
-    bool isTypeAttr = (n.op_type() == "Cast" && a.name() == "to") || (n.op_type() == "EyeLike" && a.name() == "dtype");
+    bool isTypeAttr =
+        (n.op_type() == "Cast" && a.name() == "to") || (n.op_type() == "EyeLike" && a.name() == "dtype");
     switch (a.type()) {
       case AP::INT:
         if (isTypeAttr) return asDType(a.i());
         return static_cast<int64_t>(a.i());
-      case AP::FLOAT: return static_cast<double>(a.f());
-      case AP::STRING: return a.s();
-      case AP::INTS: return std::vector<int64_t>(a.ints().begin(), a.ints().end());
-      case AP::FLOATS: return std::vector<double>(a.floats().begin(), a.floats().end());
-      case AP::STRINGS: return std::vector<std::string>(a.strings().begin(), a.strings().end());
-      case AP::TENSOR: return loadTensor(a.t(), "node '" + n.name() + "' (" + n.op_type() + ") attribute '" + a.name() + "'");
-      default: failNode(n, "attribute '" + a.name() + "' has an unsupported kind (" + AP::AttributeType_Name(a.type()) + ")");
+      case AP::FLOAT:
+        return static_cast<double>(a.f());
+      case AP::STRING:
+        return a.s();
+      case AP::INTS:
+        return std::vector<int64_t>(a.ints().begin(), a.ints().end());
+      case AP::FLOATS:
+        return std::vector<double>(a.floats().begin(), a.floats().end());
+      case AP::STRINGS:
+        return std::vector<std::string>(a.strings().begin(), a.strings().end());
+      case AP::TENSOR:
+        return loadTensor(a.t(),
+                          "node '" + n.name() + "' (" + n.op_type() + ") attribute '" + a.name() + "'");
+      default:
+        failNode(n, "attribute '" + a.name() + "' has an unsupported kind (" +
+                        AP::AttributeType_Name(a.type()) + ")");
     }
   }
 
@@ -368,9 +409,11 @@ class Importer {
       return loadTensor(a.t(), "node '" + n.name() + "' (Constant) value");
     }
     if (k == "value_float") return Tensor::fromVector<float>(DType::F32, {}, {a.f()});
-    if (k == "value_floats") return Tensor::fromVector<float>(DType::F32, {a.floats_size()}, {a.floats().begin(), a.floats().end()});
+    if (k == "value_floats")
+      return Tensor::fromVector<float>(DType::F32, {a.floats_size()}, {a.floats().begin(), a.floats().end()});
     if (k == "value_int") return Tensor::fromVector<int64_t>(DType::I64, {}, {a.i()});
-    if (k == "value_ints") return Tensor::fromVector<int64_t>(DType::I64, {a.ints_size()}, {a.ints().begin(), a.ints().end()});
+    if (k == "value_ints")
+      return Tensor::fromVector<int64_t>(DType::I64, {a.ints_size()}, {a.ints().begin(), a.ints().end()});
     failNode(n, "attribute '" + k + "' is not supported (string and sparse constants are not)");
   }
 
@@ -396,7 +439,8 @@ class Importer {
     std::vector<std::pair<std::string, TensorType>> outs;
     for (int i = 0; i < numOuts; ++i) {
       const std::string &o = n.output(i);
-      outs.push_back({o.empty() ? sanitizeName(n.name()) + ".unused" : valueName(o, outputNames), TensorType()});
+      outs.push_back(
+          {o.empty() ? sanitizeName(n.name()) + ".unused" : valueName(o, outputNames), TensorType()});
     }
     Op *op = g_->addOp(n.op_type(), ins, attrs, outs);
     std::vector<TensorType> types;
@@ -437,7 +481,8 @@ class Importer {
     for (size_t i = 0; i < declared.rank(); ++i) {
       Dim &have = v.type.dims[i];
       const Dim &want = declared.dims[i];
-      if (have.isUnknown() && want.isConstant()) have = want;
+      if (have.isUnknown() && want.isConstant())
+        have = want;
       else if (have.isConstant() && want.isConstant() && have != want)
         fail(path_, ": graph output '", vi.name(), "' is declared ", declared.str(), " but computed as ",
              v.type.str());
@@ -449,6 +494,15 @@ class Importer {
 
 std::unique_ptr<Graph> importOnnx(const std::string &path, const ImportOptions &opts) {
   return Importer(path, opts).run();
+}
+
+Tensor readOnnxTensorFile(const std::string &path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) fail(path, ": cannot open file");
+  ::onnx::TensorProto tp;
+  if (!tp.ParseFromIstream(&f)) fail(path, ": not a valid ONNX TensorProto");
+  ExternalDataResolver ext(path);
+  return tensorFromProto(tp, path, &ext);
 }
 
 }  // namespace etac

@@ -26,4 +26,7 @@ struct ImportOptions {
 // single error listing every unsupported op type with a node that uses it.
 std::unique_ptr<Graph> importOnnx(const std::string &path, const ImportOptions &opts = {});
 
+// Reads a serialized ONNX TensorProto (the test data format: input_0.pb).
+Tensor readOnnxTensorFile(const std::string &path);
+
 }  // namespace etac

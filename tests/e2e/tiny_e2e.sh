@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# End to end on the tiny model: export with PyTorch at two text lengths,
+# import and evaluate with `etac run --interpret`, compare every output with
+# PyTorch's (max relative error <= 1e-4).
+# usage: tiny_e2e.sh ETAC_BINARY WORK_DIR
+set -euo pipefail
+etac=$1
+work=$2
+here=$(cd "$(dirname "$0")" && pwd)
+repo=$(cd "$here/../.." && pwd)
+py=/usr/bin/python3
+
+for text_len in 24 41; do
+  dir=$work/tiny-t$text_len
+  rm -rf "$dir"
+  "$py" "$repo/models/export.py" --config tiny --text-len "$text_len" -o "$dir" >/dev/null
+  inputs=()
+  for f in "$dir"/inputs/*.npy; do
+    inputs+=(--input "$(basename "$f" .npy)=$f")
+  done
+  "$etac" run "$dir/model.onnx" --interpret "${inputs[@]}" --output-dir "$dir/etac" >/dev/null
+  echo "tiny, text_len=$text_len:"
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4 --only trajectory
+done

@@ -1,0 +1,16 @@
+# lit configuration for etac's FileCheck tests. The build writes
+# lit.site.cfg.py (paths of the tools) and points lit at this file.
+import os
+import lit.formats
+
+config.name = "etac"
+config.test_format = lit.formats.ShTest(execute_external=False)
+config.suffixes = [".test", ".etair"]
+config.excludes = ["Inputs", "lit.cfg.py", "lit.site.cfg.py"]
+config.test_source_root = os.path.dirname(__file__)
+config.test_exec_root = os.path.join(config.etac_obj_root, "tests", "lit")
+
+config.environment["PATH"] = os.pathsep.join(
+    [config.etac_bin_dir, config.llvm_tools_dir, config.environment.get("PATH", "")])
+config.substitutions.append(("%python", config.python))
+config.substitutions.append(("%etac", os.path.join(config.etac_bin_dir, "etac")))
