@@ -20,16 +20,16 @@ MappedFile::~MappedFile() {
   if (data && size) munmap(const_cast<unsigned char *>(data), size);
 }
 
-ExternalDataResolver::ExternalDataResolver(std::string modelPath) : modelPath_(std::move(modelPath)) {
+ExternalDataResolver::ExternalDataResolver(const std::string &modelPath) {
   std::error_code ec;
-  fs::path dir = fs::path(modelPath_).parent_path();
+  fs::path dir = fs::path(modelPath).parent_path();
   if (dir.empty()) dir = ".";
   modelDir_ = fs::weakly_canonical(fs::absolute(dir, ec), ec).string();
 }
 
 std::shared_ptr<MappedFile> ExternalDataResolver::open(const std::string &location, const std::string &what) {
   auto bad = [&](const std::string &why) {
-    fail(modelPath_, ": initializer '", what, "': external data location '", location, "' ", why);
+    fail(what, ": external data location '", location, "' ", why);
   };
   if (location.empty()) bad("is empty");
   if (location.find('\0') != std::string::npos) bad("contains a NUL byte");

@@ -18,13 +18,14 @@ struct MappedFile {
 
 class ExternalDataResolver {
  public:
-  explicit ExternalDataResolver(std::string modelPath);
+  explicit ExternalDataResolver(const std::string &modelPath);
   // Returns the mapping of `location` (as written in the model); `what` names
-  // the tensor for error messages. Throws etac::Error.
+  // the tensor in error messages ("model.onnx: initializer 'w'"). Throws
+  // etac::Error.
   std::shared_ptr<MappedFile> open(const std::string &location, const std::string &what);
 
  private:
-  std::string modelPath_, modelDir_;
+  std::string modelDir_;  // canonical folder of the model
   std::map<std::string, std::shared_ptr<MappedFile>> files_;
 };
 

@@ -195,13 +195,13 @@ class Importer {
 
   std::unique_ptr<Graph> run() {
     readModel();
+    checkSupported();  // first: a model of another domain says so, not "no opset"
     checkOpset();
     g_ = std::make_unique<Graph>();
     const auto &graph = model_.graph();
     g_->name = graph.name().empty() ? "main" : graph.name();
     for (const auto &p : model_.metadata_props()) g_->metadata[p.key()] = p.value();
 
-    checkSupported();
     std::set<std::string> outputNames;
     for (const auto &o : graph.output()) outputNames.insert(o.name());
 

@@ -8,6 +8,7 @@
 // expected-failures file (one test name per line, '#' comments); any other
 // failure, and any listed test that now passes, fails the run.
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -45,6 +46,12 @@ std::string compare(const Tensor &got, const Tensor &want, double rtol, double a
   return "";
 }
 
+Tensor asBf16(const Tensor &bits) {
+  Tensor t(DType::BF16, bits.shape());
+  std::memcpy(t.raw(), bits.raw(), bits.nbytes());
+  return t;
+}
+
 // Runs one test directory; `why` says what failed or why it was skipped.
 Outcome runTest(const fs::path &dir, std::string &why) {
   std::unique_ptr<Graph> g;
@@ -68,13 +75,18 @@ Outcome runTest(const fs::path &dir, std::string &why) {
       for (size_t i = 0; i < g->inputs.size(); ++i) {
         fs::path p = set / ("input_" + std::to_string(i) + ".pb");
         if (!fs::exists(p)) continue;  // optional input left out
-        feeds[g->inputs[i]->name] = readOnnxTensorFile(p.string());
+        Tensor t = readOnnxTensorFile(p.string());
+        // ONNX 1.12's test data stores bfloat16 arrays as uint16 bit patterns.
+        if (g->inputs[i]->type.dtype == DType::BF16 && t.dtype() == DType::U16) t = asBf16(t);
+        feeds[g->inputs[i]->name] = t;
       }
       auto outs = evaluateGraph(*g, feeds);
       for (size_t i = 0; i < g->outputs.size(); ++i) {
         fs::path p = set / ("output_" + std::to_string(i) + ".pb");
         if (!fs::exists(p)) continue;
-        std::string diff = compare(outs.at(g->outputs[i]->name), readOnnxTensorFile(p.string()), 1e-3, 1e-7);
+        Tensor want = readOnnxTensorFile(p.string());
+        if (g->outputs[i]->type.dtype == DType::BF16 && want.dtype() == DType::U16) want = asBf16(want);
+        std::string diff = compare(outs.at(g->outputs[i]->name), want, 1e-3, 1e-7);
         if (!diff.empty()) {
           why = set.filename().string() + ": output '" + g->outputs[i]->name + "': " + diff;
           return Outcome::Fail;
