@@ -19,4 +19,4 @@ add_library(etac_eval STATIC
   eval/KernelUtil.cpp
   ${ETAC_KERNELS})
 target_link_libraries(etac_eval PUBLIC etac_ir PRIVATE Eigen3::Eigen)
-target_include_directories(etac_eval PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/eval)
+target_include_directories(etac_eval PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/eval ${CMAKE_CURRENT_SOURCE_DIR}/lib/ops)

@@ -24,3 +24,8 @@ add_test(NAME lit
 add_test(NAME tiny_e2e
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/tiny_e2e.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e)
 set_tests_properties(tiny_e2e PROPERTIES TIMEOUT 600)
+
+# The PyTorch reference model's self-checks (ILSA budget rules, export
+# fidelity at two text lengths, graph-only export, CLI errors).
+add_test(NAME models_selfcheck COMMAND ${ETAC_PYTHON} ${CMAKE_SOURCE_DIR}/models/test_models.py)
+set_tests_properties(models_selfcheck PROPERTIES TIMEOUT 600)

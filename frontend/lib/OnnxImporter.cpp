@@ -242,11 +242,11 @@ class Importer {
   }
 
   void readModel() {
-    std::ifstream f(path_, std::ios::binary);
+    std::ifstream f(path_, std::ios::binary | std::ios::ate);
     if (!f) fail(path_, ": cannot open file");
-    std::stringstream ss;
-    ss << f.rdbuf();
-    std::string bytes = ss.str();
+    std::string bytes(static_cast<size_t>(f.tellg()), '\0');
+    f.seekg(0);
+    if (!f.read(bytes.data(), static_cast<std::streamsize>(bytes.size()))) fail(path_, ": cannot read file");
     if (bytes.empty()) fail(path_, ": file is empty");
     if (!model_.ParseFromString(bytes))
       fail(path_, ": not a valid ONNX model (protobuf parse failed: truncated or corrupted file?)");

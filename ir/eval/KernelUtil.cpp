@@ -1,5 +1,7 @@
 #include "KernelUtil.h"
 
+#include "etac/ir/OpRegistry.h"
+
 namespace etac::eval {
 
 std::vector<int64_t> stridesOf(const std::vector<int64_t> &shape) {
@@ -49,6 +51,34 @@ int64_t normAxis(int64_t axis, int64_t rank, const Op &op) {
   if (axis < -rank || axis >= rank)
     fail(op.describe(), ": axis ", axis, " is out of range for rank ", rank);
   return axis < 0 ? axis + rank : axis;
+}
+
+// The result shapes of `op` on concrete operands: its type function, seeing
+// every operand as a constant, gives static types (and checks the operands).
+std::vector<std::vector<int64_t>> resultShapes(const Op &op, const std::vector<const Tensor *> &in) {
+  const OpDef *def = OpRegistry::get().find(op.kind);
+  check(def != nullptr, "unknown op '", op.kind, "'");
+  InferContext c{op, {}, {}, {}};
+  for (const Tensor *t : in) {
+    c.inputTypes.push_back(t ? std::optional<TensorType>(t->type()) : std::nullopt);
+    c.constInputs.push_back(t);
+  }
+  def->inferTypes(c);
+  std::vector<std::vector<int64_t>> shapes;
+  for (const TensorType &t : c.results) {
+    check(t.isStatic(), "internal: the type function of ", op.kind, " gave ", t.str(),
+          " for constant operands");
+    std::vector<int64_t> s;
+    for (const Dim &d : t.dims) s.push_back(d.value());
+    shapes.push_back(std::move(s));
+  }
+  return shapes;
+}
+
+int64_t product(const std::vector<int64_t> &shape, size_t first, size_t last) {
+  int64_t p = 1;
+  for (size_t i = first; i < last; ++i) p *= shape[i];
+  return p;
 }
 
 }  // namespace etac::eval

@@ -46,4 +46,12 @@ std::vector<int64_t> broadcastIndex(const std::vector<int64_t> &in, const std::v
 // Normalises an axis in [-rank, rank) to [0, rank); throws otherwise.
 int64_t normAxis(int64_t axis, int64_t rank, const Op &op);
 
+// The result shapes of `op` on concrete operands: its type function, seeing
+// every operand as a constant, gives static types (and checks the operands),
+// so shape rules live in one place and kernels only move elements.
+std::vector<std::vector<int64_t>> resultShapes(const Op &op, const std::vector<const Tensor *> &in);
+
+// Product of shape[first, last).
+int64_t product(const std::vector<int64_t> &shape, size_t first, size_t last);
+
 }  // namespace etac::eval

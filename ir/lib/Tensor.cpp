@@ -74,16 +74,25 @@ int64_t checkedNumel(const std::vector<int64_t> &shape) {
   return n;
 }
 
-Tensor::Tensor(DType dtype, std::vector<int64_t> shape)
+Tensor::Tensor(DType dtype, std::vector<int64_t> shape, Uninitialized)
     : dtype_(dtype), shape_(std::move(shape)), numel_(checkedNumel(shape_)) {
   size_t bytes = 0;
   check(!__builtin_mul_overflow(static_cast<size_t>(numel_), dtypeSize(dtype_), &bytes),
         "tensor byte size overflows");
-  // Over-allocate by one element so zero-sized tensors still get a non-null
-  // pointer; value-initialised, i.e. zeros.
-  auto buf = std::shared_ptr<uint8_t[]>(new uint8_t[bytes + 8]());
+  // Over-allocate a little so zero-sized tensors still get a non-null pointer.
+  auto buf = std::make_shared_for_overwrite<uint8_t[]>(bytes + 8);
   data_ = buf.get();
   owner_ = std::shared_ptr<const void>(buf, buf.get());
+}
+
+Tensor::Tensor(DType dtype, std::vector<int64_t> shape) : Tensor(dtype, std::move(shape), Uninitialized{}) {
+  std::memset(raw(), 0, nbytes());
+}
+
+Tensor Tensor::fromBytes(DType dtype, std::vector<int64_t> shape, const void *bytes) {
+  Tensor t(dtype, std::move(shape), Uninitialized{});
+  std::memcpy(t.raw(), bytes, t.nbytes());
+  return t;
 }
 
 Tensor::Tensor(DType dtype, std::vector<int64_t> shape, std::shared_ptr<const void> owner,

@@ -38,7 +38,7 @@ const char *kSample = R"(graph @sample(%x: f32[1,text_len,4], %"odd name": i64[2
   meta "etac.note" = "quote \" and \\ and \x01"
   %w = Constant() {value = dense<f32[4]: 0.5, -1.0, 3.0e+38, 1.0e-45>} : f32[4]
   %big = Constant() {value = dense<i64[70]: 0x)" "0100000000000000"
-                       "%s"
+                       "@REST@"
                        R"(>} : i64[70]
   %y = Add(%x, %w) : f32[1,text_len,4]
   %a, %b = Split(%y, _) {axis = 2, num_outputs = 2, names = ["p", "q"], f = [1.5, 2.0], e = ints[]} : f32[1,text_len,2], f32[1,text_len,2]
@@ -48,9 +48,9 @@ const char *kSample = R"(graph @sample(%x: f32[1,text_len,4], %"odd name": i64[2
 std::string sampleText() {
   std::string rest;
   for (int i = 1; i < 70; ++i) rest += "0000000000000000";
-  char buf[8192];
-  std::snprintf(buf, sizeof buf, kSample, rest.c_str());
-  return buf;
+  std::string text = kSample;
+  text.replace(text.find("@REST@"), 6, rest);
+  return text;
 }
 }  // namespace
 

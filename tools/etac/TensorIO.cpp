@@ -25,9 +25,7 @@ Tensor readNpyTensor(const std::string &path) {
   if (!err.empty()) throw Error(err);
   for (const auto &m : kMap) {
     if (a.descr != m.descr) continue;
-    Tensor t(m.dtype, a.shape);
-    std::memcpy(t.raw(), a.data.data(), t.nbytes());
-    return t;
+    return Tensor::fromBytes(m.dtype, a.shape, a.data.data());
   }
   fail(path, ": .npy dtype '", a.descr, "' has no IR element type");
 }

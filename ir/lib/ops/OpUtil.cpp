@@ -13,6 +13,25 @@ Dim broadcastDim(const Dim &a, const Dim &b, InferContext &c) {
   return Dim::unknown();
 }
 
+// Two dims that must be equal, as one (the more informative); rejects two
+// different constants.
+Dim mergeDims(const Dim &a, const Dim &b, InferContext &c, const std::string &what) {
+  if (a.isUnknown()) return b;
+  if (b.isUnknown() || a == b) return a;
+  if (a.isConstant() && b.isConstant()) c.error(what + " mismatch: " + a.str() + " vs " + b.str());
+  // They must agree at run time; the constant (or the first) says more.
+  return b.isConstant() ? b : a;
+}
+
+// Numpy broadcast of two shapes.
+std::vector<Dim> broadcastShapes(std::vector<Dim> a, std::vector<Dim> b, InferContext &c) {
+  size_t n = std::max(a.size(), b.size());
+  a.insert(a.begin(), n - a.size(), Dim(1));
+  b.insert(b.begin(), n - b.size(), Dim(1));
+  for (size_t i = 0; i < n; ++i) a[i] = broadcastDim(a[i], b[i], c);
+  return a;
+}
+
 TensorType broadcastTypes(InferContext &c, size_t first, size_t last) {
   last = std::min(last, c.numInputs());
   std::optional<TensorType> result;
@@ -27,12 +46,7 @@ TensorType broadcastTypes(InferContext &c, size_t first, size_t last) {
       *result = TensorType::unranked(result->dtype);
       continue;
     }
-    std::vector<Dim> a = result->dims, b = t.dims;
-    size_t n = std::max(a.size(), b.size());
-    a.insert(a.begin(), n - a.size(), Dim(1));
-    b.insert(b.begin(), n - b.size(), Dim(1));
-    for (size_t k = 0; k < n; ++k) a[k] = broadcastDim(a[k], b[k], c);
-    result->dims = a;
+    result->dims = broadcastShapes(result->dims, t.dims, c);
   }
   if (!result) c.error("no operands to broadcast");
   return *result;

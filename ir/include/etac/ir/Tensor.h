@@ -31,11 +31,11 @@ class Tensor {
   template <typename T>
   static Tensor fromVector(DType dtype, std::vector<int64_t> shape,
                            const std::vector<T> &values) {
-    Tensor t(dtype, std::move(shape));
-    std::memcpy(t.raw(), values.data(), t.nbytes());
-    return t;
+    return fromBytes(dtype, std::move(shape), values.data());
   }
   static Tensor scalar(DType dtype, double v);
+  // Tensor holding a copy of `bytes` (nbytes of the type and shape).
+  static Tensor fromBytes(DType dtype, std::vector<int64_t> shape, const void *bytes);
 
   DType dtype() const { return dtype_; }
   const std::vector<int64_t> &shape() const { return shape_; }
@@ -67,6 +67,9 @@ class Tensor {
   bool bitwiseEqual(const Tensor &o) const;
 
  private:
+  struct Uninitialized {};
+  Tensor(DType dtype, std::vector<int64_t> shape, Uninitialized);
+
   DType dtype_ = DType::F32;
   std::vector<int64_t> shape_;
   int64_t numel_ = 0;

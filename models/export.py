@@ -1,0 +1,245 @@
+#!/usr/bin/python3
+"""Export an ETA-VLA config to ONNX with sample inputs and PyTorch reference outputs.
+
+  /usr/bin/python3 models/export.py --config tiny -o out/tiny [--text-len N] [--seed S]
+      [--ilsa layer=L,prune=P[,recycle=R][,strategy=S][,seed=N] ...]
+
+Writes DIR/model.onnx (always the dense model; opset 17; text_ids axis 1 dynamic),
+DIR/inputs/{images,text_ids}.npy, DIR/reference/trajectory.npy (the ILSA forward when
+--ilsa is given, plus trajectory_dense.npy and ilsa_kept_layer{L}.npy), DIR/export.json.
+Graph-only configs (llava7b) get external-data initializers in a sparse DIR/weights.bin
+and no reference outputs. See models/README.md.
+"""
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+import time
+
+import numpy as np
+import onnx
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from eta_vla import (CONFIGS, Config, EtaVla, IlsaSpec, build_model,  # noqa: E402
+                     check_ilsa_specs, param_count, token_layout)
+
+OPSET = 17
+WEIGHTS_FILE = "weights.bin"
+ALIGN = 64  # byte alignment of each tensor in weights.bin
+
+
+class UsageError(Exception):
+    pass
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", required=True, help=f"one of {', '.join(CONFIGS)}")
+    ap.add_argument("-o", "--output", required=True, metavar="DIR")
+    ap.add_argument("--text-len", type=int, help="length of text_ids (default: per config)")
+    ap.add_argument("--seed", type=int, default=0, help="weights and inputs seed (default 0)")
+    ap.add_argument("--ilsa", action="append", default=[], metavar="SPEC",
+                    help="layer=L,prune=P[,recycle=R][,strategy=S][,seed=N]; repeatable")
+    args = ap.parse_args(argv)
+    if args.config not in CONFIGS:
+        raise UsageError(f"unknown config {args.config!r}; choose from {', '.join(CONFIGS)}")
+    cfg = CONFIGS[args.config]
+    if args.text_len is None:
+        args.text_len = cfg.default_text_len
+    if args.text_len < cfg.min_text_len:
+        raise UsageError(
+            f"--text-len {args.text_len} too short for {cfg.name}: needs > prefix_len + "
+            f"cameras*tag_len = {cfg.prefix_len} + {cfg.cameras}*{cfg.tag_len} = "
+            f"{cfg.fixed_text_len} (at least one instruction token)")
+    try:
+        specs = [IlsaSpec.parse(s) for s in args.ilsa]
+        check_ilsa_specs(cfg, specs)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    return args, cfg, specs
+
+
+def make_inputs(cfg: Config, text_len: int, seed: int):
+    g = torch.Generator().manual_seed(seed)
+    images = torch.randn(1, cfg.frames, cfg.cameras, 3, cfg.image_size, cfg.image_size, generator=g)
+    text_ids = torch.randint(0, cfg.vocab, (1, text_len), generator=g, dtype=torch.int64)
+    return images, text_ids
+
+
+def build(cfg: Config, seed: int) -> EtaVla:
+    if not cfg.graph_only:
+        return build_model(cfg, seed)
+    # torch.empty parameters only reserve (never touched) virtual memory; moving the module
+    # to the meta device releases it. Meta tensors have shapes but no data.
+    return EtaVla(cfg).to("meta").eval()
+
+
+@contextlib.contextmanager
+def _no_param_values():
+    """torch 1.13's exporter serialises parameter values into every per-node ONNX shape
+    inference call (and cannot for meta tensors). Graph-only export needs no values: hide
+    the parameters from the exporter's name->tensor map, so they are plain typed graph
+    inputs (shapes come from the trace)."""
+    original = torch.onnx.utils._get_named_param_dict
+    torch.onnx.utils._get_named_param_dict = lambda graph, params: {}
+    try:
+        yield
+    finally:
+        torch.onnx.utils._get_named_param_dict = original
+
+
+def torch_export(model: EtaVla, images, text_ids, path: str, graph_only: bool):
+    # Grad mode stays on (torch.no_grad can change traced paths); parameters just don't
+    # require grad, so autograd records nothing.
+    for p in model.parameters():
+        p.requires_grad_(False)
+    kwargs = dict(opset_version=OPSET, input_names=["images", "text_ids"],
+                  output_names=["trajectory"], dynamic_axes={"text_ids": {1: "text_len"}},
+                  do_constant_folding=True)
+    if not graph_only:
+        torch.onnx.export(model, (images, text_ids), path, export_params=True, **kwargs)
+        return
+    # Graph-only: trace on the meta device (no compute, no weight memory); parameters
+    # become extra graph inputs, turned into external initializers afterwards.
+    with _no_param_values():
+        torch.onnx.export(model, (images.to("meta"), text_ids.to("meta")), path,
+                          export_params=False, **kwargs)
+
+
+def params_to_sparse_external(model_proto: onnx.ModelProto, out_dir: str) -> int:
+    """Graph-only export: parameters arrive as extra graph inputs. Turn each into an
+    initializer stored as external data in WEIGHTS_FILE (sparse file of the right size)."""
+    graph = model_proto.graph
+    real_inputs, params = [], []
+    for vi in graph.input:
+        copy = onnx.ValueInfoProto()
+        copy.CopyFrom(vi)
+        (real_inputs if vi.name in ("images", "text_ids") else params).append(copy)
+    offset = 0
+    for vi in params:
+        tt = vi.type.tensor_type
+        dims = [d.dim_value for d in tt.shape.dim]
+        nbytes = int(np.prod(dims, dtype=np.int64)) * onnx.mapping.TENSOR_TYPE_TO_NP_TYPE[
+            tt.elem_type].itemsize
+        t = onnx.TensorProto(name=vi.name, dims=dims, data_type=tt.elem_type,
+                             data_location=onnx.TensorProto.EXTERNAL)
+        for k, v in (("location", WEIGHTS_FILE), ("offset", str(offset)), ("length", str(nbytes))):
+            t.external_data.add(key=k, value=v)
+        graph.initializer.append(t)
+        offset += -(-nbytes // ALIGN) * ALIGN
+    del graph.input[:]
+    graph.input.extend(real_inputs)
+    with open(os.path.join(out_dir, WEIGHTS_FILE), "wb") as f:
+        f.truncate(offset)  # sparse: no data blocks written
+    return offset
+
+
+def add_metadata(model_proto: onnx.ModelProto, cfg: Config):
+    for key, value in (("etac.token_layout", json.dumps(token_layout(cfg), separators=(",", ":"))),
+                       ("etac.config", cfg.name),
+                       ("etac.config_json", json.dumps(cfg.to_json(), separators=(",", ":")))):
+        model_proto.metadata_props.add(key=key, value=value)
+
+
+def check_initializer_names(model_proto: onnx.ModelProto, model: EtaVla):
+    """Every parameter/buffer should be an initializer of the same name (README promise)."""
+    names = {t.name for t in model_proto.graph.initializer}
+    missing = [n for n in model.state_dict() if n not in names]
+    if missing:
+        print(f"note: {len(missing)} parameters have no same-named initializer: "
+              f"{missing[:5]}{' ...' if len(missing) > 5 else ''}")
+
+
+def save_npy(path, tensor):
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    np.save(path, tensor.detach().numpy())
+
+
+def size_str(path):
+    n = os.path.getsize(path)
+    return f"{n / 2**20:.2f} MiB" if n >= 2**20 else f"{n} B"
+
+
+def main(argv=None):
+    try:
+        args, cfg, specs = parse_args(argv)
+    except UsageError as e:
+        print(f"export.py: error: {e}", file=sys.stderr)
+        return 2
+    out = args.output
+    os.makedirs(out, exist_ok=True)
+    onnx_path = os.path.join(out, "model.onnx")
+
+    t0 = time.time()
+    model = build(cfg, args.seed)
+    images, text_ids = make_inputs(cfg, args.text_len, args.seed)
+    print(f"config {cfg.name}: {param_count(model):,} parameters, V={cfg.visual_tokens}, "
+          f"L={cfg.seq_len(args.text_len)} (text_len={args.text_len})")
+
+    t1 = time.time()
+    torch_export(model, images, text_ids, onnx_path, cfg.graph_only)
+    t2 = time.time()
+    proto = onnx.load(onnx_path)
+    weights_bytes = params_to_sparse_external(proto, out) if cfg.graph_only else None
+    check_initializer_names(proto, model)
+    add_metadata(proto, cfg)
+    onnx.save(proto, onnx_path)
+    del proto
+
+    written = [onnx_path]
+    save_npy(os.path.join(out, "inputs", "images.npy"), images)
+    save_npy(os.path.join(out, "inputs", "text_ids.npy"), text_ids)
+    written += [os.path.join(out, "inputs", f) for f in ("images.npy", "text_ids.npy")]
+
+    ref_dir = os.path.join(out, "reference")
+    if cfg.graph_only:
+        written.append(os.path.join(out, WEIGHTS_FILE))
+        print(f"note: {cfg.name} is graph-only (weights are a sparse {WEIGHTS_FILE} of "
+              f"{weights_bytes / 2**30:.2f} GiB apparent size); no reference outputs written")
+    else:
+        with torch.no_grad():
+            dense = model(images, text_ids)
+            if specs:
+                traj, kept = model.forward_ilsa(images, text_ids, specs)
+                save_npy(os.path.join(ref_dir, "trajectory_dense.npy"), dense)
+                written.append(os.path.join(ref_dir, "trajectory_dense.npy"))
+                for layer, idx in sorted(kept.items()):
+                    p = os.path.join(ref_dir, f"ilsa_kept_layer{layer}.npy")
+                    save_npy(p, idx)
+                    written.append(p)
+                    print(f"ILSA layer {layer}: kept {len(idx)} positions "
+                          f"({len(idx) - args.text_len} visual) of its input sequence")
+            else:
+                traj = dense
+        if not torch.isfinite(traj).all():
+            print("export.py: error: reference trajectory is not finite", file=sys.stderr)
+            return 1
+        save_npy(os.path.join(ref_dir, "trajectory.npy"), traj)
+        written.append(os.path.join(ref_dir, "trajectory.npy"))
+
+    with open(os.path.join(out, "export.json"), "w") as f:
+        json.dump({"argv": sys.argv if argv is None else ["export.py", *argv],
+                   "config": cfg.to_json(), "text_len": args.text_len, "seed": args.seed,
+                   "ilsa": [s.to_json() for s in specs], "opset": OPSET,
+                   "graph_only": cfg.graph_only}, f, indent=2)
+    written.append(os.path.join(out, "export.json"))
+
+    # Verification (no onnxruntime here): checker on the file (resolves external data) with
+    # strict type/shape inference, then a re-load.
+    onnx.checker.check_model(onnx_path, full_check=True)
+    reloaded = onnx.load(onnx_path, load_external_data=False)
+    assert [i.name for i in reloaded.graph.input] == ["images", "text_ids"]
+    assert [o.name for o in reloaded.graph.output] == ["trajectory"]
+    print(f"onnx.checker OK; {len(reloaded.graph.node)} nodes, "
+          f"{len(reloaded.graph.initializer)} initializers")
+    print(f"build {t1 - t0:.1f}s, torch.onnx.export {t2 - t1:.1f}s, total {time.time() - t0:.1f}s")
+    for p in written:
+        print(f"  {p}  {size_str(p)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
