@@ -9,6 +9,7 @@ add_library(etac_ir STATIC
   lib/Verifier.cpp
   lib/Printer.cpp
   lib/Parser.cpp
+  lib/Dot.cpp
   ${ETAC_OP_DEFS})
 target_include_directories(etac_ir PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 

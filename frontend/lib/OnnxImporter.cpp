@@ -443,9 +443,9 @@ class Importer {
           {o.empty() ? sanitizeName(n.name()) + ".unused" : valueName(o, outputNames), TensorType()});
     }
     Op *op = g_->addOp(n.op_type(), ins, attrs, outs);
-    std::vector<TensorType> types;
+    InferredOp inferred;
     try {
-      types = inferOpTypes(*op);
+      inferred = inferOp(*op);
     } catch (const Error &e) {
       // The type function's message names the op by its IR value; name the
       // ONNX node instead.
@@ -455,7 +455,8 @@ class Importer {
       failNode(n, msg);
     }
     for (int i = 0; i < numOuts; ++i) {
-      op->outputs[i]->type = types[i];
+      op->outputs[i]->type = inferred.types[i];
+      op->outputs[i]->shapeValue = inferred.values[i];
       if (!n.output(i).empty()) values_[n.output(i)] = op->outputs[i];
     }
   }

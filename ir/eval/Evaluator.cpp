@@ -1,5 +1,8 @@
 #include "etac/eval/Evaluator.h"
 
+#include <cmath>
+#include <limits>
+#include <random>
 #include <unordered_map>
 
 #include "etac/ir/Error.h"
@@ -144,6 +147,55 @@ std::map<std::string, Tensor> evaluateGraph(const Graph &g, const std::map<std::
   std::map<std::string, Tensor> result;
   for (const Value *v : g.outputs) result[v->name] = env.at(v);
   return result;
+}
+
+std::map<std::string, Tensor> randomInputs(const Graph &g, const SymbolBindings &dims, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_int_distribution<int> small(0, 7);
+  std::map<std::string, Tensor> inputs;
+  for (const Value *v : g.inputs) {
+    check(v->type.ranked, "input '", v->name, "' has an unranked type; random inputs need a shape");
+    std::vector<int64_t> shape;
+    for (const Dim &d : v->type.dims) {
+      auto val = d.evaluate(dims);
+      if (!val) {
+        std::string missing = d.isUnknown() ? "?" : d.str();
+        for (const auto &[sym, coeff] : d.terms())
+          if (!dims.count(sym)) missing = sym;
+        fail("input '", v->name, "' (", v->type.str(), ") needs a value for dim '", missing,
+             "' (pass --dim ", missing, "=N)");
+      }
+      shape.push_back(*val);
+    }
+    Tensor t(v->type.dtype, shape);
+    for (int64_t i = 0; i < t.numel(); ++i) {
+      if (isFloat(t.dtype())) t.setDouble(i, normal(rng));
+      else if (t.dtype() == DType::Bool) t.data<bool>()[i] = small(rng) & 1;
+      else t.setDouble(i, small(rng));
+    }
+    inputs[v->name] = t;
+  }
+  return inputs;
+}
+
+double relativeError(const Tensor &a, const Tensor &b) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (a.dtype() != b.dtype() || a.shape() != b.shape()) return kInf;
+  double maxDiff = 0, scale = 0;
+  for (int64_t i = 0; i < b.numel(); ++i) {
+    double x = a.getDouble(i), y = b.getDouble(i);
+    if (std::isnan(x) && std::isnan(y)) continue;
+    if (x == y) {
+      scale = std::max(scale, std::isfinite(y) ? std::fabs(y) : 0.0);
+      continue;
+    }
+    if (!std::isfinite(x) || !std::isfinite(y)) return kInf;
+    maxDiff = std::max(maxDiff, std::fabs(x - y));
+    scale = std::max(scale, std::fabs(y));
+  }
+  if (maxDiff == 0) return 0;
+  return scale > 0 ? maxDiff / scale : kInf;
 }
 
 }  // namespace etac

@@ -81,7 +81,7 @@ Value *Graph::addInput(const std::string &name, TensorType type) {
 
 Op *Graph::addOp(const std::string &kind, std::vector<Value *> ins,
                  std::map<std::string, Attribute> attrs,
-                 const std::vector<std::pair<std::string, TensorType>> &outs) {
+                 const std::vector<std::pair<std::string, TensorType>> &outs, const Op *before) {
   auto op = std::make_unique<Op>();
   op->kind = kind;
   op->inputs = std::move(ins);
@@ -92,8 +92,10 @@ Op *Graph::addOp(const std::string &kind, std::vector<Value *> ins,
     v->resultIndex = static_cast<int>(i);
     op->outputs.push_back(v);
   }
-  ops_.push_back(std::move(op));
-  return ops_.back().get();
+  Op *result = op.get();
+  auto pos = std::find_if(ops_.begin(), ops_.end(), [&](const std::unique_ptr<Op> &o) { return o.get() == before; });
+  ops_.insert(pos, std::move(op));
+  return result;
 }
 
 Value *Graph::findValue(const std::string &name) const {
@@ -110,26 +112,46 @@ bool Graph::rename(Value *v, const std::string &name) {
   return true;
 }
 
+bool Graph::isGraphOutput(const Value *v) const {
+  return std::find(outputs.begin(), outputs.end(), v) != outputs.end();
+}
+
+bool Graph::isGraphInput(const Value *v) const {
+  return std::find(inputs.begin(), inputs.end(), v) != inputs.end();
+}
+
 void Graph::replaceAllUsesWith(Value *from, Value *to) {
+  if (from == to) return;
   for (auto &op : ops_)
     for (auto &in : op->inputs)
       if (in == from) in = to;
+  if (!isGraphOutput(from)) return;
+  std::string name = from->name;
+  Value *replacement = to;
+  rename(from, uniqueName(name + ".replaced", byName_));
+  if (isGraphOutput(to) || isGraphInput(to)) {
+    replacement = addOp("Identity", {to}, {}, {{name, to->type}})->output();
+  } else {
+    rename(to, name);
+  }
   for (auto &out : outputs)
-    if (out == from) out = to;
+    if (out == from) out = replacement;
 }
 
 size_t Graph::eraseDeadOps() {
-  std::set<const Value *> live(outputs.begin(), outputs.end());
-  std::vector<bool> keep(ops_.size(), false);
-  for (size_t i = ops_.size(); i-- > 0;) {
-    const Op &op = *ops_[i];
-    bool used = std::any_of(op.outputs.begin(), op.outputs.end(),
-                            [&](const Value *v) { return live.count(v) != 0; });
-    if (!used) continue;
-    keep[i] = true;
-    for (const Value *in : op.inputs)
-      if (in) live.insert(in);
+  // Liveness by a worklist from the outputs, so the op order does not matter.
+  std::set<const Value *> live;
+  std::vector<const Value *> work(outputs.begin(), outputs.end());
+  std::set<const Op *> liveOps;
+  while (!work.empty()) {
+    const Value *v = work.back();
+    work.pop_back();
+    if (!v || !live.insert(v).second || !v->producer) continue;
+    if (!liveOps.insert(v->producer).second) continue;
+    for (const Value *in : v->producer->inputs) work.push_back(in);
   }
+  std::vector<bool> keep(ops_.size());
+  for (size_t i = 0; i < ops_.size(); ++i) keep[i] = liveOps.count(ops_[i].get()) != 0;
   size_t erased = 0;
   std::vector<std::unique_ptr<Op>> kept;
   std::set<const Value *> dead;

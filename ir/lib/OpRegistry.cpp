@@ -1,8 +1,69 @@
 #include "etac/ir/OpRegistry.h"
 
+#include <climits>
+
 #include "etac/ir/Error.h"
 
 namespace etac {
+
+bool carriesShapeValue(const TensorType &t) {
+  if (t.dtype != DType::I64 && t.dtype != DType::I32 && t.dtype != DType::Bool) return false;
+  if (!t.ranked || t.rank() > 1) return false;
+  std::optional<int64_t> n = t.numElements();
+  return n && *n <= kMaxShapeValueElements;
+}
+
+std::optional<ShapeValue> shapeValueOf(const Tensor &t) {
+  if (!carriesShapeValue(t.type())) return std::nullopt;
+  ShapeValue v;
+  for (int64_t i = 0; i < t.numel(); ++i) v.push_back(t.getInt(i));
+  return v;
+}
+
+std::optional<ShapeValue> InferContext::shapeValue(size_t i) const {
+  if (!has(i)) return std::nullopt;
+  // A constant: its elements, whatever their number (a Pad of rank 9 has 18 pads).
+  if (const Tensor *t = constant(i)) {
+    if (isFloat(t->dtype()) || t->rank() > 1) return std::nullopt;
+    ShapeValue v;
+    for (int64_t k = 0; k < t->numel(); ++k) v.push_back(t->getInt(k));
+    return v;
+  }
+  if (!carriesShapeValue(in(i)) || i >= inputValues.size() || !inputValues[i]) return std::nullopt;
+  if (static_cast<int64_t>(inputValues[i]->size()) != *in(i).numElements()) return std::nullopt;
+  return *inputValues[i];
+}
+
+void InferContext::setResultValue(size_t i, ShapeValue v) {
+  if (resultValues.size() <= i) resultValues.resize(i + 1);
+  resultValues[i] = std::move(v);
+}
+
+namespace {
+
+// A result's shape value as stored: nullopt if the type cannot carry one or
+// nothing is known; constants the element type cannot hold become unknown
+// (an i32 sum that would wrap, a bool that is not 0 or 1).
+std::optional<ShapeValue> normalizeValue(const Op &op, const TensorType &t, std::optional<ShapeValue> v) {
+  if (!v || !carriesShapeValue(t)) return std::nullopt;
+  check(static_cast<int64_t>(v->size()) == *t.numElements(), "internal: type function of ", op.kind,
+        " gave a shape value of ", v->size(), " elements for ", t.str());
+  bool known = false;
+  for (Dim &d : *v) {
+    if (d.isConstant()) {
+      int64_t x = d.value();
+      bool fits = t.dtype == DType::Bool  ? x == 0 || x == 1
+                  : t.dtype == DType::I32 ? x >= INT32_MIN && x <= INT32_MAX
+                                          : true;
+      if (!fits) d = Dim::unknown();
+    }
+    known |= !d.isUnknown();
+  }
+  if (!known) return std::nullopt;
+  return v;
+}
+
+}  // namespace
 
 const TensorType &InferContext::in(size_t i) const {
   if (!has(i)) error("operand " + std::to_string(i) + " is required");
@@ -48,7 +109,7 @@ static void checkCount(const Op &op, const char *what, size_t n, int lo, int hi)
   }
 }
 
-std::vector<TensorType> inferOpTypes(const Op &op) {
+InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf) {
   const OpDef *def = OpRegistry::get().find(op.kind);
   if (!def) fail("unknown op '", op.kind, "'");
   checkCount(op, "operands", op.inputs.size(), def->minInputs, def->maxInputs);
@@ -75,16 +136,24 @@ std::vector<TensorType> inferOpTypes(const Op &op) {
     if (!v) {
       c.inputTypes.push_back(std::nullopt);
       c.constInputs.push_back(nullptr);
+      c.inputValues.push_back(nullptr);
       continue;
     }
     c.inputTypes.push_back(v->type);
     bool isConst = v->producer && v->producer->kind == "Constant";
     c.constInputs.push_back(isConst ? &v->producer->getTensor("value") : nullptr);
+    c.inputValues.push_back(valueOf ? valueOf(*v) : v->shapeValue ? &*v->shapeValue : nullptr);
   }
   def->inferTypes(c);
   check(c.results.size() == op.outputs.size(), "internal: type function of ", op.kind,
         " gave ", c.results.size(), " results for ", op.outputs.size(), " outputs");
-  return c.results;
+  InferredOp r{std::move(c.results), {}};
+  c.resultValues.resize(r.types.size());
+  for (size_t i = 0; i < r.types.size(); ++i)
+    r.values.push_back(normalizeValue(op, r.types[i], std::move(c.resultValues[i])));
+  return r;
 }
+
+std::vector<TensorType> inferOpTypes(const Op &op) { return inferOp(op).types; }
 
 }  // namespace etac

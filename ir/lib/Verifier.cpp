@@ -1,5 +1,6 @@
 #include "etac/ir/Verifier.h"
 
+#include <map>
 #include <set>
 
 #include "etac/ir/Error.h"
@@ -29,6 +30,13 @@ std::vector<std::string> verifyGraph(const Graph &g) {
     defined.insert(v);
   };
   for (const Value *v : g.inputs) define(v);
+  // Shape values are derived afresh here rather than read from the values,
+  // so that verification does not depend on derived data being up to date.
+  std::map<const Value *, ShapeValue> shapeValues;
+  auto valueOf = [&](const Value &v) -> const ShapeValue * {
+    auto it = shapeValues.find(&v);
+    return it == shapeValues.end() ? nullptr : &it->second;
+  };
   for (const auto &op : g.ops()) {
     for (size_t i = 0; i < op->inputs.size(); ++i) {
       const Value *in = op->inputs[i];
@@ -44,11 +52,15 @@ std::vector<std::string> verifyGraph(const Graph &g) {
       define(out);
     }
     try {
-      std::vector<TensorType> inferred = inferOpTypes(*op);
-      for (size_t i = 0; i < inferred.size(); ++i)
-        if (!compatible(op->outputs[i]->type, inferred[i]))
+      InferredOp inferred = inferOp(*op, valueOf);
+      for (size_t i = 0; i < inferred.types.size(); ++i) {
+        if (!compatible(op->outputs[i]->type, inferred.types[i]))
           problems.push_back(op->describe() + ": result %" + op->outputs[i]->name + " has type " +
-                             op->outputs[i]->type.str() + " but the op gives " + inferred[i].str());
+                             op->outputs[i]->type.str() + " but the op gives " + inferred.types[i].str());
+        // Only a value whose recorded type agrees with the inferred one.
+        if (inferred.values[i] && op->outputs[i]->type == inferred.types[i])
+          shapeValues[op->outputs[i]] = *inferred.values[i];
+      }
     } catch (const Error &e) {
       problems.push_back(e.what());
     }
@@ -68,9 +80,13 @@ void verifyOrThrow(const Graph &g) {
 }
 
 void inferGraphTypes(Graph &g) {
+  for (Value *v : g.inputs) v->shapeValue.reset();
   for (const auto &op : g.ops()) {
-    std::vector<TensorType> types = inferOpTypes(*op);
-    for (size_t i = 0; i < types.size(); ++i) op->outputs[i]->type = types[i];
+    InferredOp inferred = inferOp(*op);
+    for (size_t i = 0; i < inferred.types.size(); ++i) {
+      op->outputs[i]->type = inferred.types[i];
+      op->outputs[i]->shapeValue = std::move(inferred.values[i]);
+    }
   }
 }
 

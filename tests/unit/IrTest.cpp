@@ -113,12 +113,20 @@ TEST(Graph, ReplaceUsesAndEraseDeadOps) {
   auto g = parseGraph(
       "graph @g(%x: f32[2]) {\n  %a = Neg(%x) : f32[2]\n  %b = Abs(%a) : f32[2]\n  %c = Abs(%x) : f32[2]\n"
       "  return %b\n}");
-  g->replaceAllUsesWith(g->findValue("b"), g->findValue("c"));
-  EXPECT_EQ(g->outputs[0]->name, "c");
+  Value *c = g->findValue("c");
+  g->replaceAllUsesWith(g->findValue("b"), c);
+  // Graph outputs keep their names: %c now answers to "b".
+  EXPECT_EQ(g->outputs[0], c);
+  EXPECT_EQ(c->name, "b");
   EXPECT_EQ(g->eraseDeadOps(), 2u);
   EXPECT_EQ(g->ops().size(), 1u);
   EXPECT_EQ(g->findValue("a"), nullptr);
   verifyOrThrow(*g);
+  // Replacing an output by a graph input needs an Identity to keep the name.
+  g->replaceAllUsesWith(c, g->inputs[0]);
+  ASSERT_EQ(g->outputs[0]->name, "b");
+  EXPECT_EQ(g->outputs[0]->producer->kind, "Identity");
+  EXPECT_EQ(g->outputs[0]->producer->input(0), g->inputs[0]);
 }
 
 TEST(Graph, TopoSortDetectsCycles) {

@@ -15,6 +15,7 @@
 #include "etac/ir/Parser.h"
 #include "etac/ir/Printer.h"
 #include "etac/ir/Verifier.h"
+#include "etac/passes/PassManager.h"
 
 namespace cl = llvm::cl;
 namespace fs = std::filesystem;
@@ -28,7 +29,7 @@ cl::SubCommand ImportCmd("import", "Import an ONNX model and print its etac IR")
 cl::SubCommand RunCmd("run", "Run a model on .npy inputs and write its outputs as .npy");
 cl::SubCommand OpsCmd("ops", "List the ops etac supports, with a one-line summary");
 cl::SubCommand CompileCmd("compile", "Compile a model to a standalone C++ inference library (not yet available)");
-cl::SubCommand OptCmd("opt", "Run IR passes on a model or .etair file (not yet available)");
+cl::SubCommand OptCmd("opt", "Run IR passes on a model or .etair file and print or write the result");
 cl::SubCommand AnalyzeCmd("analyze", "Report parameters, FLOPs and activation sizes (not yet available)");
 cl::SubCommand TuneCmd("tune", "Search kernel schedules on this machine (not yet available)");
 
@@ -37,11 +38,12 @@ cl::opt<std::string> Model(cl::Positional, cl::desc("<model.onnx|model.etair>"),
                            cl::sub(AnalyzeCmd), cl::sub(TuneCmd), cl::cat(kCategory));
 
 cl::opt<std::string> OutputFile("o", cl::desc("Write the IR to <file> (exact: no constant is elided)"),
-                                cl::value_desc("file"), cl::sub(ImportCmd), cl::cat(kCategory));
+                                cl::value_desc("file"), cl::sub(ImportCmd), cl::sub(OptCmd), cl::cat(kCategory));
 cl::opt<int64_t> ElideAbove("elide-constants",
                             cl::desc("When printing to stdout, elide tensors with more than N elements "
                                      "(-1: print everything)"),
-                            cl::init(16), cl::value_desc("N"), cl::sub(ImportCmd), cl::cat(kCategory));
+                            cl::init(16), cl::value_desc("N"), cl::sub(ImportCmd), cl::sub(OptCmd),
+                            cl::cat(kCategory));
 cl::opt<bool> NoExternalData("no-external-data",
                              cl::desc("Do not map external weight files (graph-only analysis)"),
                              cl::sub(ImportCmd), cl::cat(kCategory));
@@ -52,6 +54,34 @@ cl::list<std::string> Inputs("input", cl::desc("Bind graph input NAME to the arr
                              cl::value_desc("NAME=FILE.npy"), cl::sub(RunCmd), cl::cat(kCategory));
 cl::opt<std::string> OutputDir("output-dir", cl::desc("Write each output to DIR/<output name>.npy"),
                                cl::value_desc("DIR"), cl::sub(RunCmd), cl::cat(kCategory));
+
+// Pass pipeline and pass-level debugging (opt, and later compile/analyze).
+cl::OptionCategory kPassCategory("pass options");
+#define PASS_SUBS cl::sub(OptCmd), cl::cat(kPassCategory)
+cl::opt<std::string> Passes("passes", cl::desc("Comma-separated pass pipeline (default: the default pipeline)"),
+                            cl::value_desc("p1,p2,..."), PASS_SUBS);
+cl::opt<bool> PrintAfterAll("print-after-all", cl::desc("Print the IR after every pass (to stderr)"), PASS_SUBS);
+cl::opt<bool> PrintBeforeAll("print-before-all", cl::desc("Print the IR before every pass"), PASS_SUBS);
+cl::list<std::string> PrintBefore("print-before", cl::desc("Print the IR before pass P"), cl::value_desc("P"),
+                                  cl::CommaSeparated, PASS_SUBS);
+cl::list<std::string> PrintAfter("print-after", cl::desc("Print the IR after pass P"), cl::value_desc("P"),
+                                 cl::CommaSeparated, PASS_SUBS);
+cl::opt<bool> PrintChanged("print-changed", cl::desc("Print the IR after each pass that changed it"), PASS_SUBS);
+cl::opt<std::string> DumpDir("dump-dir", cl::desc("Write NN-<pass>.etair and .dot after every pass into DIR"),
+                             cl::value_desc("DIR"), PASS_SUBS);
+cl::opt<bool> TimePasses("time-passes", cl::desc("Print a table of wall time per pass"), PASS_SUBS);
+cl::opt<bool> VerifyEach("verify-each", cl::desc("Run the verifier after every pass"), PASS_SUBS);
+cl::opt<bool> CheckNumerics("check-numerics",
+                            cl::desc("Evaluate on random inputs before and after every pass; fail at the first "
+                                     "pass whose outputs move by more than the tolerance"),
+                            PASS_SUBS);
+cl::opt<double> NumericsTolerance("numerics-tolerance", cl::desc("Relative tolerance of --check-numerics"),
+                                  cl::init(1e-4), PASS_SUBS);
+cl::list<std::string> DimValues("dim", cl::desc("Value of a symbolic dim, for --check-numerics"),
+                                cl::value_desc("NAME=N"), PASS_SUBS);
+cl::opt<std::string> StopAfter("stop-after", cl::desc("Stop the pipeline after pass P"), cl::value_desc("P"),
+                               PASS_SUBS);
+#undef PASS_SUBS
 
 bool endsWith(const std::string &s, const std::string &suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
@@ -69,17 +99,78 @@ std::unique_ptr<Graph> loadModel(const std::string &path, bool externalData = tr
   return importOnnx(path, opts);
 }
 
+size_t countOps(const Graph &g) {
+  size_t n = 0;
+  for (const auto &op : g.ops()) n += op->kind != "Constant";
+  return n;
+}
+
+SymbolBindings parseDims() {
+  SymbolBindings dims;
+  for (const std::string &spec : DimValues) {
+    size_t eq = spec.find('=');
+    char *end = nullptr;
+    long long v = eq == std::string::npos ? -1 : std::strtoll(spec.c_str() + eq + 1, &end, 10);
+    if (eq == std::string::npos || eq == 0 || !end || *end || v <= 0)
+      fail("--dim '", spec, "' must have the form NAME=N with N a positive integer");
+    dims[spec.substr(0, eq)] = v;
+  }
+  return dims;
+}
+
+void writeIR(const Graph &g, const std::string &path) {
+  std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp);
+    if (!f) fail(path, ": cannot create file");
+    printGraph(f, g);
+    if (!f) fail(path, ": write failed");
+  }
+  fs::rename(tmp, path);
+}
+
+int runOpt() {
+  auto g = loadModel(Model);
+  PassManagerOptions o;
+  o.verifyEach = VerifyEach;
+  o.printAfterAll = PrintAfterAll;
+  o.printBeforeAll = PrintBeforeAll;
+  o.printChanged = PrintChanged;
+  o.printBefore = {PrintBefore.begin(), PrintBefore.end()};
+  o.printAfter = {PrintAfter.begin(), PrintAfter.end()};
+  o.dumpDir = DumpDir;
+  o.timePasses = TimePasses;
+  o.checkNumerics = CheckNumerics;
+  o.numericsTolerance = NumericsTolerance;
+  o.dims = parseDims();
+  o.stopAfter = StopAfter;
+  PassManager pm(o);
+  if (Passes.getNumOccurrences()) pm.addPipeline(Passes.getValue());
+  else pm.addPipeline(defaultPipeline());
+  for (const std::string &p : PrintBefore) check(PassRegistry::get().create(p) != nullptr, "--print-before: unknown pass '", p, "'");
+  for (const std::string &p : PrintAfter) check(PassRegistry::get().create(p) != nullptr, "--print-after: unknown pass '", p, "'");
+  if (!StopAfter.empty()) {
+    auto names = pm.passNames();
+    check(std::find(names.begin(), names.end(), StopAfter.getValue()) != names.end(), "--stop-after: pass '",
+          StopAfter.getValue(), "' is not in the pipeline");
+  }
+  size_t before = countOps(*g);
+  pm.run(*g);
+  std::cerr << "etac opt: " << before << " ops -> " << countOps(*g) << " ops (not counting constants)\n";
+  if (!OutputFile.empty()) {
+    writeIR(*g, OutputFile);
+    return 0;
+  }
+  PrintOptions opts;
+  opts.elideTensorsAbove = ElideAbove;
+  printGraph(std::cout, *g, opts);
+  return 0;
+}
+
 int runImport() {
   auto g = loadModel(Model, !NoExternalData);
   if (!OutputFile.empty()) {
-    std::string tmp = OutputFile + ".tmp";
-    {
-      std::ofstream f(tmp);
-      if (!f) fail(OutputFile, ": cannot create file");
-      printGraph(f, *g);
-      if (!f) fail(OutputFile, ": write failed");
-    }
-    fs::rename(tmp, OutputFile.getValue());
+    writeIR(*g, OutputFile);
     return 0;
   }
   PrintOptions opts;
@@ -140,7 +231,7 @@ int runOps() {
 
 int main(int argc, char **argv) {
   llvm::InitLLVM init(argc, argv);
-  cl::HideUnrelatedOptions(kCategory);
+  cl::HideUnrelatedOptions({&kCategory, &kPassCategory});
   cl::ParseCommandLineOptions(argc, argv,
                               "etac: an ahead-of-time compiler for ETA-VLA vision-language-action models\n\n"
                               "  etac import model.onnx             print the etac IR of an ONNX model\n"
@@ -149,7 +240,8 @@ int main(int argc, char **argv) {
     if (ImportCmd) return runImport();
     if (RunCmd) return runRun();
     if (OpsCmd) return runOps();
-    for (cl::SubCommand *c : {&CompileCmd, &OptCmd, &AnalyzeCmd, &TuneCmd})
+    if (OptCmd) return runOpt();
+    for (cl::SubCommand *c : {&CompileCmd, &AnalyzeCmd, &TuneCmd})
       if (*c) fail("'etac ", c->getName().str(), "' is not available yet in this version of etac");
     cl::PrintHelpMessage();
     return 1;

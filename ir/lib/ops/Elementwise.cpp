@@ -1,5 +1,11 @@
 // Elementwise op definitions: unary maps, numpy-broadcasting binary and
 // variadic ops, comparisons and logic, Where, Clip, Cast/CastLike, Dropout.
+//
+// On shape values (OpRegistry.h) the integer arithmetic, comparisons, Where,
+// Max/Min and the casts compute elementwise on Dims: affine results stay
+// symbolic (Mul by a constant, Div only when exact), anything else and every
+// comparison that is not provable becomes unknown.
+#include <climits>
 #include <string>
 #include <vector>
 
@@ -9,8 +15,116 @@ namespace etac {
 namespace {
 
 using ops::broadcastTypes;
+using ops::provablyLE;
 using ops::requireSameDType;
 using ops::withDType;
+
+// ---- shape values ----
+
+using ValueFn = Dim (*)(const std::vector<Dim> &args);
+
+// Result 0's shape value, elementwise from those of operands [first, last)
+// broadcast against each other (all of rank <= 1: one element repeats); an
+// operand whose value is not known contributes unknown elements.
+void elementwiseValue(InferContext &c, ValueFn f, size_t first = 0, size_t last = SIZE_MAX) {
+  if (!f || c.results.empty() || !carriesShapeValue(c.results[0])) return;
+  size_t n = *c.results[0].numElements();
+  std::vector<ShapeValue> vals;
+  for (size_t i = first; i < std::min(last, c.numInputs()); ++i) {
+    std::optional<ShapeValue> v = ops::shapeValueOrUnknown(c, i);
+    if (!v || (v->size() != 1 && v->size() != n)) return;
+    vals.push_back(std::move(*v));
+  }
+  ShapeValue out;
+  std::vector<Dim> args(vals.size());
+  for (size_t k = 0; k < n; ++k) {
+    for (size_t j = 0; j < vals.size(); ++j) args[j] = vals[j][vals[j].size() == 1 ? 0 : k];
+    out.push_back(f(args));
+  }
+  c.setResultValue(0, std::move(out));
+}
+
+bool anyUnknown(const std::vector<Dim> &args) {
+  for (const Dim &d : args)
+    if (d.isUnknown()) return true;
+  return false;
+}
+
+// Integer arithmetic on dims; constants are checked for int64 overflow.
+Dim addValue(const std::vector<Dim> &a) {
+  int64_t r;
+  if (a[0].isConstant() && a[1].isConstant())
+    return __builtin_add_overflow(a[0].value(), a[1].value(), &r) ? Dim::unknown() : Dim(r);
+  return a[0] + a[1];
+}
+Dim subValue(const std::vector<Dim> &a) {
+  int64_t r;
+  if (a[0].isConstant() && a[1].isConstant())
+    return __builtin_sub_overflow(a[0].value(), a[1].value(), &r) ? Dim::unknown() : Dim(r);
+  return a[0] - a[1];
+}
+Dim mulValue(const std::vector<Dim> &a) {
+  int64_t r;
+  if (a[0].isConstant() && a[1].isConstant())
+    return __builtin_mul_overflow(a[0].value(), a[1].value(), &r) ? Dim::unknown() : Dim(r);
+  return a[0] * a[1];  // affine only if one side is constant
+}
+// Truncating integer division; a symbolic dividend only when exact.
+Dim divValue(const std::vector<Dim> &a) {
+  if (!a[1].isConstant() || a[1].value() == 0) return Dim::unknown();
+  int64_t d = a[1].value();
+  if (!a[0].isConstant()) return a[0].divExact(d);
+  if (a[0].value() == INT64_MIN && d == -1) return Dim::unknown();
+  return a[0].value() / d;
+}
+Dim negValue(const std::vector<Dim> &a) { return subValue({Dim(0), a[0]}); }
+Dim identityValue(const std::vector<Dim> &a) { return a[0]; }
+
+// Comparisons: 1 or 0 when provable (symbols are at least 1), else unknown.
+Dim lessValue(const Dim &a, const Dim &b, bool orEqual) {
+  if (a.isUnknown() || b.isUnknown()) return Dim::unknown();
+  if (provablyLE(orEqual ? a : a + Dim(1), b)) return 1;
+  if (provablyLE(orEqual ? b + Dim(1) : b, a)) return 0;
+  return Dim::unknown();
+}
+Dim equalValue(const std::vector<Dim> &a) {
+  if (anyUnknown(a)) return Dim::unknown();
+  if (a[0] == a[1]) return 1;
+  if (provablyLE(a[0] + Dim(1), a[1]) || provablyLE(a[1] + Dim(1), a[0])) return 0;
+  return Dim::unknown();
+}
+Dim maxValue(const std::vector<Dim> &a) {
+  Dim m = a[0];
+  for (size_t i = 1; i < a.size() && !m.isUnknown(); ++i)
+    m = a[i].isUnknown() ? Dim::unknown() : provablyLE(a[i], m) ? m : provablyLE(m, a[i]) ? a[i] : Dim::unknown();
+  return m;
+}
+Dim minValue(const std::vector<Dim> &a) {
+  Dim m = a[0];
+  for (size_t i = 1; i < a.size() && !m.isUnknown(); ++i)
+    m = a[i].isUnknown() ? Dim::unknown() : provablyLE(m, a[i]) ? m : provablyLE(a[i], m) ? a[i] : Dim::unknown();
+  return m;
+}
+// cond ? x : y; also x when both are the same.
+Dim whereValue(const std::vector<Dim> &a) {
+  if (a[0].isConstant()) return a[0].value() != 0 ? a[1] : a[2];
+  return a[1] == a[2] ? a[1] : Dim::unknown();
+}
+Dim notValue(const std::vector<Dim> &a) {
+  return a[0].isConstant() ? Dim(a[0].value() == 0 ? 1 : 0) : Dim::unknown();
+}
+// Integer to bool: non-zero is true; a dim provably >= 1 (or <= -1) is.
+Dim toBoolValue(const std::vector<Dim> &a) {
+  if (a[0].isConstant()) return a[0].value() != 0 ? 1 : 0;
+  return provablyLE(Dim(1), a[0]) || provablyLE(a[0], Dim(-1)) ? Dim(1) : Dim::unknown();
+}
+
+// A Cast of a shape value to i32, i64 (the elements, dropped if out of range)
+// or bool; casts from floats carry nothing.
+void castValue(InferContext &c, DType to) {
+  if (isFloat(c.in(0).dtype)) return;
+  elementwiseValue(c, to == DType::Bool && c.in(0).dtype != DType::Bool ? toBoolValue : identityValue, 0, 1);
+}
 
 // The element types an operand admits (ONNX type constraints, grouped).
 enum class Types { Float, Signed, Numeric, Unsigned, Bool, Any };
@@ -66,16 +180,19 @@ struct UnarySpec {
   std::vector<AttrSpec> attrs;
   const char *summary;
   bool toBool = false;  // predicate (IsNaN, IsInf): result is bool
+  ValueFn value = nullptr;  // on shape values
 };
 
 void addUnary(OpRegistry &r, const UnarySpec &s) {
   bool toBool = s.toBool;
   Types types = s.types;
+  ValueFn value = s.value;
   r.add(OpDef{s.name, 1, 1, 1, 1, s.attrs,
               [=](InferContext &c) {
                 requireTypes(c, types);
                 const TensorType &x = c.in(0);
                 c.results.push_back(toBool ? withDType(x, DType::Bool) : x);
+                elementwiseValue(c, value);
               },
               s.summary});
 }
@@ -83,7 +200,7 @@ void addUnary(OpRegistry &r, const UnarySpec &s) {
 void registerUnary(OpRegistry &r) {
   const UnarySpec specs[] = {
       {"Abs", Types::Numeric, {}, "|x|"},
-      {"Neg", Types::Signed, {}, "-x"},
+      {"Neg", Types::Signed, {}, "-x", false, negValue},
       {"Sqrt", Types::Float, {}, "square root"},
       {"Reciprocal", Types::Float, {}, "1/x"},
       {"Exp", Types::Float, {}, "e^x"},
@@ -118,11 +235,11 @@ void registerUnary(OpRegistry &r) {
       {"Ceil", Types::Float, {}, "round up"},
       {"Round", Types::Float, {}, "round half to even"},
       {"Sign", Types::Numeric, {}, "-1, 0 or 1"},
-      {"Not", Types::Bool, {}, "logical not"},
+      {"Not", Types::Bool, {}, "logical not", false, notValue},
       {"IsNaN", Types::Float, {}, "x is NaN", true},
       {"IsInf", Types::Float, {intAttr("detect_negative"), intAttr("detect_positive")},
        "x is +inf / -inf (as selected)", true},
-      {"Identity", Types::Any, {}, "x"},
+      {"Identity", Types::Any, {}, "x", false, identityValue},
   };
   for (const UnarySpec &s : specs) addUnary(r, s);
 }
@@ -132,13 +249,14 @@ void registerUnary(OpRegistry &r) {
 enum class Result { SameType, Bool };
 
 void addBroadcasting(OpRegistry &r, const char *name, int minIn, int maxIn, Types types, Result res,
-                     std::vector<AttrSpec> attrs, const char *summary) {
+                     std::vector<AttrSpec> attrs, const char *summary, ValueFn value) {
   r.add(OpDef{name, minIn, maxIn, 1, 1, std::move(attrs),
               [=](InferContext &c) {
                 requireTypes(c, types);
                 requireSameDType(c);
                 TensorType t = broadcastTypes(c);
                 c.results.push_back(res == Result::Bool ? withDType(t, DType::Bool) : t);
+                elementwiseValue(c, value);
               },
               summary});
 }
@@ -150,26 +268,32 @@ void registerBroadcasting(OpRegistry &r) {
     Types types;
     Result result;
     const char *summary;
+    ValueFn value = nullptr;  // on shape values
   };
+  auto less = [](const std::vector<Dim> &a) { return lessValue(a[0], a[1], false); };
+  auto greater = [](const std::vector<Dim> &a) { return lessValue(a[1], a[0], false); };
+  auto lessOrEqual = [](const std::vector<Dim> &a) { return lessValue(a[0], a[1], true); };
+  auto greaterOrEqual = [](const std::vector<Dim> &a) { return lessValue(a[1], a[0], true); };
   const Spec specs[] = {
-      {"Add", 2, 2, Types::Numeric, Result::SameType, "a + b"},
-      {"Sub", 2, 2, Types::Numeric, Result::SameType, "a - b"},
-      {"Mul", 2, 2, Types::Numeric, Result::SameType, "a * b"},
-      {"Div", 2, 2, Types::Numeric, Result::SameType, "a / b (integers truncate toward zero)"},
-      {"Equal", 2, 2, Types::Any, Result::Bool, "a == b"},
-      {"Less", 2, 2, Types::Numeric, Result::Bool, "a < b"},
-      {"Greater", 2, 2, Types::Numeric, Result::Bool, "a > b"},
-      {"LessOrEqual", 2, 2, Types::Numeric, Result::Bool, "a <= b"},
-      {"GreaterOrEqual", 2, 2, Types::Numeric, Result::Bool, "a >= b"},
+      {"Add", 2, 2, Types::Numeric, Result::SameType, "a + b", addValue},
+      {"Sub", 2, 2, Types::Numeric, Result::SameType, "a - b", subValue},
+      {"Mul", 2, 2, Types::Numeric, Result::SameType, "a * b", mulValue},
+      {"Div", 2, 2, Types::Numeric, Result::SameType, "a / b (integers truncate toward zero)", divValue},
+      {"Equal", 2, 2, Types::Any, Result::Bool, "a == b", equalValue},
+      {"Less", 2, 2, Types::Numeric, Result::Bool, "a < b", less},
+      {"Greater", 2, 2, Types::Numeric, Result::Bool, "a > b", greater},
+      {"LessOrEqual", 2, 2, Types::Numeric, Result::Bool, "a <= b", lessOrEqual},
+      {"GreaterOrEqual", 2, 2, Types::Numeric, Result::Bool, "a >= b", greaterOrEqual},
       {"And", 2, 2, Types::Bool, Result::Bool, "a && b"},
       {"Or", 2, 2, Types::Bool, Result::Bool, "a || b"},
       {"Xor", 2, 2, Types::Bool, Result::Bool, "a != b"},
-      {"Max", 1, -1, Types::Numeric, Result::SameType, "elementwise maximum of the operands"},
-      {"Min", 1, -1, Types::Numeric, Result::SameType, "elementwise minimum of the operands"},
+      {"Max", 1, -1, Types::Numeric, Result::SameType, "elementwise maximum of the operands", maxValue},
+      {"Min", 1, -1, Types::Numeric, Result::SameType, "elementwise minimum of the operands", minValue},
       {"Sum", 1, -1, Types::Float, Result::SameType, "elementwise sum of the operands"},
       {"Mean", 1, -1, Types::Float, Result::SameType, "elementwise mean of the operands"},
   };
-  for (const Spec &s : specs) addBroadcasting(r, s.name, s.minIn, s.maxIn, s.types, s.result, {}, s.summary);
+  for (const Spec &s : specs)
+    addBroadcasting(r, s.name, s.minIn, s.maxIn, s.types, s.result, {}, s.summary, s.value);
 
   r.add(OpDef{"Mod", 2, 2, 1, 1, {intAttr("fmod")},
               [](InferContext &c) {
@@ -230,6 +354,7 @@ void registerSelections(OpRegistry &r) {
                 requireTypes(c, Types::Bool, 0, 1);
                 requireSameDType(c, 1, 3);
                 c.results.push_back(withDType(broadcastTypes(c), c.in(1).dtype));
+                elementwiseValue(c, whereValue);
               },
               "cond ? x : y, broadcasting all three"});
 
@@ -246,10 +371,16 @@ void registerSelections(OpRegistry &r) {
 
 void registerConversions(OpRegistry &r) {
   r.add(OpDef{"Cast", 1, 1, 1, 1, {{"to", AttrKind::Type, true}},
-              [](InferContext &c) { c.results.push_back(withDType(c.in(0), c.op.getType("to"))); },
+              [](InferContext &c) {
+                c.results.push_back(withDType(c.in(0), c.op.getType("to")));
+                castValue(c, c.op.getType("to"));
+              },
               "element type conversion (float to integer truncates)"});
   r.add(OpDef{"CastLike", 2, 2, 1, 1, {},
-              [](InferContext &c) { c.results.push_back(withDType(c.in(0), c.in(1).dtype)); },
+              [](InferContext &c) {
+                c.results.push_back(withDType(c.in(0), c.in(1).dtype));
+                castValue(c, c.in(1).dtype);
+              },
               "Cast to the element type of the second operand"});
 
   // Inference-mode Dropout is the identity (mask all true). Training mode with

@@ -8,6 +8,10 @@ Dim broadcastDim(const Dim &a, const Dim &b, InferContext &c) {
   if (b.isConstant() && b.value() == 1) return a;
   if (a.isConstant() && b.isConstant())
     c.error("cannot broadcast dims " + a.str() + " and " + b.str());
+  // A constant other than 1 against a symbolic or unknown dim: that one must
+  // be 1 or the constant at run time, and the result is the constant.
+  if (a.isConstant()) return a;
+  if (b.isConstant()) return b;
   // A symbolic dim against another: they must be equal at run time (or one
   // of them 1), which we cannot tell here.
   return Dim::unknown();
@@ -77,9 +81,43 @@ void requireSameDType(InferContext &c, size_t first, size_t last) {
 }
 
 std::optional<std::vector<int64_t>> constInts(InferContext &c, size_t i) {
-  const Tensor *t = c.constant(i);
-  if (!t) return std::nullopt;
-  return t->toInts();
+  if (const Tensor *t = c.constant(i)) return t->toInts();
+  std::optional<ShapeValue> v = c.shapeValue(i);
+  if (!v) return std::nullopt;
+  std::vector<int64_t> r;
+  for (const Dim &d : *v) {
+    if (!d.isConstant()) return std::nullopt;
+    r.push_back(d.value());
+  }
+  return r;
+}
+
+std::optional<ShapeValue> shapeValueOrUnknown(InferContext &c, size_t i) {
+  if (std::optional<ShapeValue> v = c.shapeValue(i)) return v;
+  if (!c.has(i) || !carriesShapeValue(c.in(i))) return std::nullopt;
+  return ShapeValue(*c.in(i).numElements(), Dim::unknown());
+}
+
+void passShapeValue(InferContext &c, size_t from, size_t to) {
+  if (to >= c.results.size() || !carriesShapeValue(c.results[to])) return;
+  std::optional<ShapeValue> v = c.shapeValue(from);
+  if (!v) return;
+  if (*c.results[to].numElements() == static_cast<int64_t>(v->size())) c.setResultValue(to, std::move(*v));
+}
+
+std::optional<int64_t> lowerBound(const Dim &d) {
+  if (d.isUnknown()) return std::nullopt;
+  int64_t lb = d.constantPart();
+  for (const auto &[sym, coeff] : d.terms()) {
+    if (coeff < 0) return std::nullopt;
+    lb += coeff;
+  }
+  return lb;
+}
+
+bool provablyLE(const Dim &a, const Dim &b) {
+  auto lb = lowerBound(b - a);
+  return lb && *lb >= 0;
 }
 
 }  // namespace etac::ops

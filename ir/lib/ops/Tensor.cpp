@@ -36,23 +36,8 @@ namespace {
 // the same. A run that breaks the assumption fails the evaluator's type
 // checks. Unknown dims stay unknown.
 
-// The smallest value `d` can take, taking every symbol to be at least 1 (a
-// dynamic dim such as a sequence length is never empty); nullopt when
-// unbounded below or unknown.
-std::optional<int64_t> lowerBound(const Dim &d) {
-  if (d.isUnknown()) return std::nullopt;
-  int64_t lb = d.constantPart();
-  for (const auto &[sym, coeff] : d.terms()) {
-    if (coeff < 0) return std::nullopt;
-    lb += coeff;
-  }
-  return lb;
-}
-
-bool provablyLE(const Dim &a, const Dim &b) {
-  auto lb = lowerBound(b - a);
-  return lb && *lb >= 0;
-}
+// Bounds take every symbol to be at least 1 (a dynamic dim such as a
+// sequence length is never empty): lowerBound and provablyLE in OpUtil.h.
 
 // x clamped into [lo, hi], x assumed inside unless provably not.
 Dim clampDim(const Dim &x, const Dim &lo, const Dim &hi) {
@@ -97,6 +82,25 @@ std::pair<Dim, Dim> sliceBounds(const Dim &dim, int64_t start, int64_t end, int6
   }
   // Stepping backwards: start in [0, dim-1], end in [-1, dim-1].
   Dim s = sliceIndex(dim, start, 0, dim - 1), e = sliceIndex(dim, end, -1, dim - 1);
+  return {s, stepCount(s - e, -step)};
+}
+
+std::pair<Dim, Dim> sliceBoundsSymbolic(const Dim &dim, const Dim &start, const Dim &end, int64_t step) {
+  if (start.isConstant() && end.isConstant()) return sliceBounds(dim, start.value(), end.value(), step);
+  if (dim.isConstant() && dim.value() == 0) return {Dim(0), Dim(0)};
+  // A symbolic bound counts from the start when it is provably >= 0, from the
+  // end when provably < 0; then it is clamped like a constant one.
+  auto index = [&](const Dim &v, const Dim &lo, const Dim &hi) {
+    if (v.isConstant()) return sliceIndex(dim, v.value(), lo, hi);
+    if (provablyLE(0, v)) return clampDim(v, lo, hi);
+    if (provablyLE(v, -1)) return clampDim(dim + v, lo, hi);
+    return Dim::unknown();
+  };
+  if (step > 0) {
+    Dim s = index(start, 0, dim), e = index(end, 0, dim);
+    return {s, stepCount(e - s, step)};
+  }
+  Dim s = index(start, 0, dim - 1), e = index(end, -1, dim - 1);
   return {s, stepCount(s - e, -step)};
 }
 
@@ -210,8 +214,20 @@ void requireOneOf(InferContext &c, const std::string &attr, const std::string &v
   c.error(attr + " '" + value + "' is not one of " + list);
 }
 
-// prod(num) / prod(den) as an affine dim, cancelling equal symbolic factors;
-// unknown when that is not affine or not exact.
+// k if a == k * b for an integer k, b symbolic; else nullopt.
+std::optional<int64_t> multipleOf(const Dim &a, const Dim &b) {
+  if (a.isUnknown() || b.isUnknown() || b.terms().empty()) return std::nullopt;
+  const auto &[sym, cb] = *b.terms().begin();
+  auto it = a.terms().find(sym);
+  if (it == a.terms().end() || it->second % cb != 0) return std::nullopt;
+  int64_t k = it->second / cb;
+  if (a != b * Dim(k)) return std::nullopt;
+  return k;
+}
+
+// prod(num) / prod(den) as an affine dim, cancelling symbolic factors that
+// are equal or proportional (2*n against n); unknown when that is not affine
+// or not exact.
 Dim quotient(const Dims &num, const Dims &den) {
   int64_t k = 1;
   Dims rest;  // prod(num) = k * prod(rest)
@@ -221,30 +237,47 @@ Dim quotient(const Dims &num, const Dims &den) {
     else if (__builtin_mul_overflow(k, d.value(), &k))
       return Dim::unknown();
   }
-  int64_t q = 1;
+  int64_t q = 1;  // prod(den) = q * prod(the symbolic dims of den)
   for (const Dim &d : den) {
     if (d.isConstant()) {
       if (__builtin_mul_overflow(q, d.value(), &q)) return Dim::unknown();
       continue;
     }
-    auto it = d.isUnknown() ? rest.end() : std::find(rest.begin(), rest.end(), d);
-    if (it == rest.end()) return Dim::unknown();
-    rest.erase(it);
+    size_t i = 0;
+    for (; i < rest.size(); ++i) {
+      if (auto m = multipleOf(rest[i], d)) {  // r = m*d: r/d = m
+        if (__builtin_mul_overflow(k, *m, &k)) return Dim::unknown();
+        break;
+      }
+      if (auto m = multipleOf(d, rest[i])) {  // d = m*r: r/d = 1/m
+        if (__builtin_mul_overflow(q, *m, &q)) return Dim::unknown();
+        break;
+      }
+    }
+    if (i == rest.size()) return Dim::unknown();
+    rest.erase(rest.begin() + i);
   }
   if (rest.size() > 1) return Dim::unknown();
   Dim p = rest.empty() ? Dim(k) : rest[0] * Dim(k);
   return p.divExact(q);
 }
 
-// Reshape's result dims for a constant shape: 0 copies an input dim (unless
-// allowzero), one -1 takes what is left.
-Dims reshapeDims(InferContext &c, const TensorType &in, const std::vector<int64_t> &shape) {
+// Reshape's result dims for a known shape: 0 copies an input dim (unless
+// allowzero), one -1 takes what is left. A symbolic entry (a shape value such
+// as text_len+96) is the dim, taken to be positive; an unknown entry may be
+// anything, 0 and -1 included, so it leaves its own dim unknown (and the -1
+// dim, whose quotient then involves an unknown).
+Dims reshapeDims(InferContext &c, const TensorType &in, const Dims &shape) {
   bool allowZero = c.op.getInt("allowzero", 0) != 0;
   Dims dims;
   std::optional<size_t> inferred;
   bool hasZero = false;
   for (size_t i = 0; i < shape.size(); ++i) {
-    int64_t s = shape[i];
+    if (!shape[i].isConstant()) {
+      dims.push_back(shape[i]);
+      continue;
+    }
+    int64_t s = shape[i].value();
     if (s == -1) {
       if (inferred) c.error("shape has more than one -1");
       inferred = i;
@@ -278,14 +311,17 @@ Dims reshapeDims(InferContext &c, const TensorType &in, const std::vector<int64_
 // ---- type functions ----
 
 void inferConstant(InferContext &c) {
-  result(c, c.op.getTensor("value").type());
+  const Tensor &t = c.op.getTensor("value");
+  result(c, t.type());
+  if (auto v = shapeValueOf(t)) c.setResultValue(0, *v);
 }
 
 void inferReshape(InferContext &c) {
   const TensorType &x = c.in(0);
   auto len = listLength(c, 1, "shape");
-  if (auto shape = constInts(c, 1)) return result(c, TensorType(x.dtype, reshapeDims(c, x, *shape)));
-  result(c, rankOnly(x.dtype, len));
+  auto shape = c.shapeValue(1);
+  result(c, shape ? TensorType(x.dtype, reshapeDims(c, x, *shape)) : rankOnly(x.dtype, len));
+  passShapeValue(c, 0);
 }
 
 void inferTranspose(InferContext &c) {
@@ -331,6 +367,34 @@ void inferConcat(InferContext &c) {
     dims[axis] = dims[axis] + t.dims[axis];
   }
   result(c, TensorType(ref->dtype, dims));
+  if (!carriesShapeValue(c.results[0])) return;
+  ShapeValue v;  // 1-D operands (along axis 0): their elements one after the other
+  for (size_t i = 0; i < c.numInputs(); ++i) {
+    auto part = shapeValueOrUnknown(c, i);
+    if (!part) return;
+    v.insert(v.end(), part->begin(), part->end());
+  }
+  c.setResultValue(0, v);
+}
+
+// The elements of a 1-D shape value that a Slice with constant bounds keeps.
+void sliceShapeValue(InferContext &c) {
+  if (!carriesShapeValue(c.results[0])) return;
+  auto v = c.shapeValue(0);
+  auto starts = constInts(c, 1), ends = constInts(c, 2);
+  if (!v || c.in(0).rank() != 1 || !starts || !ends || starts->size() != 1 || ends->size() != 1) return;
+  if (c.has(3) && constInts(c, 3) != std::vector<int64_t>{0} && constInts(c, 3) != std::vector<int64_t>{-1})
+    return;
+  int64_t step = 1;
+  if (c.has(4)) {
+    auto steps = constInts(c, 4);
+    if (!steps || steps->size() != 1) return;
+    step = (*steps)[0];
+  }
+  auto [first, count] = sliceBounds(static_cast<int64_t>(v->size()), (*starts)[0], (*ends)[0], step);
+  ShapeValue r;
+  for (int64_t k = 0; k < count.value(); ++k) r.push_back((*v)[first.value() + k * step]);
+  c.setResultValue(0, r);
 }
 
 void inferSlice(InferContext &c) {
@@ -339,7 +403,7 @@ void inferSlice(InferContext &c) {
   for (size_t i = 1; i < 5; ++i) listLength(c, i, names[i]);
   if (!x.ranked) return result(c, x);
   int64_t r = x.rank();
-  auto starts = constInts(c, 1), ends = constInts(c, 2);
+  auto starts = c.shapeValue(1), ends = c.shapeValue(2);
   std::optional<std::vector<int64_t>> axes;
   if (c.has(3)) {
     axes = constInts(c, 3);
@@ -360,9 +424,10 @@ void inferSlice(InferContext &c) {
   for (size_t i = 0; i < ax.size(); ++i) {
     int64_t step = (*steps)[i];
     if (step == 0 || step == INT64_MIN) c.error("invalid step " + str(step));
-    dims[ax[i]] = sliceBounds(x.dims[ax[i]], (*starts)[i], (*ends)[i], step).second;
+    dims[ax[i]] = sliceBoundsSymbolic(x.dims[ax[i]], (*starts)[i], (*ends)[i], step).second;
   }
   result(c, TensorType(x.dtype, dims));
+  sliceShapeValue(c);
 }
 
 void inferSplit(InferContext &c) {
@@ -377,17 +442,26 @@ void inferSplit(InferContext &c) {
   Dims sizes(n, Dim::unknown());
   if (c.has(1)) {
     listLength(c, 1, "split");
-    if (auto split = constInts(c, 1)) {
+    if (auto split = c.shapeValue(1)) {
       if (split->size() != n)
         c.error("split has " + str(split->size()) + " sizes for " + str(n) + " results");
-      int64_t sum = 0;
+      Dim sum = 0;
+      std::optional<size_t> unknownAt;  // the one unknown size, if only one
+      size_t unknowns = 0;
       for (size_t i = 0; i < n; ++i) {
-        if ((*split)[i] < 0) c.error("negative split size " + str((*split)[i]));
-        sum += (*split)[i];
-        sizes[i] = (*split)[i];
+        const Dim &s = (*split)[i];
+        if (s.isConstant() && s.value() < 0) c.error("negative split size " + s.str());
+        sizes[i] = s;
+        if (s.isUnknown()) {
+          ++unknowns;
+          unknownAt = i;
+        } else {
+          sum = sum + s;
+        }
       }
-      if (d.isConstant() && sum != d.value())
-        c.error("split sizes add up to " + str(sum) + ", but the dim is " + d.str());
+      if (unknowns == 0 && d.isConstant() && sum.isConstant() && sum.value() != d.value())
+        c.error("split sizes add up to " + sum.str() + ", but the dim is " + d.str());
+      if (unknowns == 1) sizes[*unknownAt] = d - sum;  // the sizes add up to the dim
     }
   } else {
     if (d.isConstant() && d.value() % static_cast<int64_t>(n) != 0)
@@ -412,6 +486,18 @@ void inferGather(InferContext &c) {
   dims.insert(dims.end(), idx.dims.begin(), idx.dims.end());
   dims.insert(dims.end(), x.dims.begin() + axis + 1, x.dims.end());
   result(c, TensorType(x.dtype, dims));
+  // Elements of a 1-D shape value at constant indices.
+  if (!carriesShapeValue(c.results[0])) return;
+  auto v = c.shapeValue(0);
+  auto indices = constInts(c, 1);
+  if (!v || !indices || x.rank() != 1) return;
+  ShapeValue picked;
+  int64_t n = static_cast<int64_t>(v->size());
+  for (int64_t i : *indices) {
+    if (i < -n || i >= n) return;
+    picked.push_back((*v)[i < 0 ? i + n : i]);
+  }
+  c.setResultValue(0, picked);
 }
 
 void inferGatherElements(InferContext &c) {
@@ -443,7 +529,7 @@ void inferGatherND(InferContext &c) {
   result(c, TensorType(x.dtype, dims));
 }
 
-void inferUnsqueeze(InferContext &c) {
+void unsqueezeType(InferContext &c) {
   const TensorType &x = c.in(0);
   auto len = listLength(c, 1, "axes");
   auto axes = constInts(c, 1);
@@ -458,7 +544,7 @@ void inferUnsqueeze(InferContext &c) {
   result(c, TensorType(x.dtype, dims));
 }
 
-void inferSqueeze(InferContext &c) {
+void squeezeType(InferContext &c) {
   const TensorType &x = c.in(0);
   if (!x.ranked) return result(c, x);
   Dims dims;
@@ -487,18 +573,51 @@ void inferSqueeze(InferContext &c) {
   result(c, TensorType(x.dtype, dims));
 }
 
+void inferUnsqueeze(InferContext &c) {
+  unsqueezeType(c);
+  passShapeValue(c, 0);
+}
+
+void inferSqueeze(InferContext &c) {
+  squeezeType(c);
+  passShapeValue(c, 0);
+}
+
+// A shape operand's entries as dims: constants must not be negative.
+Dims shapeDims(InferContext &c, const ShapeValue &shape) {
+  for (const Dim &d : shape)
+    if (d.isConstant() && d.value() < 0) c.error("invalid shape value " + d.str());
+  return shape;
+}
+
+// The shape value of a result that repeats a scalar or broadcasts a 1-D
+// value (Expand, ConstantOfShape).
+void broadcastShapeValue(InferContext &c, const ShapeValue &v) {
+  if (c.results.empty() || !carriesShapeValue(c.results[0])) return;
+  size_t n = *c.results[0].numElements();
+  if (v.size() == n) return c.setResultValue(0, v);
+  if (v.size() == 1) c.setResultValue(0, ShapeValue(n, v[0]));
+}
+
 void inferExpand(InferContext &c) {
   const TensorType &x = c.in(0);
   auto len = listLength(c, 1, "shape");
   if (!x.ranked) return result(c, TensorType::unranked(x.dtype));
-  auto shape = constInts(c, 1);
-  if (shape) {
-    Dims target;
-    for (int64_t s : *shape) {
-      if (s < 0) c.error("invalid shape value " + str(s));
-      target.push_back(s);
+  if (auto shape = c.shapeValue(1)) {
+    Dims target = shapeDims(c, *shape);
+    // An unknown entry must be 1 or the input dim: where that is a constant
+    // other than 1, it is the result dim.
+    size_t n = std::max(x.rank(), target.size());
+    for (size_t i = 0; i < target.size(); ++i) {
+      size_t k = n - target.size() + i;  // the result dim
+      if (!target[i].isUnknown() || k < n - x.rank()) continue;
+      const Dim &d = x.dims[k - (n - x.rank())];
+      if (d.isConstant() && d.value() != 1) target[i] = d;
     }
-    return result(c, TensorType(x.dtype, broadcastShapes(x.dims, target, c)));
+    result(c, TensorType(x.dtype, broadcastShapes(x.dims, target, c)));
+    if (!carriesShapeValue(c.results[0])) return;
+    if (auto v = c.shapeValue(0)) broadcastShapeValue(c, *v);
+    return;
   }
   if (!len) return result(c, TensorType::unranked(x.dtype));
   // Only a dim that cannot be broadcast (a constant other than 1) is known.
@@ -516,10 +635,13 @@ void inferShape(InferContext &c) {
   if (!x.ranked) return result(c, TensorType(DType::I64, {Dim::unknown()}));
   auto [start, end] = shapeOpRange(c.op, x.rank());
   result(c, TensorType(DType::I64, {end - start}));
+  c.setResultValue(0, Dims(x.dims.begin() + start, x.dims.begin() + end));
 }
 
 void inferSize(InferContext &c) {
   result(c, TensorType(DType::I64, {}));
+  const TensorType &x = c.in(0);
+  if (x.ranked) c.setResultValue(0, {product(x.dims, 0, x.rank())});
 }
 
 void inferConstantOfShape(InferContext &c) {
@@ -530,14 +652,29 @@ void inferConstantOfShape(InferContext &c) {
     if (v.numel() != 1) c.error("value must hold one element, got " + v.type().str());
     dt = v.dtype();
   }
-  auto shape = constInts(c, 0);
+  auto shape = c.shapeValue(0);
   if (!shape) return result(c, rankOnly(dt, len));
-  Dims dims;
-  for (int64_t s : *shape) {
-    if (s < 0) c.error("invalid shape value " + str(s));
-    dims.push_back(s);
+  result(c, TensorType(dt, shapeDims(c, *shape)));
+  if (!c.op.hasAttr("value")) return;  // f32 zeros
+  if (auto v = shapeValueOf(c.op.getTensor("value"))) broadcastShapeValue(c, *v);
+}
+
+// Element count of an integer Range whose start and limit are shape values:
+// ceil((limit - start) / delta) for a constant delta, a symbolic span taken
+// to be non-negative (as for slices); unknown when not affine.
+Dim rangeLengthSymbolic(InferContext &c) {
+  auto s = c.shapeValue(0), l = c.shapeValue(1), d = c.shapeValue(2);
+  if (!s || !l || !d || s->size() != 1 || l->size() != 1 || d->size() != 1) return Dim::unknown();
+  if (!(*d)[0].isConstant()) return Dim::unknown();
+  int64_t delta = (*d)[0].value();
+  if (delta == 0) c.error("delta must not be zero");
+  Dim span = (*l)[0] - (*s)[0];
+  if (span.isConstant()) {
+    int64_t v = span.value(), n = v / delta;
+    if (v % delta != 0 && (v < 0) == (delta < 0)) ++n;
+    return std::max<int64_t>(0, n);
   }
-  result(c, TensorType(dt, dims));
+  return delta > 0 ? span.divExact(delta) : (Dim(0) - span).divExact(-delta);
 }
 
 void inferRange(InferContext &c) {
@@ -548,9 +685,19 @@ void inferRange(InferContext &c) {
   const char *names[] = {"start", "limit", "delta"};
   for (size_t i = 0; i < 3; ++i) requireSingleElement(c, i, names[i]);
   const Tensor *s = c.constant(0), *l = c.constant(1), *d = c.constant(2);
-  if (!s || !l || !d) return result(c, TensorType(dt, {Dim::unknown()}));
-  if (d->getDouble(0) == 0) c.error("delta must not be zero");
-  result(c, TensorType(dt, {rangeLength(*s, *l, *d)}));
+  if (s && l && d) {
+    if (d->getDouble(0) == 0) c.error("delta must not be zero");
+    result(c, TensorType(dt, {rangeLength(*s, *l, *d)}));
+  } else {
+    result(c, TensorType(dt, {rangeLengthSymbolic(c)}));
+  }
+  // A short integer range is itself a shape value.
+  auto start = c.shapeValue(0), delta = c.shapeValue(2);
+  const Dim &n = c.results[0].dims[0];
+  if (!start || !delta || !n.isConstant() || n.value() > kMaxShapeValueElements) return;
+  ShapeValue v;
+  for (int64_t i = 0; i < n.value(); ++i) v.push_back((*start)[0] + (*delta)[0] * Dim(i));
+  c.setResultValue(0, v);
 }
 
 void inferFlatten(InferContext &c) {
@@ -568,12 +715,13 @@ void inferTile(InferContext &c) {
   if (!x.ranked) return result(c, rankOnly(x.dtype, len));
   if (len && *len != static_cast<int64_t>(x.rank()))
     c.error("repeats has " + str(*len) + " entries for " + x.str());
-  auto reps = constInts(c, 1);
+  auto reps = c.shapeValue(1);
   if (!reps) return result(c, TensorType(x.dtype, unknownDims(x.rank())));
   Dims dims;
   for (size_t i = 0; i < x.rank(); ++i) {
-    if ((*reps)[i] < 0) c.error("negative repeat " + str((*reps)[i]));
-    dims.push_back(x.dims[i] * Dim((*reps)[i]));
+    const Dim &k = (*reps)[i];
+    if (k.isConstant() && k.value() < 0) c.error("negative repeat " + k.str());
+    dims.push_back(x.dims[i] * k);
   }
   result(c, TensorType(x.dtype, dims));
 }
@@ -597,11 +745,11 @@ void inferPad(InferContext &c) {
   if (!x.ranked) return result(c, x);
   int64_t r = x.rank();
   if (len && *len != 2 * r) c.error("pads has " + str(*len) + " entries for " + x.str());
-  auto pads = constInts(c, 1);
+  auto pads = c.shapeValue(1);
   if (!pads) return result(c, TensorType(x.dtype, unknownDims(r)));
   Dims dims;
   for (int64_t i = 0; i < r; ++i) {
-    Dim d = x.dims[i] + Dim((*pads)[i]) + Dim((*pads)[i + r]);
+    Dim d = x.dims[i] + (*pads)[i] + (*pads)[i + r];
     if (d.isConstant() && d.value() < 0) c.error("pads make dim " + str(i) + " negative");
     dims.push_back(d);
   }
@@ -619,11 +767,10 @@ void inferTopK(InferContext &c) {
   int64_t axis = normAxis(c, c.op.getInt("axis", -1), x.rank());
   Dims dims = x.dims;
   dims[axis] = Dim::unknown();
-  if (const Tensor *k = c.constant(1)) {
-    int64_t kv = k->getInt(0);
-    const Dim &d = x.dims[axis];
-    if (kv < 0 || (d.isConstant() && kv > d.value()))
-      c.error("K = " + str(kv) + " is out of range for a dim of size " + d.str());
+  if (auto k = c.shapeValue(1)) {
+    const Dim &kv = (*k)[0], &d = x.dims[axis];
+    if (kv.isConstant() && (kv.value() < 0 || (d.isConstant() && kv.value() > d.value())))
+      c.error("K = " + kv.str() + " is out of range for a dim of size " + d.str());
     dims[axis] = kv;
   }
   result(c, TensorType(x.dtype, dims));

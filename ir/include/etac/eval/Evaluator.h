@@ -48,4 +48,13 @@ std::map<std::string, Tensor> evaluateGraph(const Graph &g,
                                             const std::map<std::string, Tensor> &inputs,
                                             const EvalOptions &opts = {});
 
+// Random inputs for every graph input (floats ~ N(0,1), integers uniform in
+// [0, 8), bools fair), with symbolic dims taken from `dims`; throws naming a
+// symbol that has no value.
+std::map<std::string, Tensor> randomInputs(const Graph &g, const SymbolBindings &dims, uint64_t seed = 0);
+
+// max|a - b| / max|b| over all elements (0 when equal, infinity when the
+// shapes or element types differ or a value is not finite where the other is).
+double relativeError(const Tensor &a, const Tensor &b);
+
 }  // namespace etac

@@ -32,6 +32,10 @@ struct Value {
   TensorType type;
   Op *producer = nullptr;  // null for graph inputs
   int resultIndex = 0;
+  // Derived, never printed: what is known of the elements of a small shape-
+  // like tensor (a "shape value", see OpRegistry.h), each as a Dim. Stored by
+  // inferGraphTypes and the ONNX importer; nullopt = nothing known.
+  std::optional<std::vector<Dim>> shapeValue;
 };
 
 class Op {
@@ -76,17 +80,23 @@ class Graph {
   // A new value named `hint`, made unique with a numeric suffix if taken.
   Value *newValue(const std::string &hint, TensorType type);
   Value *addInput(const std::string &name, TensorType type);
-  // Appends an op at the end of the order and creates its outputs.
+  // Creates an op and its outputs, placed just before `before` in the order
+  // (at the end if null): rewrites put new ops where the ops they replace were.
   Op *addOp(const std::string &kind, std::vector<Value *> inputs,
             std::map<std::string, Attribute> attrs,
-            const std::vector<std::pair<std::string, TensorType>> &outputs);
+            const std::vector<std::pair<std::string, TensorType>> &outputs, const Op *before = nullptr);
   // Finds a value by name, or null.
   Value *findValue(const std::string &name) const;
   // Renames a value, keeping names unique; returns false if taken.
   bool rename(Value *v, const std::string &name);
 
-  // Every use of `from` (as op input or graph output) now reads `to`.
+  // Every use of `from` (as op input or graph output) now reads `to`. Graph
+  // output names are part of the model's interface and never change: if
+  // `from` is an output, `to` takes over its name (or, when `to` is itself an
+  // input or output, an Identity op with that name is added).
   void replaceAllUsesWith(Value *from, Value *to);
+  bool isGraphOutput(const Value *v) const;
+  bool isGraphInput(const Value *v) const;
   // Removes ops whose outputs are unused and not graph outputs. Returns count.
   size_t eraseDeadOps();
   // Re-sorts ops topologically (stable); throws if there is a cycle.

@@ -15,14 +15,34 @@
 
 namespace etac {
 
-// What a type function sees: the op, its operand types, and the values of
-// operands that are compile-time constants (for Reshape shapes, Slice starts,
-// ...). Results are written to `results`.
+// Shape values. Exporters compute shapes at run time (Shape -> Gather ->
+// Unsqueeze -> Concat -> Reshape, Range(0, Gather(Shape(x), 1), 1), ...). To
+// type such graphs statically, an i64, i32 or bool tensor of rank 0 or 1 with
+// at most kMaxShapeValueElements elements may carry a *shape value*: its
+// elements as Dims (constants, affine expressions in the symbols, or unknown;
+// bools as 0/1). It is derived information, like the types: the type
+// functions of the ops that make such tensors compute it (Shape, Gather,
+// Concat, Add, ...), those that take shapes, sizes or bounds read it (Reshape,
+// Expand, Range, Slice, ...). It is stored on Values (Value::shapeValue) and
+// never printed: the text format holds what it determines, the types.
+using ShapeValue = std::vector<Dim>;
+constexpr int64_t kMaxShapeValueElements = 16;
+// Whether a tensor of type `t` can carry a shape value (see above).
+bool carriesShapeValue(const TensorType &t);
+// The shape value of a concrete tensor: its elements, if it can carry one.
+std::optional<ShapeValue> shapeValueOf(const Tensor &t);
+
+// What a type function sees: the op, its operand types, the values of
+// operands that are compile-time constants, and the shape values of operands.
+// Results are written to `results` and, for results that carry one, their
+// shape values with setResultValue().
 struct InferContext {
   const Op &op;
   std::vector<std::optional<TensorType>> inputTypes;  // nullopt = absent
   std::vector<const Tensor *> constInputs;            // null = not constant
   std::vector<TensorType> results;
+  std::vector<const ShapeValue *> inputValues = {};     // null = none known
+  std::vector<std::optional<ShapeValue>> resultValues = {};  // index = result
 
   size_t numInputs() const { return inputTypes.size(); }
   bool has(size_t i) const { return i < inputTypes.size() && inputTypes[i].has_value(); }
@@ -30,6 +50,13 @@ struct InferContext {
   const Tensor *constant(size_t i) const {
     return i < constInputs.size() ? constInputs[i] : nullptr;
   }
+  // What is known of operand i's elements: all of them for a constant
+  // integer or bool tensor of rank 0 or 1 (of any length), else its shape
+  // value from `inputValues`; nullopt when nothing is known.
+  std::optional<ShapeValue> shapeValue(size_t i) const;
+  // Sets result i's shape value (one Dim per element of its type, which must
+  // be static); ignored if the result cannot carry one.
+  void setResultValue(size_t i, ShapeValue v);
   [[noreturn]] void error(const std::string &msg) const;
 };
 
@@ -61,8 +88,21 @@ class OpRegistry {
   std::map<std::string, OpDef> defs_;
 };
 
+// What inferring an op gives: a type per result, and the shape values of
+// those results that carry one (nullopt for the others).
+struct InferredOp {
+  std::vector<TensorType> types;
+  std::vector<std::optional<ShapeValue>> values;
+};
+// Where inferOp reads the shape values of operands: null = none known.
+using ShapeValueOf = std::function<const ShapeValue *(const Value &)>;
+
 // Checks counts and attributes of `op` against its definition and runs its
-// type function; returns the inferred result types. Throws etac::Error.
+// type function; returns the inferred result types and shape values. Operand
+// shape values come from `valueOf` when given, else from the operands'
+// Value::shapeValue. Throws etac::Error.
+InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf = nullptr);
+// Just the types of inferOp(op).
 std::vector<TensorType> inferOpTypes(const Op &op);
 
 // Op families: each lib/ops/<Family>.cpp defines register<Family>Ops(), and

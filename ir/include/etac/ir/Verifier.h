@@ -17,7 +17,8 @@ std::vector<std::string> verifyGraph(const Graph &g);
 void verifyOrThrow(const Graph &g);
 
 // Re-runs the type functions of every op in order and stores the results as
-// the value types (used after import and after rewrites).
+// the value types, and the derived shape values (Value::shapeValue) with them
+// (used after import and after rewrites).
 void inferGraphTypes(Graph &g);
 
 }  // namespace etac

@@ -1,0 +1,12 @@
+# etac_passes: the pass manager and the passes.
+add_library(etac_passes STATIC
+  lib/PassManager.cpp
+  lib/DCE.cpp
+  lib/CSE.cpp
+  lib/FoldConstants.cpp
+  lib/Simplify.cpp
+  lib/Canonicalize.cpp
+  lib/TestPasses.cpp)
+target_include_directories(etac_passes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                                       PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
+target_link_libraries(etac_passes PUBLIC etac_ir etac_eval)
