@@ -1,37 +1,15 @@
-// Helpers shared by the evaluator's kernels: dtype dispatch and broadcasting.
+// Helpers shared by the evaluator's kernels: broadcasting, shapes (and, from
+// DTypeDispatch.h, dtype dispatch).
 #pragma once
 
 #include <cstdint>
 #include <vector>
 
 #include "etac/eval/Evaluator.h"
+#include "etac/ir/DTypeDispatch.h"
 #include "etac/ir/Error.h"
 
 namespace etac::eval {
-
-struct Half { uint16_t bits; };  // tag types: storage only, computed as float
-struct BFloat16 { uint16_t bits; };
-
-// Calls f(T{}) with T the C++ type of `dt`. f16/bf16 are not dispatched here:
-// the evaluator computes them by converting to f32 around the kernel
-// (see Evaluator.cpp), so kernels only see the types below.
-template <typename F>
-decltype(auto) dispatch(DType dt, F &&f) {
-  switch (dt) {
-    case DType::F32: return f(float{});
-    case DType::F64: return f(double{});
-    case DType::I8: return f(int8_t{});
-    case DType::I16: return f(int16_t{});
-    case DType::I32: return f(int32_t{});
-    case DType::I64: return f(int64_t{});
-    case DType::U8: return f(uint8_t{});
-    case DType::U16: return f(uint16_t{});
-    case DType::U32: return f(uint32_t{});
-    case DType::U64: return f(uint64_t{});
-    case DType::Bool: return f(bool{});
-    default: fail("evaluator: element type ", dtypeName(dt), " is not supported by this kernel");
-  }
-}
 
 // Row-major strides of a shape.
 std::vector<int64_t> stridesOf(const std::vector<int64_t> &shape);

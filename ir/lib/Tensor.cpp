@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "etac/ir/DTypeDispatch.h"
 #include "etac/ir/Error.h"
 
 namespace etac {
@@ -111,39 +112,18 @@ TensorType Tensor::type() const {
   return TensorType(dtype_, std::move(dims));
 }
 
-namespace {
-template <typename F>
-decltype(auto) visitElement(DType dt, F &&f) {
-  switch (dt) {
-    case DType::F32: return f(float{});
-    case DType::F64: return f(double{});
-    case DType::I8: return f(int8_t{});
-    case DType::I16: return f(int16_t{});
-    case DType::I32: return f(int32_t{});
-    case DType::I64: return f(int64_t{});
-    case DType::U8: return f(uint8_t{});
-    case DType::U16: return f(uint16_t{});
-    case DType::U32: return f(uint32_t{});
-    case DType::U64: return f(uint64_t{});
-    case DType::Bool: return f(bool{});
-    case DType::F16:
-    case DType::BF16: break;
-  }
-  return f(uint16_t{});  // half types: handled by the callers
-}
-}  // namespace
 
 double Tensor::getDouble(int64_t i) const {
   if (dtype_ == DType::F16) return halfToFloat(data<uint16_t>()[i]);
   if (dtype_ == DType::BF16) return bf16ToFloat(data<uint16_t>()[i]);
-  return visitElement(dtype_, [&](auto tag) {
+  return dispatch(dtype_, [&](auto tag) {
     return static_cast<double>(data<decltype(tag)>()[i]);
   });
 }
 
 int64_t Tensor::getInt(int64_t i) const {
   if (isFloat(dtype_)) return static_cast<int64_t>(getDouble(i));
-  return visitElement(dtype_, [&](auto tag) {
+  return dispatch(dtype_, [&](auto tag) {
     return static_cast<int64_t>(data<decltype(tag)>()[i]);
   });
 }
@@ -151,9 +131,9 @@ int64_t Tensor::getInt(int64_t i) const {
 void Tensor::setDouble(int64_t i, double v) {
   if (dtype_ == DType::F16) { data<uint16_t>()[i] = floatToHalf(static_cast<float>(v)); return; }
   if (dtype_ == DType::BF16) { data<uint16_t>()[i] = floatToBf16(static_cast<float>(v)); return; }
-  visitElement(dtype_, [&](auto tag) {
+  dispatch(dtype_, [&](auto tag) {
     using T = decltype(tag);
-    data<T>()[i] = static_cast<T>(v);
+    data<T>()[i] = saturatingCast<T>(v);
   });
 }
 
@@ -180,7 +160,7 @@ Tensor Tensor::castTo(DType to) const {
   for (int64_t i = 0; i < numel_; ++i) {
     if (intToInt) {
       int64_t v = getInt(i);
-      visitElement(to, [&](auto tag) {
+      dispatch(to, [&](auto tag) {
         using T = decltype(tag);
         r.data<T>()[i] = static_cast<T>(v);
       });

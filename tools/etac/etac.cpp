@@ -129,6 +129,17 @@ void writeIR(const Graph &g, const std::string &path) {
   fs::rename(tmp, path);
 }
 
+// -o FILE: exact IR; else stdout, with large constants elided.
+void emitGraph(const Graph &g) {
+  if (!OutputFile.empty()) {
+    writeIR(g, OutputFile);
+    return;
+  }
+  PrintOptions opts;
+  opts.elideTensorsAbove = ElideAbove;
+  printGraph(std::cout, g, opts);
+}
+
 int runOpt() {
   auto g = loadModel(Model);
   PassManagerOptions o;
@@ -157,25 +168,13 @@ int runOpt() {
   size_t before = countOps(*g);
   pm.run(*g);
   std::cerr << "etac opt: " << before << " ops -> " << countOps(*g) << " ops (not counting constants)\n";
-  if (!OutputFile.empty()) {
-    writeIR(*g, OutputFile);
-    return 0;
-  }
-  PrintOptions opts;
-  opts.elideTensorsAbove = ElideAbove;
-  printGraph(std::cout, *g, opts);
+  emitGraph(*g);
   return 0;
 }
 
 int runImport() {
   auto g = loadModel(Model, !NoExternalData);
-  if (!OutputFile.empty()) {
-    writeIR(*g, OutputFile);
-    return 0;
-  }
-  PrintOptions opts;
-  opts.elideTensorsAbove = ElideAbove;
-  printGraph(std::cout, *g, opts);
+  emitGraph(*g);
   return 0;
 }
 

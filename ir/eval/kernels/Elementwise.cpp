@@ -15,7 +15,6 @@
 namespace etac {
 namespace {
 
-using eval::dispatch;
 
 // ---- element types ----
 
@@ -324,21 +323,11 @@ T intPow(T x, E e) {
   return r;
 }
 
-// Converts a double to integer type T, truncating toward zero and saturating
-// (NaN gives 0) instead of the undefined behaviour of an out-of-range cast.
-template <typename T>
-T truncateTo(double v) {
-  if (std::isnan(v)) return 0;
-  if (v <= static_cast<double>(std::numeric_limits<T>::lowest())) return std::numeric_limits<T>::lowest();
-  if (v >= static_cast<double>(std::numeric_limits<T>::max())) return std::numeric_limits<T>::max();
-  return static_cast<T>(v);
-}
-
 template <typename T, typename E>
 T power(T x, E e) {
   if constexpr (std::is_integral_v<T> && std::is_integral_v<E>) return intPow(x, e);
   else if constexpr (std::is_floating_point_v<T>) return std::pow(x, static_cast<T>(e));
-  else return truncateTo<T>(std::pow(static_cast<double>(x), static_cast<double>(e)));
+  else return saturatingCast<T>(std::pow(static_cast<double>(x), static_cast<double>(e)));
 }
 
 // ---- registration ----

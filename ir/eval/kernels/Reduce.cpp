@@ -11,7 +11,6 @@
 namespace etac {
 namespace {
 
-using eval::dispatch;
 
 // Flat offsets (row-major over the selected dims, the others fixed at 0) of
 // every element of the sub-grid of `shape` spanned by the dims in `select`.
@@ -66,22 +65,12 @@ Acc<T> absAcc(T x) {
   else return x;
 }
 
-// Converts a double to integer type T, truncating toward zero and saturating
-// (NaN gives 0) instead of the undefined behaviour of an out-of-range cast.
-template <typename T>
-T truncateTo(double v) {
-  if (std::isnan(v)) return 0;
-  if (v <= static_cast<double>(std::numeric_limits<T>::lowest())) return std::numeric_limits<T>::lowest();
-  if (v >= static_cast<double>(std::numeric_limits<T>::max())) return std::numeric_limits<T>::max();
-  return static_cast<T>(v);
-}
-
 // f(s) for a real-valued f (sqrt, log) of an accumulated s: in T for floats,
 // in double for integers with the result truncated.
 template <typename T, typename F>
 T realOf(Acc<T> s, F f) {
   if constexpr (std::is_floating_point_v<T>) return f(s);
-  else return truncateTo<T>(f(static_cast<double>(accValue<T>(s))));
+  else return saturatingCast<T>(f(static_cast<double>(accValue<T>(s))));
 }
 
 // One reduced group: the elements x[base + offs[i]].
@@ -170,7 +159,7 @@ T logSumExp(const Group<T> &g) {
   for (int64_t i = 0; i < g.size(); ++i) s += std::exp(R(g[i]) - m);
   R r = m + std::log(s);
   if constexpr (std::is_floating_point_v<T>) return r;
-  else return truncateTo<T>(r);
+  else return saturatingCast<T>(r);
 }
 
 // ---- drivers ----
