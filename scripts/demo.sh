@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The main job on the built-in tiny model, from a fresh machine: install what
 # is missing, build etac, export ETA-VLA `tiny` from PyTorch, import it into
-# etac's IR, evaluate it with the reference evaluator and compare with
-# PyTorch's trajectory.
+# etac's IR, run the pass pipeline, evaluate with the reference evaluator and
+# compare with PyTorch's trajectory.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 build=${ETAC_BUILD_DIR:-$repo/build}
@@ -18,7 +18,10 @@ echo "== export tiny (PyTorch, random weights, seed 0)"
 echo "== import: etac IR of $out/model.onnx (first lines)"
 "$etac" import "$out/model.onnx" > "$out/model.etair"
 head -n 8 "$out/model.etair"
-echo "   ... $(grep -c '^  %' "$out/model.etair") ops; full IR in $out/model.etair"
+echo "   ... $(grep -c '^  %' "$out/model.etair") ops (constants included); full IR in $out/model.etair"
+
+echo "== optimise with the default pass pipeline"
+"$etac" opt "$out/model.onnx" -o "$out/model.opt.etair" --time-passes
 
 echo "== evaluate with the reference evaluator"
 inputs=()
