@@ -93,16 +93,21 @@ Dim equalValue(const std::vector<Dim> &a) {
   if (provablyLE(a[0] + Dim(1), a[1]) || provablyLE(a[1] + Dim(1), a[0])) return 0;
   return Dim::unknown();
 }
+// The larger (or smaller) of two dims where that is provable, else unknown.
+Dim extremum(const Dim &a, const Dim &b, bool larger) {
+  if (a.isUnknown() || b.isUnknown()) return Dim::unknown();
+  if (provablyLE(a, b)) return larger ? b : a;
+  if (provablyLE(b, a)) return larger ? a : b;
+  return Dim::unknown();
+}
 Dim maxValue(const std::vector<Dim> &a) {
   Dim m = a[0];
-  for (size_t i = 1; i < a.size() && !m.isUnknown(); ++i)
-    m = a[i].isUnknown() ? Dim::unknown() : provablyLE(a[i], m) ? m : provablyLE(m, a[i]) ? a[i] : Dim::unknown();
+  for (size_t i = 1; i < a.size(); ++i) m = extremum(m, a[i], true);
   return m;
 }
 Dim minValue(const std::vector<Dim> &a) {
   Dim m = a[0];
-  for (size_t i = 1; i < a.size() && !m.isUnknown(); ++i)
-    m = a[i].isUnknown() ? Dim::unknown() : provablyLE(m, a[i]) ? m : provablyLE(a[i], m) ? a[i] : Dim::unknown();
+  for (size_t i = 1; i < a.size(); ++i) m = extremum(m, a[i], false);
   return m;
 }
 // cond ? x : y; also x when both are the same.

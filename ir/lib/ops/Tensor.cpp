@@ -4,10 +4,13 @@
 //
 // The type functions are symbolic: dims flow through as affine expressions
 // where the op allows it (Concat adds them, Slice by constants offsets them,
-// Reshape cancels them). An operand that holds a shape, axes or sizes but is
-// not a compile-time constant (exporters compute shapes at run time with
-// Shape -> Gather -> Concat) never is an error: the result gets the best
-// partial type, ranked with unknown dims when the operand's length is static.
+// Reshape cancels them). Exporters compute shapes at run time (Shape ->
+// Gather -> Concat): the ops that make small integer tensors also derive
+// their shape values (OpRegistry.h), and the ops that take a shape, bounds,
+// sizes or a count read them, so such a shape is as good as a constant one,
+// its entries symbolic. An operand of which even that is not known never is
+// an error: the result gets the best partial type, ranked with unknown dims
+// when the operand's length is static.
 #include <algorithm>
 #include <climits>
 #include <cmath>
@@ -461,7 +464,11 @@ void inferSplit(InferContext &c) {
       }
       if (unknowns == 0 && d.isConstant() && sum.isConstant() && sum.value() != d.value())
         c.error("split sizes add up to " + sum.str() + ", but the dim is " + d.str());
-      if (unknowns == 1) sizes[*unknownAt] = d - sum;  // the sizes add up to the dim
+      if (unknowns == 1) {  // the sizes add up to the dim
+        sizes[*unknownAt] = d - sum;
+        if (sizes[*unknownAt].isConstant() && sizes[*unknownAt].value() < 0)
+          c.error("split sizes add up to more than the dim " + d.str());
+      }
     }
   } else {
     if (d.isConstant() && d.value() % static_cast<int64_t>(n) != 0)
@@ -604,17 +611,7 @@ void inferExpand(InferContext &c) {
   auto len = listLength(c, 1, "shape");
   if (!x.ranked) return result(c, TensorType::unranked(x.dtype));
   if (auto shape = c.shapeValue(1)) {
-    Dims target = shapeDims(c, *shape);
-    // An unknown entry must be 1 or the input dim: where that is a constant
-    // other than 1, it is the result dim.
-    size_t n = std::max(x.rank(), target.size());
-    for (size_t i = 0; i < target.size(); ++i) {
-      size_t k = n - target.size() + i;  // the result dim
-      if (!target[i].isUnknown() || k < n - x.rank()) continue;
-      const Dim &d = x.dims[k - (n - x.rank())];
-      if (d.isConstant() && d.value() != 1) target[i] = d;
-    }
-    result(c, TensorType(x.dtype, broadcastShapes(x.dims, target, c)));
+    result(c, TensorType(x.dtype, broadcastShapes(x.dims, shapeDims(c, *shape), c)));
     if (!carriesShapeValue(c.results[0])) return;
     if (auto v = c.shapeValue(0)) broadcastShapeValue(c, *v);
     return;
@@ -660,21 +657,25 @@ void inferConstantOfShape(InferContext &c) {
 }
 
 // Element count of an integer Range whose start and limit are shape values:
-// ceil((limit - start) / delta) for a constant delta, a symbolic span taken
-// to be non-negative (as for slices); unknown when not affine.
+// max(ceil((limit - start) / delta), 0) for a constant delta: L+96 for
+// Range(0, L+96, 1). A symbolic span is taken to be non-negative (as for
+// slices) unless provably not; unknown when the count is not affine.
 Dim rangeLengthSymbolic(InferContext &c) {
   auto s = c.shapeValue(0), l = c.shapeValue(1), d = c.shapeValue(2);
   if (!s || !l || !d || s->size() != 1 || l->size() != 1 || d->size() != 1) return Dim::unknown();
   if (!(*d)[0].isConstant()) return Dim::unknown();
   int64_t delta = (*d)[0].value();
   if (delta == 0) c.error("delta must not be zero");
+  if (delta == INT64_MIN) return Dim::unknown();
   Dim span = (*l)[0] - (*s)[0];
   if (span.isConstant()) {
     int64_t v = span.value(), n = v / delta;
     if (v % delta != 0 && (v < 0) == (delta < 0)) ++n;
     return std::max<int64_t>(0, n);
   }
-  return delta > 0 ? span.divExact(delta) : (Dim(0) - span).divExact(-delta);
+  if (delta < 0) span = Dim(0) - span;
+  if (provablyLE(span, 0)) return 0;  // empty, however long
+  return span.divExact(std::abs(delta));
 }
 
 void inferRange(InferContext &c) {

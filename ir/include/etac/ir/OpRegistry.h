@@ -23,8 +23,11 @@ namespace etac {
 // bools as 0/1). It is derived information, like the types: the type
 // functions of the ops that make such tensors compute it (Shape, Gather,
 // Concat, Add, ...), those that take shapes, sizes or bounds read it (Reshape,
-// Expand, Range, Slice, ...). It is stored on Values (Value::shapeValue) and
-// never printed: the text format holds what it determines, the types.
+// Expand, Range, Slice, ...). Reasoning on them takes every symbol to be at
+// least 1 and a symbolic shape entry to be a positive dim, as the slicing
+// rules do (ops/Tensor.cpp); a run that breaks this fails the evaluator's type
+// checks. It is stored on Values (Value::shapeValue) and never printed: the
+// text format holds what it determines, the types.
 using ShapeValue = std::vector<Dim>;
 constexpr int64_t kMaxShapeValueElements = 16;
 // Whether a tensor of type `t` can carry a shape value (see above).
@@ -41,7 +44,7 @@ struct InferContext {
   std::vector<std::optional<TensorType>> inputTypes;  // nullopt = absent
   std::vector<const Tensor *> constInputs;            // null = not constant
   std::vector<TensorType> results;
-  std::vector<const ShapeValue *> inputValues = {};     // null = none known
+  std::vector<const ShapeValue *> inputValues = {};          // null = none known
   std::vector<std::optional<ShapeValue>> resultValues = {};  // index = result
 
   size_t numInputs() const { return inputTypes.size(); }
@@ -54,8 +57,9 @@ struct InferContext {
   // integer or bool tensor of rank 0 or 1 (of any length), else its shape
   // value from `inputValues`; nullopt when nothing is known.
   std::optional<ShapeValue> shapeValue(size_t i) const;
-  // Sets result i's shape value (one Dim per element of its type, which must
-  // be static); ignored if the result cannot carry one.
+  // Sets result i's shape value (one Dim per element of its type); ignored if
+  // the result cannot carry one, and constants its element type cannot hold
+  // (an i32 that would wrap, a bool other than 0/1) become unknown.
   void setResultValue(size_t i, ShapeValue v);
   [[noreturn]] void error(const std::string &msg) const;
 };
