@@ -44,7 +44,9 @@ std::vector<std::string> PassRegistry::names() const {
   return r;
 }
 
-std::vector<std::string> defaultPipeline() { return {"canonicalize"}; }
+std::vector<std::string> defaultPipeline() {
+  return {"canonicalize", "fuse-rmsnorm", "fuse-gelu", "fuse-silu", "fuse-linear", "fuse-swiglu", "canonicalize"};
+}
 
 PassManager::PassManager(PassManagerOptions opts) : opts_(std::move(opts)) {}
 PassManager::~PassManager() = default;
