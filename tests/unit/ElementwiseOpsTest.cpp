@@ -5,67 +5,10 @@
 #include <cmath>
 #include <limits>
 
-#include "etac/eval/Evaluator.h"
-#include "etac/ir/Error.h"
-#include "etac/ir/OpRegistry.h"
+#include "OpTestUtil.h"
 
 using namespace etac;
-
-namespace {
-
-Dim sym(const char *s) { return Dim::symbol(s); }
-TensorType f32(std::vector<Dim> d) { return TensorType(DType::F32, std::move(d)); }
-
-// Builds `kind` on fresh graph inputs of the given types (nullopt: absent
-// operand) and returns its inferred result types.
-std::vector<TensorType> inferAll(const std::string &kind, const std::vector<std::optional<TensorType>> &ins,
-                                 std::map<std::string, Attribute> attrs = {}, size_t numResults = 1) {
-  Graph g;
-  std::vector<Value *> vs;
-  for (const auto &t : ins) vs.push_back(t ? g.addInput("x" + std::to_string(vs.size()), *t) : nullptr);
-  std::vector<std::pair<std::string, TensorType>> outs(numResults, {"r", TensorType::unranked(DType::F32)});
-  return inferOpTypes(*g.addOp(kind, vs, std::move(attrs), outs));
-}
-
-std::string infer(const std::string &kind, const std::vector<std::optional<TensorType>> &ins,
-                  std::map<std::string, Attribute> attrs = {}) {
-  return inferAll(kind, ins, std::move(attrs)).at(0).str();
-}
-
-// The error message of an op whose type function must reject it.
-std::string rejection(const std::string &kind, const std::vector<std::optional<TensorType>> &ins,
-                      std::map<std::string, Attribute> attrs = {}) {
-  try {
-    infer(kind, ins, std::move(attrs));
-  } catch (const Error &e) {
-    return e.what();
-  }
-  return "(accepted)";
-}
-
-// Runs `kind` on concrete operands (null: absent) through the evaluator.
-std::vector<Tensor> run(const std::string &kind, const std::vector<const Tensor *> &ins,
-                        std::map<std::string, Attribute> attrs = {}) {
-  Graph g;
-  std::vector<Value *> vs;
-  for (const Tensor *t : ins)
-    vs.push_back(t ? g.addInput("x" + std::to_string(vs.size()), t->type()) : nullptr);
-  Op *op = g.addOp(kind, vs, std::move(attrs), {{"r", TensorType::unranked(DType::F32)}});
-  op->output()->type = inferOpTypes(*op).at(0);
-  return evaluateOp(*op, ins);
-}
-
-template <typename T>
-Tensor tensor(DType dt, std::vector<int64_t> shape, std::vector<T> v) {
-  return Tensor::fromVector<T>(dt, std::move(shape), v);
-}
-
-template <typename T>
-std::vector<T> values(const Tensor &t) {
-  return std::vector<T>(t.data<T>(), t.data<T>() + t.numel());
-}
-
-}  // namespace
+using namespace etac::test;
 
 TEST(ElementwiseTypes, BroadcastsSymbolicDims) {
   Dim n = sym("n"), b = sym("b");

@@ -5,77 +5,12 @@
 
 #include <cmath>
 
-#include "etac/eval/Evaluator.h"
-#include "etac/ir/Error.h"
-#include "etac/ir/OpRegistry.h"
+#include "OpTestUtil.h"
 
 using namespace etac;
+using namespace etac::test;
 
 namespace {
-
-using Ints = std::vector<int64_t>;
-using Floats = std::vector<float>;
-
-Dim sym(const char *s) {
-  return Dim::symbol(s);
-}
-TensorType f32(std::vector<Dim> d) {
-  return TensorType(DType::F32, std::move(d));
-}
-Tensor f32s(Ints shape, Floats v) {
-  return Tensor::fromVector<float>(DType::F32, shape, v);
-}
-
-// The inferred result types of `kind` on operands of the given types (null:
-// absent), joined by spaces.
-std::string infer(const std::string &kind, const std::vector<std::optional<TensorType>> &ins,
-                  std::map<std::string, Attribute> attrs = {}, size_t results = 1) {
-  Graph g;
-  std::vector<Value *> vs;
-  for (const auto &t : ins) vs.push_back(t ? g.addInput("x" + std::to_string(vs.size()), *t) : nullptr);
-  std::vector<std::pair<std::string, TensorType>> outs(results, {"r", TensorType::unranked(DType::F32)});
-  Op *op = g.addOp(kind, vs, std::move(attrs), outs);
-  std::string s;
-  for (const TensorType &t : inferOpTypes(*op)) s += (s.empty() ? "" : " ") + t.str();
-  return s;
-}
-
-std::string rejection(const std::string &kind, const std::vector<std::optional<TensorType>> &ins,
-                      std::map<std::string, Attribute> attrs = {}) {
-  try {
-    infer(kind, ins, std::move(attrs));
-  } catch (const Error &e) {
-    return e.what();
-  }
-  return "(accepted)";
-}
-
-std::vector<Tensor> run(const std::string &kind, const std::vector<const Tensor *> &ins,
-                        std::map<std::string, Attribute> attrs = {}, size_t results = 1) {
-  Graph g;
-  std::vector<Value *> vs;
-  for (const Tensor *t : ins)
-    vs.push_back(t ? g.addInput("x" + std::to_string(vs.size()), t->type()) : nullptr);
-  std::vector<std::pair<std::string, TensorType>> outs(results, {"r", TensorType::unranked(DType::F32)});
-  Op *op = g.addOp(kind, vs, std::move(attrs), outs);
-  std::vector<TensorType> types = inferOpTypes(*op);
-  for (size_t i = 0; i < results; ++i) op->output(i)->type = types[i];
-  return evaluateOp(*op, ins);
-}
-
-Floats values(const Tensor &t) {
-  return Floats(t.data<float>(), t.data<float>() + t.numel());
-}
-
-void expectNear(const Tensor &t, const Floats &expected, float tol = 1e-5f) {
-  Floats v = values(t);
-  ASSERT_EQ(v.size(), expected.size());
-  for (size_t i = 0; i < v.size(); ++i) EXPECT_NEAR(v[i], expected[i], tol) << "element " << i;
-}
-
-bool mentions(const std::string &msg, const char *what) {
-  return msg.find(what) != std::string::npos;
-}
 
 const Dim L = Dim::symbol("text_len"), B = Dim::symbol("b");
 

@@ -12,8 +12,10 @@
 #include "etac/ir/Parser.h"
 #include "etac/ir/Printer.h"
 #include "etac/ir/Verifier.h"
+#include "OpTestUtil.h"
 
 using namespace etac;
+using namespace etac::test;
 
 namespace {
 
@@ -37,10 +39,6 @@ std::string value(const Graph &g, const std::string &name) {
   std::string s = "[";
   for (size_t i = 0; i < v->shapeValue->size(); ++i) s += (i ? "," : "") + (*v->shapeValue)[i].str();
   return s + "]";
-}
-
-Tensor zeros(DType dt, std::vector<int64_t> shape) {
-  return Tensor(dt, std::move(shape));
 }
 
 }  // namespace

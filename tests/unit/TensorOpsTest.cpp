@@ -5,97 +5,12 @@
 
 #include <climits>
 
-#include "etac/eval/Evaluator.h"
-#include "etac/ir/Error.h"
-#include "etac/ir/OpRegistry.h"
+#include "OpTestUtil.h"
 
 using namespace etac;
+using namespace etac::test;
 
 namespace {
-
-using Ints = std::vector<int64_t>;
-
-Dim sym(const char *s) {
-  return Dim::symbol(s);
-}
-TensorType f32(std::vector<Dim> d) {
-  return TensorType(DType::F32, std::move(d));
-}
-TensorType i64(std::vector<Dim> d) {
-  return TensorType(DType::I64, std::move(d));
-}
-Tensor i64s(Ints v) {
-  return Tensor::fromVector<int64_t>(DType::I64, {static_cast<int64_t>(v.size())}, v);
-}
-Tensor i64Scalar(int64_t v) {
-  return Tensor::fromVector<int64_t>(DType::I64, {}, {v});
-}
-Tensor f32s(Ints shape, std::vector<float> v) {
-  return Tensor::fromVector<float>(DType::F32, shape, v);
-}
-
-// An operand of a test op: a value of some type, or a constant tensor.
-struct Operand {
-  TensorType type;
-  std::optional<Tensor> constant;
-  bool absent = false;
-  Operand(TensorType t) : type(std::move(t)) {}                  // NOLINT: implicit on purpose
-  Operand(Tensor t) : type(t.type()), constant(std::move(t)) {}  // NOLINT
-  static Operand none() {
-    Operand o(TensorType::unranked(DType::F32));
-    o.absent = true;
-    return o;
-  }
-};
-
-// The inferred result types of `kind` on the operands, joined by spaces.
-std::string infer(const std::string &kind, const std::vector<Operand> &ins,
-                  std::map<std::string, Attribute> attrs = {}, size_t results = 1) {
-  Graph g;
-  std::vector<Value *> vs;
-  for (const Operand &o : ins) {
-    if (o.absent)
-      vs.push_back(nullptr);
-    else if (o.constant)
-      vs.push_back(g.addOp("Constant", {}, {{"value", *o.constant}}, {{"c", o.type}})->output());
-    else
-      vs.push_back(g.addInput("x" + std::to_string(vs.size()), o.type));
-  }
-  std::vector<std::pair<std::string, TensorType>> outs(results, {"r", TensorType::unranked(DType::F32)});
-  Op *op = g.addOp(kind, vs, std::move(attrs), outs);
-  std::string s;
-  for (const TensorType &t : inferOpTypes(*op)) s += (s.empty() ? "" : " ") + t.str();
-  return s;
-}
-
-// The error message of an op whose type function must reject it.
-std::string rejection(const std::string &kind, const std::vector<Operand> &ins,
-                      std::map<std::string, Attribute> attrs = {}, size_t results = 1) {
-  try {
-    infer(kind, ins, std::move(attrs), results);
-  } catch (const Error &e) {
-    return e.what();
-  }
-  return "(accepted)";
-}
-
-// Runs `kind` on concrete operands through the evaluator.
-std::vector<Tensor> run(const std::string &kind, const std::vector<const Tensor *> &ins,
-                        std::map<std::string, Attribute> attrs = {}, size_t results = 1) {
-  Graph g;
-  std::vector<Value *> vs;
-  for (const Tensor *t : ins) vs.push_back(g.addInput("x" + std::to_string(vs.size()), t->type()));
-  std::vector<std::pair<std::string, TensorType>> outs(results, {"r", TensorType::unranked(DType::F32)});
-  Op *op = g.addOp(kind, vs, std::move(attrs), outs);
-  std::vector<TensorType> types = inferOpTypes(*op);
-  for (size_t i = 0; i < results; ++i) op->output(i)->type = types[i];
-  return evaluateOp(*op, ins);
-}
-
-template <typename T>
-std::vector<T> values(const Tensor &t) {
-  return std::vector<T>(t.data<T>(), t.data<T>() + t.numel());
-}
 
 const Dim L = Dim::symbol("text_len");
 
