@@ -201,15 +201,6 @@ namespace {
 
 using namespace ops;
 
-Dims unknownDims(size_t n) {
-  return Dims(n, Dim::unknown());
-}
-std::string str(int64_t v) {
-  return std::to_string(v);
-}
-void result(InferContext &c, TensorType t) {
-  c.results.push_back(std::move(t));
-}
 
 void requireFloat(InferContext &c, size_t first = 0, size_t last = SIZE_MAX) {
   for (size_t i = first; i < std::min(last, c.numInputs()); ++i)

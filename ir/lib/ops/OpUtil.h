@@ -11,6 +11,11 @@ TensorType broadcastTypes(InferContext &c, size_t first = 0, size_t last = SIZE_
 // Broadcast of two dims: equal -> it; one is 1 -> the other; a constant
 // against a symbolic or unknown dim -> the constant; else unknown or error.
 Dim broadcastDim(const Dim &a, const Dim &b, InferContext &c);
+// Small conveniences of the type functions.
+inline std::vector<Dim> unknownDims(size_t n) { return std::vector<Dim>(n, Dim::unknown()); }
+inline std::string str(int64_t v) { return std::to_string(v); }
+inline void result(InferContext &c, TensorType t) { c.results.push_back(std::move(t)); }
+
 // Numpy broadcast of two shapes.
 std::vector<Dim> broadcastShapes(std::vector<Dim> a, std::vector<Dim> b, InferContext &c);
 // Two dims that must be equal (`what` names them in the error): the one that

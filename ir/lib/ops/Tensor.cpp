@@ -137,16 +137,6 @@ using namespace ops;
 
 // ---- helpers ----
 
-Dims unknownDims(size_t n) {
-  return Dims(n, Dim::unknown());
-}
-std::string str(int64_t v) {
-  return std::to_string(v);
-}
-void result(InferContext &c, TensorType t) {
-  c.results.push_back(std::move(t));
-}
-
 bool isIndexType(DType t) {
   return t == DType::I32 || t == DType::I64;
 }
