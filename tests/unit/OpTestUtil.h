@@ -39,6 +39,14 @@ inline Tensor i64s(Ints v) {
 }
 inline Tensor i64Scalar(int64_t v) { return tensor<int64_t>(DType::I64, {}, {v}); }
 inline Tensor zeros(DType dt, Ints shape) { return Tensor(dt, std::move(shape)); }
+// An f32 scalar (rank 0).
+inline Tensor scalar(double v) { return Tensor::scalar(DType::F32, v); }
+// A random f32 tensor of the shape, as randomInputs makes it from the seed.
+inline Tensor randn(Ints shape, uint64_t seed) {
+  Graph g;
+  g.addInput("x", f32(std::vector<Dim>(shape.begin(), shape.end())));
+  return randomInputs(g, {}, seed).at("x");
+}
 
 // The elements of `t` as Ts.
 template <typename T = float>
@@ -122,6 +130,12 @@ inline void expectNear(const Tensor &t, const Floats &expected, float tol = 1e-5
   Floats v = values<float>(t);
   ASSERT_EQ(v.size(), expected.size());
   for (size_t i = 0; i < v.size(); ++i) EXPECT_NEAR(v[i], expected[i], tol) << "element " << i;
+}
+
+// `a` has `b`'s shape and is within relative error `tol` of it (relativeError).
+inline void expectClose(const Tensor &a, const Tensor &b, double tol = 1e-5) {
+  ASSERT_EQ(a.shape(), b.shape());
+  EXPECT_LE(relativeError(a, b), tol);
 }
 
 inline bool mentions(const std::string &msg, const char *what) { return msg.find(what) != std::string::npos; }
