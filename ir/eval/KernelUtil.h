@@ -11,6 +11,11 @@
 
 namespace etac::eval {
 
+// The shapes of a kernel's signature.
+using Kernels = std::vector<Tensor>;       // results
+using Args = std::vector<const Tensor *>;  // operands (null: absent)
+using Shape = std::vector<int64_t>;
+
 // Row-major strides of a shape.
 std::vector<int64_t> stridesOf(const std::vector<int64_t> &shape);
 

@@ -11,9 +11,6 @@ namespace eval {
 
 namespace {
 
-using Kernels = std::vector<Tensor>;
-using Args = std::vector<const Tensor *>;
-
 template <typename F>
 decltype(auto) dispatchFloat(DType dt, F &&f) {
   if (dt == DType::F32) return f(float{});

@@ -17,10 +17,6 @@ namespace eval {
 
 namespace {
 
-using Kernels = std::vector<Tensor>;
-using Args = std::vector<const Tensor *>;
-using Shape = std::vector<int64_t>;
-
 // dispatch() over f32/f64 only, for the ops defined on floating point.
 template <typename F>
 decltype(auto) dispatchFloat(DType dt, F &&f) {

@@ -17,12 +17,7 @@ namespace etac {
 
 namespace eval {
 
-
 namespace {
-
-using Kernels = std::vector<Tensor>;
-using Args = std::vector<const Tensor *>;
-using Shape = std::vector<int64_t>;
 
 // Calls f(E{}) with E the unsigned integer type of the element size of `dt`:
 // moving elements does not need to know what they are.
