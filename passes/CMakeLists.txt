@@ -8,6 +8,7 @@ add_library(etac_passes STATIC
   lib/Canonicalize.cpp
   lib/Pattern.cpp
   lib/Fuse.cpp
+  lib/CostModel.cpp
   lib/TestPasses.cpp)
 target_include_directories(etac_passes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                        PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)

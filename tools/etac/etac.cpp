@@ -6,7 +6,9 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <set>
 
+#include "Analyze.h"
 #include "TensorIO.h"
 #include "etac/eval/Evaluator.h"
 #include "etac/frontend/OnnxImporter.h"
@@ -30,7 +32,7 @@ cl::SubCommand RunCmd("run", "Run a model on .npy inputs and write its outputs a
 cl::SubCommand OpsCmd("ops", "List the ops etac supports, with a one-line summary");
 cl::SubCommand CompileCmd("compile", "Compile a model to a standalone C++ inference library (not yet available)");
 cl::SubCommand OptCmd("opt", "Run IR passes on a model or .etair file and print or write the result");
-cl::SubCommand AnalyzeCmd("analyze", "Report parameters, FLOPs and activation sizes (not yet available)");
+cl::SubCommand AnalyzeCmd("analyze", "Report parameters, FLOPs per op kind and per block, activation sizes");
 cl::SubCommand TuneCmd("tune", "Search kernel schedules on this machine (not yet available)");
 
 cl::opt<std::string> Model(cl::Positional, cl::desc("<model.onnx|model.etair>"), cl::Required,
@@ -44,6 +46,7 @@ cl::opt<int64_t> ElideAbove("elide-constants",
                                      "(-1: print everything)"),
                             cl::init(16), cl::value_desc("N"), cl::sub(ImportCmd), cl::sub(OptCmd),
                             cl::cat(kCategory));
+cl::opt<bool> Json("json", cl::desc("Print the report as JSON"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> NoExternalData("no-external-data",
                              cl::desc("Do not map external weight files (graph-only analysis)"),
                              cl::sub(ImportCmd), cl::cat(kCategory));
@@ -57,7 +60,7 @@ cl::opt<std::string> OutputDir("output-dir", cl::desc("Write each output to DIR/
 
 // Pass pipeline and pass-level debugging (opt, and later compile/analyze).
 cl::OptionCategory kPassCategory("pass options");
-#define PASS_SUBS cl::sub(OptCmd), cl::cat(kPassCategory)
+#define PASS_SUBS cl::sub(OptCmd), cl::sub(AnalyzeCmd), cl::cat(kPassCategory)
 cl::opt<std::string> Passes("passes", cl::desc("Comma-separated pass pipeline (default: the default pipeline)"),
                             cl::value_desc("p1,p2,..."), PASS_SUBS);
 cl::opt<bool> PrintAfterAll("print-after-all", cl::desc("Print the IR after every pass (to stderr)"), PASS_SUBS);
@@ -77,7 +80,7 @@ cl::opt<bool> CheckNumerics("check-numerics",
                             PASS_SUBS);
 cl::opt<double> NumericsTolerance("numerics-tolerance", cl::desc("Relative tolerance of --check-numerics"),
                                   cl::init(1e-4), PASS_SUBS);
-cl::list<std::string> DimValues("dim", cl::desc("Value of a symbolic dim, for --check-numerics"),
+cl::list<std::string> DimValues("dim", cl::desc("Value of a symbolic dim (for --check-numerics and analyze)"),
                                 cl::value_desc("NAME=N"), PASS_SUBS);
 cl::opt<std::string> StopAfter("stop-after", cl::desc("Stop the pipeline after pass P"), cl::value_desc("P"),
                                PASS_SUBS);
@@ -140,8 +143,7 @@ void emitGraph(const Graph &g) {
   printGraph(std::cout, g, opts);
 }
 
-int runOpt() {
-  auto g = loadModel(Model);
+std::unique_ptr<PassManager> makePassManager() {
   PassManagerOptions o;
   o.verifyEach = VerifyEach;
   o.printAfterAll = PrintAfterAll;
@@ -155,20 +157,54 @@ int runOpt() {
   o.numericsTolerance = NumericsTolerance;
   o.dims = parseDims();
   o.stopAfter = StopAfter;
-  PassManager pm(o);
-  if (Passes.getNumOccurrences()) pm.addPipeline(Passes.getValue());
-  else pm.addPipeline(defaultPipeline());
+  auto pm = std::make_unique<PassManager>(o);
+  if (Passes.getNumOccurrences()) pm->addPipeline(Passes.getValue());
+  else pm->addPipeline(defaultPipeline());
   for (const std::string &p : PrintBefore) check(PassRegistry::get().create(p) != nullptr, "--print-before: unknown pass '", p, "'");
   for (const std::string &p : PrintAfter) check(PassRegistry::get().create(p) != nullptr, "--print-after: unknown pass '", p, "'");
   if (!StopAfter.empty()) {
-    auto names = pm.passNames();
+    auto names = pm->passNames();
     check(std::find(names.begin(), names.end(), StopAfter.getValue()) != names.end(), "--stop-after: pass '",
           StopAfter.getValue(), "' is not in the pipeline");
   }
+  return pm;
+}
+
+int runOpt() {
+  auto g = loadModel(Model);
+  auto pm = makePassManager();
   size_t before = countOps(*g);
-  pm.run(*g);
+  pm->run(*g);
   std::cerr << "etac opt: " << before << " ops -> " << countOps(*g) << " ops (not counting constants)\n";
   emitGraph(*g);
+  return 0;
+}
+
+// Symbols of the graph inputs' types that --dim does not give.
+std::set<std::string> unboundSymbols(const Graph &g, const SymbolBindings &dims) {
+  std::set<std::string> out;
+  for (const Value *v : g.inputs)
+    for (const Dim &d : v->type.dims)
+      for (const auto &[sym, coeff] : d.terms())
+        if (!dims.count(sym)) out.insert(sym);
+  return out;
+}
+
+int runAnalyze() {
+  Analysis a{Model, parseDims(), {}, {}};
+  // Each configuration starts from a fresh import (weights are not read).
+  auto analyze = [&](const std::string &name) {
+    auto g = loadModel(Model, /*externalData=*/false);
+    std::set<std::string> missing = unboundSymbols(*g, a.dims);
+    if (!missing.empty())
+      fail(Model, ": give a value to symbolic dim '", *missing.begin(), "' with --dim ", *missing.begin(), "=N");
+    if (a.configs.empty()) a.parameters = countParameters(*g);
+    makePassManager()->run(*g);
+    a.configs.push_back({name, analyzeCost(*g, a.dims), {}});
+  };
+  analyze("dense");
+  if (Json) printAnalysisJson(std::cout, a);
+  else printAnalysisTable(std::cout, a);
   return 0;
 }
 
@@ -240,7 +276,8 @@ int main(int argc, char **argv) {
     if (RunCmd) return runRun();
     if (OpsCmd) return runOps();
     if (OptCmd) return runOpt();
-    for (cl::SubCommand *c : {&CompileCmd, &AnalyzeCmd, &TuneCmd})
+    if (AnalyzeCmd) return runAnalyze();
+    for (cl::SubCommand *c : {&CompileCmd, &TuneCmd})
       if (*c) fail("'etac ", c->getName().str(), "' is not available yet in this version of etac");
     cl::PrintHelpMessage();
     return 1;
