@@ -14,6 +14,8 @@ find_package(ONNX REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(GTest REQUIRED)
+# LLVM 14: Support (command line, JSON) for passes and tools; lit and FileCheck for tests.
+find_package(LLVM 14 REQUIRED CONFIG)
 
 enable_testing()
 

@@ -9,7 +9,10 @@ add_library(etac_passes STATIC
   lib/Pattern.cpp
   lib/Fuse.cpp
   lib/CostModel.cpp
+  lib/TokenLayout.cpp
   lib/TestPasses.cpp)
 target_include_directories(etac_passes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                        PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
-target_link_libraries(etac_passes PUBLIC etac_ir etac_eval)
+target_include_directories(etac_passes SYSTEM PRIVATE ${LLVM_INCLUDE_DIRS})
+target_compile_definitions(etac_passes PRIVATE ${LLVM_DEFINITIONS})
+target_link_libraries(etac_passes PUBLIC etac_ir etac_eval PRIVATE LLVMSupport)

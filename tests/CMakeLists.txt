@@ -12,7 +12,6 @@ add_test(NAME onnx_conformance
          COMMAND onnx_conformance --expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/expected_failures.txt)
 
 # lit + FileCheck tests (tests/lit), reported through CTest.
-find_package(LLVM 14 REQUIRED CONFIG)
 set(ETAC_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with torch, onnx and numpy (Debian's)")
 set(LLVM_TOOLS_BINARY_DIR ${LLVM_TOOLS_BINARY_DIR})
 configure_file(lit/lit.site.cfg.py.in ${CMAKE_BINARY_DIR}/tests/lit/lit.site.cfg.py @ONLY)

@@ -114,8 +114,8 @@ Tensor loadExternal(const ::onnx::TensorProto &tp, DType dt, const std::vector<i
 }
 
 // Converts a TensorProto; `what` prefixes error messages. External data is
-// resolved through `ext`; with no resolver, external tensors become zeros of
-// the right type (after the same bounds checks are skipped: nothing is read).
+// resolved through `ext`; with no resolver, external tensors become
+// placeholders of the right type (nothing is read).
 Tensor tensorFromProto(const ::onnx::TensorProto &tp, const std::string &what, ExternalDataResolver *ext) {
   auto bad = [&](const std::string &msg) { fail(what, ": ", msg); };
   auto dt = dtypeFromOnnx(tp.data_type());
@@ -136,7 +136,7 @@ Tensor tensorFromProto(const ::onnx::TensorProto &tp, const std::string &what, E
     bad("byte size is beyond what can be stored");
 
   if (tp.data_location() == ::onnx::TensorProto::EXTERNAL) {
-    if (!ext) return Tensor(*dt, shape);
+    if (!ext) return Tensor::placeholder(*dt, shape);
     return loadExternal(tp, *dt, shape, nbytes, what, *ext);
   }
   Tensor t(*dt, shape);

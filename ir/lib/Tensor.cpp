@@ -1,5 +1,7 @@
 #include "etac/ir/Tensor.h"
 
+#include <sys/mman.h>
+
 #include <cmath>
 
 #include "etac/ir/DTypeDispatch.h"
@@ -88,6 +90,23 @@ Tensor::Tensor(DType dtype, std::vector<int64_t> shape, Uninitialized)
 
 Tensor::Tensor(DType dtype, std::vector<int64_t> shape) : Tensor(dtype, std::move(shape), Uninitialized{}) {
   std::memset(raw(), 0, nbytes());
+}
+
+Tensor Tensor::placeholder(DType dtype, std::vector<int64_t> shape) {
+  Tensor t;
+  t.dtype_ = dtype;
+  t.shape_ = std::move(shape);
+  t.numel_ = checkedNumel(t.shape_);
+  size_t bytes = 0;
+  check(!__builtin_mul_overflow(static_cast<size_t>(t.numel_), dtypeSize(dtype), &bytes), "tensor byte size overflows");
+  bytes += 8;  // non-null even when empty
+  // Untouched anonymous pages read as zeros and take no memory.
+  void *p = mmap(nullptr, bytes, PROT_READ, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
+  check(p != MAP_FAILED, "cannot map ", bytes, " bytes for a placeholder tensor");
+  t.owner_ = std::shared_ptr<const void>(p, [bytes](const void *q) { munmap(const_cast<void *>(q), bytes); });
+  t.data_ = p;
+  t.placeholder_ = true;
+  return t;
 }
 
 Tensor Tensor::fromBytes(DType dtype, std::vector<int64_t> shape, const void *bytes) {

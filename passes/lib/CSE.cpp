@@ -21,6 +21,11 @@ std::string keyOf(const Op &op) {
     k += name + "=";
     if (attrKind(a) == AttrKind::Tensor) {
       const Tensor &t = std::get<Tensor>(a);
+      // Unknown contents are equal to nothing: key them by the op's own value.
+      if (t.isPlaceholder()) {
+        k += "placeholder:" + op.output()->name;
+        continue;
+      }
       std::string_view bytes(static_cast<const char *>(t.raw()), t.nbytes());
       k += t.type().str() + "#" + std::to_string(std::hash<std::string_view>()(bytes));
     } else {

@@ -1,7 +1,8 @@
 // fold-constants: evaluates ops whose operands are all constants with the
 // reference evaluator and replaces them by Constant ops. Results much larger
 // than their operands (Expand of a scalar to a big mask, say) are left alone
-// so that folding never bloats the weights.
+// so that folding never bloats the weights, and placeholder weights (graph-only
+// import) are never folded: their values are unknown.
 #include "etac/eval/Evaluator.h"
 #include "etac/passes/Pass.h"
 
@@ -11,7 +12,11 @@ namespace {
 
 constexpr int64_t kAlwaysFoldElements = 4096;
 
-bool isConstant(const Value *v) { return !v || (v->producer && v->producer->kind == "Constant"); }
+// Absent operands count as constant; placeholder weights (unknown contents,
+// graph-only import) do not.
+bool isConstant(const Value *v) {
+  return !v || (v->producer && v->producer->kind == "Constant" && !v->producer->getTensor("value").isPlaceholder());
+}
 
 class FoldConstantsPass : public Pass {
  public:

@@ -27,7 +27,7 @@ P oneOf(std::vector<P> alternatives) {
 }
 
 bool allNear(const Tensor &t, double x, double tol) {
-  if (t.numel() == 0 || !isFloat(t.dtype())) return false;
+  if (t.numel() == 0 || !isFloat(t.dtype()) || t.isPlaceholder()) return false;
   for (int64_t i = 0; i < t.numel(); ++i)
     if (!(std::fabs(t.getDouble(i) - x) <= tol * std::max(1.0, std::fabs(x)))) return false;
   return true;

@@ -12,6 +12,7 @@ namespace {
 bool isConstantScalarEqualTo(const Value *v, double x) {
   if (!v || !v->producer || v->producer->kind != "Constant") return false;
   const Tensor &t = v->producer->getTensor("value");
+  if (t.isPlaceholder()) return false;  // unknown contents
   for (int64_t i = 0; i < t.numel(); ++i)
     if (t.getDouble(i) != x) return false;
   return t.numel() > 0;

@@ -16,8 +16,9 @@ constexpr int kMaxOpset = 17;
 
 struct ImportOptions {
   // Map external data files (read-only, lazily paged in). Off: external
-  // initializers become zero-filled placeholders of the right type, for
-  // analysing models whose weights are absent.
+  // initializers become placeholder tensors of the right type (contents
+  // unknown, never folded or merged; Tensor::placeholder), for analysing
+  // models whose weights are absent or too big to touch.
   bool loadExternalData = true;
 };
 

@@ -36,6 +36,12 @@ class Tensor {
   static Tensor scalar(DType dtype, double v);
   // Tensor holding a copy of `bytes` (nbytes of the type and shape).
   static Tensor fromBytes(DType dtype, std::vector<int64_t> shape, const void *bytes);
+  // A tensor whose contents are unknown: a weight of a graph-only import,
+  // never read. It reads as zeros (lazily mapped, so a 28 GB model costs no
+  // memory), and passes must neither fold it nor take two placeholders for
+  // equal. Copies (castTo, reshaped views) are ordinary tensors.
+  static Tensor placeholder(DType dtype, std::vector<int64_t> shape);
+  bool isPlaceholder() const { return placeholder_; }
 
   DType dtype() const { return dtype_; }
   const std::vector<int64_t> &shape() const { return shape_; }
@@ -75,6 +81,7 @@ class Tensor {
   int64_t numel_ = 0;
   std::shared_ptr<const void> owner_;
   const void *data_ = nullptr;
+  bool placeholder_ = false;
 };
 
 // Product of dims, failing loudly on negative dims or int64 overflow.
