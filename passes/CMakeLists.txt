@@ -5,9 +5,11 @@ add_library(etac_passes STATIC
   lib/CSE.cpp
   lib/FoldConstants.cpp
   lib/Simplify.cpp
+  lib/ShapeChains.cpp
   lib/Canonicalize.cpp
   lib/Pattern.cpp
   lib/Fuse.cpp
+  lib/FuseAttention.cpp
   lib/TestPasses.cpp)
 target_include_directories(etac_passes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                        PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)

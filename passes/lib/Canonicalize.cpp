@@ -1,5 +1,6 @@
 // canonicalize: the clean-up every export needs, to a fixed point: fold
-// constants, bypass no-op ops, merge duplicates, drop dead ops; then re-infer
+// constants, bypass no-op ops, replace shape chains by shape-free ops, merge
+// duplicates, drop dead ops; then re-infer
 // every type so that what folding learnt (static shapes) reaches the uses.
 #include "Simplify.h"
 #include "etac/ir/Verifier.h"
@@ -24,6 +25,7 @@ class CanonicalizePass : public Pass {
     for (int round = 0; round < kMaxRounds; ++round) {
       bool changed = fold->run(g);
       changed |= bypassNoOps(g);
+      changed |= replaceShapeChains(g);
       changed |= cse->run(g);
       changed |= dce->run(g);
       inferGraphTypes(g);

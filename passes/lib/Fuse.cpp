@@ -7,6 +7,8 @@
 //   fuse-silu     x * Sigmoid(x)
 //   fuse-linear   MatMul(x, W[K,N] constant) (+ b[N] constant)
 //   fuse-swiglu   Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd), after fuse-linear and fuse-silu
+//   fuse-layernorm (x - mean(x)) / sqrt(mean((x - mean(x))^2) + eps) * w (+ b), over the last axis,
+//                 into ONNX LayerNormalization (axis -1)
 #include <cmath>
 
 #include "Pattern.h"
@@ -86,6 +88,27 @@ std::vector<Rewrite> rmsNormRewrites() {
            }}};
 }
 
+// ---- fuse-layernorm ----
+
+std::vector<Rewrite> layerNormRewrites() {
+  P x = any("x", floatValue);
+  P centred = op("Sub", {x, op("ReduceMean", {x}, "", meanOverLastAxis)});
+  P square = oneOf({op("Pow", {centred, scalar(2.0)}), op("Mul", {centred, centred})});
+  P eps = constant("eps", [](const Tensor &t) { return t.numel() == 1 && isFloat(t.dtype()) && t.getDouble(0) >= 0; });
+  P normed = op("Div", {centred, op("Sqrt", {op("Add", {op("ReduceMean", {square}, "", meanOverLastAxis), eps})})});
+  P w = any("weight", [](const Value &v) { return rankIs(v, 1); });
+  P b = any("bias", [](const Value &v) { return rankIs(v, 1); });
+  auto build = [](bool bias) {
+    return [bias](const Match &m) -> std::optional<Replacement> {
+      Replacement r{"LayerNormalization", {m.value("x"), m.value("weight")},
+                    {{"axis", int64_t{-1}}, {"epsilon", m.tensor("eps").getDouble(0)}}};
+      if (bias) r.inputs.push_back(m.value("bias"));
+      return r;
+    };
+  };
+  return {{op("Add", {op("Mul", {normed, w}), b}), build(true)}, {op("Mul", {normed, w}), build(false)}};
+}
+
 // ---- fuse-gelu ----
 
 // x * p * 0.5 in the orders exporters write it.
@@ -131,6 +154,11 @@ std::unique_ptr<Pass> createFuseLinearPass() {
 std::unique_ptr<Pass> createFuseRMSNormPass() {
   return std::make_unique<FusePass>("fuse-rmsnorm", "Fuse x / sqrt(mean(x^2, -1) + eps) * weight into RMSNorm",
                                     rmsNormRewrites());
+}
+std::unique_ptr<Pass> createFuseLayerNormPass() {
+  return std::make_unique<FusePass>("fuse-layernorm",
+                                    "Fuse the decomposed layer norm over the last axis into LayerNormalization",
+                                    layerNormRewrites());
 }
 std::unique_ptr<Pass> createFuseGELUPass() {
   return std::make_unique<FusePass>("fuse-gelu", "Fuse the erf and tanh forms of GELU into GELU", geluRewrites());

@@ -1,7 +1,9 @@
 // Evaluator kernels of etac's fused ops (ir/lib/ops/Etac.cpp), computed
 // directly from their definitions; the matrix products go through Eigen.
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "KernelUtil.h"
 
@@ -114,6 +116,123 @@ Kernels swiGluKernel(const Op &op, const Args &in) {
   return {out};
 }
 
+// cos and sin of the RoPE angles [L, d]: f = float(pos) * inv_freq in f32,
+// repeated for both halves, as the export computes them (Cast, Mul, Concat,
+// Cos, Sin), so the fused op matches the unfused graph bit for bit.
+struct RopeTables {
+  std::vector<float> cos, sin;
+  int64_t d = 0;
+};
+
+RopeTables ropeTables(const Tensor &pos, const Tensor &invFreq, int64_t d) {
+  RopeTables t;
+  t.d = d;
+  int64_t len = pos.numel(), half = d / 2;
+  t.cos.resize(len * d);
+  t.sin.resize(len * d);
+  for (int64_t l = 0; l < len; ++l)
+    for (int64_t i = 0; i < half; ++i) {
+      float f = static_cast<float>(pos.data<int64_t>()[l]) * static_cast<float>(invFreq.getDouble(i));
+      t.cos[l * d + i] = t.cos[l * d + i + half] = std::cos(f);
+      t.sin[l * d + i] = t.sin[l * d + i + half] = std::sin(f);
+    }
+  return t;
+}
+
+// dst[0, d) = RoPE of src[0, d) (strided by `stride`) at sequence position l.
+template <typename T>
+void rotate(const T *src, int64_t stride, T *dst, int64_t l, const RopeTables &t) {
+  int64_t d = t.d, half = d / 2;
+  for (int64_t i = 0; i < d; ++i) {
+    T rot = i < half ? -src[(i + half) * stride] : src[(i - half) * stride];
+    dst[i] = src[i * stride] * static_cast<T>(t.cos[l * d + i]) + rot * static_cast<T>(t.sin[l * d + i]);
+  }
+}
+
+Kernels rotaryEmbeddingKernel(const Op &op, const Args &in) {
+  const Tensor &x = *in[0];
+  resultShapes(op, in);
+  int64_t d = x.shape().back(), len = x.dim(x.rank() - 2);
+  RopeTables t = ropeTables(*in[1], *in[2], d);
+  Tensor y(x.dtype(), x.shape());
+  dispatchFloat(x.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    for (int64_t r = 0; r < x.numel() / std::max<int64_t>(d, 1); ++r)
+      rotate(x.data<T>() + r * d, 1, y.data<T>() + r * d, r % len, t);
+  });
+  return {y};
+}
+
+// Per batch and head: softmax_j(scale q_i . k_j + mask) v_j, q and k rotated
+// first when positions are given; a causal op never looks at keys j > i.
+Kernels attentionKernel(const Op &op, const Args &in) {
+  const Tensor &q = *in[0], &k = *in[1], &v = *in[2];
+  const Tensor *mask = in.size() > 3 ? in[3] : nullptr;
+  bool rope = in.size() > 4 && in[4];
+  Tensor out(q.dtype(), resultShapes(op, in)[0]);
+  int64_t heads = op.getInt("heads"), causal = op.getInt("causal", 0);
+  double scale = op.getFloat("scale", 1.0);
+  int64_t batch = q.dim(0), lq = q.dim(1), lk = k.dim(1), dk = q.dim(2) / heads, dv = v.dim(2) / heads;
+  std::vector<int64_t> maskIndex;
+  if (mask) maskIndex = broadcastIndex(mask->shape(), {batch, heads, lq, lk});
+  RopeTables t;
+  if (rope) t = ropeTables(*in[4], *in[5], dk);
+  dispatchFloat(q.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    std::vector<T> qh(lq * dk), kh(lk * dk), s(lk);
+    for (int64_t b = 0; b < batch; ++b)
+      for (int64_t h = 0; h < heads; ++h) {
+        // This head's q and k rows, contiguous (and rotated).
+        const T *qb = q.data<T>() + b * lq * q.dim(2) + h * dk, *kb = k.data<T>() + b * lk * k.dim(2) + h * dk;
+        for (int64_t i = 0; i < lq; ++i)
+          for (int64_t e = 0; e < dk; ++e) qh[i * dk + e] = qb[i * q.dim(2) + e];
+        for (int64_t j = 0; j < lk; ++j)
+          for (int64_t e = 0; e < dk; ++e) kh[j * dk + e] = kb[j * k.dim(2) + e];
+        if (rope) {
+          std::vector<T> tmp(dk);
+          for (int64_t i = 0; i < lq; ++i) {
+            rotate(&qh[i * dk], 1, tmp.data(), i, t);
+            std::copy(tmp.begin(), tmp.end(), &qh[i * dk]);
+          }
+          for (int64_t j = 0; j < lk; ++j) {
+            rotate(&kh[j * dk], 1, tmp.data(), j, t);
+            std::copy(tmp.begin(), tmp.end(), &kh[j * dk]);
+          }
+        }
+        for (int64_t i = 0; i < lq; ++i) {
+          int64_t n = causal ? i + 1 : lk;
+          T max = -std::numeric_limits<T>::infinity();
+          for (int64_t j = 0; j < n; ++j) {
+            T dot = 0;
+            for (int64_t e = 0; e < dk; ++e) dot += qh[i * dk + e] * kh[j * dk + e];
+            s[j] = dot * static_cast<T>(scale);
+            if (mask) s[j] += mask->data<T>()[maskIndex[((b * heads + h) * lq + i) * lk + j]];
+            max = std::max(max, s[j]);
+          }
+          T sum = 0;
+          for (int64_t j = 0; j < n; ++j) {
+            // A row masked everywhere gives NaN, as the unfused softmax does.
+            s[j] = std::exp(s[j] - max);
+            sum += s[j];
+          }
+          T *dst = out.data<T>() + (b * lq + i) * v.dim(2) + h * dv;
+          for (int64_t e = 0; e < dv; ++e) dst[e] = 0;
+          for (int64_t j = 0; j < n; ++j) {
+            const T *vr = v.data<T>() + (b * lk + j) * v.dim(2) + h * dv;
+            for (int64_t e = 0; e < dv; ++e) dst[e] += s[j] / sum * vr[e];
+          }
+        }
+      }
+  });
+  return {out};
+}
+
+Kernels positionsKernel(const Op &op, const Args &in) {
+  Tensor out(DType::I64, resultShapes(op, in)[0]);
+  for (int64_t i = 0; i < out.numel(); ++i) out.data<int64_t>()[i] = i;
+  return {out};
+}
+
 }  // namespace
 
 }  // namespace eval
@@ -125,6 +244,9 @@ void registerEtacKernels(KernelRegistry &r) {
   r.add("GELU", geluKernel);
   r.add("SiLU", siluKernel);
   r.add("SwiGLU", swiGluKernel);
+  r.add("RotaryEmbedding", rotaryEmbeddingKernel);
+  r.add("Attention", attentionKernel);
+  r.add("Positions", positionsKernel);
 }
 
 }  // namespace etac

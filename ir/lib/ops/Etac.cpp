@@ -5,6 +5,11 @@
 //   GELU(x) {approximate}       x * Phi(x), "none" (erf) or "tanh"
 //   SiLU(x)                     x * sigmoid(x)
 //   SwiGLU(x, Wg, Wu, Wd)       Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd)
+//   RotaryEmbedding(x, pos, inv_freq)  RoPE of x[..., L, d] at positions pos[L]
+//   Attention(q, k, v, mask?, pos?, inv_freq?) {heads, scale, causal}
+//                               multi-head softmax(scale q k^T + mask) v, heads
+//                               split from the last axis; optional RoPE on q, k
+//   Positions(x) {axis}         0, 1, ..., x.dims[axis]-1 (i64)
 // Weights are stored [in, out], as the ETA-VLA export does.
 #include <string>
 #include <vector>
@@ -98,6 +103,89 @@ void inferSwiGLU(InferContext &c) {
   c.results.push_back(TensorType(x.dtype, linearDims(c, gate, 3, "down weight")));
 }
 
+// inv_freq f32[d/2] or [1, d/2] for heads of size d (an even dim).
+void requireInvFreq(InferContext &c, size_t i, const Dim &d) {
+  const TensorType &f = c.in(i);
+  if (!isFloat(f.dtype)) c.error("inv_freq must be floating-point, got " + f.str());
+  if (d.isConstant() && d.value() % 2) c.error("the rotated dim must be even, got " + d.str());
+  if (!f.ranked) return;
+  if (f.rank() == 2) mergeDims(f.dims[0], 1, c, "leading dim of inv_freq");
+  else if (f.rank() != 1) c.error("inv_freq must have rank 1 or 2, got " + f.str());
+  mergeDims(f.dims.back(), d.divExact(2), c, "inv_freq size (half the rotated dim)");
+}
+
+// positions i64[L].
+void requirePositions(InferContext &c, size_t i, const Dim &len) {
+  const TensorType &p = c.in(i);
+  if (p.dtype != DType::I64) c.error("positions must be i64, got " + p.str());
+  requireRank(c, i, 1, "positions");
+  if (p.ranked) mergeDims(p.dims[0], len, c, "positions length");
+}
+
+void inferRotaryEmbedding(InferContext &c) {
+  const TensorType &x = c.in(0);
+  if (!isFloat(x.dtype)) c.error("x must be floating-point, got " + x.str());
+  if (x.ranked && x.rank() < 2) c.error("x must have rank >= 2, got " + x.str());
+  Dim len = x.ranked ? x.dims[x.rank() - 2] : Dim::unknown(), d = x.ranked ? x.dims.back() : Dim::unknown();
+  requirePositions(c, 1, len);
+  requireInvFreq(c, 2, d);
+  result(c, x);
+}
+
+// q [B, Lq, H*dk], k [B, Lk, H*dk], v [B, Lk, H*dv] -> [B, Lq, H*dv].
+void inferAttention(InferContext &c) {
+  int64_t heads = c.op.getInt("heads");
+  int64_t causal = c.op.getInt("causal", 0);
+  if (heads < 1) c.error("heads must be positive, got " + str(heads));
+  if (causal != 0 && causal != 1) c.error("causal must be 0 or 1, got " + str(causal));
+  if (c.has(4) != c.has(5)) c.error("positions and inv_freq go together");
+  requireSameDType(c, 0, 3);
+  if (c.has(3)) requireSameDType(c, 0, 4);
+  for (size_t i = 0; i < 3; ++i) {
+    if (!isFloat(c.in(i).dtype)) c.error("operand " + str(i) + " must be floating-point, got " + c.in(i).str());
+    requireRank(c, i, 3, i == 0 ? "q" : i == 1 ? "k" : "v");
+  }
+  const TensorType &q = c.in(0), &k = c.in(1), &v = c.in(2);
+  if (!q.ranked || !k.ranked || !v.ranked) return result(c, TensorType::unranked(q.dtype));
+  auto perHead = [&](const Dim &e, const char *what) {
+    if (e.isConstant() && e.value() % heads)
+      c.error(std::string(what) + " size " + e.str() + " is not divisible by " + str(heads) + " heads");
+    return e.divExact(heads);
+  };
+  Dim b = mergeDims(mergeDims(q.dims[0], k.dims[0], c, "batch of q and k"), v.dims[0], c, "batch of v");
+  Dim lq = q.dims[1], lk = mergeDims(k.dims[1], v.dims[1], c, "key length of k and v");
+  mergeDims(q.dims[2], k.dims[2], c, "feature size of q and k");
+  Dim dk = perHead(q.dims[2], "q");
+  perHead(v.dims[2], "v");
+  if (causal || c.has(4)) lq = lk = mergeDims(lq, lk, c, "query and key lengths (causal or RoPE)");
+  if (c.has(3) && c.in(3).ranked) {
+    std::vector<Dim> full = {b, Dim(heads), lq, lk};
+    if (c.in(3).rank() > 4) c.error("mask must have rank <= 4, got " + c.in(3).str());
+    // Each mask dim (aligned from the right) is 1 or the full one.
+    const std::vector<Dim> &m = c.in(3).dims;
+    for (size_t i = 0; i < m.size(); ++i)
+      if (m[i] != Dim(1)) mergeDims(m[i], full[4 - m.size() + i], c, "mask dim broadcast to [B, H, Lq, Lk]");
+  }
+  if (c.has(4)) {
+    requirePositions(c, 4, lq);
+    requireInvFreq(c, 5, dk);
+  }
+  result(c, TensorType(q.dtype, {b, lq, v.dims[2]}));
+}
+
+void inferPositions(InferContext &c) {
+  const TensorType &x = c.in(0);
+  if (!x.ranked) return result(c, TensorType(DType::I64, {Dim::unknown()}));
+  int64_t axis = normAxis(c, c.op.getInt("axis"), static_cast<int64_t>(x.rank()));
+  Dim n = x.dims[axis];
+  result(c, TensorType(DType::I64, {n}));
+  if (n.isConstant() && n.value() <= kMaxShapeValueElements) {
+    ShapeValue v;
+    for (int64_t i = 0; i < n.value(); ++i) v.push_back(i);
+    c.setResultValue(0, v);
+  }
+}
+
 }  // namespace
 
 void registerEtacOps(OpRegistry &r) {
@@ -127,6 +215,32 @@ void registerEtacOps(OpRegistry &r) {
          {},
          inferSwiGLU,
          "the LLaMA MLP: Linear(SiLU(Linear(x, Wgate)) * Linear(x, Wup), Wdown), no biases"});
+  r.add({"RotaryEmbedding",
+         3,
+         3,
+         1,
+         1,
+         {},
+         inferRotaryEmbedding,
+         "RoPE of x[..., L, d] at positions[L]: x*cos(e) + rotate_half(x)*sin(e), e = concat(f, f), "
+         "f = pos * inv_freq[d/2]"});
+  r.add({"Attention",
+         3,
+         6,
+         1,
+         1,
+         {{"heads", AttrKind::Int, true}, {"scale", AttrKind::Float, true}, {"causal", AttrKind::Int}},
+         inferAttention,
+         "multi-head softmax(scale * q k^T + mask) v over q[B,Lq,H*dk], k[B,Lk,H*dk], v[B,Lk,H*dv]; "
+         "optional additive mask, causal, RoPE (positions, inv_freq) on q and k"});
+  r.add({"Positions",
+         1,
+         1,
+         1,
+         1,
+         {{"axis", AttrKind::Int, true}},
+         inferPositions,
+         "i64 0, 1, ..., x.dims[axis]-1"});
 }
 
 }  // namespace etac

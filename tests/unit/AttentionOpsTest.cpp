@@ -1,0 +1,177 @@
+// RotaryEmbedding, Attention and Positions (ir/lib/ops/Etac.cpp): type
+// functions, and kernels against a naive reference written here from the
+// definitions (double accumulation, one head at a time), at odd sizes.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "OpTestUtil.h"
+
+using namespace etac;
+using namespace etac::test;
+
+namespace {
+
+// Naive RoPE of one row x[0, d) at position p, in float like the export.
+std::vector<double> ropeRow(const float *x, int64_t d, int64_t p, const float *invFreq) {
+  std::vector<double> y(d);
+  int64_t half = d / 2;
+  for (int64_t i = 0; i < d; ++i) {
+    float angle = static_cast<float>(p) * invFreq[i % half];
+    double rot = i < half ? -x[i + half] : x[i - half];
+    y[i] = x[i] * std::cos(angle) + rot * std::sin(angle);
+  }
+  return y;
+}
+
+struct AttnCase {
+  int64_t b, lq, lk, h, dk, dv;
+  bool causal, rope, mask;
+};
+
+// softmax(scale q k^T + mask) v per batch and head, from the definition.
+std::vector<double> naiveAttention(const AttnCase &c, const Tensor &q, const Tensor &k, const Tensor &v,
+                                   const Tensor *mask, const Tensor *pos, const Tensor *invFreq, double scale) {
+  std::vector<double> out(c.b * c.lq * c.h * c.dv);
+  const float *Q = q.data<float>(), *K = k.data<float>(), *V = v.data<float>();
+  for (int64_t b = 0; b < c.b; ++b)
+    for (int64_t h = 0; h < c.h; ++h)
+      for (int64_t i = 0; i < c.lq; ++i) {
+        const float *qi = Q + (b * c.lq + i) * c.h * c.dk + h * c.dk;
+        std::vector<double> qr(qi, qi + c.dk);
+        if (c.rope) qr = ropeRow(qi, c.dk, pos->data<int64_t>()[i], invFreq->data<float>());
+        std::vector<double> s(c.lk);
+        double max = -INFINITY;
+        for (int64_t j = 0; j < c.lk; ++j) {
+          const float *kj = K + (b * c.lk + j) * c.h * c.dk + h * c.dk;
+          std::vector<double> kr(kj, kj + c.dk);
+          if (c.rope) kr = ropeRow(kj, c.dk, pos->data<int64_t>()[j], invFreq->data<float>());
+          double dot = 0;
+          for (int64_t e = 0; e < c.dk; ++e) dot += qr[e] * kr[e];
+          s[j] = scale * dot;
+          if (mask) s[j] += mask->data<float>()[i * c.lk + j];  // mask [Lq, Lk]
+          if (c.causal && j > i) s[j] = -INFINITY;
+          max = std::max(max, s[j]);
+        }
+        double sum = 0;
+        for (double &x : s) sum += x = std::exp(x - max);
+        for (int64_t e = 0; e < c.dv; ++e) {
+          double acc = 0;
+          for (int64_t j = 0; j < c.lk; ++j) acc += s[j] / sum * V[(b * c.lk + j) * c.h * c.dv + h * c.dv + e];
+          out[(b * c.lq + i) * c.h * c.dv + h * c.dv + e] = acc;
+        }
+      }
+  return out;
+}
+
+void expectMatches(const Tensor &t, const std::vector<double> &ref, double tol = 1e-5) {
+  ASSERT_EQ(static_cast<size_t>(t.numel()), ref.size());
+  for (size_t i = 0; i < ref.size(); ++i) EXPECT_NEAR(t.data<float>()[i], ref[i], tol) << "element " << i;
+}
+
+Tensor invFreqOf(int64_t d) {
+  Floats f;
+  for (int64_t i = 0; i < d / 2; ++i) f.push_back(static_cast<float>(std::pow(10000.0, -2.0 * i / d)));
+  return f32s({d / 2}, f);
+}
+
+TEST(AttentionOps, TypeFunctions) {
+  Dim n = sym("n"), L = sym("n") + 96;
+  EXPECT_EQ(infer("RotaryEmbedding", {f32({1, 4, L, 32}), i64({L}), f32({16})}), "f32[1,4,n+96,32]");
+  EXPECT_EQ(infer("RotaryEmbedding", {f32({n, 6}), i64({n}), f32({1, 3})}), "f32[n,6]");
+  EXPECT_TRUE(mentions(rejection("RotaryEmbedding", {f32({5, 7}), i64({5}), f32({3})}), "even"));
+  EXPECT_TRUE(mentions(rejection("RotaryEmbedding", {f32({5, 8}), i64({5}), f32({3})}), "inv_freq size"));
+  EXPECT_TRUE(mentions(rejection("RotaryEmbedding", {f32({5, 8}), i64({4}), f32({4})}), "positions length"));
+  EXPECT_TRUE(mentions(rejection("RotaryEmbedding", {f32({8}), i64({8}), f32({4})}), "rank >= 2"));
+
+  Attrs a = {{"heads", int64_t{4}}, {"scale", 0.25}};
+  EXPECT_EQ(infer("Attention", {f32({1, L, 128}), f32({1, L, 128}), f32({1, L, 64})}, a), "f32[1,n+96,64]");
+  EXPECT_EQ(infer("Attention", {f32({2, 8, 64}), f32({2, L, 64}), f32({2, L, 64}), f32({1, 4, 8, L})}, a),
+            "f32[2,8,64]");
+  Attrs causal = {{"heads", int64_t{4}}, {"scale", 0.25}, {"causal", int64_t{1}}};
+  EXPECT_EQ(infer("Attention", {f32({1, L, 128}), f32({1, L, 128}), f32({1, L, 128}), std::nullopt, i64({L}),
+                                f32({16})},
+                  causal),
+            "f32[1,n+96,128]");
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 60}), f32({1, 8, 60}), f32({1, 8, 60})},
+                                 {{"heads", int64_t{7}}, {"scale", 1.0}}),
+                       "divisible"));
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 9, 64}), f32({1, 9, 64})}, causal),
+                       "query and key lengths"));
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 32}), f32({1, 8, 64})}, a),
+                       "feature size"));
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64}), f32({3, 8, 8})},
+                                 a),
+                       "mask"));
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64}), std::nullopt,
+                                               i64({8})},
+                                 a),
+                       "go together"));
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64})},
+                                 {{"heads", int64_t{4}}}),
+                       "scale"));
+
+  EXPECT_EQ(infer("Positions", {f32({1, L, 8})}, {{"axis", int64_t{1}}}), "i64[n+96]");
+  EXPECT_EQ(infer("Positions", {f32({3, 5})}, {{"axis", int64_t{-1}}}), "i64[5]");
+  EXPECT_TRUE(mentions(rejection("Positions", {f32({3, 5})}, {{"axis", int64_t{2}}}), "axis"));
+}
+
+TEST(AttentionOps, RotaryEmbeddingMatchesNaive) {
+  for (int64_t d : {2, 6, 10}) {
+    int64_t rows = 3, len = 5;  // x [3, 5, d], odd sizes
+    Tensor x = randn({rows, len, d}, 11 + d), inv = invFreqOf(d), pos = i64s({0, 1, 2, 3, 7});
+    Tensor y = runOne("RotaryEmbedding", {&x, &pos, &inv});
+    std::vector<double> ref;
+    for (int64_t r = 0; r < rows * len; ++r) {
+      std::vector<double> row = ropeRow(x.data<float>() + r * d, d, pos.data<int64_t>()[r % len], inv.data<float>());
+      ref.insert(ref.end(), row.begin(), row.end());
+    }
+    expectMatches(y, ref);
+    Tensor inv2 = inv.reshaped({1, d / 2});  // the [1, d/2] spelling
+    expectClose(runOne("RotaryEmbedding", {&x, &pos, &inv2}), y, 0);
+  }
+}
+
+TEST(AttentionOps, AttentionMatchesNaive) {
+  const std::vector<AttnCase> cases = {
+      {1, 5, 5, 1, 3, 3, false, false, false}, {2, 3, 7, 3, 5, 2, false, false, true},
+      {1, 7, 7, 2, 4, 3, true, false, false},  {2, 5, 5, 3, 6, 5, true, true, false},
+      {1, 6, 6, 2, 2, 4, false, true, true},
+  };
+  uint64_t seed = 100;
+  for (const AttnCase &c : cases) {
+    SCOPED_TRACE(testing::Message() << "b" << c.b << " lq" << c.lq << " lk" << c.lk << " h" << c.h << " causal"
+                                    << c.causal << " rope" << c.rope << " mask" << c.mask);
+    Tensor q = randn({c.b, c.lq, c.h * c.dk}, ++seed), k = randn({c.b, c.lk, c.h * c.dk}, ++seed),
+           v = randn({c.b, c.lk, c.h * c.dv}, ++seed), mask = randn({c.lq, c.lk}, ++seed);
+    Tensor pos = i64s(std::vector<int64_t>(c.lq)), inv = invFreqOf(c.dk);
+    for (int64_t i = 0; i < c.lq; ++i) pos.data<int64_t>()[i] = 2 * i + 1;
+    double scale = 1 / std::sqrt(static_cast<double>(c.dk));
+    Attrs attrs = {{"heads", c.h}, {"scale", scale}, {"causal", int64_t{c.causal}}};
+    std::vector<const Tensor *> ins = {&q, &k, &v, c.mask ? &mask : nullptr};
+    if (c.rope) ins.insert(ins.end(), {&pos, &inv});
+    while (!ins.back()) ins.pop_back();
+    Tensor y = runOne("Attention", ins, attrs);
+    expectMatches(y, naiveAttention(c, q, k, v, c.mask ? &mask : nullptr, &pos, &inv, scale));
+  }
+}
+
+TEST(AttentionOps, CausalMatchesMinusInfMask) {
+  // causal=1 is the additive mask -inf above the diagonal.
+  Tensor q = randn({1, 4, 6}, 1), k = randn({1, 4, 6}, 2), v = randn({1, 4, 6}, 3);
+  Tensor mask(DType::F32, {4, 4});
+  for (int64_t i = 0; i < 4; ++i)
+    for (int64_t j = i + 1; j < 4; ++j) mask.data<float>()[i * 4 + j] = -INFINITY;
+  Attrs a = {{"heads", int64_t{2}}, {"scale", 0.5}};
+  Attrs c = {{"heads", int64_t{2}}, {"scale", 0.5}, {"causal", int64_t{1}}};
+  expectClose(runOne("Attention", {&q, &k, &v}, c), runOne("Attention", {&q, &k, &v, &mask}, a), 1e-6);
+}
+
+TEST(AttentionOps, Positions) {
+  Tensor x = randn({2, 3, 5}, 1);
+  EXPECT_EQ(values<int64_t>(runOne("Positions", {&x}, {{"axis", int64_t{2}}})), (std::vector<int64_t>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(values<int64_t>(runOne("Positions", {&x}, {{"axis", int64_t{-2}}})), (std::vector<int64_t>{0, 1, 2}));
+}
+
+}  // namespace
