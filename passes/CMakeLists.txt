@@ -5,9 +5,11 @@ add_library(etac_passes STATIC
   lib/CSE.cpp
   lib/FoldConstants.cpp
   lib/Simplify.cpp
+  lib/ShapeChains.cpp
   lib/Canonicalize.cpp
   lib/Pattern.cpp
   lib/Fuse.cpp
+  lib/FuseAttention.cpp
   lib/CostModel.cpp
   lib/TokenLayout.cpp
   lib/TestPasses.cpp)
