@@ -8,7 +8,8 @@ add_library(etac_passes STATIC
   lib/Canonicalize.cpp
   lib/Pattern.cpp
   lib/Fuse.cpp
-  lib/TestPasses.cpp)
+  lib/TestPasses.cpp
+  lib/IlsaSpec.cpp)
 target_include_directories(etac_passes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                        PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 target_link_libraries(etac_passes PUBLIC etac_ir etac_eval)

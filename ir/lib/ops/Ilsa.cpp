@@ -1,0 +1,271 @@
+// ILSA ops (family Ilsa): the paper's Intra-LLM Sparse Aggregator as ops that
+// a pass inserts at an LLM decoder layer (semantics: models/README.md, "ILSA
+// reference"). L is the current sequence length, `positions` the original
+// position id of each current position; its view comes from the static
+// `visual_segments` attribute (etac/ir/Ilsa.h). All scoring is float32.
+//   ILSAAnchors(h[1,L,D], positions[L]) {visual_segments} -> bool[L]
+//       Stage 0: text anchors.
+//   ILSAScore(q[1,L,H*d], k[1,L,H*d], anchors[L]) {heads, scale} -> f32[L]
+//       Stage 1: RoPE-free, mask-free attention of the anchor rows.
+//   ILSAProbeScore(q, k, positions, inv_freq) {heads, scale, visual_segments} -> f32[L]
+//       fastv: causal RoPE'd attention of the last text position.
+//   ILSASelect(score[L]?, h[1,L,D], positions[L]) {visual_segments, visual,
+//              prune, recycle, strategy, seed} -> i64[L - visual + kept]
+//       the kept positions, ascending.
+#include "etac/ir/Ilsa.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "OpUtil.h"
+#include "etac/ir/Error.h"
+
+namespace etac {
+
+int64_t ilsaFloorFrac(double frac, int64_t n) {
+  return static_cast<int64_t>(std::floor(frac * static_cast<double>(n) + 1e-9));
+}
+
+IlsaBudget ilsaBudget(double prune, double recycle, int64_t visual) {
+  int64_t kept = visual - ilsaFloorFrac(prune, visual);
+  int64_t kRec = ilsaFloorFrac(recycle, kept);
+  return {kept, kept - kRec, kRec};
+}
+
+std::vector<int64_t> ilsaSplitBudget(int64_t total, const std::vector<int64_t> &counts) {
+  int64_t n = 0;
+  for (int64_t c : counts) n += c;
+  check(n > 0, "internal: ILSA budget split over no tokens");
+  std::vector<int64_t> base, order;
+  int64_t given = 0;
+  for (size_t v = 0; v < counts.size(); ++v) {
+    base.push_back(total * counts[v] / n);
+    given += base.back();
+    order.push_back(static_cast<int64_t>(v));
+  }
+  // Largest remainder first; stable, so equal remainders keep the lower view first.
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int64_t a, int64_t b) { return total * counts[a] % n > total * counts[b] % n; });
+  for (int64_t i = 0; i < total - given; ++i) ++base[order[i]];
+  return base;
+}
+
+const std::vector<std::string> &ilsaStrategies() {
+  static const std::vector<std::string> s = {"ilsa", "topk-only", "random", "per-view", "fastv"};
+  return s;
+}
+
+bool isIlsaStrategy(const std::string &s) {
+  const auto &all = ilsaStrategies();
+  return std::find(all.begin(), all.end(), s) != all.end();
+}
+
+bool ilsaStrategyUsesScore(const std::string &s) {
+  return s != "random";
+}
+
+std::vector<IlsaSegment> parseVisualSegments(const std::vector<int64_t> &a) {
+  check(a.size() % 3 == 0, "has ", a.size(), " values, expected [offset, length, view] triples");
+  std::vector<IlsaSegment> segs;
+  for (size_t i = 0; i < a.size(); i += 3) {
+    IlsaSegment s{a[i], a[i + 1], a[i + 2]};
+    size_t n = i / 3;
+    check(s.offset >= 0, "segment ", n, " has a negative offset ", s.offset);
+    check(s.length >= 1, "segment ", n, " has length ", s.length, ", expected at least 1");
+    check(s.view >= 0, "segment ", n, " has view ", s.view, ", expected at least 0");
+    // Ascending and disjoint, as the exporter lists them (sequence order):
+    // then a position's view is unambiguous.
+    check(segs.empty() || segs.back().offset + segs.back().length <= s.offset, "segment ", n, " (offset ",
+          s.offset, ") overlaps or precedes the one before it");
+    segs.push_back(s);
+  }
+  return segs;
+}
+
+int64_t ilsaViewOf(const std::vector<IlsaSegment> &segs, int64_t pos) {
+  // A handful of segments: a linear scan is clear and fast enough.
+  for (const IlsaSegment &s : segs)
+    if (pos >= s.offset && pos < s.offset + s.length) return s.view;
+  return -1;
+}
+
+namespace {
+
+using namespace ops;
+using Dims = std::vector<Dim>;
+
+// Operand i must be ranked, of `dt` and rank `rank`.
+const TensorType &operand(InferContext &c, size_t i, DType dt, size_t rank, const std::string &what) {
+  const TensorType &t = c.in(i);
+  if (t.dtype != dt || !t.ranked || t.rank() != rank)
+    c.error(what + " must be " + dtypeName(dt) + " of rank " + str(static_cast<int64_t>(rank)) + ", got " +
+            t.str());
+  return t;
+}
+
+// Two sequence lengths that must be equal. Beyond mergeDims (which rejects
+// only differing constants), text_len+63 against text_len+96 can never be
+// equal either: a mix-up of the sequences before and after a selection.
+Dim sameLength(InferContext &c, const Dim &a, const Dim &b, const std::string &what) {
+  Dim diff = a - b;
+  if (!a.isUnknown() && !b.isUnknown() && diff.isConstant() && diff.value() != 0)
+    c.error(what + " differ: " + a.str() + " and " + b.str());
+  return mergeDims(a, b, c, what);
+}
+
+// A [1, L, X] activation (h, q or k): its dims.
+const Dims &sequence3(InferContext &c, size_t i, const std::string &what) {
+  const Dims &d = operand(c, i, DType::F32, 3, what).dims;
+  mergeDims(d[0], Dim(1), c, "batch of " + what + " (ILSA runs on batch 1)");
+  return d;
+}
+
+std::vector<IlsaSegment> segments(InferContext &c) {
+  try {
+    return parseVisualSegments(c.op.getInts("visual_segments"));
+  } catch (const Error &e) {
+    c.error(std::string("visual_segments ") + e.what());
+  }
+}
+
+// Total visual positions the layout has room for.
+int64_t capacity(const std::vector<IlsaSegment> &segs) {
+  int64_t n = 0;
+  for (const IlsaSegment &s : segs) n += s.length;
+  return n;
+}
+
+// heads >= 1 dividing the width E of q and k; the width of a head.
+Dim headDim(InferContext &c, const Dim &width) {
+  int64_t heads = c.op.getInt("heads");
+  if (heads < 1) c.error("heads must be at least 1, got " + str(heads));
+  if (width.isConstant() && width.value() % heads != 0)
+    c.error("q/k width " + width.str() + " is not a multiple of heads = " + str(heads));
+  return width.isConstant() ? Dim(width.value() / heads) : Dim::unknown();
+}
+
+void requireScale(InferContext &c) {
+  double s = c.op.getFloat("scale", 0.0);
+  if (!std::isfinite(s) || s <= 0) c.error("scale must be finite and positive, got " + std::to_string(s));
+}
+
+void inferAnchors(InferContext &c) {
+  segments(c);
+  const Dims &h = sequence3(c, 0, "h");
+  Dim L = sameLength(c, h[1], operand(c, 1, DType::I64, 1, "positions").dims[0],
+                     "sequence length of h and positions");
+  result(c, TensorType(DType::Bool, {L}));
+}
+
+void inferScore(InferContext &c) {
+  const Dims &q = sequence3(c, 0, "q"), &k = sequence3(c, 1, "k");
+  Dim L = sameLength(c, q[1], k[1], "sequence length of q and k");
+  L = sameLength(c, L, operand(c, 2, DType::Bool, 1, "anchors").dims[0], "sequence length of q and anchors");
+  headDim(c, mergeDims(q[2], k[2], c, "width of q and k"));
+  requireScale(c);
+  result(c, TensorType(DType::F32, {L}));
+}
+
+void inferProbeScore(InferContext &c) {
+  segments(c);
+  const Dims &q = sequence3(c, 0, "q"), &k = sequence3(c, 1, "k");
+  Dim L = sameLength(c, q[1], k[1], "sequence length of q and k");
+  L = sameLength(c, L, operand(c, 2, DType::I64, 1, "positions").dims[0],
+                 "sequence length of q and positions");
+  Dim d = headDim(c, mergeDims(q[2], k[2], c, "width of q and k"));
+  if (d.isConstant() && d.value() % 2 != 0)
+    c.error("head width " + d.str() + " must be even for rotate-half RoPE");
+  // inv_freq: [d/2], or [1, d/2] as the model's llm.rope_inv_freq buffer is.
+  const TensorType &f = c.in(3);
+  if (f.dtype != DType::F32 || !f.ranked || f.rank() < 1 || f.rank() > 2)
+    c.error("inv_freq must be f32 [d/2] or [1, d/2], got " + f.str());
+  if (f.rank() == 2) mergeDims(f.dims[0], Dim(1), c, "leading dim of inv_freq");
+  if (d.isConstant()) mergeDims(f.dims.back(), Dim(d.value() / 2), c, "inv_freq size (half the head width)");
+  requireScale(c);
+  result(c, TensorType(DType::F32, {L}));
+}
+
+void inferSelect(InferContext &c) {
+  if (c.numInputs() != 3)
+    c.error("expects 3 operands (score or _, h, positions), got " + str(static_cast<int64_t>(c.numInputs())));
+  std::vector<IlsaSegment> segs = segments(c);
+  std::string strategy = c.op.getString("strategy", "");
+  if (!isIlsaStrategy(strategy)) {
+    std::string all;
+    for (const std::string &s : ilsaStrategies()) all += (all.empty() ? "" : ", ") + s;
+    c.error("unknown strategy \"" + strategy + "\" (expected one of " + all + ")");
+  }
+  const Dims &h = sequence3(c, 1, "h");
+  Dim L = sameLength(c, h[1], operand(c, 2, DType::I64, 1, "positions").dims[0],
+                     "sequence length of h and positions");
+  if (ilsaStrategyUsesScore(strategy)) {
+    if (!c.has(0)) c.error("strategy \"" + strategy + "\" needs the score operand");
+    L = sameLength(c, L, operand(c, 0, DType::F32, 1, "score").dims[0], "sequence length of score and h");
+  } else if (c.has(0)) {
+    c.error("strategy \"random\" takes no score (pass _)");
+  }
+  double prune = c.op.getFloat("prune", -1), recycle = c.op.getFloat("recycle", 0.1);
+  if (!(prune >= 0 && prune <= 1)) c.error("prune must be in [0, 1], got " + std::to_string(prune));
+  if (!(recycle >= 0 && recycle <= 1)) c.error("recycle must be in [0, 1], got " + std::to_string(recycle));
+  int64_t V = c.op.getInt("visual");
+  if (V < 0) c.error("visual must not be negative, got " + str(V));
+  if (V > capacity(segs))
+    c.error("visual = " + str(V) + " exceeds the " + str(capacity(segs)) + " positions of visual_segments");
+  // Every symbol is at least 1; a sequence that may hold fewer than V
+  // positions is a wiring mistake, not something to find at run time.
+  if (!L.isUnknown() && !provablyLE(Dim(V), L))
+    c.error("visual = " + str(V) + " exceeds the sequence length " + L.str());
+  IlsaBudget b = ilsaBudget(prune, recycle, V);
+  result(c, TensorType(DType::I64, {L.isUnknown() ? L : L - Dim(V - b.kept)}));
+}
+
+}  // namespace
+
+void registerIlsaOps(OpRegistry &r) {
+  r.add({"ILSAAnchors",
+         2,
+         2,
+         1,
+         1,
+         {{"visual_segments", AttrKind::Ints, true}},
+         inferAnchors,
+         "ILSA stage 0: text positions whose mean softmax(H_V H_T^T) share exceeds the mean"});
+  r.add({"ILSAScore",
+         3,
+         3,
+         1,
+         1,
+         {{"heads", AttrKind::Int, true}, {"scale", AttrKind::Float, true}},
+         inferScore,
+         "ILSA stage 1: per position, mean over heads and anchors of softmax(scale q_a k^T), no RoPE, no "
+         "mask"});
+  r.add({"ILSAProbeScore",
+         4,
+         4,
+         1,
+         1,
+         {{"heads", AttrKind::Int, true},
+          {"scale", AttrKind::Float, true},
+          {"visual_segments", AttrKind::Ints, true}},
+         inferProbeScore,
+         "ILSA fastv score: head-mean causal RoPE'd attention row of the last text position"});
+  // Score is the optional first operand ("random" has none); its count is
+  // checked by the type function, as the registry's minimum would require it.
+  r.add({"ILSASelect",
+         0,
+         3,
+         1,
+         1,
+         {{"visual_segments", AttrKind::Ints, true},
+          {"visual", AttrKind::Int, true},
+          {"prune", AttrKind::Float, true},
+          {"recycle", AttrKind::Float},
+          {"strategy", AttrKind::String, true},
+          {"seed", AttrKind::Int}},
+         inferSelect,
+         "ILSA selection: the kept positions (ascending) for a strategy and budget"});
+}
+
+}  // namespace etac
