@@ -10,6 +10,7 @@ add_library(etac_ir STATIC
   lib/Printer.cpp
   lib/Parser.cpp
   lib/Dot.cpp
+  lib/Outline.cpp
   ${ETAC_OP_DEFS})
 target_include_directories(etac_ir PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 

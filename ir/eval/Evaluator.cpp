@@ -35,12 +35,13 @@ namespace {
 bool isHalf(DType t) { return t == DType::F16 || t == DType::BF16; }
 
 // Kernels compute f16/bf16 in f32: widen the operands, narrow the results the
-// op declares as half. Cast and CastLike convert between types themselves.
+// op declares as half. Cast and CastLike convert between types themselves;
+// an op with regions passes its operands to a body typed as they are.
 std::vector<Tensor> runKernel(const Kernel &k, const Op &op, const std::vector<const Tensor *> &in) {
   bool anyHalf = false;
   for (const Tensor *t : in) anyHalf |= t && isHalf(t->dtype());
   for (const Value *v : op.outputs) anyHalf |= isHalf(v->type.dtype);
-  if (!anyHalf || op.kind == "Cast" || op.kind == "CastLike") return k(op, in);
+  if (!anyHalf || op.kind == "Cast" || op.kind == "CastLike" || !op.regions.empty()) return k(op, in);
 
   std::vector<Tensor> widened(in.size());
   std::vector<const Tensor *> args(in.size(), nullptr);

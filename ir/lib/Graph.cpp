@@ -15,6 +15,9 @@ const char *attrKindName(AttrKind k) {
   return names[static_cast<int>(k)];
 }
 
+Op::Op() = default;
+Op::~Op() = default;
+
 std::string Op::describe() const {
   std::string s = kind;
   if (!outputs.empty() && outputs[0]) s += " %" + outputs[0]->name;
@@ -173,6 +176,24 @@ size_t Graph::eraseDeadOps() {
   return erased;
 }
 
+void Graph::eraseOps(const std::set<const Op *> &doomed) {
+  std::set<const Value *> dead;
+  for (const auto &op : ops_)
+    if (doomed.count(op.get())) dead.insert(op->outputs.begin(), op->outputs.end());
+  for (const auto &op : ops_) {
+    if (doomed.count(op.get())) continue;
+    for (const Value *in : op->inputs)
+      check(!in || !dead.count(in), "internal: erasing %", in ? in->name : "", " still read by ", op->describe());
+  }
+  for (const Value *v : outputs) check(!dead.count(v), "internal: erasing graph output %", v->name);
+  std::erase_if(ops_, [&](const std::unique_ptr<Op> &op) { return doomed.count(op.get()) != 0; });
+  std::erase_if(values_, [&](const std::unique_ptr<Value> &v) {
+    if (!dead.count(v.get())) return false;
+    byName_.erase(v->name);
+    return true;
+  });
+}
+
 void Graph::topoSort() {
   std::unordered_map<const Op *, size_t> index;
   for (size_t i = 0; i < ops_.size(); ++i) index[ops_[i].get()] = i;
@@ -203,6 +224,67 @@ void Graph::topoSort() {
       if (ops_[i]) fail("the graph has a cycle through ", ops_[i]->describe());
   }
   ops_ = std::move(sorted);
+}
+
+Op *cloneOp(Graph &dst, const Op &op, ValueMap &map, const Op *before) {
+  std::vector<Value *> ins;
+  for (const Value *in : op.inputs) {
+    if (!in) {
+      ins.push_back(nullptr);
+      continue;
+    }
+    auto it = map.find(in);
+    check(it != map.end(), "internal: cloning ", op.describe(), ": operand %", in->name, " has no copy");
+    ins.push_back(it->second);
+  }
+  std::vector<std::pair<std::string, TensorType>> outs;
+  for (const Value *v : op.outputs) outs.push_back({v->name, v->type});
+  Op *copy = dst.addOp(op.kind, std::move(ins), op.attrs, outs, before);
+  for (size_t i = 0; i < op.outputs.size(); ++i) {
+    copy->outputs[i]->shapeValue = op.outputs[i]->shapeValue;
+    map[op.outputs[i]] = copy->outputs[i];
+  }
+  for (const auto &r : op.regions) copy->regions.push_back(cloneGraph(*r));
+  return copy;
+}
+
+std::unique_ptr<Graph> cloneGraph(const Graph &g) {
+  auto copy = std::make_unique<Graph>();
+  copy->name = g.name;
+  copy->metadata = g.metadata;
+  ValueMap map;
+  for (const Value *v : g.inputs) {
+    Value *in = copy->addInput(v->name, v->type);
+    in->shapeValue = v->shapeValue;
+    map[v] = in;
+  }
+  for (const auto &op : g.ops()) cloneOp(*copy, *op, map);
+  for (const Value *v : g.outputs) copy->outputs.push_back(map.at(v));
+  return copy;
+}
+
+void walkOps(const Graph &g, const std::function<void(const Op &)> &f) {
+  for (const auto &op : g.ops()) {
+    f(*op);
+    for (const auto &r : op->regions) walkOps(*r, f);
+  }
+}
+
+void walkOpsMutable(Graph &g, const std::function<void(Op &)> &f) {
+  for (const auto &op : g.ops()) {
+    f(*op);
+    for (const auto &r : op->regions) walkOpsMutable(*r, f);
+  }
+}
+
+size_t countOps(const Graph &g, bool nested, bool countConstants) {
+  size_t n = 0;
+  for (const auto &op : g.ops()) {
+    n += countConstants || op->kind != "Constant";
+    if (nested)
+      for (const auto &r : op->regions) n += countOps(*r, nested, countConstants);
+  }
+  return n;
 }
 
 }  // namespace etac

@@ -1,6 +1,7 @@
 #include "etac/ir/OpRegistry.h"
 
 #include <climits>
+#include <map>
 
 #include "etac/ir/Error.h"
 
@@ -109,7 +110,7 @@ static void checkCount(const Op &op, const char *what, size_t n, int lo, int hi)
   }
 }
 
-InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf) {
+InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf, const TypeOf &typeOf) {
   const OpDef *def = OpRegistry::get().find(op.kind);
   if (!def) fail("unknown op '", op.kind, "'");
   checkCount(op, "operands", op.inputs.size(), def->minInputs, def->maxInputs);
@@ -139,7 +140,7 @@ InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf) {
       c.inputValues.push_back(nullptr);
       continue;
     }
-    c.inputTypes.push_back(v->type);
+    c.inputTypes.push_back(typeOf ? typeOf(*v) : v->type);
     bool isConst = v->producer && v->producer->kind == "Constant";
     c.constInputs.push_back(isConst ? &v->producer->getTensor("value") : nullptr);
     c.inputValues.push_back(valueOf ? valueOf(*v) : v->shapeValue ? &*v->shapeValue : nullptr);
@@ -155,5 +156,41 @@ InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf) {
 }
 
 std::vector<TensorType> inferOpTypes(const Op &op) { return inferOp(op).types; }
+
+InferredOp inferRegion(const Graph &body, const std::vector<TensorType> &inputTypes,
+                       const std::vector<const ShapeValue *> &inputValues) {
+  check(inputTypes.size() == body.inputs.size(), "internal: inferRegion given ", inputTypes.size(),
+        " types for ", body.inputs.size(), " inputs");
+  // Side tables instead of the Values, so that verifying never writes.
+  std::map<const Value *, TensorType> types;
+  std::map<const Value *, ShapeValue> values;
+  for (size_t i = 0; i < body.inputs.size(); ++i) {
+    types[body.inputs[i]] = inputTypes[i];
+    if (i < inputValues.size() && inputValues[i]) values[body.inputs[i]] = *inputValues[i];
+  }
+  auto typeOf = [&](const Value &v) -> const TensorType & {
+    auto it = types.find(&v);
+    if (it == types.end()) fail("%", v.name, " is not defined in the region before its use");
+    return it->second;
+  };
+  auto valueOf = [&](const Value &v) -> const ShapeValue * {
+    auto it = values.find(&v);
+    return it == values.end() ? nullptr : &it->second;
+  };
+  for (const auto &op : body.ops()) {
+    InferredOp r = inferOp(*op, valueOf, typeOf);
+    for (size_t i = 0; i < r.types.size(); ++i) {
+      types[op->outputs[i]] = r.types[i];
+      if (r.values[i]) values[op->outputs[i]] = *r.values[i];
+    }
+  }
+  InferredOp out;
+  for (const Value *v : body.outputs) {
+    out.types.push_back(typeOf(*v));
+    const ShapeValue *sv = valueOf(*v);
+    out.values.push_back(sv ? std::optional<ShapeValue>(*sv) : std::nullopt);
+  }
+  return out;
+}
 
 }  // namespace etac

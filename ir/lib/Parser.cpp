@@ -22,38 +22,9 @@ class Parser {
     expectWord("graph");
     expect('@');
     g->name = parseName();
-    expect('(');
-    if (!accept(')')) {
-      do {
-        expect('%');
-        std::string n = parseName();
-        expect(':');
-        TensorType t = parseType();
-        if (g->findValue(n)) error("graph input %" + n + " is defined twice");
-        g->addInput(n, t);
-      } while (accept(','));
-      expect(')');
-    }
+    parseInputs(*g);
     expect('{');
-    for (;;) {
-      skipWs();
-      if (peekWord("meta")) {
-        expectWord("meta");
-        std::string k = parseString();
-        expect('=');
-        g->metadata[k] = parseString();
-      } else if (peekWord("return")) {
-        expectWord("return");
-        skipWs();
-        if (peek() == '%') {
-          do g->outputs.push_back(parseUse(*g));
-          while (accept(','));
-        }
-        break;
-      } else {
-        parseOp(*g);
-      }
-    }
+    parseOps(*g);
     expect('}');
     skipWs();
     if (pos_ != s_.size()) error("unexpected text after the graph");
@@ -64,6 +35,60 @@ class Parser {
   const std::string &s_;
   std::string file_;
   size_t pos_ = 0;
+  // The graphs enclosing the region being parsed, outermost first: only to
+  // say why a body's use of an outer value is an error.
+  std::vector<const Graph *> enclosing_;
+
+  // `(%a: T, ...)`
+  void parseInputs(Graph &g) {
+    expect('(');
+    if (accept(')')) return;
+    do {
+      expect('%');
+      std::string n = parseName();
+      expect(':');
+      TensorType t = parseType();
+      if (g.findValue(n)) error("input %" + n + " is defined twice");
+      g.addInput(n, t);
+    } while (accept(','));
+    expect(')');
+  }
+
+  // Metadata and ops up to and including the `return`.
+  void parseOps(Graph &g) {
+    for (;;) {
+      skipWs();
+      if (peekWord("meta")) {
+        expectWord("meta");
+        std::string k = parseString();
+        expect('=');
+        g.metadata[k] = parseString();
+      } else if (peekWord("return")) {
+        expectWord("return");
+        skipWs();
+        if (peek() == '%') {
+          do g.outputs.push_back(parseUse(g));
+          while (accept(','));
+        }
+        return;
+      } else {
+        parseOp(g);
+      }
+    }
+  }
+
+  // `{ inputs(...) ops return }` after an op's result types; see Printer.h.
+  std::unique_ptr<Graph> parseRegion(const Graph &parent) {
+    auto body = std::make_unique<Graph>();
+    body->name = "body";
+    expectWord("inputs");
+    parseInputs(*body);
+    enclosing_.push_back(&parent);
+    parseOps(*body);
+    enclosing_.pop_back();
+    expect('}');
+    return body;
+  }
 
   [[noreturn]] void error(const std::string &msg) const {
     size_t line = 1, col = 1;
@@ -354,6 +379,9 @@ class Parser {
     Value *v = g.findValue(n);
     if (!v) {
       pos_ = at;
+      for (const Graph *outer : enclosing_)
+        if (outer->findValue(n))
+          error("%" + n + " is defined outside this body; a body reads only its inputs (pass it as an operand)");
       error("use of undefined value %" + n);
     }
     return v;
@@ -391,7 +419,8 @@ class Parser {
       if (g.findValue(results[i])) error("value %" + results[i] + " is defined twice");
       outs.push_back({results[i], parseType()});
     }
-    g.addOp(kind, operands, attrs, outs);
+    Op *op = g.addOp(kind, operands, attrs, outs);
+    while (accept('{')) op->regions.push_back(parseRegion(g));
   }
 };
 

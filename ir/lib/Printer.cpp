@@ -123,14 +123,16 @@ std::string printAttribute(const Attribute &a, const PrintOptions &opts) {
   return "";
 }
 
-void printGraph(std::ostream &os, const Graph &g, const PrintOptions &opts) {
-  os << "graph @" << name(g.name) << "(";
-  for (size_t i = 0; i < g.inputs.size(); ++i)
-    os << (i ? ", " : "") << valueRef(g.inputs[i]) << ": " << g.inputs[i]->type.str();
-  os << ") {\n";
-  for (const auto &[k, v] : g.metadata) os << "  meta " << quoted(k) << " = " << quoted(v) << "\n";
+namespace {
+
+void printRegion(std::ostream &os, const Graph &g, const PrintOptions &opts, const std::string &indent);
+
+// The body of a graph or region: metadata, ops (with their regions, one
+// level deeper), the return.
+void printOps(std::ostream &os, const Graph &g, const PrintOptions &opts, const std::string &indent) {
+  for (const auto &[k, v] : g.metadata) os << indent << "meta " << quoted(k) << " = " << quoted(v) << "\n";
   for (const auto &op : g.ops()) {
-    os << "  ";
+    os << indent;
     for (size_t i = 0; i < op->outputs.size(); ++i) os << (i ? ", " : "") << valueRef(op->outputs[i]);
     os << " = " << name(op->kind) << "(";
     for (size_t i = 0; i < op->inputs.size(); ++i) os << (i ? ", " : "") << valueRef(op->inputs[i]);
@@ -147,11 +149,35 @@ void printGraph(std::ostream &os, const Graph &g, const PrintOptions &opts) {
     os << " :";
     for (size_t i = 0; i < op->outputs.size(); ++i)
       os << (i ? ", " : " ") << op->outputs[i]->type.str();
+    for (const auto &r : op->regions) printRegion(os, *r, opts, indent);
     os << "\n";
   }
-  os << "  return";
+  os << indent << "return";
   for (size_t i = 0; i < g.outputs.size(); ++i) os << (i ? ", " : " ") << valueRef(g.outputs[i]);
-  os << "\n}\n";
+  os << "\n";
+}
+
+// ` {`, `inputs(...)`, the ops, `}`, at one level deeper than the op. A
+// region's name is not part of the IR and is not printed.
+void printRegion(std::ostream &os, const Graph &g, const PrintOptions &opts, const std::string &indent) {
+  std::string inner = indent + "  ";
+  os << " {\n" << inner << "inputs(";
+  for (size_t i = 0; i < g.inputs.size(); ++i)
+    os << (i ? ", " : "") << valueRef(g.inputs[i]) << ": " << g.inputs[i]->type.str();
+  os << ")\n";
+  printOps(os, g, opts, inner);
+  os << indent << "}";
+}
+
+}  // namespace
+
+void printGraph(std::ostream &os, const Graph &g, const PrintOptions &opts) {
+  os << "graph @" << name(g.name) << "(";
+  for (size_t i = 0; i < g.inputs.size(); ++i)
+    os << (i ? ", " : "") << valueRef(g.inputs[i]) << ": " << g.inputs[i]->type.str();
+  os << ") {\n";
+  printOps(os, g, opts, "  ");
+  os << "}\n";
 }
 
 std::string printGraph(const Graph &g, const PrintOptions &opts) {

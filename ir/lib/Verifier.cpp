@@ -8,9 +8,7 @@
 
 namespace etac {
 
-// A recorded type is compatible with an inferred one if it says nothing the
-// inferred type contradicts: same dtype, and where both know a dim, equal.
-static bool compatible(const TensorType &recorded, const TensorType &inferred) {
+bool typesCompatible(const TensorType &recorded, const TensorType &inferred) {
   if (recorded.dtype != inferred.dtype) return false;
   if (!recorded.ranked || !inferred.ranked) return true;
   if (recorded.rank() != inferred.rank()) return false;
@@ -21,13 +19,25 @@ static bool compatible(const TensorType &recorded, const TensorType &inferred) {
   return true;
 }
 
-std::vector<std::string> verifyGraph(const Graph &g) {
-  std::vector<std::string> problems;
+namespace {
+
+// The values of the graphs enclosing a region, innermost last: a region op
+// reading one of them breaks isolation, which deserves its own message.
+using Scopes = std::vector<const std::set<const Value *> *>;
+
+void verifyInto(const Graph &g, const std::string &where, const Scopes &outer,
+                std::vector<std::string> &problems) {
+  auto problem = [&](const std::string &msg) { problems.push_back(where + msg); };
   std::set<const Value *> defined;
   std::set<std::string> names;
   auto define = [&](const Value *v) {
-    if (!names.insert(v->name).second) problems.push_back("value %" + v->name + " is defined twice");
+    if (!names.insert(v->name).second) problem("value %" + v->name + " is defined twice");
     defined.insert(v);
+  };
+  auto isOuter = [&](const Value *v) {
+    for (const auto *s : outer)
+      if (s->count(v)) return true;
+    return false;
   };
   for (const Value *v : g.inputs) define(v);
   // Shape values are derived afresh here rather than read from the values,
@@ -37,37 +47,55 @@ std::vector<std::string> verifyGraph(const Graph &g) {
     auto it = shapeValues.find(&v);
     return it == shapeValues.end() ? nullptr : &it->second;
   };
+  Scopes inner = outer;
+  inner.push_back(&defined);
   for (const auto &op : g.ops()) {
     for (size_t i = 0; i < op->inputs.size(); ++i) {
       const Value *in = op->inputs[i];
-      if (in && !defined.count(in))
-        problems.push_back(op->describe() + ": operand " + std::to_string(i) + " (%" + in->name +
-                           ") is not defined before its use");
+      if (!in || defined.count(in)) continue;
+      if (isOuter(in))
+        problem(op->describe() + ": operand " + std::to_string(i) + " (%" + in->name +
+                ") is defined outside its body; a body reads only its inputs");
+      else
+        problem(op->describe() + ": operand " + std::to_string(i) + " (%" + in->name +
+                ") is not defined before its use");
     }
     for (size_t i = 0; i < op->outputs.size(); ++i) {
       const Value *out = op->outputs[i];
       if (out->producer != op.get() || out->resultIndex != static_cast<int>(i))
-        problems.push_back(op->describe() + ": result " + std::to_string(i) +
-                           " does not point back to its op");
+        problem(op->describe() + ": result " + std::to_string(i) + " does not point back to its op");
       define(out);
+    }
+    for (size_t r = 0; r < op->regions.size(); ++r) {
+      std::string in = where + "in " + (op->regions.size() > 1 ? "region " + std::to_string(r) + " of " : "body of ") +
+                       op->describe() + ": ";
+      verifyInto(*op->regions[r], in, inner, problems);
     }
     try {
       InferredOp inferred = inferOp(*op, valueOf);
       for (size_t i = 0; i < inferred.types.size(); ++i) {
-        if (!compatible(op->outputs[i]->type, inferred.types[i]))
-          problems.push_back(op->describe() + ": result %" + op->outputs[i]->name + " has type " +
-                             op->outputs[i]->type.str() + " but the op gives " + inferred.types[i].str());
+        if (!typesCompatible(op->outputs[i]->type, inferred.types[i]))
+          problem(op->describe() + ": result %" + op->outputs[i]->name + " has type " +
+                  op->outputs[i]->type.str() + " but the op gives " + inferred.types[i].str());
         // Only a value whose recorded type agrees with the inferred one.
         if (inferred.values[i] && op->outputs[i]->type == inferred.types[i])
           shapeValues[op->outputs[i]] = *inferred.values[i];
       }
     } catch (const Error &e) {
-      problems.push_back(e.what());
+      problem(e.what());
     }
   }
   for (const Value *v : g.outputs)
-    if (!defined.count(v)) problems.push_back("graph output %" + v->name + " is not defined");
-  if (g.outputs.empty()) problems.push_back("the graph has no outputs");
+    if (!defined.count(v)) problem((outer.empty() ? "graph output %" : "body output %") + v->name + " is not defined" +
+                                   (isOuter(v) ? " in the body (it is an outer value)" : ""));
+  if (g.outputs.empty()) problem(outer.empty() ? "the graph has no outputs" : "the body has no outputs");
+}
+
+}  // namespace
+
+std::vector<std::string> verifyGraph(const Graph &g) {
+  std::vector<std::string> problems;
+  verifyInto(g, "", {}, problems);
   return problems;
 }
 
@@ -79,15 +107,34 @@ void verifyOrThrow(const Graph &g) {
   throw Error(msg);
 }
 
-void inferGraphTypes(Graph &g) {
-  for (Value *v : g.inputs) v->shapeValue.reset();
+namespace {
+
+// inferGraphTypes without resetting the inputs: a region's inputs hold what
+// its op's operands are known to be.
+void inferInto(Graph &g) {
   for (const auto &op : g.ops()) {
+    for (const auto &body : op->regions) {
+      if (body->inputs.size() == op->inputs.size())
+        for (size_t i = 0; i < op->inputs.size(); ++i) {
+          if (!op->inputs[i]) continue;
+          body->inputs[i]->type = op->inputs[i]->type;
+          body->inputs[i]->shapeValue = op->inputs[i]->shapeValue;
+        }
+      inferInto(*body);
+    }
     InferredOp inferred = inferOp(*op);
     for (size_t i = 0; i < inferred.types.size(); ++i) {
       op->outputs[i]->type = inferred.types[i];
       op->outputs[i]->shapeValue = std::move(inferred.values[i]);
     }
   }
+}
+
+}  // namespace
+
+void inferGraphTypes(Graph &g) {
+  for (Value *v : g.inputs) v->shapeValue.reset();
+  inferInto(g);
 }
 
 }  // namespace etac

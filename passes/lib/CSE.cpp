@@ -1,6 +1,7 @@
 // cse: merges ops that compute the same thing: same kind, same operands, same
 // attributes (constants: same type and bytes). Keeps the first; later
-// duplicates' uses read it instead.
+// duplicates' uses read it instead. Top level only, and never ops with
+// regions (Blocks).
 #include <functional>
 #include <unordered_map>
 
@@ -49,6 +50,10 @@ class CsePass : public Pass {
     std::vector<Op *> ops;
     for (const auto &op : g.ops()) ops.push_back(op.get());
     for (Op *op : ops) {
+      // Two Blocks with the same operands compute the same only if their
+      // bodies do; comparing bodies is not worth it (two layers never read
+      // the same operands), so ops with regions are never merged.
+      if (!op->regions.empty()) continue;
       auto [it, inserted] = seen.emplace(keyOf(*op), op);
       if (inserted || !sameTensors(*it->second, *op)) continue;
       for (size_t i = 0; i < op->outputs.size(); ++i) g.replaceAllUsesWith(op->outputs[i], it->second->outputs[i]);

@@ -112,12 +112,6 @@ void dump(const std::string &dir, int index, const std::string &what, const Grap
   printDot(dot, g);
 }
 
-size_t countOps(const Graph &g) {
-  size_t n = 0;
-  for (const auto &op : g.ops()) n += op->kind != "Constant";
-  return n;
-}
-
 }  // namespace
 
 bool PassManager::run(Graph &g) {
@@ -149,11 +143,11 @@ bool PassManager::run(Graph &g) {
     Pass &p = *passes_[i];
     if (opts_.printBeforeAll || opts_.printBefore.count(p.name()))
       printForLog(log, g, "IR Dump Before " + p.name());
-    size_t before = countOps(g);
+    size_t before = countOps(g, /*nested=*/false, /*countConstants=*/false);
     auto t0 = std::chrono::steady_clock::now();
     bool changed = p.run(g);
     double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    timings.push_back({p.name(), ms, before, countOps(g)});
+    timings.push_back({p.name(), ms, before, countOps(g, /*nested=*/false, /*countConstants=*/false)});
     anyChange |= changed;
 
     if (verify) {

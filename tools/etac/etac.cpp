@@ -99,10 +99,9 @@ std::unique_ptr<Graph> loadModel(const std::string &path, bool externalData = tr
   return importOnnx(path, opts);
 }
 
-size_t countOps(const Graph &g) {
-  size_t n = 0;
-  for (const auto &op : g.ops()) n += op->kind != "Constant";
-  return n;
+// Top-level ops, and with the ops of block bodies; constants not counted.
+std::pair<size_t, size_t> countOpsBoth(const Graph &g) {
+  return {countOps(g, /*nested=*/false, /*countConstants=*/false), countOps(g, /*nested=*/true, false)};
 }
 
 SymbolBindings parseDims() {
@@ -165,9 +164,14 @@ int runOpt() {
     check(std::find(names.begin(), names.end(), StopAfter.getValue()) != names.end(), "--stop-after: pass '",
           StopAfter.getValue(), "' is not in the pipeline");
   }
-  size_t before = countOps(*g);
+  auto [before, beforeNested] = countOpsBoth(*g);
   pm.run(*g);
-  std::cerr << "etac opt: " << before << " ops -> " << countOps(*g) << " ops (not counting constants)\n";
+  auto [after, afterNested] = countOpsBoth(*g);
+  std::cerr << "etac opt: " << before << " ops";
+  if (beforeNested != before) std::cerr << " (" << beforeNested << " including block bodies)";
+  std::cerr << " -> " << after << " ops";
+  if (afterNested != after) std::cerr << " (" << afterNested << " including block bodies)";
+  std::cerr << " (not counting constants)\n";
   emitGraph(*g);
   return 0;
 }

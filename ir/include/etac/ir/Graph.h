@@ -5,6 +5,7 @@
 // names and attribute names, etac's own fused ops are defined beside them.
 #pragma once
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <set>
@@ -18,6 +19,7 @@
 namespace etac {
 
 class Op;
+class Graph;
 
 using Attribute = std::variant<int64_t, double, std::string, std::vector<int64_t>,
                                std::vector<double>, std::vector<std::string>,
@@ -44,7 +46,14 @@ class Op {
   std::vector<Value *> inputs;  // null = absent optional input
   std::vector<Value *> outputs;
   std::map<std::string, Attribute> attrs;
+  // Nested graphs the op owns (a Block's body). Regions are isolated from
+  // above: their ops read only their own graph's values, and the op passes
+  // them what they need as operands (how each kind maps operands and results
+  // to a region's inputs and outputs is up to its definition).
+  std::vector<std::unique_ptr<Graph>> regions;
 
+  Op();
+  ~Op();  // out of line: Graph is incomplete here
   bool hasAttr(const std::string &n) const { return attrs.count(n) != 0; }
   // Typed attribute access; throw etac::Error naming the op if the attribute
   // is missing or of another kind.
@@ -99,6 +108,9 @@ class Graph {
   bool isGraphInput(const Value *v) const;
   // Removes ops whose outputs are unused and not graph outputs. Returns count.
   size_t eraseDeadOps();
+  // Removes exactly these ops and their results. None of the results may
+  // still be read by an op that stays or be a graph output (throws).
+  void eraseOps(const std::set<const Op *> &ops);
   // Re-sorts ops topologically (stable); throws if there is a cycle.
   void topoSort();
 
@@ -109,6 +121,25 @@ class Graph {
   std::vector<std::unique_ptr<Value>> values_;
   std::map<std::string, Value *> byName_;
 };
+
+// Old value -> new value, for copying ops between graphs.
+using ValueMap = std::map<const Value *, Value *>;
+// Copies `op` into `dst` just before `before` (at the end if null): same
+// kind and attributes, operands looked up in `map` (throws if one is
+// missing), regions deep-copied, results named as the originals (made unique
+// in `dst`) and recorded in `map`. Tensors share their storage.
+Op *cloneOp(Graph &dst, const Op &op, ValueMap &map, const Op *before = nullptr);
+// A deep copy of `g`: same names, types, metadata and regions.
+std::unique_ptr<Graph> cloneGraph(const Graph &g);
+
+// Calls f(op) for every op of `g` and, after each op, of its regions,
+// recursively (pre-order: an op before the ops of its bodies).
+void walkOps(const Graph &g, const std::function<void(const Op &)> &f);
+// The same, for rewriting ops in place (not for adding or removing ops).
+void walkOpsMutable(Graph &g, const std::function<void(Op &)> &f);
+// The number of ops of `g`, optionally including the ops of nested regions.
+// Constants are left out when `countConstants` is false.
+size_t countOps(const Graph &g, bool nested, bool countConstants = true);
 
 // "x.1" style uniquifying of a name against a set.
 std::string uniqueName(const std::string &hint, const std::map<std::string, Value *> &taken);

@@ -37,6 +37,9 @@ std::optional<ShapeValue> shapeValueOf(const Tensor &t);
 
 // What a type function sees: the op, its operand types, the values of
 // operands that are compile-time constants, and the shape values of operands.
+// An op with regions (a Block) reaches them through `op.regions`; its type
+// function infers them from `inputTypes` with inferRegion() rather than
+// trusting the types recorded inside, so refined operand types flow through.
 // Results are written to `results` and, for results that carry one, their
 // shape values with setResultValue().
 struct InferContext {
@@ -101,11 +104,21 @@ struct InferredOp {
 // Where inferOp reads the shape values of operands: null = none known.
 using ShapeValueOf = std::function<const ShapeValue *(const Value &)>;
 
+// Where inferOp reads the types of operands: null = Value::type.
+using TypeOf = std::function<const TensorType &(const Value &)>;
+
 // Checks counts and attributes of `op` against its definition and runs its
 // type function; returns the inferred result types and shape values. Operand
 // shape values come from `valueOf` when given, else from the operands'
-// Value::shapeValue. Throws etac::Error.
-InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf = nullptr);
+// Value::shapeValue; operand types from `typeOf` when given, else
+// Value::type. Throws etac::Error.
+InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf = nullptr, const TypeOf &typeOf = nullptr);
+// What the outputs of region `body` would be were its inputs of `inputTypes`
+// (with shape values `inputValues`, null = none known; may be shorter): every
+// op re-inferred in order, the types recorded in the region left unchanged.
+// Throws etac::Error naming the failing op.
+InferredOp inferRegion(const Graph &body, const std::vector<TensorType> &inputTypes,
+                       const std::vector<const ShapeValue *> &inputValues = {});
 // Just the types of inferOp(op).
 std::vector<TensorType> inferOpTypes(const Op &op);
 

@@ -8,6 +8,18 @@
 //     return %a
 //   }
 //
+// An op with regions (a Block, see ir/lib/ops/Structure.cpp) prints each
+// after its result types as a nested graph, one level deeper: its inputs,
+// its ops, its return (values are named per graph, so a body may reuse outer
+// names; it cannot read outer values):
+//
+//     %h = Block(%y) {block = "llm.layer", index = 0} : f32[1,text_len,2] {
+//       inputs(%y: f32[1,text_len,2])
+//       %s = Constant() {value = dense<f32[2]: 1.0, 2.0>} : f32[2]
+//       %o = Mul(%y, %s) : f32[1,text_len,2]
+//       return %o
+//     }
+//
 // Printing then parsing gives back the same graph, and printing that gives the
 // same text: floats are printed with enough digits to round-trip, large
 // tensors as hex.
