@@ -10,6 +10,7 @@ add_library(etac_passes STATIC
   lib/Pattern.cpp
   lib/Fuse.cpp
   lib/FuseAttention.cpp
+  lib/FormBlocks.cpp
   lib/CostModel.cpp
   lib/TokenLayout.cpp
   lib/IlsaSpec.cpp

@@ -149,10 +149,18 @@ void add(OpCost &to, const OpCost &c) {
   to.macs += c.macs;
 }
 
+// `block` names the top-level block an op belongs to ("llm.layer[3]");
+// nested blocks (the TFM's temporal blocks) count toward their outer block.
 void walk(const Graph &g, const SymbolBindings &dims, const std::string &block, CostReport &r) {
   for (const auto &opPtr : g.ops()) {
     const Op &op = *opPtr;
     if (op.kind == "Constant") continue;
+    if (op.kind == "Block") {  // its results are its body's values
+      std::string name = block.empty() ? op.getString("block", "") + "[" + std::to_string(op.getInt("index")) + "]"
+                                       : block;
+      walk(*op.regions.at(0), dims, name, r);
+      continue;
+    }
     for (const Value *v : op.outputs) {
       double bytes = numel(concreteShape(op, *v, dims)) * static_cast<double>(dtypeSize(v->type.dtype));
       r.activationBytes += bytes;
@@ -164,9 +172,10 @@ void walk(const Graph &g, const SymbolBindings &dims, const std::string &block, 
       ++r.uncounted[op.kind];
       continue;
     }
+    std::string where = block.empty() ? "(outside blocks)" : block;
     add(r.byKind[op.kind], c);
-    if (!r.byBlock.count(block)) r.blockOrder.push_back(block);
-    add(r.byBlock[block], c);
+    if (!r.byBlock.count(where)) r.blockOrder.push_back(where);
+    add(r.byBlock[where], c);
     r.flops += c.flops;
     r.macs += c.macs;
   }
@@ -176,7 +185,7 @@ void walk(const Graph &g, const SymbolBindings &dims, const std::string &block, 
 
 CostReport analyzeCost(const Graph &g, const SymbolBindings &dims) {
   CostReport r;
-  walk(g, dims, "(outside blocks)", r);
+  walk(g, dims, "", r);
   ParameterCount p = countParameters(g);
   r.parameters = p.elements;
   r.parameterBytes = p.bytes;
@@ -185,13 +194,13 @@ CostReport analyzeCost(const Graph &g, const SymbolBindings &dims) {
 
 ParameterCount countParameters(const Graph &g) {
   ParameterCount p;
-  for (const auto &op : g.ops()) {
-    if (op->kind != "Constant") continue;
-    const Tensor &t = op->getTensor("value");
-    if (!isFloat(t.dtype())) continue;
+  walkOps(g, [&](const Op &op) {
+    if (op.kind != "Constant") return;
+    const Tensor &t = op.getTensor("value");
+    if (!isFloat(t.dtype())) return;
     p.elements += static_cast<double>(t.numel());
     p.bytes += static_cast<double>(t.numel() * dtypeSize(t.dtype()));
-  }
+  });
   return p;
 }
 

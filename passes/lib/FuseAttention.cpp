@@ -205,6 +205,7 @@ class FuseAttentionPass : public Pass {
   std::string description() const override {
     return "Fuse multi-head attention (head split, RoPE, q k^T, scale, mask, softmax, @ v, merge) into Attention";
   }
+  std::vector<std::string> establishes() const override { return {"attention-fused"}; }
   bool run(Graph &g) override { return applyRewrites(g, rewrites(g)) > 0; }
 
  private:

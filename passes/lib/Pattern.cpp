@@ -26,6 +26,9 @@ P oneOf(std::vector<P> alternatives) {
   return std::make_shared<Node>(Node{Node::Kind::OneOf, "", "", std::move(alternatives), {}, {}, {}});
 }
 
+P absent() { return std::make_shared<Node>(Node{Node::Kind::Absent, "", "", {}, {}, {}, {}}); }
+P optional(P p) { return oneOf({absent(), std::move(p)}); }
+
 bool allNear(const Tensor &t, double x, double tol) {
   if (t.numel() == 0 || !isFloat(t.dtype()) || t.isPlaceholder()) return false;
   for (int64_t i = 0; i < t.numel(); ++i)
@@ -80,6 +83,8 @@ bool matchValue(const Node &p, Value *v, Match &m, const Cont &k) {
     return false;
   };
   switch (p.kind) {
+    case Node::Kind::Absent:
+      return !v && attempt(true);
     case Node::Kind::Any:
       return v && (!p.valuePred || p.valuePred(*v)) && attempt(bind(m, p.name, v));
     case Node::Kind::Constant:

@@ -13,7 +13,8 @@
 // - any(name): any value; a name bound twice must be the same value (x above);
 // - constant(name, pred): the value of a Constant op whose tensor satisfies
 //   `pred`; scalar(x, tol): every element equal to x within tol (relative);
-// - oneOf({...}): the first alternative that matches.
+// - oneOf({...}): the first alternative that matches;
+// - absent(): an optional operand that is not given.
 // Matching backtracks over commutative orders and alternatives. A match also
 // requires that the tree has no side uses: the values of its ops other than
 // the root are read only by ops of the tree and are not graph outputs, so
@@ -36,7 +37,7 @@ struct Node;
 using P = std::shared_ptr<const Node>;
 
 struct Node {
-  enum class Kind { Any, Constant, Op, OneOf } kind;
+  enum class Kind { Any, Constant, Op, OneOf, Absent } kind;
   std::string name;                 // capture name, "" = none
   std::string opKind;               // Op
   std::vector<P> operands;          // Op: operands; OneOf: alternatives
@@ -50,6 +51,9 @@ P constant(std::string name, std::function<bool(const Tensor &)> pred = {});
 P scalar(double x, double tol = 1e-6, std::string name = "");
 P op(std::string kind, std::vector<P> operands, std::string name = "", std::function<bool(const Op &)> pred = {});
 P oneOf(std::vector<P> alternatives);
+// An absent optional operand; optional(p) = oneOf({absent(), p}).
+P absent();
+P optional(P p);
 
 // Whether every element of `t` (at least one) is x within tol, relative to
 // max(1, |x|).

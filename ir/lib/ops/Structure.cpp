@@ -7,8 +7,9 @@
 // isolated from above: operand i is body input i, result j is body output j,
 // and the body reads nothing else of the enclosing graph (its weights are
 // Constant ops inside it). `block` says what it is ("vit.block", "tfm",
-// "llm.layer", "decoder.layer", ...); `index` is its 0-based position among
-// the blocks of that kind, in model order (the L-th llm.layer has index L).
+// "llm.layer", "decoder.layer", ...); `index` is its 1-based position among
+// the blocks of that kind, in model order (the L-th llm.layer has index L,
+// counting layers from 1 as the ETA-VLA paper and --ilsa layer=L do).
 // Outlining and inlining: etac/ir/Outline.h.
 #include <string>
 
