@@ -24,6 +24,12 @@ add_test(NAME tiny_e2e
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/tiny_e2e.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e)
 set_tests_properties(tiny_e2e PROPERTIES TIMEOUT 600)
 
+# ILSA end to end: the PyTorch ILSA reference vs. `etac run --interpret --ilsa`
+# over layers, prune rates, two layers and every strategy.
+add_test(NAME tiny_ilsa
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/tiny_ilsa.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e-ilsa)
+set_tests_properties(tiny_ilsa PROPERTIES TIMEOUT 900)
+
 # The PyTorch reference model's self-checks (ILSA budget rules, export
 # fidelity at two text lengths, graph-only export, CLI errors).
 add_test(NAME models_selfcheck COMMAND ${ETAC_PYTHON} ${CMAKE_SOURCE_DIR}/models/test_models.py)

@@ -160,7 +160,11 @@ bool PassManager::run(Graph &g) {
     if (opts_.printAfterAll || opts_.printAfter.count(p.name()) || (opts_.printChanged && changed))
       printForLog(log, g, "IR Dump After " + p.name() + (changed ? "" : " (no change)"));
     if (!opts_.dumpDir.empty()) dump(opts_.dumpDir, static_cast<int>(i + 1), p.name(), g);
-    if (opts_.checkNumerics) {
+    if (opts_.checkNumerics && !p.preservesNumerics()) {
+      // A pass that changes what the model computes by design (ILSA prunes
+      // tokens): later passes are checked against its result.
+      reference = evaluateGraph(g, feeds);
+    } else if (opts_.checkNumerics) {
       std::map<std::string, Tensor> outs = evaluateGraph(g, feeds);
       for (const auto &[name, want] : reference) {
         auto it = outs.find(name);

@@ -72,6 +72,21 @@ std::vector<std::string> keysInOrder(const std::vector<AnalyzedConfig> &configs,
 
 }  // namespace
 
+std::vector<int64_t> llmSequenceLengths(const Graph &g, const SymbolBindings &dims) {
+  std::vector<int64_t> out;
+  for (const auto &op : g.ops()) {
+    if (op->kind != "Block" || op->getString("block", "") != "llm.layer") continue;
+    const Value *h = op->output(0);
+    for (const auto &user : g.ops())  // the ILSA gather of the layer's output, if any
+      if (user->kind == "Gather" && user->input(0) == h && user->input(1)->producer &&
+          user->input(1)->producer->kind == "ILSASelect")
+        h = user->output();
+    std::optional<int64_t> n = h->type.rank() == 3 ? h->type.dims[1].evaluate(dims) : std::nullopt;
+    out.push_back(n.value_or(-1));
+  }
+  return out;
+}
+
 void printAnalysisTable(std::ostream &os, const Analysis &a) {
   const std::vector<AnalyzedConfig> &configs = a.configs;
   const AnalyzedConfig &dense = configs.front();

@@ -24,6 +24,10 @@ struct Analysis {
   std::vector<AnalyzedConfig> configs;  // dense first
 };
 
+// The sequence length after each llm.layer block (after the ILSA gather at an
+// ILSA layer), in layer order.
+std::vector<int64_t> llmSequenceLengths(const Graph &g, const SymbolBindings &dims);
+
 void printAnalysisTable(std::ostream &os, const Analysis &a);
 void printAnalysisJson(std::ostream &os, const Analysis &a);
 

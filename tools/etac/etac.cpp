@@ -17,6 +17,7 @@
 #include "etac/ir/Parser.h"
 #include "etac/ir/Printer.h"
 #include "etac/ir/Verifier.h"
+#include "etac/passes/IlsaSpec.h"
 #include "etac/passes/PassManager.h"
 
 namespace cl = llvm::cl;
@@ -46,6 +47,19 @@ cl::opt<int64_t> ElideAbove("elide-constants",
                                      "(-1: print everything)"),
                             cl::init(16), cl::value_desc("N"), cl::sub(ImportCmd), cl::sub(OptCmd),
                             cl::cat(kCategory));
+cl::list<std::string> IlsaSpecs("ilsa",
+                                cl::desc("Insert ILSA token pruning at an LLM layer: layer=L,prune=P[,recycle=R]"
+                                         "[,strategy=ilsa|topk-only|random|per-view|fastv][,seed=N]; repeat for "
+                                         "several layers"),
+                                cl::value_desc("SPEC"), cl::sub(OptCmd), cl::sub(RunCmd), cl::sub(AnalyzeCmd),
+                                cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> IlsaKeptOutputs("ilsa-kept-outputs",
+                              cl::desc("Add the kept indices of each ILSA layer as graph outputs "
+                                       "ilsa_kept_layer<L> (always on for run)"),
+                              cl::sub(OptCmd), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::list<std::string> Sweep("sweep",
+                            cl::desc("Also analyze this ILSA configuration (specs separated by ';'); repeatable"),
+                            cl::value_desc("SPEC[;SPEC...]"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> Json("json", cl::desc("Print the report as JSON"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> NoExternalData("no-external-data",
                              cl::desc("Do not map external weight files (graph-only analysis)"),
@@ -142,7 +156,14 @@ void emitGraph(const Graph &g) {
   printGraph(std::cout, g, opts);
 }
 
-std::unique_ptr<PassManager> makePassManager() {
+std::vector<IlsaSpec> parseIlsaSpecs(const std::vector<std::string> &texts) {
+  std::vector<IlsaSpec> specs;
+  for (const std::string &t : texts) specs.push_back(parseIlsaSpec(t));
+  return specs;
+}
+
+// The pass pipeline of the command line, then ILSA insertion for `ilsa`.
+std::unique_ptr<PassManager> makePassManager(const std::vector<IlsaSpec> &ilsa = {}, bool keptOutputs = false) {
   PassManagerOptions o;
   o.verifyEach = VerifyEach;
   o.printAfterAll = PrintAfterAll;
@@ -166,12 +187,13 @@ std::unique_ptr<PassManager> makePassManager() {
     check(std::find(names.begin(), names.end(), StopAfter.getValue()) != names.end(), "--stop-after: pass '",
           StopAfter.getValue(), "' is not in the pipeline");
   }
+  if (!ilsa.empty()) pm->addPass(createInsertIlsaPass(ilsa, keptOutputs));
   return pm;
 }
 
 int runOpt() {
   auto g = loadModel(Model);
-  auto pm = makePassManager();
+  auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
   auto [before, beforeNested] = countOpsBoth(*g);
   pm->run(*g);
   auto [after, afterNested] = countOpsBoth(*g);
@@ -197,16 +219,32 @@ std::set<std::string> unboundSymbols(const Graph &g, const SymbolBindings &dims)
 int runAnalyze() {
   Analysis a{Model, parseDims(), {}, {}};
   // Each configuration starts from a fresh import (weights are not read).
-  auto analyze = [&](const std::string &name) {
+  auto analyze = [&](const std::string &name, const std::vector<IlsaSpec> &ilsa) {
     auto g = loadModel(Model, /*externalData=*/false);
     std::set<std::string> missing = unboundSymbols(*g, a.dims);
     if (!missing.empty())
       fail(Model, ": give a value to symbolic dim '", *missing.begin(), "' with --dim ", *missing.begin(), "=N");
     if (a.configs.empty()) a.parameters = countParameters(*g);
-    makePassManager()->run(*g);
-    a.configs.push_back({name, analyzeCost(*g, a.dims), {}});
+    makePassManager(ilsa)->run(*g);
+    a.configs.push_back({name, analyzeCost(*g, a.dims), llmSequenceLengths(*g, a.dims)});
   };
-  analyze("dense");
+  analyze("dense", {});
+  auto join = [](const std::vector<std::string> &parts) {
+    std::string s;
+    for (const std::string &p : parts) s += (s.empty() ? "" : "; ") + p;
+    return s;
+  };
+  if (!IlsaSpecs.empty()) analyze(join(IlsaSpecs), parseIlsaSpecs(IlsaSpecs));
+  for (const std::string &config : Sweep) {
+    std::vector<std::string> parts;
+    for (size_t start = 0;;) {
+      size_t end = config.find(';', start);
+      parts.push_back(config.substr(start, end == std::string::npos ? std::string::npos : end - start));
+      if (end == std::string::npos) break;
+      start = end + 1;
+    }
+    analyze(join(parts), parseIlsaSpecs(parts));
+  }
   if (Json) printAnalysisJson(std::cout, a);
   else printAnalysisTable(std::cout, a);
   return 0;
@@ -223,6 +261,9 @@ int runRun() {
     fail("compiled execution is not available yet; pass --interpret to use the reference evaluator");
   if (OutputDir.empty()) fail("--output-dir is required");
   auto g = loadModel(Model);
+  // With ILSA the graph is optimised first (ILSA is inserted on the optimised
+  // graph); the kept indices are written beside the outputs.
+  if (!IlsaSpecs.empty()) makePassManager(parseIlsaSpecs(IlsaSpecs), /*keptOutputs=*/true)->run(*g);
 
   std::map<std::string, Tensor> feeds;
   for (const std::string &spec : Inputs) {

@@ -8,12 +8,14 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <map>
 #include <cmath>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "KernelUtil.h"
+#include "etac/eval/Evaluator.h"
 
 namespace etac {
 
@@ -279,8 +281,33 @@ Kernels selectKernel(const Op &op, const Args &in) {
 
 }  // namespace eval
 
+namespace eval {
+namespace {
+
+// The fused op's reference is the composition of the two ops it fuses.
+Kernels ilsaAttentionKernel(const Op &op, const Args &in) {
+  auto run = [&](const std::string &kind, std::vector<const Tensor *> args, std::map<std::string, Attribute> attrs,
+                 const Value *like) {
+    Value result = *like;
+    Op probe;
+    probe.kind = kind;
+    probe.outputs = {&result};
+    probe.attrs = std::move(attrs);
+    probe.attrs["heads"] = op.getInt("heads");
+    probe.attrs["scale"] = op.getFloat("scale", 0);
+    return evaluateOp(probe, args).at(0);
+  };
+  Tensor out = run("Attention", {in[0], in[1], in[2], nullptr, in[3], in[4]}, {{"causal", int64_t(1)}}, op.output(0));
+  Tensor score = run("ILSAScore", {in[0], in[1], in[5]}, {}, op.output(1));
+  return {out, score};
+}
+
+}  // namespace
+}  // namespace eval
+
 void registerIlsaKernels(KernelRegistry &r) {
   using namespace eval;
+  r.add("ILSAAttention", ilsaAttentionKernel);
   r.add("ILSAAnchors", anchorsKernel);
   r.add("ILSAScore", scoreKernel);
   r.add("ILSAProbeScore", probeScoreKernel);

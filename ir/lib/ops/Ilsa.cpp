@@ -12,15 +12,23 @@
 //   ILSASelect(score[L]?, h[1,L,D], positions[L]) {visual_segments, visual,
 //              prune, recycle, strategy, seed} -> i64[L - visual + kept]
 //       the kept positions, ascending.
+//   ILSAAttention(q, k, v, positions, inv_freq, anchors) {heads, scale}
+//              -> (f32[1,L,H*dv], f32[L])
+//       the ILSA layer's attention fused with its scoring branch: from the
+//       same q/k/v, the causal RoPE attention output, exactly
+//       Attention(q, k, v, _, positions, inv_freq){causal = 1}, and the
+//       RoPE-free anchor scores, exactly ILSAScore(q, k, anchors).
 #include "etac/ir/Ilsa.h"
 
 #include <algorithm>
+#include <map>
 #include <cmath>
 #include <string>
 #include <vector>
 
 #include "OpUtil.h"
 #include "etac/ir/Error.h"
+#include "etac/ir/OpRegistry.h"
 
 namespace etac {
 
@@ -221,6 +229,42 @@ void inferSelect(InferContext &c) {
   result(c, TensorType(DType::I64, {L.isUnknown() ? L : L - Dim(V - b.kept)}));
 }
 
+// The result types an op of `kind` would infer from these operand types: the
+// fused op is defined as the two ops it fuses, so it types as they do.
+std::vector<TensorType> typesAs(const InferContext &c, const std::string &kind, const std::vector<int> &operands,
+                                std::map<std::string, Attribute> attrs) {
+  std::vector<Value> values(operands.size());
+  Op probe;
+  probe.kind = kind;
+  probe.attrs = std::move(attrs);
+  for (size_t i = 0; i < operands.size(); ++i) {
+    if (operands[i] < 0) {
+      probe.inputs.push_back(nullptr);
+      continue;
+    }
+    values[i].name = "operand" + str(operands[i]);
+    values[i].type = c.in(static_cast<size_t>(operands[i]));
+    probe.inputs.push_back(&values[i]);
+  }
+  Value out;
+  out.name = "result";
+  probe.outputs = {&out};
+  try {
+    return inferOpTypes(probe);
+  } catch (const Error &e) {
+    c.error(std::string("as ") + kind + ": " + e.what());
+  }
+}
+
+void inferIlsaAttention(InferContext &c) {
+  if (c.numInputs() != 6) c.error("expects 6 operands (q, k, v, positions, inv_freq, anchors)");
+  std::map<std::string, Attribute> attrs{{"heads", c.op.getInt("heads")}, {"scale", c.op.getFloat("scale", 0)}};
+  std::map<std::string, Attribute> attention = attrs;
+  attention["causal"] = int64_t(1);
+  c.results.push_back(typesAs(c, "Attention", {0, 1, 2, -1, 3, 4}, attention).at(0));
+  c.results.push_back(typesAs(c, "ILSAScore", {0, 1, 5}, attrs).at(0));
+}
+
 }  // namespace
 
 void registerIlsaOps(OpRegistry &r) {
@@ -251,6 +295,14 @@ void registerIlsaOps(OpRegistry &r) {
           {"visual_segments", AttrKind::Ints, true}},
          inferProbeScore,
          "ILSA fastv score: head-mean causal RoPE'd attention row of the last text position"});
+  r.add({"ILSAAttention",
+         6,
+         6,
+         2,
+         2,
+         {{"heads", AttrKind::Int, true}, {"scale", AttrKind::Float, true}},
+         inferIlsaAttention,
+         "the ILSA layer's causal RoPE attention fused with its RoPE-free anchor scoring: (output, score)"});
   // Score is the optional first operand ("random" has none); its count is
   // checked by the type function, as the registry's minimum would require it.
   r.add({"ILSASelect",

@@ -5,9 +5,12 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "etac/ir/Ilsa.h"
+#include "etac/passes/Pass.h"
 
 namespace etac {
 
@@ -24,5 +27,10 @@ struct IlsaSpec {
 // or recycle outside [0, 1], or an unknown strategy. (Whether the layer exists
 // and is not used twice depends on the model: the caller checks that.)
 IlsaSpec parseIlsaSpec(const std::string &text);
+
+// The insert-ilsa pass (passes/lib/InsertIlsa.cpp) for these specs, one per
+// ILSA layer. With keptOutputs, the kept indices of each ILSA layer (into
+// that layer's input sequence) become extra graph outputs ilsa_kept_layer<L>.
+std::unique_ptr<Pass> createInsertIlsaPass(std::vector<IlsaSpec> specs, bool keptOutputs);
 
 }  // namespace etac

@@ -23,6 +23,10 @@ class Pass {
   // a pipeline whose requirements are not met.
   virtual std::vector<std::string> needs() const { return {}; }
   virtual std::vector<std::string> establishes() const { return {}; }
+  // Whether the pass keeps what the graph computes (up to rounding). Passes
+  // that change it by design (insert-ilsa) say no, and --check-numerics
+  // checks later passes against their result instead.
+  virtual bool preservesNumerics() const { return true; }
   // Runs the pass; returns whether the graph changed.
   virtual bool run(Graph &g) = 0;
 };

@@ -1,0 +1,207 @@
+// insert-ilsa: inserts the Intra-LLM Sparse Aggregator (paper §III-C, the
+// ILSA ops of ir/lib/ops/Ilsa.cpp) at the LLM decoder layers of --ilsa specs.
+//
+// With `layer=L`, the L-th llm.layer block (form-blocks; numbered from 1)
+// runs on the full sequence; its attention becomes ILSAAttention, which also
+// yields the RoPE-free anchor scores of the layer's input (anchors from
+// ILSAAnchors on that input), or, for fastv, layer max(L-1, 1) also yields
+// its ILSAProbeScore row. After the block, ILSASelect picks the kept
+// positions, and the layer's output and the position ids are gathered there:
+// every later layer runs on the shorter sequence, with RoPE at the surviving
+// original positions and the causal mask over the new order. The shorter
+// length is text_len + kept (kept = V - floor(P V) is static), and it flows
+// through shape inference to the end of the graph.
+//
+// Where the visual tokens are comes from etac/passes/TokenLayout.h. Errors
+// (no LLM layers, a layer out of range or used twice, no layout) name what
+// is wrong; the pass never silently does nothing.
+#include <algorithm>
+#include <map>
+
+#include "etac/ir/Error.h"
+#include "etac/ir/Verifier.h"
+#include "etac/passes/IlsaSpec.h"
+#include "etac/passes/Pass.h"
+#include "etac/passes/TokenLayout.h"
+
+namespace etac {
+
+namespace {
+
+std::string specText(const IlsaSpec &s) {
+  std::string t = "layer=" + std::to_string(s.layer) + ",prune=" + std::to_string(s.prune);
+  return t;
+}
+
+// The LLM layer's attention inside its body (Attention, or ILSAAttention if
+// an earlier spec fused it), and what it reads.
+struct LayerParts {
+  Op *attention = nullptr;
+  Value *positions = nullptr, *invFreq = nullptr;
+  size_t hInput = 0, posInput = 0;  // body input indices of the layer input and positions
+};
+
+LayerParts layerParts(Op &block) {
+  Graph &body = *block.regions.at(0);
+  LayerParts p;
+  for (const auto &o : body.ops()) {
+    if (o->kind == "Attention" && o->getInt("causal", 0) == 1 && o->input(4)) {
+      p.attention = o.get();
+      p.positions = o->input(4), p.invFreq = o->input(5);
+    } else if (o->kind == "ILSAAttention") {
+      p.attention = o.get();
+      p.positions = o->input(3), p.invFreq = o->input(4);
+    }
+  }
+  auto where = [&](const char *what) {
+    return "llm.layer " + std::to_string(block.getInt("index")) + ": " + what;
+  };
+  if (!p.attention) fail("insert-ilsa: ", where("has no causal RoPE Attention"));
+  // q = Linear(RMSNorm(h)): h is the layer input the selection scores.
+  const Op *q = p.attention->input(0)->producer;
+  const Op *norm = q && q->kind == "Linear" ? q->input(0)->producer : nullptr;
+  if (!norm || norm->kind != "RMSNorm") fail("insert-ilsa: ", where("its attention's q is not Linear(RMSNorm(h))"));
+  auto indexOf = [&](const Value *v, const char *what) {
+    auto it = std::find(body.inputs.begin(), body.inputs.end(), v);
+    if (it == body.inputs.end()) fail("insert-ilsa: ", where(what));
+    return static_cast<size_t>(it - body.inputs.begin());
+  };
+  p.hInput = indexOf(norm->input(0), "its input norm does not read the layer input");
+  p.posInput = indexOf(p.positions, "its positions are not an operand of the block");
+  return p;
+}
+
+// Rebuilds `block` with one more result, the body value `v`; returns it.
+Value *addBlockResult(Graph &g, Op *&block, Value *v, const std::string &name) {
+  Graph &body = *block->regions.at(0);
+  body.outputs.push_back(v);
+  std::vector<std::pair<std::string, TensorType>> outs;
+  for (Value *o : block->outputs) {
+    outs.push_back({o->name, o->type});
+    g.rename(o, o->name + ".old");
+  }
+  outs.push_back({name, v->type});
+  Op *nb = g.addOp("Block", block->inputs, block->attrs, outs, block);
+  nb->regions = std::move(block->regions);
+  for (size_t i = 0; i < block->outputs.size(); ++i) g.replaceAllUsesWith(block->outputs[i], nb->outputs[i]);
+  block = nb;
+  return nb->outputs.back();
+}
+
+// Every use of `from` in `g`'s top level, except by `keep`, reads `to`.
+void replaceUsesExcept(Graph &g, Value *from, Value *to, const Op *keep) {
+  for (const auto &o : g.ops())
+    if (o.get() != keep)
+      for (Value *&in : o->inputs)
+        if (in == from) in = to;
+  for (Value *&out : g.outputs)
+    if (out == from) out = to;
+}
+
+class InsertIlsaPass : public Pass {
+ public:
+  InsertIlsaPass(std::vector<IlsaSpec> specs, bool keptOutputs) : specs_(std::move(specs)), keptOutputs_(keptOutputs) {}
+  std::string name() const override { return "insert-ilsa"; }
+  std::string description() const override {
+    return "Insert ILSA token pruning at the LLM layers given by --ilsa (fused attention + scoring, gathers)";
+  }
+  std::vector<std::string> needs() const override { return {"blocks-formed"}; }
+  bool preservesNumerics() const override { return false; }  // it prunes tokens
+  bool run(Graph &g) override {
+    if (specs_.empty()) fail("insert-ilsa: no --ilsa spec given");
+    std::map<int64_t, Op *> layers;
+    for (const auto &o : g.ops())
+      if (o->kind == "Block" && o->getString("block", "") == "llm.layer") layers[o->getInt("index")] = o.get();
+    if (layers.empty())
+      fail("insert-ilsa: the graph has no LLM decoder layer (no llm.layer block: RMSNorm, causal RoPE Attention, "
+           "SwiGLU); cannot place ILSA");
+    std::vector<IlsaSpec> specs = specs_;
+    std::sort(specs.begin(), specs.end(), [](const IlsaSpec &a, const IlsaSpec &b) { return a.layer < b.layer; });
+    for (size_t i = 0; i < specs.size(); ++i) {
+      if (!layers.count(specs[i].layer))
+        fail("--ilsa ", specText(specs[i]), ": layer ", specs[i].layer, " is out of range: the model has ",
+             layers.size(), " LLM decoder layers (1..", layers.size(), ")");
+      if (i > 0 && specs[i].layer == specs[i - 1].layer) fail("--ilsa: layer ", specs[i].layer, " is given twice");
+    }
+    TokenLayout layout = findTokenLayout(g, *layers.begin()->second->input(0));
+    std::vector<int64_t> segs = layout.attribute();
+    int64_t visual = layout.visualTokens();
+    std::map<int64_t, Value *> keptAt;  // layer -> kept indices into its input
+
+    for (const IlsaSpec &spec : specs) {
+      Op *block = layers.at(spec.layer);
+      LayerParts parts = layerParts(*block);
+      Value *score = nullptr;
+      if (spec.strategy == "fastv") {
+        int64_t probeLayer = std::max<int64_t>(spec.layer - 1, 1);
+        Op *&probe = layers.at(probeLayer);
+        LayerParts pp = layerParts(*probe);
+        Graph &body = *probe->regions.at(0);
+        Op *a = pp.attention;
+        Op *row = body.addOp("ILSAProbeScore", {a->input(0), a->input(1), pp.positions, pp.invFreq},
+                             {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)}, {"visual_segments", segs}},
+                             {{"ilsa.probe", TensorType::unranked(DType::F32)}}, a);
+        score = addBlockResult(g, probe, row->output(), "ilsa_probe_layer" + std::to_string(probeLayer));
+        if (probeLayer != spec.layer && keptAt.count(probeLayer))  // align the row with layer L's input
+          score = g.addOp("Gather", {score, keptAt.at(probeLayer)}, {{"axis", int64_t(0)}},
+                          {{score->name + ".kept", TensorType::unranked(DType::F32)}})
+                      ->output();
+        block = layers.at(spec.layer);
+      } else if (ilsaStrategyUsesScore(spec.strategy)) {
+        Graph &body = *block->regions.at(0);
+        Op *a = parts.attention;
+        Value *hBody = body.inputs[parts.hInput];
+        if (a->kind != "Attention") fail("insert-ilsa: llm.layer ", spec.layer, " already has ILSA");
+        Op *anchors = body.addOp("ILSAAnchors", {hBody, parts.positions}, {{"visual_segments", segs}},
+                                 {{"ilsa.anchors", TensorType::unranked(DType::Bool)}}, a);
+        std::string outName = a->output()->name;
+        body.rename(a->output(), outName + ".unfused");
+        Op *fused = body.addOp("ILSAAttention",
+                               {a->input(0), a->input(1), a->input(2), a->input(4), a->input(5), anchors->output()},
+                               {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)}},
+                               {{outName, a->output()->type}, {"ilsa.score", TensorType::unranked(DType::F32)}}, a);
+        body.replaceAllUsesWith(a->output(), fused->output(0));
+        body.eraseDeadOps();
+        score = addBlockResult(g, block, fused->output(1), "ilsa_score_layer" + std::to_string(spec.layer));
+        layers[spec.layer] = block;
+      }
+      Value *h = block->input(parts.hInput), *pos = block->input(parts.posInput), *out = block->output(0);
+      std::string tag = "layer" + std::to_string(spec.layer);
+      Op *select = g.addOp("ILSASelect", {score, h, pos},
+                           {{"visual_segments", segs},
+                            {"visual", visual},
+                            {"prune", spec.prune},
+                            {"recycle", spec.recycle},
+                            {"strategy", spec.strategy},
+                            {"seed", spec.seed}},
+                           {{"ilsa_kept_" + tag, TensorType::unranked(DType::I64)}});
+      Value *kept = select->output();
+      Op *gh = g.addOp("Gather", {out, kept}, {{"axis", int64_t(1)}}, {{out->name + ".ilsa", out->type}});
+      Op *gp = g.addOp("Gather", {pos, kept}, {{"axis", int64_t(0)}}, {{"ilsa_positions_" + tag, pos->type}});
+      replaceUsesExcept(g, out, gh->output(), gh);
+      for (auto &[index, later] : layers)
+        if (index > spec.layer)
+          for (Value *&in : later->inputs)
+            if (in == pos) in = gp->output();
+      if (keptOutputs_) g.outputs.push_back(kept);
+      keptAt[spec.layer] = kept;
+      visual = ilsaBudget(spec.prune, spec.recycle, visual).kept;
+    }
+    g.topoSort();
+    g.eraseDeadOps();
+    inferGraphTypes(g);
+    return true;
+  }
+
+ private:
+  std::vector<IlsaSpec> specs_;
+  bool keptOutputs_;
+};
+
+}  // namespace
+
+std::unique_ptr<Pass> createInsertIlsaPass(std::vector<IlsaSpec> specs, bool keptOutputs) {
+  return std::make_unique<InsertIlsaPass>(std::move(specs), keptOutputs);
+}
+
+}  // namespace etac
