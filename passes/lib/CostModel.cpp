@@ -62,6 +62,26 @@ OpCost attention(const Op &op, const Shapes &s) {
   return c;
 }
 
+// Visual and text positions of an ILSA op over L positions: the visual
+// segments' capacity (what the layout holds; at a second ILSA layer fewer are
+// present, so this is an upper bound) and the rest.
+std::pair<double, double> visualAndText(const Op &op, double L) {
+  double v = 0;
+  std::vector<int64_t> segs = op.getInts("visual_segments");
+  for (size_t i = 1; i < segs.size(); i += 3) v += static_cast<double>(segs[i]);
+  v = std::min(v, L);
+  return {v, L - v};
+}
+
+// ILSAScore's anchor rows are data-dependent: counted as every text position
+// (an upper bound).
+OpCost ilsaScore(const Op &op, const Shape &q, double text) {
+  double L = static_cast<double>(q[1]), heads = static_cast<double>(op.getInt("heads"));
+  OpCost c = product(text, static_cast<double>(q[2]), L);  // anchors x keys, all heads
+  c.flops += 5 * heads * text * L;
+  return c;
+}
+
 const std::map<std::string, Rule> &rules() {
   static const std::map<std::string, Rule> table = [] {
     std::map<std::string, Rule> t;
@@ -125,6 +145,42 @@ const std::map<std::string, Rule> &rules() {
       return c;
     };
     t["Attention"] = attention;
+    // ILSA (upper bounds where the work depends on the data, see above).
+    t["ILSAAnchors"] = [](const Op &op, const Shapes &s) {
+      const Shape &h = s.in.at(0);
+      auto [v, text] = visualAndText(op, static_cast<double>(h[1]));
+      OpCost c = product(v, static_cast<double>(h[2]), text);
+      c.flops += 5 * v * text + v;
+      return c;
+    };
+    t["ILSAScore"] = [](const Op &op, const Shapes &s) {
+      return ilsaScore(op, s.in.at(0), static_cast<double>(s.in.at(0)[1]));
+    };
+    t["ILSAAttention"] = [](const Op &op, const Shapes &s) {
+      Shapes a{{s.in.at(0), s.in.at(1), s.in.at(2), {}, s.in.at(3), s.in.at(4)}, {s.out.at(0)}};
+      OpCost c = attention(op, a);
+      // The anchors are text positions: ILSAAnchors' layout gives how many.
+      const Value *anchors = op.input(5);
+      double L = static_cast<double>(s.in.at(0)[1]), text = L;
+      if (anchors->producer && anchors->producer->kind == "ILSAAnchors")
+        text = visualAndText(*anchors->producer, L).second;
+      OpCost sc = ilsaScore(op, s.in.at(0), text);
+      c.flops += sc.flops;
+      c.macs += sc.macs;
+      return c;
+    };
+    t["ILSAProbeScore"] = [](const Op &op, const Shapes &s) {
+      const Shape &q = s.in.at(0);
+      double L = static_cast<double>(q[1]), heads = static_cast<double>(op.getInt("heads"));
+      OpCost c = product(1, static_cast<double>(q[2]), L);
+      c.flops += 5 * heads * L + 6 * static_cast<double>(q[2]) * (L + 1);
+      return c;
+    };
+    t["ILSASelect"] = [](const Op &op, const Shapes &s) {  // diversity: normalise, per-view sums, dot products
+      const Shape &h = s.in.at(1);
+      double v = static_cast<double>(op.getInt("visual"));
+      return OpCost{4 * v * static_cast<double>(h[2]), 0};
+    };
     return t;
   }();
   return table;

@@ -8,9 +8,9 @@ CONFIGS), with the conventions of `etac analyze` (README.md): a multiply-add is 
 attention over the full score matrix, per-element costs GELU 8, SiLU 4, RMSNorm 4,
 LayerNorm 8, softmax 5, RoPE 3, other element-wise ops and reductions 1, data movement 0.
 The first decoder layer's self-attention sublayer and its cross-attention query projection
-read only the learned queries, so etac folds them at compile time and they are not counted. With --ilsa, the layers after an ILSA
-layer run on text + kept tokens; the ILSA scoring itself is not counted here (it is listed
-separately by etac). Fails (exit 1) if etac's total FLOPs or MACs differ by more than 1 %.
+read only the learned queries, so etac folds them at compile time and they are not counted. With --ilsa (strategy ilsa), the layers after an ILSA
+layer run on text + kept tokens, and the ILSA layer adds its scoring: anchors, anchor-row
+attention (every text position counted as an anchor, an upper bound) and diversity. Fails (exit 1) if etac's total FLOPs or MACs differ by more than 1 %.
 """
 import argparse
 import json
@@ -104,6 +104,15 @@ def count(cfg, text_len, specs):
         c.elementwise(seq * cfg.llm_ffn, 5)        # SiLU and gating
         c.elementwise(seq * d)                     # residual
         if layer in by_layer:
+            text = seq - n_vis
+            # scoring (ilsa strategies): anchors S = softmax(H_V H_T^T), then the anchor rows'
+            # attention over all keys, every text position counted as an anchor (an upper
+            # bound); selection: diversity over the visual rows
+            c.macs += n_vis * text * d + text * seq * d
+            c.elementwise(n_vis * text, 5)
+            c.elementwise(n_vis)
+            c.elementwise(cfg.llm_heads * text * seq, 5)
+            c.elementwise(n_vis * d, 4)           # ILSASelect: diversity of the present visual rows
             kept = ilsa_budget(by_layer[layer].prune, by_layer[layer].recycle, n_vis)[0]
             seq, n_vis = seq - n_vis + kept, kept
         seq_after.append(seq)
