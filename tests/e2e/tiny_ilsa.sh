@@ -46,3 +46,14 @@ for c in "${configs[@]}"; do
   echo "tiny, text_len=$text_len, ${specs[*]}:"
   "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4 --only trajectory "${kept[@]}"
 done
+
+# One optimised graph, two text lengths: the shrunk length is symbolic, so the
+# same IR (no re-import, no re-optimisation) serves both.
+"$etac" opt "$work/ilsa-1/model.onnx" --ilsa layer=2,prune=0.35 --ilsa-kept-outputs -o "$work/ilsa-once.etair" 2>/dev/null
+for n in 1 2; do
+  dir=$work/ilsa-$n
+  "$etac" run "$work/ilsa-once.etair" --interpret --input images="$dir/inputs/images.npy" \
+    --input text_ids="$dir/inputs/text_ids.npy" --output-dir "$dir/etac-once" >/dev/null
+  echo "tiny, one graph for all text lengths, $(basename "$dir") (layer=2,prune=0.35):"
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac-once" --tol 1e-4 --only trajectory ilsa_kept_layer2
+done
