@@ -1,0 +1,323 @@
+#include "etac/runtime/Ilsa.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+namespace etac::rt {
+
+namespace {
+
+// Hands out aligned pieces of the caller's scratch memory.
+class Scratch {
+ public:
+  explicit Scratch(void *p) : base_(static_cast<char *>(p)) {}
+  template <typename T>
+  T *take(int64_t n) {
+    used_ = (used_ + 15) & ~size_t(15);
+    T *r = reinterpret_cast<T *>(base_ + used_);
+    used_ += static_cast<size_t>(n) * sizeof(T);
+    return r;
+  }
+  // The bytes take() would use for these requests, without memory.
+  template <typename T>
+  static size_t bytes(size_t &total, int64_t n) {
+    total = ((total + 15) & ~size_t(15)) + static_cast<size_t>(n) * sizeof(T);
+    return total;
+  }
+
+ private:
+  char *base_;
+  size_t used_ = 0;
+};
+
+// floor(a * n) with the reference's 1e-9 guard (0.29 * 100 -> 29).
+int64_t floorFrac(double a, int64_t n) { return static_cast<int64_t>(std::floor(a * static_cast<double>(n) + 1e-9)); }
+
+struct Budget {
+  int64_t kept, K, kRec;
+};
+Budget budget(const IlsaSelectParams &p) {
+  int64_t kept = p.visual - floorFrac(p.prune, p.visual);
+  int64_t kRec = p.strategy == IlsaStrategy::TopkOnly ? 0 : floorFrac(p.recycle, kept);
+  return {kept, kept - kRec, kRec};
+}
+
+// Softmax of x[n] in place.
+void softmax(float *x, int64_t n) {
+  float mx = -INFINITY, sum = 0;
+  for (int64_t i = 0; i < n; ++i) mx = std::max(mx, x[i]);
+  for (int64_t i = 0; i < n; ++i) sum += (x[i] = std::exp(x[i] - mx));
+  for (int64_t i = 0; i < n; ++i) x[i] /= sum;
+}
+
+float dot(const float *a, const float *b, int64_t n) {
+  float s = 0;
+  for (int64_t i = 0; i < n; ++i) s += a[i] * b[i];
+  return s;
+}
+
+// Sorts idx[0..n) by value descending, ties to the lower index first (the
+// reference's stable sort of -value), and returns min(k, n).
+int64_t topk(int64_t *idx, int64_t n, int64_t k, const float *value) {
+  std::sort(idx, idx + n, [&](int64_t a, int64_t b) { return value[a] > value[b] || (value[a] == value[b] && a < b); });
+  return std::min(k, n);
+}
+
+// Appends to `out` the top-K of members by s, then the top-kRec by d among
+// the rest; `work` and `taken` are scratch of the members' size and of V.
+int64_t scoreAndRecycle(const float *s, const float *d, const int64_t *members, int64_t n, int64_t K, int64_t kRec,
+                        int64_t *work, unsigned char *taken, int64_t *out) {
+  std::copy(members, members + n, work);
+  int64_t top = topk(work, n, K, s), count = 0;
+  for (int64_t i = 0; i < top; ++i) taken[work[i]] = 1, out[count++] = work[i];
+  int64_t rest = 0;
+  for (int64_t i = 0; i < n; ++i)
+    if (!taken[members[i]]) work[rest++] = members[i];
+  int64_t rec = topk(work, rest, kRec, d);
+  for (int64_t i = 0; i < rec; ++i) out[count++] = work[i];
+  for (int64_t i = 0; i < count; ++i) taken[out[i]] = 0;
+  return count;
+}
+
+}  // namespace
+
+int64_t IlsaLayout::viewOf(int64_t position) const {
+  for (int i = 0; i < count; ++i) {
+    const int64_t *s = segments + 3 * i;
+    if (position >= s[0] && position < s[0] + s[1]) return s[2];
+  }
+  return -1;
+}
+
+int64_t IlsaLayout::views() const {
+  int64_t n = 0;
+  for (int i = 0; i < count; ++i) n = std::max(n, segments[3 * i + 2] + 1);
+  return n;
+}
+
+size_t ilsaAnchorsScratchBytes(int64_t L) {
+  size_t t = 0;
+  Scratch::bytes<float>(t, L);
+  Scratch::bytes<float>(t, L);
+  return Scratch::bytes<int64_t>(t, L);
+}
+
+void ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions, const IlsaLayout &layout,
+                 void *scratch, bool *anchors) {
+  Scratch mem(scratch);
+  float *row = mem.take<float>(L), *m = mem.take<float>(L);
+  int64_t *text = mem.take<int64_t>(L), T = 0, V = 0;
+  for (int64_t i = 0; i < L; ++i) {
+    anchors[i] = false;
+    if (layout.viewOf(positions[i]) < 0) text[T++] = i;
+    else ++V;
+  }
+  std::fill(m, m + T, 0.0f);
+  for (int64_t v = 0; v < L && T > 0; ++v) {  // S = softmax(H_V H_T^T) over the text axis, summed over rows
+    if (layout.viewOf(positions[v]) < 0) continue;
+    for (int64_t t = 0; t < T; ++t) row[t] = dot(h + v * D, h + text[t] * D, D);
+    softmax(row, T);
+    for (int64_t t = 0; t < T; ++t) m[t] += row[t];
+  }
+  float tau = 0;
+  for (int64_t t = 0; t < T; ++t) tau += (m[t] /= static_cast<float>(std::max<int64_t>(V, 1)));
+  tau /= static_cast<float>(std::max<int64_t>(T, 1));
+  bool any = false;
+  for (int64_t t = 0; t < T && V > 0; ++t) any |= (anchors[text[t]] = m[t] > tau);
+  if (!any)
+    for (int64_t t = 0; t < T; ++t) anchors[text[t]] = true;
+}
+
+size_t ilsaScoreScratchBytes(int64_t L) {
+  size_t t = 0;
+  return Scratch::bytes<float>(t, L);
+}
+
+bool ilsaScore(const float *q, const float *k, const bool *anchors, int64_t L, int64_t heads, int64_t headDim,
+               float scale, void *scratch, float *score) {
+  Scratch mem(scratch);
+  float *row = mem.take<float>(L);
+  int64_t E = heads * headDim, A = 0;
+  std::fill(score, score + L, 0.0f);
+  for (int64_t a = 0; a < L; ++a) {
+    if (!anchors[a]) continue;  // only the anchor rows are computed
+    ++A;
+    for (int64_t hd = 0; hd < heads; ++hd) {
+      for (int64_t j = 0; j < L; ++j) row[j] = scale * dot(q + a * E + hd * headDim, k + j * E + hd * headDim, headDim);
+      softmax(row, L);
+      for (int64_t j = 0; j < L; ++j) score[j] += row[j];
+    }
+  }
+  if (A == 0) return false;
+  for (int64_t j = 0; j < L; ++j) score[j] /= static_cast<float>(heads * A);
+  return true;
+}
+
+size_t ilsaProbeScoreScratchBytes(int64_t L, int64_t headDim) {
+  size_t t = 0;
+  Scratch::bytes<float>(t, L);
+  Scratch::bytes<float>(t, headDim);
+  return Scratch::bytes<float>(t, headDim);
+}
+
+namespace {
+// Rotate-half RoPE of x[d] at `pos`: freqs = float(pos) * invFreq on both halves.
+void rope(const float *x, int64_t d, int64_t pos, const float *invFreq, float *y) {
+  int64_t half = d / 2;
+  for (int64_t i = 0; i < d; ++i) {
+    float f = static_cast<float>(pos) * invFreq[i % half];
+    float rotated = i < half ? -x[i + half] : x[i - half];
+    y[i] = x[i] * std::cos(f) + rotated * std::sin(f);
+  }
+}
+}  // namespace
+
+bool ilsaProbeScore(const float *q, const float *k, const int64_t *positions, const float *invFreq, int64_t L,
+                    int64_t heads, int64_t headDim, float scale, const IlsaLayout &layout, void *scratch,
+                    float *score) {
+  Scratch mem(scratch);
+  float *row = mem.take<float>(L), *qr = mem.take<float>(headDim), *kr = mem.take<float>(headDim);
+  int64_t p = -1, E = heads * headDim;
+  for (int64_t i = 0; i < L; ++i)
+    if (layout.viewOf(positions[i]) < 0) p = i;
+  if (p < 0) return false;
+  std::fill(score, score + L, 0.0f);
+  for (int64_t hd = 0; hd < heads; ++hd) {
+    rope(q + p * E + hd * headDim, headDim, positions[p], invFreq, qr);
+    float mx = -INFINITY, sum = 0;
+    for (int64_t j = 0; j < L; ++j) {
+      if (positions[j] > positions[p]) continue;  // causal by original position
+      rope(k + j * E + hd * headDim, headDim, positions[j], invFreq, kr);
+      row[j] = scale * dot(qr, kr, headDim);
+      mx = std::max(mx, row[j]);
+    }
+    for (int64_t j = 0; j < L; ++j) sum += (row[j] = positions[j] > positions[p] ? 0.0f : std::exp(row[j] - mx));
+    for (int64_t j = 0; j < L; ++j) score[j] += row[j] / sum;
+  }
+  for (int64_t j = 0; j < L; ++j) score[j] /= static_cast<float>(heads);
+  return true;
+}
+
+int64_t ilsaKeptLength(int64_t L, const IlsaSelectParams &p) { return L - p.visual + budget(p).kept; }
+
+size_t ilsaSelectScratchBytes(int64_t L, int64_t D, const IlsaSelectParams &p) {
+  int64_t V = p.visual, views = p.layout.views();
+  size_t t = 0;
+  Scratch::bytes<int64_t>(t, V);      // vis
+  Scratch::bytes<int64_t>(t, V);      // view of each visual token
+  Scratch::bytes<float>(t, V);        // s
+  Scratch::bytes<float>(t, V);        // d
+  Scratch::bytes<int64_t>(t, V);      // work
+  Scratch::bytes<int64_t>(t, V);      // members
+  Scratch::bytes<int64_t>(t, V);      // chosen
+  Scratch::bytes<unsigned char>(t, V);  // taken
+  Scratch::bytes<float>(t, D);        // one normalised row
+  Scratch::bytes<float>(t, views * D);  // per-view sums of normalised rows
+  Scratch::bytes<int64_t>(t, views);  // tokens per view
+  Scratch::bytes<int64_t>(t, views);  // budget per view
+  Scratch::bytes<int64_t>(t, views);  // views by remainder
+  Scratch::bytes<float>(t, V);        // norms
+  (void)L;
+  return t;
+}
+
+bool ilsaSelect(const float *score, const float *h, const int64_t *positions, int64_t L, int64_t D,
+                const IlsaSelectParams &p, void *scratch, int64_t *kept, char *err, size_t errLen) {
+  Scratch mem(scratch);
+  int64_t V = p.visual, views = p.layout.views();
+  int64_t *vis = mem.take<int64_t>(V), *visView = mem.take<int64_t>(V);
+  float *s = mem.take<float>(V), *d = mem.take<float>(V);
+  int64_t *work = mem.take<int64_t>(V), *members = mem.take<int64_t>(V), *chosen = mem.take<int64_t>(V);
+  unsigned char *taken = mem.take<unsigned char>(V);
+  float *hn = mem.take<float>(D), *sums = mem.take<float>(views * D);
+  int64_t *perView = mem.take<int64_t>(views), *viewBudget = mem.take<int64_t>(views), *byRem = mem.take<int64_t>(views);
+  float *norm = mem.take<float>(V);
+
+  int64_t n = 0, out = 0;
+  for (int64_t i = 0; i < L; ++i) {
+    int64_t v = p.layout.viewOf(positions[i]);
+    if (v < 0) continue;
+    if (n == V) break;
+    vis[n] = i, visView[n] = v, ++n;
+  }
+  n = 0;
+  for (int64_t i = 0; i < L; ++i) n += p.layout.viewOf(positions[i]) >= 0;
+  if (n != V) {
+    std::snprintf(err, errLen, "ILSA: the positions hold %lld visual tokens, the model was compiled for %lld",
+                  static_cast<long long>(n), static_cast<long long>(V));
+    return false;
+  }
+  Budget b = budget(p);
+  int64_t nChosen = 0;
+  std::fill(taken, taken + V, 0);
+  if (score)
+    for (int64_t i = 0; i < V; ++i) s[i] = score[vis[i]];
+  for (int64_t i = 0; i < V; ++i) work[i] = i;
+
+  if (b.kept == V) {
+    for (int64_t i = 0; i < V; ++i) chosen[nChosen++] = i;
+  } else if (p.strategy == IlsaStrategy::Random) {
+    // torch 1.13's CPU randperm(V, manual_seed(seed)): mt19937, Fisher-Yates.
+    std::mt19937 gen(static_cast<uint32_t>(static_cast<uint64_t>(p.seed)));
+    for (int64_t i = 0; i + 1 < V; ++i) std::swap(work[i], work[i + static_cast<int64_t>(gen() % (V - i))]);
+    for (int64_t i = 0; i < b.kept; ++i) chosen[nChosen++] = work[i];
+  } else if (p.strategy == IlsaStrategy::FastV) {
+    int64_t k = topk(work, V, b.kept, s);
+    for (int64_t i = 0; i < k; ++i) chosen[nChosen++] = work[i];
+  } else {
+    // Diversity in O(V D): sum_j cos(h_i, h_j) over i's view = hn_i . S_view - hn_i . hn_i.
+    std::fill(sums, sums + views * D, 0.0f);
+    std::fill(perView, perView + views, 0);
+    for (int64_t i = 0; i < V; ++i) {
+      const float *x = h + vis[i] * D;
+      norm[i] = std::max(std::sqrt(dot(x, x, D)), 1e-12f);
+      for (int64_t c = 0; c < D; ++c) sums[visView[i] * D + c] += x[c] / norm[i];
+      ++perView[visView[i]];
+    }
+    for (int64_t i = 0; i < V; ++i) {
+      const float *x = h + vis[i] * D;
+      for (int64_t c = 0; c < D; ++c) hn[c] = x[c] / norm[i];
+      int64_t count = perView[visView[i]];
+      d[i] = count == 1 ? 1.0f
+                        : 1.0f - (dot(hn, sums + visView[i] * D, D) - dot(hn, hn, D)) / static_cast<float>(count - 1);
+    }
+    if (p.strategy == IlsaStrategy::PerView) {
+      // Largest-remainder split of `kept` over the views present, then per view.
+      int64_t present = 0, given = 0;
+      for (int64_t v = 0; v < views; ++v)
+        if (perView[v] > 0) {
+          viewBudget[v] = b.kept * perView[v] / V;
+          given += viewBudget[v];
+          byRem[present++] = v;
+        }
+      std::sort(byRem, byRem + present, [&](int64_t a, int64_t c) {
+        int64_t ra = b.kept * perView[a] % V, rc = b.kept * perView[c] % V;
+        return ra > rc || (ra == rc && a < c);
+      });
+      for (int64_t i = 0; i < b.kept - given; ++i) ++viewBudget[byRem[i]];
+      for (int64_t v = 0; v < views; ++v) {
+        if (perView[v] == 0) continue;
+        int64_t m = 0;
+        for (int64_t i = 0; i < V; ++i)
+          if (visView[i] == v) members[m++] = i;
+        int64_t r = floorFrac(p.recycle, viewBudget[v]);
+        nChosen += scoreAndRecycle(s, d, members, m, viewBudget[v] - r, r, work, taken, chosen + nChosen);
+      }
+    } else {
+      for (int64_t i = 0; i < V; ++i) members[i] = i;
+      nChosen = scoreAndRecycle(s, d, members, V, b.K, b.kRec, work, taken, chosen);
+    }
+  }
+  // Kept = the text positions and the chosen visual ones, ascending.
+  for (int64_t i = 0; i < nChosen; ++i) taken[chosen[i]] = 1;
+  for (int64_t i = 0, j = 0; i < L; ++i) {
+    bool visual = j < V && vis[j] == i;
+    if (!visual) kept[out++] = i;
+    else if (taken[j++]) kept[out++] = i;
+  }
+  return true;
+}
+
+}  // namespace etac::rt
