@@ -1,6 +1,8 @@
 // makeKernel: dispatch from an op to the kernel family that writes its Halide
-// pipeline.
+// pipeline (one family per file of this folder, declared in Kernels.h).
 #include "etac/codegen/Kernel.h"
+
+#include "Kernels.h"
 
 namespace etac::codegen {
 
@@ -18,6 +20,41 @@ bool isView(const Op &op) {
          op.kind == "Flatten";
 }
 
-std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts) { return std::nullopt; }
+namespace {
+
+// The float math is written for f32: an op with another float type (or an
+// unranked operand) has no kernel.
+bool supportedTypes(const Op &op) {
+  for (const Value *v : op.inputs)
+    if (v && (!v->type.ranked || (isFloat(v->type.dtype) && v->type.dtype != DType::F32))) return false;
+  for (const Value *v : op.outputs)
+    if (!v->type.ranked || (isFloat(v->type.dtype) && v->type.dtype != DType::F32)) return false;
+  return true;
+}
+
+}  // namespace
+
+std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts) {
+  using namespace kernels;
+  if (isView(op) || op.kind == "Constant" || !supportedTypes(op)) return std::nullopt;
+  const std::string &k = op.kind;
+  Builder b(op, opts);
+  if (k == "Linear") return linearKernel(b);
+  if (k == "SwiGLU") return swiGluKernel(b);
+  if (k == "Attention") return attentionKernel(b);
+  if (k == "RMSNorm") return rmsNormKernel(b);
+  if (k == "LayerNormalization") {
+    if (op.outputs.size() != 1) return std::nullopt;  // mean / inv-std results: not yet
+    return layerNormKernel(b);
+  }
+  if (k == "ReduceSum" || k == "ReduceMean" || k == "ReduceMax") return reduceKernel(b);
+  if (k == "Conv") return convKernel(b);
+  if (k == "Transpose") return transposeKernel(b);
+  if (k == "Concat") return concatKernel(b);
+  if (k == "Slice") return sliceKernel(b);
+  if (k == "Gather") return gatherKernel(b);
+  if (k == "Positions") return positionsKernel(b);
+  return elementwiseKernel(b);
+}
 
 }  // namespace etac::codegen

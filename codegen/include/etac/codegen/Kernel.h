@@ -32,8 +32,13 @@ struct KernelOptions {
 struct Kernel {
   std::string key;    // dedupe key: op kind, static shapes, attributes, target family
   std::string opKind; // "Linear", ...
+  // One output Func per result, in result order. The compiled function takes
+  // `arguments` followed by one output buffer per result.
   Halide::Pipeline pipeline;
-  std::vector<Halide::Argument> arguments;  // inputs then outputs, see above
+  // The input buffers (present operands, in operand order): what
+  // compile_to_static_library / compile_to_object take as their argument list.
+  std::vector<Halide::Argument> arguments;
+  std::vector<Halide::ImageParam> params;  // the same inputs, for binding buffers when JIT-compiling
   std::string schedule;  // one line describing the schedule, for manifest.json
 };
 

@@ -1,0 +1,142 @@
+// Attention(q, k, v, mask?, positions?, inv_freq?) {heads, scale, causal}: one
+// fused kernel. Per batch, query tile of T rows and head: the scores of the
+// tile against the keys (a T x Lk strip, never the whole [B,H,Lq,Lk]), their
+// softmax and the product with v, then the next tile. A causal op iterates
+// keys j <= i only (the predicate bounds the key loops, and the score strip of
+// a tile stops at its last query). RoPE is applied once to k (a transposed,
+// rotated copy, keys innermost, so the score block reads keys as vectors) and
+// per tile to q.
+#include <limits>
+
+#include "Kernels.h"
+
+namespace etac::codegen::kernels {
+
+namespace {
+
+constexpr int kQueryTile = 8;
+
+// Rows read at or past `n` are clamped: tiles are rounded up, values past
+// the end are computed and thrown away.
+Expr clampRow(Expr i, Expr n) { return Halide::clamp(i, 0, n - 1); }
+
+}  // namespace
+
+Kernel attentionKernel(Builder &b) {
+  const Op &op = b.op;
+  int heads = static_cast<int>(op.getInt("heads"));
+  bool causal = op.getInt("causal", 0) != 0, rope = b.has(4);
+  float scale = static_cast<float>(op.getFloat("scale", 1.0));
+  int64_t qd = staticExtent(b.inType(0), 2), vd = staticExtent(b.inType(2), 2);
+  if (qd < 0 || vd < 0) throw Error(op.describe() + ": the feature sizes of q and v must be static");
+  int dk = static_cast<int>(qd / heads), dv = static_cast<int>(vd / heads), half = dk / 2;
+  ImageParam q = b.in(0), k = b.in(1), v = b.in(2);
+  Expr lq = q.dim(1).extent(), lk = k.dim(1).extent();
+
+  Var e("e"), i("i"), j("j"), h("h"), bb("b"), c("c"), l("l");
+  // RoPE tables over the first half of the head (both halves share angles):
+  // angle = float(pos) * inv_freq in f32, as the reference computes it.
+  Func cosT("rope_cos"), sinT("rope_sin");
+  auto rotated = [&](const ImageParam &x, Expr e, Expr row, Expr head, Expr batch) {
+    Expr at = clampRow(row, x.dim(1).extent());
+    Expr val = x(head * dk + e, at, batch);
+    if (!rope) return val;
+    Expr partner = x(head * dk + (e + half) % dk, at, batch);
+    Expr rot = Halide::select(e < half, -partner, partner);
+    return val * cosT(e % half, at) + rot * sinT(e % half, at);
+  };
+  if (rope) {
+    const ImageParam &pos = b.in(4), &inv = b.in(5);
+    Expr f = b.inType(5).rank() == 2 ? inv(e, 0) : inv(e);
+    Func angle("rope_angle");
+    angle(e, l) = Halide::cast<float>(pos(l)) * f;
+    cosT(e, l) = Halide::cos(angle(e, l));
+    sinT(e, l) = Halide::sin(angle(e, l));
+  }
+  Func qr("q_rot"), kt("k_rot_t");
+  qr(e, i, h, bb) = rotated(q, e, i, h, bb);
+  kt(j, e, h, bb) = rotated(k, e, j, h, bb);
+
+  // Scores of the tile: dot(j, i) accumulated over the head dim.
+  RDom r(0, dk, "r");
+  Func dot("dot");
+  dot(j, i, h, bb) = 0.f;
+  dot(j, i, h, bb) += qr(r, i, h, bb) * kt(j, r, h, bb);
+  Expr score = dot(j, i, h, bb) * scale;
+  if (b.has(3)) {
+    // The mask broadcasts to [B, H, Lq, Lk] from the right; unit dims read 0.
+    const TensorType &mt = b.inType(3);
+    std::vector<Expr> full = {clampRow(j, lk), clampRow(i, lq), h, bb}, idx;
+    for (size_t d = 0; d < mt.rank(); ++d) idx.push_back(staticExtent(mt, hdim(mt.rank(), d)) == 1 ? Expr(0) : full[d]);
+    score = score + b.in(3)(idx);
+  }
+  Func s("scores");
+  s(j, i, h, bb) = score;
+  auto keys = [&](const char *name) {
+    RDom rj(0, lk, name);
+    if (causal) rj.where(rj <= i);
+    return rj;
+  };
+  RDom rm = keys("rm"), rl = keys("rl"), ro = keys("ro");
+  Func mx("row_max"), p("probs"), sum("row_sum"), o("pv");
+  mx(i, h, bb) = Expr(-std::numeric_limits<float>::infinity());
+  mx(i, h, bb) = Halide::max(mx(i, h, bb), s(rm, i, h, bb));
+  p(j, i, h, bb) = Halide::exp(s(j, i, h, bb) - mx(i, h, bb));
+  sum(i, h, bb) = 0.f;
+  sum(i, h, bb) += p(rl, i, h, bb);
+  o(e, i, h, bb) = 0.f;
+  o(e, i, h, bb) += p(ro, i, h, bb) * v(h * dv + e, ro, bb);
+  Func out("attention");
+  out(c, i, bb) = o(c % dv, i, c / dv, bb) / sum(i, c / dv, bb);
+
+  // Schedule: out loops (b, query tile) fused and parallel, then head, then
+  // the tile's rows and the head's features (vectorised).
+  // Short static sequences (the temporal attention has 3 frames) get tiles
+  // and key vectors no larger than they are.
+  int64_t slq = staticExtent(b.inType(0), 1), slk = staticExtent(b.inType(1), 1);
+  int tq = slq >= 1 && slq < kQueryTile ? static_cast<int>(slq) : kQueryTile;
+  int vec = slk >= 1 && slk < b.vec() ? static_cast<int>(slk) : b.vec(), ve = b.vec();
+  while (ve > 1 && dv % ve) ve /= 2;
+  Var hh("hh"), ev("ev"), io("io"), ii("ii"), t("t");
+  out.split(c, hh, ev, dv).split(i, io, ii, tq, Halide::TailStrategy::GuardWithIf);
+  out.reorder(ev, ii, hh, io, bb).fuse(io, bb, t).parallel(t).vectorize(ev, ve);
+  qr.compute_at(out, hh);
+  // Row max and row sum as lane-wise partials over vectors of keys.
+  for (auto [f, rk] : {std::pair{mx, rm}, std::pair{sum, rl}}) {
+    f.compute_at(out, hh);
+    Halide::RVar ko("ko"), ki("ki");
+    Var u("u");
+    Func partial = f.update().split(rk.x, ko, ki, vec).rfactor(ki, u);
+    partial.compute_at(out, hh).reorder_storage(u, i, h, bb).vectorize(u);
+    partial.update().vectorize(u);
+  }
+  p.compute_at(out, hh).vectorize(j, vec);
+  o.compute_at(out, hh).vectorize(e, ve);
+  // Keys inside rows, so the causal predicate becomes the key loop bound.
+  o.update().reorder(e, ro, i).vectorize(e, ve);
+  // The score block: vec keys x T queries in registers, head dim outermost.
+  Var jo("jo"), ji("ji"), it("it"), iu("iu");
+  dot.compute_at(out, hh).vectorize(j, vec);
+  dot.update()
+      .split(j, jo, ji, vec)
+      .split(i, it, iu, tq)
+      .reorder(ji, iu, r, jo, it)
+      .vectorize(ji)
+      .unroll(iu);
+  // One parallel loop over (head, batch): many small batches (the temporal
+  // attention has 1536) must not each start a parallel loop of their own.
+  Var hb("hb");
+  kt.compute_root().reorder(j, e, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(j, vec);
+  if (rope) {
+    cosT.compute_root();
+    sinT.compute_root();
+  }
+  b.output(out);
+  b.schedule = std::string("fused flash-style: parallel over (batch, ") + std::to_string(tq) +
+               "-query tile), per head a " + std::to_string(vec) + "x" + std::to_string(tq) +
+               " register-blocked score strip, softmax and PV in the tile" + (causal ? ", keys bounded by query" : "") +
+               (rope ? ", RoPE on q per tile and on k once (transposed)" : "");
+  return b.finish();
+}
+
+}  // namespace etac::codegen::kernels

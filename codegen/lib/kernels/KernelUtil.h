@@ -1,0 +1,69 @@
+// Shared pieces of the kernel writers (codegen/lib/kernels/*.cpp): IR types to
+// Halide buffer parameters with the static dims baked in, output constraints,
+// the vector width of a target, and the kernel key.
+//
+// Axis convention: an IR value of rank r is a Halide buffer of r dims with
+// Halide dim 0 = IR axis r-1 (innermost). `hdim(r, axis)` converts.
+#pragma once
+
+#include <Halide.h>
+
+#include <string>
+#include <vector>
+
+#include "etac/codegen/Kernel.h"
+
+namespace etac::codegen::kernels {
+
+using Halide::Expr;
+using Halide::Func;
+using Halide::ImageParam;
+using Halide::RDom;
+using Halide::Var;
+
+inline int hdim(size_t rank, int64_t axis) { return static_cast<int>(rank) - 1 - static_cast<int>(axis); }
+
+// The Halide element type of an IR dtype (throws for the ones kernels do not take).
+Halide::Type halideType(DType t);
+
+// f32 lanes per native vector of the target (8 on AVX2, 16 on AVX-512, 4 on NEON).
+int vectorWidth(const Halide::Target &t);
+
+// Extent of IR axis `axis` of `t` if it is a compile-time constant, else -1.
+int64_t staticExtent(const TensorType &t, int64_t axis);
+
+// The values of an operand produced by a Constant op (Slice bounds, axes), or
+// null when it is computed at run time.
+const Tensor *constantOperand(const Op &op, size_t i);
+
+// Everything a kernel writer builds: the parameters in operand order, the
+// outputs in result order, and the schedule line.
+struct Builder {
+  const Op &op;
+  const KernelOptions &opts;
+  std::vector<ImageParam> params;  // one per operand, null ImageParam for absent ones
+  std::vector<Func> outputs;
+  std::string schedule;
+
+  Builder(const Op &op, const KernelOptions &opts);
+  // The parameter of operand i (must be present).
+  ImageParam &in(size_t i) { return params.at(i); }
+  bool has(size_t i) const { return op.input(i) != nullptr; }
+  const TensorType &inType(size_t i) const { return op.input(i)->type; }
+  const TensorType &outType(size_t i = 0) const { return op.output(i)->type; }
+  int vec() const { return vectorWidth(opts.target); }
+  TargetFamily family() const { return targetFamily(opts.target); }
+  // Pure vars x0 (innermost), x1, ... for a Func of `rank` dims.
+  static std::vector<Var> vars(size_t rank);
+  static std::vector<Expr> exprs(const std::vector<Var> &v) { return {v.begin(), v.end()}; }
+  // Registers `f` as result i: constrains its output buffer to the result type.
+  void output(Func f);
+  // The finished kernel: constraints checked, key and arguments filled in.
+  Kernel finish();
+};
+
+// Dense row-major constraints on a buffer of IR type `t`: min 0, static
+// extents fixed, stride of dim 0 one and every other the product below it.
+void constrainDense(Halide::OutputImageParam p, const TensorType &t);
+
+}  // namespace etac::codegen::kernels

@@ -1,0 +1,158 @@
+// The register-blocked matrix product shared by Linear and SwiGLU; see MatMul.h.
+#include "MatMul.h"
+
+namespace etac::codegen::kernels {
+
+int64_t staticRows(const TensorType &type) {
+  int64_t rows = 1;
+  for (size_t a = 0; a + 1 < type.rank(); ++a) {
+    int64_t e = staticExtent(type, a);
+    if (e < 0) return -1;
+    rows *= e;
+  }
+  return rows;
+}
+
+Tiles matmulTiles(int64_t n, int64_t rows, TargetFamily f, int vec) {
+  Tiles t;
+  // Accumulators = (nr / v) * mr, leaving registers for the w vectors and the
+  // broadcast a: 16 ymm on AVX2 (12 acc), 32 zmm on AVX-512 (24), 32 q on NEON (24).
+  int nvec = 2, mr = 4;
+  switch (f) {
+    case TargetFamily::X86Avx2: nvec = 2, mr = 6; break;
+    case TargetFamily::X86Avx512: nvec = 2, mr = 12; break;
+    case TargetFamily::Arm64Neon: nvec = 4, mr = 6; break;
+    case TargetFamily::Generic: nvec = 2, mr = 4; break;
+  }
+  t.v = vec;
+  if (n < vec) {
+    t.v = static_cast<int>(n);
+    t.nr = static_cast<int>(n);
+  } else {
+    t.nr = vec * std::max<int64_t>(1, std::min<int64_t>(nvec, n / vec));
+  }
+  t.mr = rows >= 0 ? static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(mr, rows))) : mr;
+  return t;
+}
+
+Func registerBlock(const std::string &name, const Func &a, const Func &w, int k, const Func &bias, const Tiles &t,
+                   const Halide::LoopLevel &at) {
+  Var n("n"), m("m"), no("no"), ni("ni"), mo("mo"), mi("mi");
+  RDom r(0, k, name + "_k");
+  Func acc(name);
+  acc(n, m) = bias.defined() ? bias(n) : Expr(0.f);
+  acc(n, m) += a(r, m) * w(n, r);
+  acc.compute_at(at).split(m, mo, mi, t.mr).split(n, no, ni, t.v).reorder(ni, no, mi, mo).vectorize(ni).unroll(no).unroll(mi);
+  Halide::Stage u = acc.update();
+  u.split(m, mo, mi, t.mr).split(n, no, ni, t.v);
+  if (k % 4 == 0) {
+    Halide::RVar ko("ko"), ki("ki");
+    u.split(r.x, ko, ki, 4).reorder(ni, no, mi, ki, ko, mo).unroll(ki);
+  } else {
+    u.reorder(ni, no, mi, r.x, mo);
+  }
+  u.vectorize(ni).unroll(no).unroll(mi);
+  return acc;
+}
+
+namespace {
+
+// Halide dims 1.. of `type` that are not statically one, innermost first.
+std::vector<int> rowDims(const TensorType &type) {
+  std::vector<int> dims;
+  for (size_t h = 1; h < type.rank(); ++h)
+    if (staticExtent(type, hdim(type.rank(), h)) != 1) dims.push_back(static_cast<int>(h));
+  return dims;
+}
+
+Expr extentOf(const ImageParam &x, const TensorType &type, int h) {
+  int64_t e = staticExtent(type, hdim(type.rank(), h));
+  return e >= 0 ? Expr(static_cast<int>(e)) : x.dim(h).extent();
+}
+
+}  // namespace
+
+Func clampedRows(const ImageParam &x, const TensorType &type, const std::string &name) {
+  Var k("k"), m("m");
+  std::vector<int> dims = rowDims(type);
+  Expr rows = 1;
+  for (int h : dims) rows = rows * extentOf(x, type, h);
+  Expr row = Halide::min(m, rows - 1);
+  std::vector<Expr> idx(type.rank(), Expr(0));
+  idx[0] = k;
+  for (size_t i = 0; i < dims.size(); ++i) {
+    Expr e = extentOf(x, type, dims[i]);
+    idx[dims[i]] = i + 1 == dims.size() ? row : row % e;
+    row = row / e;
+  }
+  Func f(name);
+  f(k, m) = x(idx);
+  return f;
+}
+
+Expr flatRow(const std::vector<Var> &v, const ImageParam &x, const TensorType &type) {
+  std::vector<int> dims = rowDims(type);
+  Expr row = 0;
+  for (size_t i = dims.size(); i-- > 0;) row = row * extentOf(x, type, dims[i]) + v[dims[i]];
+  return row;
+}
+
+RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,
+                         const ImageParam &x) {
+  // The row dims that are not statically one, innermost first. The tiled row
+  // var fuses them outward only while they are shorter than a tile: the
+  // block then indexes its rows as i + E*j without a modulo hiding them
+  // (fusing a dim of E >= mr rows would make each tile's block span E rows).
+  std::vector<int> dims = rowDims(type);
+  Var no("no"), ni("ni"), mo("mo"), mi("mi");
+  Var m = dims.empty() ? Var("m1") : v[dims[0]];
+  size_t fused = dims.empty() ? 0 : 1;
+  int64_t extent = dims.empty() ? 1 : staticExtent(type, hdim(type.rank(), dims[0]));
+  Expr rows = dims.empty() ? Expr(1) : extentOf(x, type, dims[0]);
+  while (fused < dims.size() && extent >= 0 && extent < t.mr) {
+    Var f("rows" + std::to_string(fused));
+    out.fuse(m, v[dims[fused]], f);
+    m = f;
+    int64_t e = staticExtent(type, hdim(type.rank(), dims[fused]));
+    extent = e < 0 ? -1 : extent * e;
+    rows = rows * extentOf(x, type, dims[fused]);
+    ++fused;
+  }
+  bool hasRows = !dims.empty();
+  Var par = mo;
+  for (size_t i = fused; i < dims.size(); ++i) par = Var("tiles" + std::to_string(i));
+  // Row tiles shifted inwards keep every block exactly nr x mr, so the
+  // accumulators have constant indices and live in registers. That needs at
+  // least mr rows: static shapes have them (mr is capped by the row count,
+  // and a short fused dim is fused further), dynamic ones get that schedule
+  // specialised and a guarded one for shorter inputs.
+  auto tile = [&](Halide::Stage s, Halide::TailStrategy rowTail) {
+    s.split(v[0], no, ni, t.nr, Halide::TailStrategy::ShiftInwards);
+    if (hasRows) {
+      s.split(m, mo, mi, t.mr, rowTail).reorder(ni, mi, no, mo);
+      // Row tiles and the remaining (outer) row dims: one parallel loop.
+      Var tiles = mo;
+      for (size_t i = fused; i < dims.size(); ++i) {
+        Var f("tiles" + std::to_string(i));
+        s.fuse(tiles, v[dims[i]], f);
+        tiles = f;
+      }
+      s.parallel(tiles);
+    }
+    s.vectorize(ni, t.v);
+  };
+  bool guarded = hasRows && (extent < 0 || extent < t.mr);
+  if (guarded) {
+    tile(out.specialize(rows >= t.mr), Halide::TailStrategy::ShiftInwards);
+    tile(out, Halide::TailStrategy::GuardWithIf);
+  } else {
+    tile(out, Halide::TailStrategy::ShiftInwards);
+  }
+  RowLoops loops;
+  loops.block = Halide::LoopLevel(out, no);
+  loops.rowTile = hasRows ? Halide::LoopLevel(out, par) : Halide::LoopLevel::root();
+  return loops;
+}
+
+
+}  // namespace etac::codegen::kernels

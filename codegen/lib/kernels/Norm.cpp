@@ -1,0 +1,122 @@
+// RMSNorm and LayerNormalization over the last axis. Each row's sums are
+// vector partial sums (rfactor over vector lanes) computed just before the
+// row is written; rows go in parallel chunks.
+#include "Kernels.h"
+
+namespace etac::codegen::kernels {
+
+namespace {
+
+// sum_d g(d, rows...) over the last axis of D elements, as lane-wise partial
+// sums combined at the end; computed per row of `out` at `at`.
+Func rowSum(const std::string &name, const std::function<Expr(Expr, const std::vector<Expr> &)> &g,
+            size_t rank, int d, int vec, const Halide::LoopLevel &at) {
+  std::vector<Var> v = Builder::vars(rank);
+  std::vector<Expr> rows(v.begin() + 1, v.end());
+  RDom r(0, d, name + "_r");
+  Func s(name);
+  s(rows) = 0.f;
+  s(rows) += g(r, rows);
+  s.compute_at(at);
+  if (d >= 2 * vec) {
+    Halide::RVar ro("ro"), ri("ri");
+    Var u("u");
+    Func partial = s.update().split(r.x, ro, ri, vec).rfactor(ri, u);
+    partial.compute_at(at).vectorize(u);
+    partial.update().vectorize(u);
+  }
+  return s;
+}
+
+// Fuses the row vars of out (all but v[0]) and splits them into parallel
+// chunks; returns the loop level of one row.
+Halide::LoopLevel scheduleRows(Func out, const std::vector<Var> &v, int d, int vec) {
+  out.vectorize(v[0], std::min(vec, d));
+  if (v.size() < 2) return Halide::LoopLevel::root();
+  Var row = v[1];
+  for (size_t i = 2; i < v.size(); ++i) {
+    Var f("rows" + std::to_string(i));
+    out.fuse(row, v[i], f);
+    row = f;
+  }
+  Var ro("ro"), ri("ri");
+  out.split(row, ro, ri, std::max(1, 8192 / d), Halide::TailStrategy::GuardWithIf).parallel(ro);
+  return Halide::LoopLevel(out, ri);
+}
+
+int lastDim(const Builder &b) {
+  int64_t d = staticExtent(b.inType(0), b.inType(0).rank() - 1);
+  if (d < 1) throw Error(b.op.describe() + ": the normalised axis must be static");
+  return static_cast<int>(d);
+}
+
+std::vector<Expr> withFirst(Expr e, const std::vector<Expr> &rest) {
+  std::vector<Expr> a = {e};
+  a.insert(a.end(), rest.begin(), rest.end());
+  return a;
+}
+
+}  // namespace
+
+Kernel rmsNormKernel(Builder &b) {
+  int d = lastDim(b), vec = b.vec();
+  size_t rank = b.inType(0).rank();
+  float eps = static_cast<float>(b.op.getFloat("epsilon", 0.0));
+  ImageParam x = b.in(0), w = b.in(1);
+  std::vector<Var> v = Builder::vars(rank);
+  std::vector<Expr> rows(v.begin() + 1, v.end());
+  Func out("rmsnorm");
+  Halide::LoopLevel at;  // bound below, once the row loop exists
+  Func sq = rowSum("sumsq", [&](Expr i, const std::vector<Expr> &r) { Expr e = x(withFirst(i, r)); return e * e; },
+                   rank, d, vec, at);
+  Expr inv = 1.f / Halide::sqrt(sq(rows) / static_cast<float>(d) + eps);
+  out(Builder::exprs(v)) = x(Builder::exprs(v)) * inv * w(v[0]);
+  at.set(scheduleRows(out, v, d, vec));
+  b.output(out);
+  b.schedule = "per row: vector partial sums of x^2 (rfactor " + std::to_string(vec) +
+               "), then the scaled row vectorised; rows in parallel chunks";
+  return b.finish();
+}
+
+Kernel layerNormKernel(Builder &b) {
+  const TensorType &xt = b.inType(0);
+  size_t rank = xt.rank();
+  int64_t axis = b.op.getInt("axis", -1);
+  if (axis != -1 && axis != static_cast<int64_t>(rank) - 1)
+    throw Error(b.op.describe() + ": only the last axis is supported by the kernel");
+  int d = lastDim(b), vec = b.vec();
+  float eps = static_cast<float>(b.op.getFloat("epsilon", 1e-5));
+  ImageParam x = b.in(0);
+  std::vector<Var> v = Builder::vars(rank);
+  std::vector<Expr> rows(v.begin() + 1, v.end());
+  // Scale and bias broadcast to [D] (shape [D] or [1]).
+  auto lane = [&](size_t i, Expr at) {
+    const TensorType &t = b.inType(i);
+    std::vector<Expr> idx;
+    for (size_t h = 0; h < t.rank(); ++h)
+      idx.push_back(h == 0 && staticExtent(t, t.rank() - 1) != 1 ? at : Expr(0));
+    return b.in(i)(idx);
+  };
+  Halide::LoopLevel at;  // bound below, once the row loop exists
+  Func sum = rowSum("sum", [&](Expr i, const std::vector<Expr> &r) { return x(withFirst(i, r)); }, rank, d, vec, at);
+  Func mean("mean");
+  mean(rows) = sum(rows) / static_cast<float>(d);
+  // Two passes (mean, then squared deviations) as the reference does.
+  Func sq = rowSum("sqdev", [&](Expr i, const std::vector<Expr> &r) {
+    Expr e = x(withFirst(i, r)) - mean(r);
+    return e * e;
+  }, rank, d, vec, at);
+  Expr inv = 1.f / Halide::sqrt(sq(rows) / static_cast<float>(d) + eps);
+  Expr y = (x(Builder::exprs(v)) - mean(rows)) * inv * lane(1, v[0]);
+  if (b.has(2)) y = y + lane(2, v[0]);
+  Func out("layernorm");
+  out(Builder::exprs(v)) = y;
+  at.set(scheduleRows(out, v, d, vec));
+  mean.compute_at(at);
+  b.output(out);
+  b.schedule = "per row: mean and squared deviations as vector partial sums (rfactor " + std::to_string(vec) +
+               "), then the normalised row vectorised; rows in parallel chunks";
+  return b.finish();
+}
+
+}  // namespace etac::codegen::kernels

@@ -1,0 +1,29 @@
+// The common schedule of elementwise-shaped outputs; see Kernels.h.
+#include "Kernels.h"
+
+namespace etac::codegen::kernels {
+
+std::string scheduleElementwise(Func out, const std::vector<Var> &v, const TensorType &t, int vec) {
+  size_t r = t.rank();
+  if (r == 0) return "scalar";
+  int64_t inner = staticExtent(t, r - 1);
+  int vw = inner >= 0 && inner < vec ? static_cast<int>(std::max<int64_t>(inner, 1)) : vec;
+  // A dynamic innermost dim may be shorter than a vector: guard the tail.
+  out.vectorize(v[0], vw, inner >= vec ? Halide::TailStrategy::ShiftInwards : Halide::TailStrategy::GuardWithIf);
+  std::string s = "vectorize " + std::to_string(vw);
+  if (r == 1) return s;
+  Var outer = v[1];
+  for (size_t i = 2; i < r; ++i) {
+    Var f("outer" + std::to_string(i));
+    out.fuse(outer, v[i], f);
+    outer = f;
+  }
+  // Chunks of about 16K elements per task.
+  int64_t rowLen = inner > 0 ? inner : 128;
+  int chunk = static_cast<int>(std::max<int64_t>(1, 16384 / rowLen));
+  Var oo("oo"), oi("oi");
+  out.split(outer, oo, oi, chunk, Halide::TailStrategy::GuardWithIf).parallel(oo);
+  return s + ", outer dims fused, parallel chunks of " + std::to_string(chunk) + " rows";
+}
+
+}  // namespace etac::codegen::kernels

@@ -1,0 +1,257 @@
+// The Halide kernels (codegen/lib/kernels) against the reference evaluator:
+// each test builds one op, JIT-compiles its kernel for the host, runs it on
+// random inputs and compares with evaluateOp (max|diff| / max|ref| <= 1e-5);
+// one configuration per op is also cross-compiled for AVX-512 and ARM64.
+#include <gtest/gtest.h>
+
+#include <climits>
+#include <cstdio>
+#include <filesystem>
+#include <random>
+
+#include "OpTestUtil.h"
+#include "etac/codegen/Kernel.h"
+
+namespace etac::test {
+namespace {
+
+using codegen::Kernel;
+using codegen::KernelOptions;
+
+// An operand: its IR type (may be symbolic), its value, and whether it is a
+// Constant op of the graph (Slice bounds, axes) rather than a graph input.
+struct In {
+  TensorType type;
+  Tensor value;
+  bool constant = false;
+  bool absent = false;
+};
+In input(Tensor t) { return {t.type(), t}; }
+In input(TensorType type, Tensor t) { return {std::move(type), std::move(t)}; }
+In constant(Tensor t) { return {t.type(), t, true}; }
+In absent() { return {TensorType::unranked(DType::F32), Tensor(), false, true}; }
+
+Tensor ints(Ints shape, const Ints &v) { return tensor<int64_t>(DType::I64, std::move(shape), v); }
+Tensor iota(int64_t n) {
+  Ints v(n);
+  for (int64_t i = 0; i < n; ++i) v[i] = i;
+  return i64s(v);
+}
+
+// A Halide view of a dense row-major tensor (dim 0 = innermost axis).
+Halide::Buffer<> view(Tensor &t) {
+  std::vector<halide_dimension_t> dims;
+  int stride = 1;
+  for (size_t a = t.rank(); a-- > 0;) {
+    dims.push_back({0, static_cast<int32_t>(t.dim(a)), stride, 0});
+    stride *= static_cast<int>(t.dim(a));
+  }
+  Halide::Type ty = t.dtype() == DType::F32   ? Halide::Float(32)
+                    : t.dtype() == DType::I64 ? Halide::Int(64)
+                                              : Halide::UInt(8);
+  return Halide::Buffer<>(ty, t.raw(), static_cast<int>(dims.size()), dims.data());
+}
+
+struct OneOp {
+  Graph g;
+  Op *op = nullptr;
+  std::vector<const Tensor *> args;
+};
+
+std::unique_ptr<OneOp> build(const std::string &kind, const std::vector<In> &ins, Attrs attrs) {
+  auto o = std::make_unique<OneOp>();
+  std::vector<Value *> vs;
+  for (const In &in : ins) {
+    if (in.absent) {
+      vs.push_back(nullptr);
+      o->args.push_back(nullptr);
+      continue;
+    }
+    if (in.constant)
+      vs.push_back(o->g.addOp("Constant", {}, {{"value", in.value}}, {{"c", in.type}})->output());
+    else
+      vs.push_back(o->g.addInput("x" + std::to_string(vs.size()), in.type));
+    o->args.push_back(&in.value);
+  }
+  o->op = o->g.addOp(kind, vs, std::move(attrs), {{"r", TensorType::unranked(DType::F32)}});
+  o->op->output()->type = inferOpTypes(*o->op).at(0);
+  return o;
+}
+
+// Runs the kernel of `kind` on `ins` and checks it against the evaluator;
+// with `cross`, also compiles it for AVX-512 and ARM64. `jit` overrides the
+// host target (an AVX2 target runs the AVX2 schedule on an AVX-512 host).
+void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool cross = false, const char *jit = nullptr) {
+  std::unique_ptr<OneOp> o = build(kind, ins, attrs);
+  Tensor ref = evaluateOp(*o->op, o->args).at(0);
+  KernelOptions opts;
+  opts.target = Halide::get_jit_target_from_environment();
+  if (jit) {
+    Halide::Target t(jit);
+    if (!opts.target.has_feature(Halide::Target::AVX2) && t.has_feature(Halide::Target::AVX2)) return;  // host lacks it
+    opts.target = t;
+  }
+  std::optional<Kernel> k = codegen::makeKernel(*o->op, opts);
+  ASSERT_TRUE(k) << "no kernel for " << kind;
+  size_t p = 0;
+  for (In &in : ins)
+    if (!in.absent) k->params.at(p++).set(view(in.value));
+  ASSERT_EQ(p, k->params.size());
+  Tensor out(ref.dtype(), ref.shape());
+  Halide::Buffer<> ob = view(out);
+  std::vector<Halide::Buffer<>> obs = {ob};
+  Halide::Realization rz(obs);
+  k->pipeline.realize(rz, opts.target);
+  double err = relativeError(out, ref);
+  std::printf("  %-18s %-40s max rel err %.3g  [%s]\n", kind.c_str(), o->op->output()->type.str().c_str(), err,
+              k->schedule.c_str());
+  EXPECT_LE(err, 1e-5) << k->key;
+  if (!cross) return;
+  auto dir = std::filesystem::temp_directory_path() / "etac-kernel-cross";
+  std::filesystem::create_directories(dir);
+  for (const char *t : {"x86-64-linux-avx512_skylake", "arm-64-linux"}) {
+    KernelOptions xo;
+    xo.target = Halide::Target(t).with_feature(Halide::Target::NoRuntime);
+    std::optional<Kernel> xk = codegen::makeKernel(*o->op, xo);
+    ASSERT_TRUE(xk);
+    std::string file = (dir / (kind + "-" + t + ".o")).string();
+    xk->pipeline.compile_to_object(file, xk->arguments, "k_" + kind, xo.target);
+    EXPECT_GT(std::filesystem::file_size(file), 0u) << t;
+    std::filesystem::remove(file);
+  }
+}
+
+TensorType dyn(Ints shape, size_t axis, const char *s = "n") {
+  std::vector<Dim> d(shape.begin(), shape.end());
+  d[axis] = Dim::symbol(s);
+  return f32(d);
+}
+
+constexpr const char *kAvx2 = "x86-64-linux-avx-avx2-f16c-fma-sse41";
+
+TEST(CodegenKernels, Linear) {
+  check("Linear", {input(randn({7, 33}, 1)), input(randn({33, 13}, 2)), input(randn({13}, 3))}, {}, true);
+  check("Linear", {input(randn({2, 5, 33}, 4)), input(randn({33, 40}, 5))});
+  check("Linear", {input(dyn({1, 17, 64}, 1), randn({1, 17, 64}, 6)), input(randn({64, 128}, 7))});
+  check("Linear", {input(randn({1, 120, 128}, 8)), input(randn({128, 344}, 9)), input(randn({344}, 10))});
+  check("Linear", {input(randn({3, 4}, 11)), input(randn({4, 5}, 12))});
+  check("Linear", {input(randn({3, 40, 16}, 13)), input(randn({16, 24}, 14)), input(randn({24}, 15))});  // tiles x images
+  // The AVX2 register blocking (16x6), run on the host.
+  check("Linear", {input(randn({2, 5, 33}, 4)), input(randn({33, 40}, 5))}, {}, false, kAvx2);
+  check("Linear", {input(dyn({1, 23, 64}, 1), randn({1, 23, 64}, 6)), input(randn({64, 24}, 7))}, {}, false, kAvx2);
+}
+
+TEST(CodegenKernels, SwiGLU) {
+  check("SwiGLU", {input(dyn({1, 17, 32}, 1), randn({1, 17, 32}, 1)), input(randn({32, 44}, 2)),
+                   input(randn({32, 44}, 3)), input(randn({44, 24}, 4))});
+  check("SwiGLU", {input(randn({7, 16}, 5)), input(randn({16, 13}, 6)), input(randn({16, 13}, 7)),
+                   input(randn({13, 9}, 8))},
+        {}, true);
+  check("SwiGLU", {input(randn({7, 16}, 5)), input(randn({16, 13}, 6)), input(randn({16, 13}, 7)),
+                   input(randn({13, 9}, 8))},
+        {}, false, kAvx2);
+  check("SwiGLU", {input(randn({2, 29, 16}, 9)), input(randn({16, 40}, 10)), input(randn({16, 40}, 11)),
+                   input(randn({40, 16}, 12))});
+}
+
+void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal, bool rope,
+                    bool dynamic, bool cross = false, std::optional<Ints> maskShape = {}, const char *jit = nullptr) {
+  Tensor q = randn({b, lq, heads * dk}, 1), k = randn({b, lk, heads * dk}, 2), v = randn({b, lk, heads * dv}, 3);
+  auto ty = [&](const Tensor &t) { return dynamic ? dyn(t.shape(), 1, "n") : t.type(); };
+  std::vector<In> ins = {input(ty(q), q), input(ty(k), k), input(ty(v), v)};
+  if (maskShape) {
+    Tensor m = randn(*maskShape, 4);
+    ins.push_back(input(m));
+  } else if (rope) {
+    ins.push_back(absent());
+  }
+  if (rope) {
+    Ints pos(lq);
+    for (int64_t i = 0; i < lq; ++i) pos[i] = 3 * i + 1;  // not the row index, as after ILSA
+    Tensor p = i64s(pos);
+    ins.push_back(input(dynamic ? i64({Dim::symbol("n")}) : p.type(), p));
+    std::vector<float> f(dk / 2);
+    for (int64_t i = 0; i < dk / 2; ++i) f[i] = std::pow(10000.f, -2.f * i / dk);
+    ins.push_back(input(f32s({dk / 2}, f)));
+  }
+  check("Attention", ins, {{"heads", heads}, {"scale", 1.0 / std::sqrt(double(dk))}, {"causal", int64_t(causal)}},
+        cross, jit);
+}
+
+TEST(CodegenKernels, Attention) {
+  checkAttention(3, 16, 16, 4, 16, 16, false, false, false);         // ViT
+  checkAttention(96, 3, 3, 4, 16, 16, false, false, false);          // temporal
+  checkAttention(1, 8, 13, 4, 16, 16, false, false, true);           // decoder cross-attention, dynamic keys
+  checkAttention(1, 5, 7, 2, 8, 8, false, false, false, false, Ints{5, 7});  // additive mask
+  checkAttention(1, 6, 6, 2, 8, 8, false, false, false, false, Ints{1, 2, 1, 6});
+  for (int64_t l : {5, 17, 120}) checkAttention(1, l, l, 4, 32, 32, true, true, true, l == 17);  // LLM
+  checkAttention(1, 9, 9, 3, 8, 10, true, false, false);  // odd head sizes, causal without RoPE
+  checkAttention(1, 19, 19, 4, 32, 32, true, true, true, false, {}, kAvx2);
+}
+
+TEST(CodegenKernels, Norms) {
+  check("RMSNorm", {input(dyn({1, 17, 128}, 1), randn({1, 17, 128}, 1)), input(randn({128}, 2))},
+        {{"epsilon", 1e-6}}, true);
+  check("RMSNorm", {input(randn({3, 5, 33}, 3)), input(randn({33}, 4))}, {{"epsilon", 1e-6}});
+  check("LayerNormalization", {input(randn({18, 16, 64}, 5)), input(randn({64}, 6)), input(randn({64}, 7))},
+        {{"axis", int64_t(-1)}, {"epsilon", 1e-5}}, true);
+  check("LayerNormalization", {input(randn({7, 13}, 8)), input(randn({13}, 9))}, {{"axis", int64_t(-1)}});
+}
+
+TEST(CodegenKernels, Elementwise) {
+  check("GELU", {input(randn({5, 37}, 1))}, {{"approximate", std::string("none")}}, true);
+  check("GELU", {input(randn({1, 96, 128}, 2))}, {{"approximate", std::string("tanh")}});
+  check("SiLU", {input(dyn({1, 17, 40}, 1), randn({1, 17, 40}, 3))});
+  check("Add", {input(randn({18, 16, 64}, 4)), input(randn({16, 64}, 5))}, {}, true);
+  check("Mul", {input(randn({96, 3, 64}, 6)), input(randn({3, 1}, 7))});
+  check("Div", {input(randn({96, 64}, 8)), input(randn({96, 1}, 9))});
+  check("Sub", {input(randn({5, 3}, 10)), input(scalar(0.5))});
+  Tensor a = randn({1, 17, 128}, 11), b = randn({1, 17, 128}, 12);
+  check("Add", {input(dyn(a.shape(), 1), a), input(dyn(b.shape(), 1), b)});
+}
+
+TEST(CodegenKernels, Reductions) {
+  check("ReduceSum", {input(randn({96, 3, 64}, 1)), constant(i64s({1}))}, {{"keepdims", int64_t(0)}}, true);
+  check("ReduceMean", {input(randn({5, 33}, 2))}, {{"axes", Ints{-1}}, {"keepdims", int64_t(1)}});
+  check("ReduceSum", {input(randn({4, 7}, 3))}, {{"keepdims", int64_t(0)}});
+  check("ReduceMean", {input(dyn({1, 17, 8}, 1), randn({1, 17, 8}, 4))}, {{"axes", Ints{1}}});
+}
+
+TEST(CodegenKernels, Conv) {
+  check("Conv", {input(randn({2, 3, 16, 16}, 1)), input(randn({8, 3, 8, 8}, 2)), input(randn({8}, 3))},
+        {{"kernel_shape", Ints{8, 8}}, {"strides", Ints{8, 8}}, {"pads", Ints{0, 0, 0, 0}}}, true);
+  check("Conv", {input(randn({1, 2, 7, 7}, 4)), input(randn({5, 2, 3, 3}, 5))}, {{"pads", Ints{1, 1, 1, 1}}});
+}
+
+TEST(CodegenKernels, DataMovement) {
+  check("Transpose", {input(randn({2, 3, 4, 5}, 1))}, {{"perm", Ints{0, 2, 1, 3}}}, true);
+  check("Transpose", {input(randn({18, 64, 16}, 2))}, {{"perm", Ints{0, 2, 1}}});
+  Tensor mid = randn({1, 17, 8}, 4);
+  check("Concat", {input(randn({1, 4, 8}, 3)), input(dyn(mid.shape(), 1), mid), input(randn({1, 3, 8}, 5))},
+        {{"axis", int64_t(1)}}, true);
+  check("Concat", {input(randn({5, 3}, 6)), input(randn({5, 9}, 7))}, {{"axis", int64_t(-1)}});
+  Tensor x = randn({1, 20, 16}, 8);
+  check("Slice", {input(dyn(x.shape(), 1), x), constant(i64s({16})), constant(i64s({INT64_MAX})), constant(i64s({1}))},
+        {}, true);
+  check("Slice", {input(x), constant(i64s({-7, 1})), constant(i64s({-1, 16})), constant(i64s({1, 2})),
+                  constant(i64s({2, 3}))});
+  check("Slice", {input(x), constant(i64s({-1})), constant(i64s({-30})), constant(i64s({1})), constant(i64s({-3}))});
+}
+
+TEST(CodegenKernels, Gather) {
+  Tensor ids = ints({1, 9}, {0, 5, 255, 3, -1, 7, 7, 100, 2});
+  check("Gather", {input(randn({256, 128}, 1)), input(TensorType(DType::I64, {1, Dim::symbol("n")}), ids)}, {},
+        true);
+  Tensor h = randn({1, 17, 16}, 2);
+  check("Gather", {input(dyn(h.shape(), 1), h), input(i64s({0, 2, 3, 9, 16}))}, {{"axis", int64_t(1)}});
+  check("Positions", {input(dyn({1, 17, 8}, 1), randn({1, 17, 8}, 3))}, {{"axis", int64_t(1)}}, true);
+}
+
+TEST(CodegenKernels, NoKernelForViews) {
+  std::unique_ptr<OneOp> o = build("Reshape", {input(randn({2, 6}, 1)), constant(i64s({3, 4}))}, {});
+  EXPECT_FALSE(codegen::makeKernel(*o->op, {}));
+  EXPECT_TRUE(codegen::isView(*o->op));
+}
+
+}  // namespace
+}  // namespace etac::test
