@@ -3,7 +3,32 @@
 find_package(Halide REQUIRED)
 file(GLOB ETAC_CODEGEN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/lib/kernels/*.cpp)
-add_library(etac_codegen STATIC ${ETAC_CODEGEN_SOURCES})
+
+# What every generated library gets under OUT/src: the runtime and Halide's
+# runtime header (EmbeddedFiles.h).
+get_target_property(_halide_includes Halide::Halide INTERFACE_INCLUDE_DIRECTORIES)
+find_file(ETAC_HALIDE_RUNTIME_H HalideRuntime.h HINTS ${_halide_includes} REQUIRED NO_DEFAULT_PATH)
+set(_rt ${PROJECT_SOURCE_DIR}/runtime)
+set(ETAC_EMBEDDED
+    "etac_rt/include/etac/runtime/Npy.h=${_rt}/include/etac/runtime/Npy.h"
+    "etac_rt/include/etac/runtime/Fallbacks.h=${_rt}/include/etac/runtime/Fallbacks.h"
+    "etac_rt/Npy.cpp=${_rt}/src/Npy.cpp"
+    "etac_rt/Fallbacks.cpp=${_rt}/src/Fallbacks.cpp"
+    "HalideRuntime.h=${ETAC_HALIDE_RUNTIME_H}")
+set(_embedded_sources "")
+foreach(pair IN LISTS ETAC_EMBEDDED)
+  string(REGEX REPLACE "^[^=]*=" "" src "${pair}")
+  list(APPEND _embedded_sources ${src})
+endforeach()
+set(_embedded_cpp ${CMAKE_CURRENT_BINARY_DIR}/EmbeddedFiles.cpp)
+string(REPLACE ";" "|" _embedded_arg "${ETAC_EMBEDDED}")  # ";" would split the argument
+add_custom_command(OUTPUT ${_embedded_cpp}
+                   COMMAND ${CMAKE_COMMAND} "-DFILES=${_embedded_arg}" -DOUTPUT=${_embedded_cpp}
+                           -P ${CMAKE_CURRENT_SOURCE_DIR}/EmbedFiles.cmake
+                   DEPENDS ${_embedded_sources} ${CMAKE_CURRENT_SOURCE_DIR}/EmbedFiles.cmake
+                   COMMENT "Embedding the runtime sources for generated libraries" VERBATIM)
+
+add_library(etac_codegen STATIC ${ETAC_CODEGEN_SOURCES} ${_embedded_cpp})
 target_include_directories(etac_codegen PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                         PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 target_link_libraries(etac_codegen PUBLIC etac_passes etac_ir Halide::Halide)

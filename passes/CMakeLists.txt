@@ -18,4 +18,5 @@ target_include_directories(etac_passes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/includ
                                        PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 target_include_directories(etac_passes SYSTEM PRIVATE ${LLVM_INCLUDE_DIRS})
 target_compile_definitions(etac_passes PRIVATE ${LLVM_DEFINITIONS})
-target_link_libraries(etac_passes PUBLIC etac_ir etac_eval PRIVATE LLVMSupport)
+# The shared LLVM (not LLVMSupport): Halide links it too, see tools/etac.
+target_link_libraries(etac_passes PUBLIC etac_ir etac_eval PRIVATE LLVM)

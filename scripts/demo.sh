@@ -31,3 +31,19 @@ for f in "$out"/inputs/*.npy; do inputs+=(--input "$(basename "$f" .npy)=$f"); d
 echo "== compare with PyTorch"
 /usr/bin/python3 "$repo/tests/e2e/compare_npy.py" "$out/reference" "$out/etac" --tol 1e-4 --only trajectory
 /usr/bin/python3 -c "import numpy as np; print('trajectory (x, y, heading):'); print(np.load('$out/etac/trajectory.npy')[0])"
+
+echo "== compile tiny to a standalone C++ library (etac compile)"
+if ! "$etac" compile "$out/model.onnx" -o "$out/lib" --name tiny 2>"$out/compile.log"; then
+  cat "$out/compile.log"
+  if grep -q "no kernel or runtime fallback" "$out/compile.log"; then
+    echo "   (the kernel library does not cover these ops yet: skipping the compiled example)"
+    exit 0
+  fi
+  exit 1
+fi
+cat "$out/compile.log"
+
+echo "== the example application (examples/vla_demo): compiles tiny as a build step, links the library"
+cmake -S "$repo/examples/vla_demo" -B "$out/vla_demo" -G Ninja -DETAC="$etac" >/dev/null
+cmake --build "$out/vla_demo"
+"$out/vla_demo/vla_demo"

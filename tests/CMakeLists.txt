@@ -1,7 +1,7 @@
 # Unit tests: one GoogleTest binary over tests/unit/*.cpp.
 file(GLOB ETAC_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
 add_executable(etac_unit_tests ${ETAC_UNIT_TESTS})
-target_link_libraries(etac_unit_tests PRIVATE etac_frontend etac_passes etac_eval etac_runtime GTest::gtest_main)
+target_link_libraries(etac_unit_tests PRIVATE etac_frontend etac_passes etac_codegen etac_eval etac_runtime GTest::gtest_main)
 include(GoogleTest)
 gtest_discover_tests(etac_unit_tests DISCOVERY_TIMEOUT 60)
 
@@ -28,3 +28,20 @@ set_tests_properties(tiny_e2e PROPERTIES TIMEOUT 600)
 # fidelity at two text lengths, graph-only export, CLI errors).
 add_test(NAME models_selfcheck COMMAND ${ETAC_PYTHON} ${CMAKE_SOURCE_DIR}/models/test_models.py)
 set_tests_properties(models_selfcheck PROPERTIES TIMEOUT 600)
+
+# `etac compile`: the generated library built with CMake and run. On a graph
+# of data-movement ops (runtime fallbacks only), and on tiny (skipped, exit
+# 77, while some op has no kernel).
+add_test(NAME compile_movement
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_movement.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-movement)
+set_tests_properties(compile_movement PROPERTIES TIMEOUT 600)
+add_test(NAME compile_tiny
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_tiny.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-tiny)
+set_tests_properties(compile_tiny PROPERTIES TIMEOUT 1200 SKIP_RETURN_CODE 77)
+# The kernel calls of generated code, with a test kernel (Add) of its own.
+add_executable(compile_with_test_kernels codegen/CompileWithTestKernels.cpp)
+target_link_libraries(compile_with_test_kernels PRIVATE etac_codegen etac_ir)
+add_test(NAME compile_kernels
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_kernels.sh $<TARGET_FILE:compile_with_test_kernels>
+                 $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-kernels)
+set_tests_properties(compile_kernels PROPERTIES TIMEOUT 600)

@@ -3,13 +3,16 @@
 #include <llvm/Support/CommandLine.h>
 #include <llvm/Support/InitLLVM.h>
 
+#include <chrono>
 #include <filesystem>
+#include <iomanip>
 #include <fstream>
 #include <iostream>
 #include <set>
 
 #include "Analyze.h"
 #include "TensorIO.h"
+#include "etac/codegen/Codegen.h"
 #include "etac/eval/Evaluator.h"
 #include "etac/frontend/OnnxImporter.h"
 #include "etac/ir/Error.h"
@@ -30,7 +33,7 @@ cl::OptionCategory kCategory("etac options");
 cl::SubCommand ImportCmd("import", "Import an ONNX model and print its etac IR");
 cl::SubCommand RunCmd("run", "Run a model on .npy inputs and write its outputs as .npy");
 cl::SubCommand OpsCmd("ops", "List the ops etac supports, with a one-line summary");
-cl::SubCommand CompileCmd("compile", "Compile a model to a standalone C++ inference library (not yet available)");
+cl::SubCommand CompileCmd("compile", "Compile a model to a standalone C++ inference library (OUT/: headers, sources, kernels, CMake)");
 cl::SubCommand OptCmd("opt", "Run IR passes on a model or .etair file and print or write the result");
 cl::SubCommand AnalyzeCmd("analyze", "Report parameters, FLOPs per op kind and per block, activation sizes");
 cl::SubCommand TuneCmd("tune", "Search kernel schedules on this machine (not yet available)");
@@ -58,9 +61,27 @@ cl::list<std::string> Inputs("input", cl::desc("Bind graph input NAME to the arr
 cl::opt<std::string> OutputDir("output-dir", cl::desc("Write each output to DIR/<output name>.npy"),
                                cl::value_desc("DIR"), cl::sub(RunCmd), cl::cat(kCategory));
 
+cl::opt<std::string> CompileOut("o", cl::desc("Write the generated library into folder <dir>"), cl::value_desc("dir"),
+                                cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> LibName("name", cl::desc("Library, namespace and file name of the generated code (default: model)"),
+                             cl::init("model"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> Target("target",
+                            cl::desc("host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux (default: host)"),
+                            cl::init("host"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::list<std::string> MaxDims("max-dim",
+                              cl::desc("Largest value of a dynamic dim the library accepts; sizes the arena (default 256)"),
+                              cl::value_desc("NAME=N"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> EmbedWeights("embed-weights", cl::desc("Compile the weights into the library instead of weights.bin"),
+                           cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> PlanOnly("plan-only",
+                       cl::desc("Lower and plan memory only: print the arena and what lacks a kernel; write nothing"),
+                       cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> Force("force", cl::desc("Replace an existing OUT that etac did not write"), cl::sub(CompileCmd),
+                    cl::cat(kCategory));
+
 // Pass pipeline and pass-level debugging (opt, and later compile/analyze).
 cl::OptionCategory kPassCategory("pass options");
-#define PASS_SUBS cl::sub(OptCmd), cl::sub(AnalyzeCmd), cl::cat(kPassCategory)
+#define PASS_SUBS cl::sub(OptCmd), cl::sub(AnalyzeCmd), cl::sub(CompileCmd), cl::cat(kPassCategory)
 cl::opt<std::string> Passes("passes", cl::desc("Comma-separated pass pipeline (default: the default pipeline)"),
                             cl::value_desc("p1,p2,..."), PASS_SUBS);
 cl::opt<bool> PrintAfterAll("print-after-all", cl::desc("Print the IR after every pass (to stderr)"), PASS_SUBS);
@@ -107,14 +128,14 @@ std::pair<size_t, size_t> countOpsBoth(const Graph &g) {
   return {countOps(g, /*nested=*/false, /*countConstants=*/false), countOps(g, /*nested=*/true, false)};
 }
 
-SymbolBindings parseDims() {
+SymbolBindings parseDims(const cl::list<std::string> &specs = DimValues, const char *flag = "--dim") {
   SymbolBindings dims;
-  for (const std::string &spec : DimValues) {
+  for (const std::string &spec : specs) {
     size_t eq = spec.find('=');
     char *end = nullptr;
     long long v = eq == std::string::npos ? -1 : std::strtoll(spec.c_str() + eq + 1, &end, 10);
     if (eq == std::string::npos || eq == 0 || !end || *end || v <= 0)
-      fail("--dim '", spec, "' must have the form NAME=N with N a positive integer");
+      fail(flag, " '", spec, "' must have the form NAME=N with N a positive integer");
     dims[spec.substr(0, eq)] = v;
   }
   return dims;
@@ -255,6 +276,37 @@ int runRun() {
   return 0;
 }
 
+int runCompile() {
+  if (CompileOut.empty() && !PlanOnly) fail("-o OUT is required: the folder to write the library into");
+  auto g = loadModel(Model);
+  auto pm = makePassManager();
+  pm->run(*g);
+  codegen::CompileOptions o;
+  o.name = LibName;
+  o.target = Target;
+  o.maxDims = parseDims(MaxDims, "--max-dim");
+  o.embedWeights = EmbedWeights;
+  o.force = Force;
+  o.source = Model;
+  o.passes = pm->passNames();
+  auto t0 = std::chrono::steady_clock::now();
+  std::map<std::string, int> missing;
+  codegen::CompileSummary s =
+      PlanOnly ? codegen::planModel(*g, o, &missing) : codegen::compileModel(*g, CompileOut, o);
+  double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  auto mib = [](uint64_t b) { return std::to_string(b / 1024) + " KiB"; };
+  std::cerr << "etac compile: " << (PlanOnly ? std::string("plan only") : CompileOut.getValue()) << ": " << s.kernels << " kernels (" << s.kernelCalls << " calls), "
+            << s.fallbackCalls << " runtime fallback calls, " << s.views << " views; arena " << mib(s.arenaBytes)
+            << " for " << mib(s.sumBytes) << " of intermediates; weights " << mib(s.weightBytes) << "; "
+            << std::fixed << std::setprecision(1) << secs << " s\n";
+  if (PlanOnly && !missing.empty()) {
+    std::cerr << "etac compile: no kernel yet for (counted as kernel calls above):";
+    for (const auto &[kind, n] : missing) std::cerr << " " << kind << " (" << n << ")";
+    std::cerr << "\n";
+  }
+  return 0;
+}
+
 int runOps() {
   auto &reg = OpRegistry::get();
   for (const std::string &n : reg.names()) {
@@ -281,7 +333,8 @@ int main(int argc, char **argv) {
     if (OpsCmd) return runOps();
     if (OptCmd) return runOpt();
     if (AnalyzeCmd) return runAnalyze();
-    for (cl::SubCommand *c : {&CompileCmd, &TuneCmd})
+    if (CompileCmd) return runCompile();
+    for (cl::SubCommand *c : {&TuneCmd})
       if (*c) fail("'etac ", c->getName().str(), "' is not available yet in this version of etac");
     cl::PrintHelpMessage();
     return 1;

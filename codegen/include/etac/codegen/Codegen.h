@@ -1,0 +1,58 @@
+// Compiling an optimised graph into a standalone C++ inference library: the
+// one entry point of codegen for the driver. Lowering (Lower.h) gives every op
+// a Halide kernel, a runtime fallback or a view; the memory plan
+// (MemoryPlan.h) places intermediates in one arena; emission writes OUT/.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "etac/codegen/Kernel.h"
+#include "etac/ir/Graph.h"
+
+namespace etac::codegen {
+
+// A dynamic dim without --max-dim gets this maximum.
+constexpr int64_t kDefaultMaxDim = 256;
+
+struct CompileOptions {
+  std::string name = "model";     // C++ namespace, library and file names
+  std::string target = "host";    // host, or a Halide target string (x86-64-linux-avx2, ...)
+  std::map<std::string, int64_t> maxDims;  // per symbolic dim; absent: kDefaultMaxDim
+  bool embedWeights = false;      // weights compiled into the library instead of weights.bin
+  bool force = false;             // replace an existing OUT not written by etac
+  std::string source;             // the model file, for the manifest
+  std::vector<std::string> passes;  // the pipeline that produced the graph, for the manifest
+  bool progress = true;           // "[N/M] kernel ..." on stderr
+  // Where kernels come from: makeKernel unless set (tests plug in their own).
+  std::function<std::optional<Kernel>(const Op &, const KernelOptions &)> kernels;
+};
+
+struct CompileSummary {
+  size_t kernels = 0;        // distinct compiled Halide kernels
+  size_t kernelCalls = 0;    // ops lowered to a kernel call
+  size_t fallbackCalls = 0;  // ops lowered to a runtime fallback
+  size_t views = 0;          // ops lowered to an alias of their input
+  uint64_t arenaBytes = 0;   // the planned arena
+  uint64_t sumBytes = 0;     // all intermediates side by side
+  uint64_t weightBytes = 0;
+};
+
+// Writes the library for `g` (inlining its Block ops first) into `outDir`,
+// through `outDir.tmp-XXXXXX` renamed into place. Throws etac::Error - before
+// writing anything - if an op has neither a kernel nor a fallback (the message
+// lists the op kinds), a shape is not static or symbolic over the inputs'
+// dims, or `outDir` exists, is not empty and was not written by etac (unless
+// `force`).
+CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOptions &opts);
+
+// The lowering and memory plan alone, compiling and writing nothing; ops
+// without a kernel or fallback count as kernel calls (`missing` gets their
+// kinds), so the plan can be seen before every kernel exists.
+CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::string, int> *missing = nullptr);
+
+}  // namespace etac::codegen

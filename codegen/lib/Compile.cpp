@@ -1,0 +1,224 @@
+// compileModel: inline blocks, lower, compile each distinct kernel once,
+// emit the library into a temporary folder and move it into place, so a
+// failed compile never leaves a half-written OUT.
+#include <stdlib.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "Emit.h"
+#include "etac/codegen/Codegen.h"
+#include "etac/ir/Error.h"
+#include "etac/ir/Outline.h"
+
+namespace fs = std::filesystem;
+
+namespace etac::codegen {
+
+namespace {
+
+Halide::Target parseTarget(const std::string &s) {
+  if (s == "host") return Halide::get_host_target();
+  check(Halide::Target::validate_target_string(s), "--target '", s,
+        "' is not a target (host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux, or any Halide "
+        "target string)");
+  return Halide::Target(s);
+}
+
+bool writtenByEtac(const fs::path &dir) {
+  std::ifstream f(dir / "manifest.json");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str().find("\"generator\": \"etac\"") != std::string::npos;
+}
+
+// Refuses an OUT that would lose someone's files.
+void checkOutDir(const fs::path &out, bool force) {
+  if (!fs::exists(out)) return;
+  check(fs::is_directory(out), out.string(), " exists and is not a directory");
+  if (fs::is_empty(out) || writtenByEtac(out) || force) return;
+  fail(out.string(), " exists, is not empty and was not written by etac; pass --force to replace it");
+}
+
+// Which operand each input argument of a kernel is: the kernel library names
+// them in<i> (operand i), so a kernel may leave out an operand it bakes in;
+// otherwise they are the present operands in order (Kernel.h).
+std::vector<size_t> argumentOperands(const Kernel &k, const Op &op) {
+  std::vector<size_t> present, named;
+  for (size_t i = 0; i < op.inputs.size(); ++i)
+    if (op.inputs[i]) present.push_back(i);
+  for (const Halide::Argument &a : k.arguments) {
+    if (a.kind == Halide::Argument::OutputBuffer) continue;
+    char *end = nullptr;
+    size_t i = a.name.rfind("in", 0) == 0 ? std::strtoul(a.name.c_str() + 2, &end, 10) : 0;
+    if (!end || *end || i >= op.inputs.size() || !op.inputs[i]) return present;
+    named.push_back(i);
+  }
+  return named;
+}
+
+// The Halide types of a kernel's call arguments: its input arguments, then
+// its pipeline's outputs.
+std::vector<Halide::Type> argumentTypes(const Kernel &k, const Op &op, const std::vector<size_t> &operands) {
+  std::vector<Halide::Type> types;
+  for (const Halide::Argument &a : k.arguments)
+    if (a.kind != Halide::Argument::OutputBuffer) types.push_back(a.type);
+  check(types.size() == operands.size(), "kernel ", k.key, " for ", op.describe(), " takes ", types.size(),
+        " inputs, but the op has ", operands.size(), " operands");
+  std::vector<Halide::Func> outs = k.pipeline.outputs();
+  check(outs.size() == op.outputs.size(), "kernel ", k.key, " for ", op.describe(), " has ", outs.size(),
+        " outputs, but the op has ", op.outputs.size(), " results");
+  for (Halide::Func &f : outs) types.push_back(f.output_types()[0]);
+  return types;
+}
+
+std::vector<Halide::Argument> inputArguments(const Kernel &k) {
+  std::vector<Halide::Argument> r;
+  for (const Halide::Argument &a : k.arguments)
+    if (a.kind != Halide::Argument::OutputBuffer) r.push_back(a);
+  return r;
+}
+
+void compileKernels(Program &p, const Halide::Target &target, const fs::path &dir, bool progress) {
+  fs::create_directories(dir / "kernels");
+  // Halide buffers index with int32: every kernel operand must fit.
+  for (const Step &s : p.steps) {
+    if (s.kind != StepKind::Kernel) continue;
+    for (int b : s.outputs) {
+      const Buffer &buf = p.buffers[b];
+      check(buf.maxBytes / dtypeSize(buf.value->type.dtype) < (uint64_t(1) << 31), "value %", buf.value->name,
+            " has more than 2^31 elements at the maximum dims; lower --max-dim");
+    }
+    for (int b : s.inputs) {
+      const Buffer &buf = p.buffers[b];
+      check(buf.maxBytes / dtypeSize(buf.value->type.dtype) < (uint64_t(1) << 31), "value %", buf.value->name,
+            " has more than 2^31 elements at the maximum dims; lower --max-dim");
+    }
+  }
+  std::vector<bool> typed(p.kernels.size(), false);
+  for (Step &s : p.steps) {
+    if (s.kind != StepKind::Kernel) continue;
+    CompiledKernel &k = p.kernels[s.kernel];
+    if (!typed[s.kernel]) {
+      k.operands = argumentOperands(k.kernel, *s.op);
+      k.argTypes = argumentTypes(k.kernel, *s.op, k.operands);
+      typed[s.kernel] = true;
+    }
+    // The buffers passed: fewer than planned if the kernel bakes an operand
+    // in (the plan, which kept them alive, stays valid).
+    s.inputs.clear();
+    for (size_t i : k.operands) s.inputs.push_back(p.bufferOf.at(s.op->input(i)));
+  }
+  Halide::Target kt = target.with_feature(Halide::Target::NoRuntime);
+  size_t total = p.kernels.size() + 1;
+  for (size_t i = 0; i < p.kernels.size(); ++i) {
+    CompiledKernel &k = p.kernels[i];
+    if (progress)
+      std::cerr << "etac compile: [" << i + 1 << "/" << total << "] kernel " << k.fn << " (" << k.uses
+                << " call" << (k.uses == 1 ? "" : "s") << ")\n";
+    try {
+      k.kernel.pipeline.compile_to_object((dir / "kernels" / (k.fn + ".o")).string(), inputArguments(k.kernel), k.fn,
+                                          kt);
+    } catch (const Halide::Error &e) {
+      fail("Halide failed to compile kernel ", k.kernel.key, ": ", e.what());
+    }
+  }
+  if (progress) std::cerr << "etac compile: [" << total << "/" << total << "] Halide runtime\n";
+  Halide::compile_standalone_runtime((dir / "kernels" / "halide_runtime.o").string(), target);
+}
+
+// Moves the finished `tmp` to `out`, replacing what was there.
+void moveIntoPlace(const fs::path &tmp, const fs::path &out) {
+  if (!fs::exists(out)) {
+    fs::rename(tmp, out);
+    return;
+  }
+  fs::path old = tmp.string() + ".old";
+  fs::rename(out, old);
+  fs::rename(tmp, out);
+  fs::remove_all(old);
+}
+
+void inlineBlocks(Graph &g) {
+  // Blocks are for structure; code is generated for the ops they are made of.
+  for (bool again = true; again;) {
+    again = false;
+    for (const auto &op : g.ops())
+      if (op->kind == "Block") {
+        inlineBlock(g, op.get());
+        again = true;
+        break;
+      }
+  }
+}
+
+CompileSummary summarize(const Program &p) {
+  CompileSummary s;
+  s.kernels = p.kernels.size();
+  for (const Step &st : p.steps) (st.kind == StepKind::Kernel ? s.kernelCalls : s.fallbackCalls)++;
+  s.views = p.views;
+  s.arenaBytes = p.plan.arenaBytes;
+  s.sumBytes = p.plan.sumBytes;
+  s.weightBytes = p.weightBytes;
+  return s;
+}
+
+}  // namespace
+
+CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::string, int> *missing) {
+  inlineBlocks(g);
+  KernelOptions kopts;
+  kopts.target = parseTarget(opts.target);
+  KernelProvider real = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
+  auto provider = [&](const Op &op, const KernelOptions &ko) -> std::optional<Kernel> {
+    if (auto k = real(op, ko)) return k;
+    if (hasFallback(op)) return std::nullopt;
+    if (missing) ++(*missing)[op.kind];
+    Kernel k;  // a stand-in, never compiled
+    k.key = "missing:" + op.kind;
+    k.opKind = op.kind;
+    return k;
+  };
+  return summarize(lower(g, kopts, opts.maxDims, provider));
+}
+
+CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOptions &opts) {
+  check(!opts.name.empty() && identifier(opts.name) == opts.name && opts.name[0] != '_', "--name '", opts.name,
+        "' must be a C identifier (letters, digits, _; not starting with a digit or _)");
+  Halide::Target target = parseTarget(opts.target);
+  fs::path out = fs::absolute(outDir).lexically_normal();
+  if (out.filename().empty()) out = out.parent_path();
+  checkOutDir(out, opts.force);
+
+  inlineBlocks(g);
+  KernelOptions kopts;
+  kopts.target = target;
+  Program p = lower(g, kopts, opts.maxDims, opts.kernels ? opts.kernels : KernelProvider(makeKernel));
+
+  fs::create_directories(out.parent_path());
+  std::string pattern = out.string() + ".tmp-XXXXXX";
+  check(mkdtemp(pattern.data()) != nullptr, out.string(), ": cannot create a temporary folder beside it");
+  fs::path tmp = pattern;
+  try {
+    compileKernels(p, target, tmp, opts.progress);
+    EmitInput in{g, p, opts, target.to_string(), {}, 0};
+    buildWeights(p, in.weights, in.fingerprint);
+    emitSources(tmp.string(), in);
+    emitWeights(tmp.string(), in);
+    emitCMake(tmp.string(), in);
+    emitRuntimeFiles(tmp.string());
+    emitManifest(tmp.string(), in);
+    moveIntoPlace(tmp, out);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove_all(tmp, ec);
+    throw;
+  }
+
+  return summarize(p);
+}
+
+}  // namespace etac::codegen

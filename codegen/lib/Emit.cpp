@@ -1,0 +1,748 @@
+// The generated C++: a model class whose run() is one call per lowered step,
+// each with a comment naming the IR op it came from, over buffers whose
+// shapes are computed from the dynamic dims read off the input shapes.
+#include "Emit.h"
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "etac/ir/Error.h"
+
+namespace fs = std::filesystem;
+
+namespace etac::codegen {
+
+namespace {
+
+void writeFile(const std::string &path, const std::string &text) {
+  fs::create_directories(fs::path(path).parent_path());
+  std::ofstream f(path, std::ios::binary);
+  f << text;
+  check(bool(f), path, ": write failed");
+}
+
+const char *dtypeEnum(DType t) {
+  switch (t) {
+    case DType::F32: return "f32";
+    case DType::F64: return "f64";
+    case DType::F16: return "f16";
+    case DType::BF16: return "bf16";
+    case DType::I8: return "i8";
+    case DType::I16: return "i16";
+    case DType::I32: return "i32";
+    case DType::I64: return "i64";
+    case DType::U8: return "u8";
+    case DType::U16: return "u16";
+    case DType::U32: return "u32";
+    case DType::U64: return "u64";
+    case DType::Bool: return "boolean";
+  }
+  return "f32";
+}
+
+// A C++ string literal.
+std::string quote(const std::string &s) {
+  std::string r = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') r += '\\';
+    if (c == '\n') {
+      r += "\\n";
+      continue;
+    }
+    r += c;
+  }
+  return r + "\"";
+}
+
+// A dim as a C++ expression over the d_<symbol> variables of run().
+std::string dimExpr(const Dim &d) {
+  if (d.isConstant()) return std::to_string(d.value()) + "LL";
+  std::string r;
+  for (const auto &[s, c] : d.terms()) {
+    std::string term = (c == 1 ? "" : std::to_string(c) + " * ") + "d_" + identifier(s);
+    r += r.empty() ? term : " + " + term;
+  }
+  if (d.constantPart() > 0) r += " + " + std::to_string(d.constantPart());
+  if (d.constantPart() < 0) r += " - " + std::to_string(-d.constantPart());
+  return "(" + r + ")";
+}
+
+std::string shapeText(const TensorType &t) {
+  std::string r = "[";
+  for (size_t i = 0; i < t.dims.size(); ++i) r += (i ? "," : "") + t.dims[i].str();
+  return r + "]";
+}
+
+// "%h = Linear(%x, %w) : f32[1,L,128]" for the comment above a call.
+std::string describeOp(const Op &op) {
+  std::string r;
+  for (size_t i = 0; i < op.outputs.size(); ++i) r += (i ? ", %" : "%") + op.outputs[i]->name;
+  r += " = " + op.kind + "(";
+  for (size_t i = 0; i < op.inputs.size(); ++i)
+    r += std::string(i ? ", " : "") + (op.inputs[i] ? "%" + op.inputs[i]->name : "_");
+  r += ") : " + op.output(0)->type.str();
+  return r;
+}
+
+std::string halideTypeExpr(const Halide::Type &t) {
+  const char *code = t.is_float() ? "halide_type_float" : t.is_uint() ? "halide_type_uint" : "halide_type_int";
+  return "halide_type_t(" + std::string(code) + ", " + std::to_string(t.bits()) + ")";
+}
+
+int64_t normAxis(int64_t a, size_t rank) { return a < 0 ? a + int64_t(rank) : a; }
+
+std::string intList(const std::vector<int64_t> &v) {
+  std::string r;
+  for (size_t i = 0; i < v.size(); ++i) r += (i ? ", " : "") + std::to_string(v[i]) + "LL";
+  return r;
+}
+
+// Prints run()'s body: pointers and shapes of every buffer, then the steps.
+class RunWriter {
+ public:
+  RunWriter(const EmitInput &in, std::ostringstream &os) : in_(in), p_(in.program), os_(os) {}
+
+  void write() {
+    const Graph &g = in_.graph;
+    os_ << "  // Dynamic dims, read off the input shapes.\n";
+    for (const std::string &s : p_.symbols) os_ << "  int64_t d_" << identifier(s) << " = -1;\n";
+    for (size_t i = 0; i < g.inputs.size(); ++i) checkInput(i);
+    for (const std::string &s : p_.symbols)
+      os_ << "  if (d_" << identifier(s) << " < " << p_.minDims.at(s) << " || d_" << identifier(s) << " > "
+          << p_.maxDims.at(s) << ") return Status::error(\"dynamic dim " << s << " = \" + std::to_string(d_"
+          << identifier(s) << ") + \" is outside [" << p_.minDims.at(s) << ", " << p_.maxDims.at(s)
+          << "] (the model's minimum, the maximum it was compiled for)\");\n";
+    for (size_t i = 0; i < g.inputs.size(); ++i) checkInputDims(i);
+    os_ << "\n  char *const A = impl_->arena;\n  const char *const W = impl_->weights;\n";
+    os_ << "  // Every buffer: its bytes and its shape.\n";
+    for (size_t b = 0; b < p_.buffers.size(); ++b) declareBuffer(int(b));
+    for (const Step &s : p_.steps) {
+      os_ << "\n  // " << describeOp(*s.op) << "\n  {\n";
+      if (s.kind == StepKind::Kernel) kernelCall(s);
+      else fallbackCall(s);
+      os_ << "  }\n";
+    }
+    os_ << "\n";
+    for (size_t j = 0; j < g.outputs.size(); ++j) {
+      int b = p_.bufferOf.at(g.outputs[j]);
+      os_ << "  out.t[" << j << "] = tensor(" << ptr(b) << ", DType::" << dtypeEnum(g.outputs[j]->type.dtype)
+          << ", " << g.outputs[j]->type.rank() << ", s" << b << ");  // " << g.outputs[j]->name << "\n";
+    }
+    os_ << "  return Status();\n";
+  }
+
+ private:
+  std::string ptr(int b) const { return "p" + std::to_string(b); }
+  int rank(int b) const { return int(p_.buffers[b].value->type.rank()); }
+  size_t elem(int b) const { return dtypeSize(p_.buffers[b].value->type.dtype); }
+  std::string rb(int b) const {
+    return "rb(" + ptr(b) + ", " + std::to_string(rank(b)) + ", s" + std::to_string(b) + ", " +
+           std::to_string(elem(b)) + ")";
+  }
+
+  void checkInput(size_t i) {
+    const Value *v = in_.graph.inputs[i];
+    std::string name = quote(v->name);
+    os_ << "  {  // input " << v->name << ": " << v->type.str() << "\n"
+        << "    const Tensor &t = in.t[" << i << "];\n"
+        << "    if (!t.data) return Status::error(std::string(\"input '\") + " << name << " + \"' has no data\");\n"
+        << "    if (t.dtype != DType::" << dtypeEnum(v->type.dtype)
+        << ") return Status::error(std::string(\"input '\") + " << name << " + \"' has dtype \" + dtype_name(t.dtype) + \", expected "
+        << dtypeName(v->type.dtype) << "\");\n"
+        << "    if (t.rank != " << v->type.rank() << ") return Status::error(std::string(\"input '\") + " << name
+        << " + \"' has rank \" + std::to_string(t.rank) + \", expected " << v->type.rank() << " (" << v->type.str()
+        << ")\");\n";
+    for (size_t a = 0; a < v->type.rank(); ++a)
+      if (auto s = v->type.dims[a].asSymbol())
+        os_ << "    if (d_" << identifier(*s) << " < 0) d_" << identifier(*s) << " = t.shape[" << a << "];\n";
+    os_ << "  }\n";
+  }
+
+  void checkInputDims(size_t i) {
+    const Value *v = in_.graph.inputs[i];
+    for (size_t a = 0; a < v->type.rank(); ++a)
+      os_ << "  if (in.t[" << i << "].shape[" << a << "] != " << dimExpr(v->type.dims[a])
+          << ") return dim_error(" << quote(v->name) << ", " << a << ", in.t[" << i << "].shape[" << a << "], "
+          << quote(v->type.dims[a].str()) << ", " << dimExpr(v->type.dims[a]) << ");\n";
+  }
+
+  void declareBuffer(int b) {
+    const Buffer &buf = p_.buffers[b];
+    const Value *v = buf.value;
+    os_ << "  ";
+    switch (buf.storage) {
+      case Storage::Input:
+        os_ << "void *" << ptr(b) << " = const_cast<void *>(in.t[" << buf.input << "].data);";
+        break;
+      case Storage::Weight:
+        os_ << "void *" << ptr(b) << " = const_cast<char *>(W + " << buf.offset << ");";
+        break;
+      case Storage::Arena:
+        os_ << "void *" << ptr(b) << " = A + " << buf.offset << ";";
+        break;
+      case Storage::View:
+        os_ << "void *" << ptr(b) << " = " << ptr(buf.root) << ";";
+        break;
+    }
+    os_ << " const int64_t s" << b << "[" << std::max<size_t>(1, v->type.rank()) << "] = {";
+    for (size_t a = 0; a < v->type.rank(); ++a) os_ << (a ? ", " : "") << dimExpr(v->type.dims[a]);
+    if (v->type.rank() == 0) os_ << "0";
+    os_ << "};  // %" << v->name << ": " << v->type.str()
+        << (buf.storage == Storage::View ? " (view)" : buf.storage == Storage::Weight ? " (weight)" : "") << "\n";
+  }
+
+  void kernelCall(const Step &s) {
+    const CompiledKernel &k = p_.kernels[s.kernel];
+    std::vector<int> args = s.inputs;
+    args.insert(args.end(), s.outputs.begin(), s.outputs.end());
+    for (size_t i = 0; i < args.size(); ++i) {
+      int b = args[i];
+      os_ << "    halide_dimension_t hd" << i << "[" << std::max(1, rank(b)) << "];\n"
+          << "    halide_buffer_t hb" << i << " = hbuf(" << ptr(b) << ", " << halideTypeExpr(k.argTypes.at(i)) << ", "
+          << rank(b) << ", s" << b << ", hd" << i << ");\n";
+    }
+    os_ << "    if (int e = " << k.fn << "(";
+    for (size_t i = 0; i < args.size(); ++i) os_ << (i ? ", " : "") << "&hb" << i;
+    os_ << ")) return kernel_error(" << quote(describeOp(*s.op)) << ", e);\n";
+  }
+
+  void fallbackCall(const Step &s) {
+    const Op &op = *s.op;
+    int out = s.outputs.empty() ? -1 : s.outputs[0];
+    if (op.kind == "Transpose") {
+      size_t r = op.input(0)->type.rank();
+      std::vector<int64_t> perm(r);
+      for (size_t i = 0; i < r; ++i) perm[i] = int64_t(r - 1 - i);
+      perm = op.getInts("perm", perm);
+      os_ << "    static const int64_t perm[] = {" << intList(perm) << "};\n"
+          << "    etac::rt::transpose(" << rb(s.inputs[0]) << ", " << rb(out) << ", perm);\n";
+    } else if (op.kind == "Concat" || op.kind == "Split") {
+      bool concat = op.kind == "Concat";
+      const std::vector<int> &many = concat ? s.inputs : s.outputs;
+      int64_t axis = normAxis(op.getInt("axis", 0), op.input(0)->type.rank());
+      os_ << "    const etac::rt::Buf parts[] = {";
+      for (size_t i = 0; i < many.size(); ++i) os_ << (i ? ", " : "") << rb(many[i]);
+      os_ << "};\n";
+      if (concat) os_ << "    etac::rt::concat(parts, " << many.size() << ", " << rb(out) << ", " << axis << ");\n";
+      else os_ << "    etac::rt::split(" << rb(s.inputs[0]) << ", parts, " << many.size() << ", " << axis << ");\n";
+    } else if (op.kind == "Slice") {
+      std::vector<int64_t> starts = constantOf(op.input(1))->toInts(), axes, steps;
+      size_t r = op.input(0)->type.rank();
+      if (const Tensor *t = constantOf(op.input(3))) axes = t->toInts();
+      else for (size_t i = 0; i < starts.size(); ++i) axes.push_back(int64_t(i));
+      for (int64_t &a : axes) a = normAxis(a, r);
+      if (const Tensor *t = constantOf(op.input(4))) steps = t->toInts();
+      else steps.assign(starts.size(), 1);
+      os_ << "    static const int64_t starts[] = {" << intList(starts) << "}, axes[] = {" << intList(axes)
+          << "}, steps[] = {" << intList(steps) << "};\n"
+          << "    etac::rt::slice(" << rb(s.inputs[0]) << ", " << rb(out) << ", starts, axes, steps, "
+          << starts.size() << ");\n";
+    } else if (op.kind == "Gather") {
+      DType it = op.input(1)->type.dtype;
+      check(it == DType::I64 || it == DType::I32, op.describe(), ": Gather indices must be i64 or i32");
+      int64_t axis = normAxis(op.getInt("axis", 0), op.input(0)->type.rank());
+      os_ << "    char err[160];\n"
+          << "    if (!etac::rt::gather(" << rb(s.inputs[0]) << ", " << rb(s.inputs[1]) << ", "
+          << (it == DType::I64 ? "true" : "false") << ", " << rb(out) << ", " << axis << ", err, sizeof err))\n"
+          << "      return Status::error(std::string(" << quote(op.describe() + ": ") << ") + err);\n";
+    } else if (op.kind == "Positions") {
+      os_ << "    etac::rt::positions(" << rb(out) << ");\n";
+    } else {
+      fail("internal: no emitter for fallback ", op.kind);
+    }
+  }
+
+  const EmitInput &in_;
+  const Program &p_;
+  std::ostringstream &os_;
+};
+
+std::string ioTable(const std::vector<Value *> &vs) {
+  std::ostringstream os;
+  for (const Value *v : vs)
+    os << "    {" << quote(v->name) << ", DType::" << dtypeEnum(v->type.dtype) << ", " << v->type.rank() << ", "
+       << quote(shapeText(v->type)) << "},\n";
+  return os.str();
+}
+
+std::string header(const EmitInput &in) {
+  const std::string &n = in.opts.name;
+  const Graph &g = in.graph;
+  std::ostringstream os;
+  os << "// " << n << ": inference library generated by etac from " << in.opts.source << ".\n"
+     << "// Generated code: do not edit; recompile the model instead.\n"
+     << "//\n"
+     << "// Usage:\n"
+     << "//   " << n << "::Model m(\"weights.bin\");   // or " << n << "::Model() with --embed-weights\n"
+     << "//   if (!m.status()) { ... m.status().message ... }\n"
+     << "//   " << n << "::Inputs in;  in.t[" << n << "::Model::input_index(\"" << g.inputs[0]->name
+     << "\")] = {data, " << n << "::DType::...,  rank, {dims...}};\n"
+     << "//   " << n << "::Outputs out;  " << n << "::Status s = m.run(in, out);\n"
+     << "// Outputs point into the model's arena: valid until the next run().\n"
+     << "// run() does not allocate on success and never throws; a model runs one\n"
+     << "// inference at a time (its arena is reused).\n"
+     << "#pragma once\n\n#include <cstddef>\n#include <cstdint>\n#include <string>\n\n"
+     << "namespace " << n << " {\n\n"
+     << "enum class DType : int { f32, f64, f16, bf16, i8, i16, i32, i64, u8, u16, u32, u64, boolean };\n"
+     << "const char *dtype_name(DType t);\n\n"
+     << "// A dense row-major tensor the caller owns.\n"
+     << "struct Tensor {\n  const void *data = nullptr;\n  DType dtype = DType::f32;\n  int rank = 0;\n"
+     << "  int64_t shape[8] = {};\n};\n\n"
+     << "struct Status {\n  bool ok = true;\n  std::string message;  // what is wrong, when !ok\n"
+     << "  explicit operator bool() const { return ok; }\n"
+     << "  static Status error(std::string m) { return {false, std::move(m)}; }\n};\n\n"
+     << "// An input or output: name, dtype, rank, shape with symbolic dims (\"[1,text_len+96,128]\").\n"
+     << "struct TensorInfo {\n  const char *name;\n  DType dtype;\n  int rank;\n  const char *shape;\n};\n\n"
+     << "constexpr int kNumInputs = " << g.inputs.size() << ", kNumOutputs = " << g.outputs.size() << ";\n";
+  os << "// Input and output positions, by name.\nenum : int {";
+  for (size_t i = 0; i < g.inputs.size(); ++i) os << (i ? ", " : " ") << "kInput_" << identifier(g.inputs[i]->name) << " = " << i;
+  os << " };\nenum : int {";
+  for (size_t i = 0; i < g.outputs.size(); ++i)
+    os << (i ? ", " : " ") << "kOutput_" << identifier(g.outputs[i]->name) << " = " << i;
+  os << " };\n\n"
+     << "struct Inputs {\n  Tensor t[kNumInputs];\n};\n"
+     << "struct Outputs {\n  Tensor t[kNumOutputs];\n};\n\n"
+     << "class Model {\n public:\n"
+     << "  // Maps the weights file written beside the library (weights.bin).\n"
+     << "  explicit Model(const std::string &weights_path);\n"
+     << "  // Uses the weights compiled into the library (etac compile --embed-weights).\n"
+     << "  Model();\n  ~Model();\n  Model(const Model &) = delete;\n  Model &operator=(const Model &) = delete;\n\n"
+     << "  // Whether construction succeeded (weights found and valid, arena allocated).\n"
+     << "  const Status &status() const;\n"
+     << "  // Checks the inputs (dtype, rank, every dim, dynamic dims within their\n"
+     << "  // maxima) and runs the model; outputs point into the arena.\n"
+     << "  Status run(const Inputs &in, Outputs &out);\n\n"
+     << "  static const TensorInfo &input_info(int i);\n  static const TensorInfo &output_info(int i);\n"
+     << "  static int input_index(const char *name);   // -1 if unknown\n"
+     << "  static int output_index(const char *name);\n"
+     << "  // The dynamic dims, the smallest value the model allows and the maximum it was compiled for.\n"
+     << "  static int num_dynamic_dims();\n  static const char *dynamic_dim_name(int i);\n"
+     << "  static int64_t dynamic_dim_min(int i);\n  static int64_t dynamic_dim_max(int i);\n\n"
+     << "  // Bytes of the arena holding every intermediate value (allocated once, at construction).\n"
+     << "  static constexpr size_t kArenaBytes = " << in.program.plan.arenaBytes << ";\n"
+     << "  size_t arena_bytes() const { return kArenaBytes; }\n"
+     << "  // Threads of the kernels' thread pool (process-wide).\n"
+     << "  void set_num_threads(int n);\n\n"
+     << " private:\n  struct Impl;\n  Impl *impl_;\n};\n\n}  // namespace " << n << "\n";
+  return os.str();
+}
+
+std::string cHeader(const EmitInput &in) {
+  const std::string &n = in.opts.name;
+  std::ostringstream os;
+  os << "/* " << n << ": C API of the inference library generated by etac. Inputs and\n"
+     << "   outputs are in the order of " << n << "_input_name / " << n << "_output_name; input\n"
+     << "   dtypes must be the declared ones. Outputs point into the model's arena,\n"
+     << "   valid until the next run. */\n"
+     << "#pragma once\n#include <stddef.h>\n#include <stdint.h>\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+     << "typedef struct " << n << "_model " << n << "_model;\n\n"
+     << "/* weights_path NULL: the embedded weights. Never NULL; check " << n << "_error(). */\n"
+     << n << "_model *" << n << "_create(const char *weights_path);\n"
+     << "void " << n << "_destroy(" << n << "_model *m);\n"
+     << "/* The last error, or \"\" if none. */\n"
+     << "const char *" << n << "_error(const " << n << "_model *m);\n"
+     << "/* 0 on success. input_shapes[i] has the rank of input i; output_shapes[j]\n"
+     << "   receives up to 8 dims of output j. */\n"
+     << "int " << n << "_run(" << n << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
+     << "        const void **outputs, int64_t (*output_shapes)[8]);\n"
+     << "int " << n << "_num_inputs(void);\nint " << n << "_num_outputs(void);\n"
+     << "const char *" << n << "_input_name(int i);\nconst char *" << n << "_output_name(int i);\n"
+     << "size_t " << n << "_arena_bytes(void);\n"
+     << "void " << n << "_set_num_threads(int n);\n\n#ifdef __cplusplus\n}\n#endif\n";
+  return os.str();
+}
+
+std::string source(const EmitInput &in) {
+  const std::string &n = in.opts.name;
+  const Program &p = in.program;
+  const Graph &g = in.graph;
+  std::ostringstream os;
+  os << "// " << n << ": generated by etac (target " << in.halideTarget << "). One call per lowered op,\n"
+     << "// in the graph's order, each under a comment naming the IR op it came from.\n"
+     << "#include \"" << n << ".h\"\n#include \"" << n << "_c.h\"\n\n"
+     << "#include <fcntl.h>\n#include <sys/mman.h>\n#include <sys/stat.h>\n#include <unistd.h>\n\n"
+     << "#include <cstdlib>\n#include <cstring>\n#include <new>\n\n"
+     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Fallbacks.h\"\n\n";
+  os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
+  for (const CompiledKernel &k : p.kernels) {
+    os << "int " << k.fn << "(";
+    for (size_t i = 0; i < k.argTypes.size(); ++i) os << (i ? ", " : "") << "halide_buffer_t *";
+    os << ");  // " << k.kernel.key << "\n";
+  }
+  if (in.opts.embedWeights) os << "extern const uint64_t " << n << "_embedded_weights[];  // src/" << n << "_weights.cpp\n";
+  os << "}\n\nnamespace " << n << " {\n\nnamespace {\n\n"
+     << "constexpr uint64_t kWeightsFileBytes = " << in.weights.size() << ";\n"
+     << "constexpr uint64_t kWeightsFingerprint = " << in.fingerprint << "ULL;\n"
+     << "const TensorInfo kInputs[] = {\n" << ioTable(g.inputs) << "};\n"
+     << "const TensorInfo kOutputs[] = {\n" << ioTable(g.outputs) << "};\n"
+     << "const char *const kDimNames[] = {";
+  for (const std::string &s : p.symbols) os << quote(s) << ", ";
+  os << "nullptr};\nconst int64_t kDimMax[] = {";
+  for (const std::string &s : p.symbols) os << p.maxDims.at(s) << ", ";
+  os << "0};\nconst int64_t kDimMin[] = {";
+  for (const std::string &s : p.symbols) os << p.minDims.at(s) << ", ";
+  os << "0};\n\n"
+     << R"GEN(// Halide's view of a dense row-major buffer: dim 0 is the innermost axis.
+[[maybe_unused]] halide_buffer_t hbuf(void *data, halide_type_t type, int rank, const int64_t *shape, halide_dimension_t *dims) {
+  int64_t stride = 1;
+  for (int i = 0; i < rank; ++i) {
+    int64_t extent = shape[rank - 1 - i];
+    dims[i] = halide_dimension_t(0, int32_t(extent), int32_t(stride));
+    stride *= extent;
+  }
+  halide_buffer_t b{};
+  b.host = static_cast<uint8_t *>(data);
+  b.type = type;
+  b.dimensions = rank;
+  b.dim = dims;
+  return b;
+}
+
+[[maybe_unused]] etac::rt::Buf rb(void *data, int rank, const int64_t *shape, size_t elemSize) {
+  etac::rt::Buf b;
+  b.data = data;
+  b.rank = rank;
+  for (int i = 0; i < rank; ++i) b.shape[i] = shape[i];
+  b.elemSize = elemSize;
+  return b;
+}
+
+[[maybe_unused]] Tensor tensor(const void *data, DType dtype, int rank, const int64_t *shape) {
+  Tensor t;
+  t.data = data;
+  t.dtype = dtype;
+  t.rank = rank;
+  for (int i = 0; i < rank; ++i) t.shape[i] = shape[i];
+  return t;
+}
+
+[[maybe_unused]] Status dim_error(const char *input, int axis, int64_t got, const char *expected, int64_t want) {
+  return Status::error(std::string("input '") + input + "' has dim " + std::to_string(axis) + " = " +
+                       std::to_string(got) + ", expected " + expected + " = " + std::to_string(want));
+}
+
+[[maybe_unused]] Status kernel_error(const char *op, int code) {
+  return Status::error(std::string("kernel for ") + op + " failed with Halide error " + std::to_string(code));
+}
+
+}  // namespace
+
+const char *dtype_name(DType t) {
+  static const char *const names[] = {"f32", "f64", "f16", "bf16", "i8", "i16", "i32", "i64", "u8", "u16", "u32", "u64", "bool"};
+  return names[static_cast<int>(t)];
+}
+
+struct Model::Impl {
+  Status status;
+  char *arena = nullptr;
+  const char *weights = nullptr;
+  void *map = nullptr;  // the mapped weights file, if any
+  size_t mapBytes = 0;
+
+  // The header: magic, file size, fingerprint of the payload.
+  bool checkWeights(const char *w, uint64_t size) {
+    uint64_t fileBytes = 0, fingerprint = 0;
+    if (size >= 64) {
+      std::memcpy(&fileBytes, w + 8, 8);
+      std::memcpy(&fingerprint, w + 16, 8);
+    }
+    if (size != kWeightsFileBytes || std::memcmp(w, "ETACWTS1", 8) != 0 || fileBytes != kWeightsFileBytes ||
+        fingerprint != kWeightsFingerprint) {
+      status = Status::error("the weights are not the ones this library was compiled with (size " +
+                             std::to_string(size) + ", expected " + std::to_string(kWeightsFileBytes) + ")");
+      return false;
+    }
+    weights = w;
+    return true;
+  }
+  bool allocateArena() {
+    void *p = nullptr;
+    if (posix_memalign(&p, 64, kArenaBytes ? kArenaBytes : 64) != 0) {
+      status = Status::error("cannot allocate the arena (" + std::to_string(kArenaBytes) + " bytes)");
+      return false;
+    }
+    arena = static_cast<char *>(p);
+    return true;
+  }
+};
+
+Model::Model(const std::string &weights_path) : impl_(new Impl) {
+  int fd = open(weights_path.c_str(), O_RDONLY);
+  struct stat st;
+  if (fd < 0 || fstat(fd, &st) != 0) {
+    impl_->status = Status::error(weights_path + ": cannot open the weights file");
+    if (fd >= 0) close(fd);
+    return;
+  }
+  size_t size = static_cast<size_t>(st.st_size);
+  void *m = size ? mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0) : MAP_FAILED;
+  close(fd);
+  if (m == MAP_FAILED) {
+    impl_->status = Status::error(weights_path + ": cannot map the weights file");
+    return;
+  }
+  impl_->map = m;
+  impl_->mapBytes = size;
+  if (!impl_->checkWeights(static_cast<const char *>(m), size)) {
+    impl_->status.message = weights_path + ": " + impl_->status.message;
+    return;
+  }
+  impl_->allocateArena();
+}
+
+Model::Model() : impl_(new Impl) {
+)GEN";
+  if (in.opts.embedWeights)
+    os << "  if (impl_->checkWeights(reinterpret_cast<const char *>(" << n
+       << "_embedded_weights), kWeightsFileBytes)) impl_->allocateArena();\n";
+  else
+    os << "  impl_->status = Status::error(\"this library has no embedded weights (compile with --embed-weights); "
+          "construct the model from weights.bin\");\n";
+  os << R"GEN(}
+
+Model::~Model() {
+  if (impl_->map) munmap(impl_->map, impl_->mapBytes);
+  std::free(impl_->arena);
+  delete impl_;
+}
+
+const Status &Model::status() const { return impl_->status; }
+
+const TensorInfo &Model::input_info(int i) { return kInputs[i]; }
+const TensorInfo &Model::output_info(int i) { return kOutputs[i]; }
+int Model::input_index(const char *name) {
+  for (int i = 0; i < kNumInputs; ++i)
+    if (std::strcmp(kInputs[i].name, name) == 0) return i;
+  return -1;
+}
+int Model::output_index(const char *name) {
+  for (int i = 0; i < kNumOutputs; ++i)
+    if (std::strcmp(kOutputs[i].name, name) == 0) return i;
+  return -1;
+}
+)GEN";
+  os << "int Model::num_dynamic_dims() { return " << p.symbols.size() << "; }\n"
+     << "const char *Model::dynamic_dim_name(int i) { return kDimNames[i]; }\n"
+     << "int64_t Model::dynamic_dim_max(int i) { return kDimMax[i]; }\n"
+     << "int64_t Model::dynamic_dim_min(int i) { return kDimMin[i]; }\n"
+     << "void Model::set_num_threads(int n) { halide_set_num_threads(n); }\n\n"
+     << "Status Model::run(const Inputs &in, Outputs &out) {\n"
+     << "  if (!impl_->status) return impl_->status;\n";
+  RunWriter(in, os).write();
+  os << "}\n\n}  // namespace " << n << "\n\n";
+  // The C API over the class (Model is not movable: held by pointer).
+  os << "struct " << n << "_model {\n  " << n << "::Model *model;\n  std::string error;\n};\n\n"
+     << "extern \"C\" {\n"
+     << n << "_model *" << n << "_create(const char *weights_path) {\n"
+     << "  auto *m = new " << n << "_model;\n"
+     << "  m->model = weights_path ? new " << n << "::Model(weights_path) : new " << n << "::Model();\n"
+     << "  m->error = m->model->status().message;\n  return m;\n}\n"
+     << "void " << n << "_destroy(" << n << "_model *m) {\n  if (!m) return;\n  delete m->model;\n  delete m;\n}\n"
+     << "const char *" << n << "_error(const " << n << "_model *m) { return m->error.c_str(); }\n"
+     << "int " << n << "_run(" << n << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
+     << "        const void **outputs, int64_t (*output_shapes)[8]) {\n"
+     << "  " << n << "::Inputs in;\n"
+     << "  for (int i = 0; i < " << n << "::kNumInputs; ++i) {\n"
+     << "    const " << n << "::TensorInfo &info = " << n << "::Model::input_info(i);\n"
+     << "    in.t[i].data = inputs[i];\n    in.t[i].dtype = info.dtype;\n    in.t[i].rank = info.rank;\n"
+     << "    for (int a = 0; a < info.rank; ++a) in.t[i].shape[a] = input_shapes[i][a];\n  }\n"
+     << "  " << n << "::Outputs out;\n"
+     << "  " << n << "::Status s = m->model->run(in, out);\n"
+     << "  if (!s) {\n    m->error = s.message;\n    return 1;\n  }\n"
+     << "  for (int j = 0; j < " << n << "::kNumOutputs; ++j) {\n    outputs[j] = out.t[j].data;\n"
+     << "    for (int a = 0; a < out.t[j].rank; ++a) output_shapes[j][a] = out.t[j].shape[a];\n  }\n"
+     << "  return 0;\n}\n"
+     << "int " << n << "_num_inputs(void) { return " << n << "::kNumInputs; }\n"
+     << "int " << n << "_num_outputs(void) { return " << n << "::kNumOutputs; }\n"
+     << "const char *" << n << "_input_name(int i) { return " << n << "::Model::input_info(i).name; }\n"
+     << "const char *" << n << "_output_name(int i) { return " << n << "::Model::output_info(i).name; }\n"
+     << "size_t " << n << "_arena_bytes(void) { return " << n << "::Model::kArenaBytes; }\n"
+     << "void " << n << "_set_num_threads(int n) { halide_set_num_threads(n); }\n"
+     << "}\n";
+  return os.str();
+}
+
+std::string runner(const EmitInput &in) {
+  std::string n = in.opts.name;
+  std::string text = R"GEN(// NAME_run: runs the generated model on .npy inputs.
+//   NAME_run --input NAME=FILE.npy ... --output-dir DIR [--repeat N] [--threads K] [--weights FILE]
+// writes DIR/<output name>.npy and prints `median_ms: <value>` over the runs.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "NAME.h"
+#include "etac/runtime/Npy.h"
+
+namespace {
+
+struct Descr {
+  const char *npy;
+  NAME::DType dtype;
+};
+const Descr kDescrs[] = {
+    {"<f4", NAME::DType::f32}, {"<f8", NAME::DType::f64}, {"<f2", NAME::DType::f16}, {"|i1", NAME::DType::i8},
+    {"<i2", NAME::DType::i16}, {"<i4", NAME::DType::i32}, {"<i8", NAME::DType::i64}, {"|u1", NAME::DType::u8},
+    {"<u2", NAME::DType::u16}, {"<u4", NAME::DType::u32}, {"<u8", NAME::DType::u64}, {"|b1", NAME::DType::boolean},
+};
+
+int die(const std::string &msg) {
+  std::fprintf(stderr, "NAME_run: error: %s\n", msg.c_str());
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char **argv) {
+  std::vector<etac::rt::NpyArray> arrays(NAME::kNumInputs);
+  std::vector<bool> given(NAME::kNumInputs, false);
+  std::string outDir, weights = NAME_WEIGHTS_FILE;
+  int repeat = 1, threads = 0;
+  for (int i = 1; i < argc; ++i) {
+    std::string a = argv[i];
+    auto value = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
+    if (a == "--input") {
+      std::string spec = value();
+      size_t eq = spec.find('=');
+      if (eq == std::string::npos) return die("--input '" + spec + "' must have the form NAME=FILE.npy");
+      int k = NAME::Model::input_index(spec.substr(0, eq).c_str());
+      if (k < 0) return die("the model has no input '" + spec.substr(0, eq) + "'");
+      std::string err = etac::rt::readNpy(spec.substr(eq + 1), arrays[k]);
+      if (!err.empty()) return die(err);
+      given[k] = true;
+    } else if (a == "--output-dir") {
+      outDir = value();
+    } else if (a == "--repeat") {
+      repeat = std::max(1, std::atoi(value().c_str()));
+    } else if (a == "--threads") {
+      threads = std::atoi(value().c_str());
+    } else if (a == "--weights") {
+      weights = value();
+    } else {
+      return die("unknown argument '" + a + "' (usage: NAME_run --input NAME=FILE.npy ... --output-dir DIR "
+                 "[--repeat N] [--threads K] [--weights FILE])");
+    }
+  }
+  NAME::Inputs in;
+  for (int k = 0; k < NAME::kNumInputs; ++k) {
+    const NAME::TensorInfo &info = NAME::Model::input_info(k);
+    if (!given[k]) return die(std::string("input '") + info.name + "' " + info.shape + " is not given");
+    const etac::rt::NpyArray &a = arrays[k];
+    const Descr *d = nullptr;
+    for (const Descr &x : kDescrs)
+      if (a.descr == x.npy) d = &x;
+    if (!d) return die(std::string("input '") + info.name + "': unsupported dtype " + a.descr);
+    if (a.shape.size() > 8) return die(std::string("input '") + info.name + "': rank above 8");
+    in.t[k].data = a.data.data();
+    in.t[k].dtype = d->dtype;
+    in.t[k].rank = int(a.shape.size());
+    for (size_t i = 0; i < a.shape.size(); ++i) in.t[k].shape[i] = a.shape[i];
+  }
+  EMBEDDED_OR_FILE
+  if (!m.status()) return die(m.status().message);
+  if (threads > 0) m.set_num_threads(threads);
+  NAME::Outputs out;
+  std::vector<double> ms;
+  for (int r = 0; r < repeat; ++r) {
+    auto t0 = std::chrono::steady_clock::now();
+    NAME::Status s = m.run(in, out);
+    auto t1 = std::chrono::steady_clock::now();
+    if (!s) return die(s.message);
+    ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+  }
+  if (!outDir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(outDir, ec);
+    if (ec) return die(outDir + ": cannot create the folder");
+    for (int j = 0; j < NAME::kNumOutputs; ++j) {
+      const NAME::Tensor &t = out.t[j];
+      etac::rt::NpyArray a;
+      for (const Descr &x : kDescrs)
+        if (x.dtype == t.dtype) a.descr = x.npy;
+      size_t n = etac::rt::npyElementSize(a.descr);
+      for (int i = 0; i < t.rank; ++i) {
+        a.shape.push_back(t.shape[i]);
+        n *= size_t(t.shape[i]);
+      }
+      const unsigned char *p = static_cast<const unsigned char *>(t.data);
+      a.data.assign(p, p + n);
+      std::string path = outDir + "/" + NAME::Model::output_info(j).name + ".npy";
+      std::string err = etac::rt::writeNpy(path, a);
+      if (!err.empty()) return die(err);
+    }
+  }
+  std::sort(ms.begin(), ms.end());
+  std::printf("median_ms: %.3f\n", ms[ms.size() / 2]);
+  return 0;
+}
+)GEN";
+  std::string ctor = in.opts.embedWeights ? "NAME::Model m;  // embedded weights\n  (void)weights;"
+                                          : "NAME::Model m(weights);";
+  text.replace(text.find("EMBEDDED_OR_FILE"), std::strlen("EMBEDDED_OR_FILE"), ctor);
+  std::string upper = n;
+  for (char &c : upper) c = char(std::toupper(static_cast<unsigned char>(c)));
+  for (size_t at; (at = text.find("NAME_WEIGHTS_FILE")) != std::string::npos;)
+    text.replace(at, std::strlen("NAME_WEIGHTS_FILE"), upper + "_WEIGHTS_FILE");
+  for (size_t at; (at = text.find("NAME")) != std::string::npos;) text.replace(at, 4, n);
+  return text;
+}
+
+}  // namespace
+
+std::string identifier(const std::string &name) {
+  std::string r;
+  for (char c : name) r += std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
+  if (r.empty() || std::isdigit(static_cast<unsigned char>(r[0]))) r = "_" + r;
+  return r;
+}
+
+void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &fingerprint) {
+  file.assign(64 + alignUp(p.weightBytes), 0);
+  for (const Buffer &b : p.buffers)
+    if (b.storage == Storage::Weight) {
+      const Tensor *t = constantOf(b.value);
+      if (t->nbytes()) std::memcpy(file.data() + b.offset, t->raw(), t->nbytes());
+    }
+  fingerprint = 1469598103934665603ULL;  // FNV-1a over the payload
+  for (size_t i = 64; i < file.size(); ++i) fingerprint = (fingerprint ^ file[i]) * 1099511628211ULL;
+  uint64_t size = file.size();
+  std::memcpy(file.data(), "ETACWTS1", 8);
+  std::memcpy(file.data() + 8, &size, 8);
+  std::memcpy(file.data() + 16, &fingerprint, 8);
+}
+
+void emitSources(const std::string &dir, const EmitInput &in) {
+  const std::string &n = in.opts.name;
+  writeFile(dir + "/include/" + n + ".h", header(in));
+  writeFile(dir + "/include/" + n + "_c.h", cHeader(in));
+  writeFile(dir + "/src/" + n + ".cpp", source(in));
+  writeFile(dir + "/src/" + n + "_run.cpp", runner(in));
+}
+
+void emitWeights(const std::string &dir, const EmitInput &in) {
+  if (!in.opts.embedWeights) {
+    writeFile(dir + "/weights.bin", std::string(in.weights.begin(), in.weights.end()));
+    return;
+  }
+  // As 8-byte words: a fifth of the text of a byte list, and quicker to compile.
+  std::ostringstream os;
+  os << "// The weights of " << in.opts.name << ", embedded by etac compile --embed-weights.\n#include <cstdint>\n\n"
+     << "extern \"C\" alignas(64) const uint64_t " << in.opts.name << "_embedded_weights[] = {\n";
+  for (size_t i = 0; i < in.weights.size(); i += 8) {
+    uint64_t w = 0;
+    std::memcpy(&w, in.weights.data() + i, 8);
+    os << "0x" << std::hex << w << std::dec << "u,";
+    if (i % 64 == 56) os << "\n";
+  }
+  os << "};\n";
+  writeFile(dir + "/src/" + in.opts.name + "_weights.cpp", os.str());
+}
+
+}  // namespace etac::codegen

@@ -1,0 +1,40 @@
+// Emission: the files of the generated library, from a lowered program.
+// Every function writes one file (or one group of files) into `dir`.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "Lower.h"
+#include "etac/codegen/Codegen.h"
+
+namespace etac::codegen {
+
+struct EmitInput {
+  const Graph &graph;
+  const Program &program;
+  const CompileOptions &opts;
+  std::string halideTarget;  // the Halide target string kernels were compiled for
+  std::vector<unsigned char> weights;  // weights.bin: header, then the constants
+  uint64_t fingerprint = 0;            // of the payload, checked when loading
+};
+
+// The contents of weights.bin for `p`, and their fingerprint.
+void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &fingerprint);
+
+// include/<name>.h, include/<name>_c.h, src/<name>.cpp, src/<name>_run.cpp.
+void emitSources(const std::string &dir, const EmitInput &in);
+// weights.bin, or src/<name>_weights.cpp with --embed-weights.
+void emitWeights(const std::string &dir, const EmitInput &in);
+// CMakeLists.txt and cmake/<name>Config.cmake.
+void emitCMake(const std::string &dir, const EmitInput &in);
+// manifest.json.
+void emitManifest(const std::string &dir, const EmitInput &in);
+// The runtime sources and HalideRuntime.h under src/ (embedded in etac).
+void emitRuntimeFiles(const std::string &dir);
+
+// A C identifier made from an IR name.
+std::string identifier(const std::string &name);
+
+}  // namespace etac::codegen

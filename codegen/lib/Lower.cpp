@@ -1,0 +1,196 @@
+// Lowering the graph to steps over buffers, and the lifetimes the memory
+// plan needs. Nothing here generates code; Emit.cpp prints the program.
+#include "Lower.h"
+
+#include "etac/codegen/Codegen.h"
+
+#include <algorithm>
+#include <set>
+
+#include "etac/ir/Error.h"
+
+namespace etac::codegen {
+
+namespace {
+
+constexpr uint64_t kWeightsHeader = 64;  // magic, payload size, fingerprint
+
+bool isFallbackKind(const std::string &k) {
+  static const std::set<std::string> kinds = {"Transpose", "Concat", "Slice", "Gather", "Positions", "Split"};
+  return kinds.count(k) != 0;
+}
+
+// The largest value a dim takes with every symbol in [1, max]: an affine
+// expression is extreme at the corners, and all-1 / all-max are the corners
+// that matter when the coefficients share a sign (as sequence lengths do).
+int64_t maxDim(const Dim &d, const std::map<std::string, int64_t> &maxDims) {
+  SymbolBindings lo, hi;
+  for (const auto &[s, c] : d.terms()) {
+    lo[s] = 1;
+    hi[s] = maxDims.at(s);
+  }
+  return std::max<int64_t>({0, *d.evaluate(lo), *d.evaluate(hi)});
+}
+
+}  // namespace
+
+const Tensor *constantOf(const Value *v) {
+  if (!v || !v->producer || v->producer->kind != "Constant") return nullptr;
+  return &v->producer->getTensor("value");
+}
+
+bool hasFallback(const Op &op) {
+  if (!isFallbackKind(op.kind)) return false;
+  // Slice: starts, axes and steps are compile-time constants.
+  if (op.kind == "Slice")
+    for (size_t i = 1; i < op.inputs.size(); ++i)
+      if (op.inputs[i] && !constantOf(op.inputs[i])) return false;
+  return true;
+}
+
+Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::string, int64_t> &maxDims,
+              const KernelProvider &kernels) {
+  Program p;
+  // Dynamic dims: the symbols of the inputs' types, each of which must appear
+  // bare somewhere so run() can read it off an input shape.
+  std::set<std::string> bare, all;
+  for (const Value *v : g.inputs)
+    for (const Dim &d : v->type.dims) {
+      check(!d.isUnknown() && v->type.ranked, "input '", v->name, "' has an unknown dim (", v->type.str(),
+            "); etac compile needs static or symbolic input shapes");
+      if (auto s = d.asSymbol()) bare.insert(*s);
+      for (const auto &[s, c] : d.terms()) all.insert(s);
+    }
+  for (const std::string &s : all)
+    check(bare.count(s), "dynamic dim '", s, "' appears in no input shape on its own, so it cannot be read from the inputs");
+  p.symbols.assign(bare.begin(), bare.end());
+  for (const auto &[s, n] : maxDims) {
+    check(bare.count(s), "--max-dim ", s, ": the model has no dynamic dim of that name",
+          p.symbols.empty() ? std::string(" (it has none)") : " (dynamic dims: " + [&] {
+            std::string r;
+            for (const auto &x : p.symbols) r += (r.empty() ? "" : ", ") + x;
+            return r;
+          }() + ")");
+    check(n >= 1, "--max-dim ", s, " must be positive");
+  }
+  for (const std::string &s : p.symbols) {
+    p.maxDims[s] = maxDims.count(s) ? maxDims.at(s) : kDefaultMaxDim;
+    p.minDims[s] = 1;
+  }
+
+  auto addBuffer = [&](const Value *v, Storage st) {
+    check(v->type.ranked, "value %", v->name, " has no known rank; etac compile needs ranked shapes");
+    Buffer b;
+    b.value = v;
+    b.storage = st;
+    uint64_t n = dtypeSize(v->type.dtype);
+    for (const Dim &d : v->type.dims) {
+      check(!d.isUnknown(), "value %", v->name, " (", v->type.str(), ") has an unknown dim");
+      if (d.terms().size() == 1 && d.terms().begin()->second > 0 && d.constantPart() < 0) {
+        auto [sym, c] = *d.terms().begin();
+        int64_t need = (-d.constantPart() + c - 1) / c;  // c*s + k >= 0
+        if (p.minDims.count(sym)) p.minDims[sym] = std::max(p.minDims[sym], need);
+      }
+      for (const auto &[s, c] : d.terms())
+        check(p.maxDims.count(s), "value %", v->name, " (", v->type.str(), ") uses dim '", s,
+              "', which no input shape determines");
+      n *= static_cast<uint64_t>(maxDim(d, p.maxDims));
+    }
+    b.maxBytes = n;
+    p.bufferOf[v] = static_cast<int>(p.buffers.size());
+    p.buffers.push_back(b);
+    return static_cast<int>(p.buffers.size()) - 1;
+  };
+  auto rootOf = [&](int b) { return p.buffers[b].storage == Storage::View ? p.buffers[b].root : b; };
+  // The buffer of an operand; constants become weights on first use.
+  auto bufferFor = [&](const Value *v) {
+    auto it = p.bufferOf.find(v);
+    if (it != p.bufferOf.end()) return it->second;
+    check(constantOf(v) != nullptr, "internal: value %", v->name, " is read before it is computed");
+    int b = addBuffer(v, Storage::Weight);
+    p.buffers[b].offset = kWeightsHeader + alignUp(p.weightBytes);
+    p.weightBytes = alignUp(p.weightBytes) + constantOf(v)->nbytes();
+    return b;
+  };
+
+  for (size_t i = 0; i < g.inputs.size(); ++i) p.buffers[addBuffer(g.inputs[i], Storage::Input)].input = int(i);
+
+  std::map<std::string, int> missing;  // op kind -> count
+  std::map<std::string, int> kernelByKey;
+  for (const auto &opPtr : g.ops()) {
+    const Op &op = *opPtr;
+    check(op.regions.empty(), "internal: ", op.describe(), " still has a body; inline blocks before lowering");
+    if (op.kind == "Constant") continue;  // a weight when something reads it
+    if (isView(op)) {
+      int src = rootOf(bufferFor(op.input(0)));
+      int b = addBuffer(op.output(0), Storage::View);
+      p.buffers[b].root = src;
+      ++p.views;
+      continue;
+    }
+    Step s;
+    s.op = &op;
+    std::optional<Kernel> k = kernels(op, kopts);
+    if (k) {
+      s.kind = StepKind::Kernel;
+      auto [it, fresh] = kernelByKey.try_emplace(k->key, int(p.kernels.size()));
+      if (fresh) {
+        CompiledKernel ck;
+        ck.fn = "etac_k" + std::to_string(p.kernels.size()) + "_" + op.kind;
+        ck.kernel = std::move(*k);
+        p.kernels.push_back(std::move(ck));
+      }
+      s.kernel = it->second;
+      ++p.kernels[s.kernel].uses;
+      for (const Value *v : op.inputs)
+        if (v) s.inputs.push_back(bufferFor(v));
+    } else if (hasFallback(op)) {
+      s.kind = StepKind::Fallback;
+      // Slice's starts/ends/axes/steps are read at compile time, not buffers.
+      size_t data = op.kind == "Slice" ? 1 : op.kind == "Positions" ? 0 : op.inputs.size();
+      for (size_t i = 0; i < data; ++i)
+        if (op.inputs[i]) s.inputs.push_back(bufferFor(op.inputs[i]));
+    } else {
+      ++missing[op.kind];
+      for (const Value *v : op.outputs) addBuffer(v, Storage::Arena);  // so later reads resolve
+      continue;
+    }
+    for (const Value *v : op.outputs) s.outputs.push_back(addBuffer(v, Storage::Arena));
+    p.steps.push_back(std::move(s));
+  }
+  if (!missing.empty()) {
+    std::string list;
+    for (const auto &[kind, n] : missing) list += (list.empty() ? "" : ", ") + kind + " (" + std::to_string(n) + ")";
+    fail("no kernel or runtime fallback for ", missing.size(), " op kind", missing.size() == 1 ? "" : "s", ": ",
+         list);
+  }
+  for (const Value *v : g.outputs) bufferFor(v);  // a returned constant is a weight
+
+  // Lifetimes: from the writing step to the last step reading the buffer or
+  // a view of it; returned buffers live to the end.
+  for (size_t i = 0; i < p.steps.size(); ++i) {
+    for (int b : p.steps[i].outputs) p.buffers[b].first = p.buffers[b].last = int(i);
+    for (int b : p.steps[i].inputs) {
+      Buffer &r = p.buffers[rootOf(b)];
+      r.last = std::max(r.last, int(i));
+    }
+  }
+  for (const Value *v : g.outputs) {
+    Buffer &r = p.buffers[rootOf(p.bufferOf.at(v))];
+    r.last = int(p.steps.size());
+  }
+  for (const std::string &s : p.symbols)
+    check(p.minDims[s] <= p.maxDims[s], "--max-dim ", s, "=", p.maxDims[s], " is below the smallest value the model allows (",
+          p.minDims[s], ")");
+  std::vector<PlanBuffer> planned;
+  for (size_t b = 0; b < p.buffers.size(); ++b)
+    if (p.buffers[b].storage == Storage::Arena) {
+      planned.push_back({p.buffers[b].maxBytes, p.buffers[b].first, p.buffers[b].last});
+      p.arenaBuffers.push_back(int(b));
+    }
+  p.plan = planMemory(planned);
+  for (size_t i = 0; i < p.arenaBuffers.size(); ++i) p.buffers[p.arenaBuffers[i]].offset = p.plan.offsets[i];
+  return p;
+}
+
+}  // namespace etac::codegen

@@ -1,0 +1,79 @@
+// Lowering: the ops of an optimised, block-free graph as a flat program of
+// steps over buffers. Each IR value that holds data is a buffer living in the
+// caller's input, the weights, the arena, or aliasing another buffer (a view:
+// Reshape and friends move no data). Each op that computes is a step: a call
+// of a Halide kernel (deduplicated by Kernel::key) or of a runtime fallback.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "etac/codegen/Kernel.h"
+#include "etac/codegen/MemoryPlan.h"
+#include "etac/ir/Graph.h"
+
+namespace etac::codegen {
+
+enum class Storage { Input, Weight, Arena, View };
+
+struct Buffer {
+  const Value *value = nullptr;
+  Storage storage = Storage::Arena;
+  int root = -1;            // View: the buffer whose bytes it aliases (never a view)
+  int input = -1;           // Input: index among the graph inputs
+  uint64_t offset = 0;      // Weight: in weights.bin; Arena: from the plan
+  uint64_t maxBytes = 0;    // at the maximum of every dynamic dim
+  int first = 0, last = 0;  // Arena: lifetime in steps
+};
+
+enum class StepKind { Kernel, Fallback };
+
+struct Step {
+  const Op *op = nullptr;
+  StepKind kind = StepKind::Kernel;
+  int kernel = -1;             // Kernel: index into Program::kernels
+  std::vector<int> inputs;     // buffers read (kernels: every present operand)
+  std::vector<int> outputs;    // buffers written
+};
+
+struct CompiledKernel {
+  Kernel kernel;
+  std::string fn;  // C symbol of the compiled pipeline
+  std::vector<Halide::Type> argTypes;  // per call argument: inputs, then outputs
+  std::vector<size_t> operands;        // the op's operand passed as each input argument
+  int uses = 0;
+};
+
+struct Program {
+  std::vector<Buffer> buffers;
+  std::map<const Value *, int> bufferOf;
+  std::vector<Step> steps;
+  std::vector<CompiledKernel> kernels;
+  std::vector<std::string> symbols;  // dynamic dims, bound from the input shapes
+  std::map<std::string, int64_t> maxDims;
+  // The smallest value of each dynamic dim for which no shape has a negative
+  // dim (text_len-17 needs text_len >= 17); run() refuses smaller ones.
+  std::map<std::string, int64_t> minDims;
+  MemoryPlan plan;
+  std::vector<int> arenaBuffers;  // plan index -> buffer
+  uint64_t weightBytes = 0;       // payload of weights.bin after its header
+  size_t views = 0;
+};
+
+// The op kinds the runtime implements without a kernel (Fallbacks.h).
+bool hasFallback(const Op &op);
+
+// Lowers `g` (no Block ops). Throws etac::Error listing every op kind that has
+// neither a kernel nor a fallback, or naming a value whose shape is not
+// static or symbolic over the inputs' dims.
+using KernelProvider = std::function<std::optional<Kernel>(const Op &, const KernelOptions &)>;
+Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::string, int64_t> &maxDims,
+              const KernelProvider &kernels = makeKernel);
+
+// The constant tensor an operand comes from, or null.
+const Tensor *constantOf(const Value *v);
+
+}  // namespace etac::codegen

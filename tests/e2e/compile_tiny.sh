@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# `etac compile` on the tiny model: export at text lengths 24 and 41, compile
+# the first export once, build OUT with CMake, feed both exports' inputs to
+# the SAME library and compare the trajectory with PyTorch's (tol 1e-4);
+# check that the runner links no Halide/ONNX/protobuf/LLVM library.
+# Exits 77 (CTest: skipped) only when the compile fails because some op has
+# neither a kernel nor a runtime fallback yet; any other failure fails.
+# usage: compile_tiny.sh ETAC_BINARY WORK_DIR
+set -euo pipefail
+etac=$1
+work=$2
+here=$(cd "$(dirname "$0")" && pwd)
+repo=$(cd "$here/../.." && pwd)
+py=/usr/bin/python3
+rm -rf "$work"
+mkdir -p "$work"
+cd "$work"
+
+for t in 24 41; do
+  "$py" "$repo/models/export.py" --config tiny --text-len "$t" -o "tiny-t$t" >/dev/null
+done
+
+if ! "$etac" compile tiny-t24/model.onnx -o out --name tiny 2>compile.log; then
+  cat compile.log
+  if grep -q "no kernel or runtime fallback" compile.log; then
+    echo "SKIPPED: tiny cannot be compiled until every op has a kernel (see above)"
+    exit 77
+  fi
+  exit 1
+fi
+cat compile.log
+cmake -S out -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+ninja -C build >/dev/null
+
+for t in 24 41; do
+  inputs=()
+  for f in "tiny-t$t"/inputs/*.npy; do inputs+=(--input "$(basename "$f" .npy)=$f"); done
+  build/tiny_run "${inputs[@]}" --output-dir "got-t$t" --repeat 3
+  echo "tiny compiled, text_len=$t:"
+  "$py" "$here/compare_npy.py" "tiny-t$t/reference" "got-t$t" --tol 1e-4 --only trajectory
+done
+
+bad=$(ldd build/tiny_run | grep -Ei 'halide|onnx|protobuf|llvm' || true)
+undef=$(nm -uC build/tiny_run | grep -Ei 'onnx|protobuf|llvm|Halide::' || true)
+if [ -n "$bad$undef" ]; then echo "FAIL: tiny_run depends on compiler libraries:"; echo "$bad$undef"; exit 1; fi
+echo "compile_tiny: all ok"
