@@ -14,6 +14,8 @@ set(ETAC_EMBEDDED
     "etac_rt/include/etac/runtime/Fallbacks.h=${_rt}/include/etac/runtime/Fallbacks.h"
     "etac_rt/Npy.cpp=${_rt}/src/Npy.cpp"
     "etac_rt/Fallbacks.cpp=${_rt}/src/Fallbacks.cpp"
+    "etac_rt/include/etac/runtime/Ilsa.h=${_rt}/include/etac/runtime/Ilsa.h"
+    "etac_rt/Ilsa.cpp=${_rt}/src/Ilsa.cpp"
     "HalideRuntime.h=${ETAC_HALIDE_RUNTIME_H}")
 set(_embedded_sources "")
 foreach(pair IN LISTS ETAC_EMBEDDED)
@@ -31,4 +33,4 @@ add_custom_command(OUTPUT ${_embedded_cpp}
 add_library(etac_codegen STATIC ${ETAC_CODEGEN_SOURCES} ${_embedded_cpp})
 target_include_directories(etac_codegen PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                         PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
-target_link_libraries(etac_codegen PUBLIC etac_passes etac_ir Halide::Halide)
+target_link_libraries(etac_codegen PUBLIC etac_passes etac_ir Halide::Halide PRIVATE etac_runtime)

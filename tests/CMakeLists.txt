@@ -43,7 +43,7 @@ add_test(NAME compile_movement
 set_tests_properties(compile_movement PROPERTIES TIMEOUT 600)
 add_test(NAME compile_tiny
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_tiny.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-tiny)
-set_tests_properties(compile_tiny PROPERTIES TIMEOUT 1200 SKIP_RETURN_CODE 77)
+set_tests_properties(compile_tiny PROPERTIES TIMEOUT 1200)
 # The kernel calls of generated code, with a test kernel (Add) of its own.
 add_executable(compile_with_test_kernels codegen/CompileWithTestKernels.cpp)
 target_link_libraries(compile_with_test_kernels PRIVATE etac_codegen etac_ir)

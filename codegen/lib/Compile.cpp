@@ -155,6 +155,30 @@ void inlineBlocks(Graph &g) {
   }
 }
 
+// ILSAAttention is lowered as its two parts over the same q/k/v buffers: the
+// causal RoPE Attention kernel and the anchor-row scoring of the runtime
+// (etac::rt::ilsaScore), so q, k and v are still computed once.
+void splitIlsaAttention(Graph &g) {
+  std::vector<Op *> fused;
+  for (const auto &op : g.ops())
+    if (op->kind == "ILSAAttention") fused.push_back(op.get());
+  for (Op *op : fused) {
+    std::map<std::string, Attribute> attrs{{"heads", op->getInt("heads")}, {"scale", op->getFloat("scale", 0)}};
+    std::map<std::string, Attribute> attn = attrs;
+    attn["causal"] = int64_t(1);
+    Value *out = op->output(0), *score = op->output(1);
+    std::string outName = out->name, scoreName = score->name;
+    g.rename(out, outName + ".fused");
+    g.rename(score, scoreName + ".fused");
+    Op *a = g.addOp("Attention", {op->input(0), op->input(1), op->input(2), nullptr, op->input(3), op->input(4)}, attn,
+                    {{outName, out->type}}, op);
+    Op *s = g.addOp("ILSAScore", {op->input(0), op->input(1), op->input(5)}, attrs, {{scoreName, score->type}}, op);
+    g.replaceAllUsesWith(out, a->output());
+    g.replaceAllUsesWith(score, s->output());
+  }
+  if (!fused.empty()) g.eraseDeadOps();
+}
+
 CompileSummary summarize(const Program &p) {
   CompileSummary s;
   s.kernels = p.kernels.size();
@@ -170,6 +194,7 @@ CompileSummary summarize(const Program &p) {
 
 CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::string, int> *missing) {
   inlineBlocks(g);
+  splitIlsaAttention(g);
   KernelOptions kopts;
   kopts.target = parseTarget(opts.target);
   KernelProvider real = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
@@ -194,6 +219,7 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   checkOutDir(out, opts.force);
 
   inlineBlocks(g);
+  splitIlsaAttention(g);
   KernelOptions kopts;
   kopts.target = target;
   Program p = lower(g, kopts, opts.maxDims, opts.kernels ? opts.kernels : KernelProvider(makeKernel));

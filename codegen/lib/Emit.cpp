@@ -249,9 +249,75 @@ class RunWriter {
           << "      return Status::error(std::string(" << quote(op.describe() + ": ") << ") + err);\n";
     } else if (op.kind == "Positions") {
       os_ << "    etac::rt::positions(" << rb(out) << ");\n";
+    } else if (op.kind.rfind("ILSA", 0) == 0) {
+      ilsaCall(s, out);
     } else {
       fail("internal: no emitter for fallback ", op.kind);
     }
+  }
+
+  // ILSA scoring and selection (runtime/include/etac/runtime/Ilsa.h), in the
+  // step's scratch memory; the sequence length is read off the buffer shapes.
+  void ilsaCall(const Step &s, int out) {
+    const Op &op = *s.op;
+    auto f = [&](int b) { return "static_cast<const float *>(" + ptr(b) + ")"; };
+    auto i64 = [&](int b) { return "static_cast<const int64_t *>(" + ptr(b) + ")"; };
+    std::string scratch = "A + " + std::to_string(s.scratchOffset);
+    auto layout = [&] {
+      std::vector<int64_t> segs = op.getInts("visual_segments");
+      os_ << "    static const int64_t segs[] = {" << intList(segs) << "};\n"
+          << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << "};\n";
+    };
+    auto failIf = [&](const std::string &call, const std::string &what) {
+      os_ << "    if (!" << call << ")\n      return Status::error(" << quote(op.describe() + ": " + what) << ");\n";
+    };
+    if (op.kind == "ILSAAnchors") {
+      int h = s.inputs[0];
+      layout();
+      os_ << "    etac::rt::ilsaAnchors(" << f(h) << ", s" << h << "[1], s" << h << "[2], " << i64(s.inputs[1])
+          << ", layout, " << scratch << ", static_cast<bool *>(" << ptr(out) << "));\n";
+      return;
+    }
+    bool attention = op.kind == "ILSAScore" || op.kind == "ILSAProbeScore";
+    int64_t heads = attention ? op.getInt("heads") : 0;
+    std::string scale = attention ? printDouble(op.getFloat("scale", 0)) + "f" : "";
+    int q = s.inputs[0], k = s.inputs[1];
+    std::string hd = "s" + std::to_string(q) + "[2] / " + std::to_string(heads);
+    if (op.kind == "ILSAScore") {
+      failIf("etac::rt::ilsaScore(" + f(q) + ", " + f(k) + ", static_cast<const bool *>(" + ptr(s.inputs[2]) +
+                 "), s" + std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd + ", " + scale + ", " +
+                 scratch + ", static_cast<float *>(" + ptr(out) + "))",
+             "no anchor position");
+    } else if (op.kind == "ILSAProbeScore") {
+      layout();
+      failIf("etac::rt::ilsaProbeScore(" + f(q) + ", " + f(k) + ", " + i64(s.inputs[2]) + ", " + f(s.inputs[3]) + ", s" +
+                 std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd + ", " + scale + ", layout, " +
+                 scratch + ", static_cast<float *>(" + ptr(out) + "))",
+             "no text position to probe");
+    } else if (op.kind == "ILSASelect") {
+      bool scored = op.input(0) != nullptr;
+      int score = scored ? s.inputs[0] : -1, h = s.inputs[scored ? 1 : 0], pos = s.inputs[scored ? 2 : 1];
+      static const std::map<std::string, std::string> strategies = {
+          {"ilsa", "Ilsa"}, {"topk-only", "TopkOnly"}, {"random", "Random"}, {"per-view", "PerView"}, {"fastv", "FastV"}};
+      layout();
+      os_ << "    const etac::rt::IlsaSelectParams prm{layout, " << op.getInt("visual") << ", "
+          << printDouble(op.getFloat("prune", 0)) << ", " << printDouble(op.getFloat("recycle", 0.1))
+          << ", etac::rt::IlsaStrategy::" << strategies.at(op.getString("strategy", "ilsa")) << ", "
+          << op.getInt("seed", 0) << "};\n"
+          << "    char err[200];\n"
+          << "    if (!etac::rt::ilsaSelect(" << (scored ? f(score) : std::string("nullptr")) << ", " << f(h) << ", "
+          << i64(pos) << ", s" << h << "[1], s" << h << "[2], prm, " << scratch << ", static_cast<int64_t *>("
+          << ptr(out) << "), err, sizeof err))\n"
+          << "      return Status::error(std::string(" << quote(op.describe() + ": ") << ") + err);\n";
+    } else {
+      fail("internal: no emitter for ", op.kind);
+    }
+  }
+
+  static std::string printDouble(double x) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", x);
+    return buf;
   }
 
   const EmitInput &in_;
@@ -364,7 +430,7 @@ std::string source(const EmitInput &in) {
      << "#include \"" << n << ".h\"\n#include \"" << n << "_c.h\"\n\n"
      << "#include <fcntl.h>\n#include <sys/mman.h>\n#include <sys/stat.h>\n#include <unistd.h>\n\n"
      << "#include <cstdlib>\n#include <cstring>\n#include <new>\n\n"
-     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Fallbacks.h\"\n\n";
+     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Fallbacks.h\"\n#include \"etac/runtime/Ilsa.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
   for (const CompiledKernel &k : p.kernels) {
     os << "int " << k.fn << "(";

@@ -8,6 +8,7 @@
 #include <set>
 
 #include "etac/ir/Error.h"
+#include "etac/runtime/Ilsa.h"
 
 namespace etac::codegen {
 
@@ -16,7 +17,8 @@ namespace {
 constexpr uint64_t kWeightsHeader = 64;  // magic, payload size, fingerprint
 
 bool isFallbackKind(const std::string &k) {
-  static const std::set<std::string> kinds = {"Transpose", "Concat", "Slice", "Gather", "Positions", "Split"};
+  static const std::set<std::string> kinds = {"Transpose",   "Concat",    "Slice",          "Gather",    "Positions",
+                                              "Split",       "ILSAAnchors", "ILSAScore", "ILSAProbeScore", "ILSASelect"};
   return kinds.count(k) != 0;
 }
 
@@ -30,6 +32,22 @@ int64_t maxDim(const Dim &d, const std::map<std::string, int64_t> &maxDims) {
     hi[s] = maxDims.at(s);
   }
   return std::max<int64_t>({0, *d.evaluate(lo), *d.evaluate(hi)});
+}
+
+// The scratch memory of an ILSA fallback (runtime/include/etac/runtime/Ilsa.h)
+// at the maximum of the dynamic dims; 0 for the other fallbacks.
+uint64_t scratchBytes(const Op &op, const std::map<std::string, int64_t> &maxDims) {
+  auto maxOf = [&](const Value *v, size_t axis) { return maxDim(v->type.dims.at(axis), maxDims); };
+  if (op.kind == "ILSAAnchors") return rt::ilsaAnchorsScratchBytes(maxOf(op.input(0), 1));
+  if (op.kind == "ILSAScore") return rt::ilsaScoreScratchBytes(maxOf(op.input(0), 1));
+  if (op.kind == "ILSAProbeScore")
+    return rt::ilsaProbeScoreScratchBytes(maxOf(op.input(0), 1), maxOf(op.input(0), 2) / op.getInt("heads"));
+  if (op.kind == "ILSASelect") {
+    std::vector<int64_t> segs = op.getInts("visual_segments");
+    rt::IlsaSelectParams p{{segs.data(), int(segs.size() / 3)}, op.getInt("visual"), 0, 0, rt::IlsaStrategy::Ilsa, 0};
+    return rt::ilsaSelectScratchBytes(maxOf(op.input(1), 1), maxOf(op.input(1), 2), p);
+  }
+  return 0;
 }
 
 }  // namespace
@@ -150,6 +168,7 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
       size_t data = op.kind == "Slice" ? 1 : op.kind == "Positions" ? 0 : op.inputs.size();
       for (size_t i = 0; i < data; ++i)
         if (op.inputs[i]) s.inputs.push_back(bufferFor(op.inputs[i]));
+      s.scratchBytes = scratchBytes(op, p.maxDims);
     } else {
       ++missing[op.kind];
       for (const Value *v : op.outputs) addBuffer(v, Storage::Arena);  // so later reads resolve
@@ -188,8 +207,17 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
       planned.push_back({p.buffers[b].maxBytes, p.buffers[b].first, p.buffers[b].last});
       p.arenaBuffers.push_back(int(b));
     }
+  // Scratch memory of the steps that need it, after the buffers.
+  std::vector<size_t> scratchSteps;
+  for (size_t i = 0; i < p.steps.size(); ++i)
+    if (p.steps[i].scratchBytes) {
+      planned.push_back({p.steps[i].scratchBytes, int(i), int(i)});
+      scratchSteps.push_back(i);
+    }
   p.plan = planMemory(planned);
   for (size_t i = 0; i < p.arenaBuffers.size(); ++i) p.buffers[p.arenaBuffers[i]].offset = p.plan.offsets[i];
+  for (size_t j = 0; j < scratchSteps.size(); ++j)
+    p.steps[scratchSteps[j]].scratchOffset = p.plan.offsets[p.arenaBuffers.size() + j];
   return p;
 }
 

@@ -37,6 +37,8 @@ struct Step {
   int kernel = -1;             // Kernel: index into Program::kernels
   std::vector<int> inputs;     // buffers read (kernels: every present operand)
   std::vector<int> outputs;    // buffers written
+  uint64_t scratchBytes = 0;   // Fallback: working memory in the arena (ILSA), live during the step
+  uint64_t scratchOffset = 0;
 };
 
 struct CompiledKernel {

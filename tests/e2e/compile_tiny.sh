@@ -2,9 +2,10 @@
 # `etac compile` on the tiny model: export at text lengths 24 and 41, compile
 # the first export once, build OUT with CMake, feed both exports' inputs to
 # the SAME library and compare the trajectory with PyTorch's (tol 1e-4);
-# check that the runner links no Halide/ONNX/protobuf/LLVM library.
-# Exits 77 (CTest: skipped) only when the compile fails because some op has
-# neither a kernel nor a runtime fallback yet; any other failure fails.
+# check that the runner links no Halide/ONNX/protobuf/LLVM library. Then the
+# same with ILSA (--ilsa layer=2,prune=0.35): one library for both text
+# lengths, the trajectory within 1e-4 of the PyTorch ILSA reference and the
+# kept-index set identical.
 # usage: compile_tiny.sh ETAC_BINARY WORK_DIR
 set -euo pipefail
 etac=$1
@@ -18,17 +19,10 @@ cd "$work"
 
 for t in 24 41; do
   "$py" "$repo/models/export.py" --config tiny --text-len "$t" -o "tiny-t$t" >/dev/null
+  "$py" "$repo/models/export.py" --config tiny --text-len "$t" -o "ilsa-t$t" --ilsa layer=2,prune=0.35 >/dev/null
 done
 
-if ! "$etac" compile tiny-t24/model.onnx -o out --name tiny 2>compile.log; then
-  cat compile.log
-  if grep -q "no kernel or runtime fallback" compile.log; then
-    echo "SKIPPED: tiny cannot be compiled until every op has a kernel (see above)"
-    exit 77
-  fi
-  exit 1
-fi
-cat compile.log
+"$etac" compile tiny-t24/model.onnx -o out --name tiny
 cmake -S out -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
 ninja -C build >/dev/null
 
@@ -43,4 +37,15 @@ done
 bad=$(ldd build/tiny_run | grep -Ei 'halide|onnx|protobuf|llvm' || true)
 undef=$(nm -uC build/tiny_run | grep -Ei 'onnx|protobuf|llvm|Halide::' || true)
 if [ -n "$bad$undef" ]; then echo "FAIL: tiny_run depends on compiler libraries:"; echo "$bad$undef"; exit 1; fi
+# ILSA: one compiled library, two text lengths.
+"$etac" compile ilsa-t24/model.onnx -o out-ilsa --name tiny_ilsa --ilsa layer=2,prune=0.35 --ilsa-kept-outputs
+cmake -S out-ilsa -B build-ilsa -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+ninja -C build-ilsa >/dev/null
+for t in 24 41; do
+  inputs=()
+  for f in "ilsa-t$t"/inputs/*.npy; do inputs+=(--input "$(basename "$f" .npy)=$f"); done
+  build-ilsa/tiny_ilsa_run "${inputs[@]}" --output-dir "got-ilsa-t$t" --repeat 3
+  echo "tiny compiled with ILSA layer=2,prune=0.35, text_len=$t:"
+  "$py" "$here/compare_npy.py" "ilsa-t$t/reference" "got-ilsa-t$t" --tol 1e-4 --only trajectory ilsa_kept_layer2
+done
 echo "compile_tiny: all ok"

@@ -320,7 +320,7 @@ int runRun() {
 int runCompile() {
   if (CompileOut.empty() && !PlanOnly) fail("-o OUT is required: the folder to write the library into");
   auto g = loadModel(Model);
-  auto pm = makePassManager();
+  auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
   pm->run(*g);
   codegen::CompileOptions o;
   o.name = LibName;
