@@ -2,7 +2,8 @@
 # The main job on the built-in tiny model, from a fresh machine: install what
 # is missing, build etac, export ETA-VLA `tiny` from PyTorch, import it into
 # etac's IR, run the pass pipeline, evaluate with the reference evaluator and
-# compare with PyTorch's trajectory.
+# compare with PyTorch's trajectory, the same with ILSA token pruning, the
+# FLOPs analysis, then compile tiny to a C++ library and run the example app.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 build=${ETAC_BUILD_DIR:-$repo/build}
@@ -32,16 +33,17 @@ echo "== compare with PyTorch"
 /usr/bin/python3 "$repo/tests/e2e/compare_npy.py" "$out/reference" "$out/etac" --tol 1e-4 --only trajectory
 /usr/bin/python3 -c "import numpy as np; print('trajectory (x, y, heading):'); print(np.load('$out/etac/trajectory.npy')[0])"
 
+echo "== ILSA: prune 35 % of the visual tokens at LLM layer 2 (PyTorch ILSA reference vs etac)"
+/usr/bin/python3 "$repo/models/export.py" --config tiny -o "$out-ilsa" --ilsa layer=2,prune=0.35 >/dev/null
+"$etac" run "$out-ilsa/model.onnx" --interpret "${inputs[@]}" --output-dir "$out-ilsa/etac" --ilsa layer=2,prune=0.35
+/usr/bin/python3 "$repo/tests/e2e/compare_npy.py" "$out-ilsa/reference" "$out-ilsa/etac" --tol 1e-4 \
+  --only trajectory ilsa_kept_layer2
+
+echo "== etac analyze: FLOPs dense vs ILSA"
+"$etac" analyze "$out/model.onnx" --dim text_len=24 --sweep "layer=2,prune=0.35" --sweep "layer=4,prune=0.6" | head -n 10
+
 echo "== compile tiny to a standalone C++ library (etac compile)"
-if ! "$etac" compile "$out/model.onnx" -o "$out/lib" --name tiny 2>"$out/compile.log"; then
-  cat "$out/compile.log"
-  if grep -q "no kernel or runtime fallback" "$out/compile.log"; then
-    echo "   (the kernel library does not cover these ops yet: skipping the compiled example)"
-    exit 0
-  fi
-  exit 1
-fi
-cat "$out/compile.log"
+"$etac" compile "$out/model.onnx" -o "$out/lib" --name tiny --force
 
 echo "== the example application (examples/vla_demo): compiles tiny as a build step, links the library"
 cmake -S "$repo/examples/vla_demo" -B "$out/vla_demo" -G Ninja -DETAC="$etac" >/dev/null
