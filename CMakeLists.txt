@@ -10,6 +10,24 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
+# Hardening builds (README.md, "Hardening"). ETAC_SANITIZE instruments the
+# whole build, e.g. -DETAC_SANITIZE=address,undefined (scripts/test-asan.sh);
+# any report aborts, so a test that triggers one fails.
+set(ETAC_SANITIZE "" CACHE STRING "Sanitizers for every target, e.g. address,undefined")
+if(ETAC_SANITIZE)
+  add_compile_options(-fsanitize=${ETAC_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${ETAC_SANITIZE})
+endif()
+# ETAC_FUZZ adds the libFuzzer targets of fuzz/ (scripts/fuzz.sh); clang only.
+option(ETAC_FUZZ "Build the libFuzzer targets in fuzz/ (clang only)" OFF)
+if(ETAC_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "ETAC_FUZZ=ON needs clang (libFuzzer), e.g. -DCMAKE_CXX_COMPILER=clang++-14")
+  endif()
+  # Coverage instrumentation for everything; only the fuzz targets link libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 find_package(ONNX REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -28,3 +46,6 @@ add_subdirectory(passes)
 add_subdirectory(codegen)
 add_subdirectory(tools)
 add_subdirectory(tests)
+if(ETAC_FUZZ)
+  add_subdirectory(fuzz)
+endif()

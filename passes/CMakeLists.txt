@@ -21,3 +21,9 @@ target_include_directories(etac_passes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/includ
 target_include_directories(etac_passes SYSTEM PRIVATE ${LLVM_INCLUDE_DIRS})
 target_compile_definitions(etac_passes PRIVATE ${LLVM_DEFINITIONS})
 target_link_libraries(etac_passes PUBLIC etac_ir etac_eval PRIVATE LLVMSupport)
+# clang 14 with libstdc++ 12 cannot compile LLVM 14's JSON.h as C++20
+# (constexpr std::vector members instantiated on an incomplete type); the
+# sanitizer and fuzz builds use clang, and these files need no C++20.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 15)
+  set_source_files_properties(lib/TokenLayout.cpp PROPERTIES COMPILE_OPTIONS -std=gnu++17)
+endif()

@@ -12,6 +12,8 @@ PACKAGES=(
   llvm-14-dev llvm-14-tools
   python3-torch python3-numpy libopenblas0-pthread
   googletest libgtest-dev
+  # scripts/fuzz.sh and scripts/test-asan.sh: clang with libFuzzer, ASan, UBSan
+  clang-14 libclang-rt-14-dev
 )
 
 missing=()

@@ -19,18 +19,26 @@ add_test(NAME lit
          COMMAND ${ETAC_PYTHON} ${LLVM_TOOLS_BINARY_DIR}/../build/utils/lit/lit.py -sv
                  ${CMAKE_BINARY_DIR}/tests/lit)
 
+# Sanitized builds (scripts/test-asan.sh) run the long tests several times slower.
+set(ETAC_TIMEOUT_SCALE 1)
+if(ETAC_SANITIZE)
+  set(ETAC_TIMEOUT_SCALE 4)
+endif()
+math(EXPR ETAC_TIMEOUT_600 "600 * ${ETAC_TIMEOUT_SCALE}")
+math(EXPR ETAC_TIMEOUT_900 "900 * ${ETAC_TIMEOUT_SCALE}")
+
 # End to end: PyTorch export of `tiny` -> import -> reference evaluator.
 add_test(NAME tiny_e2e
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/tiny_e2e.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e)
-set_tests_properties(tiny_e2e PROPERTIES TIMEOUT 600)
+set_tests_properties(tiny_e2e PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 
 # ILSA end to end: the PyTorch ILSA reference vs. `etac run --interpret --ilsa`
 # over layers, prune rates, two layers and every strategy.
 add_test(NAME tiny_ilsa
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/tiny_ilsa.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e-ilsa)
-set_tests_properties(tiny_ilsa PROPERTIES TIMEOUT 900)
+set_tests_properties(tiny_ilsa PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 
 # The PyTorch reference model's self-checks (ILSA budget rules, export
 # fidelity at two text lengths, graph-only export, CLI errors).
 add_test(NAME models_selfcheck COMMAND ${ETAC_PYTHON} ${CMAKE_SOURCE_DIR}/models/test_models.py)
-set_tests_properties(models_selfcheck PROPERTIES TIMEOUT 600)
+set_tests_properties(models_selfcheck PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})

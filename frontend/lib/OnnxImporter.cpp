@@ -110,6 +110,13 @@ Tensor loadExternal(const ::onnx::TensorProto &tp, DType dt, const std::vector<i
   if (__builtin_add_overflow(static_cast<size_t>(offset), nbytes, &end) || end > file->size)
     bad("external data [" + std::to_string(offset) + ", +" + std::to_string(nbytes) +
         ") lies beyond the end of '" + location + "' (" + std::to_string(file->size) + " bytes)");
+  // Kernels read elements through typed pointers; data at an offset that is
+  // not a multiple of the element size is copied rather than mapped.
+  if (offset % static_cast<int64_t>(dtypeSize(dt)) != 0) {
+    Tensor t(dt, shape);
+    std::memcpy(t.raw(), file->data + offset, nbytes);
+    return t;
+  }
   return Tensor(dt, shape, file, file->data + offset);
 }
 
@@ -139,11 +146,13 @@ Tensor tensorFromProto(const ::onnx::TensorProto &tp, const std::string &what, E
     if (!ext) return Tensor::placeholder(*dt, shape);
     return loadExternal(tp, *dt, shape, nbytes, what, *ext);
   }
-  Tensor t(*dt, shape);
+  // The data must be checked against the shape before the tensor is
+  // allocated: a hostile shape claims terabytes that the file does not hold.
   if (tp.has_raw_data()) {
     if (tp.raw_data().size() != nbytes)
       bad("raw data has " + std::to_string(tp.raw_data().size()) + " bytes, its shape needs " +
           std::to_string(nbytes));
+    Tensor t(*dt, shape);
     std::memcpy(t.raw(), tp.raw_data().data(), nbytes);
     return t;
   }
@@ -152,21 +161,27 @@ Tensor tensorFromProto(const ::onnx::TensorProto &tp, const std::string &what, E
       bad("has " + std::to_string(have) + " values, its shape needs " + std::to_string(numel));
   };
   switch (*dt) {
+    case DType::F32: need(tp.float_data_size()); break;
+    case DType::F64: need(tp.double_data_size()); break;
+    case DType::I64: need(tp.int64_data_size()); break;
+    case DType::U32:
+    case DType::U64: need(tp.uint64_data_size()); break;
+    default: need(tp.int32_data_size()); break;
+  }
+  Tensor t(*dt, shape);
+  if (numel == 0) return t;  // empty repeated fields may have a null data(): no memcpy from it
+  switch (*dt) {
     case DType::F32:
-      need(tp.float_data_size());
       std::memcpy(t.raw(), tp.float_data().data(), nbytes);
       break;
     case DType::F64:
-      need(tp.double_data_size());
       std::memcpy(t.raw(), tp.double_data().data(), nbytes);
       break;
     case DType::I64:
-      need(tp.int64_data_size());
       std::memcpy(t.raw(), tp.int64_data().data(), nbytes);
       break;
     case DType::U32:
     case DType::U64:
-      need(tp.uint64_data_size());
       for (int64_t i = 0; i < numel; ++i) {
         if (*dt == DType::U32)
           t.data<uint32_t>()[i] = static_cast<uint32_t>(tp.uint64_data(i));
@@ -177,11 +192,9 @@ Tensor tensorFromProto(const ::onnx::TensorProto &tp, const std::string &what, E
     case DType::F16:
     case DType::BF16:
       // Stored as their bit patterns in int32_data.
-      need(tp.int32_data_size());
       for (int64_t i = 0; i < numel; ++i) t.data<uint16_t>()[i] = static_cast<uint16_t>(tp.int32_data(i));
       break;
     default:  // i8, i16, i32, u8, u16, bool: int32_data
-      need(tp.int32_data_size());
       for (int64_t i = 0; i < numel; ++i) t.setDouble(i, tp.int32_data(i));
       if (*dt == DType::I32) std::memcpy(t.raw(), tp.int32_data().data(), nbytes);
       break;
@@ -212,11 +225,24 @@ class Importer {
       values_[init.name()] = op->output();
     }
     for (const auto &in : graph.input()) {
-      if (values_.count(in.name())) continue;  // an initializer with a declared input (IR < 4)
+      if (values_.count(in.name())) {
+        if (!in.type().has_tensor_type() || !dtypeFromOnnx(in.type().tensor_type().elem_type())) continue;
+        // An initializer listed as an input too (IR < 4, or a default the
+        // caller may override): etac takes the initializer, so the two must
+        // agree, or the input names a different tensor that happens to clash.
+        TensorType declared = typeOf(in, "graph input '" + in.name() + "'");
+        const TensorType &init = values_[in.name()]->type;
+        if (!typesCompatible(declared, init))
+          fail(path_, ": graph input '", in.name(), "' is declared ", declared.str(),
+               " but an initializer of the same name is ", init.str());
+        continue;
+      }
       if (g_->findValue(in.name())) fail(path_, ": graph input '", in.name(), "' is defined twice");
       values_[in.name()] = g_->addInput(in.name(), typeOf(in, "graph input '" + in.name() + "'"));
     }
-    for (const ::onnx::NodeProto *node : sortedNodes()) importNode(*node, outputNames);
+    std::set<std::string> defined;
+    for (const auto &[name, v] : values_) defined.insert(name);
+    for (const ::onnx::NodeProto *node : sortedNodes(defined)) importNode(*node, outputNames);
 
     for (const auto &o : graph.output()) {
       auto it = values_.find(o.name());
@@ -254,20 +280,39 @@ class Importer {
   }
 
   void checkOpset() {
-    int opset = -1;
+    int64_t opset = -1;  // int64 as in the file: a narrowing cast would let 2^32+17 pass as 17
     for (const auto &imp : model_.opset_import())
-      if (imp.domain().empty() || imp.domain() == "ai.onnx") opset = static_cast<int>(imp.version());
+      if (imp.domain().empty() || imp.domain() == "ai.onnx") opset = imp.version();
     if (opset < 0) fail(path_, ": the model imports no opset of the default ONNX domain");
     if (opset > kMaxOpset)
       fail(path_, ": opset ", opset, " is newer than supported (etac supports opsets ", kMinOpset, "-",
            kMaxOpset, ")");
     if (opset >= kMinOpset) return;
+    // ONNX's converter assumes a well-formed graph and crashes on a dangling
+    // input or an output nothing produces (found by fuzzing): check those
+    // first, with the messages a current-opset model would get.
+    checkStructure();
     try {
       model_ = ::onnx::version_conversion::ConvertVersion(model_, kMinOpset);
     } catch (const std::exception &e) {
       fail(path_, ": opset ", opset, " is older than supported (", kMinOpset, "-", kMaxOpset,
            ") and ONNX's version converter could not upgrade it: ", e.what());
     }
+  }
+
+  // Names are defined once, every input is defined, no cycles, every graph
+  // output is defined: what import checks as it goes, up front.
+  void checkStructure() {
+    const auto &graph = model_.graph();
+    std::set<std::string> defined;
+    for (const auto &init : graph.initializer())
+      if (!defined.insert(init.name()).second) fail(path_, ": initializer '", init.name(), "' is defined twice");
+    for (const auto &in : graph.input()) defined.insert(in.name());
+    sortedNodes(defined);
+    for (const auto &n : graph.node())
+      for (const auto &o : n.output()) defined.insert(o);
+    for (const auto &o : graph.output())
+      if (!defined.count(o.name())) fail(path_, ": graph output '", o.name(), "' is not produced by any node");
   }
 
   // One error listing every unsupported op type, with a node that uses it.
@@ -320,15 +365,15 @@ class Importer {
 
   // The nodes in a topological order. ONNX requires the file to be sorted
   // already; sorting here turns a cycle or a dangling input into a clear error.
-  std::vector<const ::onnx::NodeProto *> sortedNodes() {
+  std::vector<const ::onnx::NodeProto *> sortedNodes(const std::set<std::string> &defined) {
     const auto &nodes = model_.graph().node();
     std::map<std::string, int> producer;
     for (int i = 0; i < nodes.size(); ++i)
       for (const auto &o : nodes[i].output()) {
         if (o.empty()) continue;
-        if (values_.count(o) || producer.count(o))
+        if (defined.count(o) || producer.count(o))
           failNode(nodes[i], "output '" + o + "' is already defined " +
-                                 (values_.count(o) ? std::string("as a graph input or initializer")
+                                 (defined.count(o) ? std::string("as a graph input or initializer")
                                                    : "by node '" + nodes[producer[o]].name() + "'"));
         producer[o] = i;
       }
@@ -344,7 +389,7 @@ class Importer {
         const auto &node = nodes[n];
         if (next < node.input_size()) {
           const std::string &in = node.input(next++);
-          if (in.empty() || values_.count(in)) continue;
+          if (in.empty() || defined.count(in)) continue;
           auto it = producer.find(in);
           if (it == producer.end())
             failNode(node, "input '" + in + "' is not produced by any node, initializer or graph input");

@@ -38,6 +38,7 @@ class Parser {
   // The graphs enclosing the region being parsed, outermost first: only to
   // say why a body's use of an outer value is an error.
   std::vector<const Graph *> enclosing_;
+  static constexpr size_t kMaxRegionDepth = 64;
 
   // `(%a: T, ...)`
   void parseInputs(Graph &g) {
@@ -79,6 +80,10 @@ class Parser {
 
   // `{ inputs(...) ops return }` after an op's result types; see Printer.h.
   std::unique_ptr<Graph> parseRegion(const Graph &parent) {
+    // Bodies nest by recursion; a bound keeps hostile input from overflowing
+    // the stack (the model nests two levels at most).
+    if (enclosing_.size() >= kMaxRegionDepth)
+      error("regions nested more than " + std::to_string(kMaxRegionDepth) + " deep");
     auto body = std::make_unique<Graph>();
     body->name = "body";
     expectWord("inputs");
@@ -217,20 +222,40 @@ class Parser {
     return std::strtod(t.c_str(), nullptr);
   }
 
-  // dim := term (('+'|'-') term)*, term := INT ['*' NAME] | NAME | '?'
+  // dim := ['-'] term (('+'|'-') term)*, term := INT ['*' NAME] | NAME | '?'
   Dim parseDim() {
     if (accept('?')) return Dim::unknown();
-    Dim d = parseDimTerm();
-    for (;;) {
-      if (accept('+')) d = d + parseDimTerm();
-      else if (peek() == '-') { ++pos_; d = d - parseDimTerm(); }
-      else return d;
+    size_t start = pos_;
+    try {
+      // The printer puts a negative term first when the dim has no positive
+      // one before it ("-n+2*m", "-3"): a leading minus (found by fuzzing).
+      Dim d = 0;
+      if (peek() == '-') {
+        ++pos_;
+        d = d - parseDimTerm();
+      } else {
+        d = parseDimTerm();
+      }
+      for (;;) {
+        if (accept('+')) d = d + parseDimTerm();
+        else if (peek() == '-') { ++pos_; d = d - parseDimTerm(); }
+        else return d;
+      }
+    } catch (const Error &e) {
+      // Dim arithmetic overflow: say where. (Our own errors already do.)
+      if (std::string(e.what()).rfind(file_ + ":", 0) == 0) throw;
+      pos_ = start;
+      error(e.what());
     }
   }
   Dim parseDimTerm() {
     if (isdigit(static_cast<unsigned char>(peek()))) {
       int64_t c = parseInt();
-      if (accept('*')) return Dim::symbol(parseBare()) * Dim(c);
+      if (accept('*')) {
+        std::string sym = parseBare();
+        if (!isalpha(static_cast<unsigned char>(sym[0])) && sym[0] != '_') error("bad dim '" + sym + "'");
+        return Dim::symbol(sym) * Dim(c);
+      }
       return Dim(c);
     }
     std::string sym = parseBare();
@@ -278,6 +303,14 @@ class Parser {
     for (const Dim &d : t.dims) {
       if (d.value() < 0) error("negative dim in tensor literal");
       shape.push_back(d.value());
+    }
+    // Every element takes at least one character of text, so a type that
+    // claims more elements than the rest of the file holds is refused before
+    // anything is allocated (f32[1000000000000] would otherwise exhaust memory).
+    std::optional<int64_t> numel = t.numElements();  // nullopt on overflow
+    if (!numel || *numel > static_cast<int64_t>(s_.size() - pos_)) {
+      pos_ = typePos;
+      error("tensor literal of type " + t.str() + " has more elements than the text holds");
     }
     Tensor result(t.dtype, shape);
     expect(':');

@@ -111,7 +111,9 @@ Tensor Tensor::placeholder(DType dtype, std::vector<int64_t> shape) {
 
 Tensor Tensor::fromBytes(DType dtype, std::vector<int64_t> shape, const void *bytes) {
   Tensor t(dtype, std::move(shape), Uninitialized{});
-  std::memcpy(t.raw(), bytes, t.nbytes());
+  // An empty vector's data() may be null, and memcpy from null is undefined
+  // even for 0 bytes (UBSan).
+  if (t.nbytes()) std::memcpy(t.raw(), bytes, t.nbytes());
   return t;
 }
 

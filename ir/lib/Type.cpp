@@ -61,17 +61,28 @@ std::optional<int64_t> Dim::evaluate(const SymbolBindings &b) const {
   for (const auto &[s, c] : terms_) {
     auto it = b.find(s);
     if (it == b.end()) return std::nullopt;
-    v += c * it->second;
+    int64_t term = 0;
+    if (__builtin_mul_overflow(c, it->second, &term) || __builtin_add_overflow(v, term, &v)) return std::nullopt;
   }
   return v;
 }
 
+// Dims come from files (ONNX value infos, .etair text), so their arithmetic
+// can overflow on hostile input: that is an error, never wrapped-around dims.
+[[noreturn]] static void dimOverflow(const Dim &a, const char *op, const Dim &b) {
+  fail("dim arithmetic overflows int64: (", a.str(), ") ", op, " (", b.str(), ")");
+}
+
 Dim operator+(const Dim &a, const Dim &b) {
   if (a.unknown_ || b.unknown_) return Dim::unknown();
-  Dim r(a.constant_ + b.constant_);
+  int64_t k = 0;
+  if (__builtin_add_overflow(a.constant_, b.constant_, &k)) dimOverflow(a, "+", b);
+  Dim r(k);
   r.terms_ = a.terms_;
   for (const auto &[s, c] : b.terms_) {
-    if ((r.terms_[s] += c) == 0) r.terms_.erase(s);
+    int64_t &rc = r.terms_[s];
+    if (__builtin_add_overflow(rc, c, &rc)) dimOverflow(a, "+", b);
+    if (rc == 0) r.terms_.erase(s);
   }
   return r;
 }
@@ -85,13 +96,17 @@ Dim operator*(const Dim &a, const Dim &b) {
   const Dim &e = a.isConstant() ? b : a;
   int64_t f = k.constant_;
   if (f == 0) return Dim(0);
-  Dim r(e.constant_ * f);
-  for (const auto &[s, c] : e.terms_) r.terms_[s] = c * f;
+  int64_t rk = 0;
+  if (__builtin_mul_overflow(e.constant_, f, &rk)) dimOverflow(a, "*", b);
+  Dim r(rk);
+  for (const auto &[s, c] : e.terms_)
+    if (__builtin_mul_overflow(c, f, &r.terms_[s])) dimOverflow(a, "*", b);
   return r;
 }
 
 Dim Dim::divExact(int64_t d) const {
   if (unknown_ || d == 0) return Dim::unknown();
+  if (d == -1) return *this * Dim(-1);  // INT64_MIN % -1 and / -1 are undefined
   if (constant_ % d != 0) return Dim::unknown();
   Dim r(constant_ / d);
   for (const auto &[s, c] : terms_) {
@@ -114,7 +129,9 @@ std::string Dim::str() const {
   for (const auto &[s, c] : terms_) {
     if (c < 0) os << "-";
     else if (!first) os << "+";
-    if (c != 1 && c != -1) os << (c < 0 ? -c : c) << "*";
+    // |c| as unsigned: -INT64_MIN does not fit in int64.
+    uint64_t mag = c < 0 ? 0 - static_cast<uint64_t>(c) : static_cast<uint64_t>(c);
+    if (mag != 1) os << mag << "*";
     os << s;
     first = false;
   }

@@ -1,5 +1,6 @@
 #include "etac/runtime/Npy.h"
 
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -9,6 +10,7 @@ namespace etac::rt {
 
 namespace {
 const char kMagic[] = "\x93NUMPY";
+constexpr size_t kMaxHeader = 1 << 20;
 
 struct DescrInfo {
   const char *descr;
@@ -31,7 +33,12 @@ bool findValue(const std::string &h, const std::string &key, std::string &val) {
   size_t e;
   if (h[s] == '\'') e = h.find('\'', s + 1);
   else if (h[s] == '(') e = h.find(')', s);
-  else e = h.find_first_of(",}", s) - 1;
+  else {
+    // A word (True, False) ends at ',' or '}'; spaces before those are not part of it.
+    e = h.find_first_of(",}", s);
+    if (e == std::string::npos) return false;
+    e = h.find_last_not_of(' ', e - 1);
+  }
   if (e == std::string::npos || e < s) return false;
   val = h.substr(s, e - s + 1);
   return true;
@@ -60,6 +67,11 @@ std::string parseNpy(const unsigned char *bytes, size_t size, NpyArray &out) {
   } else {
     return "unsupported .npy format version " + std::to_string(major);
   }
+  // numpy itself refuses headers over 10000 bytes by default; a header is a
+  // small dict, so anything near this bound is not a real array file.
+  if (hlen > kMaxHeader)
+    return "the .npy header is " + std::to_string(hlen) + " bytes (at most " + std::to_string(kMaxHeader) +
+           " accepted)";
   if (hlen > size - hstart) return "truncated .npy header";
   std::string h(reinterpret_cast<const char *>(bytes + hstart), hlen);
 
@@ -94,9 +106,13 @@ std::string parseNpy(const unsigned char *bytes, size_t size, NpyArray &out) {
   }
   size_t dataStart = hstart + hlen;
   unsigned __int128 need = static_cast<unsigned __int128>(numel) * esize;
-  if (need != size - dataStart)
-    return "data size " + std::to_string(size - dataStart) + " bytes does not match the shape (" +
-           std::to_string(static_cast<unsigned long long>(need)) + " bytes)";
+  if (need != size - dataStart) {
+    // need is below 2^67 (numel < 2^63, at most 8 bytes each), beyond what to_string takes.
+    std::string needStr = need > UINT64_MAX ? std::string("more than 2^64")
+                                            : std::to_string(static_cast<unsigned long long>(need));
+    return "data size " + std::to_string(size - dataStart) + " bytes does not match the shape (" + needStr +
+           " bytes)";
+  }
   out.data.assign(bytes + dataStart, bytes + size);
   return "";
 }

@@ -4,3 +4,7 @@ target_include_directories(etac PRIVATE ${LLVM_INCLUDE_DIRS})
 target_compile_definitions(etac PRIVATE ${LLVM_DEFINITIONS})
 target_link_libraries(etac PRIVATE etac_frontend etac_passes etac_eval etac_runtime LLVMSupport)
 set_target_properties(etac PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+# As in passes/: clang 14 + libstdc++ 12 cannot compile LLVM 14's JSON.h as C++20.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 15)
+  set_source_files_properties(Analyze.cpp PROPERTIES COMPILE_OPTIONS -std=gnu++17)
+endif()

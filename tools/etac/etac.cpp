@@ -108,7 +108,12 @@ std::unique_ptr<Graph> loadModel(const std::string &path, bool externalData = tr
   if (!fs::exists(path)) fail(path, ": no such file");
   if (endsWith(path, ".etair")) {
     auto g = parseGraphFile(path);
-    verifyOrThrow(*g);
+    // The verifier's messages name ops, not files: say which file is invalid.
+    try {
+      verifyOrThrow(*g);
+    } catch (const Error &e) {
+      fail(path, ": ", e.what());
+    }
     return g;
   }
   ImportOptions opts;
@@ -271,15 +276,26 @@ int runRun() {
     if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size())
       fail("--input '", spec, "' must have the form NAME=FILE.npy");
     std::string name = spec.substr(0, eq);
-    bool known = false;
-    for (const Value *v : g->inputs) known |= v->name == name;
-    if (!known) {
+    const Value *input = nullptr;
+    for (const Value *v : g->inputs)
+      if (v->name == name) input = v;
+    if (!input) {
       std::string names;
       for (const Value *v : g->inputs) names += (names.empty() ? "" : ", ") + v->name;
       fail("--input '", name, "': the model has no input of that name (inputs: ", names, ")");
     }
     if (feeds.count(name)) fail("--input '", name, "' is given twice");
-    feeds[name] = readNpyTensor(spec.substr(eq + 1));
+    std::string file = spec.substr(eq + 1);
+    Tensor t = readNpyTensor(file);
+    // Element type, rank and fixed dims are checked here, so the message names
+    // the file; symbolic dims are bound (and checked across inputs) by the evaluator.
+    const TensorType &want = input->type;
+    bool fits = t.dtype() == want.dtype && (!want.ranked || want.rank() == t.shape().size());
+    for (size_t i = 0; fits && want.ranked && i < want.rank(); ++i)
+      fits = !want.dims[i].isConstant() || want.dims[i].value() == t.shape()[i];
+    if (!fits)
+      fail(file, ": the array is ", t.type().str(), " but input '", name, "' is ", want.str());
+    feeds[name] = t;
   }
   for (const Value *v : g->inputs)
     if (!feeds.count(v->name))

@@ -77,3 +77,153 @@ save(model([helper.make_node("Neg", ["nowhere"], ["y"], name="neg0")], [X], [Y])
 save(model([helper.make_node("Add", ["x", "b"], ["a"], name="n0"),
             helper.make_node("Neg", ["a"], ["b"], name="n1"),
             helper.make_node("Neg", ["a"], ["y"], name="n2")], [X], [Y]), "cycle.onnx")
+
+
+# ---- More hostile models (tests/lit/frontend/hostile.test) ----
+
+def save_add(inits, name, inputs=None, opset=17):
+    """y = x + w with the given initializers (w among them)."""
+    save(model([helper.make_node("Add", ["x", "w"], ["y"], name="add0")], inputs or [X], [Y], inits, opset),
+         name)
+
+
+def external(name, **entries):
+    """Initializer w (f32[2,1]) whose data is external, with these entries."""
+    t = numpy_helper.from_array(np.ones((2, 1), np.float32), name)
+    t.data_location = TensorProto.EXTERNAL
+    t.ClearField("raw_data")
+    for key, value in entries.items():
+        e = t.external_data.add()
+        e.key, e.value = key, value
+    return t
+
+
+def raw_init(name, dims, raw, dtype=TensorProto.FLOAT):
+    t = TensorProto()
+    t.name, t.data_type = name, dtype
+    t.dims.extend(dims)
+    t.raw_data = raw
+    return t
+
+
+# Raw data longer than the shape; a shape with a zero dim but data.
+long_raw = numpy_helper.from_array(np.ones((2, 1), np.float32), "w")
+long_raw.raw_data = long_raw.raw_data + b"\0\0\0\0"
+save_add([long_raw], "long_raw.onnx")
+save_add([raw_init("w", [0, 1], b"\0" * 4)], "zero_dim_raw.onnx")
+# Negative dim; element count beyond int64 (2^32 * 2^32); bytes beyond what
+# can be stored (2^41 floats); a plausible-looking 2^36-float shape whose
+# file holds 8 bytes (must be refused before 256 GiB are allocated), raw and
+# as float_data.
+save_add([raw_init("w", [-1, 1], b"")], "negative_dim.onnx")
+save_add([raw_init("w", [2**32, 2**32], b"")], "numel_overflow.onnx")
+save_add([raw_init("w", [2**21, 2**20], b"")], "too_big.onnx")
+save_add([raw_init("w", [2**36], b"\0" * 8)], "huge_raw.onnx")
+huge_typed = TensorProto()
+huge_typed.name, huge_typed.data_type = "w", TensorProto.FLOAT
+huge_typed.dims.extend([2**36])
+huge_typed.float_data.extend([1.0, 2.0])
+save_add([huge_typed], "huge_typed.onnx")
+# An unsupported element type.
+strings = TensorProto()
+strings.name, strings.data_type = "w", TensorProto.STRING
+strings.dims.extend([1])
+strings.string_data.append(b"a")
+save_add([strings], "string_init.onnx")
+
+# Graph inputs: a negative dim; dims whose product overflows int64 (Flatten
+# multiplies them); not a tensor.
+save(model([helper.make_node("Neg", ["x"], ["y"], name="neg0")],
+           [helper.make_tensor_value_info("x", TensorProto.FLOAT, [2, -3])], [Y]), "negative_input_dim.onnx")
+save(model([helper.make_node("Flatten", ["x"], ["y"], name="flat0", axis=0)],
+           [helper.make_tensor_value_info("x", TensorProto.FLOAT, [2**62, 4])], [Y]), "dim_overflow.onnx")
+seq = helper.make_tensor_sequence_value_info("x", TensorProto.FLOAT, [2])
+save(model([helper.make_node("Neg", ["x"], ["y"], name="neg0")], [seq], [Y]), "sequence_input.onnx")
+
+# Duplicate names: two nodes produce 'a'; two initializers 'w'; a node
+# output named like a graph input; an initializer and a graph input 'w' of
+# different types.
+save(model([helper.make_node("Neg", ["x"], ["a"], name="n0"),
+            helper.make_node("Abs", ["x"], ["a"], name="n1"),
+            helper.make_node("Neg", ["a"], ["y"], name="n2")], [X], [Y]), "two_producers.onnx")
+w = numpy_helper.from_array(np.ones((2, 1), np.float32), "w")
+save_add([w, w], "init_twice.onnx")
+save(model([helper.make_node("Neg", ["x"], ["x"], name="n0"),
+            helper.make_node("Neg", ["x"], ["y"], name="n1")], [X], [Y]), "redefines_input.onnx")
+save_add([w], "input_init_clash.onnx",
+         inputs=[X, helper.make_tensor_value_info("w", TensorProto.FLOAT, [3])])
+
+# Element type mismatches: Add of f32 and i64; MatMul of f32 and f16.
+save_add([numpy_helper.from_array(np.ones((2, 1), np.int64), "w")], "add_f32_i64.onnx")
+save(model([helper.make_node("MatMul", ["x", "m"], ["y"], name="mm0")], [X], [Y],
+           [numpy_helper.from_array(np.ones((3, 2), np.float16), "m")]), "matmul_f32_f16.onnx")
+# Wrong number of inputs.
+save(model([helper.make_node("Add", ["x"], ["y"], name="add0")], [X], [Y]), "add_one_input.onnx")
+
+# Opsets: beyond int32 (must not wrap to 17); no opset import at all.
+save(model([helper.make_node("Neg", ["x"], ["y"], name="neg0")], [X], [Y], opset=2**32 + 17), "opset_wrap.onnx")
+m = model([helper.make_node("Neg", ["x"], ["y"], name="neg0")], [X], [Y])
+del m.opset_import[:]
+save(m, "no_opset.onnx")
+
+# Graph structure: no nodes and no outputs; an output nothing produces; an
+# empty file; a model without a graph.
+save(model([], [X], []), "empty_graph.onnx")
+save(model([helper.make_node("Neg", ["x"], ["y"], name="neg0")], [X],
+           [Y, helper.make_tensor_value_info("z", TensorProto.FLOAT, None)]), "unproduced_output.onnx")
+open(os.path.join(out, "empty.onnx"), "wb").close()
+save(onnx.ModelProto(ir_version=8), "no_graph.onnx")
+
+# Attributes: Concat without its required axis; Transpose perm as floats;
+# Conv kernel_shape of the wrong length; Softmax axis out of range; an
+# attribute given twice; Cast to an unsupported type; a Constant with two
+# values.
+save(model([helper.make_node("Concat", ["x", "x"], ["y"], name="cat0")], [X], [Y]), "concat_no_axis.onnx")
+perm = helper.make_attribute("perm", [1.0, 0.0])
+tr = helper.make_node("Transpose", ["x"], ["y"], name="tr0")
+tr.attribute.append(perm)
+save(model([tr], [X], [Y]), "perm_floats.onnx")
+img = helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 1, 4, 4])
+save(model([helper.make_node("Conv", ["x", "k"], ["y"], name="conv0", kernel_shape=[3])], [img], [Y],
+           [numpy_helper.from_array(np.ones((1, 1, 3, 3), np.float32), "k")]), "conv_kernel_shape.onnx")
+save(model([helper.make_node("Softmax", ["x"], ["y"], name="sm0", axis=5)], [X], [Y]), "softmax_axis.onnx")
+twice = helper.make_node("Softmax", ["x"], ["y"], name="sm0", axis=1)
+twice.attribute.append(helper.make_attribute("axis", 0))
+save(model([twice], [X], [Y]), "attr_twice.onnx")
+save(model([helper.make_node("Cast", ["x"], ["y"], name="cast0", to=TensorProto.STRING)], [X], [Y]),
+     "cast_string.onnx")
+c = helper.make_node("Constant", [], ["c"], name="c0", value_float=1.0)
+c.attribute.append(helper.make_attribute("value_int", 1))
+save(model([c, helper.make_node("Add", ["x", "c"], ["y"], name="add0")], [X], [Y]), "constant_two_values.onnx")
+
+# External data: a hard link inside the folder; a non-numeric and a negative
+# offset; a location that is a directory; a length that contradicts the
+# shape; no location; a location that does not exist.
+open(os.path.join(out, "data.bin"), "wb").write(b"\0" * 8)
+hard = os.path.join(out, "hard.bin")
+if os.path.lexists(hard):
+    os.remove(hard)
+os.link(os.path.join(out, "data.bin"), hard)
+open(os.path.join(out, "ok.bin"), "wb").write(b"\0" * 16)
+save_add([external("w", location="hard.bin")], "hardlink.onnx")
+save_add([external("w", location="ok.bin", offset="abc")], "offset_nan.onnx")
+save_add([external("w", location="ok.bin", offset="-4")], "offset_negative.onnx")
+save_add([external("w", location="ok.bin", offset="99999999999999999999")], "offset_huge.onnx")
+save_add([external("w", location="ok.bin", offset="12")], "offset_beyond.onnx")
+os.makedirs(os.path.join(out, "adir"), exist_ok=True)
+save_add([external("w", location="adir")], "location_dir.onnx")
+save_add([external("w", location="ok.bin", length="4")], "length_mismatch.onnx")
+save_add([external("w", offset="0")], "no_location.onnx")
+save_add([external("w", location="missing.bin")], "location_missing.onnx")
+# Offsets that are not a multiple of the element size are fine (copied).
+save_add([external("w", location="ok.bin", offset="1")], "offset_unaligned.onnx")
+
+# Found by fuzzing: models below opset 13 go through ONNX's version
+# converter, which crashed (SEGV) on an output nothing produces or an input
+# nothing defines; etac now checks the structure first.
+save(model([], [X], [Y], opset=7), "old_opset_unproduced.onnx")
+save(model([helper.make_node("Neg", ["nowhere"], ["y"], name="neg0")], [X], [Y], opset=7),
+     "old_opset_dangling.onnx")
+save(model([helper.make_node("Add", ["x", "b"], ["a"], name="n0"),
+            helper.make_node("Neg", ["a"], ["b"], name="n1"),
+            helper.make_node("Neg", ["a"], ["y"], name="n2")], [X], [Y], opset=7), "old_opset_cycle.onnx")
