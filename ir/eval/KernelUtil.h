@@ -37,4 +37,12 @@ std::vector<std::vector<int64_t>> resultShapes(const Op &op, const std::vector<c
 // Product of shape[first, last).
 int64_t product(const std::vector<int64_t> &shape, size_t first, size_t last);
 
+// dispatch() over f32/f64 only, for the ops defined on floating point.
+template <typename F>
+decltype(auto) dispatchFloat(DType dt, F &&f) {
+  if (dt == DType::F32) return f(float{});
+  if (dt == DType::F64) return f(double{});
+  fail("element type ", dtypeName(dt), " is not supported (expected f32 or f64)");
+}
+
 }  // namespace etac::eval

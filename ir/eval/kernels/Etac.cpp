@@ -13,13 +13,6 @@ namespace eval {
 
 namespace {
 
-template <typename F>
-decltype(auto) dispatchFloat(DType dt, F &&f) {
-  if (dt == DType::F32) return f(float{});
-  if (dt == DType::F64) return f(double{});
-  fail("element type ", dtypeName(dt), " is not supported (expected f32 or f64)");
-}
-
 template <typename T>
 using RowMatrix = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 template <typename T>

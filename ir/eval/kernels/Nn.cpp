@@ -17,14 +17,6 @@ namespace eval {
 
 namespace {
 
-// dispatch() over f32/f64 only, for the ops defined on floating point.
-template <typename F>
-decltype(auto) dispatchFloat(DType dt, F &&f) {
-  if (dt == DType::F32) return f(float{});
-  if (dt == DType::F64) return f(double{});
-  fail("element type ", dtypeName(dt), " is not supported (expected f32 or f64)");
-}
-
 // dispatch() without bool, which no op here accepts.
 template <typename F>
 void dispatchNumeric(DType dt, F &&f) {
