@@ -148,7 +148,9 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     }
     Step s;
     s.op = &op;
-    std::optional<Kernel> k = kernels(op, kopts);
+    // Gather reads indices from the caller's data: the runtime's checks them
+    // and fails run() with a message, where a kernel would clamp them.
+    std::optional<Kernel> k = op.kind == "Gather" && hasFallback(op) ? std::nullopt : kernels(op, kopts);
     if (k) {
       s.kind = StepKind::Kernel;
       auto [it, fresh] = kernelByKey.try_emplace(k->key, int(p.kernels.size()));
