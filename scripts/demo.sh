@@ -18,7 +18,7 @@ echo "== export tiny (PyTorch, random weights, seed 0)"
 
 echo "== import: etac IR of $out/model.onnx (first lines)"
 "$etac" import "$out/model.onnx" > "$out/model.etair"
-head -n 8 "$out/model.etair"
+head -n 8 "$out/model.etair" | cut -c1-160
 echo "   ... $(grep -c '^  %' "$out/model.etair") ops (constants included); full IR in $out/model.etair"
 
 echo "== optimise with the default pass pipeline"
