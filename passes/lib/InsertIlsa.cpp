@@ -16,6 +16,7 @@
 // (no LLM layers, a layer out of range or used twice, no layout) name what
 // is wrong; the pass never silently does nothing.
 #include <algorithm>
+#include <cstdio>
 #include <map>
 
 #include "etac/ir/Error.h"
@@ -28,9 +29,11 @@ namespace etac {
 
 namespace {
 
+// "layer=7,prune=0.35", for messages.
 std::string specText(const IlsaSpec &s) {
-  std::string t = "layer=" + std::to_string(s.layer) + ",prune=" + std::to_string(s.prune);
-  return t;
+  char prune[32];
+  std::snprintf(prune, sizeof prune, "%g", s.prune);
+  return "layer=" + std::to_string(s.layer) + ",prune=" + prune;
 }
 
 // The LLM layer's attention inside its body (Attention, or ILSAAttention if
