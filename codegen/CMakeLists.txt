@@ -16,6 +16,9 @@ set(ETAC_EMBEDDED
     "etac_rt/Fallbacks.cpp=${_rt}/src/Fallbacks.cpp"
     "etac_rt/include/etac/runtime/Ilsa.h=${_rt}/include/etac/runtime/Ilsa.h"
     "etac_rt/Ilsa.cpp=${_rt}/src/Ilsa.cpp"
+    "etac_rt/include/etac/runtime/Checksum.h=${_rt}/include/etac/runtime/Checksum.h"
+    "etac_rt/include/etac/runtime/Scratch.h=${_rt}/include/etac/runtime/Scratch.h"
+    "etac_rt/Scratch.cpp=${_rt}/src/Scratch.cpp"
     "HalideRuntime.h=${ETAC_HALIDE_RUNTIME_H}")
 set(_embedded_sources "")
 foreach(pair IN LISTS ETAC_EMBEDDED)

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "etac/ir/Error.h"
+#include "etac/runtime/Checksum.h"
 
 namespace fs = std::filesystem;
 
@@ -115,6 +116,7 @@ class RunWriter {
           << identifier(s) << ") + \" is outside [" << p_.minDims.at(s) << ", " << p_.maxDims.at(s)
           << "] (the model's minimum, the maximum it was compiled for)\");\n";
     for (size_t i = 0; i < g.inputs.size(); ++i) checkInputDims(i);
+    checkBytes();
     os_ << "\n  char *const A = impl_->arena;\n  const char *const W = impl_->weights;\n";
     os_ << "  // Every buffer: its bytes and its shape.\n";
     for (size_t b = 0; b < p_.buffers.size(); ++b) declareBuffer(int(b));
@@ -128,7 +130,11 @@ class RunWriter {
     for (size_t j = 0; j < g.outputs.size(); ++j) {
       int b = p_.bufferOf.at(g.outputs[j]);
       os_ << "  out.t[" << j << "] = tensor(" << ptr(b) << ", DType::" << dtypeEnum(g.outputs[j]->type.dtype)
-          << ", " << g.outputs[j]->type.rank() << ", s" << b << ");  // " << g.outputs[j]->name << "\n";
+          << ", " << g.outputs[j]->type.rank() << ", s" << b << ", out_bytes[" << j << "]);  // " << g.outputs[j]->name
+          << "\n"
+          << "  if (out.into[" << j << "].data) {\n"
+          << "    std::memcpy(out.into[" << j << "].data, " << ptr(b) << ", out_bytes[" << j << "]);\n"
+          << "    out.t[" << j << "].data = out.into[" << j << "].data;\n  }\n";
     }
     os_ << "  return Status();\n";
   }
@@ -158,6 +164,30 @@ class RunWriter {
       if (auto s = v->type.dims[a].asSymbol())
         os_ << "    if (d_" << identifier(*s) << " < 0) d_" << identifier(*s) << " = t.shape[" << a << "];\n";
     os_ << "  }\n";
+  }
+
+  // Bytes of a value of type t, as a C++ expression over the dynamic dims.
+  static std::string bytesExpr(const TensorType &t) {
+    std::string r = "size_t(" + std::to_string(dtypeSize(t.dtype)) + ")";
+    for (const Dim &d : t.dims) r += " * size_t(" + dimExpr(d) + ")";
+    return r;
+  }
+
+  // Once every dim is known: the caller's byte counts of the inputs (when
+  // given) and of the output buffers, before anything is computed.
+  void checkBytes() {
+    const Graph &g = in_.graph;
+    for (size_t i = 0; i < g.inputs.size(); ++i)
+      os_ << "  if (in.t[" << i << "].bytes && in.t[" << i << "].bytes < " << bytesExpr(g.inputs[i]->type)
+          << ") return bytes_error(\"input\", " << quote(g.inputs[i]->name) << ", in.t[" << i << "].bytes, "
+          << bytesExpr(g.inputs[i]->type) << ");\n";
+    os_ << "  const size_t out_bytes[] = {";
+    for (size_t j = 0; j < g.outputs.size(); ++j) os_ << (j ? ", " : "") << bytesExpr(g.outputs[j]->type);
+    os_ << "};\n";
+    for (size_t j = 0; j < g.outputs.size(); ++j)
+      os_ << "  if (out.into[" << j << "].data && out.into[" << j << "].bytes < out_bytes[" << j
+          << "]) return bytes_error(\"output buffer\", " << quote(g.outputs[j]->name) << ", out.into[" << j
+          << "].bytes, out_bytes[" << j << "]);\n";
   }
 
   void checkInputDims(size_t i) {
@@ -346,16 +376,22 @@ std::string header(const EmitInput &in) {
      << "//   " << n << "::Inputs in;  in.t[" << n << "::Model::input_index(\"" << g.inputs[0]->name
      << "\")] = {data, " << n << "::DType::...,  rank, {dims...}};\n"
      << "//   " << n << "::Outputs out;  " << n << "::Status s = m.run(in, out);\n"
-     << "// Outputs point into the model's arena: valid until the next run().\n"
-     << "// run() does not allocate on success and never throws; a model runs one\n"
-     << "// inference at a time (its arena is reused).\n"
+     << "// Outputs point into the model's arena, valid until the next run(), unless\n"
+     << "// out.into[j] names a buffer of the caller's: then output j is copied there.\n"
+     << "// run() checks every argument and returns an error status instead of\n"
+     << "// reading or writing outside them; it never allocates and never throws.\n"
+     << "// A model runs one inference at a time (its arena is reused); separate\n"
+     << "// Model objects may run concurrently from different threads.\n"
      << "#pragma once\n\n#include <cstddef>\n#include <cstdint>\n#include <string>\n\n"
      << "namespace " << n << " {\n\n"
      << "enum class DType : int { f32, f64, f16, bf16, i8, i16, i32, i64, u8, u16, u32, u64, boolean };\n"
      << "const char *dtype_name(DType t);\n\n"
-     << "// A dense row-major tensor the caller owns.\n"
+     << "// A dense row-major tensor the caller owns. bytes: the size of the memory\n"
+     << "// at data; 0 = unknown (then the shape is trusted).\n"
      << "struct Tensor {\n  const void *data = nullptr;\n  DType dtype = DType::f32;\n  int rank = 0;\n"
-     << "  int64_t shape[8] = {};\n};\n\n"
+     << "  int64_t shape[8] = {};\n  size_t bytes = 0;\n};\n\n"
+     << "// Memory of the caller's an output is copied into.\n"
+     << "struct OutputBuffer {\n  void *data = nullptr;\n  size_t bytes = 0;\n};\n\n"
      << "struct Status {\n  bool ok = true;\n  std::string message;  // what is wrong, when !ok\n"
      << "  explicit operator bool() const { return ok; }\n"
      << "  static Status error(std::string m) { return {false, std::move(m)}; }\n};\n\n"
@@ -369,7 +405,9 @@ std::string header(const EmitInput &in) {
     os << (i ? ", " : " ") << "kOutput_" << identifier(g.outputs[i]->name) << " = " << i;
   os << " };\n\n"
      << "struct Inputs {\n  Tensor t[kNumInputs];\n};\n"
-     << "struct Outputs {\n  Tensor t[kNumOutputs];\n};\n\n"
+     << "// t[j]: output j after run(). into[j]: where to copy it (optional; run()\n"
+     << "// refuses a buffer smaller than the output before computing anything).\n"
+     << "struct Outputs {\n  Tensor t[kNumOutputs];\n  OutputBuffer into[kNumOutputs];\n};\n\n"
      << "class Model {\n public:\n"
      << "  // Maps the weights file written beside the library (weights.bin).\n"
      << "  explicit Model(const std::string &weights_path);\n"
@@ -377,10 +415,15 @@ std::string header(const EmitInput &in) {
      << "  Model();\n  ~Model();\n  Model(const Model &) = delete;\n  Model &operator=(const Model &) = delete;\n\n"
      << "  // Whether construction succeeded (weights found and valid, arena allocated).\n"
      << "  const Status &status() const;\n"
-     << "  // Checks the inputs (dtype, rank, every dim, dynamic dims within their\n"
-     << "  // maxima) and runs the model; outputs point into the arena.\n"
+     << "  // Checks the inputs (data present, dtype, rank, every dim, dynamic dims\n"
+     << "  // within their range, bytes when given) and the output buffers, then\n"
+     << "  // runs the model.\n"
      << "  Status run(const Inputs &in, Outputs &out);\n\n"
+     << "  // i out of range: a TensorInfo with name \"\" and rank -1.\n"
      << "  static const TensorInfo &input_info(int i);\n  static const TensorInfo &output_info(int i);\n"
+     << "  // The bytes output j takes at the compiled maxima of the dynamic dims\n"
+     << "  // (enough for out.into[j] whatever the inputs); 0 if j is out of range.\n"
+     << "  static size_t output_max_bytes(int j);\n"
      << "  static int input_index(const char *name);   // -1 if unknown\n"
      << "  static int output_index(const char *name);\n"
      << "  // The dynamic dims, the smallest value the model allows and the maximum it was compiled for.\n"
@@ -400,11 +443,12 @@ std::string cHeader(const EmitInput &in) {
   std::ostringstream os;
   os << "/* " << n << ": C API of the inference library generated by etac. Inputs and\n"
      << "   outputs are in the order of " << n << "_input_name / " << n << "_output_name; input\n"
-     << "   dtypes must be the declared ones. Outputs point into the model's arena,\n"
-     << "   valid until the next run. */\n"
+     << "   dtypes must be the declared ones. Every call checks its arguments and\n"
+     << "   returns non-zero with a message in " << n << "_error() instead of crashing. */\n"
      << "#pragma once\n#include <stddef.h>\n#include <stdint.h>\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
      << "typedef struct " << n << "_model " << n << "_model;\n\n"
-     << "/* weights_path NULL: the embedded weights. Never NULL; check " << n << "_error(). */\n"
+     << "/* weights_path NULL: the embedded weights. NULL only when out of memory;\n"
+     << "   otherwise check " << n << "_error() (\"\" when the model is ready). */\n"
      << n << "_model *" << n << "_create(const char *weights_path);\n"
      << "void " << n << "_destroy(" << n << "_model *m);\n"
      << "/* The last error, or \"\" if none. */\n"
@@ -413,8 +457,17 @@ std::string cHeader(const EmitInput &in) {
      << "   receives up to 8 dims of output j. */\n"
      << "int " << n << "_run(" << n << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
      << "        const void **outputs, int64_t (*output_shapes)[8]);\n"
+     << "/* The same, with byte counts: input_bytes[i] is the size of inputs[i]\n"
+     << "   (refused if smaller than its shape needs), and output j is copied into\n"
+     << "   outputs[j], which has output_bytes[j] bytes (refused before anything is\n"
+     << "   computed if too small; " << n << "_output_max_bytes(j) is always enough). */\n"
+     << "int " << n << "_run_into(" << n << "_model *m, const void *const *inputs, const size_t *input_bytes,\n"
+     << "             const int64_t *const *input_shapes, void *const *outputs, const size_t *output_bytes,\n"
+     << "             int64_t (*output_shapes)[8]);\n"
      << "int " << n << "_num_inputs(void);\nint " << n << "_num_outputs(void);\n"
+     << "/* NULL if i is out of range. */\n"
      << "const char *" << n << "_input_name(int i);\nconst char *" << n << "_output_name(int i);\n"
+     << "size_t " << n << "_output_max_bytes(int j);\n"
      << "size_t " << n << "_arena_bytes(void);\n"
      << "void " << n << "_set_num_threads(int n);\n\n#ifdef __cplusplus\n}\n#endif\n";
   return os.str();
@@ -430,7 +483,7 @@ std::string source(const EmitInput &in) {
      << "#include \"" << n << ".h\"\n#include \"" << n << "_c.h\"\n\n"
      << "#include <fcntl.h>\n#include <sys/mman.h>\n#include <sys/stat.h>\n#include <unistd.h>\n\n"
      << "#include <cstdlib>\n#include <cstring>\n#include <new>\n\n"
-     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Fallbacks.h\"\n#include \"etac/runtime/Ilsa.h\"\n\n";
+     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Checksum.h\"\n#include \"etac/runtime/Fallbacks.h\"\n#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Scratch.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
   for (const CompiledKernel &k : p.kernels) {
     os << "int " << k.fn << "(";
@@ -445,7 +498,17 @@ std::string source(const EmitInput &in) {
      << "const TensorInfo kOutputs[] = {\n" << ioTable(g.outputs) << "};\n"
      << "const char *const kDimNames[] = {";
   for (const std::string &s : p.symbols) os << quote(s) << ", ";
-  os << "nullptr};\nconst int64_t kDimMax[] = {";
+  os << "nullptr};\nconst size_t kOutputMaxBytes[] = {";
+  for (const Value *v : g.outputs) {
+    uint64_t bytes = dtypeSize(v->type.dtype);
+    for (const Dim &d : v->type.dims) {
+      int64_t e = d.constantPart();
+      for (const auto &[sym, c] : d.terms()) e += c * p.maxDims.at(sym);
+      bytes *= uint64_t(std::max<int64_t>(0, e));
+    }
+    os << bytes << "u, ";
+  }
+  os << "0};\nconst int64_t kDimMax[] = {";
   for (const std::string &s : p.symbols) os << p.maxDims.at(s) << ", ";
   os << "0};\nconst int64_t kDimMin[] = {";
   for (const std::string &s : p.symbols) os << p.minDims.at(s) << ", ";
@@ -475,13 +538,19 @@ std::string source(const EmitInput &in) {
   return b;
 }
 
-[[maybe_unused]] Tensor tensor(const void *data, DType dtype, int rank, const int64_t *shape) {
+[[maybe_unused]] Tensor tensor(const void *data, DType dtype, int rank, const int64_t *shape, size_t bytes) {
   Tensor t;
   t.data = data;
   t.dtype = dtype;
   t.rank = rank;
   for (int i = 0; i < rank; ++i) t.shape[i] = shape[i];
+  t.bytes = bytes;
   return t;
+}
+
+[[maybe_unused]] Status bytes_error(const char *what, const char *name, size_t got, size_t need) {
+  return Status::error(std::string(what) + " '" + name + "' has " + std::to_string(got) + " bytes, its shape needs " +
+                       std::to_string(need));
 }
 
 [[maybe_unused]] Status dim_error(const char *input, int axis, int64_t got, const char *expected, int64_t want) {
@@ -501,27 +570,41 @@ const char *dtype_name(DType t) {
 }
 
 struct Model::Impl {
+  // The kernels' temporaries come from per-thread slabs, not the heap
+  // (runtime/include/etac/runtime/Scratch.h); process-wide, idempotent.
+  Impl() {
+    halide_set_custom_malloc(etac::rt::scratchAlloc);
+    halide_set_custom_free(etac::rt::scratchFree);
+  }
+
   Status status;
   char *arena = nullptr;
   const char *weights = nullptr;
   void *map = nullptr;  // the mapped weights file, if any
   size_t mapBytes = 0;
 
-  // The header: magic, file size, fingerprint of the payload.
+  // The header (magic, file size, checksum of the payload), then the payload
+  // itself: every byte is read once here so run() never sees bad weights.
   bool checkWeights(const char *w, uint64_t size) {
     uint64_t fileBytes = 0, fingerprint = 0;
-    if (size >= 64) {
-      std::memcpy(&fileBytes, w + 8, 8);
-      std::memcpy(&fingerprint, w + 16, 8);
-    }
-    if (size != kWeightsFileBytes || std::memcmp(w, "ETACWTS1", 8) != 0 || fileBytes != kWeightsFileBytes ||
-        fingerprint != kWeightsFingerprint) {
-      status = Status::error("the weights are not the ones this library was compiled with (size " +
-                             std::to_string(size) + ", expected " + std::to_string(kWeightsFileBytes) + ")");
-      return false;
-    }
+    if (size < 64 || std::memcmp(w, "ETACWTS1", 8) != 0) return fail("is not an etac weights file (no ETACWTS1 header)");
+    std::memcpy(&fileBytes, w + 8, 8);
+    std::memcpy(&fingerprint, w + 16, 8);
+    if (fileBytes != size)
+      return fail("is truncated or padded: it has " + std::to_string(size) + " bytes, its header says " +
+                  std::to_string(fileBytes));
+    if (size != kWeightsFileBytes || fingerprint != kWeightsFingerprint)
+      return fail("holds the weights of another compilation (" + std::to_string(size) + " bytes, checksum " +
+                  std::to_string(fingerprint) + "; this library was compiled with " + std::to_string(kWeightsFileBytes) +
+                  " bytes, checksum " + std::to_string(kWeightsFingerprint) + ")");
+    if (etac::rt::checksum(w + 64, size - 64) != fingerprint)
+      return fail("is corrupted: the checksum of its contents does not match its header");
     weights = w;
     return true;
+  }
+  bool fail(const std::string &what) {
+    status = Status::error("the weights file " + what);
+    return false;
   }
   bool allocateArena() {
     void *p = nullptr;
@@ -543,7 +626,13 @@ Model::Model(const std::string &weights_path) : impl_(new Impl) {
     return;
   }
   size_t size = static_cast<size_t>(st.st_size);
-  void *m = size ? mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0) : MAP_FAILED;
+  if (size < 64) {  // shorter than the header (mmap of an empty file fails)
+    close(fd);
+    impl_->checkWeights("", size);
+    impl_->status.message = weights_path + ": " + impl_->status.message;
+    return;
+  }
+  void *m = mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
   close(fd);
   if (m == MAP_FAILED) {
     impl_->status = Status::error(weights_path + ": cannot map the weights file");
@@ -576,8 +665,10 @@ Model::~Model() {
 
 const Status &Model::status() const { return impl_->status; }
 
-const TensorInfo &Model::input_info(int i) { return kInputs[i]; }
-const TensorInfo &Model::output_info(int i) { return kOutputs[i]; }
+const TensorInfo kNoTensor = {"", DType::f32, -1, ""};
+const TensorInfo &Model::input_info(int i) { return i >= 0 && i < kNumInputs ? kInputs[i] : kNoTensor; }
+const TensorInfo &Model::output_info(int i) { return i >= 0 && i < kNumOutputs ? kOutputs[i] : kNoTensor; }
+size_t Model::output_max_bytes(int j) { return j >= 0 && j < kNumOutputs ? kOutputMaxBytes[j] : 0; }
 int Model::input_index(const char *name) {
   for (int i = 0; i < kNumInputs; ++i)
     if (std::strcmp(kInputs[i].name, name) == 0) return i;
@@ -598,32 +689,62 @@ int Model::output_index(const char *name) {
      << "  if (!impl_->status) return impl_->status;\n";
   RunWriter(in, os).write();
   os << "}\n\n}  // namespace " << n << "\n\n";
-  // The C API over the class (Model is not movable: held by pointer).
+  // The C API over the class (Model is not movable: held by pointer). Every
+  // pointer argument is checked: C callers get an error code, not a crash.
   os << "struct " << n << "_model {\n  " << n << "::Model *model;\n  std::string error;\n};\n\n"
-     << "extern \"C\" {\n"
-     << n << "_model *" << n << "_create(const char *weights_path) {\n"
-     << "  auto *m = new " << n << "_model;\n"
-     << "  m->model = weights_path ? new " << n << "::Model(weights_path) : new " << n << "::Model();\n"
-     << "  m->error = m->model->status().message;\n  return m;\n}\n"
-     << "void " << n << "_destroy(" << n << "_model *m) {\n  if (!m) return;\n  delete m->model;\n  delete m;\n}\n"
-     << "const char *" << n << "_error(const " << n << "_model *m) { return m->error.c_str(); }\n"
-     << "int " << n << "_run(" << n << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
-     << "        const void **outputs, int64_t (*output_shapes)[8]) {\n"
+     << "namespace {\n"
+     << "int run_c(" << n << "_model *m, const void *const *inputs, const size_t *input_bytes,\n"
+     << "          const int64_t *const *input_shapes, void *const *outputs, const size_t *output_bytes,\n"
+     << "          const void **output_data, int64_t (*output_shapes)[8]) {\n"
+     << "  if (!m) return 1;\n"
+     << "  if (!inputs || !input_shapes || !output_shapes) {\n"
+     << "    m->error = \"" << n << "_run: inputs, input_shapes and output_shapes must not be NULL\";\n"
+     << "    return 1;\n  }\n"
      << "  " << n << "::Inputs in;\n"
      << "  for (int i = 0; i < " << n << "::kNumInputs; ++i) {\n"
      << "    const " << n << "::TensorInfo &info = " << n << "::Model::input_info(i);\n"
+     << "    if (!input_shapes[i]) {\n"
+     << "      m->error = std::string(\"" << n << "_run: the shape of input '\") + info.name + \"' is NULL\";\n"
+     << "      return 1;\n    }\n"
      << "    in.t[i].data = inputs[i];\n    in.t[i].dtype = info.dtype;\n    in.t[i].rank = info.rank;\n"
+     << "    in.t[i].bytes = input_bytes ? input_bytes[i] : 0;\n"
      << "    for (int a = 0; a < info.rank; ++a) in.t[i].shape[a] = input_shapes[i][a];\n  }\n"
      << "  " << n << "::Outputs out;\n"
+     << "  for (int j = 0; outputs && j < " << n << "::kNumOutputs; ++j) {\n"
+     << "    out.into[j].data = outputs[j];\n    out.into[j].bytes = output_bytes ? output_bytes[j] : 0;\n  }\n"
      << "  " << n << "::Status s = m->model->run(in, out);\n"
      << "  if (!s) {\n    m->error = s.message;\n    return 1;\n  }\n"
-     << "  for (int j = 0; j < " << n << "::kNumOutputs; ++j) {\n    outputs[j] = out.t[j].data;\n"
+     << "  m->error.clear();\n"
+     << "  for (int j = 0; j < " << n << "::kNumOutputs; ++j) {\n"
+     << "    if (output_data) output_data[j] = out.t[j].data;\n"
      << "    for (int a = 0; a < out.t[j].rank; ++a) output_shapes[j][a] = out.t[j].shape[a];\n  }\n"
-     << "  return 0;\n}\n"
+     << "  return 0;\n}\n}  // namespace\n\n"
+     << "extern \"C\" {\n"
+     << n << "_model *" << n << "_create(const char *weights_path) {\n"
+     << "  auto *m = new (std::nothrow) " << n << "_model;\n  if (!m) return nullptr;\n"
+     << "  m->model = weights_path ? new " << n << "::Model(weights_path) : new " << n << "::Model();\n"
+     << "  m->error = m->model->status().message;\n  return m;\n}\n"
+     << "void " << n << "_destroy(" << n << "_model *m) {\n  if (!m) return;\n  delete m->model;\n  delete m;\n}\n"
+     << "const char *" << n << "_error(const " << n << "_model *m) {\n"
+     << "  return m ? m->error.c_str() : \"" << n << ": the model handle is NULL\";\n}\n"
+     << "int " << n << "_run(" << n << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
+     << "        const void **outputs, int64_t (*output_shapes)[8]) {\n"
+     << "  if (m && !outputs) {\n    m->error = \"" << n << "_run: outputs must not be NULL\";\n    return 1;\n  }\n"
+     << "  return run_c(m, inputs, nullptr, input_shapes, nullptr, nullptr, outputs, output_shapes);\n}\n"
+     << "int " << n << "_run_into(" << n << "_model *m, const void *const *inputs, const size_t *input_bytes,\n"
+     << "             const int64_t *const *input_shapes, void *const *outputs, const size_t *output_bytes,\n"
+     << "             int64_t (*output_shapes)[8]) {\n"
+     << "  if (m && (!input_bytes || !outputs || !output_bytes)) {\n"
+     << "    m->error = \"" << n << "_run_into: input_bytes, outputs and output_bytes must not be NULL\";\n"
+     << "    return 1;\n  }\n"
+     << "  return run_c(m, inputs, input_bytes, input_shapes, outputs, output_bytes, nullptr, output_shapes);\n}\n"
      << "int " << n << "_num_inputs(void) { return " << n << "::kNumInputs; }\n"
      << "int " << n << "_num_outputs(void) { return " << n << "::kNumOutputs; }\n"
-     << "const char *" << n << "_input_name(int i) { return " << n << "::Model::input_info(i).name; }\n"
-     << "const char *" << n << "_output_name(int i) { return " << n << "::Model::output_info(i).name; }\n"
+     << "const char *" << n << "_input_name(int i) {\n"
+     << "  return i >= 0 && i < " << n << "::kNumInputs ? " << n << "::Model::input_info(i).name : nullptr;\n}\n"
+     << "const char *" << n << "_output_name(int i) {\n"
+     << "  return i >= 0 && i < " << n << "::kNumOutputs ? " << n << "::Model::output_info(i).name : nullptr;\n}\n"
+     << "size_t " << n << "_output_max_bytes(int j) { return " << n << "::Model::output_max_bytes(j); }\n"
      << "size_t " << n << "_arena_bytes(void) { return " << n << "::Model::kArenaBytes; }\n"
      << "void " << n << "_set_num_threads(int n) { halide_set_num_threads(n); }\n"
      << "}\n";
@@ -709,6 +830,7 @@ int main(int argc, char **argv) {
     in.t[k].data = a.data.data();
     in.t[k].dtype = d->dtype;
     in.t[k].rank = int(a.shape.size());
+    in.t[k].bytes = a.data.size();
     for (size_t i = 0; i < a.shape.size(); ++i) in.t[k].shape[i] = a.shape[i];
   }
   EMBEDDED_OR_FILE
@@ -776,8 +898,7 @@ void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &
       const Tensor *t = constantOf(b.value);
       if (t->nbytes()) std::memcpy(file.data() + b.offset, t->raw(), t->nbytes());
     }
-  fingerprint = 1469598103934665603ULL;  // FNV-1a over the payload
-  for (size_t i = 64; i < file.size(); ++i) fingerprint = (fingerprint ^ file[i]) * 1099511628211ULL;
+  fingerprint = etac::rt::checksum(file.data() + 64, file.size() - 64);
   uint64_t size = file.size();
   std::memcpy(file.data(), "ETACWTS1", 8);
   std::memcpy(file.data() + 8, &size, 8);

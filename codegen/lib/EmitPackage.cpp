@@ -55,7 +55,7 @@ void emitCMake(const std::string &dir, const EmitInput &in) {
   for (const CompiledKernel &k : in.program.kernels) os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/" << k.fn << ".o\n";
   os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/halide_runtime.o)\n"
      << "set_source_files_properties(${" << n << "_objects} PROPERTIES EXTERNAL_OBJECT TRUE)\n"
-     << "add_library(" << n << " STATIC\n    src/" << n << ".cpp\n    src/etac_rt/Npy.cpp\n    src/etac_rt/Fallbacks.cpp\n    src/etac_rt/Ilsa.cpp\n";
+     << "add_library(" << n << " STATIC\n    src/" << n << ".cpp\n    src/etac_rt/Npy.cpp\n    src/etac_rt/Fallbacks.cpp\n    src/etac_rt/Ilsa.cpp\n    src/etac_rt/Scratch.cpp\n";
   if (in.opts.embedWeights) os << "    src/" << n << "_weights.cpp\n";
   os << "    ${" << n << "_objects})\n"
      << "add_library(" << n << "::" << n << " ALIAS " << n << ")\n"

@@ -5,7 +5,8 @@
 # check that the runner links no Halide/ONNX/protobuf/LLVM library. Then the
 # same with ILSA (--ilsa layer=2,prune=0.35): one library for both text
 # lengths, the trajectory within 1e-4 of the PyTorch ILSA reference and the
-# kept-index set identical.
+# kept-index set identical. Also builds and runs the library's contract test
+# (tests/e2e/contract/contract_test.cpp) against the dense library.
 # usage: compile_tiny.sh ETAC_BINARY WORK_DIR
 set -euo pipefail
 etac=$1
@@ -33,6 +34,12 @@ for t in 24 41; do
   echo "tiny compiled, text_len=$t:"
   "$py" "$here/compare_npy.py" "tiny-t$t/reference" "got-t$t" --tol 1e-4 --only trajectory
 done
+
+# The library's contract: bad calls and bad weights refused, no heap use in
+# run(), separate models on several threads (tests/e2e/contract/).
+cmake -S "$here/contract" -B build-contract -G Ninja -DCMAKE_BUILD_TYPE=Release -DETAC_LIB="$work/out" >/dev/null
+ninja -C build-contract >/dev/null
+build-contract/contract_test out/weights.bin tiny-t24 tiny-t41 "$work"
 
 bad=$(ldd build/tiny_run | grep -Ei 'halide|onnx|protobuf|llvm' || true)
 undef=$(nm -uC build/tiny_run | grep -Ei 'onnx|protobuf|llvm|Halide::' || true)
