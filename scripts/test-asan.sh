@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the whole project with AddressSanitizer + UndefinedBehaviorSanitizer
 # into ${ETAC_BUILD_DIR:-build-asan} and runs the full test suite (unit, lit,
-# conformance, end to end) in it. Any sanitizer report aborts the process, so
+# conformance, end to end, and the generated libraries the end-to-end tests
+# build) in it. Any sanitizer report aborts the process, so
 # the test that triggered it fails. Slow (the build most of all); not in CI.
 #   ETAC_JOBS=N      parallel compile jobs (default: all cores)
 #   CXX=clang++-14   compiler (default clang++-14; g++ works too)
@@ -22,6 +23,12 @@ if [ ! -f "$build/build.ninja" ]; then
 fi
 ninja -C "$build" -j "$jobs"
 
+# The libraries the end-to-end tests generate and build (`cmake -S OUT`,
+# contract_test) are sanitized too: CMake takes a new build's initial
+# compiler and flags from these.
+export CC=${CC:-clang-14} CXX=${CXX:-clang++-14}
+export CXXFLAGS="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+export LDFLAGS="-fsanitize=address,undefined"
 # The suite's Python scripts run etac as a subprocess; these reach it through
 # the environment. Leaks are reported too (LeakSanitizer, part of ASan).
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=0:strict_string_checks=1}
