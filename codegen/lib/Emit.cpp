@@ -3,6 +3,8 @@
 // shapes are computed from the dynamic dims read off the input shapes.
 #include "Emit.h"
 
+#include "Profile.h"
+
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -118,13 +120,18 @@ class RunWriter {
     os_ << "\n  char *const A = impl_->arena;\n  const char *const W = impl_->weights;\n";
     os_ << "  // Every buffer: its bytes and its shape.\n";
     for (size_t b = 0; b < p_.buffers.size(); ++b) declareBuffer(int(b));
-    for (const Step &s : p_.steps) {
+    bool profile = in_.opts.profile;
+    for (size_t i = 0; i < p_.steps.size(); ++i) {
+      const Step &s = p_.steps[i];
       os_ << "\n  // " << describeOp(*s.op) << "\n  {\n";
+      if (profile) os_ << "    const auto t0 = std::chrono::steady_clock::now();\n";
       if (s.kind == StepKind::Kernel) kernelCall(s);
       else fallbackCall(s);
+      if (profile) os_ << "    impl_->prof.add(" << i << ", t0, " << stepFlopsExpr(s, p_) << ");\n";
       os_ << "  }\n";
     }
     os_ << "\n";
+    if (profile) os_ << "  ++impl_->prof.runs;\n";
     for (size_t j = 0; j < g.outputs.size(); ++j) {
       int b = p_.bufferOf.at(g.outputs[j]);
       os_ << "  out.t[" << j << "] = tensor(" << ptr(b) << ", DType::" << dtypeEnum(g.outputs[j]->type.dtype)
@@ -391,6 +398,13 @@ std::string header(const EmitInput &in) {
      << "  size_t arena_bytes() const { return kArenaBytes; }\n"
      << "  // Threads of the kernels' thread pool (process-wide).\n"
      << "  void set_num_threads(int n);\n\n"
+     << "  // Compiled with etac compile --profile: run() times every step, and\n"
+     << "  // profile_report() lists the `top` kernels and steps by time per run\n"
+     << "  // (with GFLOP/s where etac's cost model knows the op's FLOPs) since\n"
+     << "  // construction or reset_profile(). Without --profile: \"\" and a no-op.\n"
+     << "  static constexpr bool kProfiled = " << (in.opts.profile ? "true" : "false") << ";\n"
+     << "  std::string profile_report(int top = 10) const;\n"
+     << "  void reset_profile();\n\n"
      << " private:\n  struct Impl;\n  Impl *impl_;\n};\n\n}  // namespace " << n << "\n";
   return os.str();
 }
@@ -429,7 +443,8 @@ std::string source(const EmitInput &in) {
      << "// in the graph's order, each under a comment naming the IR op it came from.\n"
      << "#include \"" << n << ".h\"\n#include \"" << n << "_c.h\"\n\n"
      << "#include <fcntl.h>\n#include <sys/mman.h>\n#include <sys/stat.h>\n#include <unistd.h>\n\n"
-     << "#include <cstdlib>\n#include <cstring>\n#include <new>\n\n"
+     << "#include <cstdlib>\n#include <cstring>\n#include <new>\n"
+     << (in.opts.profile ? "#include <algorithm>\n#include <chrono>\n#include <cstdio>\n#include <vector>\n" : "") << "\n"
      << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Fallbacks.h\"\n#include \"etac/runtime/Ilsa.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
   for (const CompiledKernel &k : p.kernels) {
@@ -449,8 +464,13 @@ std::string source(const EmitInput &in) {
   for (const std::string &s : p.symbols) os << p.maxDims.at(s) << ", ";
   os << "0};\nconst int64_t kDimMin[] = {";
   for (const std::string &s : p.symbols) os << p.minDims.at(s) << ", ";
-  os << "0};\n\n"
-     << R"GEN(// Halide's view of a dense row-major buffer: dim 0 is the innermost axis.
+  os << "0};\n\n";
+  if (in.opts.profile) {
+    std::vector<std::string> described;
+    for (const Step &s : p.steps) described.push_back(describeOp(*s.op));
+    os << profileTables(p, described) << "\n";
+  }
+  os << R"GEN(// Halide's view of a dense row-major buffer: dim 0 is the innermost axis.
 [[maybe_unused]] halide_buffer_t hbuf(void *data, halide_type_t type, int rank, const int64_t *shape, halide_dimension_t *dims) {
   int64_t stride = 1;
   for (int i = 0; i < rank; ++i) {
@@ -506,6 +526,7 @@ struct Model::Impl {
   const char *weights = nullptr;
   void *map = nullptr;  // the mapped weights file, if any
   size_t mapBytes = 0;
+)GEN" << (in.opts.profile ? "  ProfileData prof;  // --profile: time per step\n" : "") << R"GEN(
 
   // The header: magic, file size, fingerprint of the payload.
   bool checkWeights(const char *w, uint64_t size) {
@@ -594,6 +615,10 @@ int Model::output_index(const char *name) {
      << "int64_t Model::dynamic_dim_max(int i) { return kDimMax[i]; }\n"
      << "int64_t Model::dynamic_dim_min(int i) { return kDimMin[i]; }\n"
      << "void Model::set_num_threads(int n) { halide_set_num_threads(n); }\n\n"
+     << (in.opts.profile ? profileMethods()
+                         : "std::string Model::profile_report(int) const { return \"\"; }\n"
+                           "void Model::reset_profile() {}\n")
+     << "\n"
      << "Status Model::run(const Inputs &in, Outputs &out) {\n"
      << "  if (!impl_->status) return impl_->status;\n";
   RunWriter(in, os).write();
@@ -633,8 +658,10 @@ int Model::output_index(const char *name) {
 std::string runner(const EmitInput &in) {
   std::string n = in.opts.name;
   std::string text = R"GEN(// NAME_run: runs the generated model on .npy inputs.
-//   NAME_run --input NAME=FILE.npy ... --output-dir DIR [--repeat N] [--threads K] [--weights FILE]
-// writes DIR/<output name>.npy and prints `median_ms: <value>` over the runs.
+//   NAME_run --input NAME=FILE.npy ... --output-dir DIR [--repeat N] [--threads K] [--weights FILE] [--profile-top N]
+// writes DIR/<output name>.npy and prints `median_ms: <value>` over the runs;
+// a library compiled with --profile then prints its profile (the N top
+// kernels and steps, --profile-top N, default 10).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -670,7 +697,7 @@ int main(int argc, char **argv) {
   std::vector<etac::rt::NpyArray> arrays(NAME::kNumInputs);
   std::vector<bool> given(NAME::kNumInputs, false);
   std::string outDir, weights = NAME_WEIGHTS_FILE;
-  int repeat = 1, threads = 0;
+  int repeat = 1, threads = 0, profileTop = 10;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     auto value = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
@@ -691,9 +718,11 @@ int main(int argc, char **argv) {
       threads = std::atoi(value().c_str());
     } else if (a == "--weights") {
       weights = value();
+    } else if (a == "--profile-top") {
+      profileTop = std::max(1, std::atoi(value().c_str()));
     } else {
       return die("unknown argument '" + a + "' (usage: NAME_run --input NAME=FILE.npy ... --output-dir DIR "
-                 "[--repeat N] [--threads K] [--weights FILE])");
+                 "[--repeat N] [--threads K] [--weights FILE] [--profile-top N])");
     }
   }
   NAME::Inputs in;
@@ -722,6 +751,8 @@ int main(int argc, char **argv) {
     auto t1 = std::chrono::steady_clock::now();
     if (!s) return die(s.message);
     ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    // --profile: the first run (page faults, cold caches) is left out when there are more.
+    if (r == 0 && repeat > 1) m.reset_profile();
   }
   if (!outDir.empty()) {
     std::error_code ec;
@@ -746,6 +777,7 @@ int main(int argc, char **argv) {
   }
   std::sort(ms.begin(), ms.end());
   std::printf("median_ms: %.3f\n", ms[ms.size() / 2]);
+  if (NAME::Model::kProfiled) std::printf("%s", m.profile_report(profileTop).c_str());
   return 0;
 }
 )GEN";

@@ -102,7 +102,8 @@ void emitManifest(const std::string &dir, const EmitInput &in) {
   };
   os << "{\n  \"generator\": \"etac\",\n  \"format\": 1,\n"
      << "  \"name\": " << json(in.opts.name) << ",\n  \"source\": " << json(in.opts.source) << ",\n"
-     << "  \"target\": " << json(in.halideTarget) << ",\n  \"passes\": [";
+     << "  \"target\": " << json(in.halideTarget) << ",\n  \"profile\": " << (in.opts.profile ? "true" : "false")
+     << ",\n  \"passes\": [";
   for (size_t i = 0; i < in.opts.passes.size(); ++i) os << (i ? ", " : "") << json(in.opts.passes[i]);
   os << "],\n  \"dynamic_dims\": {";
   for (size_t i = 0; i < p.symbols.size(); ++i)

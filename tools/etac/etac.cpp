@@ -87,6 +87,9 @@ cl::list<std::string> MaxDims("max-dim",
                               cl::value_desc("NAME=N"), cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<bool> EmbedWeights("embed-weights", cl::desc("Compile the weights into the library instead of weights.bin"),
                            cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> Profile("profile",
+                      cl::desc("Time every step of run(); the runner prints the top kernels and steps (ms, %, GFLOP/s)"),
+                      cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<bool> PlanOnly("plan-only",
                        cl::desc("Lower and plan memory only: print the arena and what lacks a kernel; write nothing"),
                        cl::sub(CompileCmd), cl::cat(kCategory));
@@ -343,6 +346,7 @@ int runCompile() {
   o.target = Target;
   o.maxDims = parseDims(MaxDims, "--max-dim");
   o.embedWeights = EmbedWeights;
+  o.profile = Profile;
   o.force = Force;
   o.source = Model;
   o.passes = pm->passNames();

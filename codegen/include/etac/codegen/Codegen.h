@@ -24,6 +24,7 @@ struct CompileOptions {
   std::string target = "host";    // host, or a Halide target string (x86-64-linux-avx2, ...)
   std::map<std::string, int64_t> maxDims;  // per symbolic dim; absent: kDefaultMaxDim
   bool embedWeights = false;      // weights compiled into the library instead of weights.bin
+  bool profile = false;           // run() times every step; Model::profile_report() (Profile.h)
   bool force = false;             // replace an existing OUT not written by etac
   std::string source;             // the model file, for the manifest
   std::vector<std::string> passes;  // the pipeline that produced the graph, for the manifest
