@@ -110,7 +110,7 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
     // The buffers passed: fewer than planned if the kernel bakes an operand
     // in (the plan, which kept them alive, stays valid).
     s.inputs.clear();
-    for (size_t i : k.operands) s.inputs.push_back(p.bufferOf.at(s.op->input(i)));
+    for (size_t i : k.operands) s.inputs.push_back(s.operandBuffer.at(i));
   }
   Halide::Target kt = target.with_feature(Halide::Target::NoRuntime);
   size_t total = p.kernels.size() + 1;

@@ -142,7 +142,7 @@ class RunWriter {
 
  private:
   std::string ptr(int b) const { return "p" + std::to_string(b); }
-  int rank(int b) const { return int(p_.buffers[b].value->type.rank()); }
+  int rank(int b) const { return p_.buffers[b].rank(); }
   size_t elem(int b) const { return dtypeSize(p_.buffers[b].value->type.dtype); }
   std::string rb(int b) const {
     return "rb(" + ptr(b) + ", " + std::to_string(rank(b)) + ", s" + std::to_string(b) + ", " +
@@ -193,11 +193,19 @@ class RunWriter {
         os_ << "void *" << ptr(b) << " = " << ptr(buf.root) << ";";
         break;
     }
-    os_ << " const int64_t s" << b << "[" << std::max<size_t>(1, v->type.rank()) << "] = {";
-    for (size_t a = 0; a < v->type.rank(); ++a) os_ << (a ? ", " : "") << dimExpr(v->type.dims[a]);
-    if (v->type.rank() == 0) os_ << "0";
+    os_ << " const int64_t s" << b << "[" << std::max(1, buf.rank()) << "] = {";
+    if (buf.pack) {
+      for (size_t a = 0; a < buf.packedShape.size(); ++a) os_ << (a ? ", " : "") << buf.packedShape[a] << "LL";
+    } else {
+      for (size_t a = 0; a < v->type.rank(); ++a) os_ << (a ? ", " : "") << dimExpr(v->type.dims[a]);
+    }
+    if (buf.rank() == 0) os_ << "0";
     os_ << "};  // %" << v->name << ": " << v->type.str()
-        << (buf.storage == Storage::View ? " (view)" : buf.storage == Storage::Weight ? " (weight)" : "") << "\n";
+        << (buf.storage == Storage::View     ? " (view)"
+            : buf.pack                       ? " (weight, packed for its kernel)"
+            : buf.storage == Storage::Weight ? " (weight)"
+                                             : "")
+        << "\n";
   }
 
   void kernelCall(const Step &s) {
@@ -806,6 +814,8 @@ void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &
   for (const Buffer &b : p.buffers)
     if (b.storage == Storage::Weight) {
       const Tensor *t = constantOf(b.value);
+      Tensor packed = b.pack ? b.pack(*t) : Tensor();
+      if (b.pack) t = &packed;
       if (t->nbytes()) std::memcpy(file.data() + b.offset, t->raw(), t->nbytes());
     }
   fingerprint = 1469598103934665603ULL;  // FNV-1a over the payload

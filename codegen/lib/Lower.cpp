@@ -131,6 +131,31 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     return b;
   };
 
+  // A constant in a kernel's own layout: a weight of its own, shared by the
+  // kernels that read the same constant the same way.
+  std::map<std::pair<const Value *, std::string>, int> packedOf;
+  auto packedBufferFor = [&](const Value *v, const PackedOperand &pk) {
+    check(constantOf(v) != nullptr, "internal: packed operand %", v->name, " is not a constant");
+    auto it = packedOf.find({v, pk.layout});
+    if (it != packedOf.end()) return it->second;
+    // The value's own buffer (if some op reads it unpacked) stays its buffer.
+    auto own = p.bufferOf.find(v);
+    std::optional<int> before = own == p.bufferOf.end() ? std::nullopt : std::optional<int>(own->second);
+    int b = addBuffer(v, Storage::Weight);
+    if (before) p.bufferOf[v] = *before;
+    else p.bufferOf.erase(v);
+    Buffer &buf = p.buffers[b];
+    buf.packedShape = pk.shape;
+    buf.pack = pk.pack;
+    uint64_t bytes = 4;
+    for (int64_t e : pk.shape) bytes *= uint64_t(e);
+    buf.maxBytes = bytes;
+    buf.offset = kWeightsHeader + alignUp(p.weightBytes);
+    p.weightBytes = alignUp(p.weightBytes) + bytes;
+    packedOf[{v, pk.layout}] = b;
+    return b;
+  };
+
   for (size_t i = 0; i < g.inputs.size(); ++i) p.buffers[addBuffer(g.inputs[i], Storage::Input)].input = int(i);
 
   std::map<std::string, int> missing;  // op kind -> count
@@ -162,8 +187,15 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
       }
       s.kernel = it->second;
       ++p.kernels[s.kernel].uses;
-      for (const Value *v : op.inputs)
-        if (v) s.inputs.push_back(bufferFor(v));
+      const std::vector<PackedOperand> &packed = p.kernels[s.kernel].kernel.packed;
+      for (size_t i = 0; i < op.inputs.size(); ++i) {
+        const Value *v = op.inputs[i];
+        const PackedOperand *pk = nullptr;
+        for (const PackedOperand &x : packed)
+          if (x.operand == i) pk = &x;
+        s.operandBuffer.push_back(!v ? -1 : pk ? packedBufferFor(v, *pk) : bufferFor(v));
+        if (v) s.inputs.push_back(s.operandBuffer.back());
+      }
     } else if (hasFallback(op)) {
       s.kind = StepKind::Fallback;
       // Slice's starts/ends/axes/steps are read at compile time, not buffers.

@@ -27,6 +27,11 @@ struct Buffer {
   uint64_t offset = 0;      // Weight: in weights.bin; Arena: from the plan
   uint64_t maxBytes = 0;    // at the maximum of every dynamic dim
   int first = 0, last = 0;  // Arena: lifetime in steps
+  // Weight packed for a kernel (PackedOperand): its shape and how its bytes
+  // are made from the constant; empty: the constant as it is.
+  std::vector<int64_t> packedShape;
+  std::function<Tensor(const Tensor &)> pack;
+  int rank() const { return pack ? int(packedShape.size()) : int(value->type.rank()); }
 };
 
 enum class StepKind { Kernel, Fallback };
@@ -36,6 +41,7 @@ struct Step {
   StepKind kind = StepKind::Kernel;
   int kernel = -1;             // Kernel: index into Program::kernels
   std::vector<int> inputs;     // buffers read (kernels: every present operand)
+  std::vector<int> operandBuffer;  // Kernel: per operand of the op, its buffer (-1: absent)
   std::vector<int> outputs;    // buffers written
   uint64_t scratchBytes = 0;   // Fallback: working memory in the arena (ILSA), live during the step
   uint64_t scratchOffset = 0;

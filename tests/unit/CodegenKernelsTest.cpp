@@ -93,9 +93,23 @@ void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool 
   }
   std::optional<Kernel> k = codegen::makeKernel(*o->op, opts);
   ASSERT_TRUE(k) << "no kernel for " << kind;
+  // Packed operands (weights in the kernel's layout) are bound packed, as
+  // the compiler stores them in weights.bin.
   size_t p = 0;
-  for (In &in : ins)
-    if (!in.absent) k->params.at(p++).set(view(in.value));
+  std::vector<Tensor> packed;
+  packed.reserve(ins.size());
+  for (size_t i = 0; i < ins.size(); ++i) {
+    if (ins[i].absent) continue;
+    Tensor *t = &ins[i].value;
+    for (const codegen::PackedOperand &pk : k->packed)
+      if (pk.operand == i) {
+        ASSERT_TRUE(ins[i].constant) << "operand " << i << " is packed but not a constant";
+        packed.push_back(pk.pack(*t));
+        EXPECT_EQ(packed.back().shape(), pk.shape);
+        t = &packed.back();
+      }
+    k->params.at(p++).set(view(*t));
+  }
   ASSERT_EQ(p, k->params.size());
   Tensor out(ref.dtype(), ref.shape());
   Halide::Buffer<> ob = view(out);
@@ -141,6 +155,20 @@ TEST(CodegenKernels, Linear) {
   check("Linear", {input(dyn({1, 23, 64}, 1), randn({1, 23, 64}, 6)), input(randn({64, 24}, 7))}, {}, false, kAvx2);
 }
 
+// Constant weights: packed into column panels [N/nr][K][nr] at compile time.
+// Column counts below the vector, not a multiple of nr (guarded tail),
+// dynamic rows, and one K x N large enough to be swept in L2 panels.
+TEST(CodegenKernels, LinearPackedWeights) {
+  check("Linear", {input(randn({7, 33}, 1)), constant(randn({33, 13}, 2)), constant(randn({13}, 3))}, {}, true);
+  check("Linear", {input(randn({1, 120, 128}, 8)), constant(randn({128, 344}, 9)), constant(randn({344}, 10))});
+  check("Linear", {input(dyn({1, 17, 64}, 1), randn({1, 17, 64}, 6)), constant(randn({64, 128}, 7))});
+  check("Linear", {input(dyn({1, 5, 64}, 1), randn({1, 5, 64}, 6)), constant(randn({64, 40}, 7))});
+  check("Linear", {input(randn({3, 40, 16}, 13)), constant(randn({16, 24}, 14)), constant(randn({24}, 15))});
+  check("Linear", {input(randn({1, 29, 1024}, 16)), constant(randn({1024, 1024}, 17)), constant(randn({1024}, 18))});
+  check("Linear", {input(randn({2, 5, 33}, 4)), constant(randn({33, 40}, 5))}, {}, false, kAvx2);
+  check("Linear", {input(randn({1, 29, 512}, 16)), constant(randn({512, 1000}, 17))}, {}, false, kAvx2);
+}
+
 TEST(CodegenKernels, SwiGLU) {
   check("SwiGLU", {input(dyn({1, 17, 32}, 1), randn({1, 17, 32}, 1)), input(randn({32, 44}, 2)),
                    input(randn({32, 44}, 3)), input(randn({44, 24}, 4))});
@@ -152,6 +180,19 @@ TEST(CodegenKernels, SwiGLU) {
         {}, false, kAvx2);
   check("SwiGLU", {input(randn({2, 29, 16}, 9)), input(randn({16, 40}, 10)), input(randn({16, 40}, 11)),
                    input(randn({40, 16}, 12))});
+}
+
+TEST(CodegenKernels, SwiGLUPackedWeights) {
+  check("SwiGLU", {input(dyn({1, 17, 32}, 1), randn({1, 17, 32}, 1)), constant(randn({32, 44}, 2)),
+                   constant(randn({32, 44}, 3)), constant(randn({44, 24}, 4))});
+  check("SwiGLU", {input(randn({7, 16}, 5)), constant(randn({16, 13}, 6)), constant(randn({16, 13}, 7)),
+                   constant(randn({13, 9}, 8))},
+        {}, true);
+  check("SwiGLU", {input(randn({2, 29, 16}, 9)), constant(randn({16, 40}, 10)), constant(randn({16, 40}, 11)),
+                   constant(randn({40, 16}, 12))}, {}, false, kAvx2);
+  // Panels on both products (2 * K x F and F x N beyond half of L2).
+  check("SwiGLU", {input(randn({1, 30, 256}, 13)), constant(randn({256, 1400}, 14)), constant(randn({256, 1400}, 15)),
+                   constant(randn({1400, 256}, 16))});
 }
 
 void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal, bool rope,

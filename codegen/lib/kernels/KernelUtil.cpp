@@ -58,6 +58,8 @@ Builder::Builder(const Op &op, const KernelOptions &opts) : op(op), opts(opts) {
   }
 }
 
+bool Builder::isConstant(size_t i) const { return constantOperand(op, i) != nullptr; }
+
 std::vector<Var> Builder::vars(size_t rank) {
   std::vector<Var> v;
   for (size_t i = 0; i < rank; ++i) v.emplace_back("x" + std::to_string(i));
@@ -95,11 +97,14 @@ Kernel Builder::finish() {
   for (const Value *v : op.outputs) key += " " + v->type.str();
   for (const auto &[name, a] : op.attrs) key += " " + name + "=" + printAttribute(a);
   static const char *families[] = {"avx2", "avx512", "neon", "generic"};
+  // A packed operand changes the arguments the kernel takes.
+  for (const PackedOperand &pk : packed) key += " in" + std::to_string(pk.operand) + ":" + pk.layout;
   key += std::string(" @") + families[static_cast<int>(family())];
   k.key = key;
   for (ImageParam &p : params)
     if (p.defined()) k.params.push_back(p), k.arguments.push_back(p);
   k.pipeline = Halide::Pipeline(outputs);
+  k.packed = packed;
   return k;
 }
 

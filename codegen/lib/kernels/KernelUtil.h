@@ -44,11 +44,14 @@ struct Builder {
   std::vector<ImageParam> params;  // one per operand, null ImageParam for absent ones
   std::vector<Func> outputs;
   std::string schedule;
+  std::vector<PackedOperand> packed;  // operands whose parameter reads a packed layout
 
   Builder(const Op &op, const KernelOptions &opts);
   // The parameter of operand i (must be present).
   ImageParam &in(size_t i) { return params.at(i); }
   bool has(size_t i) const { return op.input(i) != nullptr; }
+  // Whether operand i is produced by a Constant op (a weight that may be packed).
+  bool isConstant(size_t i) const;
   const TensorType &inType(size_t i) const { return op.input(i)->type; }
   const TensorType &outType(size_t i = 0) const { return op.output(i)->type; }
   int vec() const { return vectorWidth(opts.target); }

@@ -1,5 +1,7 @@
 // Linear(x[..., K], W[K, N], b?[N]): the weights arrive as a buffer (the
 // generated library maps them from its weights file), their shape is static.
+// A constant W (every weight of a model) is packed into column panels at
+// compile time; a W computed at run time is read in place.
 #include "Kernels.h"
 #include "MatMul.h"
 
@@ -10,24 +12,41 @@ Kernel linearKernel(Builder &b) {
   int64_t k = staticExtent(wt, 0), n = staticExtent(wt, 1);
   if (k < 0 || n < 0) throw Error(b.op.describe() + ": the weight shape must be static, got " + wt.str());
   int64_t rows = staticRows(xt);
-  Tiles t = matmulTiles(n, rows, b.family(), b.vec());
+  Tiles t = matmulTiles(n, rows, k, b.family(), b.vec());
+  t.packed = b.isConstant(1);
 
   std::vector<Var> v = Builder::vars(xt.rank());
   Func x = clampedRows(b.in(0), xt, "x_rows");
   Var kk("k"), nn("n");
-  Func w("w"), bias;
-  w(nn, kk) = b.in(1)(nn, kk);
+  Func bias;
   if (b.has(2)) {
     bias = Func("bias");
-    bias(nn) = b.in(2)(nn);
+    // Packed blocks run over whole panels: columns past N read the last bias.
+    bias(nn) = b.in(2)(t.packed ? Halide::min(nn, static_cast<int>(n) - 1) : Expr(nn));
   }
   Halide::LoopLevel tile;  // one output block, bound once out is scheduled
-  Func acc = registerBlock("acc", x, w, static_cast<int>(k), bias, t, tile);
   Func out("linear");
-  out(Builder::exprs(v)) = acc(v[0], flatRow(v, b.in(0), xt));
+  std::string how;
+  if (t.packed) {
+    ImageParam wp = packedPanels(b, 1, t.nr);
+    Func w("w");
+    Var j("j"), q("p");
+    w(j, kk, q) = wp(j, kk, q);
+    Func acc = packedBlock("acc", x, w, static_cast<int>(k), bias, t, tile);
+    out(Builder::exprs(v)) = acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt));
+    how = "weights packed [N/" + std::to_string(t.nr) + "][K][" + std::to_string(t.nr) + "], " +
+          (t.panel ? "L2 panels of " + std::to_string(t.panel * t.nr) + " columns outside the row tiles, "
+                   : std::string("one panel, "));
+  } else {
+    Func w("w");
+    w(nn, kk) = b.in(1)(nn, kk);
+    Func acc = registerBlock("acc", x, w, static_cast<int>(k), bias, t, tile);
+    out(Builder::exprs(v)) = acc(v[0], flatRow(v, b.in(0), xt));
+    how = "weights in place, ";
+  }
   tile.set(scheduleRowsOut(out, v, xt, t, b.in(0)).block);
   b.output(out);
-  b.schedule = "register block " + std::to_string(t.nr) + "x" + std::to_string(t.mr) + " (cols x rows), vector " +
+  b.schedule = how + "register block " + std::to_string(t.nr) + "x" + std::to_string(t.mr) + " (cols x rows), vector " +
                std::to_string(t.v) + ", K=" + std::to_string(k) + (k % 4 == 0 ? " unrolled by 4" : "") +
                ", row tiles parallel";
   return b.finish();

@@ -13,15 +13,16 @@ int64_t staticRows(const TensorType &type) {
   return rows;
 }
 
-Tiles matmulTiles(int64_t n, int64_t rows, TargetFamily f, int vec) {
+Tiles matmulTiles(int64_t n, int64_t rows, int64_t k, TargetFamily f, int vec) {
   Tiles t;
   // Accumulators = (nr / v) * mr, leaving registers for the w vectors and the
   // broadcast a: 16 ymm on AVX2 (12 acc), 32 zmm on AVX-512 (24), 32 q on NEON (24).
   int nvec = 2, mr = 4;
+  int64_t l2 = 512 << 10;
   switch (f) {
-    case TargetFamily::X86Avx2: nvec = 2, mr = 6; break;
-    case TargetFamily::X86Avx512: nvec = 2, mr = 12; break;
-    case TargetFamily::Arm64Neon: nvec = 4, mr = 6; break;
+    case TargetFamily::X86Avx2: nvec = 2, mr = 6, l2 = 1 << 20; break;
+    case TargetFamily::X86Avx512: nvec = 2, mr = 12, l2 = 2 << 20; break;
+    case TargetFamily::Arm64Neon: nvec = 4, mr = 6, l2 = 1 << 20; break;
     case TargetFamily::Generic: nvec = 2, mr = 4; break;
   }
   t.v = vec;
@@ -32,7 +33,72 @@ Tiles matmulTiles(int64_t n, int64_t rows, TargetFamily f, int vec) {
     t.nr = vec * std::max<int64_t>(1, std::min<int64_t>(nvec, n / vec));
   }
   t.mr = rows >= 0 ? static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(mr, rows))) : mr;
+  // Panels: the largest number of blocks dividing the block count whose
+  // weights fill at most half the L2 (the other half: the row tiles'
+  // operands and outputs passing through).
+  int64_t blocks = (n + t.nr - 1) / t.nr, fit = std::max<int64_t>(1, l2 / 2 / (k * t.nr * 4));
+  t.panel = 1;
+  for (int64_t d = 1; d <= blocks; ++d)
+    if (blocks % d == 0 && d <= fit) t.panel = static_cast<int>(d);
+  if (t.panel == blocks) t.panel = 0;  // everything fits: no panel loop
   return t;
+}
+
+ImageParam packedPanels(Builder &b, size_t i, int nr) {
+  const TensorType &wt = b.inType(i);
+  int64_t k = staticExtent(wt, 0), n = staticExtent(wt, 1), panels = (n + nr - 1) / nr;
+  ImageParam p(Halide::Float(32), 3, "in" + std::to_string(i));
+  p.dim(0).set_bounds(0, nr).set_stride(1);
+  p.dim(1).set_bounds(0, static_cast<int>(k)).set_stride(nr);
+  p.dim(2).set_bounds(0, static_cast<int>(panels)).set_stride(static_cast<int>(k * nr));
+  b.params.at(i) = p;
+  PackedOperand pk;
+  pk.operand = i;
+  pk.shape = {panels, k, nr};
+  pk.layout = "panels" + std::to_string(nr);
+  pk.pack = [k, n, nr, panels](const Tensor &w) {
+    Tensor out(DType::F32, {panels, k, nr});
+    const float *src = static_cast<const float *>(w.raw());
+    float *dst = out.data<float>();
+    for (int64_t q = 0; q < panels; ++q)
+      for (int64_t r = 0; r < k; ++r)
+        for (int64_t j = 0; j < nr; ++j) {
+          int64_t c = q * nr + j;
+          dst[(q * k + r) * nr + j] = c < n ? src[r * n + c] : 0.f;
+        }
+    return out;
+  };
+  b.packed.push_back(pk);
+  return p;
+}
+
+Func panelView(const ImageParam &w, int64_t n, int nr, const std::string &name) {
+  Var j("j"), kk("k"), q("p");
+  Func f(name);
+  f(j, kk, q) = w(Halide::min(q * nr + j, static_cast<int>(n) - 1), kk);
+  return f;
+}
+
+Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, const Func &bias, const Tiles &t,
+                 const Halide::LoopLevel &at) {
+  Var j("j"), q("p"), m("m"), jo("jo"), ji("ji"), mo("mo"), mi("mi");
+  RDom r(0, k, name + "_k");
+  Func acc(name);
+  acc(j, q, m) = bias.defined() ? bias(q * t.nr + j) : Expr(0.f);
+  acc(j, q, m) += a(r, m) * wp(j, r, q);
+  // k outermost inside the block, the mr x nr accumulators unrolled into
+  // registers: per k, nr/v vector loads of the panel and mr broadcasts.
+  acc.compute_at(at).split(m, mo, mi, t.mr).split(j, jo, ji, t.v).reorder(ji, jo, mi, q, mo).vectorize(ji).unroll(jo).unroll(mi);
+  Halide::Stage u = acc.update();
+  u.split(m, mo, mi, t.mr).split(j, jo, ji, t.v);
+  if (k % 4 == 0) {
+    Halide::RVar ko("ko"), ki("ki");
+    u.split(r.x, ko, ki, 4).reorder(ji, jo, mi, ki, ko, q, mo).unroll(ki);
+  } else {
+    u.reorder(ji, jo, mi, r.x, q, mo);
+  }
+  u.vectorize(ji).unroll(jo).unroll(mi);
+  return acc;
 }
 
 Func registerBlock(const std::string &name, const Func &a, const Func &w, int k, const Func &bias, const Tiles &t,
@@ -126,10 +192,19 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
   // least mr rows: static shapes have them (mr is capped by the row count,
   // and a short fused dim is fused further), dynamic ones get that schedule
   // specialised and a guarded one for shorter inputs.
+  // Panels (packed weights): blocks must start at multiples of nr to read
+  // one panel each, so a column tail is guarded rather than shifted.
+  int64_t n = staticExtent(type, type.rank() - 1);
+  Var pn("pn"), nIn("n_in");
+  bool panels = t.packed && t.panel > 0;
+  auto colTail = n % t.nr == 0 ? Halide::TailStrategy::ShiftInwards : Halide::TailStrategy::GuardWithIf;
   auto tile = [&](Halide::Stage s, Halide::TailStrategy rowTail) {
-    s.split(v[0], no, ni, t.nr, Halide::TailStrategy::ShiftInwards);
+    if (panels)
+      s.split(v[0], pn, nIn, t.panel * t.nr, colTail).split(nIn, no, ni, t.nr, colTail);
+    else
+      s.split(v[0], no, ni, t.nr, t.packed ? colTail : Halide::TailStrategy::ShiftInwards);
     if (hasRows) {
-      s.split(m, mo, mi, t.mr, rowTail).reorder(ni, mi, no, mo);
+      s.split(m, mo, mi, t.mr, rowTail);
       // Row tiles and the remaining (outer) row dims: one parallel loop.
       Var tiles = mo;
       for (size_t i = fused; i < dims.size(); ++i) {
@@ -137,7 +212,11 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
         s.fuse(tiles, v[dims[i]], f);
         tiles = f;
       }
+      if (panels) s.reorder(ni, mi, no, tiles, pn);
+      else s.reorder(ni, mi, no, tiles);
       s.parallel(tiles);
+    } else if (panels) {
+      s.reorder(ni, no, pn);
     }
     s.vectorize(ni, t.v);
   };

@@ -1,26 +1,52 @@
 // The register-blocked matrix product shared by Linear and SwiGLU: the
 // operand rows are flattened (all axes but the last form one row index), and
 // an accumulator tile of nr columns x mr rows stays in registers while the
-// contraction runs over K.
+// contraction runs over K. Constant weights are packed at compile time into
+// column panels [N/nr][K][nr] (PackedOperand), so a register block streams
+// its K x nr weights contiguously, and the columns are swept in L2-sized
+// panels, each reused by every row tile before the next one is read.
 #pragma once
 
 #include "KernelUtil.h"
 
 namespace etac::codegen::kernels {
 
+// The tunable constants of a matrix product, chosen by matmulTiles.
 struct Tiles {
   int nr = 8;  // output columns per register block (a multiple of v unless N is smaller)
   int v = 8;   // vector width used on the columns
   int mr = 4;  // output rows per register block
+  // Register blocks per column panel (packed weights only): all row tiles
+  // sweep one panel of panel*nr columns (its K x panel*nr weights sized to
+  // stay in L2) before the next; 0 = one panel of all columns.
+  int panel = 0;
+  bool packed = false;  // the blocks read packed panels (set by the kernel writer)
 };
 
 // The number of rows of a value of type `type` (all axes but the last), or
 // -1 when one of them is dynamic.
 int64_t staticRows(const TensorType &type);
 
-// Tile sizes for N output columns and `rows` rows (-1 = dynamic) on the
-// target: as many accumulators as the family's vector registers allow.
-Tiles matmulTiles(int64_t n, int64_t rows, TargetFamily f, int vec);
+// Tile sizes for a [rows, K] x [K, N] product (rows -1 = dynamic) on the
+// target: as many accumulators as the family's vector registers allow, and
+// column panels of at most half the family's L2 (assumed per core: 2 MiB on
+// AVX-512 server parts, 1 MiB on AVX2 and NEON).
+Tiles matmulTiles(int64_t n, int64_t rows, int64_t k, TargetFamily f, int vec);
+
+// Replaces operand i of `b` (a constant [K, N] matrix) by its column panels:
+// a parameter of Halide dims (j: nr, k: K, p: ceil(N/nr)), zero past column
+// N, registered as a PackedOperand that packs the constant.
+ImageParam packedPanels(Builder &b, size_t i, int nr);
+
+// The panel view of an unpacked [K, N] operand, for weights that are not
+// constants: wp(j, k, p) = w(p*nr + j, k), columns past N clamped.
+Func panelView(const ImageParam &w, int64_t n, int nr, const std::string &name);
+
+// acc(j, p, m) = bias(p*nr + j) (or 0) + sum_k a(k, m) * wp(j, k, p): the
+// register block over packed panels, evaluated once per output block at `at`
+// (one panel p, mr rows). `bias` must accept columns up to a multiple of nr.
+Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, const Func &bias, const Tiles &t,
+                 const Halide::LoopLevel &at);
 
 // acc(n, m) = bias(n) (or 0) + sum_k a(k, m) * w(n, k), scheduled as one
 // register block per evaluation at `at` (k outermost, rows unrolled,
@@ -40,7 +66,8 @@ Expr flatRow(const std::vector<Var> &v, const ImageParam &x, const TensorType &t
 // Schedules out(n, rows...) = acc(n, flatRow(...)) of IR type `type` (x:
 // the operand whose extents give the rows): tiled nr x mr, columns
 // vectorised, row tiles in parallel; a dynamic row count gets the tiled
-// schedule specialised for at least mr rows.
+// schedule specialised for at least mr rows. With t.panel > 0 the columns
+// are split into panels outside the (parallel) row tiles.
 struct RowLoops {
   Halide::LoopLevel block;    // one nr x mr output block
   Halide::LoopLevel rowTile;  // one tile of mr rows, all columns (root if there are no rows)

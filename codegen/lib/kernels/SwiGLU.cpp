@@ -1,8 +1,10 @@
-// SwiGLU(x, Wg, Wu, Wd) = Linear(SiLU(x Wg) * (x Wu), Wd), fused: per tile of
-// mr rows the hidden activations h[mr, F] are computed (gate and up register
-// blocks side by side, SiLU and the product applied as they leave the
-// registers) and consumed by the down-projection blocks of the same rows,
-// so the [rows, F] hidden tensor never goes to memory.
+// SwiGLU(x, Wg, Wu, Wd) = Linear(SiLU(x Wg) * (x Wu), Wd) as one kernel of two
+// cache-blocked matrix products: the hidden activations h[rows, F] (gate and
+// up register blocks side by side over the same rows, SiLU and the product
+// applied as they leave the registers), then the down projection from h.
+// Fusing per row tile instead would stream all three weight matrices from
+// memory once per tile of mr rows; h is rows x F floats, small next to them.
+// Constant weights are packed into column panels at compile time.
 #include "Kernels.h"
 #include "MatMul.h"
 
@@ -13,36 +15,58 @@ Kernel swiGluKernel(Builder &b) {
   int64_t k = staticExtent(b.inType(1), 0), f = staticExtent(b.inType(1), 1), n = staticExtent(b.inType(3), 1);
   if (k < 0 || f < 0 || n < 0) throw Error(b.op.describe() + ": the weight shapes must be static");
   int64_t rows = staticRows(xt);
-  Tiles tn = matmulTiles(n, rows, b.family(), b.vec()), th = matmulTiles(f, rows, b.family(), b.vec());
-  th.mr = tn.mr;  // h is made in the row tiles of the output
+  Tiles tn = matmulTiles(n, rows, f, b.family(), b.vec()), th = matmulTiles(f, rows, 2 * k, b.family(), b.vec());
+  bool packed = b.isConstant(1) && b.isConstant(2) && b.isConstant(3);
+  tn.packed = th.packed = packed;
 
-  Var kk("k"), nn("n"), m("m");
+  Var kk("k"), nn("n"), m("m"), j("j"), q("p");
   Func x = clampedRows(b.in(0), xt, "x_rows");
   Func wg("wg"), wu("wu"), wd("wd");
-  wg(nn, kk) = b.in(1)(nn, kk);
-  wu(nn, kk) = b.in(2)(nn, kk);
-  wd(nn, kk) = b.in(3)(nn, kk);
+  if (packed) {
+    ImageParam pg = packedPanels(b, 1, th.nr), pu = packedPanels(b, 2, th.nr), pd = packedPanels(b, 3, tn.nr);
+    wg(j, kk, q) = pg(j, kk, q);
+    wu(j, kk, q) = pu(j, kk, q);
+    wd(j, kk, q) = pd(j, kk, q);
+  } else {
+    wg = panelView(b.in(1), f, th.nr, "wg");
+    wu = panelView(b.in(2), f, th.nr, "wu");
+    wd = panelView(b.in(3), n, tn.nr, "wd");
+  }
   Halide::LoopLevel hTile, outTile;  // bound once the loops exist
-  Func gate = registerBlock("gate", x, wg, static_cast<int>(k), Func(), th, hTile);
-  Func up = registerBlock("up", x, wu, static_cast<int>(k), Func(), th, hTile);
+  Func gate = packedBlock("gate", x, wg, static_cast<int>(k), Func(), th, hTile);
+  Func up = packedBlock("up", x, wu, static_cast<int>(k), Func(), th, hTile);
   Func h("hidden");
-  Expr g = gate(nn, m);
-  h(nn, m) = g / (1.f + Halide::exp(-g)) * up(nn, m);
-  Func down = registerBlock("down", h, wd, static_cast<int>(f), Func(), tn, outTile);
+  Expr g = gate(nn % th.nr, nn / th.nr, m);
+  h(nn, m) = g / (1.f + Halide::exp(-g)) * up(nn % th.nr, nn / th.nr, m);
+  Func down = packedBlock("down", h, wd, static_cast<int>(f), Func(), tn, outTile);
 
   std::vector<Var> v = Builder::vars(xt.rank());
   Func out("swiglu");
-  out(Builder::exprs(v)) = down(v[0], flatRow(v, b.in(0), xt));
+  out(Builder::exprs(v)) = down(v[0] % tn.nr, v[0] / tn.nr, flatRow(v, b.in(0), xt));
   RowLoops loops = scheduleRowsOut(out, v, xt, tn, b.in(0));
   outTile.set(loops.block);
-  h.compute_at(loops.rowTile);
-  Var fo("fo"), fi("fi");
-  h.split(nn, fo, fi, th.nr, Halide::TailStrategy::ShiftInwards).reorder(fi, m, fo).vectorize(fi, th.v);
+
+  // h over all rows at once and all F columns, both rounded up to whole
+  // tiles (x clamps the rows past the end; the down blocks read only the
+  // first F columns), columns in L2 panels outside the parallel row tiles.
+  Var pn("pn"), fIn("f_in"), fo("fo"), fi("fi"), mo("mo"), mi("mi");
+  h.compute_root();
+  auto up_ = Halide::TailStrategy::RoundUp;
+  if (th.panel) h.split(nn, pn, fIn, th.panel * th.nr, up_).split(fIn, fo, fi, th.nr, up_);
+  else h.split(nn, fo, fi, th.nr, up_);
+  h.split(m, mo, mi, th.mr, Halide::TailStrategy::RoundUp);
+  if (th.panel) h.reorder(fi, mi, fo, mo, pn);
+  else h.reorder(fi, mi, fo, mo);
+  h.vectorize(fi, th.v).parallel(mo);
   hTile.set(Halide::LoopLevel(h, fo));
   b.output(out);
-  b.schedule = "fused: per " + std::to_string(tn.mr) + "-row tile, gate/up register blocks " + std::to_string(th.nr) +
-               "x" + std::to_string(th.mr) + " -> SiLU*up into an [mr, " + std::to_string(f) +
-               "] tile, down register blocks " + std::to_string(tn.nr) + "x" + std::to_string(tn.mr) +
+  auto blocks = [](const Tiles &t) { return std::to_string(t.nr) + "x" + std::to_string(t.mr); };
+  auto panelText = [](const Tiles &t) {
+    return t.panel ? ", L2 panels of " + std::to_string(t.panel * t.nr) + " columns" : std::string();
+  };
+  b.schedule = std::string(packed ? "weights packed in column panels; " : "weights in place; ") +
+               "h = SiLU(x Wg) * (x Wu) [rows, " + std::to_string(f) + "] with gate/up register blocks " +
+               blocks(th) + panelText(th) + ", then h Wd with register blocks " + blocks(tn) + panelText(tn) +
                "; row tiles parallel";
   return b.finish();
 }

@@ -13,6 +13,7 @@
 
 #include <Halide.h>
 
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -29,6 +30,18 @@ struct KernelOptions {
   Halide::Target target = Halide::get_host_target();
 };
 
+// A constant operand (a weight) that the kernel reads in a layout of its own,
+// e.g. column panels [N/nr][K][nr]: whoever binds the kernel's arguments
+// passes `pack(value)` for that operand instead of the value itself. The
+// compiler does it once, when it writes weights.bin, so packing costs
+// nothing at run time. Kernels pack only operands produced by Constant ops.
+struct PackedOperand {
+  size_t operand = 0;          // the op's operand index
+  std::vector<int64_t> shape;  // of the packed tensor, IR order (outermost first)
+  std::string layout;          // names the layout: a constant packed the same way is stored once
+  std::function<Tensor(const Tensor &)> pack;
+};
+
 struct Kernel {
   std::string key;    // dedupe key: op kind, static shapes, attributes, target family
   std::string opKind; // "Linear", ...
@@ -40,6 +53,7 @@ struct Kernel {
   std::vector<Halide::Argument> arguments;
   std::vector<Halide::ImageParam> params;  // the same inputs, for binding buffers when JIT-compiling
   std::string schedule;  // one line describing the schedule, for manifest.json
+  std::vector<PackedOperand> packed;  // operands to bind in the kernel's own layout
 };
 
 // The Halide kernel for `op`, or nullopt if the op has no kernel because the
