@@ -14,6 +14,9 @@ PACKAGES=(
   googletest libgtest-dev
   # scripts/fuzz.sh and scripts/test-asan.sh: clang with libFuzzer, ASan, UBSan
   clang-14 libclang-rt-14-dev
+  # tests/e2e/compile_cross.sh: etac compile --target arm-64-linux, built with
+  # the aarch64 cross compiler and run under qemu-aarch64 (qemu-user)
+  g++-aarch64-linux-gnu qemu-user
 )
 
 missing=()

@@ -52,6 +52,11 @@ set_tests_properties(compile_movement PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 add_test(NAME compile_tiny
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_tiny.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-tiny)
 set_tests_properties(compile_tiny PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
+# Cross-compilation: tiny for arm-64-linux, built with aarch64-linux-gnu-g++
+# and run under qemu-aarch64, against the host build and PyTorch.
+add_test(NAME compile_cross
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_cross.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-cross)
+set_tests_properties(compile_cross PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 # The kernel calls of generated code, with a test kernel (Add) of its own.
 add_executable(compile_with_test_kernels codegen/CompileWithTestKernels.cpp)
 target_link_libraries(compile_with_test_kernels PRIVATE etac_codegen etac_ir)

@@ -33,6 +33,42 @@ std::string json(const std::string &s) {
   return r + "\"";
 }
 
+// The CMAKE_SYSTEM_PROCESSOR values of the architecture the kernels were
+// compiled for, and the GNU triple of its Debian cross compiler; empty for
+// architectures the package does not check.
+struct TargetArch {
+  std::string processorRegex, gnuTriple, qemu;
+};
+
+TargetArch targetArch(const std::string &halideTarget) {
+  if (halideTarget.rfind("arm-64-", 0) == 0) return {"^(aarch64|arm64|ARM64)$", "aarch64-linux-gnu", "qemu-aarch64"};
+  if (halideTarget.rfind("x86-64-", 0) == 0) return {"^(x86_64|AMD64|amd64)$", "", ""};
+  return {};
+}
+
+// A CMake toolchain file for Debian's cross compiler of the kernels' target,
+// so that `cmake -DCMAKE_TOOLCHAIN_FILE=OUT/cmake/TRIPLE.cmake` cross-builds
+// the library and runner on an x86 machine.
+void emitToolchain(const std::string &dir, const std::string &n, const TargetArch &arch) {
+  const std::string &t = arch.gnuTriple;
+  std::ostringstream os;
+  os << "# Cross-compiles " << n << " (kernels for " << t << ") with Debian's g++-" << t << ":\n"
+     << "#   cmake -S OUT -B OUT-build -DCMAKE_TOOLCHAIN_FILE=OUT/cmake/" << t << ".cmake\n"
+     << "# and runs the runner on this machine with qemu-user:\n"
+     << "#   " << arch.qemu << " -L /usr/" << t << " OUT-build/" << n << "_run ...\n"
+     << "set(CMAKE_SYSTEM_NAME Linux)\n"
+     << "set(CMAKE_SYSTEM_PROCESSOR " << t.substr(0, t.find('-')) << ")\n"
+     << "set(CMAKE_C_COMPILER " << t << "-gcc)\n"
+     << "set(CMAKE_CXX_COMPILER " << t << "-g++)\n"
+     << "set(CMAKE_FIND_ROOT_PATH /usr/" << t << ")\n"
+     << "set(CMAKE_FIND_ROOT_PATH_MODE_PROGRAM NEVER)\n"
+     << "set(CMAKE_FIND_ROOT_PATH_MODE_LIBRARY ONLY)\n"
+     << "set(CMAKE_FIND_ROOT_PATH_MODE_INCLUDE ONLY)\n"
+     << "set(CMAKE_FIND_ROOT_PATH_MODE_PACKAGE ONLY)\n"
+     << "set(CMAKE_CROSSCOMPILING_EMULATOR " << arch.qemu << " -L /usr/" << t << ")\n";
+  writeText(dir + "/cmake/" + t + ".cmake", os.str());
+}
+
 }  // namespace
 
 void emitRuntimeFiles(const std::string &dir) {
@@ -50,8 +86,21 @@ void emitCMake(const std::string &dir, const EmitInput &in) {
      << "#   add_subdirectory(OUT)                  -> targets " << n << ", " << n << "::" << n << ", " << n << "_run\n"
      << "#   cmake --install build --prefix P; find_package(" << n << ") -> " << n << "::" << n << "\n"
      << "cmake_minimum_required(VERSION 3.16)\nproject(" << n << " LANGUAGES CXX)\n\n"
-     << "find_package(Threads REQUIRED)\ninclude(GNUInstallDirs)\n\n"
-     << "set(" << n << "_objects\n";
+     << "find_package(Threads REQUIRED)\ninclude(GNUInstallDirs)\n\n";
+  TargetArch arch = targetArch(in.halideTarget);
+  if (!arch.processorRegex.empty()) {
+    // Without this, a build for the wrong architecture fails at link time
+    // with "file in wrong format" on every kernel object.
+    os << "# kernels/ holds objects for " << in.halideTarget << ".\n"
+       << "if(NOT CMAKE_SYSTEM_PROCESSOR MATCHES \"" << arch.processorRegex << "\")\n"
+       << "  message(FATAL_ERROR \"" << n << ": the kernels were compiled for " << in.halideTarget
+       << ", but this build is for ${CMAKE_SYSTEM_PROCESSOR}";
+    if (!arch.gnuTriple.empty())
+      os << "; cross-compile with -DCMAKE_TOOLCHAIN_FILE=${CMAKE_CURRENT_SOURCE_DIR}/cmake/" << arch.gnuTriple
+         << ".cmake";
+    os << "\")\nendif()\n\n";
+  }
+  os << "set(" << n << "_objects\n";
   for (const CompiledKernel &k : in.program.kernels) os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/" << k.fn << ".o\n";
   os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/halide_runtime.o)\n"
      << "set_source_files_properties(${" << n << "_objects} PROPERTIES EXTERNAL_OBJECT TRUE)\n"
@@ -78,6 +127,7 @@ void emitCMake(const std::string &dir, const EmitInput &in) {
   os << "install(EXPORT " << n << "Targets NAMESPACE " << n << ":: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/" << n << ")\n"
      << "install(FILES cmake/" << n << "Config.cmake DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/" << n << ")\n";
   writeText(dir + "/CMakeLists.txt", os.str());
+  if (!arch.gnuTriple.empty()) emitToolchain(dir, n, arch);
 
   std::ostringstream cfg;
   cfg << "# find_package(" << n << "): the imported target " << n << "::" << n << ".\n"
