@@ -31,6 +31,8 @@ export CXXFLAGS="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omi
 export LDFLAGS="-fsanitize=address,undefined"
 # The suite's Python scripts run etac as a subprocess; these reach it through
 # the environment. Leaks are reported too (LeakSanitizer, part of ASan).
+# Halide's own reference cycles are not leaks of ours (tests/lsan.supp).
+export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$repo/tests/lsan.supp:print_suppressions=0}
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=0:strict_string_checks=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
 ctest --test-dir "$build" --output-on-failure -j "$jobs"

@@ -103,8 +103,9 @@ int main() {
   if (movement_run(m, in, shapes, out, oshapes)) { std::printf("error: %s\n", movement_error(m)); return 1; }
   const float *emb = static_cast<const float *>(out[3]);
   std::printf("emb[0] = %g %g %g %g, pos has %lld\n", emb[0], emb[1], emb[2], emb[3], (long long)oshapes[1][0]);
+  bool ok = emb[0] == 10 && oshapes[1][0] == 2;  // read before destroy: outputs live in the arena
   movement_destroy(m);
-  return emb[0] == 10 && oshapes[1][0] == 2 ? 0 : 1;
+  return ok ? 0 : 1;
 }
 CPP
 cmake -S consumer -B consumer-build -G Ninja -DCMAKE_PREFIX_PATH="$work/prefix" >/dev/null
