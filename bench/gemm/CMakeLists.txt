@@ -1,0 +1,9 @@
+# The GEMM microbenchmark (bench/gemm.sh): not built by default, links
+# OpenBLAS (libopenblas0-pthread) through the netlib cblas.h.
+find_library(ETAC_OPENBLAS NAMES openblas libopenblas.so.0 PATHS /usr/lib/x86_64-linux-gnu/openblas-pthread
+             /usr/lib/x86_64-linux-gnu)
+add_executable(etac_gemm_bench EXCLUDE_FROM_ALL gemm_bench.cpp)
+target_link_libraries(etac_gemm_bench PRIVATE etac_codegen etac_ir)
+if(ETAC_OPENBLAS)
+  target_link_libraries(etac_gemm_bench PRIVATE ${ETAC_OPENBLAS})
+endif()

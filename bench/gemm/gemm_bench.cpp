@@ -1,0 +1,170 @@
+// etac's Linear kernel against OpenBLAS sgemm at given [M, K] x [K, N]
+// shapes: the kernel is made by the kernel library (makeKernel on a Linear
+// op whose weight is a Constant, so it is packed as in a compiled model),
+// JIT-compiled for the host, and timed like sgemm on the same data (row
+// major, C = A B, no bias), the two alternating. Prints ms and GFLOP/s of
+// both and their ratio, medians of --repeat runs after one warm-up (in
+// parentheses: the best run, steadier on a busy machine). Not a test;
+// bench/gemm.sh runs it.
+//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N ...
+// --dump DIR also writes each kernel's assembly and lowered statement
+// (DIR/linear_MxKxN.s, .stmt) to see the inner loop.
+#include <cblas.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "etac/codegen/Kernel.h"
+#include "etac/ir/Graph.h"
+#include "etac/ir/OpRegistry.h"
+
+extern "C" void openblas_set_num_threads(int);
+
+namespace {
+
+using namespace etac;
+
+struct Shape {
+  int64_t m, k, n;
+};
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+// Times f and g alternately (one warm-up each), so both see the same
+// machine load; returns their times in ms, sorted.
+template <typename F, typename G>
+std::pair<std::vector<double>, std::vector<double>> timeBoth(F &&f, G &&g, int repeat) {
+  f();  // warm-up: JIT, caches, thread pools
+  g();
+  std::vector<double> a, b;
+  auto ms = [](auto &&fn) {
+    auto t0 = std::chrono::steady_clock::now();
+    fn();
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  };
+  for (int r = 0; r < repeat; ++r) {
+    a.push_back(ms(f));
+    b.push_back(ms(g));
+  }
+  std::sort(a.begin(), a.end());
+  std::sort(b.begin(), b.end());
+  return {a, b};
+}
+
+Halide::Buffer<float> view(float *data, std::vector<int64_t> shape) {
+  std::vector<halide_dimension_t> dims;
+  int stride = 1;
+  for (size_t a = shape.size(); a-- > 0;) {
+    dims.push_back({0, static_cast<int32_t>(shape[a]), stride, 0});
+    stride *= static_cast<int>(shape[a]);
+  }
+  return Halide::Buffer<float>(data, static_cast<int>(dims.size()), dims.data());
+}
+
+std::string dumpDir;
+
+int run(const Shape &s, int repeat) {
+  std::mt19937 rng(42);
+  std::normal_distribution<float> nd(0.f, 1.f);
+  Tensor a(DType::F32, {s.m, s.k}), w(DType::F32, {s.k, s.n});
+  for (int64_t i = 0; i < a.numel(); ++i) a.data<float>()[i] = nd(rng);
+  for (int64_t i = 0; i < w.numel(); ++i) w.data<float>()[i] = nd(rng) / std::sqrt(float(s.k));
+
+  Graph g;
+  Value *x = g.addInput("x", a.type());
+  Value *wc = g.addOp("Constant", {}, {{"value", w}}, {{"w", w.type()}})->output();
+  Op *op = g.addOp("Linear", {x, wc}, {}, {{"y", TensorType::unranked(DType::F32)}});
+  op->output()->type = inferOpTypes(*op).at(0);
+  codegen::KernelOptions opts;
+  opts.target = Halide::get_jit_target_from_environment();
+  std::optional<codegen::Kernel> k = codegen::makeKernel(*op, opts);
+  if (!k) {
+    std::fprintf(stderr, "etac_gemm_bench: no Linear kernel\n");
+    return 1;
+  }
+  Tensor wp = w;
+  for (const codegen::PackedOperand &pk : k->packed)
+    if (pk.operand == 1) wp = pk.pack(w);
+  k->params.at(0).set(view(a.data<float>(), a.shape()));
+  k->params.at(1).set(view(wp.data<float>(), wp.shape()));
+  std::vector<float> ce(s.m * s.n), cb(s.m * s.n);
+  Halide::Buffer<float> out = view(ce.data(), {s.m, s.n});
+  if (!dumpDir.empty()) {
+    std::string base = dumpDir + "/linear_" + std::to_string(s.m) + "x" + std::to_string(s.k) + "x" + std::to_string(s.n);
+    k->pipeline.compile_to_assembly(base + ".s", k->arguments, "linear", opts.target);
+    k->pipeline.compile_to_lowered_stmt(base + ".stmt", k->arguments, Halide::Text, opts.target);
+  }
+  k->pipeline.compile_jit(opts.target);
+  auto [te, tb] = timeBoth([&] { k->pipeline.realize(Halide::Realization({out}), opts.target); },
+                           [&] {
+                             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
+                                         a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, cb.data(),
+                                         int(s.n));
+                           },
+                           repeat);
+  double etacMs = te[te.size() / 2], blasMs = tb[tb.size() / 2];
+  double err = 0, ref = 0;
+  for (size_t i = 0; i < ce.size(); ++i) err = std::max<double>(err, std::abs(ce[i] - cb[i])), ref = std::max<double>(ref, std::abs(cb[i]));
+  double gflop = 2.0 * double(s.m) * double(s.k) * double(s.n) / 1e9;
+  std::printf("| %lld | %lld | %lld | %.2f | %.1f (%.1f) | %.2f | %.1f (%.1f) | %.2f (%.2f) | %.1e |\n",
+              (long long)s.m, (long long)s.k, (long long)s.n, etacMs, gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs,
+              gflop / blasMs * 1e3, gflop / tb[0] * 1e3, blasMs / etacMs, tb[0] / te[0], err / std::max(ref, 1e-30));
+  std::fflush(stdout);
+  if (err > 1e-4 * std::max(ref, 1.0)) {
+    std::fprintf(stderr, "etac_gemm_bench: %lldx%lldx%lld: etac and OpenBLAS differ (max |diff| %g)\n",
+                 (long long)s.m, (long long)s.k, (long long)s.n, err);
+    return 1;
+  }
+  std::fprintf(stderr, "  %lldx%lldx%lld schedule: %s\n", (long long)s.m, (long long)s.k, (long long)s.n,
+               k->schedule.c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char **argv) {
+  int threads = 0, repeat = 10;
+  std::vector<Shape> shapes;
+  for (int i = 1; i < argc; ++i) {
+    std::string arg = argv[i];
+    if (arg == "--dump" && i + 1 < argc) {
+      dumpDir = argv[++i];
+      continue;
+    }
+    if ((arg == "--threads" || arg == "--repeat") && i + 1 < argc) {
+      (arg == "--threads" ? threads : repeat) = std::max(1, std::atoi(argv[++i]));
+      continue;
+    }
+    Shape s{};
+    if (std::sscanf(arg.c_str(), "%ld,%ld,%ld", &s.m, &s.k, &s.n) != 3 || s.m < 1 || s.k < 1 || s.n < 1) {
+      std::fprintf(stderr, "etac_gemm_bench: '%s' is not M,K,N (usage: etac_gemm_bench [--threads T] [--repeat N] "
+                           "[--dump DIR] M,K,N ...)\n", arg.c_str());
+      return 2;
+    }
+    shapes.push_back(s);
+  }
+  if (shapes.empty()) {
+    std::fprintf(stderr, "usage: etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N ...\n");
+    return 2;
+  }
+  if (threads > 0) {
+    // Halide's JIT thread pool reads HL_NUM_THREADS when it starts.
+    setenv("HL_NUM_THREADS", std::to_string(threads).c_str(), 1);
+    openblas_set_num_threads(threads);
+  }
+  std::printf("| M | K | N | etac ms | etac GFLOP/s (best) | OpenBLAS ms | OpenBLAS GFLOP/s (best) | etac / OpenBLAS "
+              "(best) | max rel diff |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  for (const Shape &s : shapes)
+    if (int rc = run(s, repeat)) return rc;
+  return 0;
+}
