@@ -77,11 +77,21 @@ Kernel attentionKernel(Builder &b) {
     if (causal) rj.where(rj <= i);
     return rj;
   };
-  RDom rm = keys("rm"), rl = keys("rl"), ro = keys("ro");
+  RDom rm = keys("rm"), rl = keys("rl");
+  // PV runs the keys outside a tile's queries (one v vector feeds all of
+  // them), so a causal bound can only be the tile's last query; the keys
+  // past each query have p = 0.
+  // Short static sequences (the temporal attention has 3 frames) get tiles
+  // and key vectors no larger than they are.
+  int64_t slq = staticExtent(b.inType(0), 1), slk = staticExtent(b.inType(1), 1);
+  int tq = slq >= 1 && slq < kQueryTile ? static_cast<int>(slq) : kQueryTile;
+  RDom ro(0, lk, "ro");
+  if (causal) ro.where(ro <= (i / tq) * tq + (tq - 1));
   Func mx("row_max"), p("probs"), sum("row_sum"), o("pv");
   mx(i, h, bb) = Expr(-std::numeric_limits<float>::infinity());
   mx(i, h, bb) = Halide::max(mx(i, h, bb), s(rm, i, h, bb));
-  p(j, i, h, bb) = Halide::exp(s(j, i, h, bb) - mx(i, h, bb));
+  Expr prob = Halide::exp(s(j, i, h, bb) - mx(i, h, bb));
+  p(j, i, h, bb) = causal ? Halide::select(j <= i, prob, 0.f) : prob;
   sum(i, h, bb) = 0.f;
   sum(i, h, bb) += p(rl, i, h, bb);
   o(e, i, h, bb) = 0.f;
@@ -91,19 +101,19 @@ Kernel attentionKernel(Builder &b) {
 
   // Schedule: out loops (b, query tile) fused and parallel, then head, then
   // the tile's rows and the head's features (vectorised).
-  // Short static sequences (the temporal attention has 3 frames) get tiles
-  // and key vectors no larger than they are.
-  int64_t slq = staticExtent(b.inType(0), 1), slk = staticExtent(b.inType(1), 1);
-  int tq = slq >= 1 && slq < kQueryTile ? static_cast<int>(slq) : kQueryTile;
   int vec = slk >= 1 && slk < b.vec() ? static_cast<int>(slk) : b.vec(), ve = b.vec();
   while (ve > 1 && dv % ve) ve /= 2;
   Var hh("hh"), ev("ev"), io("io"), ii("ii"), t("t");
   out.split(c, hh, ev, dv).split(i, io, ii, tq, Halide::TailStrategy::GuardWithIf);
   out.reorder(ev, ii, hh, io, bb).fuse(io, bb, t).parallel(t).vectorize(ev, ve);
   qr.compute_at(out, hh);
-  // Row max and row sum as lane-wise partials over vectors of keys.
+  // Row max and row sum as lane-wise partials over vectors of keys. Not
+  // when causal: split keys hide the bound j <= i from bounds inference, and
+  // the score strip would then run over all keys instead of stopping at the
+  // tile's last query (twice the work of the strip).
   for (auto [f, rk] : {std::pair{mx, rm}, std::pair{sum, rl}}) {
     f.compute_at(out, hh);
+    if (causal) continue;
     Halide::RVar ko("ko"), ki("ki");
     Var u("u");
     Func partial = f.update().split(rk.x, ko, ki, vec).rfactor(ki, u);
@@ -112,8 +122,21 @@ Kernel attentionKernel(Builder &b) {
   }
   p.compute_at(out, hh).vectorize(j, vec);
   o.compute_at(out, hh).vectorize(e, ve);
-  // Keys inside rows, so the causal predicate becomes the key loop bound.
-  o.update().reorder(e, ro, i).vectorize(e, ve);
+  // The PV block: per key one or two vectors of v times the tile's queries
+  // (accumulators in registers), keys outside the queries, feature chunks
+  // outermost.
+  {
+    Var eo("eo"), ei("ei"), ev2("ev2"), evi("evi"), ot("ot"), ou("ou");
+    int chunk = dv % (2 * ve) == 0 ? 2 * ve : ve;
+    o.update()
+        .split(e, eo, ei, chunk)
+        .split(ei, ev2, evi, ve)
+        .split(i, ot, ou, tq)
+        .reorder(evi, ev2, ou, ro, ot, eo)
+        .vectorize(evi)
+        .unroll(ev2)
+        .unroll(ou);
+  }
   // The score block: vec keys x T queries in registers, head dim outermost.
   Var jo("jo"), ji("ji"), it("it"), iu("iu");
   dot.compute_at(out, hh).vectorize(j, vec);
