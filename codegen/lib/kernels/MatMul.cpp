@@ -185,8 +185,6 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
     ++fused;
   }
   bool hasRows = !dims.empty();
-  Var par = mo;
-  for (size_t i = fused; i < dims.size(); ++i) par = Var("tiles" + std::to_string(i));
   // Row tiles shifted inwards keep every block exactly nr x mr, so the
   // accumulators have constant indices and live in registers. That needs at
   // least mr rows: static shapes have them (mr is capped by the row count,
@@ -212,9 +210,15 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
         s.fuse(tiles, v[dims[i]], f);
         tiles = f;
       }
-      if (panels) s.reorder(ni, mi, no, tiles, pn);
-      else s.reorder(ni, mi, no, tiles);
-      s.parallel(tiles);
+      if (panels) {
+        // (panel, row tile) as one parallel loop, panels outer: the workers
+        // take neighbouring tasks, so they share a panel at a time, and many
+        // cores have (row tiles x panels) tasks to balance, not row tiles only.
+        Var tp("tiles_panels");
+        s.reorder(ni, mi, no, tiles, pn).fuse(tiles, pn, tp).parallel(tp);
+      } else {
+        s.reorder(ni, mi, no, tiles).parallel(tiles);
+      }
     } else if (panels) {
       s.reorder(ni, no, pn);
     }
@@ -229,7 +233,6 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
   }
   RowLoops loops;
   loops.block = Halide::LoopLevel(out, no);
-  loops.rowTile = hasRows ? Halide::LoopLevel(out, par) : Halide::LoopLevel::root();
   return loops;
 }
 

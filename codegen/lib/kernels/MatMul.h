@@ -66,11 +66,11 @@ Expr flatRow(const std::vector<Var> &v, const ImageParam &x, const TensorType &t
 // Schedules out(n, rows...) = acc(n, flatRow(...)) of IR type `type` (x:
 // the operand whose extents give the rows): tiled nr x mr, columns
 // vectorised, row tiles in parallel; a dynamic row count gets the tiled
-// schedule specialised for at least mr rows. With t.panel > 0 the columns
-// are split into panels outside the (parallel) row tiles.
+// schedule specialised for at least mr rows. With packed panels the columns
+// are split into panels outside the row tiles, and (panel, row tile) is the
+// parallel loop.
 struct RowLoops {
-  Halide::LoopLevel block;    // one nr x mr output block
-  Halide::LoopLevel rowTile;  // one tile of mr rows, all columns (root if there are no rows)
+  Halide::LoopLevel block;  // one nr x mr output block
 };
 RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,
                          const ImageParam &x);

@@ -55,9 +55,13 @@ Kernel swiGluKernel(Builder &b) {
   if (th.panel) h.split(nn, pn, fIn, th.panel * th.nr, up_).split(fIn, fo, fi, th.nr, up_);
   else h.split(nn, fo, fi, th.nr, up_);
   h.split(m, mo, mi, th.mr, Halide::TailStrategy::RoundUp);
-  if (th.panel) h.reorder(fi, mi, fo, mo, pn);
-  else h.reorder(fi, mi, fo, mo);
-  h.vectorize(fi, th.v).parallel(mo);
+  h.vectorize(fi, th.v);
+  if (th.panel) {
+    Var tp("tiles_panels");
+    h.reorder(fi, mi, fo, mo, pn).fuse(mo, pn, tp).parallel(tp);
+  } else {
+    h.reorder(fi, mi, fo, mo).parallel(mo);
+  }
   hTile.set(Halide::LoopLevel(h, fo));
   b.output(out);
   auto blocks = [](const Tiles &t) { return std::to_string(t.nr) + "x" + std::to_string(t.mr); };
