@@ -117,7 +117,7 @@ std::string profileMethods() {
   }
   char head[256];
   std::snprintf(head, sizeof head,
-                "profile: %lld runs, %.3f ms per run in the %d steps; %.3f GFLOP per run counted (%.1f GFLOP/s over "
+                "profile: %lld runs, %.3f ms per run in the %d steps; %.6g GFLOP per run counted (%.1f GFLOP/s over "
                 "the steps the cost model knows, %.1f GFLOP/s over the whole run)\n",
                 d.runs, total, kProfNumSteps, totalFlops / 1e9, knownMs > 0 ? totalFlops / knownMs / 1e6 : 0.0,
                 total > 0 ? totalFlops / total / 1e6 : 0.0);

@@ -3,7 +3,7 @@
 // the kernel half of the generated code (halide_buffer_t set-up, argument
 // order, deduplication by key, the prebuilt objects in OUT's CMake project)
 // is tested independently of the kernel library.
-// usage: compile_with_test_kernels MODEL.etair OUT NAME
+// usage: compile_with_test_kernels MODEL.etair OUT NAME [--profile]
 #include <Halide.h>
 
 #include <iostream>
@@ -38,8 +38,8 @@ std::optional<codegen::Kernel> testKernel(const Op &op, const codegen::KernelOpt
 }  // namespace
 
 int main(int argc, char **argv) {
-  if (argc != 4) {
-    std::cerr << "usage: compile_with_test_kernels MODEL.etair OUT NAME\n";
+  if (argc != 4 && !(argc == 5 && std::string(argv[4]) == "--profile")) {
+    std::cerr << "usage: compile_with_test_kernels MODEL.etair OUT NAME [--profile]\n";
     return 1;
   }
   try {
@@ -49,6 +49,7 @@ int main(int argc, char **argv) {
     o.name = argv[3];
     o.source = argv[1];
     o.kernels = testKernel;
+    o.profile = argc == 5;
     codegen::CompileSummary s = codegen::compileModel(*g, argv[2], o);
     std::cerr << s.kernels << " kernels, " << s.kernelCalls << " kernel calls, " << s.fallbackCalls
               << " fallback calls\n";
