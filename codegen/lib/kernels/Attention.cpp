@@ -14,7 +14,21 @@ namespace etac::codegen::kernels {
 
 namespace {
 
-constexpr int kQueryTile = 8;
+// The tunable constants of the kernel, chosen by attentionTiles.
+struct AttentionTiles {
+  int queries = 8;    // query tile: the score strip's rows, parallel with the batch
+  int pvVectors = 2;  // v vectors per key in the PV block (accumulators: queries x pvVectors)
+};
+
+// On AVX-512 a 16-query tile reads each key vector for twice the queries
+// (about 9 % faster on bench's LLM attention than 8, measured in CPU time;
+// its 32 PV accumulators spill a little but still win); AVX2's 16 vector
+// registers keep the 8-query tile.
+AttentionTiles attentionTiles(TargetFamily f) {
+  AttentionTiles t;
+  if (f == TargetFamily::X86Avx512) t.queries = 16;
+  return t;
+}
 
 // Rows read at or past `n` are clamped: tiles are rounded up, values past
 // the end are computed and thrown away.
@@ -84,7 +98,8 @@ Kernel attentionKernel(Builder &b) {
   // Short static sequences (the temporal attention has 3 frames) get tiles
   // and key vectors no larger than they are.
   int64_t slq = staticExtent(b.inType(0), 1), slk = staticExtent(b.inType(1), 1);
-  int tq = slq >= 1 && slq < kQueryTile ? static_cast<int>(slq) : kQueryTile;
+  AttentionTiles tiles = attentionTiles(b.family());
+  int tq = slq >= 1 && slq < tiles.queries ? static_cast<int>(slq) : tiles.queries;
   RDom ro(0, lk, "ro");
   if (causal) ro.where(ro <= (i / tq) * tq + (tq - 1));
   Func mx("row_max"), p("probs"), sum("row_sum"), o("pv");
@@ -127,7 +142,7 @@ Kernel attentionKernel(Builder &b) {
   // outermost.
   {
     Var eo("eo"), ei("ei"), ev2("ev2"), evi("evi"), ot("ot"), ou("ou");
-    int chunk = dv % (2 * ve) == 0 ? 2 * ve : ve;
+    int chunk = dv % (tiles.pvVectors * ve) == 0 ? tiles.pvVectors * ve : ve;
     o.update()
         .split(e, eo, ei, chunk)
         .split(ei, ev2, evi, ve)
