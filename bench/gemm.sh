@@ -4,7 +4,7 @@
 # Linear shapes of the `bench` model, with the machine's peak GFLOP/s and,
 # given the model and its measured latency, the whole model's GFLOP/s.
 # Not a test: run it on a quiet machine.
-# usage: bench/gemm.sh [--threads K] [--repeat N] [--shapes "M,K,N M,K,N ..."]
+# usage: bench/gemm.sh [--threads K] [--repeat N] [--shapes "M,K,N swiglu:M,K,F ..."]
 #                      [--model MODEL.onnx --model-ms MS [--dim text_len=64]]
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -14,8 +14,10 @@ threads=$(nproc) repeat=10 model="" model_ms="" dims=()
 # keys in manifest.json): the ViT over 18 images x 256 patches (q/k/v/out,
 # MLP up, MLP down; the TFM over 1536 x 3 frames has the same shapes), the
 # adapter over 384 visual tokens, the LLM over 448 tokens (q/k/v/o; SwiGLU's
-# gate and up, and down, are the same products inside one kernel).
-shapes="4608,256,256 4608,256,1024 4608,1024,256 384,1024,1024 448,1024,1024 448,1024,2816 448,2816,1024"
+# gate and up, and down, are the same products inside one kernel; the last
+# shape times that whole kernel against three sgemm and the SiLU product).
+shapes="4608,256,256 4608,256,1024 4608,1024,256 384,1024,1024 448,1024,1024 448,1024,2816 448,2816,1024
+        swiglu:448,1024,2816"
 while [ $# -gt 0 ]; do
   case $1 in
     --threads) threads=$2; shift 2 ;;

@@ -6,7 +6,9 @@
 // both and their ratio, medians of --repeat runs after one warm-up (in
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
-//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N ...
+//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N|swiglu:M,K,F ...
+// swiglu:M,K,F times the SwiGLU kernel (x[M,K], gate and up [K,F], down
+// [F,K]; 6 M K F FLOPs) against two sgemm, SiLU(gate) * up, and one sgemm.
 // --dump DIR also writes each kernel's assembly and lowered statement
 // (DIR/linear_MxKxN.s, .stmt) to see the inner loop.
 #include <cblas.h>
@@ -33,6 +35,7 @@ using namespace etac;
 
 struct Shape {
   int64_t m, k, n;
+  bool swiglu = false;  // SwiGLU(x[m,k], Wg, Wu [k,n], Wd [n,k]): the fused kernel vs three sgemm
 };
 
 double median(std::vector<double> v) {
@@ -80,10 +83,20 @@ int run(const Shape &s, int repeat) {
   for (int64_t i = 0; i < a.numel(); ++i) a.data<float>()[i] = nd(rng);
   for (int64_t i = 0; i < w.numel(); ++i) w.data<float>()[i] = nd(rng) / std::sqrt(float(s.k));
 
+  // SwiGLU: w is Wg, wu Wu, wd Wd (back to k columns).
+  Tensor wu(DType::F32, {s.k, s.n}), wd(DType::F32, {s.n, s.k});
+  if (s.swiglu) {
+    for (int64_t i = 0; i < wu.numel(); ++i) wu.data<float>()[i] = nd(rng) / std::sqrt(float(s.k));
+    for (int64_t i = 0; i < wd.numel(); ++i) wd.data<float>()[i] = nd(rng) / std::sqrt(float(s.n));
+  }
+  int64_t cols = s.swiglu ? s.k : s.n;
   Graph g;
-  Value *x = g.addInput("x", a.type());
-  Value *wc = g.addOp("Constant", {}, {{"value", w}}, {{"w", w.type()}})->output();
-  Op *op = g.addOp("Linear", {x, wc}, {}, {{"y", TensorType::unranked(DType::F32)}});
+  std::vector<Value *> operands = {g.addInput("x", a.type())};
+  std::vector<Tensor *> values = {&a, &w};
+  if (s.swiglu) values = {&a, &w, &wu, &wd};
+  for (size_t i = 1; i < values.size(); ++i)
+    operands.push_back(g.addOp("Constant", {}, {{"value", *values[i]}}, {{"w" + std::to_string(i), values[i]->type()}})->output());
+  Op *op = g.addOp(s.swiglu ? "SwiGLU" : "Linear", operands, {}, {{"y", TensorType::unranked(DType::F32)}});
   op->output()->type = inferOpTypes(*op).at(0);
   codegen::KernelOptions opts;
   opts.target = Halide::get_jit_target_from_environment();
@@ -92,13 +105,17 @@ int run(const Shape &s, int repeat) {
     std::fprintf(stderr, "etac_gemm_bench: no Linear kernel\n");
     return 1;
   }
-  Tensor wp = w;
-  for (const codegen::PackedOperand &pk : k->packed)
-    if (pk.operand == 1) wp = pk.pack(w);
-  k->params.at(0).set(view(a.data<float>(), a.shape()));
-  k->params.at(1).set(view(wp.data<float>(), wp.shape()));
-  std::vector<float> ce(s.m * s.n), cb(s.m * s.n);
-  Halide::Buffer<float> out = view(ce.data(), {s.m, s.n});
+  // Weights bound as the compiler stores them: packed where the kernel says.
+  std::vector<Tensor> bound;
+  for (size_t i = 0; i < values.size(); ++i) {
+    bound.push_back(*values[i]);
+    for (const codegen::PackedOperand &pk : k->packed)
+      if (pk.operand == i) bound.back() = pk.pack(*values[i]);
+  }
+  for (size_t i = 0; i < bound.size(); ++i) k->params.at(i).set(view(bound[i].data<float>(), bound[i].shape()));
+  std::vector<float> ce(s.m * cols), cb(s.m * cols), gate, up;
+  if (s.swiglu) gate.resize(s.m * s.n), up.resize(s.m * s.n);
+  Halide::Buffer<float> out = view(ce.data(), {s.m, cols});
   if (!dumpDir.empty()) {
     std::string base = dumpDir + "/linear_" + std::to_string(s.m) + "x" + std::to_string(s.k) + "x" + std::to_string(s.n);
     k->pipeline.compile_to_assembly(base + ".s", k->arguments, "linear", opts.target);
@@ -107,17 +124,32 @@ int run(const Shape &s, int repeat) {
   k->pipeline.compile_jit(opts.target);
   auto [te, tb] = timeBoth([&] { k->pipeline.realize(Halide::Realization({out}), opts.target); },
                            [&] {
-                             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
-                                         a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, cb.data(),
+                             if (!s.swiglu) {
+                               cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k),
+                                           1.f, a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, cb.data(),
+                                           int(s.n));
+                               return;
+                             }
+                             // gate and up, SiLU(gate) * up in place, then down.
+                             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k),
+                                         1.f, a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, gate.data(),
                                          int(s.n));
+                             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k),
+                                         1.f, a.data<float>(), int(s.k), wu.data<float>(), int(s.n), 0.f, up.data(),
+                                         int(s.n));
+                             for (size_t i = 0; i < gate.size(); ++i)
+                               gate[i] = gate[i] / (1.f + std::exp(-gate[i])) * up[i];
+                             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.k), int(s.n),
+                                         1.f, gate.data(), int(s.n), wd.data<float>(), int(s.k), 0.f, cb.data(),
+                                         int(s.k));
                            },
                            repeat);
   double etacMs = te[te.size() / 2], blasMs = tb[tb.size() / 2];
   double err = 0, ref = 0;
   for (size_t i = 0; i < ce.size(); ++i) err = std::max<double>(err, std::abs(ce[i] - cb[i])), ref = std::max<double>(ref, std::abs(cb[i]));
-  double gflop = 2.0 * double(s.m) * double(s.k) * double(s.n) / 1e9;
-  std::printf("| %lld | %lld | %lld | %.2f | %.1f (%.1f) | %.2f | %.1f (%.1f) | %.2f (%.2f) | %.1e |\n",
-              (long long)s.m, (long long)s.k, (long long)s.n, etacMs, gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs,
+  double gflop = (s.swiglu ? 6.0 : 2.0) * double(s.m) * double(s.k) * double(s.n) / 1e9;
+  std::printf("| %s%lld | %lld | %lld | %.2f | %.1f (%.1f) | %.2f | %.1f (%.1f) | %.2f (%.2f) | %.1e |\n",
+              s.swiglu ? "SwiGLU " : "", (long long)s.m, (long long)s.k, (long long)s.n, etacMs, gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs,
               gflop / blasMs * 1e3, gflop / tb[0] * 1e3, blasMs / etacMs, tb[0] / te[0], err / std::max(ref, 1e-30));
   std::fflush(stdout);
   if (err > 1e-4 * std::max(ref, 1.0)) {
@@ -146,6 +178,8 @@ int main(int argc, char **argv) {
       continue;
     }
     Shape s{};
+    s.swiglu = arg.rfind("swiglu:", 0) == 0;
+    if (s.swiglu) arg = arg.substr(7);
     if (std::sscanf(arg.c_str(), "%ld,%ld,%ld", &s.m, &s.k, &s.n) != 3 || s.m < 1 || s.k < 1 || s.n < 1) {
       std::fprintf(stderr, "etac_gemm_bench: '%s' is not M,K,N (usage: etac_gemm_bench [--threads T] [--repeat N] "
                            "[--dump DIR] M,K,N ...)\n", arg.c_str());
