@@ -98,8 +98,20 @@ Kernel attentionKernel(Builder &b) {
   // Short static sequences (the temporal attention has 3 frames) get tiles
   // and key vectors no larger than they are.
   int64_t slq = staticExtent(b.inType(0), 1), slk = staticExtent(b.inType(1), 1);
+  // Knobs: "tq" (queries per tile; it bounds the causal PV loop, past each
+  // query p = 0, so it never changes the result), "pv" (v vectors per key in
+  // the PV block) and "kv" (keys per score-block vector) below. The softmax
+  // sum's lane-wise partials keep the native width: their count sets the
+  // summation order.
   AttentionTiles tiles = attentionTiles(b.family());
   int tq = slq >= 1 && slq < tiles.queries ? static_cast<int>(slq) : tiles.queries;
+  if (tq == tiles.queries) {
+    std::vector<int> sizes;
+    for (int c : {4, 8, 12, 16})
+      if (slq < 1 || c <= slq) sizes.push_back(c);
+    tq = b.knob("tq", tiles.queries, sizes);
+  }
+  tiles.pvVectors = b.knob("pv", tiles.pvVectors, {1, 2, 4});
   RDom ro(0, lk, "ro");
   if (causal) ro.where(ro <= (i / tq) * tq + (tq - 1));
   Func mx("row_max"), p("probs"), sum("row_sum"), o("pv");
@@ -114,9 +126,20 @@ Kernel attentionKernel(Builder &b) {
   Func out("attention");
   out(c, i, bb) = o(c % dv, i, c / dv, bb) / sum(i, c / dv, bb);
 
+  if (!b.manual()) {
+    b.output(out);
+    return b.finish();
+  }
   // Schedule: out loops (b, query tile) fused and parallel, then head, then
   // the tile's rows and the head's features (vectorised).
   int vec = slk >= 1 && slk < b.vec() ? static_cast<int>(slk) : b.vec(), ve = b.vec();
+  int kv = vec;
+  if (kv == b.vec()) {
+    std::vector<int> widths;
+    for (int c : {b.vec() / 2, b.vec(), 2 * b.vec()})
+      if (c >= 1 && (slk < 1 || c <= slk)) widths.push_back(c);
+    kv = b.knob("kv", vec, widths);
+  }
   while (ve > 1 && dv % ve) ve /= 2;
   Var hh("hh"), ev("ev"), io("io"), ii("ii"), t("t");
   out.split(c, hh, ev, dv).split(i, io, ii, tq, Halide::TailStrategy::GuardWithIf);
@@ -135,7 +158,7 @@ Kernel attentionKernel(Builder &b) {
     partial.compute_at(out, hh).reorder_storage(u, i, h, bb).vectorize(u);
     partial.update().vectorize(u);
   }
-  p.compute_at(out, hh).vectorize(j, vec);
+  p.compute_at(out, hh).vectorize(j, kv);
   o.compute_at(out, hh).vectorize(e, ve);
   // The PV block: per key one or two vectors of v times the tile's queries
   // (accumulators in registers), keys outside the queries, feature chunks
@@ -154,9 +177,9 @@ Kernel attentionKernel(Builder &b) {
   }
   // The score block: vec keys x T queries in registers, head dim outermost.
   Var jo("jo"), ji("ji"), it("it"), iu("iu");
-  dot.compute_at(out, hh).vectorize(j, vec);
+  dot.compute_at(out, hh).vectorize(j, kv);
   dot.update()
-      .split(j, jo, ji, vec)
+      .split(j, jo, ji, kv)
       .split(i, it, iu, tq)
       .reorder(ji, iu, r, jo, it)
       .vectorize(ji)
@@ -171,7 +194,7 @@ Kernel attentionKernel(Builder &b) {
   }
   b.output(out);
   b.schedule = std::string("fused flash-style: parallel over (batch, ") + std::to_string(tq) +
-               "-query tile), per head a " + std::to_string(vec) + "x" + std::to_string(tq) +
+               "-query tile), per head a " + std::to_string(kv) + "x" + std::to_string(tq) +
                " register-blocked score strip, softmax and PV in the tile" + (causal ? ", keys bounded by query" : "") +
                (rope ? ", RoPE on q per tile and on k once (transposed)" : "");
   return b.finish();

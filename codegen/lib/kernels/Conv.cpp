@@ -35,6 +35,10 @@ Kernel convKernel(Builder &b) {
   out(ox, oy, oc, n) = acc(oc, ox, oy, n);
 
   int vec = b.vec(), vw = m < vec ? static_cast<int>(m) : vec;
+  if (!b.manual()) {
+    b.output(out);
+    return b.finish();
+  }
   out.parallel(n);
   acc.compute_at(out, n).vectorize(oc, vw);
   Var oco("oco"), oci("oci");

@@ -79,7 +79,7 @@ std::optional<Kernel> elementwiseKernel(Builder &b) {
   } else {
     return std::nullopt;
   }
-  b.schedule = scheduleElementwise(out, v, o, b.vec());
+  b.schedule = scheduleElementwise(b, out, v, o);
   b.output(out);
   return b.finish();
 }

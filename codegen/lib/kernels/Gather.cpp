@@ -25,7 +25,7 @@ Kernel gatherKernel(Builder &b) {
   for (int64_t h = inner + 1; h < rd; ++h) di.push_back(v[h - 1 + q]);
   Func out("gather");
   out(Builder::exprs(v)) = b.in(0)(di);
-  b.schedule = scheduleElementwise(out, v, o, b.vec());
+  b.schedule = scheduleElementwise(b, out, v, o);
   b.output(out);
   return b.finish();
 }
@@ -34,7 +34,7 @@ Kernel positionsKernel(Builder &b) {
   Var i("x0");
   Func out("positions");
   out(i) = Halide::cast<int64_t>(i);
-  b.schedule = scheduleElementwise(out, {i}, b.outType(), b.vec());
+  b.schedule = scheduleElementwise(b, out, {i}, b.outType());
   b.output(out);
   return b.finish();
 }

@@ -2,6 +2,8 @@
 // pipeline (one family per file of this folder, declared in Kernels.h).
 #include "etac/codegen/Kernel.h"
 
+#include <iostream>
+
 #include "Kernels.h"
 
 namespace etac::codegen {
@@ -34,7 +36,9 @@ bool supportedTypes(const Op &op) {
 
 }  // namespace
 
-std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts) {
+namespace {
+
+std::optional<Kernel> buildKernel(const Op &op, const KernelOptions &opts) {
   using namespace kernels;
   if (isView(op) || op.kind == "Constant" || !supportedTypes(op)) return std::nullopt;
   const std::string &k = op.kind;
@@ -55,6 +59,30 @@ std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts) {
   if (k == "Gather") return gatherKernel(b);
   if (k == "Positions") return positionsKernel(b);
   return elementwiseKernel(b);
+}
+
+}  // namespace
+
+std::optional<Kernel> makeManualKernel(const Op &op, const KernelOptions &opts) {
+  KernelOptions manual = opts;
+  manual.manual = true;
+  return buildKernel(op, manual);
+}
+
+std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts) {
+  try {
+    return buildKernel(op, opts);
+  } catch (const Halide::Error &e) {
+    // Only the autoscheduler runs Halide's checks while building; a kernel
+    // writer's own Halide errors are bugs and stay errors.
+    if (opts.manual || (opts.autoscheduler.empty() && !opts.schedules)) throw;
+    std::optional<Kernel> k = makeManualKernel(op, opts);
+    std::string msg = e.what();
+    if (size_t nl = msg.find('\n'); nl != std::string::npos) msg = msg.substr(0, nl);
+    std::cerr << "etac: warning: the autoscheduler failed on kernel " << (k ? k->key : op.kind) << " (" << msg
+              << "); using its default schedule\n";
+    return k;
+  }
 }
 
 }  // namespace etac::codegen

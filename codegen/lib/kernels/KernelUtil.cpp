@@ -1,6 +1,12 @@
 // Shared pieces of the kernel writers; see KernelUtil.h.
 #include "KernelUtil.h"
 
+#include <algorithm>
+#include <iostream>
+#include <mutex>
+#include <set>
+#include <thread>
+
 #include "etac/ir/Error.h"
 #include "etac/ir/Printer.h"
 
@@ -44,43 +50,11 @@ void constrainDense(Halide::OutputImageParam p, const TensorType &t) {
     p.dim(h).set_stride(h == 0 ? Expr(1) : p.dim(h - 1).stride() * p.dim(h - 1).extent());
 }
 
-Builder::Builder(const Op &op, const KernelOptions &opts) : op(op), opts(opts) {
-  for (size_t i = 0; i < op.inputs.size(); ++i) {
-    const Value *v = op.input(i);
-    if (!v) {
-      params.emplace_back();
-      continue;
-    }
-    if (!v->type.ranked) throw Error(op.describe() + ": operand " + std::to_string(i) + " has no known rank");
-    ImageParam p(halideType(v->type.dtype), static_cast<int>(v->type.rank()), "in" + std::to_string(i));
-    constrainDense(p, v->type);
-    params.push_back(p);
-  }
-}
+namespace {
 
-bool Builder::isConstant(size_t i) const { return constantOperand(op, i) != nullptr; }
-
-std::vector<Var> Builder::vars(size_t rank) {
-  std::vector<Var> v;
-  for (size_t i = 0; i < rank; ++i) v.emplace_back("x" + std::to_string(i));
-  return v;
-}
-
-void Builder::output(Func f) {
-  const TensorType &t = outType(outputs.size());
-  constrainDense(f.output_buffer(), t);
-  outputs.push_back(f);
-}
-
-Kernel Builder::finish() {
-  if (outputs.size() != op.outputs.size())
-    throw Error(op.describe() + ": kernel defines " + std::to_string(outputs.size()) + " of " +
-                std::to_string(op.outputs.size()) + " results");
-  Kernel k;
-  k.opKind = op.kind;
-  k.schedule = schedule;
-  // Same op kind, types, attributes, baked-in constant operands and target
-  // family: same code.
+// Same op kind, types, attributes, baked-in constant operands, packed
+// layouts and target family: same code.
+std::string kernelKey(const Op &op, TargetFamily family, const std::vector<PackedOperand> &packed) {
   std::string key = op.kind + "(";
   for (size_t i = 0; i < op.inputs.size(); ++i) {
     key += i ? ", " : "";
@@ -97,14 +71,187 @@ Kernel Builder::finish() {
   for (const Value *v : op.outputs) key += " " + v->type.str();
   for (const auto &[name, a] : op.attrs) key += " " + name + "=" + printAttribute(a);
   static const char *families[] = {"avx2", "avx512", "neon", "generic"};
-  // A packed operand changes the arguments the kernel takes.
   for (const PackedOperand &pk : packed) key += " in" + std::to_string(pk.operand) + ":" + pk.layout;
-  key += std::string(" @") + families[static_cast<int>(family())];
-  k.key = key;
+  key += std::string(" @") + families[static_cast<int>(family)];
+  return key;
+}
+
+std::string joinInts(const std::vector<int> &v) {
+  std::string s;
+  for (int x : v) s += (s.empty() ? "" : ", ") + std::to_string(x);
+  return s;
+}
+
+}  // namespace
+
+std::vector<int> dividing(int64_t n, const std::vector<int> &values) {
+  std::vector<int> r;
+  for (int v : values)
+    if (v > 0 && n % v == 0) r.push_back(v);
+  return r;
+}
+
+Builder::Builder(const Op &op, const KernelOptions &opts) : op(op), opts(opts) {
+  for (size_t i = 0; i < op.inputs.size(); ++i) {
+    const Value *v = op.input(i);
+    if (!v) {
+      params.emplace_back();
+      continue;
+    }
+    if (!v->type.ranked) throw Error(op.describe() + ": operand " + std::to_string(i) + " has no known rank");
+    ImageParam p(halideType(v->type.dtype), static_cast<int>(v->type.rank()), "in" + std::to_string(i));
+    constrainDense(p, v->type);
+    params.push_back(p);
+  }
+  key = kernelKey(op, family(), {});
+  if (opts.schedules)
+    if (auto it = opts.schedules->kernels.find(key); it != opts.schedules->kernels.end()) tuned = &it->second;
+  if (!opts.manual) autoscheduler = tuned && !tuned->autoscheduler.empty() ? tuned->autoscheduler : opts.autoscheduler;
+}
+
+int Builder::knob(const std::string &name, int def, std::vector<int> candidates) {
+  candidates.push_back(def);
+  std::sort(candidates.begin(), candidates.end());
+  candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+  int value = def;
+  if (tuned)
+    if (auto it = tuned->knobs.find(name); it != tuned->knobs.end()) {
+      if (std::find(candidates.begin(), candidates.end(), it->second) == candidates.end())
+        throw Error(opts.schedules->path + ": kernel '" + key + "': knob '" + name + "' = " +
+                    std::to_string(it->second) + " is not one of its values (" + joinInts(candidates) + ")");
+      value = it->second;
+    }
+  for (const Knob &k : knobs)
+    if (k.name == name) throw Error(op.describe() + ": kernel reads knob '" + name + "' twice");
+  knobs.push_back({name, value, def, candidates});
+  return value;
+}
+
+bool Builder::isConstant(size_t i) const { return constantOperand(op, i) != nullptr; }
+
+std::vector<Var> Builder::vars(size_t rank) {
+  std::vector<Var> v;
+  for (size_t i = 0; i < rank; ++i) v.emplace_back("x" + std::to_string(i));
+  return v;
+}
+
+void Builder::output(Func f) {
+  const TensorType &t = outType(outputs.size());
+  constrainDense(f.output_buffer(), t);
+  outputs.push_back(f);
+}
+
+namespace {
+
+// Halide's registered names of the autoscheduler plugins, by etac's names.
+const char *halideAutoschedulerName(const std::string &name) {
+  if (name == "adams2019") return "Adams2019";
+  if (name == "mullapudi2016") return "Mullapudi2016";
+  if (name == "li2018") return "Li2018";
+  throw Error("unknown autoscheduler '" + name + "' (adams2019, mullapudi2016, li2018)");
+}
+
+// Loads the plugin once per process: from $ETAC_HALIDE_PLUGIN_DIR, else the
+// Debian package's folder, else by library name (the loader's search path).
+void loadAutoscheduler(const std::string &name) {
+  static std::mutex mu;
+  static std::set<std::string> loaded;
+  std::lock_guard<std::mutex> lock(mu);
+  if (loaded.count(name)) return;
+  std::string lib = "libautoschedule_" + name + ".so";
+  std::vector<std::string> tries;
+  if (const char *dir = std::getenv("ETAC_HALIDE_PLUGIN_DIR")) tries.push_back(std::string(dir) + "/" + lib);
+  tries.push_back("/usr/lib/x86_64-linux-gnu/halide14/" + lib);
+  tries.push_back("/usr/lib/aarch64-linux-gnu/halide14/" + lib);
+  std::string chosen = "autoschedule_" + name;
+  for (const std::string &t : tries)
+    if (FILE *f = std::fopen(t.c_str(), "rb")) {
+      std::fclose(f);
+      chosen = t;
+      break;
+    }
+  try {
+    Halide::load_plugin(chosen);
+  } catch (const Halide::Error &e) {
+    throw Error("cannot load the " + name + " autoscheduler (" + lib + "; set ETAC_HALIDE_PLUGIN_DIR): " + e.what());
+  }
+  loaded.insert(name);
+}
+
+// Estimates of a buffer of IR type `t`: min 0, extent at the estimate dims.
+Halide::Region estimates(const TensorType &t, const KernelOptions &opts) {
+  Halide::Region r;
+  for (size_t h = 0; h < t.rank(); ++h) {
+    const Dim &d = t.dims[hdim(t.rank(), h)];
+    int64_t e = 1;
+    if (d.isConstant()) {
+      e = d.value();
+    } else {
+      SymbolBindings b;
+      for (const auto &[sym, coeff] : d.terms()) {
+        auto it = opts.estimateDims.find(sym);
+        b[sym] = it != opts.estimateDims.end() ? it->second : kEstimateDim;
+      }
+      e = d.evaluate(b).value_or(kEstimateDim);
+    }
+    r.emplace_back(0, static_cast<int>(std::max<int64_t>(1, e)));
+  }
+  return r;
+}
+
+}  // namespace
+
+Kernel Builder::finish() {
+  if (outputs.size() != op.outputs.size())
+    throw Error(op.describe() + ": kernel defines " + std::to_string(outputs.size()) + " of " +
+                std::to_string(op.outputs.size()) + " results");
+  Kernel k;
+  k.opKind = op.kind;
+  k.schedule = schedule;
+  k.scheduleKey = key;
+  // A packed operand changes the arguments the kernel takes.
+  k.key = kernelKey(op, family(), packed);
   for (ImageParam &p : params)
     if (p.defined()) k.params.push_back(p), k.arguments.push_back(p);
   k.pipeline = Halide::Pipeline(outputs);
   k.packed = packed;
+  k.knobs = knobs;
+  if (tuned && autoscheduler.empty()) {
+    // A knob the entry sets but the kernel does not read is stale: say so
+    // rather than silently compiling something else than was tuned.
+    for (const auto &[name, value] : tuned->knobs) {
+      bool read = false;
+      for (const Knob &kn : knobs) read = read || kn.name == name;
+      if (!read) {
+        std::string names;
+        for (const Knob &kn : knobs) names += (names.empty() ? "" : ", ") + kn.name;
+        throw Error(opts.schedules->path + ": kernel '" + key + "' has no knob '" + name + "' (its knobs: " +
+                    (names.empty() ? std::string("none") : names) + ")");
+      }
+    }
+  }
+  k.tuned = tuned != nullptr;
+  if (!autoscheduler.empty()) {
+    const char *halideName = halideAutoschedulerName(autoscheduler);
+    loadAutoscheduler(autoscheduler);
+    for (size_t i = 0; i < params.size(); ++i) {
+      if (!params[i].defined()) continue;
+      Halide::Region r = estimates(inType(i), opts);
+      for (const PackedOperand &pk : packed)  // a packed layout: its own (static) shape
+        if (pk.operand == i) {
+          r.clear();
+          for (size_t d = pk.shape.size(); d-- > 0;) r.emplace_back(0, static_cast<int>(pk.shape[d]));
+        }
+      params[i].set_estimates(r);
+    }
+    for (size_t i = 0; i < outputs.size(); ++i) outputs[i].set_estimates(estimates(outType(i), opts));
+    int par = opts.parallelism > 0 ? opts.parallelism : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    // Parallelism, last-level cache, and the cost of a load vs. an op (Halide's default balance).
+    Halide::MachineParams machine(par, 16 * 1024 * 1024, 40);
+    k.pipeline.auto_schedule(halideName, opts.target, machine);
+    k.autoscheduler = autoscheduler;
+    k.schedule = autoscheduler + " autoscheduler";
+  }
   return k;
 }
 

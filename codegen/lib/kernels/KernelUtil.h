@@ -45,8 +45,20 @@ struct Builder {
   std::vector<Func> outputs;
   std::string schedule;
   std::vector<PackedOperand> packed;  // operands whose parameter reads a packed layout
+  std::string key;  // Kernel::scheduleKey, known before building (the database lookup)
+  std::vector<Knob> knobs;                  // read so far
+  const TunedSchedule *tuned = nullptr;     // the database entry for `key`, if any
+  std::string autoscheduler;                // non-empty: no hand-written schedule
 
   Builder(const Op &op, const KernelOptions &opts);
+  // The value of schedule knob `name`: the database's if it lists this
+  // kernel, else `def`. `candidates` are what tuning tries (`def` is added);
+  // a database value outside them is an error naming the file. A knob must
+  // only change the schedule, never the results.
+  int knob(const std::string &name, int def, std::vector<int> candidates);
+  // Whether the kernel writer schedules by hand (false: an autoscheduler
+  // will, which refuses partially scheduled pipelines).
+  bool manual() const { return autoscheduler.empty(); }
   // The parameter of operand i (must be present).
   ImageParam &in(size_t i) { return params.at(i); }
   bool has(size_t i) const { return op.input(i) != nullptr; }
@@ -64,6 +76,9 @@ struct Builder {
   // The finished kernel: constraints checked, key and arguments filled in.
   Kernel finish();
 };
+
+// The divisors of n among `values` (for unroll and split knobs that must divide).
+std::vector<int> dividing(int64_t n, const std::vector<int> &values);
 
 // Dense row-major constraints on a buffer of IR type `t`: min 0, static
 // extents fixed, stride of dim 0 one and every other the product below it.

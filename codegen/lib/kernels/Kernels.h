@@ -24,8 +24,9 @@ Kernel gatherKernel(Builder &b);        // Gather.cpp
 Kernel positionsKernel(Builder &b);     // Gather.cpp
 
 // The common schedule of an elementwise-shaped output: innermost dim
-// vectorised, the others fused and split into parallel chunks. Returns the
-// one-line description.
-std::string scheduleElementwise(Func out, const std::vector<Var> &v, const TensorType &t, int vec);
+// vectorised, the others fused and split into parallel chunks (knobs "vec":
+// lanes, "grain": elements per parallel task). Returns the one-line
+// description; schedules nothing when b is not manual.
+std::string scheduleElementwise(Builder &b, Func out, const std::vector<Var> &v, const TensorType &t);
 
 }  // namespace etac::codegen::kernels

@@ -19,7 +19,7 @@ Kernel transposeKernel(Builder &b) {
   for (size_t a = 0; a < r; ++a) idx[hdim(r, perm[a])] = v[hdim(r, a)];
   Func out("transpose");
   out(Builder::exprs(v)) = b.in(0)(idx);
-  b.schedule = scheduleElementwise(out, v, b.outType(), b.vec());
+  b.schedule = scheduleElementwise(b, out, v, b.outType());
   b.output(out);
   return b.finish();
 }
@@ -45,7 +45,7 @@ Kernel concatKernel(Builder &b) {
   for (size_t i = parts.size() - 1; i-- > 0;) value = Halide::select(parts[i].first, parts[i].second, value);
   Func out("concat");
   out(Builder::exprs(v)) = value;
-  b.schedule = scheduleElementwise(out, v, o, b.vec());
+  b.schedule = scheduleElementwise(b, out, v, o);
   b.output(out);
   return b.finish();
 }
@@ -81,7 +81,7 @@ std::optional<Kernel> sliceKernel(Builder &b) {
   }
   Func out("slice");
   out(Builder::exprs(v)) = b.in(0)(idx);
-  b.schedule = scheduleElementwise(out, v, b.outType(), b.vec());
+  b.schedule = scheduleElementwise(b, out, v, b.outType());
   b.output(out);
   return b.finish();
 }

@@ -12,7 +12,7 @@ Kernel linearKernel(Builder &b) {
   int64_t k = staticExtent(wt, 0), n = staticExtent(wt, 1);
   if (k < 0 || n < 0) throw Error(b.op.describe() + ": the weight shape must be static, got " + wt.str());
   int64_t rows = staticRows(xt);
-  Tiles t = matmulTiles(n, rows, k, b.family(), b.vec());
+  Tiles t = matmulTiles(b, "", n, rows, k, k);
   t.packed = b.isConstant(1);
 
   std::vector<Var> v = Builder::vars(xt.rank());
@@ -44,11 +44,11 @@ Kernel linearKernel(Builder &b) {
     out(Builder::exprs(v)) = acc(v[0], flatRow(v, b.in(0), xt));
     how = "weights in place, ";
   }
-  tile.set(scheduleRowsOut(out, v, xt, t, b.in(0)).block);
+  if (b.manual()) tile.set(scheduleRowsOut(out, v, xt, t, b.in(0)).block);
   b.output(out);
   b.schedule = how + "register block " + std::to_string(t.nr) + "x" + std::to_string(t.mr) + " (cols x rows), vector " +
-               std::to_string(t.v) + ", K=" + std::to_string(k) + (k % 4 == 0 ? " unrolled by 4" : "") +
-               ", row tiles parallel";
+               std::to_string(t.v) + ", K=" + std::to_string(k) +
+               (t.ku > 1 ? " unrolled by " + std::to_string(t.ku) : "") + ", row tiles parallel";
   return b.finish();
 }
 

@@ -13,34 +13,63 @@ int64_t staticRows(const TensorType &type) {
   return rows;
 }
 
-Tiles matmulTiles(int64_t n, int64_t rows, int64_t k, TargetFamily f, int vec) {
+Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows, int64_t k, int64_t panelK) {
   Tiles t;
+  t.scheduled = b.manual();
+  int vec = b.vec();
   // Accumulators = (nr / v) * mr, leaving registers for the w vectors and the
   // broadcast a: 16 ymm on AVX2 (12 acc), 32 zmm on AVX-512 (24), 32 q on NEON (24).
   int nvec = 2, mr = 4;
   int64_t l2 = 512 << 10;
-  switch (f) {
+  switch (b.family()) {
     case TargetFamily::X86Avx2: nvec = 2, mr = 6, l2 = 1 << 20; break;
     case TargetFamily::X86Avx512: nvec = 2, mr = 12, l2 = 2 << 20; break;
     case TargetFamily::Arm64Neon: nvec = 4, mr = 6, l2 = 1 << 20; break;
     case TargetFamily::Generic: nvec = 2, mr = 4; break;
   }
-  t.v = vec;
   if (n < vec) {
     t.v = static_cast<int>(n);
     t.nr = static_cast<int>(n);
   } else {
-    t.nr = vec * std::max<int64_t>(1, std::min<int64_t>(nvec, n / vec));
+    // Which knobs exist must not depend on another knob's value (a database
+    // sets them all): nvec's candidates count native vectors, and a wider
+    // vector (two registers per op, legal where N holds it) caps the count
+    // at what N holds.
+    t.v = n >= 2 * vec ? b.knob(prefix + "vec", vec, {vec, 2 * vec}) : vec;
+    int most = static_cast<int>(std::min<int64_t>(4, n / vec));
+    std::vector<int> counts;
+    for (int c = 1; c <= most; ++c) counts.push_back(c);
+    int def = std::max(1, std::min(nvec, most));
+    int count = counts.size() > 1 ? b.knob(prefix + "nvec", def, counts) : def;
+    t.nr = t.v * static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(count, n / t.v)));
   }
-  t.mr = rows >= 0 ? static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(mr, rows))) : mr;
+  {
+    int def = rows >= 0 ? static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(mr, rows))) : mr;
+    std::vector<int> sizes;
+    for (int c : {1, 2, 4, 6, 8, 12, 16})
+      if (rows < 0 || c <= rows) sizes.push_back(c);
+    t.mr = sizes.size() > 1 ? b.knob(prefix + "mr", def, sizes) : def;
+  }
+  std::vector<int> unrolls = dividing(k, {1, 2, 4, 8});
+  int ku = k % 4 == 0 ? 4 : 1;
+  t.ku = unrolls.size() > 1 ? b.knob(prefix + "ku", ku, unrolls) : ku;
   // Panels: the largest number of blocks dividing the block count whose
-  // weights fill at most half the L2 (the other half: the row tiles'
-  // operands and outputs passing through).
-  int64_t blocks = (n + t.nr - 1) / t.nr, fit = std::max<int64_t>(1, l2 / 2 / (k * t.nr * 4));
-  t.panel = 1;
-  for (int64_t d = 1; d <= blocks; ++d)
-    if (blocks % d == 0 && d <= fit) t.panel = static_cast<int>(d);
-  if (t.panel == blocks) t.panel = 0;  // everything fits: no panel loop
+  // weights fit the budget (default half the L2; the other half: the row
+  // tiles' operands and outputs passing through).
+  int64_t blocks = (n + t.nr - 1) / t.nr;
+  int budgetKib = static_cast<int>(l2 / 2 / 1024);
+  // Panels are used by packed Linear weights and by SwiGLU's products.
+  if (b.isConstant(1) || b.op.kind == "SwiGLU")
+    budgetKib = b.knob(prefix + "panel_kib", budgetKib, {0, 256, 512, 1024, 2048, 4096});
+  if (budgetKib == 0) {
+    t.panel = 0;
+  } else {
+    int64_t fit = std::max<int64_t>(1, int64_t(budgetKib) * 1024 / (panelK * t.nr * 4));
+    t.panel = 1;
+    for (int64_t d = 1; d <= blocks; ++d)
+      if (blocks % d == 0 && d <= fit) t.panel = static_cast<int>(d);
+    if (t.panel == blocks) t.panel = 0;  // everything fits: no panel loop
+  }
   return t;
 }
 
@@ -86,14 +115,15 @@ Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, 
   Func acc(name);
   acc(j, q, m) = bias.defined() ? bias(q * t.nr + j) : Expr(0.f);
   acc(j, q, m) += a(r, m) * wp(j, r, q);
+  if (!t.scheduled) return acc;
   // k outermost inside the block, the mr x nr accumulators unrolled into
   // registers: per k, nr/v vector loads of the panel and mr broadcasts.
   acc.compute_at(at).split(m, mo, mi, t.mr).split(j, jo, ji, t.v).reorder(ji, jo, mi, q, mo).vectorize(ji).unroll(jo).unroll(mi);
   Halide::Stage u = acc.update();
   u.split(m, mo, mi, t.mr).split(j, jo, ji, t.v);
-  if (k % 4 == 0) {
+  if (t.ku > 1 && k % t.ku == 0) {
     Halide::RVar ko("ko"), ki("ki");
-    u.split(r.x, ko, ki, 4).reorder(ji, jo, mi, ki, ko, q, mo).unroll(ki);
+    u.split(r.x, ko, ki, t.ku).reorder(ji, jo, mi, ki, ko, q, mo).unroll(ki);
   } else {
     u.reorder(ji, jo, mi, r.x, q, mo);
   }
@@ -108,12 +138,13 @@ Func registerBlock(const std::string &name, const Func &a, const Func &w, int k,
   Func acc(name);
   acc(n, m) = bias.defined() ? bias(n) : Expr(0.f);
   acc(n, m) += a(r, m) * w(n, r);
+  if (!t.scheduled) return acc;
   acc.compute_at(at).split(m, mo, mi, t.mr).split(n, no, ni, t.v).reorder(ni, no, mi, mo).vectorize(ni).unroll(no).unroll(mi);
   Halide::Stage u = acc.update();
   u.split(m, mo, mi, t.mr).split(n, no, ni, t.v);
-  if (k % 4 == 0) {
+  if (t.ku > 1 && k % t.ku == 0) {
     Halide::RVar ko("ko"), ki("ki");
-    u.split(r.x, ko, ki, 4).reorder(ni, no, mi, ki, ko, mo).unroll(ki);
+    u.split(r.x, ko, ki, t.ku).reorder(ni, no, mi, ki, ko, mo).unroll(ki);
   } else {
     u.reorder(ni, no, mi, r.x, mo);
   }

@@ -21,6 +21,8 @@ struct Tiles {
   // stay in L2) before the next; 0 = one panel of all columns.
   int panel = 0;
   bool packed = false;  // the blocks read packed panels (set by the kernel writer)
+  int ku = 1;             // the K loop unrolled by ku (divides K)
+  bool scheduled = true;  // false: leave the Funcs unscheduled for an autoscheduler
 };
 
 // The number of rows of a value of type `type` (all axes but the last), or
@@ -28,10 +30,14 @@ struct Tiles {
 int64_t staticRows(const TensorType &type);
 
 // Tile sizes for a [rows, K] x [K, N] product (rows -1 = dynamic) on the
-// target: as many accumulators as the family's vector registers allow, and
-// column panels of at most half the family's L2 (assumed per core: 2 MiB on
-// AVX-512 server parts, 1 MiB on AVX2 and NEON).
-Tiles matmulTiles(int64_t n, int64_t rows, int64_t k, TargetFamily f, int vec);
+// target: by default as many accumulators as the family's vector registers
+// allow, K unrolled by 4 where it divides, and column panels of at most half
+// the family's L2 (assumed per core: 2 MiB on AVX-512 server parts, 1 MiB on
+// AVX2 and NEON) of the panel's weights (`panelK` rows of them: 2K when two
+// products share the panel). Each is a knob of `b`, named prefix + "vec"
+// (lanes), "nvec" (native vectors per block row), "mr" (rows per block),
+// "ku" (K unroll) and "panel_kib" (the panel's weight budget; 0: one panel).
+Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows, int64_t k, int64_t panelK);
 
 // Replaces operand i of `b` (a constant [K, N] matrix) by its column panels:
 // a parameter of Halide dims (j: nr, k: K, p: ceil(N/nr)), zero past column

@@ -8,7 +8,8 @@ namespace etac::codegen::kernels {
 namespace {
 
 // sum_d g(d, rows...) over the last axis of D elements, as lane-wise partial
-// sums combined at the end; computed per row of `out` at `at`.
+// sums combined at the end; computed per row of `out` at `at`. vec = 0:
+// unscheduled (an autoscheduler schedules it; no rfactor).
 Func rowSum(const std::string &name, const std::function<Expr(Expr, const std::vector<Expr> &)> &g,
             size_t rank, int d, int vec, const Halide::LoopLevel &at) {
   std::vector<Var> v = Builder::vars(rank);
@@ -17,6 +18,7 @@ Func rowSum(const std::string &name, const std::function<Expr(Expr, const std::v
   Func s(name);
   s(rows) = 0.f;
   s(rows) += g(r, rows);
+  if (vec <= 0) return s;
   s.compute_at(at);
   if (d >= 2 * vec) {
     Halide::RVar ro("ro"), ri("ri");
@@ -29,8 +31,8 @@ Func rowSum(const std::string &name, const std::function<Expr(Expr, const std::v
 }
 
 // Fuses the row vars of out (all but v[0]) and splits them into parallel
-// chunks; returns the loop level of one row.
-Halide::LoopLevel scheduleRows(Func out, const std::vector<Var> &v, int d, int vec) {
+// chunks of about `grain` elements; returns the loop level of one row.
+Halide::LoopLevel scheduleRows(Func out, const std::vector<Var> &v, int d, int vec, int grain) {
   out.vectorize(v[0], std::min(vec, d));
   if (v.size() < 2) return Halide::LoopLevel::root();
   Var row = v[1];
@@ -40,9 +42,12 @@ Halide::LoopLevel scheduleRows(Func out, const std::vector<Var> &v, int d, int v
     row = f;
   }
   Var ro("ro"), ri("ri");
-  out.split(row, ro, ri, std::max(1, 8192 / d), Halide::TailStrategy::GuardWithIf).parallel(ro);
+  out.split(row, ro, ri, std::max(1, grain / d), Halide::TailStrategy::GuardWithIf).parallel(ro);
   return Halide::LoopLevel(out, ri);
 }
+
+// The parallel grain knob: elements of the rows one task normalises.
+int rowGrain(Builder &b) { return b.knob("grain", 8192, {2048, 8192, 32768}); }
 
 int lastDim(const Builder &b) {
   int64_t d = staticExtent(b.inType(0), b.inType(0).rank() - 1);
@@ -59,7 +64,7 @@ std::vector<Expr> withFirst(Expr e, const std::vector<Expr> &rest) {
 }  // namespace
 
 Kernel rmsNormKernel(Builder &b) {
-  int d = lastDim(b), vec = b.vec();
+  int d = lastDim(b), vec = b.manual() ? b.vec() : 0;
   size_t rank = b.inType(0).rank();
   float eps = static_cast<float>(b.op.getFloat("epsilon", 0.0));
   ImageParam x = b.in(0), w = b.in(1);
@@ -71,7 +76,7 @@ Kernel rmsNormKernel(Builder &b) {
                    rank, d, vec, at);
   Expr inv = 1.f / Halide::sqrt(sq(rows) / static_cast<float>(d) + eps);
   out(Builder::exprs(v)) = x(Builder::exprs(v)) * inv * w(v[0]);
-  at.set(scheduleRows(out, v, d, vec));
+  if (b.manual()) at.set(scheduleRows(out, v, d, vec, rowGrain(b)));
   b.output(out);
   b.schedule = "per row: vector partial sums of x^2 (rfactor " + std::to_string(vec) +
                "), then the scaled row vectorised; rows in parallel chunks";
@@ -84,7 +89,7 @@ Kernel layerNormKernel(Builder &b) {
   int64_t axis = b.op.getInt("axis", -1);
   if (axis != -1 && axis != static_cast<int64_t>(rank) - 1)
     throw Error(b.op.describe() + ": only the last axis is supported by the kernel");
-  int d = lastDim(b), vec = b.vec();
+  int d = lastDim(b), vec = b.manual() ? b.vec() : 0;
   float eps = static_cast<float>(b.op.getFloat("epsilon", 1e-5));
   ImageParam x = b.in(0);
   std::vector<Var> v = Builder::vars(rank);
@@ -111,8 +116,10 @@ Kernel layerNormKernel(Builder &b) {
   if (b.has(2)) y = y + lane(2, v[0]);
   Func out("layernorm");
   out(Builder::exprs(v)) = y;
-  at.set(scheduleRows(out, v, d, vec));
-  mean.compute_at(at);
+  if (b.manual()) {
+    at.set(scheduleRows(out, v, d, vec, rowGrain(b)));
+    mean.compute_at(at);
+  }
   b.output(out);
   b.schedule = "per row: mean and squared deviations as vector partial sums (rfactor " + std::to_string(vec) +
                "), then the normalised row vectorised; rows in parallel chunks";

@@ -63,8 +63,8 @@ std::optional<Kernel> reduceKernel(Builder &b) {
   }
   Func out("reduced");
   out(ve) = op.kind == "ReduceMean" ? acc(ve) / count : acc(ve);
-  b.schedule = scheduleElementwise(out, v, o, b.vec());
-  if (o.rank() > 0) {
+  b.schedule = scheduleElementwise(b, out, v, o);
+  if (o.rank() > 0 && b.manual()) {
     // Accumulate a vector of outputs at once, per vector of the output.
     int64_t inner = staticExtent(o, o.rank() - 1);
     int vw = inner >= 0 && inner < b.vec() ? static_cast<int>(std::max<int64_t>(inner, 1)) : b.vec();

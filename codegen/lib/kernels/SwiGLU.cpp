@@ -15,7 +15,8 @@ Kernel swiGluKernel(Builder &b) {
   int64_t k = staticExtent(b.inType(1), 0), f = staticExtent(b.inType(1), 1), n = staticExtent(b.inType(3), 1);
   if (k < 0 || f < 0 || n < 0) throw Error(b.op.describe() + ": the weight shapes must be static");
   int64_t rows = staticRows(xt);
-  Tiles tn = matmulTiles(n, rows, f, b.family(), b.vec()), th = matmulTiles(f, rows, 2 * k, b.family(), b.vec());
+  // The hidden product's knobs are h_*: its panels hold gate and up weights (2K rows).
+  Tiles tn = matmulTiles(b, "", n, rows, f, f), th = matmulTiles(b, "h_", f, rows, k, 2 * k);
   bool packed = b.isConstant(1) && b.isConstant(2) && b.isConstant(3);
   tn.packed = th.packed = packed;
 
@@ -43,6 +44,10 @@ Kernel swiGluKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(xt.rank());
   Func out("swiglu");
   out(Builder::exprs(v)) = down(v[0] % tn.nr, v[0] / tn.nr, flatRow(v, b.in(0), xt));
+  if (!b.manual()) {
+    b.output(out);
+    return b.finish();
+  }
   RowLoops loops = scheduleRowsOut(out, v, xt, tn, b.in(0));
   outTile.set(loops.block);
 

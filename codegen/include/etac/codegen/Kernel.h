@@ -14,6 +14,7 @@
 #include <Halide.h>
 
 #include <functional>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -26,8 +27,46 @@ namespace etac::codegen {
 enum class TargetFamily { X86Avx2, X86Avx512, Arm64Neon, Generic };
 TargetFamily targetFamily(const Halide::Target &t);
 
+// A schedule knob: a named integer a kernel writer reads through its Builder
+// (block sizes, vector widths, unroll factors, parallel grain). Knobs change
+// loop structure only, never the arithmetic: any candidate gives the same
+// results (CodegenKnobs in tests/unit/CodegenKernelsTest.cpp checks it).
+struct Knob {
+  std::string name;
+  int value = 0;                // the value the kernel was built with
+  int defaultValue = 0;         // the hand-written schedule's choice
+  std::vector<int> candidates;  // what `etac tune` tries (includes the default)
+};
+
+// What a schedule database (schedules.json, written by `etac tune`) says
+// about one kernel: knob values, or an autoscheduler to use instead.
+struct TunedSchedule {
+  std::map<std::string, int> knobs;
+  std::string autoscheduler;  // "" or adams2019 / mullapudi2016 / li2018
+  double defaultMs = -1, tunedMs = -1;  // what tuning measured, for the record
+};
+
+// Kernel key -> tuned schedule, for one target (Schedules.h reads the file).
+struct ScheduleDatabase {
+  std::string path;    // the file, for error messages
+  std::string target;  // the Halide target string it was tuned on
+  std::map<std::string, TunedSchedule> kernels;
+};
+
 struct KernelOptions {
   Halide::Target target = Halide::get_host_target();
+  // Tuned schedules by kernel key (null or absent key: the defaults).
+  const ScheduleDatabase *schedules = nullptr;
+  // Schedule every kernel with this Halide autoscheduler instead of by hand
+  // (adams2019, mullapudi2016, li2018); a kernel it fails on falls back to
+  // its default schedule with a warning on stderr.
+  std::string autoscheduler;
+  // Values of the dynamic dims the autoscheduler's estimates assume
+  // (absent symbols: kEstimateDim).
+  std::map<std::string, int64_t> estimateDims;
+  // Machine parallelism for the autoscheduler's cost model.
+  int parallelism = 0;  // 0: the host's hardware threads
+  bool manual = false;  // ignore autoschedulers (the fallback when one fails)
 };
 
 // A constant operand (a weight) that the kernel reads in a layout of its own,
@@ -42,8 +81,13 @@ struct PackedOperand {
   std::function<Tensor(const Tensor &)> pack;
 };
 
+constexpr int64_t kEstimateDim = 64;
+
 struct Kernel {
-  std::string key;    // dedupe key: op kind, static shapes, attributes, target family
+  std::string key;    // dedupe key: op kind, static shapes, attributes, packed layouts, target family
+  // What a schedule database lists the kernel by: the key without the packed
+  // layouts, which follow from knob values (the panel width is nr).
+  std::string scheduleKey;
   std::string opKind; // "Linear", ...
   // One output Func per result, in result order. The compiled function takes
   // `arguments` followed by one output buffer per result.
@@ -54,12 +98,21 @@ struct Kernel {
   std::vector<Halide::ImageParam> params;  // the same inputs, for binding buffers when JIT-compiling
   std::string schedule;  // one line describing the schedule, for manifest.json
   std::vector<PackedOperand> packed;  // operands to bind in the kernel's own layout
+  std::vector<Knob> knobs;     // the knobs the kernel read, with the values used
+  bool tuned = false;          // a schedule database entry set its knobs
+  std::string autoscheduler;   // the autoscheduler that scheduled it, if any
 };
 
 // The Halide kernel for `op`, or nullopt if the op has no kernel because the
 // generated code handles it without one (Reshape and other views, Constant)
-// or it is not supported yet (then lowering reports it by name).
+// or it is not supported yet (then lowering reports it by name). With an
+// autoscheduler, a kernel it fails on gets its default schedule and a
+// warning on stderr.
 std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts);
+
+// The same kernel with its hand-written schedule (for a kernel whose
+// autoscheduled pipeline fails to compile).
+std::optional<Kernel> makeManualKernel(const Op &op, const KernelOptions &opts);
 
 // Whether the op is a pure view of its first operand (no data moves).
 bool isView(const Op &op);
