@@ -37,3 +37,12 @@ add_library(etac_codegen STATIC ${ETAC_CODEGEN_SOURCES} ${_embedded_cpp})
 target_include_directories(etac_codegen PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                         PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 target_link_libraries(etac_codegen PUBLIC etac_passes etac_ir Halide::Halide PRIVATE etac_runtime)
+# The schedule database (ScheduleDatabase.cpp) is JSON read with LLVM's
+# parser, as passes/ does; the shared LLVM, which Halide links too.
+target_include_directories(etac_codegen SYSTEM PRIVATE ${LLVM_INCLUDE_DIRS})
+target_compile_definitions(etac_codegen PRIVATE ${LLVM_DEFINITIONS})
+target_link_libraries(etac_codegen PRIVATE LLVM)
+# As in passes/: clang 14 + libstdc++ 12 cannot compile LLVM 14's JSON.h as C++20.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 15)
+  set_source_files_properties(lib/ScheduleDatabase.cpp PROPERTIES COMPILE_OPTIONS -std=gnu++17)
+endif()

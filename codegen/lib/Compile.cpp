@@ -11,6 +11,7 @@
 
 #include "Emit.h"
 #include "etac/codegen/Codegen.h"
+#include "etac/codegen/Tune.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/Outline.h"
 
@@ -20,13 +21,7 @@ namespace etac::codegen {
 
 namespace {
 
-Halide::Target parseTarget(const std::string &s) {
-  if (s == "host") return Halide::get_host_target();
-  check(Halide::Target::validate_target_string(s), "--target '", s,
-        "' is not a target (host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux, or any Halide "
-        "target string)");
-  return Halide::Target(s);
-}
+Halide::Target parseTarget(const std::string &s) { return parseTargetSpec(s); }
 
 bool writtenByEtac(const fs::path &dir) {
   std::ifstream f(dir / "manifest.json");
@@ -82,7 +77,8 @@ std::vector<Halide::Argument> inputArguments(const Kernel &k) {
   return r;
 }
 
-void compileKernels(Program &p, const Halide::Target &target, const fs::path &dir, bool progress) {
+void compileKernels(Program &p, const Halide::Target &target, const fs::path &dir, bool progress,
+                    const KernelOptions &kopts, size_t &autoFailures) {
   fs::create_directories(dir / "kernels");
   // Halide buffers index with int32: every kernel operand must fit.
   for (const Step &s : p.steps) {
@@ -119,11 +115,29 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
     if (progress)
       std::cerr << "etac compile: [" << i + 1 << "/" << total << "] kernel " << k.fn << " (" << k.uses
                 << " call" << (k.uses == 1 ? "" : "s") << ")\n";
-    try {
+    auto compile = [&] {
       k.kernel.pipeline.compile_to_object((dir / "kernels" / (k.fn + ".o")).string(), inputArguments(k.kernel), k.fn,
                                           kt);
+    };
+    try {
+      compile();
     } catch (const Halide::Error &e) {
-      fail("Halide failed to compile kernel ", k.kernel.key, ": ", e.what());
+      if (k.kernel.autoscheduler.empty()) fail("Halide failed to compile kernel ", k.kernel.key, ": ", e.what());
+      // An autoscheduled pipeline Halide rejects: the default schedule.
+      const Op *op = nullptr;
+      for (const Step &s : p.steps)
+        if (s.kind == StepKind::Kernel && s.kernel == static_cast<int>(i)) op = s.op;
+      std::string msg = e.what();
+      if (size_t nl = msg.find('\n'); nl != std::string::npos) msg = msg.substr(0, nl);
+      std::cerr << "etac: warning: the " << k.kernel.autoscheduler << " schedule of kernel " << k.kernel.key
+                << " does not compile (" << msg << "); using its default schedule\n";
+      ++autoFailures;
+      k.kernel = *makeManualKernel(*op, kopts);
+      try {
+        compile();
+      } catch (const Halide::Error &e2) {
+        fail("Halide failed to compile kernel ", k.kernel.key, ": ", e2.what());
+      }
     }
   }
   if (progress) std::cerr << "etac compile: [" << total << "/" << total << "] Halide runtime\n";
@@ -141,6 +155,18 @@ void moveIntoPlace(const fs::path &tmp, const fs::path &out) {
   fs::rename(tmp, out);
   fs::remove_all(old);
 }
+
+}  // namespace
+
+Halide::Target parseTargetSpec(const std::string &s) {
+  if (s == "host") return Halide::get_host_target();
+  check(Halide::Target::validate_target_string(s), "--target '", s,
+        "' is not a target (host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux, or any Halide "
+        "target string)");
+  return Halide::Target(s);
+}
+
+namespace {
 
 void inlineBlocks(Graph &g) {
   // Blocks are for structure; code is generated for the ops they are made of.
@@ -179,8 +205,39 @@ void splitIlsaAttention(Graph &g) {
   if (!fused.empty()) g.eraseDeadOps();
 }
 
+}  // namespace
+
+void prepareForLowering(Graph &g) {
+  inlineBlocks(g);
+  splitIlsaAttention(g);
+}
+
+namespace {
+
+// The options every kernel is made with: target, tuned schedules, autoscheduler.
+KernelOptions kernelOptions(const CompileOptions &opts, const Halide::Target &target,
+                            std::optional<ScheduleDatabase> &db) {
+  KernelOptions k;
+  k.target = target;
+  if (!opts.schedules.empty()) {
+    db = readScheduleDatabase(opts.schedules);
+    // Knob values are only known to be good on the target they were timed on.
+    Halide::Target tuned(db->target);
+    check(tuned == target, opts.schedules, ": tuned for target ", db->target, ", but compiling for ",
+          target.to_string(), "; tune for this target or leave out --schedules");
+    k.schedules = &*db;
+  }
+  k.autoscheduler = opts.autoscheduler;
+  k.estimateDims = opts.estimateDims;
+  return k;
+}
+
 CompileSummary summarize(const Program &p) {
   CompileSummary s;
+  for (const CompiledKernel &k : p.kernels) {
+    s.tunedKernels += k.kernel.tuned;
+    s.autoscheduledKernels += !k.kernel.autoscheduler.empty();
+  }
   s.kernels = p.kernels.size();
   for (const Step &st : p.steps) (st.kind == StepKind::Kernel ? s.kernelCalls : s.fallbackCalls)++;
   s.views = p.views;
@@ -195,8 +252,8 @@ CompileSummary summarize(const Program &p) {
 CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::string, int> *missing) {
   inlineBlocks(g);
   splitIlsaAttention(g);
-  KernelOptions kopts;
-  kopts.target = parseTarget(opts.target);
+  std::optional<ScheduleDatabase> db;
+  KernelOptions kopts = kernelOptions(opts, parseTarget(opts.target), db);
   KernelProvider real = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
   auto provider = [&](const Op &op, const KernelOptions &ko) -> std::optional<Kernel> {
     if (auto k = real(op, ko)) return k;
@@ -217,19 +274,20 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   fs::path out = fs::absolute(outDir).lexically_normal();
   if (out.filename().empty()) out = out.parent_path();
   checkOutDir(out, opts.force);
+  std::optional<ScheduleDatabase> db;
+  KernelOptions kopts = kernelOptions(opts, target, db);
 
   inlineBlocks(g);
   splitIlsaAttention(g);
-  KernelOptions kopts;
-  kopts.target = target;
   Program p = lower(g, kopts, opts.maxDims, opts.kernels ? opts.kernels : KernelProvider(makeKernel));
 
   fs::create_directories(out.parent_path());
   std::string pattern = out.string() + ".tmp-XXXXXX";
   check(mkdtemp(pattern.data()) != nullptr, out.string(), ": cannot create a temporary folder beside it");
   fs::path tmp = pattern;
+  size_t autoFailures = 0;
   try {
-    compileKernels(p, target, tmp, opts.progress);
+    compileKernels(p, target, tmp, opts.progress, kopts, autoFailures);
     EmitInput in{g, p, opts, target.to_string(), {}, 0};
     buildWeights(p, in.weights, in.fingerprint);
     emitSources(tmp.string(), in);
@@ -244,7 +302,9 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
     throw;
   }
 
-  return summarize(p);
+  CompileSummary sum = summarize(p);
+  sum.autoscheduleFailures = autoFailures;
+  return sum;
 }
 
 }  // namespace etac::codegen

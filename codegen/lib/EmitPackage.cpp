@@ -155,7 +155,9 @@ void emitManifest(const std::string &dir, const EmitInput &in) {
      << "  \"target\": " << json(in.halideTarget) << ",\n  \"profile\": " << (in.opts.profile ? "true" : "false")
      << ",\n  \"passes\": [";
   for (size_t i = 0; i < in.opts.passes.size(); ++i) os << (i ? ", " : "") << json(in.opts.passes[i]);
-  os << "],\n  \"dynamic_dims\": {";
+  os << "],\n  \"schedules\": " << (in.opts.schedules.empty() ? "null" : json(in.opts.schedules))
+     << ",\n  \"autoscheduler\": " << (in.opts.autoscheduler.empty() ? "null" : json(in.opts.autoscheduler));
+  os << ",\n  \"dynamic_dims\": {";
   for (size_t i = 0; i < p.symbols.size(); ++i)
     os << (i ? ", " : "") << json(p.symbols[i]) << ": {\"min\": " << p.minDims.at(p.symbols[i])
        << ", \"max\": " << p.maxDims.at(p.symbols[i]) << "}";
@@ -165,7 +167,12 @@ void emitManifest(const std::string &dir, const EmitInput &in) {
     const CompiledKernel &k = p.kernels[i];
     os << (i ? "," : "") << "\n    {\"function\": " << json(k.fn) << ", \"op\": " << json(k.kernel.opKind)
        << ", \"key\": " << json(k.kernel.key) << ", \"schedule\": " << json(k.kernel.schedule)
-       << ", \"calls\": " << k.uses << "}";
+       << ", \"schedule_key\": " << json(k.kernel.scheduleKey) << ", \"schedule_source\": "
+       << json(!k.kernel.autoscheduler.empty() ? k.kernel.autoscheduler : k.kernel.tuned ? "tuned" : "default")
+       << ", \"knobs\": {";
+    for (size_t j = 0; j < k.kernel.knobs.size(); ++j)
+      os << (j ? ", " : "") << json(k.kernel.knobs[j].name) << ": " << k.kernel.knobs[j].value;
+    os << "}, \"calls\": " << k.uses << "}";
   }
   std::map<std::string, int> fallbacks;
   for (const Step &s : p.steps)

@@ -81,6 +81,10 @@ using KernelProvider = std::function<std::optional<Kernel>(const Op &, const Ker
 Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::string, int64_t> &maxDims,
               const KernelProvider &kernels = makeKernel);
 
+// What compile does before lowering: inline Block ops, split ILSAAttention
+// into its Attention kernel and runtime scoring (Compile.cpp).
+void prepareForLowering(Graph &g);
+
 // The constant tensor an operand comes from, or null.
 const Tensor *constantOf(const Value *v);
 

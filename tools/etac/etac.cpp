@@ -13,6 +13,7 @@
 #include "Analyze.h"
 #include "TensorIO.h"
 #include "etac/codegen/Codegen.h"
+#include "etac/codegen/Tune.h"
 #include "etac/eval/Evaluator.h"
 #include "etac/frontend/OnnxImporter.h"
 #include "etac/ir/Error.h"
@@ -37,7 +38,7 @@ cl::SubCommand OpsCmd("ops", "List the ops etac supports, with a one-line summar
 cl::SubCommand CompileCmd("compile", "Compile a model to a standalone C++ inference library (OUT/: headers, sources, kernels, CMake)");
 cl::SubCommand OptCmd("opt", "Run IR passes on a model or .etair file and print or write the result");
 cl::SubCommand AnalyzeCmd("analyze", "Report parameters, FLOPs per op kind and per block, activation sizes");
-cl::SubCommand TuneCmd("tune", "Search kernel schedules on this machine (not yet available)");
+cl::SubCommand TuneCmd("tune", "Search kernel schedules on this machine; write a schedule database for compile --schedules");
 
 cl::opt<std::string> Model(cl::Positional, cl::desc("<model.onnx|model.etair>"), cl::Required,
                            cl::sub(ImportCmd), cl::sub(RunCmd), cl::sub(CompileCmd), cl::sub(OptCmd),
@@ -55,7 +56,7 @@ cl::list<std::string> IlsaSpecs("ilsa",
                                          "[,strategy=ilsa|topk-only|random|per-view|fastv][,seed=N]; repeat for "
                                          "several layers"),
                                 cl::value_desc("SPEC"), cl::sub(OptCmd), cl::sub(RunCmd), cl::sub(AnalyzeCmd),
-                                cl::sub(CompileCmd), cl::cat(kCategory));
+                                cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
 cl::opt<bool> IlsaKeptOutputs("ilsa-kept-outputs",
                               cl::desc("Add the kept indices of each ILSA layer as graph outputs "
                                        "ilsa_kept_layer<L> (always on for run)"),
@@ -81,7 +82,19 @@ cl::opt<std::string> LibName("name", cl::desc("Library, namespace and file name 
                              cl::init("model"), cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<std::string> Target("target",
                             cl::desc("host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux (default: host)"),
-                            cl::init("host"), cl::sub(CompileCmd), cl::cat(kCategory));
+                            cl::init("host"), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
+cl::opt<std::string> Schedules("schedules",
+                               cl::desc("Use the tuned schedules of FILE (written by etac tune); kernels it does not "
+                                        "list keep their defaults"),
+                               cl::value_desc("FILE"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> Autoschedule("autoschedule",
+                                  cl::desc("compile: schedule kernels with Halide's autoscheduler NAME instead of by "
+                                           "hand; tune: also time it per kernel (adams2019, mullapudi2016, li2018)"),
+                                  cl::value_desc("NAME"), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
+cl::opt<std::string> TuneOut("o", cl::desc("Write the schedule database to <file> (schedules.json)"),
+                             cl::value_desc("file"), cl::sub(TuneCmd), cl::cat(kCategory));
+cl::opt<double> BudgetSeconds("budget-seconds", cl::desc("Wall-time budget of the search (default 600)"),
+                              cl::init(600), cl::value_desc("N"), cl::sub(TuneCmd), cl::cat(kCategory));
 cl::list<std::string> MaxDims("max-dim",
                               cl::desc("Largest value of a dynamic dim the library accepts; sizes the arena (default 256)"),
                               cl::value_desc("NAME=N"), cl::sub(CompileCmd), cl::cat(kCategory));
@@ -98,7 +111,7 @@ cl::opt<bool> Force("force", cl::desc("Replace an existing OUT that etac did not
 
 // Pass pipeline and pass-level debugging (opt, and later compile/analyze).
 cl::OptionCategory kPassCategory("pass options");
-#define PASS_SUBS cl::sub(OptCmd), cl::sub(AnalyzeCmd), cl::sub(CompileCmd), cl::cat(kPassCategory)
+#define PASS_SUBS cl::sub(OptCmd), cl::sub(AnalyzeCmd), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kPassCategory)
 cl::opt<std::string> Passes("passes", cl::desc("Comma-separated pass pipeline (default: the default pipeline)"),
                             cl::value_desc("p1,p2,..."), PASS_SUBS);
 cl::opt<bool> PrintAfterAll("print-after-all", cl::desc("Print the IR after every pass (to stderr)"), PASS_SUBS);
@@ -118,11 +131,20 @@ cl::opt<bool> CheckNumerics("check-numerics",
                             PASS_SUBS);
 cl::opt<double> NumericsTolerance("numerics-tolerance", cl::desc("Relative tolerance of --check-numerics"),
                                   cl::init(1e-4), PASS_SUBS);
-cl::list<std::string> DimValues("dim", cl::desc("Value of a symbolic dim (for --check-numerics and analyze)"),
+cl::list<std::string> DimValues("dim",
+                                cl::desc("Value of a symbolic dim (for --check-numerics, analyze, tune's timing "
+                                         "and the autoscheduler's estimates; tune default 64)"),
                                 cl::value_desc("NAME=N"), PASS_SUBS);
 cl::opt<std::string> StopAfter("stop-after", cl::desc("Stop the pipeline after pass P"), cl::value_desc("P"),
                                PASS_SUBS);
 #undef PASS_SUBS
+
+std::string checkedAutoscheduler() {
+  const std::string &a = Autoschedule;
+  if (!a.empty() && a != "adams2019" && a != "mullapudi2016" && a != "li2018")
+    fail("--autoschedule '", a, "' is not an autoscheduler (adams2019, mullapudi2016, li2018)");
+  return a;
+}
 
 bool endsWith(const std::string &s, const std::string &suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
@@ -350,6 +372,9 @@ int runCompile() {
   o.force = Force;
   o.source = Model;
   o.passes = pm->passNames();
+  o.schedules = Schedules;
+  o.autoscheduler = checkedAutoscheduler();
+  for (const auto &[sym, v] : parseDims()) o.estimateDims[sym] = v;
   auto t0 = std::chrono::steady_clock::now();
   std::map<std::string, int> missing;
   codegen::CompileSummary s =
@@ -360,11 +385,50 @@ int runCompile() {
             << s.fallbackCalls << " runtime fallback calls, " << s.views << " views; arena " << mib(s.arenaBytes)
             << " for " << mib(s.sumBytes) << " of intermediates; weights " << mib(s.weightBytes) << "; "
             << std::fixed << std::setprecision(1) << secs << " s\n";
+  if (!Schedules.empty())
+    std::cerr << "etac compile: " << s.tunedKernels << " of " << s.kernels << " kernels use tuned schedules from "
+              << Schedules << " (the others their defaults)\n";
+  if (!o.autoscheduler.empty())
+    std::cerr << "etac compile: " << s.autoscheduledKernels - s.autoscheduleFailures << " of " << s.kernels
+              << " kernels scheduled by " << o.autoscheduler
+              << (s.autoscheduleFailures ? ", " + std::to_string(s.autoscheduleFailures) + " fell back to the default"
+                                         : std::string())
+              << "\n";
   if (PlanOnly && !missing.empty()) {
     std::cerr << "etac compile: no kernel yet for (counted as kernel calls above):";
     for (const auto &[kind, n] : missing) std::cerr << " " << kind << " (" << n << ")";
     std::cerr << "\n";
   }
+  return 0;
+}
+
+int runTune() {
+  if (TuneOut.empty()) fail("-o FILE is required: the schedule database to write (schedules.json)");
+  check(BudgetSeconds > 0, "--budget-seconds must be positive");
+  std::string autosched = checkedAutoscheduler();
+  auto g = loadModel(Model);
+  auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
+  pm->run(*g);
+  codegen::TuneOptions o;
+  o.target = Target;
+  for (const auto &[sym, v] : parseDims()) o.dims[sym] = v;
+  o.budgetSeconds = BudgetSeconds;
+  o.autoscheduler = autosched;
+  codegen::TuneResult r = codegen::tuneModel(*g, o);
+  codegen::writeScheduleDatabase(TuneOut, r, o, Model);
+  double def = 0, tuned = 0;
+  size_t improved = 0;
+  for (const codegen::TunedKernel &k : r.kernels) {
+    def += k.defaultMs * k.calls;
+    tuned += k.tunedMs * k.calls;
+    improved += k.tunedMs < k.defaultMs;
+  }
+  std::cerr << std::fixed << std::setprecision(2) << "etac tune: " << TuneOut.getValue() << ": " << r.kernels.size()
+            << " of " << r.totalKernels << " kernels tuned (" << improved << " faster than their default"
+            << (r.untried ? ", " + std::to_string(r.untried) + " not tried: budget spent" : std::string())
+            << (r.withoutKnobs ? ", " + std::to_string(r.withoutKnobs) + " without knobs" : std::string())
+            << "); sum over calls " << def << " ms -> " << tuned << " ms; " << std::setprecision(0) << r.seconds
+            << " s\n";
   return 0;
 }
 
@@ -395,8 +459,7 @@ int main(int argc, char **argv) {
     if (OptCmd) return runOpt();
     if (AnalyzeCmd) return runAnalyze();
     if (CompileCmd) return runCompile();
-    for (cl::SubCommand *c : {&TuneCmd})
-      if (*c) fail("'etac ", c->getName().str(), "' is not available yet in this version of etac");
+    if (TuneCmd) return runTune();
     cl::PrintHelpMessage();
     return 1;
   } catch (const Error &e) {

@@ -29,6 +29,14 @@ struct CompileOptions {
   std::string source;             // the model file, for the manifest
   std::vector<std::string> passes;  // the pipeline that produced the graph, for the manifest
   bool progress = true;           // "[N/M] kernel ..." on stderr
+  // A schedule database (schedules.json from `etac tune`): kernels it lists
+  // get its knob values, the others their defaults. Must be for `target`.
+  std::string schedules;
+  // Schedule kernels with a Halide autoscheduler (adams2019, mullapudi2016,
+  // li2018) instead of by hand, except those the database lists; estimates
+  // at `estimateDims` (absent: kEstimateDim).
+  std::string autoscheduler;
+  std::map<std::string, int64_t> estimateDims;
   // Where kernels come from: makeKernel unless set (tests plug in their own).
   std::function<std::optional<Kernel>(const Op &, const KernelOptions &)> kernels;
 };
@@ -41,6 +49,9 @@ struct CompileSummary {
   uint64_t arenaBytes = 0;   // the planned arena
   uint64_t sumBytes = 0;     // all intermediates side by side
   uint64_t weightBytes = 0;
+  size_t tunedKernels = 0;          // kernels whose schedule came from the database
+  size_t autoscheduledKernels = 0;  // kernels an autoscheduler scheduled
+  size_t autoscheduleFailures = 0;  // kernels it failed on (default schedule used)
 };
 
 // Writes the library for `g` (inlining its Block ops first) into `outDir`,
