@@ -57,6 +57,11 @@ set_tests_properties(compile_tiny PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
 add_test(NAME compile_cross
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_cross.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-cross)
 set_tests_properties(compile_cross PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
+# `etac tune` (small budget) and `etac compile --schedules` on tiny, against
+# PyTorch; bad schedule databases.
+add_test(NAME tune_tiny
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/tune_tiny.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/tune-tiny)
+set_tests_properties(tune_tiny PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 # The kernel calls of generated code, with a test kernel (Add) of its own.
 add_executable(compile_with_test_kernels codegen/CompileWithTestKernels.cpp)
 target_link_libraries(compile_with_test_kernels PRIVATE etac_codegen etac_ir)

@@ -288,6 +288,123 @@ TEST(CodegenKernels, Gather) {
   check("Positions", {input(dyn({1, 17, 8}, 1), randn({1, 17, 8}, 3))}, {{"axis", int64_t(1)}}, true);
 }
 
+// Runs `k` on the operand values into a fresh tensor shaped like `ref`,
+// packed operands packed as the compiler stores them.
+Tensor run(Kernel &k, OneOp &, std::vector<In> &ins, const Tensor &ref, const Halide::Target &t) {
+  size_t p = 0;
+  std::vector<Tensor> packed;
+  packed.reserve(ins.size());
+  for (size_t i = 0; i < ins.size(); ++i) {
+    if (ins[i].absent) continue;
+    Tensor *v = &ins[i].value;
+    for (const codegen::PackedOperand &pk : k.packed)
+      if (pk.operand == i) packed.push_back(pk.pack(*v)), v = &packed.back();
+    k.params.at(p++).set(view(*v));
+  }
+  Tensor out(ref.dtype(), ref.shape());
+  std::vector<Halide::Buffer<>> obs = {view(out)};
+  Halide::Realization rz(obs);
+  k.pipeline.realize(rz, t);
+  return out;
+}
+
+// Knobs change schedules, never results: the kernel with every knob at its
+// smallest candidate, then every knob at its largest (the extremes are where
+// tails and unrolling differ most; two settings keep the JIT time down),
+// against the evaluator and the default schedule's output.
+void checkKnobs(const std::string &kind, std::vector<In> ins, Attrs attrs = {}) {
+  std::unique_ptr<OneOp> o = build(kind, ins, attrs);
+  Tensor ref = evaluateOp(*o->op, o->args).at(0);
+  KernelOptions opts;
+  opts.target = Halide::get_jit_target_from_environment();
+  std::optional<Kernel> def = codegen::makeKernel(*o->op, opts);
+  ASSERT_TRUE(def);
+  ASSERT_FALSE(def->knobs.empty()) << def->key << " has no knobs";
+  Tensor base = run(*def, *o, ins, ref, opts.target);
+  for (bool largest : {false, true}) {
+    codegen::ScheduleDatabase db;
+    db.path = "test.json";
+    std::string setting;
+    for (const codegen::Knob &knob : def->knobs) {
+      int c = largest ? knob.candidates.back() : knob.candidates.front();
+      db.kernels[def->scheduleKey].knobs[knob.name] = c;
+      setting += " " + knob.name + "=" + std::to_string(c);
+    }
+    KernelOptions ko = opts;
+    ko.schedules = &db;
+    std::optional<Kernel> k = codegen::makeKernel(*o->op, ko);
+    ASSERT_TRUE(k && k->tuned);
+    Tensor got = run(*k, *o, ins, ref, opts.target);
+    EXPECT_LE(relativeError(got, ref), 1e-5) << def->key << setting;
+    EXPECT_LE(relativeError(got, base), 1e-6) << def->key << setting;
+    std::printf("  %-10s %-16s matches with%s\n", kind.c_str(), o->op->output()->type.str().c_str(), setting.c_str());
+  }
+}
+
+TEST(CodegenKnobs, ExtremeCandidatesGiveTheSameResults) {
+  checkKnobs("Linear", {input(dyn({1, 17, 64}, 1), randn({1, 17, 64}, 6)), input(randn({64, 40}, 7)),
+                        input(randn({40}, 8))});
+  // Packed weights (the layout follows nr) swept in panels (panel_kib).
+  checkKnobs("Linear", {input(dyn({1, 17, 512}, 1), randn({1, 17, 512}, 6)), constant(randn({512, 136}, 7)),
+                        constant(randn({136}, 8))});
+  checkKnobs("SwiGLU", {input(randn({1, 9, 64}, 1)), constant(randn({64, 104}, 2)), constant(randn({64, 104}, 3)),
+                        constant(randn({104, 40}, 4))});
+  checkKnobs("SwiGLU", {input(dyn({1, 17, 32}, 1), randn({1, 17, 32}, 1)), input(randn({32, 48}, 2)),
+                        input(randn({32, 48}, 3)), input(randn({48, 24}, 4))});
+  Tensor q = randn({1, 17, 64}, 1), k = randn({1, 17, 64}, 2), v = randn({1, 17, 64}, 3);
+  checkKnobs("Attention", {input(dyn(q.shape(), 1), q), input(dyn(k.shape(), 1), k), input(dyn(v.shape(), 1), v)},
+             {{"heads", int64_t(2)}, {"scale", 0.17}, {"causal", int64_t(1)}});
+  checkKnobs("GELU", {input(randn({3, 17, 40}, 2))}, {{"approximate", std::string("none")}});
+  checkKnobs("RMSNorm", {input(randn({3, 5, 33}, 3)), input(randn({33}, 4))}, {{"epsilon", 1e-6}});
+}
+
+// A database value outside a knob's candidates, or a knob the kernel does not
+// have, is an error naming the file.
+TEST(CodegenKnobs, BadDatabaseEntriesAreErrors) {
+  std::vector<In> ins = {input(randn({7, 33}, 1)), input(randn({33, 16}, 2))};
+  std::unique_ptr<OneOp> o = build("Linear", ins, {});
+  KernelOptions opts;
+  std::optional<Kernel> def = codegen::makeKernel(*o->op, opts);
+  ASSERT_TRUE(def);
+  codegen::ScheduleDatabase db;
+  db.path = "bad.json";
+  db.kernels[def->scheduleKey].knobs["mr"] = 5;
+  opts.schedules = &db;
+  try {
+    codegen::makeKernel(*o->op, opts);
+    FAIL() << "mr=5 accepted";
+  } catch (const Error &e) {
+    EXPECT_NE(std::string(e.what()).find("bad.json: kernel 'Linear("), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("knob 'mr' = 5 is not one of its values"), std::string::npos) << e.what();
+  }
+  db.kernels[def->scheduleKey].knobs = {{"tile", 4}};
+  try {
+    codegen::makeKernel(*o->op, opts);
+    FAIL() << "unknown knob accepted";
+  } catch (const Error &e) {
+    EXPECT_NE(std::string(e.what()).find("has no knob 'tile'"), std::string::npos) << e.what();
+  }
+}
+
+// Halide 14's autoscheduler plugins schedule the unscheduled pipelines
+// (the estimates come from the op's types); the results stay right.
+TEST(CodegenKnobs, Autoschedulers) {
+  std::vector<In> ins = {input(dyn({1, 17, 64}, 1), randn({1, 17, 64}, 6)), input(randn({64, 40}, 7))};
+  std::unique_ptr<OneOp> o = build("Linear", ins, {});
+  Tensor ref = evaluateOp(*o->op, o->args).at(0);
+  for (const char *a : {"adams2019", "mullapudi2016", "li2018"}) {
+    KernelOptions opts;
+    opts.target = Halide::get_jit_target_from_environment();
+    opts.autoscheduler = a;
+    opts.estimateDims = {{"n", 17}};
+    std::optional<Kernel> k = codegen::makeKernel(*o->op, opts);
+    ASSERT_TRUE(k);
+    EXPECT_EQ(k->autoscheduler, a) << "fell back to the default schedule";
+    Tensor got = run(*k, *o, ins, ref, opts.target);
+    EXPECT_LE(relativeError(got, ref), 1e-5) << a;
+  }
+}
+
 TEST(CodegenKernels, NoKernelForViews) {
   std::unique_ptr<OneOp> o = build("Reshape", {input(randn({2, 6}, 1)), constant(i64s({3, 4}))}, {});
   EXPECT_FALSE(codegen::makeKernel(*o->op, {}));
