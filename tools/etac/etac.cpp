@@ -389,11 +389,10 @@ int runCompile() {
     std::cerr << "etac compile: " << s.tunedKernels << " of " << s.kernels << " kernels use tuned schedules from "
               << Schedules << " (the others their defaults)\n";
   if (!o.autoscheduler.empty())
-    std::cerr << "etac compile: " << s.autoscheduledKernels - s.autoscheduleFailures << " of " << s.kernels
-              << " kernels scheduled by " << o.autoscheduler
-              << (s.autoscheduleFailures ? ", " + std::to_string(s.autoscheduleFailures) + " fell back to the default"
-                                         : std::string())
-              << "\n";
+    // Kernels the autoscheduler failed on were warned about and counted out.
+    std::cerr << "etac compile: " << s.autoscheduledKernels << " of " << s.kernels << " kernels scheduled by "
+              << o.autoscheduler
+              << (s.autoscheduledKernels < s.kernels ? " (the others: their default or tuned schedules)" : "") << "\n";
   if (PlanOnly && !missing.empty()) {
     std::cerr << "etac compile: no kernel yet for (counted as kernel calls above):";
     for (const auto &[kind, n] : missing) std::cerr << " " << kind << " (" << n << ")";

@@ -72,10 +72,9 @@ std::optional<Kernel> makeManualKernel(const Op &op, const KernelOptions &opts) 
 std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts) {
   try {
     return buildKernel(op, opts);
-  } catch (const Halide::Error &e) {
-    // Only the autoscheduler runs Halide's checks while building; a kernel
-    // writer's own Halide errors are bugs and stay errors.
-    if (opts.manual || (opts.autoscheduler.empty() && !opts.schedules)) throw;
+  } catch (const kernels::AutoscheduleError &e) {
+    // Only the autoscheduler's failures fall back; a kernel writer's own
+    // Halide errors are bugs and stay errors.
     std::optional<Kernel> k = makeManualKernel(op, opts);
     std::string msg = e.what();
     if (size_t nl = msg.find('\n'); nl != std::string::npos) msg = msg.substr(0, nl);

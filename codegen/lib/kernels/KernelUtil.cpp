@@ -248,7 +248,11 @@ Kernel Builder::finish() {
     int par = opts.parallelism > 0 ? opts.parallelism : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     // Parallelism, last-level cache, and the cost of a load vs. an op (Halide's default balance).
     Halide::MachineParams machine(par, 16 * 1024 * 1024, 40);
-    k.pipeline.auto_schedule(halideName, opts.target, machine);
+    try {
+      k.pipeline.auto_schedule(halideName, opts.target, machine);
+    } catch (const Halide::Error &e) {
+      throw AutoscheduleError(e.what());
+    }
     k.autoscheduler = autoscheduler;
     k.schedule = autoscheduler + " autoscheduler";
   }

@@ -8,6 +8,7 @@
 
 #include <Halide.h>
 
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,12 @@ int64_t staticExtent(const TensorType &t, int64_t axis);
 // The values of an operand produced by a Constant op (Slice bounds, axes), or
 // null when it is computed at run time.
 const Tensor *constantOperand(const Op &op, size_t i);
+
+// Thrown by Builder::finish when the autoscheduler fails on the kernel
+// (makeKernel then builds the kernel with its default schedule).
+struct AutoscheduleError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 // Everything a kernel writer builds: the parameters in operand order, the
 // outputs in result order, and the schedule line.
