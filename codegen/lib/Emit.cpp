@@ -5,6 +5,7 @@
 
 #include "Profile.h"
 
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -45,19 +46,6 @@ const char *dtypeEnum(DType t) {
   return "f32";
 }
 
-// A C++ string literal.
-std::string quote(const std::string &s) {
-  std::string r = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') r += '\\';
-    if (c == '\n') {
-      r += "\\n";
-      continue;
-    }
-    r += c;
-  }
-  return r + "\"";
-}
 
 // A dim as a C++ expression over the d_<symbol> variables of run().
 std::string dimExpr(const Dim &d) {
@@ -157,7 +145,7 @@ class RunWriter {
 
   void checkInput(size_t i) {
     const Value *v = in_.graph.inputs[i];
-    std::string name = quote(v->name);
+    std::string name = cppString(v->name);
     os_ << "  {  // input " << v->name << ": " << v->type.str() << "\n"
         << "    const Tensor &t = in.t[" << i << "];\n"
         << "    if (!t.data) return Status::error(std::string(\"input '\") + " << name << " + \"' has no data\");\n"
@@ -186,14 +174,14 @@ class RunWriter {
     const Graph &g = in_.graph;
     for (size_t i = 0; i < g.inputs.size(); ++i)
       os_ << "  if (in.t[" << i << "].bytes && in.t[" << i << "].bytes < " << bytesExpr(g.inputs[i]->type)
-          << ") return bytes_error(\"input\", " << quote(g.inputs[i]->name) << ", in.t[" << i << "].bytes, "
+          << ") return bytes_error(\"input\", " << cppString(g.inputs[i]->name) << ", in.t[" << i << "].bytes, "
           << bytesExpr(g.inputs[i]->type) << ");\n";
     os_ << "  const size_t out_bytes[] = {";
     for (size_t j = 0; j < g.outputs.size(); ++j) os_ << (j ? ", " : "") << bytesExpr(g.outputs[j]->type);
     os_ << "};\n";
     for (size_t j = 0; j < g.outputs.size(); ++j)
       os_ << "  if (out.into[" << j << "].data && out.into[" << j << "].bytes < out_bytes[" << j
-          << "]) return bytes_error(\"output buffer\", " << quote(g.outputs[j]->name) << ", out.into[" << j
+          << "]) return bytes_error(\"output buffer\", " << cppString(g.outputs[j]->name) << ", out.into[" << j
           << "].bytes, out_bytes[" << j << "]);\n";
   }
 
@@ -201,8 +189,8 @@ class RunWriter {
     const Value *v = in_.graph.inputs[i];
     for (size_t a = 0; a < v->type.rank(); ++a)
       os_ << "  if (in.t[" << i << "].shape[" << a << "] != " << dimExpr(v->type.dims[a])
-          << ") return dim_error(" << quote(v->name) << ", " << a << ", in.t[" << i << "].shape[" << a << "], "
-          << quote(v->type.dims[a].str()) << ", " << dimExpr(v->type.dims[a]) << ");\n";
+          << ") return dim_error(" << cppString(v->name) << ", " << a << ", in.t[" << i << "].shape[" << a << "], "
+          << cppString(v->type.dims[a].str()) << ", " << dimExpr(v->type.dims[a]) << ");\n";
   }
 
   void declareBuffer(int b) {
@@ -250,7 +238,7 @@ class RunWriter {
     }
     os_ << "    if (int e = " << k.fn << "(";
     for (size_t i = 0; i < args.size(); ++i) os_ << (i ? ", " : "") << "&hb" << i;
-    os_ << ")) return kernel_error(" << quote(describeOp(*s.op)) << ", e);\n";
+    os_ << ")) return kernel_error(" << cppString(describeOp(*s.op)) << ", e);\n";
   }
 
   void fallbackCall(const Step &s) {
@@ -291,7 +279,7 @@ class RunWriter {
       os_ << "    char err[160];\n"
           << "    if (!etac::rt::gather(" << rb(s.inputs[0]) << ", " << rb(s.inputs[1]) << ", "
           << (it == DType::I64 ? "true" : "false") << ", " << rb(out) << ", " << axis << ", err, sizeof err))\n"
-          << "      return Status::error(std::string(" << quote(op.describe() + ": ") << ") + err);\n";
+          << "      return Status::error(std::string(" << cppString(op.describe() + ": ") << ") + err);\n";
     } else if (op.kind == "Positions") {
       os_ << "    etac::rt::positions(" << rb(out) << ");\n";
     } else if (op.kind.rfind("ILSA", 0) == 0) {
@@ -314,7 +302,7 @@ class RunWriter {
           << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << "};\n";
     };
     auto failIf = [&](const std::string &call, const std::string &what) {
-      os_ << "    if (!" << call << ")\n      return Status::error(" << quote(op.describe() + ": " + what) << ");\n";
+      os_ << "    if (!" << call << ")\n      return Status::error(" << cppString(op.describe() + ": " + what) << ");\n";
     };
     if (op.kind == "ILSAAnchors") {
       int h = s.inputs[0];
@@ -325,7 +313,7 @@ class RunWriter {
     }
     bool attention = op.kind == "ILSAScore" || op.kind == "ILSAProbeScore";
     int64_t heads = attention ? op.getInt("heads") : 0;
-    std::string scale = attention ? printDouble(op.getFloat("scale", 0)) + "f" : "";
+    std::string scale = attention ? cppDouble(op.getFloat("scale", 0)) + "f" : "";
     int q = s.inputs[0], k = s.inputs[1];
     std::string hd = "s" + std::to_string(q) + "[2] / " + std::to_string(heads);
     if (op.kind == "ILSAScore") {
@@ -346,24 +334,19 @@ class RunWriter {
           {"ilsa", "Ilsa"}, {"topk-only", "TopkOnly"}, {"random", "Random"}, {"per-view", "PerView"}, {"fastv", "FastV"}};
       layout();
       os_ << "    const etac::rt::IlsaSelectParams prm{layout, " << op.getInt("visual") << ", "
-          << printDouble(op.getFloat("prune", 0)) << ", " << printDouble(op.getFloat("recycle", 0.1))
+          << cppDouble(op.getFloat("prune", 0)) << ", " << cppDouble(op.getFloat("recycle", 0.1))
           << ", etac::rt::IlsaStrategy::" << strategies.at(op.getString("strategy", "ilsa")) << ", "
           << op.getInt("seed", 0) << "};\n"
           << "    char err[200];\n"
           << "    if (!etac::rt::ilsaSelect(" << (scored ? f(score) : std::string("nullptr")) << ", " << f(h) << ", "
           << i64(pos) << ", s" << h << "[1], s" << h << "[2], prm, " << scratch << ", static_cast<int64_t *>("
           << ptr(out) << "), err, sizeof err))\n"
-          << "      return Status::error(std::string(" << quote(op.describe() + ": ") << ") + err);\n";
+          << "      return Status::error(std::string(" << cppString(op.describe() + ": ") << ") + err);\n";
     } else {
       fail("internal: no emitter for ", op.kind);
     }
   }
 
-  static std::string printDouble(double x) {
-    char buf[40];
-    std::snprintf(buf, sizeof buf, "%.17g", x);
-    return buf;
-  }
 
   const EmitInput &in_;
   const Program &p_;
@@ -373,8 +356,8 @@ class RunWriter {
 std::string ioTable(const std::vector<Value *> &vs) {
   std::ostringstream os;
   for (const Value *v : vs)
-    os << "    {" << quote(v->name) << ", DType::" << dtypeEnum(v->type.dtype) << ", " << v->type.rank() << ", "
-       << quote(shapeText(v->type)) << "},\n";
+    os << "    {" << cppString(v->name) << ", DType::" << dtypeEnum(v->type.dtype) << ", " << v->type.rank() << ", "
+       << cppString(shapeText(v->type)) << "},\n";
   return os.str();
 }
 
@@ -521,7 +504,7 @@ std::string source(const EmitInput &in) {
      << "const TensorInfo kInputs[] = {\n" << ioTable(g.inputs) << "};\n"
      << "const TensorInfo kOutputs[] = {\n" << ioTable(g.outputs) << "};\n"
      << "const char *const kDimNames[] = {";
-  for (const std::string &s : p.symbols) os << quote(s) << ", ";
+  for (const std::string &s : p.symbols) os << cppString(s) << ", ";
   os << "nullptr};\nconst size_t kOutputMaxBytes[] = {";
   for (const Value *v : g.outputs) {
     uint64_t bytes = dtypeSize(v->type.dtype);
@@ -924,6 +907,25 @@ int main(int argc, char **argv) {
 }
 
 }  // namespace
+
+std::string cppString(const std::string &s) {
+  std::string r = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') r += '\\';
+    if (c == '\n') {
+      r += "\\n";
+      continue;
+    }
+    r += c;
+  }
+  return r + "\"";
+}
+
+std::string cppDouble(double x) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", x);
+  return buf;
+}
 
 std::string identifier(const std::string &name) {
   std::string r;

@@ -36,5 +36,9 @@ void emitRuntimeFiles(const std::string &dir);
 
 // A C identifier made from an IR name.
 std::string identifier(const std::string &name);
+// A C++ string literal of `s`, and a double printed exactly (%.17g), for
+// the generated sources.
+std::string cppString(const std::string &s);
+std::string cppDouble(double x);
 
 }  // namespace etac::codegen

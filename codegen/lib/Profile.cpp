@@ -13,25 +13,6 @@ namespace etac::codegen {
 
 namespace {
 
-std::string num(double x) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", x);
-  return buf;
-}
-
-std::string quoted(const std::string &s) {
-  std::string r = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') r += '\\';
-    if (c == '\n') {
-      r += "\\n";
-      continue;
-    }
-    r += c;
-  }
-  return r + "\"";
-}
-
 // The op's FLOPs with the dims bound, or nullopt if the cost model cannot say.
 std::optional<double> flopsAt(const Op &op, const SymbolBindings &dims) {
   try {
@@ -49,7 +30,7 @@ std::string stepFlopsExpr(const Step &s, const Program &p) {
   const Op &op = *s.op;
   if (p.symbols.empty()) {
     auto f = flopsAt(op, {});
-    return f ? num(*f) : "-1.0";
+    return f ? cppDouble(*f) : "-1.0";
   }
   if (p.symbols.size() > 1) return "-1.0";
   // Costs of the model's ops are polynomials of degree <= 2 in the sequence
@@ -67,7 +48,7 @@ std::string stepFlopsExpr(const Step &s, const Program &p) {
   double predicted = f[0] + 3 * d1 + 3 * d2;
   if (std::abs(predicted - f[3]) > 1e-9 * std::max(1.0, std::abs(f[3]))) return "-1.0";
   std::string t = "double(d_" + identifier(sym) + " - " + std::to_string(x0) + ")";
-  return "(" + num(f[0]) + " + " + t + " * " + num(d1) + " + " + t + " * (" + t + " - 1) * " + num(d2 / 2) + ")";
+  return "(" + cppDouble(f[0]) + " + " + t + " * " + cppDouble(d1) + " + " + t + " * (" + t + " - 1) * " + cppDouble(d2 / 2) + ")";
 }
 
 std::string profileTables(const Program &p, const std::vector<std::string> &stepDescriptions) {
@@ -80,7 +61,7 @@ std::string profileTables(const Program &p, const std::vector<std::string> &step
     const Step &s = p.steps[i];
     std::string kernel = s.kind == StepKind::Kernel ? p.kernels[s.kernel].fn : "runtime " + s.op->kind;
     std::string schedule = s.kind == StepKind::Kernel ? p.kernels[s.kernel].kernel.schedule : "plain C++";
-    os << "    {" << quoted(stepDescriptions.at(i)) << ", " << quoted(kernel) << ", " << quoted(schedule) << "},\n";
+    os << "    {" << cppString(stepDescriptions.at(i)) << ", " << cppString(kernel) << ", " << cppString(schedule) << "},\n";
   }
   if (p.steps.empty()) os << "    {\"\", \"\", \"\"},\n";
   os << "};\nconstexpr int kProfNumSteps = " << p.steps.size() << ";\n\n";
