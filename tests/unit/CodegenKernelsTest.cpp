@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <random>
 
+#include <unistd.h>
+
 #include "OpTestUtil.h"
 #include "etac/codegen/Kernel.h"
 
@@ -121,7 +123,9 @@ void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool 
               k->schedule.c_str());
   EXPECT_LE(err, 1e-5) << k->key;
   if (!cross) return;
-  auto dir = std::filesystem::temp_directory_path() / "etac-kernel-cross";
+  // One folder per test process: ctest runs the kernel tests in parallel,
+  // and two of them compile the same op kind.
+  auto dir = std::filesystem::temp_directory_path() / ("etac-kernel-cross-" + std::to_string(getpid()));
   std::filesystem::create_directories(dir);
   for (const char *t : {"x86-64-linux-avx512_skylake", "arm-64-linux"}) {
     KernelOptions xo;
@@ -133,6 +137,7 @@ void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool 
     EXPECT_GT(std::filesystem::file_size(file), 0u) << t;
     std::filesystem::remove(file);
   }
+  std::filesystem::remove(dir);
 }
 
 TensorType dyn(Ints shape, size_t axis, const char *s = "n") {
