@@ -41,7 +41,11 @@ if cmake -S out-arm -B build-wrong -G Ninja >wrong.log 2>&1; then
 fi
 grep -q "cmake/aarch64-linux-gnu.cmake" wrong.log || { echo "FAIL: unexpected configure error:"; cat wrong.log; exit 1; }
 
-cmake -S out-arm -B build-arm -G Ninja -DCMAKE_BUILD_TYPE=Release \
+# The cross builds take no flags from the environment: scripts/test-asan.sh
+# sets sanitizer flags for this machine's compiler, which the aarch64
+# toolchain has no runtime for (and qemu would not run).
+cross_cmake() { env -u CXXFLAGS -u CFLAGS -u LDFLAGS cmake "$@"; }
+cross_cmake -S out-arm -B build-arm -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_TOOLCHAIN_FILE="$PWD/out-arm/cmake/aarch64-linux-gnu.cmake" >/dev/null
 ninja -C build-arm >/dev/null
 machine=$(readelf -h build-arm/tiny_run | sed -n 's/^ *Machine: *//p')
@@ -56,7 +60,7 @@ echo "arm-64-linux under qemu vs PyTorch:"
 # ILSA: the runtime's scoring and selection, compiled for arm.
 "$etac" compile tiny-ilsa/model.onnx -o out-arm-ilsa --name tiny_ilsa --target arm-64-linux \
   --ilsa layer=2,prune=0.35 --ilsa-kept-outputs
-cmake -S out-arm-ilsa -B build-arm-ilsa -G Ninja -DCMAKE_BUILD_TYPE=Release \
+cross_cmake -S out-arm-ilsa -B build-arm-ilsa -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_TOOLCHAIN_FILE="$PWD/out-arm-ilsa/cmake/aarch64-linux-gnu.cmake" >/dev/null
 ninja -C build-arm-ilsa >/dev/null
 qemu-aarch64 -L "$sysroot" build-arm-ilsa/tiny_ilsa_run "${inputs[@]}" --output-dir got-arm-ilsa --repeat 1
