@@ -8,6 +8,7 @@ add_library(etac_passes STATIC
   lib/ShapeChains.cpp
   lib/Canonicalize.cpp
   lib/Pattern.cpp
+  lib/Algebra.cpp
   lib/Fuse.cpp
   lib/FuseAttention.cpp
   lib/FormBlocks.cpp

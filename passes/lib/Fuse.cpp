@@ -1,15 +1,25 @@
-// The fusion passes: each replaces one building block of the exported model,
-// recognised by the structure of its op tree (Pattern.h), by one etac op
-// (ir/lib/ops/Etac.cpp). The forms matched are those of the ETA-VLA export
-// (models/export.py) and their common alternates.
-//   fuse-rmsnorm  Pow(x,2) -> ReduceMean(-1) -> Add(eps) -> Sqrt -> 1/. or x/. -> Mul(weight)
-//   fuse-gelu     x*0.5*(1+erf(x/sqrt 2)) and 0.5*x*(1+tanh(sqrt(2/pi)*(x+0.044715 x^3)))
-//   fuse-silu     x * Sigmoid(x)
-//   fuse-linear   MatMul(x, W[K,N] constant) (+ b[N] constant)
-//   fuse-swiglu   Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd), after fuse-linear and fuse-silu
-//   fuse-layernorm (x - mean(x)) / sqrt(mean((x - mean(x))^2) + eps) * w (+ b), over the last axis,
-//                 into ONNX LayerNormalization (axis -1)
+// The fusion passes: each replaces one building block of the exported model
+// by one etac op (ir/lib/ops/Etac.cpp). fuse-linear and fuse-swiglu match op
+// trees (Pattern.h); the norms and activations are matched by their algebra
+// (Algebra.h), whatever the order of the products, Mul by a reciprocal or
+// Div, Sqrt or Pow(., 0.5), where the constants sit and same-type casts:
+//   fuse-rmsnorm   x * (mean(x^2, -1) + eps)^-1/2 (* weight[D]) (* c)
+//                  (mean: ReduceMean, or ReduceSum * 1/D)
+//   fuse-layernorm c * (mean(c^2, -1) + eps)^-1/2 (* weight) (+ bias), c = x - mean(x, -1),
+//                  into ONNX LayerNormalization (axis -1)
+//   fuse-gelu      0.5 x (1 + erf(x / sqrt 2)) and 0.5 x (1 + tanh(sqrt(2/pi) (x + 0.044715 x^3)))
+//   fuse-silu      x * sigmoid(a x) or x / (1 + exp(-a x)): SiLU {alpha = a} (QuickGELU: a = 1.702)
+//   fuse-linear    MatMul(x, W[K,N] constant) (+ b[N] constant); Gemm (transB or not) likewise
+//   fuse-swiglu    Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd), after fuse-linear and fuse-silu
+// A norm without a weight gets a weight of ones; a constant factor folds
+// into a constant weight.
 #include <cmath>
+#include <functional>
+#include <set>
+#include <tuple>
+
+#include "Algebra.h"
+#include "etac/ir/Outline.h"
 
 #include "Pattern.h"
 #include "etac/passes/Pass.h"
@@ -22,8 +32,10 @@ using namespace pattern;
 
 class FusePass : public Pass {
  public:
-  FusePass(std::string name, std::string description, std::vector<Rewrite> rewrites,
-           std::vector<std::string> needs = {}, std::vector<std::string> establishes = {})
+  // The rewrites are made per graph: some builders add constants to it.
+  using Rewrites = std::function<std::vector<Rewrite>(Graph &)>;
+  FusePass(std::string name, std::string description, Rewrites rewrites, std::vector<std::string> needs = {},
+           std::vector<std::string> establishes = {})
       : name_(std::move(name)),
         description_(std::move(description)),
         rewrites_(std::move(rewrites)),
@@ -33,11 +45,11 @@ class FusePass : public Pass {
   std::string description() const override { return description_; }
   std::vector<std::string> needs() const override { return needs_; }
   std::vector<std::string> establishes() const override { return establishes_; }
-  bool run(Graph &g) override { return applyRewrites(g, rewrites_) > 0; }
+  bool run(Graph &g) override { return applyRewrites(g, rewrites_(g)) > 0; }
 
  private:
   std::string name_, description_;
-  std::vector<Rewrite> rewrites_;
+  Rewrites rewrites_;
   std::vector<std::string> needs_, establishes_;
 };
 
@@ -56,15 +68,49 @@ bool rankIs(const Value &v, size_t r) { return v.type.ranked && v.type.rank() ==
 
 // ---- fuse-linear ----
 
-std::vector<Rewrite> linearRewrites() {
+// Gemm(x, W, c) with alpha = beta = 1 and no transA, as torch exports a 2-D
+// nn.Linear (transB = 1): Linear(x, W or W^T, c), the transposed weight a
+// new constant.
+std::optional<Replacement> linearOfGemm(Graph &g, const Match &m) {
+  const Op &gemm = *m.root;
+  if (gemm.getFloat("alpha", 1.0) != 1.0 || gemm.getFloat("beta", 1.0) != 1.0 || gemm.getInt("transA", 0) != 0)
+    return std::nullopt;
+  const Tensor &w = m.tensor("W");
+  if (w.dtype() != DType::F32 || w.isPlaceholder()) return std::nullopt;
+  Value *weight = m.value("W");
+  if (gemm.getInt("transB", 0) != 0) {
+    int64_t n = w.dim(0), k = w.dim(1);
+    Tensor t(DType::F32, {k, n});
+    for (int64_t i = 0; i < n; ++i)
+      for (int64_t j = 0; j < k; ++j) t.data<float>()[j * n + i] = w.data<float>()[i * k + j];
+    weight = g.addOp("Constant", {}, {{"value", t}}, {{weight->name + ".t", t.type()}}, m.root)->output();
+  }
+  Replacement r{"Linear", {m.value("x"), weight}, {}};
+  if (m.values.count("b")) r.inputs.push_back(m.value("b"));
+  return r;
+}
+
+std::vector<Rewrite> linearRewrites(Graph &g) {
   P x = any("x", floatValue);
   P w = constant("W", [](const Tensor &t) { return t.rank() == 2; });
   P b = constant("b", [](const Tensor &t) { return t.rank() == 1; });
+  auto gemm = [&g](const Match &m) { return linearOfGemm(g, m); };
   return {{op("Add", {op("MatMul", {x, w}), b}), replaceBy("Linear", {"x", "W", "b"})},
-          {op("MatMul", {x, w}), replaceBy("Linear", {"x", "W"})}};
+          {op("MatMul", {x, w}), replaceBy("Linear", {"x", "W"})},
+          {op("Gemm", {x, w, b}), gemm},
+          {op("Gemm", {x, w}), gemm}};
 }
 
-// ---- fuse-rmsnorm ----
+// ---- the norms and activations, matched by their algebra (Algebra.h) ----
+//
+// Each rewrite anchors on the outermost Mul/Div/Add of a candidate and
+// reads the whole expression in multiplicative normal form, so the order of
+// the products, Div vs Mul by a reciprocal, sqrt vs Pow(., 0.5), casts to the
+// same type and where the constants sit do not matter. The candidates for
+// the normalised input x are taken from the graph (the operand of the square,
+// of the erf/tanh/sigmoid argument); the form then has to come out exactly.
+
+using algebra::ProductForm;
 
 // ReduceMean over the last axis only, keeping it.
 bool meanOverLastAxis(const Op &o) {
@@ -75,72 +121,294 @@ bool meanOverLastAxis(const Op &o) {
   return axes.size() == 1 && (axes[0] == -1 || axes[0] == last);
 }
 
-std::vector<Rewrite> rmsNormRewrites() {
-  P x = any("x", floatValue);
-  P square = oneOf({op("Pow", {x, scalar(2.0)}), op("Mul", {x, x})});
-  P eps = constant("eps", [](const Tensor &t) { return t.numel() == 1 && isFloat(t.dtype()) && t.getDouble(0) >= 0; });
-  P rms = op("Sqrt", {op("Add", {op("ReduceMean", {square}, "", meanOverLastAxis), eps})});
-  P normed = oneOf({op("Mul", {x, op("Div", {scalar(1.0), rms})}), op("Mul", {x, op("Reciprocal", {rms})}),
-                    op("Div", {x, rms})});
-  P root = op("Mul", {normed, any("weight", [](const Value &v) { return rankIs(v, 1); })});
-  return {{root, [](const Match &m) -> std::optional<Replacement> {
-             return Replacement{"RMSNorm", {m.value("x"), m.value("weight")}, {{"epsilon", m.tensor("eps").getDouble(0)}}};
-           }}};
+ProductForm divide(ProductForm a, const ProductForm &b) {
+  a.coef /= b.coef;
+  for (const auto &[base, e] : b.factors) {
+    double &slot = a.factors[base];
+    slot -= e;
+    if (slot == 0) a.factors.erase(base);
+  }
+  return a;
 }
 
-// ---- fuse-layernorm ----
+// The operands of v's producer and v itself: where x may be in f(x).
+std::vector<Value *> candidates(Value *v) {
+  std::vector<Value *> r{v};
+  if (v->producer)
+    for (Value *in : v->producer->inputs)
+      if (in && !algebra::scalarConstant(in)) r.push_back(in);
+  return r;
+}
 
-std::vector<Rewrite> layerNormRewrites() {
-  P x = any("x", floatValue);
-  P centred = op("Sub", {x, op("ReduceMean", {x}, "", meanOverLastAxis)});
-  P square = oneOf({op("Pow", {centred, scalar(2.0)}), op("Mul", {centred, centred})});
-  P eps = constant("eps", [](const Tensor &t) { return t.numel() == 1 && isFloat(t.dtype()) && t.getDouble(0) >= 0; });
-  P normed = op("Div", {centred, op("Sqrt", {op("Add", {op("ReduceMean", {square}, "", meanOverLastAxis), eps})})});
-  P w = any("weight", [](const Value &v) { return rankIs(v, 1); });
-  P b = any("bias", [](const Value &v) { return rankIs(v, 1); });
-  auto build = [](bool bias) {
-    return [bias](const Match &m) -> std::optional<Replacement> {
-      Replacement r{"LayerNormalization", {m.value("x"), m.value("weight")},
-                    {{"axis", int64_t{-1}}, {"epsilon", m.tensor("eps").getDouble(0)}}};
-      if (bias) r.inputs.push_back(m.value("bias"));
-      return r;
-    };
+// pf(v) == c * pf(x) with no other factor: c.
+std::optional<double> multipleOf(Value *v, Value *x) {
+  ProductForm q = divide(algebra::productForm(v), algebra::productForm(x));
+  if (!q.factors.empty() || !(q.coef != 0)) return std::nullopt;
+  return q.coef;
+}
+
+bool isOp(const Value *v, const char *kind) { return v && v->producer && v->producer->kind == kind && v->resultIndex == 0; }
+
+// mean(z) over the last axis (ReduceMean, or ReduceSum times 1/N): z.
+Value *meanOverLast(Value *m) {
+  if (isOp(m, "ReduceMean") && meanOverLastAxis(*m->producer)) return m->producer->input(0);
+  ProductForm f = algebra::productForm(m);
+  if (f.factors.size() != 1 || f.factors.begin()->second != 1) return nullptr;
+  Value *s = f.factors.begin()->first;
+  if (!isOp(s, "ReduceSum") || s->producer->getInt("keepdims", 1) != 1) return nullptr;
+  const Op &sum = *s->producer;
+  std::vector<int64_t> axes;
+  if (sum.hasAttr("axes")) axes = sum.getInts("axes");
+  else if (const Value *a = sum.input(1); a && a->producer && a->producer->kind == "Constant")
+    axes = a->producer->getTensor("value").toInts();
+  const Value *in = sum.input(0);
+  if (!in->type.ranked || axes.size() != 1) return nullptr;
+  int64_t last = static_cast<int64_t>(in->type.rank()) - 1;
+  const Dim &n = in->type.dims.back();
+  if ((axes[0] != -1 && axes[0] != last) || !n.isConstant() || !algebra::near(f.coef * n.value(), 1)) return nullptr;
+  return sum.input(0);
+}
+
+// x such that z == x^2 (x*x, Pow(x, 2), ...).
+Value *squareRoot(Value *z) {
+  for (Value *x : candidates(z)) {
+    ProductForm px = algebra::productForm(x);
+    ProductForm q = divide(divide(algebra::productForm(z), px), px);
+    if (q.factors.empty() && algebra::near(q.coef, 1) && !px.factors.empty()) return x;
+  }
+  return nullptr;
+}
+
+// The normaliser of a norm: a factor s^-1/2 of `f` with s = mean(z) (+ eps),
+// eps a non-negative constant; (s, z, eps).
+struct Normaliser {
+  Value *s, *z;
+  double eps;
+};
+std::vector<Normaliser> normalisers(const ProductForm &f) {
+  std::vector<Normaliser> r;
+  for (const auto &[base, e] : f.factors) {
+    if (e != -0.5) continue;
+    Value *mean = base;
+    double eps = 0;
+    if (auto pc = algebra::plusConstant(base)) std::tie(mean, eps) = *pc;
+    if (eps < 0) continue;
+    if (Value *z = meanOverLast(mean)) r.push_back({base, z, eps});
+  }
+  return r;
+}
+
+// What is left of a norm's form once x and the normaliser are divided out:
+// nothing (weight 1) or one rank-1 weight, times a constant that folds into a
+// constant weight. Returns the weight (nullptr: ones) or nullopt.
+std::optional<Value *> normWeight(Graph &g, ProductForm rest, const Value &x, Op *before) {
+  if (rest.factors.size() > 1) return std::nullopt;
+  const Dim &d = x.type.dims.back();
+  Value *w = nullptr;
+  if (!rest.factors.empty()) {
+    auto [base, e] = *rest.factors.begin();
+    if (e != 1 || !base->type.ranked || base->type.rank() != 1 || base->type.dtype != x.type.dtype ||
+        base->type.dims[0] != d)
+      return std::nullopt;
+    w = base;
+  }
+  if (algebra::near(rest.coef, 1) && w) return w;
+  // A constant scale (or no weight at all): a new weight constant.
+  if (!d.isConstant() || x.type.dtype != DType::F32) return std::nullopt;
+  const Tensor *wt = w && w->producer && w->producer->kind == "Constant" ? &w->producer->getTensor("value") : nullptr;
+  if (w && !wt) return std::nullopt;
+  Tensor t(DType::F32, {d.value()});
+  for (int64_t i = 0; i < d.value(); ++i)
+    t.data<float>()[i] = static_cast<float>(rest.coef * (wt ? wt->getDouble(i) : 1.0));
+  return g.addOp("Constant", {}, {{"value", t}}, {{x.name + ".norm_weight", t.type()}}, before)->output();
+}
+
+P anyBinary(const char *kind) { return op(kind, {any(), any()}); }
+
+// Whether the ops that compute `root` from the replacement's operands are
+// read by nothing else (and are not graph outputs), so that the fused op
+// replaces them all rather than recomputing a part that must stay: the
+// algebraic matches' counterpart of Pattern.h's side-use rule.
+bool noSideUses(const Graph &g, const Op &root, const Replacement &r) {
+  std::vector<Value *> entries;
+  for (Value *v : r.inputs)
+    if (v) entries.push_back(v);
+  std::vector<Op *> cone = opsBetween(g, entries, {root.output()});
+  std::set<const Op *> inside(cone.begin(), cone.end());
+  for (const Op *o : cone) {
+    if (o == &root) continue;
+    for (const Value *v : o->outputs)
+      if (g.isGraphOutput(v)) return false;
+  }
+  for (const auto &o : g.ops()) {
+    if (inside.count(o.get())) continue;
+    for (const Value *in : o->inputs)
+      if (in && in->producer && in->producer != &root && inside.count(in->producer)) return false;
+  }
+  return true;
+}
+
+// A rewrite anchored on any binary op of `kind` whose replacement `build`
+// finds by the algebra, and which subsumes what it replaces.
+Rewrite algebraic(Graph &g, const char *kind, std::function<std::optional<Replacement>(const Match &)> build) {
+  return {anyBinary(kind), [&g, build](const Match &m) -> std::optional<Replacement> {
+            std::optional<Replacement> r = build(m);
+            if (r && !noSideUses(g, *m.root, *r)) return std::nullopt;
+            return r;
+          }};
+}
+
+// x - mean(x) over the last axis: x.
+Value *centred(Value *c) {
+  if (!isOp(c, "Sub")) return nullptr;
+  Value *x = c->producer->input(0), *mu = c->producer->input(1);
+  return meanOverLast(mu) == x ? x : nullptr;
+}
+
+std::vector<Rewrite> rmsNormRewrites(Graph &g) {
+  auto build = [&g](const Match &m) -> std::optional<Replacement> {
+    Value *root = m.root->output();
+    ProductForm f = algebra::productForm(root);
+    for (const Normaliser &n : normalisers(f)) {
+      Value *x = squareRoot(n.z);
+      if (!x || f.exponent(x) != 1 || f.exponent(n.s) != -0.5) continue;
+      if (centred(x)) continue;  // x - mean(x): a layer norm, left to fuse-layernorm
+      ProductForm rest = divide(f, algebra::productForm(x));
+      rest.factors.erase(n.s);
+      auto w = normWeight(g, rest, *x, m.root);
+      if (!w) continue;
+      return Replacement{"RMSNorm", {x, *w}, {{"epsilon", n.eps}}};
+    }
+    return std::nullopt;
   };
-  return {{op("Add", {op("Mul", {normed, w}), b}), build(true)}, {op("Mul", {normed, w}), build(false)}};
+  return {algebraic(g, "Mul", build), algebraic(g, "Div", build)};
+}
+
+std::vector<Rewrite> layerNormRewrites(Graph &g) {
+  auto build = [&g](const Match &m) -> std::optional<Replacement> {
+    Value *root = m.root->output(), *y = root, *bias = nullptr;
+    if (m.root->kind == "Add") {
+      for (int side = 0; side < 2 && !bias; ++side) {
+        Value *b = m.root->input(side);
+        if (b->type.ranked && b->type.rank() == 1 && !algebra::scalarConstant(b)) {
+          bias = b;
+          y = m.root->input(1 - side);
+        }
+      }
+      if (!bias) return std::nullopt;
+    }
+    ProductForm f = algebra::productForm(y);
+    for (const Normaliser &n : normalisers(f)) {
+      Value *c = squareRoot(n.z);
+      Value *x = c ? centred(c) : nullptr;
+      if (!x || f.exponent(c) != 1) continue;
+      ProductForm rest = divide(f, algebra::productForm(c));
+      rest.factors.erase(n.s);
+      if (bias && (bias->type.dims[0] != x->type.dims.back() || bias->type.dtype != x->type.dtype)) continue;
+      auto w = normWeight(g, rest, *x, m.root);
+      if (!w) continue;
+      Replacement r{"LayerNormalization", {x, *w}, {{"axis", int64_t{-1}}, {"epsilon", n.eps}}};
+      if (bias) r.inputs.push_back(bias);
+      return r;
+    }
+    return std::nullopt;
+  };
+  return {algebraic(g, "Add", build), algebraic(g, "Mul", build), algebraic(g, "Div", build)};
 }
 
 // ---- fuse-gelu ----
 
-// x * p * 0.5 in the orders exporters write it.
-P timesXHalf(const P &x, const P &p) {
-  P half = scalar(0.5);
-  return oneOf({op("Mul", {op("Mul", {x, p}), half}), op("Mul", {op("Mul", {x, half}), p}),
-                op("Mul", {x, op("Mul", {p, half})})});
+// 0.5 * x * (1 + erf(x / sqrt 2)) and 0.5 * x * (1 + tanh(sqrt(2/pi) * (x + 0.044715 x^3))).
+std::optional<Replacement> geluOf(const Match &m) {
+  ProductForm f = algebra::productForm(m.root->output());
+  if (!algebra::near(f.coef, 0.5) || f.factors.size() != 2) return std::nullopt;
+  for (const auto &[a, e] : f.factors) {
+    auto pc = algebra::plusConstant(a);
+    if (e != 1 || !pc || !algebra::near(pc->second, 1)) continue;
+    Value *inner = pc->first;
+    const char *approx = isOp(inner, "Erf") ? "none" : isOp(inner, "Tanh") ? "tanh" : nullptr;
+    if (!approx) continue;
+    Value *arg = inner->producer->input(0);
+    std::vector<Value *> xs;
+    if (std::string(approx) == "none") {
+      xs = candidates(arg);
+    } else {
+      // arg = sqrt(2/pi) * (x + 0.044715 x^3): the sum is the one factor of arg.
+      ProductForm af = algebra::productForm(arg);
+      if (af.factors.size() != 1 || af.factors.begin()->second != 1 || !algebra::near(af.coef, std::sqrt(2 / M_PI)))
+        continue;
+      Value *sum = af.factors.begin()->first;
+      if (!isOp(sum, "Add")) continue;
+      for (int side = 0; side < 2; ++side) {
+        Value *x = sum->producer->input(side), *cube = sum->producer->input(1 - side);
+        ProductForm c = divide(algebra::productForm(cube), algebra::productForm(x));
+        c = divide(c, algebra::productForm(x));
+        c = divide(c, algebra::productForm(x));
+        if (c.factors.empty() && algebra::near(c.coef, 0.044715)) xs.push_back(x);
+      }
+    }
+    for (Value *x : xs) {
+      if (std::string(approx) == "none") {
+        auto k = multipleOf(arg, x);
+        if (!k || !algebra::near(*k, 1 / std::sqrt(2.0))) continue;
+      }
+      ProductForm rest = divide(f, algebra::productForm(x));
+      if (rest.factors.size() == 1 && rest.factors.count(a) && rest.factors.at(a) == 1)
+        return Replacement{"GELU", {x}, {{"approximate", std::string(approx)}}};
+    }
+  }
+  return std::nullopt;
 }
 
-std::vector<Rewrite> geluRewrites() {
-  P x = any("x", floatValue);
-  P erfArg = oneOf({op("Div", {x, scalar(std::sqrt(2.0))}), op("Mul", {x, scalar(1 / std::sqrt(2.0))})});
-  P erfForm = timesXHalf(x, op("Add", {op("Erf", {erfArg}), scalar(1.0)}));
-  P cube = oneOf({op("Pow", {x, scalar(3.0)}), op("Mul", {x, op("Mul", {x, x})}), op("Mul", {op("Mul", {x, x}), x})});
-  P inner = op("Add", {x, op("Mul", {cube, scalar(0.044715)})});
-  P tanhForm = timesXHalf(x, op("Add", {op("Tanh", {op("Mul", {inner, scalar(std::sqrt(2.0 / M_PI))})}), scalar(1.0)}));
-  return {{erfForm, replaceBy("GELU", {"x"}, {{"approximate", std::string("none")}})},
-          {tanhForm, replaceBy("GELU", {"x"}, {{"approximate", std::string("tanh")}})}};
-}
+std::vector<Rewrite> geluRewrites(Graph &g) { return {algebraic(g, "Mul", geluOf), algebraic(g, "Div", geluOf)}; }
 
 // ---- fuse-silu ----
 
-std::vector<Rewrite> siluRewrites() {
-  P x = any("x", floatValue);
-  return {{op("Mul", {x, op("Sigmoid", {x})}), replaceBy("SiLU", {"x"})}};
+// x * sigmoid(alpha x) (SiLU, alpha 1; QuickGELU, alpha 1.702), also written
+// x / (1 + exp(-alpha x)).
+std::optional<Replacement> siluOf(const Match &m) {
+  ProductForm f = algebra::productForm(m.root->output());
+  for (const auto &[s, e] : f.factors) {
+    Value *arg = nullptr;
+    double sign = 1;
+    if (e == 1 && isOp(s, "Sigmoid")) {
+      arg = s->producer->input(0);
+    } else if (e == -1) {
+      auto pc = algebra::plusConstant(s);
+      if (!pc || !algebra::near(pc->second, 1) || !isOp(pc->first, "Exp")) continue;
+      arg = pc->first->producer->input(0);
+      sign = -1;
+    }
+    if (!arg) continue;
+    std::vector<Value *> xs = candidates(arg);
+    if (isOp(arg, "Neg")) {
+      std::vector<Value *> more = candidates(arg->producer->input(0));
+      xs.insert(xs.end(), more.begin(), more.end());
+    }
+    for (Value *x : xs) {
+      auto alpha = multipleOf(arg, x);
+      if (!alpha || !(sign * *alpha > 0)) continue;
+      ProductForm rest = divide(f, algebra::productForm(x));
+      rest.factors.erase(s);
+      if (!rest.factors.empty() || !algebra::near(rest.coef, 1)) continue;
+      double a = sign * *alpha;
+      std::map<std::string, Attribute> attrs;
+      if (!algebra::near(a, 1, 1e-7)) attrs["alpha"] = a;
+      return Replacement{"SiLU", {x}, attrs};
+    }
+  }
+  return std::nullopt;
 }
+
+std::vector<Rewrite> siluRewrites(Graph &g) { return {algebraic(g, "Mul", siluOf), algebraic(g, "Div", siluOf)}; }
 
 // ---- fuse-swiglu ----
 
-std::vector<Rewrite> swigluRewrites() {
+std::vector<Rewrite> swigluRewrites(Graph &) {
   P x = any("x");
-  P h = op("Mul", {op("SiLU", {op("Linear", {x, any("Wg")})}), op("Linear", {x, any("Wu")})});
+  P silu = op("SiLU", {op("Linear", {x, any("Wg")})}, "",
+             [](const Op &o) { return o.getFloat("alpha", 1.0) == 1.0; });
+  P h = op("Mul", {silu, op("Linear", {x, any("Wu")})});
   return {{op("Linear", {h, any("Wd")}), replaceBy("SwiGLU", {"x", "Wg", "Wu", "Wd"})}};
 }
 
@@ -148,28 +416,28 @@ std::vector<Rewrite> swigluRewrites() {
 
 std::unique_ptr<Pass> createFuseLinearPass() {
   return std::make_unique<FusePass>("fuse-linear", "Fuse MatMul by a constant [in, out] weight (+ bias) into Linear",
-                                    linearRewrites(), std::vector<std::string>{},
+                                    linearRewrites, std::vector<std::string>{},
                                     std::vector<std::string>{"linear-fused"});
 }
 std::unique_ptr<Pass> createFuseRMSNormPass() {
   return std::make_unique<FusePass>("fuse-rmsnorm", "Fuse x / sqrt(mean(x^2, -1) + eps) * weight into RMSNorm",
-                                    rmsNormRewrites());
+                                    rmsNormRewrites);
 }
 std::unique_ptr<Pass> createFuseLayerNormPass() {
   return std::make_unique<FusePass>("fuse-layernorm",
                                     "Fuse the decomposed layer norm over the last axis into LayerNormalization",
-                                    layerNormRewrites());
+                                    layerNormRewrites);
 }
 std::unique_ptr<Pass> createFuseGELUPass() {
-  return std::make_unique<FusePass>("fuse-gelu", "Fuse the erf and tanh forms of GELU into GELU", geluRewrites());
+  return std::make_unique<FusePass>("fuse-gelu", "Fuse the erf and tanh forms of GELU into GELU", geluRewrites);
 }
 std::unique_ptr<Pass> createFuseSiLUPass() {
-  return std::make_unique<FusePass>("fuse-silu", "Fuse x * Sigmoid(x) into SiLU", siluRewrites(),
+  return std::make_unique<FusePass>("fuse-silu", "Fuse x * Sigmoid(x) into SiLU", siluRewrites,
                                     std::vector<std::string>{}, std::vector<std::string>{"silu-fused"});
 }
 std::unique_ptr<Pass> createFuseSwiGLUPass() {
   return std::make_unique<FusePass>("fuse-swiglu", "Fuse the LLaMA MLP (Linear, SiLU, Mul, Linear) into SwiGLU",
-                                    swigluRewrites(), std::vector<std::string>{"linear-fused", "silu-fused"});
+                                    swigluRewrites, std::vector<std::string>{"linear-fused", "silu-fused"});
 }
 
 }  // namespace etac

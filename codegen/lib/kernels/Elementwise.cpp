@@ -33,7 +33,11 @@ const std::map<std::string, Unary> &unaryOps() {
            return 0.5f * x * (1.f + Halide::tanh(0.7978845608028654f * (x + 0.044715f * x * x * x)));
          return 0.5f * x * (1.f + Halide::erf(x * 0.7071067811865476f));
        }},
-      {"SiLU", [](Expr x, const Op &) { return x / (1.f + Halide::exp(-x)); }},
+      {"SiLU",
+       [](Expr x, const Op &op) {
+         float alpha = static_cast<float>(op.getFloat("alpha", 1.0));
+         return alpha == 1.f ? x / (1.f + Halide::exp(-x)) : x / (1.f + Halide::exp(-alpha * x));
+       }},
       {"Sigmoid", [](Expr x, const Op &) { return 1.f / (1.f + Halide::exp(-x)); }},
       {"Neg", [](Expr x, const Op &) { return -x; }},
       {"Exp", [](Expr x, const Op &) { return Halide::exp(x); }},

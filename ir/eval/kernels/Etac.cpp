@@ -88,9 +88,13 @@ Kernels siluKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);
   Tensor y(x.dtype(), x.shape());
+  double alpha = op.getFloat("alpha", 1.0);
   dispatchFloat(x.dtype(), [&](auto tag) {
     using T = decltype(tag);
-    for (int64_t i = 0; i < x.numel(); ++i) y.data<T>()[i] = silu(x.data<T>()[i]);
+    for (int64_t i = 0; i < x.numel(); ++i) {
+      T v = x.data<T>()[i];
+      y.data<T>()[i] = alpha == 1.0 ? silu(v) : T(v / (T(1) + std::exp(-T(alpha) * v)));
+    }
   });
   return {y};
 }

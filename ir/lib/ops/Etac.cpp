@@ -3,7 +3,8 @@
 //   Linear(x, W, b?)            x[..., K] @ W[K, N] (+ b[N])
 //   RMSNorm(x, weight) {epsilon} x / sqrt(mean(x^2, -1) + epsilon) * weight[D]
 //   GELU(x) {approximate}       x * Phi(x), "none" (erf) or "tanh"
-//   SiLU(x)                     x * sigmoid(x)
+//   SiLU(x) {alpha}             x * sigmoid(alpha * x); alpha 1 (default) is SiLU,
+//                               1.702 is QuickGELU (CLIP)
 //   SwiGLU(x, Wg, Wu, Wd)       Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd)
 //   RotaryEmbedding(x, pos, inv_freq)  RoPE of x[..., L, d] at positions pos[L]
 //   Attention(q, k, v, mask?, pos?, inv_freq?) {heads, scale, causal}
@@ -206,7 +207,8 @@ void registerEtacOps(OpRegistry &r) {
          {{"approximate", AttrKind::String}},
          inferGELU,
          "x * Phi(x), exact (erf, approximate \"none\") or by tanh (\"tanh\")"});
-  r.add({"SiLU", 1, 1, 1, 1, {}, inferSiLU, "x * sigmoid(x)"});
+  r.add({"SiLU", 1, 1, 1, 1, {{"alpha", AttrKind::Float}}, inferSiLU,
+         "x * sigmoid(alpha * x), alpha 1 by default (1.702: QuickGELU)"});
   r.add({"SwiGLU",
          4,
          4,
