@@ -3,12 +3,15 @@
 
   /usr/bin/python3 models/export.py --config tiny -o out/tiny [--text-len N] [--seed S]
       [--ilsa layer=L,prune=P[,recycle=R][,strategy=S][,seed=N] ...]
+  /usr/bin/python3 models/export.py --variant NAME -o DIR [same options]
+  /usr/bin/python3 models/export.py --list-variants
 
 Writes DIR/model.onnx (always the dense model; opset 17; text_ids axis 1 dynamic),
 DIR/inputs/{images,text_ids}.npy, DIR/reference/trajectory.npy (the ILSA forward when
 --ilsa is given, plus trajectory_dense.npy and ilsa_kept_layer{L}.npy), DIR/export.json.
 Graph-only configs (llava7b) get external-data initializers in a sparse DIR/weights.bin
-and no reference outputs. See models/README.md.
+and no reference outputs. --variant exports an independently written variant from
+models/variants/ (its own opset, no etac.* metadata). See models/README.md.
 """
 
 import argparse
@@ -25,6 +28,7 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from eta_vla import (CONFIGS, Config, EtaVla, IlsaSpec, build_model,  # noqa: E402
                      check_ilsa_specs, param_count, token_layout)
+import variants  # noqa: E402
 
 OPSET = 17
 WEIGHTS_FILE = "weights.bin"
@@ -37,13 +41,24 @@ class UsageError(Exception):
 
 def parse_args(argv):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", required=True, help=f"one of {', '.join(CONFIGS)}")
-    ap.add_argument("-o", "--output", required=True, metavar="DIR")
+    which = ap.add_mutually_exclusive_group(required=True)
+    which.add_argument("--config", help=f"one of {', '.join(CONFIGS)}")
+    which.add_argument("--variant", help=f"an independently written variant: "
+                                         f"{', '.join(variants.NAMES)} (models/variants/)")
+    which.add_argument("--list-variants", action="store_true",
+                       help="print the variants and what each covers, then exit")
+    ap.add_argument("-o", "--output", metavar="DIR")
     ap.add_argument("--text-len", type=int, help="length of text_ids (default: per config)")
     ap.add_argument("--seed", type=int, default=0, help="weights and inputs seed (default 0)")
     ap.add_argument("--ilsa", action="append", default=[], metavar="SPEC",
                     help="layer=L,prune=P[,recycle=R][,strategy=S][,seed=N]; repeatable")
     args = ap.parse_args(argv)
+    if args.list_variants:
+        return args, None, []
+    if args.output is None:
+        raise UsageError("-o/--output DIR is required")
+    if args.variant is not None:
+        return parse_variant_args(args)
     if args.config not in CONFIGS:
         raise UsageError(f"unknown config {args.config!r}; choose from {', '.join(CONFIGS)}")
     cfg = CONFIGS[args.config]
@@ -60,6 +75,90 @@ def parse_args(argv):
     except ValueError as e:
         raise UsageError(str(e)) from None
     return args, cfg, specs
+
+
+def parse_variant_args(args):
+    try:
+        module = variants.load(args.variant)
+    except KeyError:
+        raise UsageError(f"unknown variant {args.variant!r}; choose from "
+                         f"{', '.join(variants.NAMES)}") from None
+    info = module.INFO
+    if args.text_len is None:
+        args.text_len = info.default_text_len
+    if args.text_len < info.min_text_len:
+        raise UsageError(f"--text-len {args.text_len} too short for variant {info.name}: "
+                         f"needs >= {info.min_text_len}")
+    if info.max_text_len is not None and args.text_len > info.max_text_len:
+        raise UsageError(f"--text-len {args.text_len} too long for variant {info.name}: "
+                         f"at most {info.max_text_len} (RoPE cache size)")
+    try:
+        specs = [IlsaSpec.parse(s) for s in args.ilsa]
+        variants.common.check_specs(info, specs)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    return args, module, specs
+
+
+def export_variant(args, module, specs) -> int:
+    """--variant: the variant's own opset, grad-mode export with parameters that still
+    require grad (torch 1.13's nn.MultiheadAttention / nn.Transformer*Layer take a fused
+    fast path without an ONNX export when no parameter requires grad or grad is off), and
+    the references computed in that same mode. No etac.* metadata: etac has to trace the
+    token layout from the graph itself, as for any third-party export."""
+    info = module.INFO
+    out = args.output
+    os.makedirs(out, exist_ok=True)
+    onnx_path = os.path.join(out, "model.onnx")
+    t0 = time.time()
+    model = module.build(args.seed)
+    g = torch.Generator().manual_seed(args.seed)
+    images = torch.randn(1, info.frames, info.cameras, 3, info.image_size, info.image_size,
+                         generator=g)
+    text_ids = torch.randint(0, info.vocab, (1, args.text_len), generator=g, dtype=torch.int64)
+    n_params = sum(p.numel() for p in model.parameters())
+    print(f"variant {info.name}: {n_params:,} parameters, V={info.visual_tokens}, "
+          f"L={args.text_len + info.visual_tokens} (text_len={args.text_len}), opset {info.opset}")
+    with torch.enable_grad():
+        t1 = time.time()
+        torch.onnx.export(model, (images, text_ids), onnx_path, opset_version=info.opset,
+                          input_names=["images", "text_ids"], output_names=["trajectory"],
+                          dynamic_axes={"text_ids": {1: "text_len"}}, do_constant_folding=True)
+        t2 = time.time()
+        dense = model(images, text_ids).detach()
+        ref = {"trajectory": dense}
+        if specs:
+            traj, kept = model.forward_ilsa(images, text_ids, specs)
+            ref = {"trajectory": traj.detach(), "trajectory_dense": dense}
+            for layer, idx in sorted(kept.items()):
+                ref[f"ilsa_kept_layer{layer}"] = idx
+                print(f"ILSA layer {layer}: kept {len(idx)} positions of its input sequence")
+    if not torch.isfinite(ref["trajectory"]).all():
+        print("export.py: error: reference trajectory is not finite", file=sys.stderr)
+        return 1
+    written = [onnx_path]
+    for name, t in (("images", images), ("text_ids", text_ids)):
+        written.append(os.path.join(out, "inputs", f"{name}.npy"))
+        save_npy(written[-1], t)
+    for name, t in ref.items():
+        written.append(os.path.join(out, "reference", f"{name}.npy"))
+        save_npy(written[-1], t)
+    written.append(os.path.join(out, "export.json"))
+    with open(written[-1], "w") as f:
+        json.dump({"argv": sys.argv, "variant": info.to_json(), "text_len": args.text_len,
+                   "seed": args.seed, "ilsa": [s.to_json() for s in specs],
+                   "opset": info.opset}, f, indent=2)
+    onnx.checker.check_model(onnx_path, full_check=True)
+    reloaded = onnx.load(onnx_path)
+    assert [i.name for i in reloaded.graph.input] == ["images", "text_ids"]
+    assert [o.name for o in reloaded.graph.output] == ["trajectory"]
+    assert not any(p.key.startswith("etac.") for p in reloaded.metadata_props)
+    print(f"onnx.checker OK; {len(reloaded.graph.node)} nodes, "
+          f"{len(reloaded.graph.initializer)} initializers")
+    print(f"build {t1 - t0:.1f}s, torch.onnx.export {t2 - t1:.1f}s, total {time.time() - t0:.1f}s")
+    for p in written:
+        print(f"  {p}  {size_str(p)}")
+    return 0
 
 
 def make_inputs(cfg: Config, text_len: int, seed: int):
@@ -169,6 +268,12 @@ def main(argv=None):
     except UsageError as e:
         print(f"export.py: error: {e}", file=sys.stderr)
         return 2
+    if args.list_variants:
+        for name in variants.NAMES:
+            print(f"{name}: {variants.load(name).INFO.summary}")
+        return 0
+    if args.variant is not None:
+        return export_variant(args, cfg, specs)
     out = args.output
     os.makedirs(out, exist_ok=True)
     onnx_path = os.path.join(out, "model.onnx")
