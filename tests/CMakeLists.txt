@@ -39,6 +39,19 @@ add_test(NAME tiny_ilsa
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/tiny_ilsa.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e-ilsa)
 set_tests_properties(tiny_ilsa PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 
+# Independently written ETA-VLA variants (models/variants/, issue 12): each
+# exported at two text lengths (dense + two ILSA references) and evaluated by
+# `etac run --interpret` against PyTorch; plus the zoo's own self-checks
+# (export fidelity through a numpy ONNX interpreter, ILSA semantics).
+foreach(variant hf_llama gptj qwen2)
+  add_test(NAME variant_export_${variant}
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/variants_export.sh ${variant} $<TARGET_FILE:etac>
+                   ${CMAKE_BINARY_DIR}/e2e/variants)
+  set_tests_properties(variant_export_${variant} PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
+endforeach()
+add_test(NAME models_variants_selfcheck COMMAND ${ETAC_PYTHON} ${CMAKE_SOURCE_DIR}/models/variants/test_variants.py)
+set_tests_properties(models_variants_selfcheck PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
+
 # The PyTorch reference model's self-checks (ILSA budget rules, export
 # fidelity at two text lengths, graph-only export, CLI errors).
 add_test(NAME models_selfcheck COMMAND ${ETAC_PYTHON} ${CMAKE_SOURCE_DIR}/models/test_models.py)
