@@ -202,6 +202,17 @@ class VariantIlsa(unittest.TestCase):
 
 
 class VariantSources(unittest.TestCase):
+    def test_weights_follow_the_seed(self):
+        for name in variants.NAMES:
+            module = variants.load(name)
+            a, b, c = (module.build(s).state_dict() for s in (0, 0, 1))
+            self.assertTrue(all(torch.equal(a[k], b[k]) for k in a), name)
+            self.assertFalse(all(torch.equal(a[k], c[k]) for k in a), name)
+            # no parameter left at a constant value (the exporter would merge them)
+            for k, p in module.build(0).named_parameters():
+                self.assertGreater(float(p.std()) if p.numel() > 1 else 1.0, 0.0, k)
+
+
     def test_model_code_is_independent(self):
         for name in variants.NAMES:
             src = open(os.path.join(HERE, name + ".py")).read()
