@@ -2,8 +2,9 @@
 # One independently written ETA-VLA variant (models/variants/NAME.py) end to end:
 # export at two text lengths, dense and with the two ILSA settings of issue 12
 # (layer=2,prune=0.35,recycle=0.1 and layer=1,prune=0.6), then import and
-# evaluate the dense exports with `etac run --interpret` and compare every
-# output with PyTorch's (max relative error <= 1e-4). The exports carry no
+# evaluate the dense exports with `etac run --interpret`, as imported and after
+# `etac opt` (default pipeline), and compare every output with PyTorch's (max
+# relative error <= 1e-4). The exports carry no
 # etac.* metadata: etac sees them as a third-party model.
 # usage: variants_export.sh VARIANT ETAC_BINARY WORK_DIR
 set -euo pipefail
@@ -40,4 +41,10 @@ for text_len in 24 41; do
     --input text_ids="$dir/inputs/text_ids.npy" --output-dir "$dir/etac" >/dev/null
   echo "$variant, text_len=$text_len, etac run --interpret:"
   "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4
+  # the default pipeline's rewrites must not change the numbers either
+  "$etac" opt "$dir/model.onnx" -o "$dir/opt.etair" 2>"$dir/opt.log" || { cat "$dir/opt.log"; exit 1; }
+  "$etac" run "$dir/opt.etair" --interpret --input images="$dir/inputs/images.npy" \
+    --input text_ids="$dir/inputs/text_ids.npy" --output-dir "$dir/etac-opt" >/dev/null
+  echo "$variant, text_len=$text_len, etac opt + run --interpret:"
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac-opt" --tol 1e-4
 done
