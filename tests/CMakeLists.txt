@@ -48,6 +48,12 @@ foreach(variant hf_llama gptj qwen2)
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/variants_export.sh ${variant} $<TARGET_FILE:etac>
                    ${CMAKE_BINARY_DIR}/e2e/variants)
   set_tests_properties(variant_export_${variant} PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
+  # ... and through the whole compiler: fusions and llm.layer blocks, the
+  # compiled library dense and with ILSA at two settings, against PyTorch.
+  add_test(NAME variant_compile_${variant}
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/variants_compile.sh ${variant} $<TARGET_FILE:etac>
+                   ${CMAKE_BINARY_DIR}/e2e/variants)
+  set_tests_properties(variant_compile_${variant} PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 endforeach()
 add_test(NAME models_variants_selfcheck COMMAND ${ETAC_PYTHON} ${CMAKE_SOURCE_DIR}/models/variants/test_variants.py)
 set_tests_properties(models_variants_selfcheck PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
