@@ -162,7 +162,9 @@ def main():
     for what, h, e in (("FLOPs", hand.flops, got["flops"]), ("MACs", hand.macs, got["macs"])):
         rel = abs(e - h) / h
         print(f"{got['name']}: {what}: hand count {h:.6g}, etac {e:.6g}, difference {100 * rel:.3f} %")
-        ok &= rel <= 0.01
+        # docs/passes.md claims the counts agree to 0.000 %: hold that (1e-5 leaves
+        # room only for float formatting of very large counts).
+        ok &= rel <= 1e-5
     if got.get("seq_len_after_layer") and got["seq_len_after_layer"] != seq_after:
         print(f"sequence lengths differ: hand {seq_after}, etac {got['seq_len_after_layer']}")
         ok = False

@@ -4,7 +4,11 @@ The error measure is max|got - ref| / max|ref| per output: relative to the
 output's scale, so that near-zero elements do not dominate. Exits 1 if any
 output exceeds --tol, or is missing, or differs in shape or dtype.
 
-usage: compare_npy.py REF_DIR GOT_DIR [--tol 1e-4] [--only NAME ...]
+With --every-output, every .npy in GOT_DIR (all the outputs the run wrote)
+is compared too, and each must have a reference: a run's extra outputs are
+never left unchecked.
+
+usage: compare_npy.py REF_DIR GOT_DIR [--tol 1e-4] [--only NAME ...] [--every-output]
 """
 import argparse
 import os
@@ -19,8 +23,18 @@ def main():
     p.add_argument("got_dir")
     p.add_argument("--tol", type=float, default=1e-4)
     p.add_argument("--only", nargs="*", help="compare only these outputs")
+    p.add_argument("--every-output", action="store_true",
+                   help="also compare every .npy of GOT_DIR (each needs a reference)")
     a = p.parse_args()
     names = a.only or sorted(f[:-4] for f in os.listdir(a.ref_dir) if f.endswith(".npy"))
+    if a.every_output:
+        got_names = sorted(f[:-4] for f in os.listdir(a.got_dir) if f.endswith(".npy"))
+        if not got_names:
+            sys.exit(f"compare_npy: the run wrote no .npy in {a.got_dir}")
+        missing = [n for n in got_names if not os.path.exists(os.path.join(a.ref_dir, n + ".npy"))]
+        if missing:
+            sys.exit(f"compare_npy: outputs without a reference in {a.ref_dir}: {', '.join(missing)}")
+        names = sorted(set(a.only or []) | set(got_names))
     if not names:
         sys.exit(f"compare_npy: no .npy files in {a.ref_dir}")
     ok = True

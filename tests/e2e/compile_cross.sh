@@ -53,9 +53,9 @@ machine=$(readelf -h build-arm/tiny_run | sed -n 's/^ *Machine: *//p')
 # 2 threads: the kernels' thread pool runs under qemu as well.
 qemu-aarch64 -L "$sysroot" build-arm/tiny_run "${inputs[@]}" --output-dir got-arm --repeat 1 --threads 2
 echo "arm-64-linux under qemu vs the x86 host build:"
-"$py" "$here/compare_npy.py" got-host got-arm --tol 1e-4 --only trajectory
+"$py" "$here/compare_npy.py" got-host got-arm --tol 1e-4 --every-output --only trajectory
 echo "arm-64-linux under qemu vs PyTorch:"
-"$py" "$here/compare_npy.py" tiny/reference got-arm --tol 1e-4 --only trajectory
+"$py" "$here/compare_npy.py" tiny/reference got-arm --tol 1e-4 --every-output --only trajectory
 
 # ILSA: the runtime's scoring and selection, compiled for arm.
 "$etac" compile tiny-ilsa/model.onnx -o out-arm-ilsa --name tiny_ilsa --target arm-64-linux \
@@ -65,5 +65,5 @@ cross_cmake -S out-arm-ilsa -B build-arm-ilsa -G Ninja -DCMAKE_BUILD_TYPE=Releas
 ninja -C build-arm-ilsa >/dev/null
 qemu-aarch64 -L "$sysroot" build-arm-ilsa/tiny_ilsa_run "${inputs[@]}" --output-dir got-arm-ilsa --repeat 1
 echo "arm-64-linux with ILSA layer=2,prune=0.35 under qemu vs the PyTorch ILSA reference:"
-"$py" "$here/compare_npy.py" tiny-ilsa/reference got-arm-ilsa --tol 1e-4 --only trajectory ilsa_kept_layer2
+"$py" "$here/compare_npy.py" tiny-ilsa/reference got-arm-ilsa --tol 1e-4 --every-output --only trajectory ilsa_kept_layer2
 echo "compile_cross: all ok"

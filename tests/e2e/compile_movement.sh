@@ -61,11 +61,13 @@ echo ok
 echo "== OUT is refused unless etac wrote it; recompiling replaces it"
 mkdir -p notours && touch notours/precious
 if "$etac" compile "$model" -o notours 2>err.txt; then echo "FAIL: overwrote a foreign folder"; exit 1; fi
-grep -q "not written by etac; pass --force" err.txt && test -f notours/precious
+grep -q "not written by etac; pass --force" err.txt || { echo "FAIL: wrong message: $(cat err.txt)"; exit 1; }
+test -f notours/precious || { echo "FAIL: the foreign folder's file is gone"; exit 1; }
 "$etac" compile "$model" -o out --name movement --max-dim text_len=64 2>/dev/null
 if ls -d out.tmp-* 2>/dev/null; then echo "FAIL: temporary folder left"; exit 1; fi
 if "$etac" compile "$model" -o out2 --max-dim nosuch=3 2>err.txt; then echo "FAIL: accepted --max-dim nosuch"; exit 1; fi
-grep -q "no dynamic dim of that name" err.txt && test ! -e out2
+grep -q "no dynamic dim of that name" err.txt || { echo "FAIL: wrong message: $(cat err.txt)"; exit 1; }
+test ! -e out2 || { echo "FAIL: out2 written"; exit 1; }
 echo ok
 
 echo "== --embed-weights"

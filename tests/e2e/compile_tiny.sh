@@ -32,7 +32,7 @@ for t in 24 41; do
   for f in "tiny-t$t"/inputs/*.npy; do inputs+=(--input "$(basename "$f" .npy)=$f"); done
   build/tiny_run "${inputs[@]}" --output-dir "got-t$t" --repeat 3
   echo "tiny compiled, text_len=$t:"
-  "$py" "$here/compare_npy.py" "tiny-t$t/reference" "got-t$t" --tol 1e-4 --only trajectory
+  "$py" "$here/compare_npy.py" "tiny-t$t/reference" "got-t$t" --tol 1e-4 --every-output --only trajectory
 done
 
 # The library's contract: bad calls and bad weights refused, no heap use in
@@ -53,6 +53,6 @@ for t in 24 41; do
   for f in "ilsa-t$t"/inputs/*.npy; do inputs+=(--input "$(basename "$f" .npy)=$f"); done
   build-ilsa/tiny_ilsa_run "${inputs[@]}" --output-dir "got-ilsa-t$t" --repeat 3
   echo "tiny compiled with ILSA layer=2,prune=0.35, text_len=$t:"
-  "$py" "$here/compare_npy.py" "ilsa-t$t/reference" "got-ilsa-t$t" --tol 1e-4 --only trajectory ilsa_kept_layer2
+  "$py" "$here/compare_npy.py" "ilsa-t$t/reference" "got-ilsa-t$t" --tol 1e-4 --every-output --only trajectory ilsa_kept_layer2
 done
 echo "compile_tiny: all ok"

@@ -21,9 +21,9 @@ for text_len in 24 41; do
   done
   "$etac" run "$dir/model.onnx" --interpret "${inputs[@]}" --output-dir "$dir/etac" >/dev/null
   echo "tiny, text_len=$text_len:"
-  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4 --only trajectory
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4 --every-output --only trajectory
   "$etac" opt "$dir/model.onnx" -o "$dir/opt.etair" 2>/dev/null
   "$etac" run "$dir/opt.etair" --interpret "${inputs[@]}" --output-dir "$dir/etac-opt" >/dev/null
   echo "tiny optimised, text_len=$text_len:"
-  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac-opt" --tol 1e-4 --only trajectory
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac-opt" --tol 1e-4 --every-output --only trajectory
 done

@@ -44,7 +44,7 @@ for c in "${configs[@]}"; do
   "$etac" run "$dir/model.onnx" --interpret --input images="$dir/inputs/images.npy" \
     --input text_ids="$dir/inputs/text_ids.npy" --output-dir "$dir/etac" "${run_args[@]}" >/dev/null
   echo "tiny, text_len=$text_len, ${specs[*]}:"
-  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4 --only trajectory "${kept[@]}"
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4 --every-output --only trajectory "${kept[@]}"
 done
 
 # One optimised graph, two text lengths: the shrunk length is symbolic, so the
@@ -55,5 +55,5 @@ for n in 1 2; do
   "$etac" run "$work/ilsa-once.etair" --interpret --input images="$dir/inputs/images.npy" \
     --input text_ids="$dir/inputs/text_ids.npy" --output-dir "$dir/etac-once" >/dev/null
   echo "tiny, one graph for all text lengths, $(basename "$dir") (layer=2,prune=0.35):"
-  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac-once" --tol 1e-4 --only trajectory ilsa_kept_layer2
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac-once" --tol 1e-4 --every-output --only trajectory ilsa_kept_layer2
 done

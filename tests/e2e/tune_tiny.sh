@@ -84,7 +84,7 @@ for t in 24 41; do
   for f in "tiny-t$t"/inputs/*.npy; do inputs+=(--input "$(basename "$f" .npy)=$f"); done
   build/tiny_run "${inputs[@]}" --output-dir "got-t$t" --repeat 1
   echo "tiny compiled with tuned schedules, text_len=$t:"
-  "$py" "$here/compare_npy.py" "tiny-t$t/reference" "got-t$t" --tol 1e-4 --only trajectory
+  "$py" "$here/compare_npy.py" "tiny-t$t/reference" "got-t$t" --tol 1e-4 --every-output --only trajectory
 done
 
 # Bad databases: each must fail with one line naming the file and the problem.

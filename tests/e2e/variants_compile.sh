@@ -61,7 +61,7 @@ for t in 24 41; do
   mapfile -t inputs < <(run_inputs "dense-t$t")
   "build/${variant}_run" "${inputs[@]}" --output-dir "got-t$t" >/dev/null
   echo "$variant compiled, text_len=$t:"
-  "$py" "$here/compare_npy.py" "dense-t$t/reference" "got-t$t" --tol 1e-4
+  "$py" "$here/compare_npy.py" "dense-t$t/reference" "got-t$t" --tol 1e-4 --every-output
 done
 
 # 3. ILSA: one library per setting, two text lengths, kept sets identical.

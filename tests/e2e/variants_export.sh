@@ -40,11 +40,11 @@ for text_len in 24 41; do
   "$etac" run "$dir/model.onnx" --interpret --input images="$dir/inputs/images.npy" \
     --input text_ids="$dir/inputs/text_ids.npy" --output-dir "$dir/etac" >/dev/null
   echo "$variant, text_len=$text_len, etac run --interpret:"
-  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac" --tol 1e-4 --every-output
   # the default pipeline's rewrites must not change the numbers either
   "$etac" opt "$dir/model.onnx" -o "$dir/opt.etair" 2>"$dir/opt.log" || { cat "$dir/opt.log"; exit 1; }
   "$etac" run "$dir/opt.etair" --interpret --input images="$dir/inputs/images.npy" \
     --input text_ids="$dir/inputs/text_ids.npy" --output-dir "$dir/etac-opt" >/dev/null
   echo "$variant, text_len=$text_len, etac opt + run --interpret:"
-  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac-opt" --tol 1e-4
+  "$py" "$here/compare_npy.py" "$dir/reference" "$dir/etac-opt" --tol 1e-4 --every-output
 done

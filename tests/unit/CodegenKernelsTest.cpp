@@ -90,7 +90,8 @@ void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool 
   opts.target = Halide::get_jit_target_from_environment();
   if (jit) {
     Halide::Target t(jit);
-    if (!opts.target.has_feature(Halide::Target::AVX2) && t.has_feature(Halide::Target::AVX2)) return;  // host lacks it
+    if (!opts.target.has_feature(Halide::Target::AVX2) && t.has_feature(Halide::Target::AVX2))
+      GTEST_SKIP() << "the host lacks AVX2, which target " << jit << " needs";
     opts.target = t;
   }
   std::optional<Kernel> k = codegen::makeKernel(*o->op, opts);
