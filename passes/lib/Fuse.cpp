@@ -64,7 +64,6 @@ std::function<std::optional<Replacement>(const Match &)> replaceBy(std::string k
 }
 
 bool floatValue(const Value &v) { return isFloat(v.type.dtype); }
-bool rankIs(const Value &v, size_t r) { return v.type.ranked && v.type.rank() == r; }
 
 // ---- fuse-linear ----
 
