@@ -39,6 +39,19 @@ with tempfile.TemporaryDirectory() as tmp:
 node_tests = sorted(glob.glob("/usr/share/libonnx-testdata/data/node/*/model.onnx"))
 for f in node_tests[::8]:
     shutil.copy(f, os.path.join(d, "node-" + os.path.basename(os.path.dirname(f)) + ".onnx"))
+# The same node tests relabelled to old opsets (1-12): below opset 13 a model
+# goes through etac's schema check and then ONNX's version converter, the
+# path that crashed on wrong arities. Many of these break their op's old
+# schema (an input added since, an attribute that was an input), which is
+# what the fuzzer should start from. The lit models include old-opset ones
+# with wrong arities by construction (make_models.py).
+import onnx  # noqa: E402
+for i, f in enumerate(node_tests[3::16]):
+    m = onnx.load(f)
+    for imp in m.opset_import:
+        if imp.domain in ("", "ai.onnx"):
+            imp.version = 1 + i % 12
+    onnx.save(m, os.path.join(d, f"old{1 + i % 12}-" + os.path.basename(os.path.dirname(f)) + ".onnx"))
 
 # .etair: the IR test files.
 d = fresh("etair_parse_fuzzer")

@@ -1,5 +1,6 @@
 #include "etac/frontend/OnnxImporter.h"
 
+#include <onnx/defs/schema.h>
 #include <onnx/onnx_pb.h>
 #include <onnx/version_converter/convert.h>
 
@@ -8,6 +9,7 @@
 #include <set>
 #include <sstream>
 
+#include "Einsum.h"
 #include "ExternalData.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/OpRegistry.h"
@@ -208,7 +210,7 @@ class Importer {
 
   std::unique_ptr<Graph> run() {
     readModel();
-    checkSupported();  // first: a model of another domain says so, not "no opset"
+    checkSupported(model_.graph());  // first: a model of another domain says so, not "no opset"
     checkOpset();
     g_ = std::make_unique<Graph>();
     const auto &graph = model_.graph();
@@ -238,11 +240,13 @@ class Importer {
         continue;
       }
       if (g_->findValue(in.name())) fail(path_, ": graph input '", in.name(), "' is defined twice");
-      values_[in.name()] = g_->addInput(in.name(), typeOf(in, "graph input '" + in.name() + "'"));
+      TensorType t = typeOf(in, "graph input '" + in.name() + "'");
+      if (auto why = sizeOverflow(t)) fail(path_, ": graph input '", in.name(), "' (", t.str(), "): ", *why);
+      values_[in.name()] = g_->addInput(in.name(), t);
     }
     std::set<std::string> defined;
     for (const auto &[name, v] : values_) defined.insert(name);
-    for (const ::onnx::NodeProto *node : sortedNodes(defined)) importNode(*node, outputNames);
+    for (const ::onnx::NodeProto *node : sortedNodes(graph, defined)) importNode(*node, outputNames);
 
     for (const auto &o : graph.output()) {
       auto it = values_.find(o.name());
@@ -292,11 +296,59 @@ class Importer {
     // input or an output nothing produces (found by fuzzing): check those
     // first, with the messages a current-opset model would get.
     checkStructure();
+    checkSchemas(model_.graph(), opset);
     try {
       model_ = ::onnx::version_conversion::ConvertVersion(model_, kMinOpset);
     } catch (const std::exception &e) {
       fail(path_, ": opset ", opset, " is older than supported (", kMinOpset, "-", kMaxOpset,
            ") and ONNX's version converter could not upgrade it: ", e.what());
+    }
+  }
+
+  // Every node against ONNX's own schema of the model's opset: arity
+  // (optional inputs counted as present when named), required inputs and
+  // attributes, attribute kinds. ONNX's version converter trusts all of this
+  // (an opset-1 Softmax with no input crashed it), so nothing of it runs on a
+  // model before this has passed. Subgraphs (If branches) are checked too.
+  void checkSchemas(const ::onnx::GraphProto &g, int64_t opset) {
+    using AP = ::onnx::AttributeProto;
+    const std::string in = " in opset " + std::to_string(opset);
+    for (const auto &n : g.node()) {
+      if (!(n.domain().empty() || n.domain() == "ai.onnx")) continue;  // checkSupported refused these
+      const ::onnx::OpSchema *s =
+          ::onnx::OpSchemaRegistry::Schema(n.op_type(), static_cast<int>(opset), ::onnx::ONNX_DOMAIN);
+      if (!s || s->Deprecated()) failNode(n, "is not an op" + in);
+      auto count = [&](const char *what, int have, int lo, int hi) {
+        if (have >= lo && have <= hi) return;
+        std::string range = hi == std::numeric_limits<int>::max() ? "at least " + std::to_string(lo)
+                            : lo == hi ? std::to_string(lo)
+                                       : std::to_string(lo) + " to " + std::to_string(hi);
+        std::string noun = std::string(what) + (hi == 1 ? "" : "s");
+        failNode(n, "expects " + range + " " + noun + in + ", got " + std::to_string(have));
+      };
+      count("input", n.input_size(), s->min_input(), s->max_input());
+      count("output", n.output_size(), s->min_output(), s->max_output());
+      const auto &formals = s->inputs();
+      for (int i = 0; i < n.input_size() && !formals.empty(); ++i) {
+        const auto &f = formals[std::min<size_t>(i, formals.size() - 1)];
+        if (n.input(i).empty() && f.GetOption() != ::onnx::OpSchema::Optional)
+          failNode(n, "input " + std::to_string(i) + " ('" + f.GetName() + "') is required" + in);
+      }
+      std::set<std::string> given;
+      for (const auto &a : n.attribute()) {
+        if (!given.insert(a.name()).second) failNode(n, "attribute '" + a.name() + "' is given twice");
+        auto it = s->attributes().find(a.name());
+        if (it == s->attributes().end()) failNode(n, "attribute '" + a.name() + "' is not defined" + in);
+        if (static_cast<int>(a.type()) != static_cast<int>(it->second.type))
+          failNode(n, "attribute '" + a.name() + "' must be " +
+                          AP::AttributeType_Name(static_cast<AP::AttributeType>(it->second.type)) + in +
+                          ", got " + AP::AttributeType_Name(a.type()));
+        if (a.type() == AP::GRAPH) checkSchemas(a.g(), opset);
+        for (const auto &sub : a.graphs()) checkSchemas(sub, opset);
+      }
+      for (const auto &[name, attr] : s->attributes())
+        if (attr.required && !given.count(name))
+          failNode(n, "missing required attribute '" + name + "'" + in);
     }
   }
 
@@ -308,7 +360,7 @@ class Importer {
     for (const auto &init : graph.initializer())
       if (!defined.insert(init.name()).second) fail(path_, ": initializer '", init.name(), "' is defined twice");
     for (const auto &in : graph.input()) defined.insert(in.name());
-    sortedNodes(defined);
+    sortedNodes(graph, defined);
     for (const auto &n : graph.node())
       for (const auto &o : n.output()) defined.insert(o);
     for (const auto &o : graph.output())
@@ -316,11 +368,13 @@ class Importer {
   }
 
   // One error listing every unsupported op type, with a node that uses it.
-  void checkSupported() {
+  // If and Einsum are not IR ops: the importer resolves or lowers them.
+  void checkSupported(const ::onnx::GraphProto &graph) {
     std::map<std::string, std::string> unsupported;
-    for (const auto &n : model_.graph().node()) {
+    for (const auto &n : graph.node()) {
       bool defaultDomain = n.domain().empty() || n.domain() == "ai.onnx";
-      if (defaultDomain && OpRegistry::get().find(n.op_type())) continue;
+      if (defaultDomain && (OpRegistry::get().find(n.op_type()) || n.op_type() == "If" || n.op_type() == "Einsum"))
+        continue;
       std::string key = defaultDomain ? n.op_type() : n.domain() + "." + n.op_type();
       if (!unsupported.count(key)) unsupported[key] = n.name().empty() ? "<unnamed>" : n.name();
     }
@@ -359,14 +413,74 @@ class Importer {
     return TensorType(*dt, dims);
   }
 
+  // Why a value of type `t` cannot exist, if it cannot: its element count
+  // or byte size does not fit in 64 bits. Symbolic dims are at least 1
+  // (OpRegistry.h), so the product of the constant dims is a lower bound
+  // and its overflow already decides. Offsets and sizes downstream (the
+  // planner's arena, the kernels' loops) are 64-bit: such a value would wrap.
+  static std::optional<std::string> sizeOverflow(const TensorType &t) {
+    if (!t.ranked) return std::nullopt;
+    int64_t n = 1;
+    for (const Dim &d : t.dims)
+      if (d.isConstant() && __builtin_mul_overflow(n, d.value(), &n))
+        return std::string("its element count overflows 64 bits");
+    uint64_t bytes = 0;
+    if (__builtin_mul_overflow(static_cast<uint64_t>(n), static_cast<uint64_t>(dtypeSize(t.dtype)), &bytes) ||
+        bytes > static_cast<uint64_t>(std::numeric_limits<int64_t>::max()))
+      return std::string("its byte size overflows 64 bits");
+    return std::nullopt;
+  }
+
   Tensor loadTensor(const ::onnx::TensorProto &tp, const std::string &what) {
     return tensorFromProto(tp, path_ + ": " + what, opts_.loadExternalData ? &ext_ : nullptr);
   }
 
   // The nodes in a topological order. ONNX requires the file to be sorted
   // already; sorting here turns a cycle or a dangling input into a clear error.
-  std::vector<const ::onnx::NodeProto *> sortedNodes(const std::set<std::string> &defined) {
-    const auto &nodes = model_.graph().node();
+  // The outer-scope names that the subgraphs of `n` (If branches) use: inputs
+  // of `n` as much as its listed ones, for ordering and for dangling checks.
+  static void outerNames(const ::onnx::GraphProto &g, std::set<std::string> &local, std::set<std::string> &out) {
+    for (const auto &i : g.initializer()) local.insert(i.name());
+    for (const auto &i : g.input()) local.insert(i.name());
+    for (const auto &n : g.node()) {
+      for (const auto &i : n.input())
+        if (!i.empty() && !local.count(i)) out.insert(i);
+      for (const auto &a : n.attribute()) {
+        if (a.has_g()) {
+          std::set<std::string> inner = local;
+          outerNames(a.g(), inner, out);
+        }
+        for (const auto &sub : a.graphs()) {
+          std::set<std::string> inner = local;
+          outerNames(sub, inner, out);
+        }
+      }
+      for (const auto &o : n.output()) local.insert(o);
+    }
+    for (const auto &o : g.output())
+      if (!local.count(o.name())) out.insert(o.name());
+  }
+
+  static std::vector<std::string> nodeInputs(const ::onnx::NodeProto &n) {
+    std::vector<std::string> r(n.input().begin(), n.input().end());
+    std::set<std::string> outer;
+    for (const auto &a : n.attribute()) {
+      std::set<std::string> local;
+      if (a.has_g()) outerNames(a.g(), local, outer);
+      for (const auto &sub : a.graphs()) {
+        local.clear();
+        outerNames(sub, local, outer);
+      }
+    }
+    r.insert(r.end(), outer.begin(), outer.end());
+    return r;
+  }
+
+  std::vector<const ::onnx::NodeProto *> sortedNodes(const ::onnx::GraphProto &graph,
+                                                     const std::set<std::string> &defined) {
+    const auto &nodes = graph.node();
+    std::vector<std::vector<std::string>> inputs;
+    for (const auto &n : nodes) inputs.push_back(nodeInputs(n));
     std::map<std::string, int> producer;
     for (int i = 0; i < nodes.size(); ++i)
       for (const auto &o : nodes[i].output()) {
@@ -387,8 +501,8 @@ class Importer {
       while (!stack.empty()) {
         auto &[n, next] = stack.back();
         const auto &node = nodes[n];
-        if (next < node.input_size()) {
-          const std::string &in = node.input(next++);
+        if (next < static_cast<int>(inputs[n].size())) {
+          const std::string &in = inputs[n][next++];
           if (in.empty() || defined.count(in)) continue;
           auto it = producer.find(in);
           if (it == producer.end())
@@ -463,6 +577,7 @@ class Importer {
   }
 
   void importNode(const ::onnx::NodeProto &n, const std::set<std::string> &outputNames) {
+    if (n.op_type() == "If") return importIf(n, outputNames);
     std::map<std::string, Attribute> attrs;
     if (n.op_type() == "Constant") {
       attrs["value"] = constantValue(n);
@@ -487,23 +602,128 @@ class Importer {
       outs.push_back(
           {o.empty() ? sanitizeName(n.name()) + ".unused" : valueName(o, outputNames), TensorType()});
     }
-    Op *op = g_->addOp(n.op_type(), ins, attrs, outs);
+    for (int i = 0; i < numOuts; ++i)
+      if (values_.count(n.output(i)))
+        failNode(n, "output '" + n.output(i) + "' is already defined (in an enclosing or inlined graph)");
+    if (n.op_type() == "Einsum") return importEinsum(n, ins, attrs, outs);
+    Op *op = addTypedOp(n, n.op_type(), ins, attrs, outs);
+    for (int i = 0; i < numOuts; ++i)
+      if (!n.output(i).empty()) values_[n.output(i)] = op->outputs[i];
+  }
+
+  // The value of an If's condition, if known at import: a constant, or a
+  // shape value folded from symbolic shapes (torch exports
+  // `x.squeeze(1)` on a dim it cannot prove is 1 as
+  // If(Equal(Gather(Shape(x), 1), 1), Squeeze, Identity)).
+  static std::optional<bool> foldedCondition(const Value &cond) {
+    if (cond.type.dtype != DType::Bool || cond.type.numElements() != std::optional<int64_t>(1))
+      return std::nullopt;
+    if (cond.producer && cond.producer->kind == "Constant")
+      return cond.producer->getTensor("value").getInt(0) != 0;
+    if (cond.shapeValue && cond.shapeValue->size() == 1 && (*cond.shapeValue)[0].isConstant())
+      return (*cond.shapeValue)[0].value() != 0;
+    return std::nullopt;
+  }
+
+  // An If whose condition folds is replaced by the taken branch, inlined: its
+  // nodes are imported here (outer names resolve through values_, as ONNX's
+  // scoping has it), its outputs become the If's. Any other If is refused
+  // like an op etac does not have: it would need control flow at run time.
+  void importIf(const ::onnx::NodeProto &n, const std::set<std::string> &outputNames) {
+    if (n.input_size() != 1 || n.input(0).empty()) failNode(n, "expects 1 input (the condition)");
+    const Value &cond = *values_.at(n.input(0));
+    std::optional<bool> taken = foldedCondition(cond);
+    if (!taken)
+      fail(path_, ": unsupported op: If (node '", n.name().empty() ? "<unnamed>" : n.name(),
+           "'): its condition ", cond.type.str(), " is not known at import (only an If on shapes is resolved)");
+    const char *which = *taken ? "then_branch" : "else_branch";
+    const ::onnx::GraphProto *branch = nullptr;
+    for (const auto &a : n.attribute())
+      if (a.name() == which && a.type() == ::onnx::AttributeProto::GRAPH) branch = &a.g();
+    if (!branch) failNode(n, std::string("has no graph attribute '") + which + "'");
+    if (branch->input_size() != 0) failNode(n, std::string(which) + " must have no inputs");
+    if (branch->output_size() != n.output_size())
+      failNode(n, std::string(which) + " has " + std::to_string(branch->output_size()) + " outputs for " +
+                      std::to_string(n.output_size()) + " of the node");
+    checkSupported(*branch);
+    for (const auto &init : branch->initializer()) {
+      if (values_.count(init.name()))
+        failNode(n, std::string(which) + " initializer '" + init.name() + "' is already defined");
+      Tensor t = loadTensor(init, "initializer '" + init.name() + "'");
+      Op *op = g_->addOp("Constant", {}, {{"value", t}}, {{sanitizeName(init.name()), t.type()}});
+      values_[init.name()] = op->output();
+    }
+    std::set<std::string> defined;
+    for (const auto &[name, v] : values_) defined.insert(name);
+    for (const ::onnx::NodeProto *node : sortedNodes(*branch, defined)) importNode(*node, outputNames);
+    for (int i = 0; i < n.output_size(); ++i) {
+      const std::string &o = n.output(i), &from = branch->output(i).name();
+      auto it = values_.find(from);
+      if (it == values_.end())
+        failNode(n, std::string(which) + " output '" + from + "' is not produced by any node");
+      if (o.empty()) continue;
+      if (values_.count(o)) failNode(n, "output '" + o + "' is already defined");
+      Value *v = it->second;
+      // A graph output keeps its ONNX name: give it a value of its own.
+      if (outputNames.count(o)) v = addTypedOp(n, "Identity", {v}, {}, {{o, TensorType()}})->output();
+      values_[o] = v;
+    }
+  }
+
+  // Adds an op for node `n` and types it; an error names the ONNX node.
+  Op *addTypedOp(const ::onnx::NodeProto &n, const std::string &kind, const std::vector<Value *> &ins,
+                 const std::map<std::string, Attribute> &attrs,
+                 const std::vector<std::pair<std::string, TensorType>> &outs) {
+    Op *op = g_->addOp(kind, ins, attrs, outs);
     InferredOp inferred;
     try {
       inferred = inferOp(*op);
     } catch (const Error &e) {
       // The type function's message names the op by its IR value; name the
-      // ONNX node instead.
+      // ONNX node instead (and the op, when it is part of the node's lowering).
       std::string msg = e.what();
       std::string prefix = op->describe() + ": ";
       if (msg.rfind(prefix, 0) == 0) msg = msg.substr(prefix.size());
-      failNode(n, msg);
+      failNode(n, kind == n.op_type() ? msg : "in its lowering, " + kind + ": " + msg);
     }
-    for (int i = 0; i < numOuts; ++i) {
+    for (size_t i = 0; i < outs.size(); ++i) {
+      if (auto why = sizeOverflow(inferred.types[i]))
+        failNode(n, "result '" + outs[i].first + "' (" + inferred.types[i].str() + "): " + *why);
       op->outputs[i]->type = inferred.types[i];
       op->outputs[i]->shapeValue = inferred.values[i];
-      if (!n.output(i).empty()) values_[n.output(i)] = op->outputs[i];
     }
+    return op;
+  }
+
+  // Einsum becomes existing ops (Einsum.h); the last one's result takes the
+  // node's output name.
+  void importEinsum(const ::onnx::NodeProto &n, const std::vector<Value *> &ins,
+                    const std::map<std::string, Attribute> &attrs,
+                    const std::vector<std::pair<std::string, TensorType>> &outs) {
+    if (outs.size() != 1) failNode(n, "expects 1 output, got " + std::to_string(outs.size()));
+    auto eq = attrs.find("equation");
+    if (eq == attrs.end() || !std::holds_alternative<std::string>(eq->second))
+      failNode(n, "needs a string attribute 'equation'");
+    if (attrs.size() != 1) failNode(n, "has attributes other than 'equation'");
+    for (size_t i = 0; i < ins.size(); ++i)
+      if (!ins[i]) failNode(n, "input " + std::to_string(i) + " is absent");
+    std::string hint = sanitizeName(n.name().empty() ? n.output(0) : n.name()) + ".einsum";
+    onnx_import::EmitOp emit = [&](const std::string &kind, std::vector<Value *> in,
+                                   std::map<std::string, Attribute> a) {
+      return addTypedOp(n, kind, in, a, {{hint, TensorType()}})->output();
+    };
+    Value *r = nullptr;
+    try {
+      r = onnx_import::lowerEinsum(std::get<std::string>(eq->second), ins, emit);
+    } catch (const Error &e) {
+      std::string msg = e.what();
+      if (msg.rfind(path_ + ": ", 0) == 0) throw;  // already names the node
+      failNode(n, msg);
+    }
+    if (!g_->rename(r, outs[0].first)) {
+      r = addTypedOp(n, "Identity", {r}, {}, outs)->output();
+    }
+    values_[n.output(0)] = r;
   }
 
   // The declared output type may know dims our inference left unknown; it

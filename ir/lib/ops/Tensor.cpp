@@ -650,14 +650,59 @@ void inferConstantOfShape(InferContext &c) {
 // max(ceil((limit - start) / delta), 0) for a constant delta: L+96 for
 // Range(0, L+96, 1). A symbolic span is taken to be non-negative (as for
 // slices) unless provably not; unknown when the count is not affine.
+//
+// A float Range counts the same way when its start and limit are integral:
+// torch exports `torch.arange(L, dtype=torch.float)` as Range(0.0, Cast(L),
+// 1.0), so a float operand is known as a constant with an integral value or
+// as the Cast to float of an integer shape value. A float delta counts when
+// it or its inverse is integral (a Range by 0.5 has twice the span's elements).
+std::optional<Dim> rangeOperand(InferContext &c, size_t i) {
+  if (!isFloat(c.in(i).dtype)) {
+    auto v = c.shapeValue(i);
+    if (v && v->size() == 1) return (*v)[0];
+    return std::nullopt;
+  }
+  if (const Tensor *t = c.constant(i)) {
+    if (t->numel() != 1) return std::nullopt;
+    double x = t->getDouble(0);
+    if (std::isfinite(x) && std::fabs(x) < 1e15 && x == std::floor(x)) return Dim(static_cast<int64_t>(x));
+    return std::nullopt;
+  }
+  const Value *v = c.op.input(i);
+  const Op *cast = v ? v->producer : nullptr;
+  if (!cast || cast->kind != "Cast" || !cast->input(0) || isFloat(cast->input(0)->type.dtype)) return std::nullopt;
+  // The Cast's operand is not an operand of the Range: its shape value is
+  // read as recorded on it (import and inferGraphTypes record them in order).
+  const auto &sv = cast->input(0)->shapeValue;
+  if (!sv || sv->size() != 1) return std::nullopt;
+  // An f32 holds integers exactly up to 2^24: a shape entry beyond is not exact.
+  const Dim &d = (*sv)[0];
+  if (d.isConstant() && std::llabs(d.value()) > (int64_t(1) << 24)) return std::nullopt;
+  return d;
+}
+
 Dim rangeLengthSymbolic(InferContext &c) {
-  auto s = c.shapeValue(0), l = c.shapeValue(1), d = c.shapeValue(2);
-  if (!s || !l || !d || s->size() != 1 || l->size() != 1 || d->size() != 1) return Dim::unknown();
-  if (!(*d)[0].isConstant()) return Dim::unknown();
-  int64_t delta = (*d)[0].value();
+  auto s = rangeOperand(c, 0), l = rangeOperand(c, 1);
+  if (!s || !l) return Dim::unknown();
+  int64_t delta = 0;
+  if (const Tensor *t = c.constant(2); t && isFloat(t->dtype())) {
+    // A fractional step 1/k: k elements per unit of span.
+    double x = t->numel() == 1 ? t->getDouble(0) : 0, inv = x != 0 ? 1.0 / x : 0;
+    if (x != 0 && inv == std::floor(inv) && std::fabs(inv) < 1e6 && std::fabs(x) < 1) {
+      Dim span = *l - *s;
+      int64_t k = static_cast<int64_t>(inv);
+      if (k < 0) span = Dim(0) - span, k = -k;
+      if (span.isConstant()) return std::max<int64_t>(0, span.value() * k);
+      if (provablyLE(span, 0)) return 0;
+      return span * Dim(k);
+    }
+  }
+  auto d = rangeOperand(c, 2);
+  if (!d || !d->isConstant()) return Dim::unknown();
+  delta = d->value();
   if (delta == 0) c.error("delta must not be zero");
   if (delta == INT64_MIN) return Dim::unknown();
-  Dim span = (*l)[0] - (*s)[0];
+  Dim span = *l - *s;
   if (span.isConstant()) {
     int64_t v = span.value(), n = v / delta;
     if (v % delta != 0 && (v < 0) == (delta < 0)) ++n;

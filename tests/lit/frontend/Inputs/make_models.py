@@ -227,3 +227,80 @@ save(model([helper.make_node("Neg", ["nowhere"], ["y"], name="neg0")], [X], [Y],
 save(model([helper.make_node("Add", ["x", "b"], ["a"], name="n0"),
             helper.make_node("Neg", ["a"], ["b"], name="n1"),
             helper.make_node("Neg", ["a"], ["y"], name="n2")], [X], [Y], opset=7), "old_opset_cycle.onnx")
+
+# Old-opset models that break their op's schema: ONNX's version converter
+# trusts the schema (a 98-byte opset-1 Softmax with no input crashed it in
+# Softmax_12_13::adapt), so etac checks every node against ONNX's schema of
+# the model's opset first. Wrong input counts (too few, too many, a required
+# input left empty), wrong output counts, a wrong attribute kind, an unknown
+# or missing required attribute, an op the opset does not have.
+def old(nodes, name, opset, inputs=None):
+    save(model(nodes, inputs or [X], [Y], opset=opset), name)
+
+
+old([helper.make_node("Softmax", [], ["y"], name="sm0")], "old_softmax_no_input.onnx", 1)
+old([helper.make_node("Add", ["x", "x", "x"], ["y"], name="add0")], "old_add_three_inputs.onnx", 7)
+old([helper.make_node("Conv", ["x"], ["y"], name="conv0")], "old_conv_one_input.onnx", 11)
+old([helper.make_node("Clip", ["", "x"], ["y"], name="clip0")], "old_clip_empty_input.onnx", 12)
+old([helper.make_node("Relu", ["x"], ["y", "z"], name="relu0")], "old_relu_two_outputs.onnx", 6)
+old([helper.make_node("Dropout", ["x"], ["y", "m", "z"], name="drop0")], "old_dropout_three_outputs.onnx", 10)
+old([helper.make_node("Split", ["x"], ["y", "z"], name="split0", split=[1.0, 1.0])],
+    "old_split_float_attr.onnx", 2)
+old([helper.make_node("Softmax", ["x"], ["y"], name="sm0", axes=[1])], "old_softmax_unknown_attr.onnx", 11)
+old([helper.make_node("Concat", ["x", "x"], ["y"], name="cat0")], "old_concat_no_axis.onnx", 4)
+old([helper.make_node("Trilu", ["x"], ["y"], name="tri0")], "old_trilu_opset12.onnx", 12)
+old([helper.make_node("Unsqueeze", ["x", "x"], ["y"], name="unsq0", axes=[0])], "old_unsqueeze_two_inputs.onnx", 11)
+old([helper.make_node("Reshape", ["x"], ["y"], name="rs0")], "old_reshape_one_input.onnx", 5)
+
+# Values whose size cannot exist: a graph input of 2^120 elements (compiled
+# with exit 0 and a 0 KiB arena before); one of 2^62 f32 (2^64 bytes); a
+# node result of 2^40 * 2^40 * 2^40 elements from a small input (Expand
+# to a constant shape); a symbolic dim does not hide a constant overflow.
+save(model([helper.make_node("Neg", ["x"], ["y"], name="neg0")],
+           [helper.make_tensor_value_info("x", TensorProto.FLOAT, [2**40, 2**40, 2**40])], [Y]),
+     "input_numel_overflow.onnx")
+save(model([helper.make_node("Neg", ["x"], ["y"], name="neg0")],
+           [helper.make_tensor_value_info("x", TensorProto.FLOAT, ["n", 2**31, 2**31])], [Y]),
+     "input_bytes_overflow.onnx")
+save(model([helper.make_node("Expand", ["x", "s"], ["y"], name="expand0")],
+           [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])], [Y],
+           [numpy_helper.from_array(np.array([2**40, 2**40, 2**40], np.int64), "s")]),
+     "result_numel_overflow.onnx")
+
+# If: one whose condition is a graph input cannot be resolved at import;
+# an If whose branch uses an op etac lacks; a branch with the wrong number
+# of outputs.
+def branch(name, nodes, outs):
+    return helper.make_graph(nodes, name, [], [helper.make_tensor_value_info(o, TensorProto.FLOAT, None)
+                                               for o in outs])
+
+
+C = helper.make_tensor_value_info("c", TensorProto.BOOL, [])
+then_neg = branch("then", [helper.make_node("Neg", ["x"], ["t"], name="neg_t")], ["t"])
+else_abs = branch("else", [helper.make_node("Abs", ["x"], ["e"], name="abs_e")], ["e"])
+save(model([helper.make_node("If", ["c"], ["y"], name="if0", then_branch=then_neg, else_branch=else_abs)],
+           [X, C], [Y]), "if_dynamic.onnx")
+true = numpy_helper.from_array(np.array(True), "cond")
+save(model([helper.make_node("If", ["cond"], ["y"], name="if0", then_branch=branch(
+    "then", [helper.make_node("Det", ["x"], ["t"], name="det_t")], ["t"]), else_branch=else_abs)],
+    [X], [Y], [true]), "if_branch_unsupported.onnx")
+save(model([helper.make_node("If", ["cond"], ["y"], name="if0", then_branch=branch(
+    "then", [helper.make_node("Neg", ["x"], ["t"], name="neg_t"),
+             helper.make_node("Abs", ["x"], ["u"], name="abs_u")], ["t", "u"]), else_branch=else_abs)],
+    [X], [Y], [true]), "if_branch_outputs.onnx")
+# A constant condition: the else branch is taken (inlined), through a
+# branch that uses an outer value and has an initializer of its own.
+false = numpy_helper.from_array(np.array(False), "cond")
+else_init = helper.make_graph([helper.make_node("Mul", ["x", "two"], ["e"], name="mul_e")], "else", [],
+                              [helper.make_tensor_value_info("e", TensorProto.FLOAT, None)],
+                              initializer=[numpy_helper.from_array(np.array(2.0, np.float32), "two")])
+save(model([helper.make_node("If", ["cond"], ["y"], name="if0", then_branch=then_neg, else_branch=else_init)],
+           [X], [Y], [false]), "if_constant.onnx")
+# A Loop stays unsupported.
+save(model([helper.make_node("Loop", ["", "cond"], ["y"], name="loop0", body=then_neg)], [X], [Y], [true]),
+     "loop.onnx")
+# Einsum: a diagonal (repeated index) is refused; a malformed equation.
+save(model([helper.make_node("Einsum", ["x"], ["y"], name="ein0", equation="ii->i")],
+           [helper.make_tensor_value_info("x", TensorProto.FLOAT, [3, 3])], [Y]), "einsum_diagonal.onnx")
+save(model([helper.make_node("Einsum", ["x", "x"], ["y"], name="ein0", equation="ijk,jk")], [X], [Y]),
+     "einsum_rank.onnx")
