@@ -10,7 +10,8 @@
 //     side), the shape of `bf,bfd->bd` and of matrix products;
 //   - anything else is a broadcast Mul over the union of the labels followed
 //     by a ReduceSum of the contracted ones: always right, if larger.
-// A final Transpose puts the labels in the output's order. Ellipsis dims
+// A label repeated within one operand takes its diagonal first (see
+// diagonals()). A final Transpose puts the labels in the output's order. Ellipsis dims
 // broadcast as in numpy: an operand with fewer of them aligns them right, and
 // a size-1 dim broadcasts through Mul and MatMul.
 #include "Einsum.h"
@@ -64,9 +65,6 @@ Labels termLabels(const Term &t, size_t rank, size_t numEllipsis, const std::str
   Labels r;
   for (char ch : t.letters) {
     if (ch != '.') {
-      if (std::count(r.begin(), r.end(), ch))
-        fail("equation '", equation, "': index '", std::string(1, ch), "' is repeated in term '", term,
-             "' (diagonals are not supported)");
       r.push_back(ch);
       continue;
     }
@@ -124,6 +122,46 @@ class Lowering {
     std::vector<int64_t> perm;
     for (Label l : order) perm.push_back(static_cast<int64_t>(position(x.labels, l)));
     return {emit_("Transpose", {x.v}, {{"perm", perm}}), order};
+  }
+
+  // The diagonals of `x` for each label it repeats ("ii->i", "...ii->...i"):
+  // the two dims moved last, multiplied by the identity of their size
+  // (EyeLike of a [n, n] ConstantOfShape, n read from Shape so a symbolic n
+  // works) and the last one summed out.
+  Operand diagonals(Operand x) {
+    for (;;) {
+      size_t p = 0, q = 0;
+      for (size_t i = 0; i < x.labels.size() && !q; ++i)
+        for (size_t j = i + 1; j < x.labels.size(); ++j)
+          if (x.labels[i] == x.labels[j]) {
+            p = i, q = j;
+            break;
+          }
+      if (!q) return x;
+      Label l = x.labels[p];
+      std::vector<int64_t> perm;
+      Labels moved;
+      for (size_t i = 0; i < x.labels.size(); ++i)
+        if (i != p && i != q) perm.push_back(static_cast<int64_t>(i)), moved.push_back(x.labels[i]);
+      perm.push_back(static_cast<int64_t>(p));
+      perm.push_back(static_cast<int64_t>(q));
+      Value *t = x.v;
+      if (perm != identity(perm.size())) t = emit_("Transpose", {x.v}, {{"perm", perm}});
+      Value *dims = emit_("Gather", {emit_("Shape", {x.v}, {}), constInts({int64_t(p), int64_t(q)})},
+                          {{"axis", int64_t(0)}});
+      Tensor zero(x.v->type.dtype, {1});
+      Value *eye = emit_("EyeLike", {emit_("ConstantOfShape", {dims}, {{"value", zero}})}, {});
+      int64_t last = static_cast<int64_t>(moved.size()) + 1;
+      Value *d = emit_("ReduceSum", {emit_("Mul", {t, eye}, {}), constInts({last})}, {{"keepdims", int64_t(0)}});
+      moved.push_back(l);
+      x = {d, moved};
+    }
+  }
+
+  static std::vector<int64_t> identity(size_t n) {
+    std::vector<int64_t> r(n);
+    for (size_t i = 0; i < n; ++i) r[i] = static_cast<int64_t>(i);
+    return r;
   }
 
   // `x` laid out over `all` (a superset of its labels, in that order): its
@@ -216,9 +254,11 @@ Value *lowerEinsum(const std::string &equationIn, const std::vector<Value *> &in
   std::map<Label, int> uses;
   for (size_t k = 0; k < inputs.size(); ++k) {
     Labels l = termLabels(terms[k], inputs[k]->type.rank(), numEllipsis, termText[k], equationIn);
-    for (Label x : l) ++uses[x];
+    for (Label x : l) ++uses[x];  // "ii" uses i twice: implicitly a trace
     ops.push_back({inputs[k], l});
   }
+  Lowering low(emit);
+  for (auto &op : ops) op = low.diagonals(op);
 
   Labels out;
   if (arrow == std::string::npos) {
@@ -246,7 +286,6 @@ Value *lowerEinsum(const std::string &equationIn, const std::vector<Value *> &in
     }
   }
 
-  Lowering low(emit);
   // Labels needed after operand k: the output's and those of operands > k.
   auto neededAfter = [&](size_t k) {
     Labels n = out;

@@ -18,8 +18,8 @@ using EmitOp = std::function<Value *(const std::string &kind, std::vector<Value 
 
 // Lowers Einsum(`equation`) of `inputs` (ranked) through `emit`; returns the
 // value computing it. The whole ONNX grammar is accepted (explicit or implicit
-// output, '...' broadcast) except a label repeated within one operand
-// (diagonals), which is refused. Throws etac::Error with a message that does
+// output, '...' broadcast, a label repeated within one operand for a
+// diagonal). Throws etac::Error with a message that does
 // not name the node (the caller adds it).
 Value *lowerEinsum(const std::string &equation, const std::vector<Value *> &inputs, const EmitOp &emit);
 

@@ -131,8 +131,8 @@ strings.dims.extend([1])
 strings.string_data.append(b"a")
 save_add([strings], "string_init.onnx")
 
-# Graph inputs: a negative dim; dims whose product overflows int64 (Flatten
-# multiplies them); not a tensor.
+# Graph inputs: a negative dim; dims whose product overflows int64 (refused at
+# the input, before Flatten multiplies them); not a tensor.
 save(model([helper.make_node("Neg", ["x"], ["y"], name="neg0")],
            [helper.make_tensor_value_info("x", TensorProto.FLOAT, [2, -3])], [Y]), "negative_input_dim.onnx")
 save(model([helper.make_node("Flatten", ["x"], ["y"], name="flat0", axis=0)],
@@ -299,8 +299,9 @@ save(model([helper.make_node("If", ["cond"], ["y"], name="if0", then_branch=then
 # A Loop stays unsupported.
 save(model([helper.make_node("Loop", ["", "cond"], ["y"], name="loop0", body=then_neg)], [X], [Y], [true]),
      "loop.onnx")
-# Einsum: a diagonal (repeated index) is refused; a malformed equation.
-save(model([helper.make_node("Einsum", ["x"], ["y"], name="ein0", equation="ii->i")],
-           [helper.make_tensor_value_info("x", TensorProto.FLOAT, [3, 3])], [Y]), "einsum_diagonal.onnx")
+# Einsum: an output index no operand has; a term that does not match the
+# operand's rank.
+save(model([helper.make_node("Einsum", ["x"], ["y"], name="ein0", equation="ij->k")], [X], [Y]),
+     "einsum_output_index.onnx")
 save(model([helper.make_node("Einsum", ["x", "x"], ["y"], name="ein0", equation="ijk,jk")], [X], [Y]),
      "einsum_rank.onnx")
