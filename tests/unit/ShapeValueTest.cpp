@@ -425,3 +425,38 @@ TEST(ShapeValue, EvaluatorAgreesAtTwoLengths) {
     EXPECT_EQ(out.at("zeros").shape(), (std::vector<int64_t>{len, len}));
   }
 }
+
+// torch.arange(L, dtype=torch.float): Range(0.0, Cast(Gather(Shape(x), 1)),
+// 1.0) has L elements, read through the Cast of the shape value; a step of
+// 0.5 has 2L; a step of 0.3 is not counted (not affine, so unknown rather
+// than wrong); from 2.0, L-2. The evaluator agrees at two lengths.
+TEST(ShapeValue, FloatRangeOverCastDim) {
+  auto g = infer(R"(graph @g(%x: f32[1,text_len]) {
+  %s = Shape(%x) : i64[*]
+  %one = Constant() {value = dense<i64[]: 1>} : i64[]
+  %n = Gather(%s, %one) {axis = 0} : i64[*]
+  %nf = Cast(%n) {to = f32} : f32[*]
+  %zero = Constant() {value = dense<f32[]: 0.0>} : f32[]
+  %two = Constant() {value = dense<f32[]: 2.0>} : f32[]
+  %step = Constant() {value = dense<f32[]: 1.0>} : f32[]
+  %half = Constant() {value = dense<f32[]: 0.5>} : f32[]
+  %odd = Constant() {value = dense<f32[]: 0.3>} : f32[]
+  %pos = Range(%zero, %nf, %step) : f32[*]
+  %halves = Range(%zero, %nf, %half) : f32[*]
+  %thirds = Range(%zero, %nf, %odd) : f32[*]
+  %late = Range(%two, %nf, %step) : f32[*]
+  return %pos, %halves, %thirds, %late
+}
+)");
+  EXPECT_EQ(type(*g, "pos"), "f32[text_len]");
+  EXPECT_EQ(type(*g, "halves"), "f32[2*text_len]");
+  EXPECT_EQ(type(*g, "thirds"), "f32[?]");
+  EXPECT_EQ(type(*g, "late"), "f32[text_len-2]");
+  for (int64_t len : {3, 7}) {
+    auto out = evaluateGraph(*g, {{"x", zeros(DType::F32, {1, len})}});
+    EXPECT_EQ(out.at("pos").shape(), (std::vector<int64_t>{len}));
+    EXPECT_EQ(out.at("halves").shape(), (std::vector<int64_t>{2 * len}));
+    EXPECT_EQ(out.at("late").shape(), (std::vector<int64_t>{len - 2}));
+    EXPECT_FLOAT_EQ(out.at("halves").getDouble(3), 1.5);
+  }
+}
