@@ -82,6 +82,15 @@ std::string sanitizeSymbol(const std::string &n) {
   return r;
 }
 
+// A bool is one byte in ONNX's raw data, any non-zero byte meaning true; in
+// memory a bool must be 0 or 1 (reading another byte as bool is undefined:
+// found by fuzzing), so raw bools are normalised as they are read. External
+// bools are therefore copied, not mapped.
+void normalizeBools(Tensor &t) {
+  auto *bytes = static_cast<unsigned char *>(t.raw());
+  for (size_t i = 0; i < t.nbytes(); ++i) bytes[i] = bytes[i] != 0;
+}
+
 Tensor loadExternal(const ::onnx::TensorProto &tp, DType dt, const std::vector<int64_t> &shape, size_t nbytes,
                     const std::string &what, ExternalDataResolver &ext) {
   auto bad = [&](const std::string &msg) { fail(what, ": ", msg); };
@@ -114,9 +123,10 @@ Tensor loadExternal(const ::onnx::TensorProto &tp, DType dt, const std::vector<i
         ") lies beyond the end of '" + location + "' (" + std::to_string(file->size) + " bytes)");
   // Kernels read elements through typed pointers; data at an offset that is
   // not a multiple of the element size is copied rather than mapped.
-  if (offset % static_cast<int64_t>(dtypeSize(dt)) != 0) {
+  if (offset % static_cast<int64_t>(dtypeSize(dt)) != 0 || dt == DType::Bool) {
     Tensor t(dt, shape);
     std::memcpy(t.raw(), file->data + offset, nbytes);
+    if (dt == DType::Bool) normalizeBools(t);
     return t;
   }
   return Tensor(dt, shape, file, file->data + offset);
@@ -156,6 +166,7 @@ Tensor tensorFromProto(const ::onnx::TensorProto &tp, const std::string &what, E
           std::to_string(nbytes));
     Tensor t(*dt, shape);
     std::memcpy(t.raw(), tp.raw_data().data(), nbytes);
+    if (*dt == DType::Bool) normalizeBools(t);
     return t;
   }
   auto need = [&](int64_t have) {

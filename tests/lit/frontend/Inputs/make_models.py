@@ -305,3 +305,8 @@ save(model([helper.make_node("Einsum", ["x"], ["y"], name="ein0", equation="ij->
      "einsum_output_index.onnx")
 save(model([helper.make_node("Einsum", ["x", "x"], ["y"], name="ein0", equation="ijk,jk")], [X], [Y]),
      "einsum_rank.onnx")
+# Found by fuzzing: a raw bool byte other than 0 or 1 (here '-', 45) was
+# read as a C++ bool (undefined); raw bools are normalised to 0/1 (non-zero
+# is true), so this If takes its then branch.
+save(model([helper.make_node("If", ["cond"], ["y"], name="if0", then_branch=then_neg, else_branch=else_abs)],
+           [X], [Y], [raw_init("cond", [], b"\x2d", TensorProto.BOOL)]), "if_bool_raw.onnx")
