@@ -14,6 +14,8 @@ PACKAGES=(
   googletest libgtest-dev
   # scripts/fuzz.sh and scripts/test-asan.sh: clang with libFuzzer, ASan, UBSan
   clang-14 libclang-rt-14-dev
+  # .ci/run: the tree is checked with clang-format-14 (scripts/format.sh)
+  clang-format-14
   # tests/e2e/compile_cross.sh: etac compile --target arm-64-linux, built with
   # the aarch64 cross compiler and run under qemu-aarch64 (qemu-user)
   g++-aarch64-linux-gnu qemu-user
