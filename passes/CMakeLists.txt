@@ -10,6 +10,8 @@ add_library(etac_passes STATIC
   lib/Pattern.cpp
   lib/Fuse.cpp
   lib/FuseAttention.cpp
+  lib/AttentionLayout.cpp
+  lib/MaskProof.cpp
   lib/FormBlocks.cpp
   lib/CostModel.cpp
   lib/TokenLayout.cpp

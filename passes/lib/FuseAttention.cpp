@@ -7,9 +7,16 @@
 // leaves of the patterns, checked by the build callbacks; they die with the
 // last layer fused.
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <limits>
 
+#include "AttentionLayout.h"
+#include "MaskProof.h"
 #include "Pattern.h"
+#include "etac/ir/Error.h"
+#include "etac/ir/OpRegistry.h"
 #include "etac/passes/Pass.h"
 
 namespace etac {
@@ -106,97 +113,486 @@ std::vector<Rewrite> ropeRewrites() {
 }
 
 // ---- fuse-attention ----
+//
+// Anchored on each Softmax over the last axis. Backwards from its input run
+// the score modifiers (Mul/Div by scalar constants, additive masks, Where with
+// a huge negative fill, float Casts) to a MatMul(Q', K'); forwards, the
+// softmax feeds a MatMul(P, V'). Q', K' and V' are followed back through data
+// movement, RoPE, scalar scales and casts to their [B, L, E] (or seq-first
+// [L, B, E]) sources, and the composed index map (AttentionLayout.h) must be
+// exactly the head split: heads [B, H, L, d] or bmm's [B*H, L, d] of a run of
+// E, k and v possibly read by groups of query heads (GQA, kv_heads). The
+// output is followed forward to the value whose layout is the head merge.
+// Masks must prove causal for every length (MaskProof.h) or are carried as the
+// additive mask operand. Anything else declines, with a reason.
 
-// 0, 1, ..., n-1 as i64[n]: Range(0, n, 1) or Positions.
-bool isIota(const Value *r) {
-  if (producedBy(r, "Positions")) return true;
-  const Op *range = producedBy(r, "Range");
-  return range && constIntsAre(range->input(0), {0}) && constIntsAre(range->input(2), {1});
-}
+using layout::Atom;
+using layout::Layout;
 
-// Unsqueeze(r, [axis]) of an iota: the iota.
-const Value *iotaUnsqueezedAt(const Value *v, int64_t axis) {
-  const Op *u = producedBy(v, "Unsqueeze");
-  if (!u || u->inputs.size() != 2 || !isIota(u->input(0))) return nullptr;
-  return constIntsAre(u->input(1), {axis}) || constIntsAre(u->input(1), {axis - 2}) ? u->input(0) : nullptr;
-}
-
-// Whether every element [.., i, j] of a constant is `above` for j > i and
-// `below` otherwise (any leading dims 1).
-bool isTriangular(const Tensor &t, double above, double below) {
-  if (t.rank() < 2) return false;
-  for (size_t i = 0; i + 2 < t.rank(); ++i)
-    if (t.dim(i) != 1) return false;
-  int64_t rows = t.dim(t.rank() - 2), cols = t.dim(t.rank() - 1);
-  for (int64_t i = 0; i < rows; ++i)
-    for (int64_t j = 0; j < cols; ++j)
-      if (t.getDouble(i * cols + j) != (j > i ? above : below)) return false;
+bool scalarConst(const Value *v, double &x) {
+  const Tensor *t = constantOf(v);
+  if (!t || t->numel() != 1 || t->dtype() == DType::Bool) return false;
+  x = t->getDouble(0);
   return true;
 }
 
-// A bool [n, n] that is true exactly where key j > query i.
-bool isFutureCondition(const Value *c) {
-  if (const Tensor *t = constantOf(c)) return t->dtype() == DType::Bool && isTriangular(*t, 1, 0);
-  if (const Op *cast = producedBy(c, "Cast")) c = cast->input(0);  // Trilu's 0/1 as bool
-  if (const Op *tri = producedBy(c, "Trilu")) {
-    const Tensor *ones = constantOf(tri->input(0));
-    bool allOnes = ones && ones->numel() > 0;
-    for (int64_t i = 0; allOnes && i < ones->numel(); ++i) allOnes = ones->getDouble(i) == 1;
-    return allOnes && tri->getInt("upper", 1) == 1 && tri->inputs.size() == 2 && constIntsAre(tri->input(1), {1});
-  }
-  for (const char *kind : {"Greater", "Less"}) {
-    const Op *cmp = producedBy(c, kind);
-    if (!cmp) continue;
-    // Greater(r[None, :], r[:, None]) or Less(r[:, None], r[None, :]).
-    int col = std::string(kind) == "Greater" ? 0 : 1;
-    const Value *a = iotaUnsqueezedAt(cmp->input(col), 0), *b = iotaUnsqueezedAt(cmp->input(1 - col), 1);
-    if (a && a == b) return true;
-  }
-  return false;
+bool isFloatCast(const Op *o) {
+  return o && o->kind == "Cast" && isFloat(o->output()->type.dtype) && isFloat(o->input(0)->type.dtype);
 }
 
-bool isZeros(const Value *v) {
-  const Tensor *t = constantOf(v);
-  if (const Op *cos = producedBy(v, "ConstantOfShape"))
-    t = cos->hasAttr("value") ? &cos->getTensor("value") : nullptr;
-  if (!t || t->numel() == 0) return false;
-  for (int64_t i = 0; i < t->numel(); ++i)
-    if (t->getDouble(i) != 0) return false;
+bool isUnit(const Dim &d) { return d.isConstant() && d.value() == 1; }
+
+struct ScoreMask {
+  enum Kind { Additive, FillWhere, KeepWhere } kind;
+  Value *value;       // the mask, or the Where's condition
+  double after = 1;   // the scale applied to the scores after it
+  double fill = 0;    // a Where's fill value
+};
+
+// The score modifiers between the product and the softmax.
+struct Scores {
+  Op *product = nullptr;
+  double scale = 1;
+  std::vector<ScoreMask> masks;
+};
+
+// One operand of the products: the heads as a layout of their source.
+struct Side {
+  Value *source = nullptr;
+  Layout layout;
+  double scale = 1;
+  const Op *rope = nullptr;  // a RotaryEmbedding on the way
+  int ropeSeq = -1;          // the source axis that was its sequence axis
+};
+
+// What a head layout proves.
+struct HeadSplit {
+  int seq = 1;          // source axis of the sequence: [B, L, E] (1) or [L, B, E] (0)
+  int64_t heads = 1;    // distinct heads read
+  int64_t repeat = 1;   // each read by this many consecutive heads (GQA)
+  int64_t d = 0;        // head size
+  int64_t offset = 0;   // the heads' start in E
+};
+
+class AttentionFuser {
+ public:
+  explicit AttentionFuser(Graph &g) : g_(g) {
+    for (const auto &o : g.ops())
+      for (Value *in : o->inputs)
+        if (in) users_[in].push_back(o.get());
+  }
+
+  // Fuses the attention around `softmax`; false (and why()) if it does not prove out.
+  bool fuse(Op *softmax);
+  const std::string &why() const { return why_; }
+
+ private:
+  bool fail(const std::string &why) {
+    if (why_.empty()) why_ = why;
+    return false;
+  }
+
+  // v is read by exactly one op and is not a graph output.
+  bool singleUse(const Value *v) const {
+    auto it = users_.find(v);
+    return it != users_.end() && it->second.size() == 1 && !g_.isGraphOutput(v);
+  }
+  Op *soleUser(const Value *v) const { return singleUse(v) ? users_.at(v)[0] : nullptr; }
+
+  bool walkScores(Value *v, double after, Scores &s);
+  bool traceSide(Value *head, Side &side);
+  std::optional<HeadSplit> splitOf(const Side &s, bool transposed, const char *what);
+  bool proveMask(const ScoreMask &m, const Value &scores, bool &causal, Value *&operand);
+  Value *operandOf(const Side &s, const HeadSplit &h, int64_t width, Op *before);
+  Value *constant(const Tensor &t, const std::string &hint, Op *before) {
+    return g_.addOp("Constant", {}, {{"value", t}}, {{hint, t.type()}}, before)->output();
+  }
+
+  Graph &g_;
+  std::map<const Value *, std::vector<Op *>> users_;
+  std::map<const Value *, Value *> batchFirst_;
+  std::string why_;
+};
+
+bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
+  Op *o = v->producer;
+  if (!o) return fail("the scores come from a graph input");
+  if (!singleUse(v)) return fail("score value %" + v->name + " has other uses");
+  double c;
+  if (isFloatCast(o)) return walkScores(o->input(0), after, s);
+  if (o->kind == "Mul") {
+    for (int side = 0; side < 2; ++side)
+      if (scalarConst(o->input(1 - side), c)) {
+        s.scale *= c;
+        return walkScores(o->input(side), after * c, s);
+      }
+    return fail("a Mul of the scores by a non-scalar (" + o->describe() + ")");
+  }
+  if (o->kind == "Div") {
+    if (!scalarConst(o->input(1), c) || c == 0) return fail("a Div of the scores by a non-scalar");
+    s.scale /= c;
+    return walkScores(o->input(0), after / c, s);
+  }
+  if (o->kind == "Add") {
+    for (int side = 0; side < 2; ++side) {
+      Scores t = s;
+      t.masks.push_back({ScoreMask::Additive, o->input(1 - side), after, 0});
+      std::string saved = why_;
+      if (walkScores(o->input(side), after, t)) {
+        s = t;
+        return true;
+      }
+      if (side == 0) why_ = saved;
+    }
+    return false;
+  }
+  if (o->kind == "Where") {
+    if (scalarConst(o->input(1), c)) {
+      s.masks.push_back({ScoreMask::FillWhere, o->input(0), after, c});
+      return walkScores(o->input(2), after, s);
+    }
+    if (scalarConst(o->input(2), c)) {
+      s.masks.push_back({ScoreMask::KeepWhere, o->input(0), after, c});
+      return walkScores(o->input(1), after, s);
+    }
+    return fail("a Where on the scores without a scalar fill");
+  }
+  if (o->kind == "MatMul") {
+    s.product = o;
+    return true;
+  }
+  return fail("the softmax input comes from " + o->describe() + ", not a product of q and k");
+}
+
+bool AttentionFuser::traceSide(Value *head, Side &side) {
+  // Back to the source, then the layout forwards from it.
+  std::vector<std::pair<const Op *, Value *>> chain;  // (op, its result on the path)
+  Value *v = head;
+  double c;
+  while (v->producer) {
+    const Op *o = v->producer;
+    Value *next = nullptr;
+    if (layout::isMovement(*o) || isFloatCast(o) || o->kind == "RotaryEmbedding") next = o->input(0);
+    else if (o->kind == "Mul" && scalarConst(o->input(1), c)) next = o->input(0);
+    else if (o->kind == "Mul" && scalarConst(o->input(0), c)) next = o->input(1);
+    else if (o->kind == "Div" && scalarConst(o->input(1), c)) next = o->input(0);
+    if (!next) break;
+    chain.push_back({o, v});
+    v = next;
+  }
+  side.source = v;
+  const TensorType &t = v->type;
+  if (!t.ranked || t.rank() != 3) return fail("head tensor %" + head->name + " comes from %" + v->name + " (" +
+                                              t.str() + "), not a [B, L, E] activation");
+  side.layout = Layout::identity(t.dims);
+  for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
+    const Op *o = it->first;
+    if (o->kind == "RotaryEmbedding") {
+      const Layout &l = side.layout;
+      size_t r = l.axes.size();
+      if (side.rope || r < 2 || l.axes[r - 1].size() != 1 || l.axes[r - 1][0].src != 2 ||
+          l.axes[r - 2].size() != 1 || l.axes[r - 2][0].src == 2)
+        return fail("a RotaryEmbedding not over [.., L, d] of one head (" + o->describe() + ")");
+      side.rope = o;
+      side.ropeSeq = l.axes[r - 2][0].src;
+      continue;
+    }
+    if (o->kind == "Mul" || o->kind == "Div") {
+      scalarConst(o->input(o->kind == "Mul" && constantOf(o->input(0)) ? 0 : 1), c);
+      side.scale = o->kind == "Mul" ? side.scale * c : side.scale / c;
+      continue;
+    }
+    if (o->kind == "Cast") continue;
+    std::string why;
+    auto l = layout::apply(side.layout, *o, *it->second, why);
+    if (!l) return fail("head tensor %" + head->name + ": " + why + " (" + o->describe() + ")");
+    side.layout = *l;
+  }
   return true;
 }
 
-bool isMinusInf(const Value *v) {
-  const Tensor *t = constantOf(v);
-  return t && t->numel() == 1 && isFloat(t->dtype()) && t->getDouble(0) == -INFINITY;
-}
-
-// An additive causal mask: Where(future, -inf, 0) or a constant triu(-inf, 1).
-bool isCausalMask(const Value *m) {
-  if (const Tensor *t = constantOf(m)) return isFloat(t->dtype()) && isTriangular(*t, -INFINITY, 0);
-  const Op *w = producedBy(m, "Where");
-  return w && isFutureCondition(w->input(0)) && isMinusInf(w->input(1)) && isZeros(w->input(2));
-}
-
-// [.., n, n] with n the scores' query and key length.
-bool squareAs(const Value *mask, const Value &scores) {
-  const TensorType &m = mask->type, &s = scores.type;
-  if (!m.ranked || !s.ranked || m.rank() < 2 || s.rank() != 4) return false;
-  const Dim &lq = s.dims[2], &lk = s.dims[3];
-  return lq == lk && m.dims[m.rank() - 2] == lq && m.dims[m.rank() - 1] == lk;
-}
-
-// Transpose(Reshape(x, [B, L, H, d]), [0, 2, 1, 3]); the Reshape is captured as name.split.
-P heads(const std::string &name) {
-  return op("Transpose", {op("Reshape", {any(name), any()}, name + ".split")}, "", permIs({0, 2, 1, 3}));
-}
-
-// The heads H and size d of a split [B, L, H*d] -> [B, L, H, d], or nullopt.
-std::optional<std::pair<int64_t, Dim>> splitOf(const Value &in, const Value &out) {
-  const TensorType &a = in.type, &b = out.type;
-  if (!a.ranked || !b.ranked || a.rank() != 3 || b.rank() != 4 || !b.dims[2].isConstant()) return std::nullopt;
-  if (a.dims[0] != b.dims[0] || a.dims[1] != b.dims[1] || a.dims[2] != Dim(b.dims[2].value()) * b.dims[3])
+std::optional<HeadSplit> AttentionFuser::splitOf(const Side &s, bool transposed, const char *what) {
+  auto no = [&](const std::string &why) {
+    fail(std::string(what) + " heads: " + why);
     return std::nullopt;
-  return std::make_pair(b.dims[2].value(), b.dims[3]);
+  };
+  const Layout &l = s.layout;
+  size_t r = l.axes.size();
+  if (r != 3 && r != 4) return no("rank " + std::to_string(r) + ", expected [B, H, L, d] or [B*H, L, d]");
+  const std::vector<Dim> &src = l.srcDims;
+  size_t dAxis = transposed ? r - 2 : r - 1, lAxis = transposed ? r - 1 : r - 2;
+  const auto &da = l.axes[dAxis], &la = l.axes[lAxis];
+  HeadSplit h;
+  if (da.size() != 1 || da[0].src != 2 || da[0].stride != 1 || !da[0].size.isConstant())
+    return no("the head dim is not a run of the source's feature axis");
+  h.d = da[0].size.value();
+  if (la.size() == 1 && la[0].src >= 0 && la[0].src < 2 && la[0].stride == 1 && la[0].size == src[la[0].src])
+    h.seq = la[0].src;
+  else if (la.empty() && isUnit(src[1]))
+    h.seq = 1;
+  else
+    return no("the sequence axis is not the source's sequence");
+  int batch = 1 - h.seq;
+  std::vector<Atom> lead;
+  for (size_t a = 0; a < r; ++a)
+    if (a != dAxis && a != lAxis) lead.insert(lead.end(), l.axes[a].begin(), l.axes[a].end());
+  size_t i = 0;
+  if (!isUnit(src[batch])) {
+    if (lead.empty() || !(lead[0] == Atom{batch, src[batch], 1})) return no("the batch is not the leading axis");
+    i = 1;
+  }
+  if (i < lead.size() && lead[i].src == 2 && lead[i].stride == h.d && lead[i].size.isConstant())
+    h.heads = lead[i++].size.value();
+  if (i < lead.size() && lead[i].src < 0 && lead[i].size.isConstant()) h.repeat = lead[i++].size.value();
+  if (i != lead.size()) return no("the heads are not a run of the feature axis split by the head size");
+  if (l.offset[0] || l.offset[1]) return no("a slice of the batch or the sequence");
+  h.offset = l.offset[2];
+  if (!src[2].isConstant() || h.offset + h.heads * h.d > src[2].value()) return no("a feature axis of unknown size");
+  if (s.rope && s.ropeSeq != h.seq) return no("RoPE along another axis than the sequence");
+  return h;
+}
+
+bool AttentionFuser::proveMask(const ScoreMask &m, const Value &scores, bool &causal, Value *&operand) {
+  std::string why;
+  auto a = mask::evaluate(m.value, why);
+  const TensorType &mt = m.value->type, &st = scores.type;
+  size_t sr = st.rank();
+  Dim lq = st.dims[sr - 2], lk = st.dims[sr - 1];
+  bool square = mt.ranked && mt.rank() >= 2 && lq == lk && mt.dims[mt.rank() - 1] == lk && mt.dims[mt.rank() - 2] == lq;
+  if (a && square) {
+    mask::Causal region = mask::causalRegion(*a);
+    double huge = mask::kHugeNegative;
+    bool proven = false;
+    if (m.kind == ScoreMask::Additive && !a->boolean) {
+      double future = region == mask::Causal::Future ? a->tv : a->fv, past = region == mask::Causal::Future ? a->fv : a->tv;
+      proven = region != mask::Causal::No && past == 0 && future * m.after <= huge;
+    } else if (m.kind != ScoreMask::Additive && a->boolean) {
+      // The condition's value on the future positions: the fill goes there.
+      double future = region == mask::Causal::Future ? a->tv : a->fv, past = region == mask::Causal::Future ? a->fv : a->tv;
+      bool fillFuture = m.kind == ScoreMask::FillWhere ? future != 0 && past == 0 : future == 0 && past != 0;
+      proven = region != mask::Causal::No && fillFuture && m.fill * m.after <= huge;
+    }
+    if (proven) {
+      causal = true;
+      return true;
+    }
+  }
+  if (a && !a->select && a->a.isConstant() && a->a.c0 == 0 && m.kind == ScoreMask::Additive) return true;  // + 0
+  if (m.kind == ScoreMask::Additive && m.after == 1 && !operand && mt.ranked && mt.dtype == st.dtype &&
+      mt.rank() <= 4) {
+    // An explicit mask: Attention broadcasts it to [B, H, Lq, Lk]; bmm scores
+    // [B*H, Lq, Lk] can take only one without a leading dim.
+    bool ok = sr == 4 || mt.rank() <= 2 || isUnit(mt.dims[mt.rank() - 3]);
+    for (size_t i = 0; ok && i + 3 < mt.rank(); ++i) ok = isUnit(mt.dims[i]);
+    if (ok) {
+      operand = m.value;
+      return true;
+    }
+  }
+  return fail("mask %" + m.value->name + " is not proven causal (" + (why.empty() ? "not j > i" : why) +
+              ") and cannot be the additive mask operand");
+}
+
+// The [B, L, width] operand a head split reads: the source, batch-first, its
+// feature axis sliced to the heads.
+Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, int64_t width, Op *before) {
+  Value *x = s.source;
+  if (h.seq == 0) {  // one batch-first copy per source (packed q/k/v share it)
+    Value *&bf = batchFirst_[x];
+    if (!bf) {
+      TensorType t = x->type;
+      std::swap(t.dims[0], t.dims[1]);
+      bf = g_.addOp("Transpose", {x}, {{"perm", std::vector<int64_t>{1, 0, 2}}}, {{x->name + ".bf", t}}, before)
+               ->output();
+    }
+    x = bf;
+  }
+  if (h.offset != 0 || x->type.dims[2] != Dim(width)) {
+    TensorType t = x->type;
+    t.dims[2] = width;
+    auto i64 = [&](int64_t v) { return constant(Tensor::fromVector<int64_t>(DType::I64, {1}, {v}), x->name + ".b", before); };
+    x = g_.addOp("Slice", {x, i64(h.offset), i64(h.offset + width), i64(2)}, {}, {{x->name + ".heads", t}}, before)
+            ->output();
+  }
+  return x;
+}
+
+// Constant heads [B, H, L, d] as the [B, L, H*d] that Attention reads.
+Tensor mergedHeads(const Tensor &t) {
+  int64_t b = t.dim(0), h = t.dim(1), l = t.dim(2), d = t.dim(3);
+  Tensor out(t.dtype(), {b, l, h * d});
+  size_t es = dtypeSize(t.dtype());
+  const char *src = static_cast<const char *>(t.raw());
+  char *dst = static_cast<char *>(out.raw());
+  for (int64_t ib = 0; ib < b; ++ib)
+    for (int64_t ih = 0; ih < h; ++ih)
+      for (int64_t il = 0; il < l; ++il)
+        std::memcpy(dst + (((ib * l + il) * h + ih) * d) * es, src + (((ib * h + ih) * l + il) * d) * es, d * es);
+  return out;
+}
+
+// The types `kind` infers for these operands and attributes, or nullopt.
+std::optional<TensorType> probeType(const std::string &kind, const std::vector<Value *> &inputs,
+                                    const std::map<std::string, Attribute> &attrs) {
+  Op probe;
+  probe.kind = kind;
+  probe.attrs = attrs;
+  probe.inputs = inputs;
+  Value out;
+  out.name = "probe";
+  probe.outputs = {&out};
+  try {
+    return inferOpTypes(probe).at(0);
+  } catch (const Error &) {
+    return std::nullopt;
+  }
+}
+
+bool AttentionFuser::fuse(Op *softmax) {
+  why_.clear();
+  const Value *probsV = softmax->output();
+  int64_t rank = rankOf(*probsV);
+  if (!isLastAxis(softmax->getInt("axis", -1), rank)) return fail("softmax over a non-last axis");
+  if (rank != 3 && rank != 4) return fail("softmax of rank " + std::to_string(rank) + ", expected 3 or 4");
+  Scores sc;
+  if (!walkScores(softmax->input(0), 1, sc)) return false;
+  Op *qk = sc.product;
+  // The product with v, after float casts of the probabilities.
+  Value *p = softmax->output();
+  Op *pv = soleUser(p);
+  while (pv && isFloatCast(pv)) pv = soleUser(p = pv->output());
+  if (!pv || pv->kind != "MatMul" || pv->input(0) != p) return fail("the probabilities are not only multiplied by v");
+
+  Value *qHeads = qk->input(0);
+  const Tensor *constQ = constantOf(qHeads);
+  Side q, k, v;
+  std::optional<HeadSplit> qs, ks, vs;
+  if (constQ && constQ->rank() == 4) {
+    // The decoder's learned queries fold to constant heads [B, H, Lq, d].
+    qs = HeadSplit{1, constQ->dim(1), 1, constQ->dim(3), 0};
+  } else {
+    if (!traceSide(qHeads, q) || !(qs = splitOf(q, false, "q"))) return false;
+  }
+  if (!traceSide(qk->input(1), k) || !(ks = splitOf(k, true, "k"))) return false;
+  if (!traceSide(pv->input(1), v) || !(vs = splitOf(v, false, "v"))) return false;
+  if (qs->repeat != 1) return fail("q heads are broadcast");
+  if (ks->heads != vs->heads || ks->repeat != vs->repeat) return fail("k and v split into different heads");
+  if (ks->heads * ks->repeat != qs->heads)
+    return fail("q has " + std::to_string(qs->heads) + " heads, k and v " + std::to_string(ks->heads) + " x " +
+                std::to_string(ks->repeat));
+  if (qs->d != ks->d) return fail("q and k head sizes differ");
+  if (!constQ && qs->seq != ks->seq) return fail("q and k differ in batch/sequence order");
+  if (ks->seq != vs->seq) return fail("k and v differ in batch/sequence order");
+  if (k.source != v.source && ks->seq != vs->seq) return fail("k and v layouts differ");
+  int64_t heads = qs->heads, kvHeads = ks->heads;
+  double scale = sc.scale * q.scale * k.scale * v.scale;
+  if (!(scale > 0) || !std::isfinite(scale)) return fail("the score scale is not finite and positive");
+  if (v.rope) return fail("RoPE on v");
+  if (static_cast<bool>(q.rope) != static_cast<bool>(k.rope)) return fail("RoPE on only one of q and k");
+  if (q.rope && (q.rope->input(1) != k.rope->input(1) || q.rope->input(2) != k.rope->input(2) ||
+                 q.rope->getInt("interleaved", 0) != k.rope->getInt("interleaved", 0)))
+    return fail("q and k rotated by different angles");
+
+  bool causal = false;
+  Value *maskOperand = nullptr;
+  for (const ScoreMask &m : sc.masks)
+    if (!proveMask(m, *qk->output(), causal, maskOperand)) return false;
+
+  // Forward to the head merge: [B, L, H*dv] or [L, B, H*dv] (or those flattened).
+  const TensorType &ot = pv->output()->type;
+  if (!ot.ranked || ot.rank() != static_cast<size_t>(rank)) return fail("the output product is not of the scores' rank");
+  int64_t dv = vs->d;
+  Layout ol;
+  ol.srcDims = {Dim::unknown(), Dim(heads), Dim::unknown(), Dim(dv)};
+  ol.offset.assign(4, 0);
+  if (rank == 4) {
+    ol.srcDims[0] = ot.dims[0];
+    ol.srcDims[2] = ot.dims[2];
+    ol = Layout::identity(ol.srcDims);
+  } else {
+    Dim b = ot.dims[0].divExact(heads);
+    if (b.isUnknown()) return fail("bmm heads of unknown batch");
+    ol.srcDims[0] = b;
+    ol.srcDims[2] = ot.dims[1];
+    ol.axes = {{{0, b, 1}, {1, Dim(heads), 1}}, {{2, ot.dims[1], 1}}, {{3, Dim(dv), 1}}};
+    for (auto &ax : ol.axes) {
+      std::vector<Atom> kept;
+      for (const Atom &a : ax)
+        if (!isUnit(a.size)) kept.push_back(a);
+      ax = kept;
+    }
+  }
+  auto merged = [&](const Layout &l, bool &seqFirst) {
+    if (l.axes.empty()) return false;
+    std::vector<Atom> last = l.axes.back(), want;
+    if (heads > 1) want.push_back({1, Dim(heads), 1});
+    want.push_back({3, Dim(dv), 1});
+    if (last != want) return false;
+    std::vector<Atom> lead, bf, sf;
+    for (size_t a = 0; a + 1 < l.axes.size(); ++a) lead.insert(lead.end(), l.axes[a].begin(), l.axes[a].end());
+    Atom ba{0, l.srcDims[0], 1}, la{2, l.srcDims[2], 1};
+    for (const Atom &a : {ba, la})
+      if (!isUnit(a.size)) bf.push_back(a);
+    sf.assign(bf.rbegin(), bf.rend());
+    seqFirst = lead != bf;
+    return lead == bf || lead == sf;
+  };
+  Value *end = pv->output();
+  bool seqFirst = false;
+  for (int steps = 0; !merged(ol, seqFirst); ++steps) {
+    Op *next = soleUser(end);
+    std::string why;
+    if (steps > 8 || !next || !layout::isMovement(*next) || next->input(0) != end)
+      return fail("the attention output %" + end->name + " is not merged back from heads");
+    auto l = layout::apply(ol, *next, *next->output(), why);
+    if (!l) return fail("output merge: " + why);
+    ol = *l;
+    end = next->output();
+  }
+  const TensorType &et = end->type;
+  int symbolic = 0;
+  for (const Dim &d : et.dims) symbolic += !d.isConstant();
+  if (symbolic > 1 && et.rank() != 3) return fail("the merged output has more than one symbolic dim");
+
+  // Build before `root` (the last op replaced) so every operand is defined.
+  Op *root = end->producer;
+  Value *qIn = nullptr;
+  if (constQ) qIn = constant(mergedHeads(*constQ), qHeads->name + ".merged", root);
+  else qIn = operandOf(q, *qs, heads * qs->d, root);
+  Value *kIn = operandOf(k, *ks, kvHeads * ks->d, root);
+  Value *vIn = k.source == v.source && ks->offset == vs->offset && ks->seq == vs->seq ? kIn
+                                                                                       : operandOf(v, *vs, kvHeads * dv, root);
+  std::map<std::string, Attribute> attrs{{"heads", heads}, {"scale", scale}, {"causal", int64_t{causal}}};
+  if (kvHeads != heads) attrs["kv_heads"] = kvHeads;
+  std::vector<Value *> ins{qIn, kIn, vIn};
+  if (maskOperand || q.rope) ins.push_back(maskOperand);
+  if (q.rope) {
+    ins.push_back(q.rope->input(1));
+    ins.push_back(q.rope->input(2));
+    if (q.rope->getInt("interleaved", 0)) attrs["interleaved"] = int64_t{1};
+  }
+  auto at = probeType("Attention", ins, attrs);
+  if (!at) return fail("the Attention op does not type-check");
+  std::string name = end->name;
+  bool out = g_.isGraphOutput(end);
+  bool direct = !seqFirst && at->dims == et.dims;
+  if (!out) g_.rename(end, name + ".fused");
+  Value *res = g_.addOp("Attention", ins, attrs, {{direct ? name : name + ".attn", *at}}, root)->output();
+  if (seqFirst) {
+    TensorType t = res->type;
+    std::swap(t.dims[0], t.dims[1]);
+    res = g_.addOp("Transpose", {res}, {{"perm", std::vector<int64_t>{1, 0, 2}}}, {{name + ".sf", t}}, root)->output();
+  }
+  if (res->type.dims != et.dims) {
+    // Flattened: a Reshape to the end's dims (at most one of them symbolic, as -1).
+    std::vector<int64_t> shape;
+    for (const Dim &d : et.dims) shape.push_back(d.isConstant() ? d.value() : -1);
+    Value *s = constant(Tensor::fromVector<int64_t>(DType::I64, {static_cast<int64_t>(shape.size())}, shape),
+                        name + ".shape", root);
+    res = g_.addOp("Reshape", {res, s}, {}, {{name, et}}, root)->output();
+  }
+  g_.replaceAllUsesWith(end, res);
+  return true;
 }
 
 class FuseAttentionPass : public Pass {
@@ -206,107 +602,24 @@ class FuseAttentionPass : public Pass {
     return "Fuse multi-head attention (head split, RoPE, q k^T, scale, mask, softmax, @ v, merge) into Attention";
   }
   std::vector<std::string> establishes() const override { return {"attention-fused"}; }
-  bool run(Graph &g) override { return applyRewrites(g, rewrites(g)) > 0; }
-
- private:
-  static std::vector<Rewrite> rewrites(Graph &g) {
-    std::vector<Rewrite> r;
-    for (bool rope : {true, false}) r.push_back({pattern(rope), [&g](const Match &m) { return build(g, m); }});
-    return r;
-  }
-
-  static P pattern(bool rope) {
-    P scalarConst = any("", [](const Value &v) {
-      const Tensor *t = constantOf(&v);
-      return t && t->numel() == 1 && isFloat(t->dtype());
-    });
-    P q, kT;
-    if (rope) {
-      P pos = any("pos"), invFreq = any("inv_freq");
-      q = op("RotaryEmbedding", {heads("q"), pos, invFreq});
-      kT = op("Transpose", {op("RotaryEmbedding", {heads("k"), pos, invFreq})}, "", permIs({0, 1, 3, 2}));
-    } else {
-      // The decoder's learned queries fold to constant heads [B, H, Lq, d].
-      q = oneOf({heads("q"), any("qheads", [](const Value &v) { return constantOf(&v) && rankOf(v) == 4; })});
-      kT = oneOf({op("Transpose", {heads("k")}, "", permIs({0, 1, 3, 2})),
-                  op("Transpose", {op("Reshape", {any("k"), any()}, "k.split")}, "", permIs({0, 2, 3, 1}))});
+  bool run(Graph &g) override {
+    std::vector<Op *> softmaxes;
+    for (const auto &o : g.ops())
+      if (o->kind == "Softmax") softmaxes.push_back(o.get());
+    size_t fused = 0;
+    for (Op *s : softmaxes) {
+      AttentionFuser f(g);  // fresh use lists: earlier fusions rewired values
+      if (f.fuse(s)) ++fused;
+      else {
+        lastDeclines_.push_back(s->output()->name + ": " + f.why());
+        if (std::getenv("ETAC_DEBUG_ATTENTION")) std::fprintf(stderr, "fuse-attention: %s\n", lastDeclines_.back().c_str());
+      }
     }
-    q = oneOf({op("Mul", {q, scalarConst}, "qscale"), q});
-    P s = op("MatMul", {q, kT}, "scores");
-    P scaled = oneOf({op("Div", {s, scalarConst}, "div"), op("Mul", {s, scalarConst}, "mul"), s});
-    P masked = oneOf({op("Add", {scaled, any("mask")}),
-                      op("Where", {any("future"), any("", [](const Value &v) { return isMinusInf(&v); }), scaled}),
-                      scaled});
-    P probs = op("Softmax", {masked}, "", [](const Op &o) { return isLastAxis(o.getInt("axis", -1), 4); });
-    P out = op("MatMul", {probs, heads("v")});
-    return op("Reshape", {op("Transpose", {out}, "", permIs({0, 2, 1, 3})), any()});
+    if (fused) g.eraseDeadOps();
+    return fused > 0;
   }
-
-  // The scalar constant operand of a captured Mul or Div (the second, unless
-  // only the first is one: Mul commutes).
-  static double scalarOperand(const Op &o) {
-    const Tensor *t = constantOf(o.input(1));
-    if (!t || t->numel() != 1) t = constantOf(o.input(0));
-    return t->getDouble(0);
-  }
-
-  static std::optional<Replacement> build(Graph &g, const Match &m) {
-    auto has = [&](const char *n) { return m.values.count(n) != 0; };
-    // Heads and head sizes of q, k and v agree.
-    auto v = splitOf(*m.value("v"), *m.value("v.split"));
-    auto k = splitOf(*m.value("k"), *m.value("k.split"));
-    if (!v || !k || k->first != v->first) return std::nullopt;
-    int64_t h = v->first;
-    Value *q = nullptr;
-    if (has("qheads")) {
-      const TensorType &t = m.value("qheads")->type;
-      if (t.dims[1] != Dim(h) || t.dims[3] != k->second) return std::nullopt;
-      q = mergedHeads(g, m.value("qheads"), m.root);
-    } else {
-      auto qs = splitOf(*m.value("q"), *m.value("q.split"));
-      if (!qs || qs->first != h || qs->second != k->second) return std::nullopt;
-      q = m.value("q");
-    }
-    const Value *scores = m.value("scores");
-    double scale = 1;
-    if (has("div")) scale /= scalarOperand(*m.capturedOp("div"));
-    if (has("mul")) scale *= scalarOperand(*m.capturedOp("mul"));
-    if (has("qscale")) scale *= scalarOperand(*m.capturedOp("qscale"));
-    Replacement r{"Attention", {q, m.value("k"), m.value("v")}, {{"heads", h}, {"scale", scale}, {"causal", int64_t{0}}}};
-    if (has("future")) {
-      if (!isFutureCondition(m.value("future")) || !squareAs(m.value("future"), *scores)) return std::nullopt;
-      r.attrs["causal"] = int64_t{1};
-    } else if (has("mask")) {
-      Value *mask = m.value("mask");
-      if (isCausalMask(mask) && squareAs(mask, *scores)) r.attrs["causal"] = int64_t{1};
-      else r.inputs.push_back(mask);
-    }
-    if (has("pos")) {
-      if (r.inputs.size() == 3) r.inputs.push_back(nullptr);
-      r.inputs.push_back(m.value("pos"));
-      r.inputs.push_back(m.value("inv_freq"));
-    }
-    return r;
-  }
-
-  // Constant heads [B, H, L, d] as the [B, L, H*d] that Attention reads: a new
-  // constant placed before `before`.
-  static Value *mergedHeads(Graph &g, const Value *headsValue, const Op *before) {
-    const Tensor &t = *constantOf(headsValue);
-    int64_t b = t.dim(0), h = t.dim(1), l = t.dim(2), d = t.dim(3);
-    Tensor out(t.dtype(), {b, l, h * d});
-    size_t es = dtypeSize(t.dtype());
-    const char *src = static_cast<const char *>(t.raw());
-    char *dst = static_cast<char *>(out.raw());
-    for (int64_t ib = 0; ib < b; ++ib)
-      for (int64_t ih = 0; ih < h; ++ih)
-        for (int64_t il = 0; il < l; ++il)
-          std::memcpy(dst + (((ib * l + il) * h + ih) * d) * es, src + (((ib * h + ih) * l + il) * d) * es, d * es);
-    Op *c = g.addOp("Constant", {}, {{"value", out}}, {{headsValue->name + ".merged", out.type()}}, before);
-    return c->output();
-  }
+  std::vector<std::string> lastDeclines_;
 };
-
 }  // namespace
 
 std::unique_ptr<Pass> createFuseRoPEPass() {

@@ -141,6 +141,8 @@ class InsertIlsaPass : public Pass {
         LayerParts pp = layerParts(*probe);
         Graph &body = *probe->regions.at(0);
         Op *a = pp.attention;
+        if (a->hasAttr("kv_heads") || a->getInt("interleaved", 0))
+          fail("insert-ilsa: fastv scoring of grouped-query or interleaved-RoPE attention is not supported");
         Op *row = body.addOp("ILSAProbeScore", {a->input(0), a->input(1), pp.positions, pp.invFreq},
                              {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)}, {"visual_segments", segs}},
                              {{"ilsa.probe", TensorType::unranked(DType::F32)}}, a);
@@ -159,9 +161,12 @@ class InsertIlsaPass : public Pass {
                                  {{"ilsa.anchors", TensorType::unranked(DType::Bool)}}, a);
         std::string outName = a->output()->name;
         body.rename(a->output(), outName + ".unfused");
+        std::map<std::string, Attribute> attrs{{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)}};
+        for (const char *k : {"kv_heads", "interleaved"})  // grouped-query, GPT-J RoPE (fuse-attention)
+          if (a->hasAttr(k)) attrs[k] = a->getInt(k);
         Op *fused = body.addOp("ILSAAttention",
                                {a->input(0), a->input(1), a->input(2), a->input(4), a->input(5), anchors->output()},
-                               {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)}},
+                               attrs,
                                {{outName, a->output()->type}, {"ilsa.score", TensorType::unranked(DType::F32)}}, a);
         body.replaceAllUsesWith(a->output(), fused->output(0));
         body.eraseDeadOps();

@@ -1,4 +1,5 @@
-// Attention(q, k, v, mask?, positions?, inv_freq?) {heads, scale, causal}: one
+// Attention(q, k, v, mask?, positions?, inv_freq?) {heads, scale, causal,
+// kv_heads, interleaved}: one
 // fused kernel. Per batch, query tile of T rows and head: the scores of the
 // tile against the keys (a T x Lk strip, never the whole [B,H,Lq,Lk]), their
 // softmax and the product with v, then the next tile. A causal op iterates
@@ -39,22 +40,31 @@ Expr clampRow(Expr i, Expr n) { return Halide::clamp(i, 0, n - 1); }
 Kernel attentionKernel(Builder &b) {
   const Op &op = b.op;
   int heads = static_cast<int>(op.getInt("heads"));
-  bool causal = op.getInt("causal", 0) != 0, rope = b.has(4);
+  // Grouped-query attention: query head h reads k/v head h / group.
+  int kvHeads = static_cast<int>(op.getInt("kv_heads", heads)), group = heads / kvHeads;
+  bool causal = op.getInt("causal", 0) != 0, rope = b.has(4), interleaved = op.getInt("interleaved", 0) != 0;
   float scale = static_cast<float>(op.getFloat("scale", 1.0));
   int64_t qd = staticExtent(b.inType(0), 2), vd = staticExtent(b.inType(2), 2);
   if (qd < 0 || vd < 0) throw Error(op.describe() + ": the feature sizes of q and v must be static");
-  int dk = static_cast<int>(qd / heads), dv = static_cast<int>(vd / heads), half = dk / 2;
+  int dk = static_cast<int>(qd / heads), dv = static_cast<int>(vd / kvHeads), half = dk / 2;
   ImageParam q = b.in(0), k = b.in(1), v = b.in(2);
   Expr lq = q.dim(1).extent(), lk = k.dim(1).extent();
 
   Var e("e"), i("i"), j("j"), h("h"), bb("b"), c("c"), l("l");
-  // RoPE tables over the first half of the head (both halves share angles):
-  // angle = float(pos) * inv_freq in f32, as the reference computes it.
+  // RoPE tables over the d/2 angles: angle = float(pos) * inv_freq in f32, as
+  // the reference computes it. Element e pairs with e +- d/2 (rotate-half,
+  // angle e % (d/2)) or with e ^ 1 (interleaved, angle e / 2).
   Func cosT("rope_cos"), sinT("rope_sin");
   auto rotated = [&](const ImageParam &x, Expr e, Expr row, Expr head, Expr batch) {
     Expr at = clampRow(row, x.dim(1).extent());
     Expr val = x(head * dk + e, at, batch);
     if (!rope) return val;
+    if (interleaved) {
+      Expr odd = e % 2 == 1;
+      Expr partner = x(head * dk + Halide::select(odd, e - 1, e + 1), at, batch);
+      Expr rot = Halide::select(odd, partner, -partner);
+      return val * cosT(e / 2, at) + rot * sinT(e / 2, at);
+    }
     Expr partner = x(head * dk + (e + half) % dk, at, batch);
     Expr rot = Halide::select(e < half, -partner, partner);
     return val * cosT(e % half, at) + rot * sinT(e % half, at);
@@ -69,13 +79,13 @@ Kernel attentionKernel(Builder &b) {
   }
   Func qr("q_rot"), kt("k_rot_t");
   qr(e, i, h, bb) = rotated(q, e, i, h, bb);
-  kt(j, e, h, bb) = rotated(k, e, j, h, bb);
+  kt(j, e, h, bb) = rotated(k, e, j, h, bb);  // h: the kv head
 
   // Scores of the tile: dot(j, i) accumulated over the head dim.
   RDom r(0, dk, "r");
   Func dot("dot");
   dot(j, i, h, bb) = 0.f;
-  dot(j, i, h, bb) += qr(r, i, h, bb) * kt(j, r, h, bb);
+  dot(j, i, h, bb) += qr(r, i, h, bb) * kt(j, r, h / group, bb);
   Expr score = dot(j, i, h, bb) * scale;
   if (b.has(3)) {
     // The mask broadcasts to [B, H, Lq, Lk] from the right; unit dims read 0.
@@ -122,7 +132,7 @@ Kernel attentionKernel(Builder &b) {
   sum(i, h, bb) = 0.f;
   sum(i, h, bb) += p(rl, i, h, bb);
   o(e, i, h, bb) = 0.f;
-  o(e, i, h, bb) += p(ro, i, h, bb) * v(h * dv + e, ro, bb);
+  o(e, i, h, bb) += p(ro, i, h, bb) * v(h / group * dv + e, ro, bb);
   Func out("attention");
   out(c, i, bb) = o(c % dv, i, c / dv, bb) / sum(i, c / dv, bb);
 

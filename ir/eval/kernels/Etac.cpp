@@ -110,34 +110,41 @@ Kernels swiGluKernel(const Op &op, const Args &in) {
 }
 
 // cos and sin of the RoPE angles [L, d]: f = float(pos) * inv_freq in f32,
-// repeated for both halves, as the export computes them (Cast, Mul, Concat,
-// Cos, Sin), so the fused op matches the unfused graph bit for bit.
+// per element the angle of its pair: i for (i, i + d/2) (rotate-half) or for
+// (2i, 2i+1) (interleaved), as the export computes them (Cast, Mul, Cos,
+// Sin), so the fused op matches the unfused graph bit for bit.
 struct RopeTables {
   std::vector<float> cos, sin;
   int64_t d = 0;
+  bool interleaved = false;
 };
 
-RopeTables ropeTables(const Tensor &pos, const Tensor &invFreq, int64_t d) {
+RopeTables ropeTables(const Tensor &pos, const Tensor &invFreq, int64_t d, bool interleaved) {
   RopeTables t;
   t.d = d;
+  t.interleaved = interleaved;
   int64_t len = pos.numel(), half = d / 2;
   t.cos.resize(len * d);
   t.sin.resize(len * d);
   for (int64_t l = 0; l < len; ++l)
-    for (int64_t i = 0; i < half; ++i) {
+    for (int64_t e = 0; e < d; ++e) {
+      int64_t i = interleaved ? e / 2 : e % half;
       float f = static_cast<float>(pos.data<int64_t>()[l]) * static_cast<float>(invFreq.getDouble(i));
-      t.cos[l * d + i] = t.cos[l * d + i + half] = std::cos(f);
-      t.sin[l * d + i] = t.sin[l * d + i + half] = std::sin(f);
+      t.cos[l * d + e] = std::cos(f);
+      t.sin[l * d + e] = std::sin(f);
     }
   return t;
 }
 
-// dst[0, d) = RoPE of src[0, d) (strided by `stride`) at sequence position l.
+// dst[0, d) = RoPE of src[0, d) (strided by `stride`) at sequence position l:
+// x*cos + rot(x)*sin, rot(x) = (-x2, x1) per pair (x1, x2).
 template <typename T>
 void rotate(const T *src, int64_t stride, T *dst, int64_t l, const RopeTables &t) {
   int64_t d = t.d, half = d / 2;
   for (int64_t i = 0; i < d; ++i) {
-    T rot = i < half ? -src[(i + half) * stride] : src[(i - half) * stride];
+    T rot;
+    if (t.interleaved) rot = i % 2 == 0 ? -src[(i + 1) * stride] : src[(i - 1) * stride];
+    else rot = i < half ? -src[(i + half) * stride] : src[(i - half) * stride];
     dst[i] = src[i * stride] * static_cast<T>(t.cos[l * d + i]) + rot * static_cast<T>(t.sin[l * d + i]);
   }
 }
@@ -146,7 +153,7 @@ Kernels rotaryEmbeddingKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);
   int64_t d = x.shape().back(), len = x.dim(x.rank() - 2);
-  RopeTables t = ropeTables(*in[1], *in[2], d);
+  RopeTables t = ropeTables(*in[1], *in[2], d, op.getInt("interleaved", 0) != 0);
   Tensor y(x.dtype(), x.shape());
   dispatchFloat(x.dtype(), [&](auto tag) {
     using T = decltype(tag);
@@ -156,7 +163,7 @@ Kernels rotaryEmbeddingKernel(const Op &op, const Args &in) {
   return {y};
 }
 
-// Per batch and head: softmax_j(scale q_i . k_j + mask) v_j, q and k rotated
+// Per batch and (query) head: softmax_j(scale q_i . k_j + mask) v_j, q and k rotated
 // first when positions are given; a causal op never looks at keys j > i.
 Kernels attentionKernel(const Op &op, const Args &in) {
   const Tensor &q = *in[0], &k = *in[1], &v = *in[2];
@@ -165,18 +172,20 @@ Kernels attentionKernel(const Op &op, const Args &in) {
   Tensor out(q.dtype(), resultShapes(op, in)[0]);
   int64_t heads = op.getInt("heads"), causal = op.getInt("causal", 0);
   double scale = op.getFloat("scale", 1.0);
-  int64_t batch = q.dim(0), lq = q.dim(1), lk = k.dim(1), dk = q.dim(2) / heads, dv = v.dim(2) / heads;
+  // Grouped-query attention: query head h reads k/v head h / group.
+  int64_t kvHeads = op.getInt("kv_heads", heads), group = heads / kvHeads;
+  int64_t batch = q.dim(0), lq = q.dim(1), lk = k.dim(1), dk = q.dim(2) / heads, dv = v.dim(2) / kvHeads;
   std::vector<int64_t> maskIndex;
   if (mask) maskIndex = broadcastIndex(mask->shape(), {batch, heads, lq, lk});
   RopeTables t;
-  if (rope) t = ropeTables(*in[4], *in[5], dk);
+  if (rope) t = ropeTables(*in[4], *in[5], dk, op.getInt("interleaved", 0) != 0);
   dispatchFloat(q.dtype(), [&](auto tag) {
     using T = decltype(tag);
     std::vector<T> qh(lq * dk), kh(lk * dk), s(lk);
     for (int64_t b = 0; b < batch; ++b)
       for (int64_t h = 0; h < heads; ++h) {
         // This head's q and k rows, contiguous (and rotated).
-        const T *qb = q.data<T>() + b * lq * q.dim(2) + h * dk, *kb = k.data<T>() + b * lk * k.dim(2) + h * dk;
+        const T *qb = q.data<T>() + b * lq * q.dim(2) + h * dk, *kb = k.data<T>() + b * lk * k.dim(2) + h / group * dk;
         for (int64_t i = 0; i < lq; ++i)
           for (int64_t e = 0; e < dk; ++e) qh[i * dk + e] = qb[i * q.dim(2) + e];
         for (int64_t j = 0; j < lk; ++j)
@@ -208,10 +217,10 @@ Kernels attentionKernel(const Op &op, const Args &in) {
             s[j] = std::exp(s[j] - max);
             sum += s[j];
           }
-          T *dst = out.data<T>() + (b * lq + i) * v.dim(2) + h * dv;
+          T *dst = out.data<T>() + (b * lq + i) * out.dim(2) + h * dv;
           for (int64_t e = 0; e < dv; ++e) dst[e] = 0;
           for (int64_t j = 0; j < n; ++j) {
-            const T *vr = v.data<T>() + (b * lk + j) * v.dim(2) + h * dv;
+            const T *vr = v.data<T>() + (b * lk + j) * v.dim(2) + h / group * dv;
             for (int64_t e = 0; e < dv; ++e) dst[e] += s[j] / sum * vr[e];
           }
         }

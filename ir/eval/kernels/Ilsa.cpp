@@ -92,6 +92,8 @@ Kernels scoreKernel(const Op &op, const Args &in) {
   const Tensor &q = *in[0], &k = *in[1], &anchors = *in[2];
   resultShapes(op, in);
   int64_t L = q.dim(1), E = q.dim(2), H = op.getInt("heads"), d = E / H;
+  // Grouped-query attention: query head h scores against k head h / group.
+  int64_t G = op.getInt("kv_heads", H), group = H / G, Ek = k.dim(2);
   float scale = static_cast<float>(op.getFloat("scale", 0.0));
   Index rows;
   for (int64_t i = 0; i < L; ++i)
@@ -103,7 +105,7 @@ Kernels scoreKernel(const Op &op, const Args &in) {
   for (int64_t head = 0; head < H; ++head) {
     // Only the anchor rows of the attention matrix are computed.
     RowMatrix qa = gatherRows(q.data<float>(), E, rows, head * d, d);
-    RowMatrix kh = gatherRows(k.data<float>(), E, all, head * d, d);
+    RowMatrix kh = gatherRows(k.data<float>(), Ek, all, head / group * d, d);
     RowMatrix a = scale * (qa * kh.transpose());
     softmaxRows(a);
     s += a.colwise().sum();
@@ -295,9 +297,11 @@ Kernels ilsaAttentionKernel(const Op &op, const Args &in) {
     probe.attrs = std::move(attrs);
     probe.attrs["heads"] = op.getInt("heads");
     probe.attrs["scale"] = op.getFloat("scale", 0);
+    if (op.hasAttr("kv_heads")) probe.attrs["kv_heads"] = op.getInt("kv_heads");
     return evaluateOp(probe, args).at(0);
   };
-  Tensor out = run("Attention", {in[0], in[1], in[2], nullptr, in[3], in[4]}, {{"causal", int64_t(1)}}, op.output(0));
+  Tensor out = run("Attention", {in[0], in[1], in[2], nullptr, in[3], in[4]},
+                   {{"causal", int64_t(1)}, {"interleaved", op.getInt("interleaved", 0)}}, op.output(0));
   Tensor score = run("ILSAScore", {in[0], in[1], in[5]}, {}, op.output(1));
   return {out, score};
 }

@@ -5,10 +5,11 @@
 //   GELU(x) {approximate}       x * Phi(x), "none" (erf) or "tanh"
 //   SiLU(x)                     x * sigmoid(x)
 //   SwiGLU(x, Wg, Wu, Wd)       Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd)
-//   RotaryEmbedding(x, pos, inv_freq)  RoPE of x[..., L, d] at positions pos[L]
-//   Attention(q, k, v, mask?, pos?, inv_freq?) {heads, scale, causal}
+//   RotaryEmbedding(x, pos, inv_freq) {interleaved}  rotate-half or GPT-J pairs
+//   Attention(q, k, v, mask?, pos?, inv_freq?) {heads, scale, causal, kv_heads, interleaved}
 //                               multi-head softmax(scale q k^T + mask) v, heads
-//                               split from the last axis; optional RoPE on q, k
+//                               split from the last axis; optional RoPE on q, k;
+//                               kv_heads < heads: grouped-query attention
 //   Positions(x) {axis}         0, 1, ..., x.dims[axis]-1 (i64)
 // Weights are stored [in, out], as the ETA-VLA export does.
 #include <string>
@@ -114,6 +115,13 @@ void requireInvFreq(InferContext &c, size_t i, const Dim &d) {
   mergeDims(f.dims.back(), d.divExact(2), c, "inv_freq size (half the rotated dim)");
 }
 
+// interleaved: 0 rotates the halves (x[i], x[i + d/2]) by angle i, 1 the
+// pairs (x[2i], x[2i+1]) (GPT-J).
+void requireInterleaved(InferContext &c) {
+  int64_t i = c.op.getInt("interleaved", 0);
+  if (i != 0 && i != 1) c.error("interleaved must be 0 or 1, got " + str(i));
+}
+
 // positions i64[L].
 void requirePositions(InferContext &c, size_t i, const Dim &len) {
   const TensorType &p = c.in(i);
@@ -123,6 +131,7 @@ void requirePositions(InferContext &c, size_t i, const Dim &len) {
 }
 
 void inferRotaryEmbedding(InferContext &c) {
+  requireInterleaved(c);
   const TensorType &x = c.in(0);
   if (!isFloat(x.dtype)) c.error("x must be floating-point, got " + x.str());
   if (x.ranked && x.rank() < 2) c.error("x must have rank >= 2, got " + x.str());
@@ -132,12 +141,18 @@ void inferRotaryEmbedding(InferContext &c) {
   result(c, x);
 }
 
-// q [B, Lq, H*dk], k [B, Lk, H*dk], v [B, Lk, H*dv] -> [B, Lq, H*dv].
+// q [B, Lq, H*dk], k [B, Lk, G*dk], v [B, Lk, G*dv] -> [B, Lq, H*dv], G =
+// kv_heads dividing H: query head h reads k/v head h / (H / G) (grouped-query
+// attention; G = H is multi-head attention).
 void inferAttention(InferContext &c) {
   int64_t heads = c.op.getInt("heads");
+  int64_t kvHeads = c.op.getInt("kv_heads", heads);
   int64_t causal = c.op.getInt("causal", 0);
   if (heads < 1) c.error("heads must be positive, got " + str(heads));
+  if (kvHeads < 1 || heads % kvHeads)
+    c.error("kv_heads must be positive and divide heads = " + str(heads) + ", got " + str(kvHeads));
   if (causal != 0 && causal != 1) c.error("causal must be 0 or 1, got " + str(causal));
+  requireInterleaved(c);
   if (c.has(4) != c.has(5)) c.error("positions and inv_freq go together");
   requireSameDType(c, 0, 3);
   if (c.has(3)) requireSameDType(c, 0, 4);
@@ -147,16 +162,18 @@ void inferAttention(InferContext &c) {
   }
   const TensorType &q = c.in(0), &k = c.in(1), &v = c.in(2);
   if (!q.ranked || !k.ranked || !v.ranked) return result(c, TensorType::unranked(q.dtype));
-  auto perHead = [&](const Dim &e, const char *what) {
-    if (e.isConstant() && e.value() % heads)
-      c.error(std::string(what) + " size " + e.str() + " is not divisible by " + str(heads) + " heads");
-    return e.divExact(heads);
+  auto perHead = [&](const Dim &e, int64_t n, const char *what) {
+    if (e.isConstant() && e.value() % n)
+      c.error(std::string(what) + " size " + e.str() + " is not divisible by " + str(n) + " heads");
+    return e.divExact(n);
   };
   Dim b = mergeDims(mergeDims(q.dims[0], k.dims[0], c, "batch of q and k"), v.dims[0], c, "batch of v");
   Dim lq = q.dims[1], lk = mergeDims(k.dims[1], v.dims[1], c, "key length of k and v");
-  mergeDims(q.dims[2], k.dims[2], c, "feature size of q and k");
-  Dim dk = perHead(q.dims[2], "q");
-  perHead(v.dims[2], "v");
+  Dim dk = perHead(q.dims[2], heads, "q");
+  if (kvHeads == heads) mergeDims(q.dims[2], k.dims[2], c, "feature size of q and k");
+  else mergeDims(dk, perHead(k.dims[2], kvHeads, "k"), c, "head size of q and k (kv_heads)");
+  Dim dv = perHead(v.dims[2], kvHeads, "v");
+  Dim outWidth = kvHeads == heads ? v.dims[2] : dv * Dim(heads);
   if (causal || c.has(4)) lq = lk = mergeDims(lq, lk, c, "query and key lengths (causal or RoPE)");
   if (c.has(3) && c.in(3).ranked) {
     std::vector<Dim> full = {b, Dim(heads), lq, lk};
@@ -170,7 +187,7 @@ void inferAttention(InferContext &c) {
     requirePositions(c, 4, lq);
     requireInvFreq(c, 5, dk);
   }
-  result(c, TensorType(q.dtype, {b, lq, v.dims[2]}));
+  result(c, TensorType(q.dtype, {b, lq, outWidth}));
 }
 
 void inferPositions(InferContext &c) {
@@ -220,19 +237,24 @@ void registerEtacOps(OpRegistry &r) {
          3,
          1,
          1,
-         {},
+         {{"interleaved", AttrKind::Int}},
          inferRotaryEmbedding,
          "RoPE of x[..., L, d] at positions[L]: x*cos(e) + rotate_half(x)*sin(e), e = concat(f, f), "
-         "f = pos * inv_freq[d/2]"});
+         "f = pos * inv_freq[d/2]; interleaved = 1: pairs (x[2i], x[2i+1]) rotated by f[i] (GPT-J)"});
   r.add({"Attention",
          3,
          6,
          1,
          1,
-         {{"heads", AttrKind::Int, true}, {"scale", AttrKind::Float, true}, {"causal", AttrKind::Int}},
+         {{"heads", AttrKind::Int, true},
+          {"scale", AttrKind::Float, true},
+          {"causal", AttrKind::Int},
+          {"kv_heads", AttrKind::Int},
+          {"interleaved", AttrKind::Int}},
          inferAttention,
-         "multi-head softmax(scale * q k^T + mask) v over q[B,Lq,H*dk], k[B,Lk,H*dk], v[B,Lk,H*dv]; "
-         "optional additive mask, causal, RoPE (positions, inv_freq) on q and k"});
+         "multi-head softmax(scale * q k^T + mask) v over q[B,Lq,H*dk], k[B,Lk,G*dk], v[B,Lk,G*dv], "
+         "G = kv_heads (default H; query head h reads kv head h / (H/G)); optional additive mask, causal, "
+         "RoPE (positions, inv_freq; interleaved pairs if interleaved = 1) on q and k"});
   r.add({"Positions",
          1,
          1,

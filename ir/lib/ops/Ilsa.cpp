@@ -5,14 +5,15 @@
 // `visual_segments` attribute (etac/ir/Ilsa.h). All scoring is float32.
 //   ILSAAnchors(h[1,L,D], positions[L]) {visual_segments} -> bool[L]
 //       Stage 0: text anchors.
-//   ILSAScore(q[1,L,H*d], k[1,L,H*d], anchors[L]) {heads, scale} -> f32[L]
-//       Stage 1: RoPE-free, mask-free attention of the anchor rows.
+//   ILSAScore(q[1,L,H*d], k[1,L,G*d], anchors[L]) {heads, scale, kv_heads} -> f32[L]
+//       Stage 1: RoPE-free, mask-free attention of the anchor rows; query
+//       head h against k head h / (H/G) (G = kv_heads, default H).
 //   ILSAProbeScore(q, k, positions, inv_freq) {heads, scale, visual_segments} -> f32[L]
 //       fastv: causal RoPE'd attention of the last text position.
 //   ILSASelect(score[L]?, h[1,L,D], positions[L]) {visual_segments, visual,
 //              prune, recycle, strategy, seed} -> i64[L - visual + kept]
 //       the kept positions, ascending.
-//   ILSAAttention(q, k, v, positions, inv_freq, anchors) {heads, scale}
+//   ILSAAttention(q, k, v, positions, inv_freq, anchors) {heads, scale, kv_heads, interleaved}
 //              -> (f32[1,L,H*dv], f32[L])
 //       the ILSA layer's attention fused with its scoring branch: from the
 //       same q/k/v, the causal RoPE attention output, exactly
@@ -167,11 +168,21 @@ void inferAnchors(InferContext &c) {
   result(c, TensorType(DType::Bool, {L}));
 }
 
+// kv_heads (default heads) dividing heads; k [1, L, kv_heads * d].
+int64_t kvHeads(InferContext &c) {
+  int64_t heads = c.op.getInt("heads"), kv = c.op.getInt("kv_heads", heads);
+  if (kv < 1 || heads % std::max<int64_t>(kv, 1))
+    c.error("kv_heads must be positive and divide heads = " + str(heads) + ", got " + str(kv));
+  return kv;
+}
+
 void inferScore(InferContext &c) {
   const Dims &q = sequence3(c, 0, "q"), &k = sequence3(c, 1, "k");
   Dim L = sameLength(c, q[1], k[1], "sequence length of q and k");
   L = sameLength(c, L, operand(c, 2, DType::Bool, 1, "anchors").dims[0], "sequence length of q and anchors");
-  headDim(c, mergeDims(q[2], k[2], c, "width of q and k"));
+  int64_t kv = kvHeads(c), heads = c.op.getInt("heads");
+  if (kv == heads) headDim(c, mergeDims(q[2], k[2], c, "width of q and k"));
+  else mergeDims(headDim(c, q[2]), k[2].divExact(kv), c, "head size of q and k (kv_heads)");
   requireScale(c);
   result(c, TensorType(DType::F32, {L}));
 }
@@ -259,8 +270,10 @@ std::vector<TensorType> typesAs(const InferContext &c, const std::string &kind, 
 void inferIlsaAttention(InferContext &c) {
   if (c.numInputs() != 6) c.error("expects 6 operands (q, k, v, positions, inv_freq, anchors)");
   std::map<std::string, Attribute> attrs{{"heads", c.op.getInt("heads")}, {"scale", c.op.getFloat("scale", 0)}};
+  if (c.op.hasAttr("kv_heads")) attrs["kv_heads"] = c.op.getInt("kv_heads");
   std::map<std::string, Attribute> attention = attrs;
   attention["causal"] = int64_t(1);
+  attention["interleaved"] = c.op.getInt("interleaved", 0);
   c.results.push_back(typesAs(c, "Attention", {0, 1, 2, -1, 3, 4}, attention).at(0));
   c.results.push_back(typesAs(c, "ILSAScore", {0, 1, 5}, attrs).at(0));
 }
@@ -281,7 +294,7 @@ void registerIlsaOps(OpRegistry &r) {
          3,
          1,
          1,
-         {{"heads", AttrKind::Int, true}, {"scale", AttrKind::Float, true}},
+         {{"heads", AttrKind::Int, true}, {"scale", AttrKind::Float, true}, {"kv_heads", AttrKind::Int}},
          inferScore,
          "ILSA stage 1: per position, mean over heads and anchors of softmax(scale q_a k^T), no RoPE, no "
          "mask"});
@@ -300,7 +313,10 @@ void registerIlsaOps(OpRegistry &r) {
          6,
          2,
          2,
-         {{"heads", AttrKind::Int, true}, {"scale", AttrKind::Float, true}},
+         {{"heads", AttrKind::Int, true},
+          {"scale", AttrKind::Float, true},
+          {"kv_heads", AttrKind::Int},
+          {"interleaved", AttrKind::Int}},
          inferIlsaAttention,
          "the ILSA layer's causal RoPE attention fused with its RoPE-free anchor scoring: (output, score)"});
   // Score is the optional first operand ("random" has none); its count is

@@ -1,0 +1,218 @@
+"""Small attention modules written the ways other model code writes them
+(HF LLaMA / Qwen2, GPT-J, CLIP, timm, nn.MultiheadAttention), exported to
+ONNX for the fuse-attention lit tests. Nothing generated is committed.
+
+usage: attention_zoo.py NAME OUT.onnx   (NAME: see MODELS)
+A name ending in "-bad-..." is a deliberately wrong variant that must not fuse
+(or must not be marked causal)."""
+import math
+import sys
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+torch.manual_seed(0)
+E, H, KV, D = 32, 4, 2, 8  # width, heads, kv heads (GQA), head size
+
+
+def rotate_half(x):
+    x1, x2 = x[..., : x.shape[-1] // 2], x[..., x.shape[-1] // 2 :]
+    return torch.cat((-x2, x1), dim=-1)
+
+
+def rotate_every_two(x):
+    x1, x2 = x[..., ::2], x[..., 1::2]
+    return torch.stack((-x2, x1), dim=-1).flatten(-2)
+
+
+class Llama(nn.Module):
+    """HF LLaMA: q/k/v_proj, GQA repeat_kv (expand + reshape), cos/sin caches
+    sliced and gathered by position_ids, rotate_half, finfo.min triu mask,
+    softmax in float32, o_proj. Options: qwen2 (q/k/v biases, mask by
+    expand + where, scale as Mul); bad: a mask shifted by one (not causal)."""
+
+    def __init__(self, bias=False, where_mask=False, kv=KV, diag=1, scale=None):
+        super().__init__()
+        self.kv, self.where_mask, self.diag, self.scale = kv, where_mask, diag, scale
+        self.q_proj = nn.Linear(E, H * D, bias=bias)
+        self.k_proj = nn.Linear(E, kv * D, bias=bias)
+        self.v_proj = nn.Linear(E, kv * D, bias=bias)
+        self.o_proj = nn.Linear(H * D, E, bias=False)
+        inv_freq = 1.0 / (10000 ** (torch.arange(0, D, 2).float() / D))
+        t = torch.arange(64).float()
+        emb = torch.cat([torch.outer(t, inv_freq)] * 2, dim=-1)
+        self.register_buffer("cos_cached", emb.cos(), persistent=False)
+        self.register_buffer("sin_cached", emb.sin(), persistent=False)
+
+    def forward(self, x):
+        b, l, _ = x.shape
+        pos = torch.arange(l).unsqueeze(0)
+        q = self.q_proj(x).view(b, l, H, D).transpose(1, 2)
+        k = self.k_proj(x).view(b, l, self.kv, D).transpose(1, 2)
+        v = self.v_proj(x).view(b, l, self.kv, D).transpose(1, 2)
+        cos = self.cos_cached[:l][pos].unsqueeze(1)
+        sin = self.sin_cached[:l][pos].unsqueeze(1)
+        q = q * cos + rotate_half(q) * sin
+        k = k * cos + rotate_half(k) * sin
+        rep = H // self.kv
+        k = k[:, :, None, :, :].expand(b, self.kv, rep, l, D).reshape(b, H, l, D)
+        v = v[:, :, None, :, :].expand(b, self.kv, rep, l, D).reshape(b, H, l, D)
+        if self.scale is None:
+            s = torch.matmul(q, k.transpose(2, 3)) / math.sqrt(D)
+        else:
+            s = torch.matmul(q, k.transpose(2, 3)) * self.scale
+        mn = torch.finfo(torch.float32).min
+        if self.where_mask:
+            i = torch.arange(l)
+            keep = (i[None, :] <= i[:, None] + (self.diag - 1))[None, None].expand(b, 1, l, l)
+            mask = torch.where(keep, torch.zeros(()), torch.full((), mn))
+        else:
+            mask = torch.triu(torch.full((l, l), mn), diagonal=self.diag)[None, None]
+        s = s + mask
+        p = F.softmax(s, dim=-1, dtype=torch.float32).to(q.dtype)
+        o = torch.matmul(p, v).transpose(1, 2).contiguous().reshape(b, l, H * D)
+        return self.o_proj(o)
+
+
+class GptJ(nn.Module):
+    """GPT-J: interleaved RoPE (x[..., ::2], stack, flatten) on computed
+    angles, bool tril mask through masked_fill, scores / sqrt(d) after the
+    masking. bad: the mask keeps the future (triu)."""
+
+    def __init__(self, bad=False):
+        super().__init__()
+        self.bad = bad
+        self.q_proj = nn.Linear(E, E, bias=False)
+        self.k_proj = nn.Linear(E, E, bias=False)
+        self.v_proj = nn.Linear(E, E, bias=False)
+        self.out_proj = nn.Linear(E, E, bias=False)
+        self.register_buffer("inv_freq", 1.0 / (10000 ** (torch.arange(0, D, 2).float() / D)))
+        self.register_buffer("bias", torch.tril(torch.ones(64, 64, dtype=torch.bool))[None, None])
+
+    def forward(self, x):
+        b, l, _ = x.shape
+        q = self.q_proj(x).view(b, l, H, D)
+        k = self.k_proj(x).view(b, l, H, D)
+        v = self.v_proj(x).view(b, l, H, D).permute(0, 2, 1, 3)
+        f = torch.arange(l).float()[:, None] * self.inv_freq[None, :]
+        e = torch.stack((f, f), dim=-1).flatten(-2)[None, :, None, :]
+        q = (q * e.cos() + rotate_every_two(q) * e.sin()).permute(0, 2, 1, 3)
+        k = (k * e.cos() + rotate_every_two(k) * e.sin()).permute(0, 2, 1, 3)
+        s = torch.matmul(q, k.transpose(-1, -2))
+        keep = self.bias[:, :, :l, :l]
+        if self.bad:
+            keep = ~keep
+        s = s.masked_fill(~keep, torch.finfo(s.dtype).min)
+        s = s / torch.sqrt(torch.tensor(D, dtype=torch.float32))
+        p = F.softmax(s, dim=-1)
+        o = torch.matmul(p, v).permute(0, 2, 1, 3).contiguous().view(b, l, E)
+        return self.out_proj(o)
+
+
+class Timm(nn.Module):
+    """timm ViT attention: one qkv Linear, reshape [B, N, 3, H, d], permute,
+    unbind; q k^T * scale. bad: permute that swaps heads and head dims."""
+
+    def __init__(self, bad=False):
+        super().__init__()
+        self.bad = bad
+        self.qkv = nn.Linear(E, 3 * E)
+        self.proj = nn.Linear(E, E)
+        self.scale = D**-0.5
+
+    def forward(self, x):
+        b, n, c = x.shape
+        qkv = self.qkv(x).reshape(b, n, 3, H, D).permute(2, 0, 3, 1, 4)
+        q, k, v = qkv.unbind(0)
+        if self.bad:  # reads [b, n, 3, d, h]: not the head split
+            q, k, v = self.qkv(x).reshape(b, n, 3, D, H).permute(2, 0, 4, 1, 3).unbind(0)
+        a = (q @ k.transpose(-2, -1)) * self.scale
+        a = a.softmax(dim=-1)
+        x = (a @ v).transpose(1, 2).reshape(b, n, c)
+        return self.proj(x)
+
+
+class Clip(nn.Module):
+    """CLIP: biased q/k/v, q scaled before the product, bmm over [B*H, N, d]."""
+
+    def __init__(self, bad=False):
+        super().__init__()
+        self.bad = bad
+        self.q_proj, self.k_proj, self.v_proj, self.out_proj = (nn.Linear(E, E) for _ in range(4))
+        self.scale = D**-0.5
+
+    def shape(self, t, n, b):
+        return t.view(b, n, H, D).transpose(1, 2).contiguous()
+
+    def forward(self, x):
+        b, n, _ = x.shape
+        q = self.q_proj(x) * self.scale
+        k, v = self.shape(self.k_proj(x), n, b), self.shape(self.v_proj(x), n, b)
+        q = self.shape(q, n, b).view(b * H, n, D)
+        k, v = k.view(b * H, n, D), v.view(b * H, n, D)
+        w = torch.bmm(q, k.transpose(1, 2))
+        if self.bad:  # a per-head scale: not a scalar
+            w = w * torch.arange(1, b * H + 1).float()[:, None, None]
+        w = F.softmax(w, dim=-1)
+        o = torch.bmm(w, v).view(b, H, n, D).transpose(1, 2).reshape(b, n, E)
+        return self.out_proj(o)
+
+
+class Mha(nn.Module):
+    """nn.MultiheadAttention (packed in_proj), seq-first or batch-first, in an
+    nn.TransformerEncoderLayer when `layer`."""
+
+    def __init__(self, batch_first=False, layer=False, causal=False):
+        super().__init__()
+        self.batch_first, self.layer, self.causal = batch_first, layer, causal
+        if layer:
+            self.m = nn.TransformerEncoderLayer(E, H, 64, dropout=0.0, batch_first=batch_first, norm_first=True)
+        else:
+            self.m = nn.MultiheadAttention(E, H, batch_first=batch_first)
+
+    def forward(self, x):
+        l = x.shape[0 if not self.batch_first else 1]
+        mask = None
+        if self.causal:
+            mask = torch.triu(torch.full((l, l), float("-inf")), diagonal=1)
+        if self.layer:
+            return self.m(x, src_mask=mask)
+        return self.m(x, x, x, attn_mask=mask, need_weights=False)[0]
+
+
+MODELS = {
+    "llama": lambda: Llama(),
+    "llama-mha": lambda: Llama(kv=H),
+    "qwen2": lambda: Llama(bias=True, where_mask=True, scale=D**-0.5),
+    "llama-bad-mask": lambda: Llama(diag=2),
+    "qwen2-bad-mask": lambda: Llama(bias=True, where_mask=True, scale=D**-0.5, diag=2),
+    "llama-bad-scale": lambda: Llama(scale=D**-0.5 * 1.25),
+    "gptj": lambda: GptJ(),
+    "gptj-bad-mask": lambda: GptJ(bad=True),
+    "timm": lambda: Timm(),
+    "timm-bad-perm": lambda: Timm(bad=True),
+    "clip": lambda: Clip(),
+    "clip-bad-scale": lambda: Clip(bad=True),
+    "mha": lambda: Mha(),
+    "mha-bf": lambda: Mha(batch_first=True),
+    "mha-causal": lambda: Mha(causal=True),
+    "encoder-layer": lambda: Mha(layer=True),
+    "encoder-layer-bf": lambda: Mha(batch_first=True, layer=True),
+}
+
+
+def main():
+    name, out = sys.argv[1], sys.argv[2]
+    m = MODELS[name]().eval()
+    seq_first = name.startswith(("mha", "encoder-layer")) and not name.endswith("-bf")
+    x = torch.randn((7, 1, E) if seq_first else (1, 7, E))
+    axes = {0: "n"} if seq_first else {1: "n"}
+    opset = 17 if name.startswith(("qwen2", "timm")) else 14
+    # Grad enabled: under no_grad torch 1.13's MHA takes a fused path with no export.
+    torch.onnx.export(m, (x,), out, input_names=["x"], output_names=["y"], dynamic_axes={"x": axes, "y": axes},
+                      opset_version=opset)
+
+
+if __name__ == "__main__":
+    main()
