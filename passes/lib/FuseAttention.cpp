@@ -35,11 +35,20 @@ const Tensor *constantOf(const Value *v) {
   return c ? &c->getTensor("value") : nullptr;
 }
 
-// The integer elements of a constant operand, or nullopt.
+// The integer elements of a constant operand (or of a shape computation
+// whose elements are all known), or nullopt.
 std::optional<std::vector<int64_t>> constInts(const Value *v) {
-  const Tensor *t = constantOf(v);
-  if (!t || isFloat(t->dtype())) return std::nullopt;
-  return t->toInts();
+  if (const Tensor *t = constantOf(v)) {
+    if (isFloat(t->dtype())) return std::nullopt;
+    return t->toInts();
+  }
+  if (!v || !v->shapeValue) return std::nullopt;
+  std::vector<int64_t> r;
+  for (const Dim &d : *v->shapeValue) {
+    if (!d.isConstant()) return std::nullopt;
+    r.push_back(d.value());
+  }
+  return r;
 }
 
 bool constIntsAre(const Value *v, const std::vector<int64_t> &want) { return constInts(v) == want; }
@@ -50,66 +59,322 @@ int64_t rankOf(const Value &v) { return v.type.ranked ? static_cast<int64_t>(v.t
 // `rank` axes.
 bool isLastAxis(int64_t axis, int64_t rank) { return rank > 0 && (axis == -1 || axis == rank - 1); }
 
-std::function<bool(const Op &)> permIs(std::vector<int64_t> perm) {
-  return [perm](const Op &o) { return o.hasAttr("perm") && o.getInts("perm") == perm; };
-}
-
 bool concatOnLastAxis(const Op &o) { return isLastAxis(o.getInt("axis"), rankOf(*o.output())); }
 
 // ---- fuse-rope ----
+//
+// y = x*C + rot(x)*S, Add and Muls in either order, where
+//   rot(x) is rotate-half  concat(-x[.., d/2:], x[.., :d/2])             (LLaMA)
+//          or interleaved  flatten(stack(-x[.., 1::2], x[.., 0::2]))    (GPT-J)
+//   C, S   are cos and sin of the angles of each element's pair, broadcast
+//          over x's other axes: pos[l] * f[i], i = e % (d/2) (rotate-half) or
+//          e / 2 (interleaved), either computed (f = float(pos)[:, None] *
+//          inv_freq, laid out as concat(f, f) or flatten(stack(f, f))), or
+//          gathered by position ids from constant cos/sin caches whose every
+//          row is proven to be cos/sin(p * f) for a frequency vector f
+//          recovered from the cache.
+// The sequence axis is x's second-last (or third-last, as GPT-J rotates
+// [B, L, H, d] before the head transpose: then the rotation is wrapped in two
+// Transposes).
 
-// A Slice of x by constant starts/ends/axes(/steps): [start, end) of the last axis, step 1.
-std::optional<std::pair<int64_t, int64_t>> lastAxisSlice(const Op &s) {
-  if (s.inputs.size() < 4) return std::nullopt;
-  auto st = constInts(s.input(1)), en = constInts(s.input(2)), ax = constInts(s.input(3));
+// v with Unsqueezes/Reshapes that only add or remove unit dims undone.
+const Value *stripUnit(const Value *v) {
+  for (;;) {
+    const Op *o = v->producer;
+    if (!o || (o->kind != "Unsqueeze" && o->kind != "Reshape" && o->kind != "Squeeze")) return v;
+    const TensorType &a = o->input(0)->type, &b = v->type;
+    if (!a.ranked || !b.ranked) return v;
+    std::vector<Dim> na, nb;
+    for (const Dim &d : a.dims)
+      if (!(d.isConstant() && d.value() == 1)) na.push_back(d);
+    for (const Dim &d : b.dims)
+      if (!(d.isConstant() && d.value() == 1)) nb.push_back(d);
+    if (na != nb) return v;
+    v = o->input(0);
+  }
+}
+
+// Slice(x, start, end>=d, last axis, step): its start, or nullopt.
+std::optional<int64_t> lastAxisSliceFrom(const Op *s, const Value *x, int64_t step, int64_t end) {
+  if (!s || s->kind != "Slice" || s->input(0) != x || s->inputs.size() < 4) return std::nullopt;
+  auto st = constInts(s->input(1)), en = constInts(s->input(2)), ax = constInts(s->input(3));
   if (!st || !en || !ax || st->size() != 1 || en->size() != 1 || ax->size() != 1) return std::nullopt;
-  if (!isLastAxis((*ax)[0], rankOf(*s.input(0)))) return std::nullopt;
-  if (s.inputs.size() > 4 && !constIntsAre(s.input(4), {1})) return std::nullopt;
-  return std::make_pair((*st)[0], (*en)[0]);
+  if (!isLastAxis((*ax)[0], rankOf(*x))) return std::nullopt;
+  int64_t sp = 1;
+  if (s->inputs.size() > 4 && s->input(4)) {
+    auto steps = constInts(s->input(4));
+    if (!steps || steps->size() != 1) return std::nullopt;
+    sp = (*steps)[0];
+  }
+  if (sp != step || (*en)[0] < end) return std::nullopt;
+  return (*st)[0];
 }
 
-P slice(const P &x, const std::string &name) {
-  P c = any("", [](const Value &v) { return constantOf(&v) != nullptr; });
-  return oneOf({op("Slice", {x, c, c, c}, name), op("Slice", {x, c, c, c, c}, name)});
-}
-
-// e = Concat(f, f, -1), f = Mul(Unsqueeze(Cast(pos), [1]), inv_freq): pos and inv_freq.
-std::optional<std::pair<Value *, Value *>> ropeAngles(const Value *e) {
-  const Op *cat = producedBy(e, "Concat");
-  if (!cat || cat->inputs.size() != 2 || cat->input(0) != cat->input(1) || !concatOnLastAxis(*cat)) return std::nullopt;
-  const Op *mul = producedBy(cat->input(0), "Mul");
-  if (!mul) return std::nullopt;
-  for (int side = 0; side < 2; ++side) {
-    const Op *unsq = producedBy(mul->input(side), "Unsqueeze");
-    Value *invFreq = mul->input(1 - side);
-    if (!unsq || !(constIntsAre(unsq->input(1), {1}) || constIntsAre(unsq->input(1), {-1}))) continue;
-    const Op *cast = producedBy(unsq->input(0), "Cast");
-    if (!cast || cast->output()->type.dtype != DType::F32) continue;
-    Value *pos = cast->input(0);
-    if (pos->type.dtype != DType::I64 || rankOf(*pos) != 1 || invFreq->type.dtype != DType::F32) continue;
-    return std::make_pair(pos, invFreq);
+// The x that rot(x) rotates, and whether interleaved.
+std::optional<std::pair<Value *, bool>> rotationOf(const Value *r) {
+  const Op *o = r->producer;
+  if (!o) return std::nullopt;
+  if (o->kind == "Concat" && o->inputs.size() == 2 && concatOnLastAxis(*o)) {
+    // rotate-half: concat(-x[d/2:], x[:d/2])
+    const Op *neg = producedBy(o->input(0), "Neg");
+    const Op *lo = o->input(1)->producer;
+    if (!neg || !lo || lo->kind != "Slice") return std::nullopt;
+    Value *x = lo->input(0);
+    const Dim &d = x->type.ranked && x->type.rank() ? x->type.dims.back() : Dim::unknown();
+    if (!d.isConstant() || d.value() % 2) return std::nullopt;
+    int64_t half = d.value() / 2;
+    auto hiStart = lastAxisSliceFrom(neg->input(0)->producer, x, 1, d.value());
+    auto loStart = lastAxisSliceFrom(lo, x, 1, half);
+    const auto &loEnd = constInts(lo->input(2));
+    if (hiStart != half || loStart != 0 || !loEnd || (*loEnd)[0] != half) return std::nullopt;
+    return std::make_pair(x, false);
+  }
+  if (o->kind == "Reshape" || o->kind == "Flatten") {
+    // interleaved: flatten(stack(-x[1::2], x[0::2]), -2)
+    const Op *cat = producedBy(o->input(0), "Concat");
+    if (!cat || cat->inputs.size() != 2 || !concatOnLastAxis(*cat)) return std::nullopt;
+    const Value *a = stripUnit(cat->input(0)), *b = stripUnit(cat->input(1));
+    const Op *neg = producedBy(a, "Neg");
+    if (!neg) return std::nullopt;
+    const Value *odd = stripUnit(neg->input(0));
+    const Op *evenS = b->producer;
+    if (!evenS || evenS->kind != "Slice") return std::nullopt;
+    Value *x = evenS->input(0);
+    const Dim &d = x->type.ranked && x->type.rank() ? x->type.dims.back() : Dim::unknown();
+    if (!d.isConstant() || d.value() % 2 || r->type.dims != x->type.dims) return std::nullopt;
+    // The stack's new axis is last: cat is [.., d/2, 2].
+    const TensorType &ct = cat->output()->type;
+    if (!ct.ranked || ct.rank() != x->type.rank() + 1 || ct.dims.back() != Dim(2)) return std::nullopt;
+    if (lastAxisSliceFrom(odd->producer, x, 2, d.value()) != 1 || lastAxisSliceFrom(evenS, x, 2, d.value()) != 0)
+      return std::nullopt;
+    return std::make_pair(x, true);
   }
   return std::nullopt;
 }
 
-std::vector<Rewrite> ropeRewrites() {
-  P x = any("x", [](const Value &v) { return v.type.dtype == DType::F32 && rankOf(v) >= 2; });
-  P rot = op("Concat", {op("Neg", {slice(x, "hi")}), slice(x, "lo")}, "", concatOnLastAxis);
-  P root = op("Add", {op("Mul", {x, any("cos")}), op("Mul", {rot, any("sin")})});
-  return {{root, [](const Match &m) -> std::optional<Replacement> {
-             const Value *x = m.value("x");
-             const Dim &d = x->type.dims.back();
-             if (!d.isConstant() || d.value() % 2) return std::nullopt;
-             int64_t half = d.value() / 2;
-             auto hi = lastAxisSlice(*m.capturedOp("hi")), lo = lastAxisSlice(*m.capturedOp("lo"));
-             if (!hi || !lo || hi->first != half || hi->second < d.value() || lo->first != 0 || lo->second != half)
-               return std::nullopt;
-             const Op *cos = producedBy(m.value("cos"), "Cos"), *sin = producedBy(m.value("sin"), "Sin");
-             if (!cos || !sin || cos->input(0) != sin->input(0)) return std::nullopt;
-             auto angles = ropeAngles(cos->input(0));
-             if (!angles) return std::nullopt;
-             return Replacement{"RotaryEmbedding", {m.value("x"), angles->first, angles->second}, {}};
-           }}};
+// The angles: positions (i64 [L] or [1, L]) and inv_freq (a value, or a
+// constant recovered from caches).
+struct Angles {
+  Value *pos = nullptr;
+  Value *invFreq = nullptr;
+  std::optional<Tensor> recovered;
+};
+
+// f = float(pos)[:, None] * inv_freq: pos and inv_freq.
+std::optional<Angles> outerAngles(const Value *f) {
+  const Op *mul = f->producer;
+  if (!mul || (mul->kind != "Mul" && mul->kind != "MatMul")) return std::nullopt;
+  for (int side = 0; side < 2; ++side) {
+    if (mul->kind == "MatMul" && side == 1) break;  // positions [L, 1] @ inv_freq [1, d/2]
+    const Value *col = mul->input(side);
+    const Op *unsq = producedBy(col, "Unsqueeze");
+    if (!unsq || !(constIntsAre(unsq->input(1), {1}) || constIntsAre(unsq->input(1), {-1}))) continue;
+    const Op *cast = producedBy(unsq->input(0), "Cast");
+    if (!cast || cast->output()->type.dtype != DType::F32) continue;
+    Value *pos = cast->input(0);
+    if (pos->type.dtype != DType::I64 || rankOf(*pos) != 1) continue;
+    Value *inv = mul->input(1 - side);
+    // inv_freq [d/2], [1, d/2] or its Unsqueeze at 0.
+    if (const Op *u = producedBy(inv, "Unsqueeze"))
+      if (constIntsAre(u->input(1), {0})) inv = u->input(0);
+    if (inv->type.dtype != DType::F32 || rankOf(*inv) < 1 || rankOf(*inv) > 2) continue;
+    return Angles{pos, inv, std::nullopt};
+  }
+  return std::nullopt;
+}
+
+// e laid out for the rotation: concat(f, f) or flatten(stack(f, f)): f.
+const Value *pairAngles(const Value *e, bool interleaved) {
+  e = stripUnit(e);
+  const Op *o = e->producer;
+  if (!o) return nullptr;
+  if (!interleaved) {
+    if (o->kind != "Concat" || o->inputs.size() != 2 || o->input(0) != o->input(1) || !concatOnLastAxis(*o))
+      return nullptr;
+    return stripUnit(o->input(0));
+  }
+  if (o->kind != "Reshape" && o->kind != "Flatten") return nullptr;
+  const Op *cat = producedBy(o->input(0), "Concat");
+  if (!cat || cat->inputs.size() != 2 || !concatOnLastAxis(*cat) || cat->output()->type.dims.back() != Dim(2))
+    return nullptr;
+  const Value *a = stripUnit(cat->input(0)), *b = stripUnit(cat->input(1));
+  return a == b ? a : nullptr;
+}
+
+// Recovers f[d/2] from constant cos/sin caches [P, d] and proves every row p
+// is cos/sin(float(p) * f[i]) in f32 (i the pair of column e), to 2e-6.
+std::optional<Tensor> provenCacheFrequencies(const Tensor &c, const Tensor &s, bool interleaved) {
+  if (c.rank() != 2 || s.shape() != c.shape() || c.dim(0) < 2 || c.dim(1) % 2) return std::nullopt;
+  int64_t rows = c.dim(0), d = c.dim(1), half = d / 2;
+  auto pair = [&](int64_t e) { return interleaved ? e / 2 : e % half; };
+  auto col = [&](int64_t i) { return interleaved ? 2 * i : i; };
+  std::vector<float> f(half);
+  for (int64_t i = 0; i < half; ++i) {
+    // Row 1 holds the angle itself; the f32 nearest it that best explains
+    // the last row (whose angle is the largest) is the frequency.
+    double a = std::atan2(s.getDouble(d + col(i)), c.getDouble(d + col(i)));
+    float best = static_cast<float>(a), bestErr = INFINITY;
+    float cand = static_cast<float>(a);
+    for (int k = 0; k < 8; ++k) cand = std::nextafter(cand, -INFINITY);
+    for (int k = 0; k < 17; ++k, cand = std::nextafter(cand, INFINITY)) {
+      float ang = static_cast<float>(rows - 1) * cand;
+      float err = std::fabs(std::cos(ang) - static_cast<float>(c.getDouble((rows - 1) * d + col(i)))) +
+                  std::fabs(std::sin(ang) - static_cast<float>(s.getDouble((rows - 1) * d + col(i))));
+      if (err < bestErr) bestErr = err, best = cand;
+    }
+    f[i] = best;
+  }
+  for (int64_t p = 0; p < rows; ++p)
+    for (int64_t e = 0; e < d; ++e) {
+      float ang = static_cast<float>(p) * f[pair(e)];
+      if (std::fabs(std::cos(ang) - c.getDouble(p * d + e)) > 2e-6 || std::fabs(std::sin(ang) - s.getDouble(p * d + e)) > 2e-6)
+        return std::nullopt;
+    }
+  return Tensor::fromVector<float>(DType::F32, {half}, f);
+}
+
+// A constant cache [P, d], possibly sliced to its first rows.
+const Tensor *cacheTable(const Value *v) {
+  v = stripUnit(v);
+  if (const Op *s = producedBy(v, "Slice")) {
+    auto st = constInts(s->input(1));
+    auto ax = s->input(3) ? constInts(s->input(3)) : std::optional<std::vector<int64_t>>(std::vector<int64_t>{0});
+    bool step1 = !s->input(4) || constIntsAre(s->input(4), {1});
+    if (!st || !ax || *st != std::vector<int64_t>{0} || *ax != std::vector<int64_t>{0} || !step1) return nullptr;
+    v = s->input(0);
+  }
+  const Tensor *t = constantOf(v);
+  return t && isFloat(t->dtype()) && t->rank() == 2 ? t : nullptr;
+}
+
+// The angles of C = cos and S = sin, for a rotation of that kind.
+std::optional<Angles> anglesOf(const Value *c, const Value *s, bool interleaved) {
+  const Value *cb = stripUnit(c), *sb = stripUnit(s);
+  const Op *co = cb->producer, *so = sb->producer;
+  if (!co || !so) return std::nullopt;
+  if (co->kind == "Cos" && so->kind == "Sin") {
+    const Value *e = stripUnit(co->input(0));
+    if (stripUnit(so->input(0)) != e) return std::nullopt;
+    const Value *f = pairAngles(e, interleaved);
+    return f ? outerAngles(f) : std::nullopt;
+  }
+  if (co->kind == "Gather" && so->kind == "Gather" && co->input(1) == so->input(1) && co->getInt("axis", 0) == 0 &&
+      so->getInt("axis", 0) == 0) {
+    const Tensor *tc = cacheTable(co->input(0)), *ts = cacheTable(so->input(0));
+    Value *ids = co->input(1);
+    if (!tc || !ts || ids->type.dtype != DType::I64) return std::nullopt;
+    auto f = provenCacheFrequencies(*tc, *ts, interleaved);
+    if (!f) return std::nullopt;
+    return Angles{ids, nullptr, f};
+  }
+  return std::nullopt;
+}
+
+// The axis (from the right: 2 or 3) of x along which a cos/sin table c
+// broadcast to x varies besides the last, or 0.
+int seqAxisOf(const Value &c, const Value &x) {
+  const TensorType &t = c.type, &xt = x.type;
+  if (!t.ranked || !xt.ranked || t.rank() > xt.rank() || t.dims.back() != xt.dims.back()) return 0;
+  int found = 0;
+  for (size_t k = 2; k <= t.rank(); ++k) {
+    const Dim &d = t.dims[t.rank() - k];
+    if (d.isConstant() && d.value() == 1) continue;
+    if (found || d != xt.dims[xt.rank() - k]) return 0;
+    found = static_cast<int>(k);
+  }
+  return found == 0 && xt.rank() >= 2 && xt.dims[xt.rank() - 2] == Dim(1) ? 2 : found;
+}
+
+size_t fuseRope(Graph &g) {
+  std::vector<Op *> adds;
+  for (const auto &o : g.ops())
+    if (o->kind == "Add") adds.push_back(o.get());
+  size_t fused = 0;
+  std::vector<Value *> recovered;
+  // The products and the rotation must have no other use (else they stay
+  // and the fusion saves nothing).
+  std::map<const Value *, int> uses;
+  for (const auto &o : g.ops())
+    for (const Value *in : o->inputs) ++uses[in];
+  for (const Value *out : g.outputs) uses[out] += 2;
+  auto onlyUse = [&](const Value *v) { return uses[v] == 1; };
+  auto rotationPrivate = [&](const Value *r) {
+    for (const Op *o = r->producer; o && o->kind != "Slice"; o = o->input(0)->producer) {
+      if (!onlyUse(o->output())) return false;
+      if (o->kind == "Concat")
+        for (const Value *in : o->inputs)
+          for (const Op *p = in->producer; p && p->kind != "Slice"; p = p->input(0)->producer)
+            if (!onlyUse(p->output())) return false;
+      if (o->kind == "Concat") return true;
+    }
+    return true;
+  };
+  for (Op *add : adds) {
+    for (int i = 0; i < 2; ++i) {
+      const Op *m1 = producedBy(add->input(i), "Mul"), *m2 = producedBy(add->input(1 - i), "Mul");
+      if (!m1 || !m2 || !onlyUse(m1->output()) || !onlyUse(m2->output())) continue;
+      std::optional<Angles> ang;
+      Value *x = nullptr;
+      bool inter = false;
+      int seq = 0;
+      for (int a = 0; a < 2 && !ang; ++a)
+        for (int b = 0; b < 2 && !ang; ++b) {
+          auto rot = rotationOf(m2->input(b));
+          if (!rot || rot->first != m1->input(a) || !rotationPrivate(m2->input(b))) continue;
+          x = rot->first;
+          inter = rot->second;
+          const Value *c = m1->input(1 - a), *s = m2->input(1 - b);
+          seq = seqAxisOf(*c, *x);
+          if (!seq || seqAxisOf(*s, *x) != seq) continue;
+          ang = anglesOf(c, s, inter);
+        }
+      if (!ang || x->type.dims != add->output()->type.dims || x->type.dtype != DType::F32) continue;
+      const Dim &len = x->type.dims[x->type.rank() - seq];
+      // Positions [L] (ids [1, L] of batch 1 flattened).
+      Value *pos = ang->pos;
+      if (const Op *u = producedBy(pos, "Unsqueeze"))  // ids = positions[None]
+        if (rankOf(*u->input(0)) == 1 && constIntsAre(u->input(1), {0})) pos = u->input(0);
+      if (rankOf(*pos) == 2 && pos->type.dims[0] == Dim(1) && pos->type.dims[1] == len) {
+        Tensor shape = Tensor::fromVector<int64_t>(DType::I64, {1}, {-1});
+        Value *sv = g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)->output();
+        pos = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)->output();
+      }
+      if (rankOf(*pos) != 1 || pos->type.dims[0] != len) continue;
+      Value *inv = ang->invFreq;
+      if (!inv) {  // one constant per recovered vector: q and k then share it
+        for (Value *c : recovered)
+          if (c->producer->getTensor("value").bitwiseEqual(*ang->recovered)) inv = c;
+        if (!inv) {
+          inv = g.addOp("Constant", {}, {{"value", *ang->recovered}}, {{"rope.inv_freq", ang->recovered->type()}},
+                        g.ops().front().get())
+                    ->output();
+          recovered.push_back(inv);
+        }
+      }
+      std::map<std::string, Attribute> attrs;
+      if (inter) attrs["interleaved"] = int64_t{1};
+      Value *old = add->output();
+      std::string name = old->name;
+      if (!g.isGraphOutput(old)) g.rename(old, name + ".fused");
+      Value *in = x, *res;
+      std::vector<int64_t> perm;
+      if (seq == 3) {  // rotate [.., L, H, d] as [.., H, L, d]
+        int64_t r = rankOf(*x);
+        for (int64_t k = 0; k < r; ++k) perm.push_back(k);
+        std::swap(perm[r - 3], perm[r - 2]);
+        TensorType t = x->type;
+        std::swap(t.dims[r - 3], t.dims[r - 2]);
+        in = g.addOp("Transpose", {x}, {{"perm", perm}}, {{x->name + ".seq", t}}, add)->output();
+      }
+      res = g.addOp("RotaryEmbedding", {in, pos, inv}, attrs, {{seq == 3 ? name + ".rot" : name, in->type}}, add)->output();
+      if (seq == 3) res = g.addOp("Transpose", {res}, {{"perm", perm}}, {{name, old->type}}, add)->output();
+      g.replaceAllUsesWith(old, res);
+      ++fused;
+      break;
+    }
+  }
+  if (fused) g.eraseDeadOps();
+  return fused;
 }
 
 // ---- fuse-attention ----
@@ -626,9 +891,10 @@ std::unique_ptr<Pass> createFuseRoPEPass() {
   struct RoPEPass : Pass {
     std::string name() const override { return "fuse-rope"; }
     std::string description() const override {
-      return "Fuse the rotate-half RoPE (x*cos + rotate_half(x)*sin of pos*inv_freq) into RotaryEmbedding";
+      return "Fuse RoPE (x*cos + rot(x)*sin, rotate-half or interleaved pairs, angles pos*inv_freq computed or "
+             "gathered from cos/sin caches) into RotaryEmbedding";
     }
-    bool run(Graph &g) override { return applyRewrites(g, ropeRewrites()) > 0; }
+    bool run(Graph &g) override { return fuseRope(g) > 0; }
   };
   return std::make_unique<RoPEPass>();
 }
