@@ -160,8 +160,31 @@ struct Angles {
   std::optional<Tensor> recovered;
 };
 
-// f = float(pos)[:, None] * inv_freq: pos and inv_freq.
+// f = float(pos)[:, None] * inv_freq: pos and inv_freq. Also newer HF's
+// (inv_freq[None, :, None] @ float(pos)[:, None, :]).transpose(1, 2) with a
+// constant inv_freq.
 std::optional<Angles> outerAngles(const Value *f) {
+  if (const Op *t = producedBy(f, "Transpose")) {
+    const Op *mm = producedBy(t->input(0), "MatMul");
+    int64_t r = rankOf(*f);
+    std::vector<int64_t> swapLast;
+    for (int64_t k = 0; k < r; ++k) swapLast.push_back(k);
+    if (r >= 2) std::swap(swapLast[r - 1], swapLast[r - 2]);
+    if (!mm || !t->hasAttr("perm") || t->getInts("perm") != swapLast) return std::nullopt;
+    const Tensor *inv = constantOf(mm->input(0));
+    const Op *cast = producedBy(stripUnit(mm->input(1)), "Cast");
+    if (!inv || inv->dtype() != DType::F32 || !cast) return std::nullopt;
+    // inv [.., d/2, 1] (leading 1s), positions [.., 1, L].
+    for (size_t k = 0; k < inv->rank(); ++k)
+      if (k + 2 != inv->rank() && inv->dim(k) != 1) return std::nullopt;
+    const TensorType &pt = mm->input(1)->type;
+    if (!pt.ranked || pt.rank() < 2 || pt.dims[pt.rank() - 2] != Dim(1)) return std::nullopt;
+    Value *pos = const_cast<Value *>(stripUnit(cast->input(0)));
+    if (pos->type.dtype != DType::I64) return std::nullopt;
+    Tensor flat(DType::F32, {inv->numel()});
+    std::memcpy(flat.raw(), inv->raw(), inv->nbytes());
+    return Angles{pos, nullptr, flat};
+  }
   const Op *mul = f->producer;
   if (!mul || (mul->kind != "Mul" && mul->kind != "MatMul")) return std::nullopt;
   for (int side = 0; side < 2; ++side) {
@@ -682,9 +705,10 @@ Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, int64_t widt
   return x;
 }
 
-// Constant heads [B, H, L, d] as the [B, L, H*d] that Attention reads.
-Tensor mergedHeads(const Tensor &t) {
-  int64_t b = t.dim(0), h = t.dim(1), l = t.dim(2), d = t.dim(3);
+// Constant heads [B, H, L, d] (or [B*H, L, d]) as the [B, L, H*d] that
+// Attention reads.
+Tensor mergedHeads(const Tensor &t, int64_t h) {
+  int64_t r = static_cast<int64_t>(t.rank()), l = t.dim(r - 2), d = t.dim(r - 1), b = t.numel() / (h * l * d);
   Tensor out(t.dtype(), {b, l, h * d});
   size_t es = dtypeSize(t.dtype());
   const char *src = static_cast<const char *>(t.raw());
@@ -732,14 +756,18 @@ bool AttentionFuser::fuse(Op *softmax) {
   const Tensor *constQ = constantOf(qHeads);
   Side q, k, v;
   std::optional<HeadSplit> qs, ks, vs;
-  if (constQ && constQ->rank() == 4) {
-    // The decoder's learned queries fold to constant heads [B, H, Lq, d].
-    qs = HeadSplit{1, constQ->dim(1), 1, constQ->dim(3), 0};
-  } else {
-    if (!traceSide(qHeads, q) || !(qs = splitOf(q, false, "q"))) return false;
-  }
   if (!traceSide(qk->input(1), k) || !(ks = splitOf(k, true, "k"))) return false;
   if (!traceSide(pv->input(1), v) || !(vs = splitOf(v, false, "v"))) return false;
+  if (constQ && (constQ->rank() == 4 || constQ->rank() == 3)) {
+    // The decoder's learned queries fold to constant heads [B, H, Lq, d] or
+    // bmm's [B*H, Lq, d] (H from k).
+    int64_t h = constQ->rank() == 4 ? constQ->dim(1) : ks->heads * ks->repeat;
+    if (constQ->rank() == 3 && constQ->dim(0) % h) return fail("constant q of " + std::to_string(constQ->dim(0)) + " rows for " + std::to_string(h) + " heads");
+    qs = HeadSplit{1, h, 1, constQ->dim(constQ->rank() - 1), 0};
+  } else {
+    constQ = nullptr;
+    if (!traceSide(qHeads, q) || !(qs = splitOf(q, false, "q"))) return false;
+  }
   if (qs->repeat != 1) return fail("q heads are broadcast");
   if (ks->heads != vs->heads || ks->repeat != vs->repeat) return fail("k and v split into different heads");
   if (ks->heads * ks->repeat != qs->heads)
@@ -822,7 +850,7 @@ bool AttentionFuser::fuse(Op *softmax) {
   // Build before `root` (the last op replaced) so every operand is defined.
   Op *root = end->producer;
   Value *qIn = nullptr;
-  if (constQ) qIn = constant(mergedHeads(*constQ), qHeads->name + ".merged", root);
+  if (constQ) qIn = constant(mergedHeads(*constQ, heads), qHeads->name + ".merged", root);
   else qIn = operandOf(q, *qs, heads * qs->d, root);
   Value *kIn = operandOf(k, *ks, kvHeads * ks->d, root);
   Value *vIn = k.source == v.source && ks->offset == vs->offset && ks->seq == vs->seq ? kIn
