@@ -317,8 +317,10 @@ size_t fuseRope(Graph &g) {
   // The products and the rotation must have no other use (else they stay
   // and the fusion saves nothing).
   std::map<const Value *, int> uses;
+  // A Shape reads no elements (flatten's target shape often reads the stack's).
   for (const auto &o : g.ops())
-    for (const Value *in : o->inputs) ++uses[in];
+    if (o->kind != "Shape")
+      for (const Value *in : o->inputs) ++uses[in];
   for (const Value *out : g.outputs) uses[out] += 2;
   auto onlyUse = [&](const Value *v) { return uses[v] == 1; };
   auto rotationPrivate = [&](const Value *r) {

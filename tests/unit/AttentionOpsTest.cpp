@@ -175,3 +175,107 @@ TEST(AttentionOps, Positions) {
 }
 
 }  // namespace
+
+namespace {
+
+// k [B, L, G*d] with each head repeated `group` times: [B, L, G*group*d]
+// (HF's repeat_kv: query head h reads kv head h / group).
+Tensor repeatKv(const Tensor &k, int64_t kvHeads, int64_t group) {
+  int64_t b = k.dim(0), l = k.dim(1), d = k.dim(2) / kvHeads;
+  Tensor r(DType::F32, {b, l, kvHeads * group * d});
+  for (int64_t i = 0; i < b * l; ++i)
+    for (int64_t h = 0; h < kvHeads * group; ++h)
+      for (int64_t e = 0; e < d; ++e)
+        r.data<float>()[(i * kvHeads * group + h) * d + e] = k.data<float>()[(i * kvHeads + h / group) * d + e];
+  return r;
+}
+
+// GPT-J's rotate_every_two RoPE of one row, from its definition:
+// out[2i] = x[2i] c_i - x[2i+1] s_i, out[2i+1] = x[2i+1] c_i + x[2i] s_i.
+std::vector<double> interleavedRow(const float *x, int64_t d, int64_t p, const float *invFreq) {
+  std::vector<double> y(d);
+  for (int64_t i = 0; i < d / 2; ++i) {
+    float angle = static_cast<float>(p) * invFreq[i];
+    double c = std::cos(angle), s = std::sin(angle);
+    y[2 * i] = x[2 * i] * c - x[2 * i + 1] * s;
+    y[2 * i + 1] = x[2 * i + 1] * c + x[2 * i] * s;
+  }
+  return y;
+}
+
+}  // namespace
+
+TEST(AttentionOps, GroupedQueryTypes) {
+  Dim L = Dim::symbol("n");
+  Attrs a = {{"heads", int64_t{4}}, {"scale", 0.5}, {"kv_heads", int64_t{2}}};
+  EXPECT_EQ(infer("Attention", {f32({1, L, 32}), f32({1, L, 16}), f32({1, L, 12})}, a), "f32[1,n,24]");
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 32}), f32({1, 8, 16}), f32({1, 8, 16})},
+                                 {{"heads", int64_t{4}}, {"scale", 0.5}, {"kv_heads", int64_t{3}}}),
+                       "kv_heads"));
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 32}), f32({1, 8, 8}), f32({1, 8, 16})}, a), "head size"));
+  EXPECT_TRUE(mentions(rejection("RotaryEmbedding", {f32({5, 8}), i64({5}), f32({4})}, {{"interleaved", int64_t{2}}}),
+                       "interleaved"));
+}
+
+TEST(AttentionOps, GroupedQueryIsRepeatedKv) {
+  // kv_heads = G is attention over k and v with each head repeated H/G times.
+  for (bool rope : {false, true}) {
+    int64_t b = 2, l = 5, h = 6, g = 2, d = 4;
+    Tensor q = randn({b, l, h * d}, 31), k = randn({b, l, g * d}, 32), v = randn({b, l, g * 3}, 33);
+    Tensor pos = i64s({0, 2, 3, 5, 9}), inv = invFreqOf(d);
+    Attrs attrs = {{"heads", h}, {"scale", 0.4}, {"causal", int64_t{1}}, {"kv_heads", g}};
+    Attrs dense = {{"heads", h}, {"scale", 0.4}, {"causal", int64_t{1}}};
+    Tensor kr = repeatKv(k, g, h / g), vr = repeatKv(v, g, h / g);
+    std::vector<const Tensor *> ins = {&q, &k, &v}, ref = {&q, &kr, &vr};
+    if (rope) {
+      ins.insert(ins.end(), {nullptr, &pos, &inv});
+      ref.insert(ref.end(), {nullptr, &pos, &inv});
+    }
+    Tensor y = runOne("Attention", ins, attrs);
+    AttnCase c{b, l, l, h, d, 3, true, rope, false};
+    expectMatches(y, naiveAttention(c, q, kr, vr, nullptr, &pos, &inv, 0.4));
+    expectClose(y, runOne("Attention", ref, dense), 0);
+  }
+}
+
+TEST(AttentionOps, InterleavedRopeMatchesGptJ) {
+  int64_t rows = 3, len = 5, d = 6;
+  Tensor x = randn({rows, len, d}, 41), inv = invFreqOf(d), pos = i64s({0, 1, 4, 5, 8});
+  Tensor y = runOne("RotaryEmbedding", {&x, &pos, &inv}, {{"interleaved", int64_t{1}}});
+  std::vector<double> ref;
+  for (int64_t r = 0; r < rows * len; ++r) {
+    std::vector<double> row = interleavedRow(x.data<float>() + r * d, d, pos.data<int64_t>()[r % len], inv.data<float>());
+    ref.insert(ref.end(), row.begin(), row.end());
+  }
+  expectMatches(y, ref);
+  // Attention's interleaved RoPE is that rotation of each q and k head.
+  int64_t h = 2;
+  Tensor q = randn({1, len, h * d}, 42), k = randn({1, len, h * d}, 43), v = randn({1, len, h * d}, 44);
+  auto rotated = [&](const Tensor &t) {
+    Tensor heads = t.reshaped({len, h, d});
+    Tensor out(DType::F32, {1, len, h * d});
+    for (int64_t i = 0; i < len; ++i)
+      for (int64_t j = 0; j < h; ++j) {
+        std::vector<double> row = interleavedRow(heads.data<float>() + (i * h + j) * d, d, pos.data<int64_t>()[i],
+                                                 inv.data<float>());
+        for (int64_t e = 0; e < d; ++e) out.data<float>()[(i * h + j) * d + e] = static_cast<float>(row[e]);
+      }
+    return out;
+  };
+  Tensor qr = rotated(q), kr = rotated(k);
+  Attrs a = {{"heads", h}, {"scale", 0.3}, {"causal", int64_t{1}}, {"interleaved", int64_t{1}}};
+  Attrs plain = {{"heads", h}, {"scale", 0.3}, {"causal", int64_t{1}}};
+  expectClose(runOne("Attention", {&q, &k, &v, nullptr, &pos, &inv}, a), runOne("Attention", {&qr, &kr, &v}, plain),
+              1e-5);
+}
+
+TEST(AttentionOps, IlsaScoreGroupedQuery) {
+  // ILSAScore with kv_heads scores each query head against its kv group's k.
+  int64_t l = 6, h = 4, g = 2, d = 3;
+  Tensor q = randn({1, l, h * d}, 51), k = randn({1, l, g * d}, 52);
+  Tensor anchors(DType::Bool, {l});
+  for (int64_t i = 0; i < l; ++i) anchors.data<bool>()[i] = i % 2 == 1;
+  Tensor kr = repeatKv(k, g, h / g);
+  expectClose(runOne("ILSAScore", {&q, &k, &anchors}, {{"heads", h}, {"scale", 0.5}, {"kv_heads", g}}),
+              runOne("ILSAScore", {&q, &kr, &anchors}, {{"heads", h}, {"scale", 0.5}}), 0);
+}

@@ -201,8 +201,10 @@ TEST(CodegenKernels, SwiGLUPackedWeights) {
 }
 
 void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal, bool rope,
-                    bool dynamic, bool cross = false, std::optional<Ints> maskShape = {}, const char *jit = nullptr) {
-  Tensor q = randn({b, lq, heads * dk}, 1), k = randn({b, lk, heads * dk}, 2), v = randn({b, lk, heads * dv}, 3);
+                    bool dynamic, bool cross = false, std::optional<Ints> maskShape = {}, const char *jit = nullptr,
+                    int64_t kvHeads = 0, bool interleaved = false) {
+  int64_t kv = kvHeads ? kvHeads : heads;
+  Tensor q = randn({b, lq, heads * dk}, 1), k = randn({b, lk, kv * dk}, 2), v = randn({b, lk, kv * dv}, 3);
   auto ty = [&](const Tensor &t) { return dynamic ? dyn(t.shape(), 1, "n") : t.type(); };
   std::vector<In> ins = {input(ty(q), q), input(ty(k), k), input(ty(v), v)};
   if (maskShape) {
@@ -220,8 +222,18 @@ void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk
     for (int64_t i = 0; i < dk / 2; ++i) f[i] = std::pow(10000.f, -2.f * i / dk);
     ins.push_back(input(f32s({dk / 2}, f)));
   }
-  check("Attention", ins, {{"heads", heads}, {"scale", 1.0 / std::sqrt(double(dk))}, {"causal", int64_t(causal)}},
-        cross, jit);
+  Attrs attrs{
+      {"heads", heads}, {"scale", 1.0 / std::sqrt(double(dk))}, {"causal", int64_t(causal)}};
+  if (kvHeads) attrs["kv_heads"] = kvHeads;
+  if (interleaved) attrs["interleaved"] = int64_t{1};
+  check(std::string("Attention"), ins, attrs, cross, jit);
+}
+
+TEST(CodegenKernels, AttentionGroupedQueryAndInterleavedRope) {
+  checkAttention(1, 9, 9, 4, 8, 8, true, true, true, false, {}, nullptr, 2, false);  // GQA, rotate-half
+  checkAttention(1, 9, 9, 4, 8, 8, true, true, true, false, {}, nullptr, 0, true);   // GPT-J pairs
+  checkAttention(2, 6, 6, 6, 8, 4, false, false, false, false, {}, nullptr, 3, false);
+  checkAttention(1, 7, 7, 4, 16, 16, true, true, false, false, {}, nullptr, 1, true);  // one kv head
 }
 
 TEST(CodegenKernels, Attention) {

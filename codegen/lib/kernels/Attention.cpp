@@ -61,7 +61,8 @@ Kernel attentionKernel(Builder &b) {
     if (!rope) return val;
     if (interleaved) {
       Expr odd = e % 2 == 1;
-      Expr partner = x(head * dk + Halide::select(odd, e - 1, e + 1), at, batch);
+      // Clamped so that bounds inference keeps the reads inside the head.
+      Expr partner = x(head * dk + Halide::clamp(Halide::select(odd, e - 1, e + 1), 0, dk - 1), at, batch);
       Expr rot = Halide::select(odd, partner, -partner);
       return val * cosT(e / 2, at) + rot * sinT(e / 2, at);
     }
