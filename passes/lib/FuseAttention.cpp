@@ -17,6 +17,7 @@
 #include "Pattern.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/OpRegistry.h"
+#include "etac/ir/Verifier.h"
 #include "etac/passes/Pass.h"
 
 namespace etac {
@@ -158,7 +159,28 @@ struct Angles {
   Value *pos = nullptr;
   Value *invFreq = nullptr;
   std::optional<Tensor> recovered;
+  // Or positions 0..n-1 of dim `axis` of `shapeOf` (a float Range(0, n, 1) of
+  // n = Gather(Shape(shapeOf), axis)): Positions(shapeOf){axis}.
+  Value *shapeOf = nullptr;
+  int64_t axis = 0;
 };
+
+// float(0, 1, ..., n-1) as Range(0, Cast(Gather(Shape(v), axis)), 1): v and axis.
+std::optional<std::pair<Value *, int64_t>> floatIotaOfDim(const Value *r) {
+  const Op *range = producedBy(r, "Range");
+  const Tensor *st = range ? constantOf(range->input(0)) : nullptr, *dl = range ? constantOf(range->input(2)) : nullptr;
+  if (!st || !dl || st->numel() != 1 || dl->numel() != 1 || st->getDouble(0) != 0 || dl->getDouble(0) != 1)
+    return std::nullopt;
+  const Op *cast = producedBy(range->input(1), "Cast");
+  const Op *gather = cast ? producedBy(cast->input(0), "Gather") : nullptr;
+  const Op *shape = gather ? producedBy(gather->input(0), "Shape") : nullptr;
+  auto idx = gather ? constInts(gather->input(1)) : std::nullopt;
+  if (!shape || !idx || idx->size() != 1 || shape->hasAttr("start") || shape->hasAttr("end")) return std::nullopt;
+  Value *v = shape->input(0);
+  int64_t axis = (*idx)[0] < 0 ? (*idx)[0] + rankOf(*v) : (*idx)[0];
+  if (axis < 0 || axis >= rankOf(*v)) return std::nullopt;
+  return std::make_pair(v, axis);
+}
 
 // f = float(pos)[:, None] * inv_freq: pos and inv_freq. Also newer HF's
 // (inv_freq[None, :, None] @ float(pos)[:, None, :]).transpose(1, 2) with a
@@ -192,16 +214,23 @@ std::optional<Angles> outerAngles(const Value *f) {
     const Value *col = mul->input(side);
     const Op *unsq = producedBy(col, "Unsqueeze");
     if (!unsq || !(constIntsAre(unsq->input(1), {1}) || constIntsAre(unsq->input(1), {-1}))) continue;
-    const Op *cast = producedBy(unsq->input(0), "Cast");
-    if (!cast || cast->output()->type.dtype != DType::F32) continue;
-    Value *pos = cast->input(0);
-    if (pos->type.dtype != DType::I64 || rankOf(*pos) != 1) continue;
+    Angles found;
+    if (auto iota = floatIotaOfDim(unsq->input(0))) {
+      found.shapeOf = iota->first;
+      found.axis = iota->second;
+    } else {
+      const Op *cast = producedBy(unsq->input(0), "Cast");
+      if (!cast || cast->output()->type.dtype != DType::F32) continue;
+      found.pos = cast->input(0);
+      if (found.pos->type.dtype != DType::I64 || rankOf(*found.pos) != 1) continue;
+    }
     Value *inv = mul->input(1 - side);
     // inv_freq [d/2], [1, d/2] or its Unsqueeze at 0.
     if (const Op *u = producedBy(inv, "Unsqueeze"))
       if (constIntsAre(u->input(1), {0})) inv = u->input(0);
     if (inv->type.dtype != DType::F32 || rankOf(*inv) < 1 || rankOf(*inv) > 2) continue;
-    return Angles{pos, inv, std::nullopt};
+    found.invFreq = inv;
+    return found;
   }
   return std::nullopt;
 }
@@ -302,10 +331,75 @@ int seqAxisOf(const Value &c, const Value &x) {
   for (size_t k = 2; k <= t.rank(); ++k) {
     const Dim &d = t.dims[t.rank() - k];
     if (d.isConstant() && d.value() == 1) continue;
-    if (found || d != xt.dims[xt.rank() - k]) return 0;
+    if (found || (d != xt.dims[xt.rank() - k] && !d.isUnknown())) return 0;  // '?': a length shape inference lost
     found = static_cast<int>(k);
   }
   return found == 0 && xt.rank() >= 2 && xt.dims[xt.rank() - 2] == Dim(1) ? 2 : found;
+}
+
+// Whether two types agree where both dims are known.
+bool sameOrUnknown(const TensorType &a, const TensorType &b) {
+  if (!a.ranked || !b.ranked || a.rank() != b.rank()) return false;
+  for (size_t i = 0; i < a.rank(); ++i)
+    if (a.dims[i] != b.dims[i] && !a.dims[i].isUnknown() && !b.dims[i].isUnknown()) return false;
+  return true;
+}
+
+// Replaces `root` (the value x*C + rot(x)*S) by RotaryEmbedding(x, ...);
+// false if the positions do not fit.
+bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int seq, std::vector<Value *> &recovered) {
+  Op *add = root;
+  const Dim &len = x->type.dims[x->type.rank() - seq];
+  // Positions [L] (ids [1, L] of batch 1 flattened).
+  Value *pos = ang.pos;
+  if (ang.shapeOf) {
+    if (ang.shapeOf->type.dims[ang.axis] != len) return false;
+    pos = nullptr;
+    for (const auto &o : g.ops())  // one Positions per dim: q and k share it
+      if (o->kind == "Positions" && o->input(0) == ang.shapeOf && o->getInt("axis") == ang.axis) pos = o->output();
+    if (!pos)
+      pos = g.addOp("Positions", {ang.shapeOf}, {{"axis", ang.axis}}, {{"rope.positions", TensorType(DType::I64, {len})}},
+                    add)
+                ->output();
+  }
+  if (const Op *u = producedBy(pos, "Unsqueeze"))  // ids = positions[None]
+    if (rankOf(*u->input(0)) == 1 && constIntsAre(u->input(1), {0})) pos = u->input(0);
+  if (rankOf(*pos) == 2 && pos->type.dims[0] == Dim(1) && pos->type.dims[1] == len) {
+    Tensor shape = Tensor::fromVector<int64_t>(DType::I64, {1}, {-1});
+    Value *sv = g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)->output();
+    pos = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)->output();
+  }
+  if (rankOf(*pos) != 1 || pos->type.dims[0] != len) return false;
+  Value *inv = ang.invFreq;
+  if (!inv) {  // one constant per recovered vector: q and k then share it
+    for (Value *c : recovered)
+      if (c->producer->getTensor("value").bitwiseEqual(*ang.recovered)) inv = c;
+    if (!inv) {
+      inv = g.addOp("Constant", {}, {{"value", *ang.recovered}}, {{"rope.inv_freq", ang.recovered->type()}},
+                    g.ops().front().get())
+                ->output();
+      recovered.push_back(inv);
+    }
+  }
+  std::map<std::string, Attribute> attrs;
+  if (inter) attrs["interleaved"] = int64_t{1};
+  Value *old = root->output();
+  std::string name = old->name;
+  if (!g.isGraphOutput(old)) g.rename(old, name + ".fused");
+  Value *in = x, *res;
+  std::vector<int64_t> perm;
+  if (seq == 3) {  // rotate [.., L, H, d] as [.., H, L, d]
+    int64_t r = rankOf(*x);
+    for (int64_t k = 0; k < r; ++k) perm.push_back(k);
+    std::swap(perm[r - 3], perm[r - 2]);
+    TensorType t = x->type;
+    std::swap(t.dims[r - 3], t.dims[r - 2]);
+    in = g.addOp("Transpose", {x}, {{"perm", perm}}, {{x->name + ".seq", t}}, add)->output();
+  }
+  res = g.addOp("RotaryEmbedding", {in, pos, inv}, attrs, {{seq == 3 ? name + ".rot" : name, in->type}}, add)->output();
+  if (seq == 3) res = g.addOp("Transpose", {res}, {{"perm", perm}}, {{name, x->type}}, add)->output();
+  g.replaceAllUsesWith(old, res);
+  return true;
 }
 
 size_t fuseRope(Graph &g) {
@@ -353,52 +447,73 @@ size_t fuseRope(Graph &g) {
           if (!seq || seqAxisOf(*s, *x) != seq) continue;
           ang = anglesOf(c, s, inter);
         }
-      if (!ang || x->type.dims != add->output()->type.dims || x->type.dtype != DType::F32) continue;
-      const Dim &len = x->type.dims[x->type.rank() - seq];
-      // Positions [L] (ids [1, L] of batch 1 flattened).
-      Value *pos = ang->pos;
-      if (const Op *u = producedBy(pos, "Unsqueeze"))  // ids = positions[None]
-        if (rankOf(*u->input(0)) == 1 && constIntsAre(u->input(1), {0})) pos = u->input(0);
-      if (rankOf(*pos) == 2 && pos->type.dims[0] == Dim(1) && pos->type.dims[1] == len) {
-        Tensor shape = Tensor::fromVector<int64_t>(DType::I64, {1}, {-1});
-        Value *sv = g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)->output();
-        pos = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)->output();
-      }
-      if (rankOf(*pos) != 1 || pos->type.dims[0] != len) continue;
-      Value *inv = ang->invFreq;
-      if (!inv) {  // one constant per recovered vector: q and k then share it
-        for (Value *c : recovered)
-          if (c->producer->getTensor("value").bitwiseEqual(*ang->recovered)) inv = c;
-        if (!inv) {
-          inv = g.addOp("Constant", {}, {{"value", *ang->recovered}}, {{"rope.inv_freq", ang->recovered->type()}},
-                        g.ops().front().get())
-                    ->output();
-          recovered.push_back(inv);
-        }
-      }
-      std::map<std::string, Attribute> attrs;
-      if (inter) attrs["interleaved"] = int64_t{1};
-      Value *old = add->output();
-      std::string name = old->name;
-      if (!g.isGraphOutput(old)) g.rename(old, name + ".fused");
-      Value *in = x, *res;
-      std::vector<int64_t> perm;
-      if (seq == 3) {  // rotate [.., L, H, d] as [.., H, L, d]
-        int64_t r = rankOf(*x);
-        for (int64_t k = 0; k < r; ++k) perm.push_back(k);
-        std::swap(perm[r - 3], perm[r - 2]);
-        TensorType t = x->type;
-        std::swap(t.dims[r - 3], t.dims[r - 2]);
-        in = g.addOp("Transpose", {x}, {{"perm", perm}}, {{x->name + ".seq", t}}, add)->output();
-      }
-      res = g.addOp("RotaryEmbedding", {in, pos, inv}, attrs, {{seq == 3 ? name + ".rot" : name, in->type}}, add)->output();
-      if (seq == 3) res = g.addOp("Transpose", {res}, {{"perm", perm}}, {{name, old->type}}, add)->output();
-      g.replaceAllUsesWith(old, res);
+      if (!ang || !sameOrUnknown(x->type, add->output()->type) || x->type.dtype != DType::F32) continue;
+      if (!emitRope(g, add, x, *ang, inter, seq, recovered)) continue;
       ++fused;
       break;
     }
   }
-  if (fused) g.eraseDeadOps();
+  // The complex-multiply spelling of interleaved RoPE (Meta LLaMA, GPT-J):
+  // flatten(stack(x1*c - x2*s, x1*s + x2*c)), x1 = x[.., 0::2], x2 = x[.., 1::2],
+  // c, s = cos, sin of the pair angles f [L, d/2].
+  std::vector<Op *> flats;
+  for (const auto &o : g.ops())
+    if (o->kind == "Reshape" || o->kind == "Flatten") flats.push_back(o.get());
+  for (Op *r : flats) {
+    const Op *cat = producedBy(r->input(0), "Concat");
+    if (!cat || cat->inputs.size() != 2 || !concatOnLastAxis(*cat) || cat->output()->type.dims.back() != Dim(2)) continue;
+    const Op *sub = producedBy(stripUnit(cat->input(0)), "Sub"), *sum = producedBy(stripUnit(cat->input(1)), "Add");
+    if (!sub || !sum) continue;
+    // A product slice * trig: the slice's start (0 even, 1 odd), x, and Cos/Sin.
+    struct Term {
+      int64_t start;
+      Value *x;
+      const char *trig;
+      const Value *angle;
+    };
+    auto term = [&](const Value *v) -> std::optional<Term> {
+      const Op *m = producedBy(v, "Mul");
+      if (!m) return std::nullopt;
+      for (int side = 0; side < 2; ++side) {
+        const Op *sl = m->input(side)->producer;
+        const Op *t = stripUnit(m->input(1 - side))->producer;
+        if (!sl || sl->kind != "Slice" || !t || (t->kind != "Cos" && t->kind != "Sin")) continue;
+        Value *x = sl->input(0);
+        if (!x->type.ranked || !x->type.dims.back().isConstant()) continue;
+        auto st = lastAxisSliceFrom(sl, x, 2, x->type.dims.back().value());
+        if (!st || (*st != 0 && *st != 1)) continue;
+        return Term{*st, x, t->kind == "Cos" ? "Cos" : "Sin", stripUnit(t->input(0))};
+      }
+      return std::nullopt;
+    };
+    auto a1 = term(sub->input(0)), a2 = term(sub->input(1)), b1 = term(sum->input(0)), b2 = term(sum->input(1));
+    if (!a1 || !a2 || !b1 || !b2) continue;
+    if (b1->start == 1) std::swap(b1, b2);
+    // x1*c - x2*s and x1*s + x2*c, one x, one angle.
+    bool ok = a1->start == 0 && a2->start == 1 && std::string(a1->trig) == "Cos" && std::string(a2->trig) == "Sin" &&
+              b1->start == 0 && b2->start == 1 && std::string(b1->trig) == "Sin" && std::string(b2->trig) == "Cos";
+    Value *x = a1->x;
+    for (const Term *t : {&*a2, &*b1, &*b2}) ok = ok && t->x == x && t->angle == a1->angle;
+    if (!ok || !sameOrUnknown(x->type, r->output()->type) || x->type.dtype != DType::F32) continue;
+    const TensorType &ht = sub->input(0)->type;  // [.., L, .., d/2]
+    auto ang = outerAngles(a1->angle);
+    Value half;
+    half.type = x->type;
+    half.type.dims.back() = Dim(x->type.dims.back().value() / 2);
+    const Op *m = producedBy(sub->input(0), "Mul");
+    const Value *trigOperand = m->input(0)->producer && m->input(0)->producer->kind == "Slice" ? m->input(1) : m->input(0);
+    int seq = seqAxisOf(*trigOperand, half);
+    (void)ht;
+    if (!ang || !seq || !emitRope(g, r, x, *ang, true, seq, recovered)) continue;
+    ++fused;
+  }
+  if (fused) {
+    g.eraseDeadOps();
+    g.topoSort();  // a shared Positions may sit after a later rotation
+    // RoPE types its result as x: lengths shape inference had lost (a float
+    // Range's '?') are known again downstream.
+    inferGraphTypes(g);
+  }
   return fused;
 }
 
