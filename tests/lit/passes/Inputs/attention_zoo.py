@@ -110,6 +110,37 @@ class GptJ(nn.Module):
         return self.out_proj(o)
 
 
+class MetaPairs(nn.Module):
+    """Meta-LLaMA / GPT-J's complex-multiply RoPE: x1 = x[..., 0::2],
+    x2 = x[..., 1::2], stack(x1*c - x2*s, x1*s + x2*c).flatten(-2) with c, s of
+    the pair angles [L, d/2] over a float arange; a bool tril mask through
+    where. bad: the pair products swapped (x1*s - x2*c), not a rotation."""
+
+    def __init__(self, bad=False):
+        super().__init__()
+        self.bad = bad
+        self.wq, self.wk, self.wv, self.wo = (nn.Linear(E, E, bias=False) for _ in range(4))
+        self.register_buffer("inv_freq", 1.0 / (10000 ** (torch.arange(0, D, 2).float() / D)))
+
+    def rotate(self, x, c, s):
+        x1, x2 = x[..., 0::2], x[..., 1::2]
+        if self.bad:
+            return torch.stack((x1 * s - x2 * c, x1 * c + x2 * s), dim=-1).flatten(-2)
+        return torch.stack((x1 * c - x2 * s, x1 * s + x2 * c), dim=-1).flatten(-2)
+
+    def forward(self, x):
+        b, l, _ = x.shape
+        ang = torch.arange(l, dtype=torch.float32)[:, None] * self.inv_freq[None, :]
+        c, s = ang.cos()[:, None, :], ang.sin()[:, None, :]
+        q = self.rotate(self.wq(x).view(b, l, H, D), c, s).transpose(1, 2)
+        k = self.rotate(self.wk(x).view(b, l, H, D), c, s).transpose(1, 2)
+        v = self.wv(x).view(b, l, H, D).transpose(1, 2)
+        keep = torch.ones(l, l, dtype=torch.bool).tril()
+        sc = torch.where(keep, q @ k.transpose(-1, -2) / math.sqrt(D), torch.tensor(float("-inf")))
+        o = (sc.softmax(-1) @ v).transpose(1, 2).reshape(b, l, E)
+        return self.wo(o)
+
+
 class Timm(nn.Module):
     """timm ViT attention: one qkv Linear, reshape [B, N, 3, H, d], permute,
     unbind; q k^T * scale. bad: permute that swaps heads and head dims."""
@@ -190,6 +221,8 @@ MODELS = {
     "llama-bad-scale": lambda: Llama(scale=D**-0.5 * 1.25),
     "gptj": lambda: GptJ(),
     "gptj-bad-mask": lambda: GptJ(bad=True),
+    "pairs": lambda: MetaPairs(),
+    "pairs-bad-rot": lambda: MetaPairs(bad=True),
     "timm": lambda: Timm(),
     "timm-bad-perm": lambda: Timm(bad=True),
     "clip": lambda: Clip(),
