@@ -11,6 +11,8 @@ add_library(etac_passes STATIC
   lib/Algebra.cpp
   lib/Fuse.cpp
   lib/FuseAttention.cpp
+  lib/AttentionLayout.cpp
+  lib/MaskProof.cpp
   lib/FormBlocks.cpp
   lib/CostModel.cpp
   lib/TokenLayout.cpp
