@@ -6,10 +6,11 @@ include(GoogleTest)
 gtest_discover_tests(etac_unit_tests DISCOVERY_TIMEOUT 60)
 
 # ONNX conformance over the backend node tests of libonnx-testdata.
-add_executable(onnx_conformance conformance/OnnxConformance.cpp)
-target_link_libraries(onnx_conformance PRIVATE etac_frontend etac_eval)
+add_executable(onnx_conformance conformance/OnnxConformance.cpp conformance/CompiledRun.cpp)
+target_link_libraries(onnx_conformance PRIVATE etac_frontend etac_eval etac_codegen etac_runtime)
 add_test(NAME onnx_conformance
-         COMMAND onnx_conformance --expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/expected_failures.txt)
+         COMMAND onnx_conformance --expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/expected_failures.txt
+                 --min-in-scope 600)
 
 # lit + FileCheck tests (tests/lit), reported through CTest.
 set(ETAC_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with torch, onnx and numpy (Debian's)")
@@ -69,3 +70,18 @@ add_test(NAME compile_kernels
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_kernels.sh $<TARGET_FILE:compile_with_test_kernels>
                  $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-kernels)
 set_tests_properties(compile_kernels PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
+
+# The same node tests through compiled libraries (a few libraries of many
+# tests each, see conformance/CompiledRun.h).
+add_test(NAME onnx_conformance_compile
+         COMMAND onnx_conformance --expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/expected_failures.txt
+                 --compile --work ${CMAKE_BINARY_DIR}/conformance-compile
+                 --compile-expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/compile_expected_failures.txt
+                 --min-in-scope 600 --min-percent 95)
+set_tests_properties(onnx_conformance_compile PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
+
+# An unfused attention graph (exported by PyTorch at test time) compiled
+# with no passes: MatMul, Softmax, Where, Expand, Trilu, Cast kernels.
+add_test(NAME compile_unfused
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_unfused.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-unfused)
+set_tests_properties(compile_unfused PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})

@@ -119,14 +119,15 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       k.kernel.pipeline.compile_to_object((dir / "kernels" / (k.fn + ".o")).string(), inputArguments(k.kernel), k.fn,
                                           kt);
     };
+    const Op *op = nullptr;  // the first op the kernel is for, for messages
+    for (const Step &s : p.steps)
+      if (!op && s.kind == StepKind::Kernel && s.kernel == static_cast<int>(i)) op = s.op;
     try {
       compile();
     } catch (const Halide::Error &e) {
-      if (k.kernel.autoscheduler.empty()) fail("Halide failed to compile kernel ", k.kernel.key, ": ", e.what());
+      if (k.kernel.autoscheduler.empty())
+        fail("Halide failed to compile the kernel of ", op->describe(), " (", k.kernel.key, "): ", e.what());
       // An autoscheduled pipeline Halide rejects: the default schedule.
-      const Op *op = nullptr;
-      for (const Step &s : p.steps)
-        if (s.kind == StepKind::Kernel && s.kernel == static_cast<int>(i)) op = s.op;
       std::string msg = e.what();
       if (size_t nl = msg.find('\n'); nl != std::string::npos) msg = msg.substr(0, nl);
       std::cerr << "etac: warning: the " << k.kernel.autoscheduler << " schedule of kernel " << k.kernel.key
@@ -136,7 +137,7 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       try {
         compile();
       } catch (const Halide::Error &e2) {
-        fail("Halide failed to compile kernel ", k.kernel.key, ": ", e2.what());
+        fail("Halide failed to compile the kernel of ", op->describe(), " (", k.kernel.key, "): ", e2.what());
       }
     }
   }
@@ -256,7 +257,10 @@ CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::str
   KernelOptions kopts = kernelOptions(opts, parseTarget(opts.target), db);
   KernelProvider real = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
   auto provider = [&](const Op &op, const KernelOptions &ko) -> std::optional<Kernel> {
-    if (auto k = real(op, ko)) return k;
+    try {
+      if (auto k = real(op, ko)) return k;
+    } catch (const KernelUnsupported &) {
+    }
     if (hasFallback(op)) return std::nullopt;
     if (missing) ++(*missing)[op.kind];
     Kernel k;  // a stand-in, never compiled

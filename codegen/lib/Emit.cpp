@@ -487,8 +487,8 @@ std::string source(const EmitInput &in) {
      << "// in the graph's order, each under a comment naming the IR op it came from.\n"
      << "#include \"" << n << ".h\"\n#include \"" << n << "_c.h\"\n\n"
      << "#include <fcntl.h>\n#include <sys/mman.h>\n#include <sys/stat.h>\n#include <unistd.h>\n\n"
-     << "#include <cstdlib>\n#include <cstring>\n#include <new>\n"
-     << (in.opts.profile ? "#include <algorithm>\n#include <chrono>\n#include <cstdio>\n#include <vector>\n" : "") << "\n"
+     << "#include <cstdio>\n#include <cstdlib>\n#include <cstring>\n#include <mutex>\n#include <new>\n"
+     << (in.opts.profile ? "#include <algorithm>\n#include <chrono>\n#include <vector>\n" : "") << "\n"
      << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Checksum.h\"\n#include \"etac/runtime/Fallbacks.h\"\n"
      << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Scratch.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
@@ -570,8 +570,26 @@ std::string source(const EmitInput &in) {
                        std::to_string(got) + ", expected " + expected + " = " + std::to_string(want));
 }
 
+// Halide's own message for a failing kernel (its default handler would
+// abort the process): kept here and reported as the run's Status.
+std::mutex g_halide_error_mu;
+char g_halide_error[512];
+
+extern "C" void etac_halide_error(void *, const char *msg) {
+  std::lock_guard<std::mutex> lock(g_halide_error_mu);
+  std::snprintf(g_halide_error, sizeof g_halide_error, "%s", msg ? msg : "");
+}
+
 [[maybe_unused]] Status kernel_error(const char *op, int code) {
-  return Status::error(std::string("kernel for ") + op + " failed with Halide error " + std::to_string(code));
+  std::string why;
+  {
+    std::lock_guard<std::mutex> lock(g_halide_error_mu);
+    why = g_halide_error;
+    g_halide_error[0] = 0;
+  }
+  while (!why.empty() && (why.back() == '\n' || why.back() == ' ')) why.pop_back();
+  return Status::error(std::string("kernel for ") + op + " failed with Halide error " + std::to_string(code) +
+                       (why.empty() ? "" : ": " + why));
 }
 
 }  // namespace
@@ -587,6 +605,7 @@ struct Model::Impl {
   Impl() {
     halide_set_custom_malloc(etac::rt::scratchAlloc);
     halide_set_custom_free(etac::rt::scratchFree);
+    halide_set_error_handler(etac_halide_error);
   }
 
   Status status;

@@ -158,7 +158,8 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
 
   for (size_t i = 0; i < g.inputs.size(); ++i) p.buffers[addBuffer(g.inputs[i], Storage::Input)].input = int(i);
 
-  std::map<std::string, int> missing;  // op kind -> count
+  // Ops without a kernel or fallback: "Kind %value: why", in graph order.
+  std::vector<std::string> missing;
   std::map<std::string, int> kernelByKey;
   for (const auto &opPtr : g.ops()) {
     const Op &op = *opPtr;
@@ -175,7 +176,13 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     s.op = &op;
     // Gather reads indices from the caller's data: the runtime's checks them
     // and fails run() with a message, where a kernel would clamp them.
-    std::optional<Kernel> k = op.kind == "Gather" && hasFallback(op) ? std::nullopt : kernels(op, kopts);
+    std::optional<Kernel> k;
+    std::string why;
+    try {
+      if (!(op.kind == "Gather" && hasFallback(op))) k = kernels(op, kopts);
+    } catch (const KernelUnsupported &e) {
+      why = e.what();
+    }
     if (k) {
       s.kind = StepKind::Kernel;
       auto [it, fresh] = kernelByKey.try_emplace(k->key, int(p.kernels.size()));
@@ -204,7 +211,8 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
         if (op.inputs[i]) s.inputs.push_back(bufferFor(op.inputs[i]));
       s.scratchBytes = scratchBytes(op, p.maxDims);
     } else {
-      ++missing[op.kind];
+      if (why.empty()) why = whyNoKernel(op, kopts);
+      missing.push_back(op.describe() + ": " + (why.empty() ? "no kernel" : why));
       for (const Value *v : op.outputs) addBuffer(v, Storage::Arena);  // so later reads resolve
       continue;
     }
@@ -212,10 +220,11 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     p.steps.push_back(std::move(s));
   }
   if (!missing.empty()) {
+    // One line: the first few ops (their results name the ONNX nodes), and why.
     std::string list;
-    for (const auto &[kind, n] : missing) list += (list.empty() ? "" : ", ") + kind + " (" + std::to_string(n) + ")";
-    fail("no kernel or runtime fallback for ", missing.size(), " op kind", missing.size() == 1 ? "" : "s", ": ",
-         list);
+    for (size_t i = 0; i < missing.size() && i < 4; ++i) list += (i ? "; " : "") + missing[i];
+    if (missing.size() > 4) list += "; and " + std::to_string(missing.size() - 4) + " more";
+    fail("no kernel or runtime fallback for ", missing.size(), " op", missing.size() == 1 ? "" : "s", ": ", list);
   }
   for (const Value *v : g.outputs) bufferFor(v);  // a returned constant is a weight
 

@@ -1,5 +1,6 @@
 // makeKernel: dispatch from an op to the kernel family that writes its Halide
-// pipeline (one family per file of this folder, declared in Kernels.h).
+// pipeline, through one table from op kind to writer (Kernels.h): each family
+// file registers the kinds it handles.
 #include "etac/codegen/Kernel.h"
 
 #include <iostream>
@@ -24,44 +25,92 @@ bool isView(const Op &op) {
 
 namespace {
 
-// The float math is written for f32: an op with another float type (or an
-// unranked operand) has no kernel.
-bool supportedTypes(const Op &op) {
-  for (const Value *v : op.inputs)
-    if (v && (!v->type.ranked || (isFloat(v->type.dtype) && v->type.dtype != DType::F32))) return false;
-  for (const Value *v : op.outputs)
-    if (!v->type.ranked || (isFloat(v->type.dtype) && v->type.dtype != DType::F32)) return false;
-  return true;
+using namespace kernels;
+
+template <Kernel (*F)(Builder &)>
+std::optional<Kernel> always(Builder &b) {
+  return F(b);
 }
 
-}  // namespace
+std::optional<Kernel> layerNorm(Builder &b) {
+  if (b.op.outputs.size() != 1) throw KernelUnsupported("the mean and inverse-std results are not supported");
+  return layerNormKernel(b);
+}
 
-namespace {
+const KernelTable &table() {
+  static const KernelTable t = [] {
+    KernelTable t;
+    addElementwiseKernels(t);
+    addReduceKernels(t);
+    addBatchMatMulKernels(t);
+    addMovementKernels(t);
+    t["Linear"] = {always<linearKernel>, true};
+    t["SwiGLU"] = {always<swiGluKernel>, true};
+    t["Attention"] = {always<attentionKernel>, true};
+    t["RMSNorm"] = {always<rmsNormKernel>, true};
+    t["LayerNormalization"] = {layerNorm, true};
+    t["Conv"] = {always<convKernel>, true};
+    t["Transpose"] = {always<transposeKernel>};
+    t["Concat"] = {always<concatKernel>};
+    t["Slice"] = {sliceKernel};
+    t["Gather"] = {always<gatherKernel>};
+    t["Positions"] = {always<positionsKernel>};
+    return t;
+  }();
+  return t;
+}
+
+// The element types the kernels take: f32 everywhere, f64 and the integer
+// and bool types in the generic families; f16 and bf16 nowhere (Halide has
+// them, but the float math and the tests are written for f32/f64).
+std::string typeProblem(const Op &op, const KernelEntry &e) {
+  auto bad = [&](const Value *v) -> std::string {
+    if (!v) return "";
+    if (!v->type.ranked) return "%" + v->name + " has no known rank";
+    DType t = v->type.dtype;
+    if (t == DType::F16 || t == DType::BF16 || (e.f32Only && isFloat(t) && t != DType::F32))
+      return std::string("element type ") + dtypeName(t) + " is not supported";
+    try {
+      kernels::halideType(t);
+    } catch (const Error &) {
+      return std::string("element type ") + dtypeName(t) + " is not supported";
+    }
+    return "";
+  };
+  for (const Value *v : op.inputs)
+    if (std::string w = bad(v); !w.empty()) return w;
+  for (const Value *v : op.outputs)
+    if (std::string w = bad(v); !w.empty()) return w;
+  return "";
+}
 
 std::optional<Kernel> buildKernel(const Op &op, const KernelOptions &opts) {
-  using namespace kernels;
-  if (isView(op) || op.kind == "Constant" || !supportedTypes(op)) return std::nullopt;
-  const std::string &k = op.kind;
+  if (isView(op) || op.kind == "Constant") return std::nullopt;
+  auto it = table().find(op.kind);
+  if (it == table().end() || !typeProblem(op, it->second).empty()) return std::nullopt;
   Builder b(op, opts);
-  if (k == "Linear") return linearKernel(b);
-  if (k == "SwiGLU") return swiGluKernel(b);
-  if (k == "Attention") return attentionKernel(b);
-  if (k == "RMSNorm") return rmsNormKernel(b);
-  if (k == "LayerNormalization") {
-    if (op.outputs.size() != 1) return std::nullopt;  // mean / inv-std results: not yet
-    return layerNormKernel(b);
-  }
-  if (k == "ReduceSum" || k == "ReduceMean" || k == "ReduceMax") return reduceKernel(b);
-  if (k == "Conv") return convKernel(b);
-  if (k == "Transpose") return transposeKernel(b);
-  if (k == "Concat") return concatKernel(b);
-  if (k == "Slice") return sliceKernel(b);
-  if (k == "Gather") return gatherKernel(b);
-  if (k == "Positions") return positionsKernel(b);
-  return elementwiseKernel(b);
+  return it->second.write(b);
 }
 
 }  // namespace
+
+std::vector<std::string> kernelKinds() {
+  std::vector<std::string> r;
+  for (const auto &[k, e] : table()) r.push_back(k);
+  return r;
+}
+
+std::string whyNoKernel(const Op &op, const KernelOptions &opts) {
+  auto it = table().find(op.kind);
+  if (it == table().end()) return "no kernel for this op kind";
+  if (std::string w = typeProblem(op, it->second); !w.empty()) return w;
+  try {
+    if (!makeKernel(op, opts)) return "its kernel does not handle this instance";
+  } catch (const KernelUnsupported &e) {
+    return e.what();
+  }
+  return "";
+}
 
 std::optional<Kernel> makeManualKernel(const Op &op, const KernelOptions &opts) {
   KernelOptions manual = opts;

@@ -2,6 +2,10 @@
 // takes a Builder holding the op's parameters and returns the finished kernel.
 #pragma once
 
+#include <map>
+#include <optional>
+#include <string>
+
 #include "KernelUtil.h"
 #include "etac/ir/Error.h"
 
@@ -12,16 +16,26 @@ Kernel swiGluKernel(Builder &b);        // SwiGLU.cpp
 Kernel attentionKernel(Builder &b);     // Attention.cpp
 Kernel rmsNormKernel(Builder &b);       // Norm.cpp
 Kernel layerNormKernel(Builder &b);     // Norm.cpp
-// Elementwise.cpp: unary ops (GELU, SiLU, Neg, Exp, ...) and broadcasting
-// binary ops (Add, Sub, Mul, Div, ...); nullopt for kinds it does not know.
-std::optional<Kernel> elementwiseKernel(Builder &b);
-std::optional<Kernel> reduceKernel(Builder &b);  // Reduce.cpp: ReduceSum, ReduceMean, ReduceMax
 Kernel convKernel(Builder &b);          // Conv.cpp
 Kernel transposeKernel(Builder &b);     // Layout.cpp
 Kernel concatKernel(Builder &b);        // Layout.cpp
 std::optional<Kernel> sliceKernel(Builder &b);  // Layout.cpp (constant bounds only)
 Kernel gatherKernel(Builder &b);        // Gather.cpp
 Kernel positionsKernel(Builder &b);     // Gather.cpp
+
+// The lowering of each op kind that has a kernel: one table, filled by the
+// families below (Kernel.cpp adds the single-kernel files). A writer returns
+// nullopt when this instance has no kernel, or throws KernelUnsupported
+// saying why.
+struct KernelEntry {
+  std::optional<Kernel> (*write)(Builder &) = nullptr;
+  bool f32Only = false;  // the float math is written for f32 (other floats are refused)
+};
+using KernelTable = std::map<std::string, KernelEntry>;
+void addElementwiseKernels(KernelTable &t);   // Elementwise.cpp: unary, binary, variadic, Where, Clip, Cast
+void addReduceKernels(KernelTable &t);        // Reduce.cpp: Reduce*, ArgMax/Min, CumSum, Softmax family
+void addBatchMatMulKernels(KernelTable &t);   // BatchMatMul.cpp: MatMul, Gemm
+void addMovementKernels(KernelTable &t);      // Movement.cpp: Expand, Tile, Pad, Trilu, Range, Shape, ...
 
 // The common schedule of an elementwise-shaped output: innermost dim
 // vectorised, the others fused and split into parallel chunks (knobs "vec":

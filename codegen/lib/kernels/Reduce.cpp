@@ -1,6 +1,8 @@
-// ReduceSum / ReduceMean / ReduceMax over constant axes (keepdims or not):
-// one RDom over the reduced dims, the output vectorised where its innermost
-// dim is kept (the reduction then runs over whole vectors).
+// Reductions over constant axes (keepdims or not): ReduceSum/Mean/Max/Min/
+// Prod/L1/L2/SumSquare/LogSum/LogSumExp as one RDom over the reduced dims;
+// ArgMax/ArgMin along one axis; CumSum as a scan; Softmax, LogSoftmax and
+// Hardmax along any axis. The output is vectorised where its innermost dim
+// is kept (the reduction then runs over whole vectors).
 #include <algorithm>
 #include <limits>
 
@@ -8,73 +10,293 @@
 
 namespace etac::codegen::kernels {
 
-std::optional<Kernel> reduceKernel(Builder &b) {
+namespace {
+
+using Halide::Internal::make_const;
+using Halide::Internal::make_zero;
+
+Expr lowest(Halide::Type t) {
+  return t.is_float() ? make_const(t, -std::numeric_limits<double>::infinity()) : t.min();
+}
+Expr highest(Halide::Type t) {
+  return t.is_float() ? make_const(t, std::numeric_limits<double>::infinity()) : t.max();
+}
+
+// The reduced axes of a Reduce* op (normalised, sorted), or nullopt when
+// they are computed at run time. `noop` is set when empty axes mean identity.
+std::optional<std::vector<int64_t>> reducedAxes(const Builder &b, bool &noop) {
   const Op &op = b.op;
-  const TensorType &xt = b.inType(0), &o = b.outType();
-  int64_t rank = static_cast<int64_t>(xt.rank());
+  int64_t rank = static_cast<int64_t>(b.inType(0).rank());
   std::vector<int64_t> axes;
-  if (op.kind == "ReduceSum") {
+  noop = false;
+  if (op.kind == "ReduceSum" || (op.inputs.size() > 1 && op.inputs[1])) {
     if (b.has(1)) {
       const Tensor *c = constantOperand(op, 1);
-      if (!c) return std::nullopt;  // axes computed at run time
+      if (!c) return std::nullopt;
       axes = c->toInts();
     }
-    if (axes.empty() && op.getInt("noop_with_empty_axes", 0)) return std::nullopt;
+    noop = axes.empty() && op.getInt("noop_with_empty_axes", 0);
   } else {
     axes = op.getInts("axes", {});
   }
-  if (axes.empty())
+  if (axes.empty() && !noop)
     for (int64_t a = 0; a < rank; ++a) axes.push_back(a);
   for (int64_t &a : axes) a = a < 0 ? a + rank : a;
-  bool keep = op.getInt("keepdims", 1) != 0;
+  std::sort(axes.begin(), axes.end());
+  axes.erase(std::unique(axes.begin(), axes.end()), axes.end());
+  return axes;
+}
 
-  // RDom over the reduced dims, innermost first.
-  Halide::Region ranges;
-  std::vector<int64_t> sorted = axes;
-  std::sort(sorted.rbegin(), sorted.rend());
-  Expr count = 1.f;
-  for (int64_t a : sorted) {
-    Expr e = b.in(0).dim(hdim(rank, a)).extent();
-    ranges.emplace_back(0, e);
-    count = count * Halide::cast<float>(e);
-  }
-  RDom r(ranges, "r");
-  std::vector<Var> v = Builder::vars(o.rank());
+// The input index of output vars `v` with the reduced axes read from `r`
+// (innermost reduced axis first) or, for a single axis, from `at`.
+std::vector<Expr> reducedIndex(int64_t rank, const std::vector<int64_t> &axes, bool keep,
+                               const std::vector<Var> &v, const std::vector<Expr> &reduced) {
   std::vector<Expr> idx(rank);
   int next = 0, ov = 0;
   for (int64_t a = rank; a-- > 0;) {  // Halide dims, innermost first
-    bool reduced = std::find(axes.begin(), axes.end(), a) != axes.end();
-    if (reduced) {
-      idx[hdim(rank, a)] = r[next++];
+    bool isReduced = std::find(axes.begin(), axes.end(), a) != axes.end();
+    if (isReduced) {
+      idx[hdim(rank, a)] = reduced[next++];
       if (keep) ++ov;
     } else {
       idx[hdim(rank, a)] = v[ov++];
     }
   }
-  Func acc("reduce");
+  return idx;
+}
+
+// Accumulates a vector of outputs at once, per vector of the output.
+void scheduleAccumulator(Builder &b, Func acc, Func out, const std::vector<Var> &v, const TensorType &o) {
+  if (o.rank() == 0 || !b.manual()) return;
+  int64_t inner = staticExtent(o, o.rank() - 1);
+  int vw = inner >= 0 && inner < b.vec() ? static_cast<int>(std::max<int64_t>(inner, 1)) : b.vec();
+  acc.compute_at(out, v[0]);
+  acc.vectorize(v[0], vw, Halide::TailStrategy::GuardWithIf);
+  for (int u = 0; u < acc.num_update_definitions(); ++u)
+    acc.update(u).vectorize(v[0], vw, Halide::TailStrategy::GuardWithIf);
+  b.schedule += "; reduction per output vector";
+}
+
+std::optional<Kernel> reduceKernel(Builder &b) {
+  const Op &op = b.op;
+  const TensorType &xt = b.inType(0), &o = b.outType();
+  int64_t rank = static_cast<int64_t>(xt.rank());
+  bool noop = false;
+  std::optional<std::vector<int64_t>> axesOr = reducedAxes(b, noop);
+  if (!axesOr) throw KernelUnsupported("the reduced axes are computed at run time");
+  const std::vector<int64_t> &axes = *axesOr;
+  bool keep = op.getInt("keepdims", 1) != 0;
+  std::vector<Var> v = Builder::vars(o.rank());
   std::vector<Expr> ve = Builder::exprs(v);
-  Expr x = b.in(0)(idx);
-  if (op.kind == "ReduceMax") {
-    acc(ve) = x.type().is_float() ? Expr(-std::numeric_limits<float>::infinity()) : x.type().min();
-    acc(ve) = Halide::max(acc(ve), x);
-  } else {
-    acc(ve) = Halide::Internal::make_zero(x.type());
-    acc(ve) += x;
+  const std::string &kind = op.kind;
+  if (noop || axes.empty()) {  // nothing reduced: the elementwise part alone
+    Expr x = b.in(0)(ve);
+    Func out("reduced");
+    if (kind == "ReduceL1") x = Halide::select(x < make_zero(x.type()), -x, x);
+    else if (kind == "ReduceSumSquare") x = x * x;
+    else if (kind == "ReduceL2") x = Halide::sqrt(x * x);
+    else if (kind == "ReduceLogSum") x = Halide::log(x);
+    out(ve) = x;
+    b.schedule = scheduleElementwise(b, out, v, o);
+    b.output(out);
+    return b.finish();
   }
+
+  Halide::Region ranges;
+  Expr count = 1;
+  for (auto it = axes.rbegin(); it != axes.rend(); ++it) {  // innermost first
+    Expr e = b.in(0).dim(hdim(rank, *it)).extent();
+    ranges.emplace_back(0, e);
+    count = count * e;
+  }
+  RDom r(ranges, "r");
+  std::vector<Expr> rv;
+  for (int i = 0; i < r.dimensions(); ++i) rv.push_back(r[i]);
+  std::vector<Expr> idx = reducedIndex(rank, axes, keep, v, rv);
+  Expr x = b.in(0)(idx);
+  Halide::Type t = x.type();
+  Func acc("reduce");
+  Func mx;
+  if (kind == "ReduceLogSumExp") {
+    // Shifted by the maximum against overflow, as the evaluator is not, but
+    // equal wherever neither overflows.
+    mx = Func("reduce_max");
+    mx(ve) = lowest(t);
+    mx(ve) = Halide::max(mx(ve), x);
+  }
+  if (kind == "ReduceMax") {
+    acc(ve) = lowest(t);
+    acc(ve) = Halide::max(acc(ve), x);
+  } else if (kind == "ReduceMin") {
+    acc(ve) = highest(t);
+    acc(ve) = Halide::min(acc(ve), x);
+  } else if (kind == "ReduceProd") {
+    acc(ve) = make_const(t, 1);
+    acc(ve) = acc(ve) * x;
+  } else {
+    Expr term = x;
+    if (kind == "ReduceL1") term = Halide::select(x < make_zero(t), -x, x);
+    else if (kind == "ReduceL2" || kind == "ReduceSumSquare") term = x * x;
+    else if (kind == "ReduceLogSumExp") term = Halide::exp(x - mx(ve));
+    acc(ve) = make_zero(t);
+    acc(ve) += term;
+  }
+  Expr res = acc(ve);
+  if (kind == "ReduceMean") res = t.is_float() ? res / Halide::cast(t, count) : res / Halide::cast(t, count);
+  else if (kind == "ReduceL2") res = t.is_float() ? Halide::sqrt(res) : Halide::cast(t, Halide::sqrt(Halide::cast<double>(res)));
+  else if (kind == "ReduceLogSum") res = Halide::log(res);
+  else if (kind == "ReduceLogSumExp") res = Halide::log(res) + mx(ve);
   Func out("reduced");
-  out(ve) = op.kind == "ReduceMean" ? acc(ve) / count : acc(ve);
+  out(ve) = res;
   b.schedule = scheduleElementwise(b, out, v, o);
-  if (o.rank() > 0 && b.manual()) {
-    // Accumulate a vector of outputs at once, per vector of the output.
-    int64_t inner = staticExtent(o, o.rank() - 1);
-    int vw = inner >= 0 && inner < b.vec() ? static_cast<int>(std::max<int64_t>(inner, 1)) : b.vec();
-    acc.compute_at(out, v[0]);
-    acc.vectorize(v[0], vw, Halide::TailStrategy::GuardWithIf);
-    acc.update().vectorize(v[0], vw, Halide::TailStrategy::GuardWithIf);
-    b.schedule += "; reduction per output vector";
+  scheduleAccumulator(b, acc, out, v, o);
+  if (mx.defined()) scheduleAccumulator(b, mx, out, v, o);
+  b.output(out);
+  return b.finish();
+}
+
+// ArgMax / ArgMin along one axis: the first (or, select_last_index, the
+// last) position of the extreme value.
+std::optional<Kernel> argReduceKernel(Builder &b) {
+  const Op &op = b.op;
+  const TensorType &xt = b.inType(0), &o = b.outType();
+  int64_t rank = static_cast<int64_t>(xt.rank());
+  int64_t axis = op.getInt("axis", 0);
+  if (axis < 0) axis += rank;
+  bool keep = op.getInt("keepdims", 1) != 0, last = op.getInt("select_last_index", 0) != 0;
+  bool isMax = op.kind == "ArgMax";
+  std::vector<Var> v = Builder::vars(o.rank());
+  std::vector<Expr> ve = Builder::exprs(v);
+  RDom r(0, b.in(0).dim(hdim(rank, axis)).extent(), "r");
+  std::vector<Expr> idx = reducedIndex(rank, {axis}, keep, v, {r.x});
+  Expr x = b.in(0)(idx);
+  Func acc("arg");
+  acc(ve) = Halide::Tuple(Halide::cast<int64_t>(0), isMax ? lowest(x.type()) : highest(x.type()));
+  Expr better = isMax ? (last ? x >= acc(ve)[1] : x > acc(ve)[1]) : (last ? x <= acc(ve)[1] : x < acc(ve)[1]);
+  // The first element always counts (it may equal the initial extreme).
+  better = better || r.x == 0;
+  acc(ve) = Halide::Tuple(Halide::select(better, Halide::cast<int64_t>(r.x), acc(ve)[0]),
+                          Halide::select(better, x, acc(ve)[1]));
+  Func out("argreduce");
+  out(ve) = acc(ve)[0];
+  b.schedule = scheduleElementwise(b, out, v, o);
+  if (b.manual() && o.rank() > 0) acc.compute_at(out, v[0]);
+  b.output(out);
+  return b.finish();
+}
+
+// CumSum along a constant axis: a scan in the reversed order when
+// `reverse`, shifted by one when `exclusive`.
+std::optional<Kernel> cumSumKernel(Builder &b) {
+  const Op &op = b.op;
+  const TensorType &xt = b.inType(0);
+  int64_t rank = static_cast<int64_t>(xt.rank());
+  const Tensor *c = constantOperand(op, 1);
+  if (!c) throw KernelUnsupported("the axis is computed at run time");
+  int64_t axis = c->toInts().at(0);
+  if (axis < 0) axis += rank;
+  bool exclusive = op.getInt("exclusive", 0) != 0, reverse = op.getInt("reverse", 0) != 0;
+  int h = hdim(rank, axis);
+  std::vector<Var> v = Builder::vars(rank);
+  Expr n = b.in(0).dim(h).extent();
+  // y: the input in scan order.
+  auto at = [&](Expr i) {
+    std::vector<Expr> idx = Builder::exprs(v);
+    idx[h] = reverse ? n - 1 - i : i;
+    return idx;
+  };
+  Func y("scan_in");
+  y(Builder::exprs(v)) = b.in(0)(at(v[h]));
+  Func s("scan");
+  s(Builder::exprs(v)) = y(Builder::exprs(v));
+  RDom r(1, Halide::max(n - 1, 0), "r");
+  std::vector<Expr> cur = Builder::exprs(v), prev = Builder::exprs(v);
+  cur[h] = r.x;
+  prev[h] = r.x - 1;
+  s(cur) = s(prev) + y(cur);
+  Func out("cumsum");
+  std::vector<Expr> src = at(v[h]);
+  Expr value;
+  if (exclusive) {
+    std::vector<Expr> before = Builder::exprs(v);
+    Expr i = reverse ? n - 1 - v[h] : Expr(v[h]);
+    before[h] = Halide::max(i - 1, 0);
+    value = Halide::select(i == 0, make_zero(halideType(xt.dtype)), s(before));
+  } else {
+    std::vector<Expr> in = Builder::exprs(v);
+    in[h] = reverse ? n - 1 - v[h] : Expr(v[h]);
+    value = s(in);
+  }
+  out(Builder::exprs(v)) = value;
+  if (b.manual()) s.compute_root();
+  b.schedule = b.manual() ? "scan computed at root" : "";
+  b.output(out);
+  return b.finish();
+}
+
+// Softmax / LogSoftmax / Hardmax along one axis (shifted by the maximum).
+std::optional<Kernel> softmaxKernel(Builder &b) {
+  const Op &op = b.op;
+  const TensorType &xt = b.inType(0);
+  int64_t rank = static_cast<int64_t>(xt.rank());
+  int64_t axis = op.getInt("axis", -1);
+  if (axis < 0) axis += rank;
+  int h = hdim(rank, axis);
+  std::vector<Var> v = Builder::vars(rank);
+  std::vector<Expr> ve = Builder::exprs(v);
+  // The row (all dims but the axis) as the vars of the statistics.
+  std::vector<Var> rowVars;
+  for (int d = 0; d < static_cast<int>(rank); ++d)
+    if (d != h) rowVars.push_back(v[d]);
+  std::vector<Expr> row = Builder::exprs(rowVars);
+  RDom r(0, b.in(0).dim(h).extent(), "r");
+  auto along = [&](Expr i) {
+    std::vector<Expr> idx = ve;
+    idx[h] = i;
+    return idx;
+  };
+  Halide::Type t = halideType(xt.dtype);
+  Func mx("row_max"), sum("row_sum"), out(op.kind == "Softmax" ? "softmax" : "axiswise");
+  if (op.kind == "Hardmax") {
+    // The first position of the maximum.
+    Func arg("row_arg");
+    arg(row) = Halide::Tuple(0, lowest(t));
+    Expr x = b.in(0)(along(r.x));
+    Expr better = x > arg(row)[1] || r.x == 0;
+    arg(row) = Halide::Tuple(Halide::select(better, r.x, arg(row)[0]), Halide::select(better, x, arg(row)[1]));
+    out(ve) = Halide::select(v[h] == arg(row)[0], make_const(t, 1), make_zero(t));
+    if (b.manual()) arg.compute_root();
+    b.output(out);
+    b.schedule = b.manual() ? "row statistics at root" : "";
+    return b.finish();
+  }
+  mx(row) = lowest(t);
+  mx(row) = Halide::max(mx(row), b.in(0)(along(r.x)));
+  sum(row) = make_zero(t);
+  sum(row) += Halide::exp(b.in(0)(along(r.x)) - mx(row));
+  Expr x = b.in(0)(ve);
+  if (op.kind == "Softmax") out(ve) = Halide::exp(x - mx(row)) / sum(row);
+  else out(ve) = x - mx(row) - Halide::log(sum(row));
+  if (b.manual()) {
+    // The statistics of every row first (one pass each), then the output.
+    mx.compute_root();
+    sum.compute_root();
+    b.schedule = scheduleElementwise(b, out, v, xt) + "; row statistics at root";
   }
   b.output(out);
   return b.finish();
+}
+
+}  // namespace
+
+void addReduceKernels(KernelTable &t) {
+  for (const char *k : {"ReduceSum", "ReduceMean", "ReduceMax", "ReduceMin", "ReduceProd", "ReduceL1", "ReduceL2",
+                        "ReduceSumSquare", "ReduceLogSum", "ReduceLogSumExp"})
+    t[k] = {reduceKernel};
+  t["ArgMax"] = {argReduceKernel};
+  t["ArgMin"] = {argReduceKernel};
+  t["CumSum"] = {cumSumKernel};
+  for (const char *k : {"Softmax", "LogSoftmax", "Hardmax"}) t[k] = {softmaxKernel};
 }
 
 }  // namespace etac::codegen::kernels

@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "etac/ir/Error.h"
 #include "etac/ir/Graph.h"
 
 namespace etac::codegen {
@@ -102,6 +103,21 @@ struct Kernel {
   bool tuned = false;          // a schedule database entry set its knobs
   std::string autoscheduler;   // the autoscheduler that scheduled it, if any
 };
+
+// Thrown by a kernel writer for an op instance it cannot write (an element
+// type, an attribute, an operand computed at run time that must be a
+// constant): the message says why, and lowering reports it with the op.
+struct KernelUnsupported : Error {
+  using Error::Error;
+};
+
+// Why `op` has no kernel, in a few words ("element type f16 is not
+// supported", "no kernel for this op kind"), or "" if makeKernel gives one.
+// Views and Constant have none and need none.
+std::string whyNoKernel(const Op &op, const KernelOptions &opts);
+
+// The op kinds makeKernel has a kernel writer for (etac ops, tests).
+std::vector<std::string> kernelKinds();
 
 // The Halide kernel for `op`, or nullopt if the op has no kernel because the
 // generated code handles it without one (Reshape and other views, Constant)
