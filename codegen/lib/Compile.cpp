@@ -2,6 +2,9 @@
 // emit the library into a temporary folder and move it into place, so a
 // failed compile never leaves a half-written OUT.
 #include <stdlib.h>
+#if defined(__x86_64__) || defined(__i386__)
+#include <cpuid.h>
+#endif
 
 #include <cstdlib>
 #include <filesystem>
@@ -159,8 +162,27 @@ void moveIntoPlace(const fs::path &tmp, const fs::path &out) {
 
 }  // namespace
 
+namespace {
+
+// Halide 14 reports Sapphire Rapids for any CPU with AVX512-BF16, and LLVM's
+// sapphirerapids CPU has AVX512-FP16, which such a CPU may lack (then a
+// kernel moving 16-bit or byte lanes dies of SIGILL on vmovsh). The feature
+// stays only where CPUID says AVX512-FP16 is there.
+Halide::Target hostTarget() {
+  Halide::Target t = Halide::get_host_target();
+#if defined(__x86_64__) || defined(__i386__)
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  bool fp16 = __get_cpuid_count(7, 0, &a, &b, &c, &d) && (d & (1u << 23));
+  if (!fp16 && t.has_feature(Halide::Target::AVX512_SapphireRapids))
+    t = t.without_feature(Halide::Target::AVX512_SapphireRapids);
+#endif
+  return t;
+}
+
+}  // namespace
+
 Halide::Target parseTargetSpec(const std::string &s) {
-  if (s == "host") return Halide::get_host_target();
+  if (s == "host") return hostTarget();
   check(Halide::Target::validate_target_string(s), "--target '", s,
         "' is not a target (host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux, or any Halide "
         "target string)");
