@@ -148,7 +148,7 @@ class RunWriter {
     std::string name = cppString(v->name);
     os_ << "  {  // input " << v->name << ": " << v->type.str() << "\n"
         << "    const Tensor &t = in.t[" << i << "];\n"
-        << "    if (!t.data) return Status::error(std::string(\"input '\") + " << name << " + \"' has no data\");\n"
+        << "    if (!t.data && !empty_shape(t)) return Status::error(std::string(\"input '\") + " << name << " + \"' has no data\");\n"
         << "    if (t.dtype != DType::" << dtypeEnum(v->type.dtype)
         << ") return Status::error(std::string(\"input '\") + " << name << " + \"' has dtype \" + dtype_name(t.dtype) + \", expected "
         << dtypeName(v->type.dtype) << "\");\n"
@@ -558,6 +558,13 @@ std::string source(const EmitInput &in) {
   for (int i = 0; i < rank; ++i) t.shape[i] = shape[i];
   t.bytes = bytes;
   return t;
+}
+
+// A tensor of zero elements may come without data.
+[[maybe_unused]] bool empty_shape(const Tensor &t) {
+  for (int i = 0; i < t.rank && i < 8; ++i)
+    if (t.shape[i] == 0) return true;
+  return false;
 }
 
 [[maybe_unused]] Status bytes_error(const char *what, const char *name, size_t got, size_t need) {

@@ -54,17 +54,27 @@ bool hasUnknownDims(const Graph &g) {
   return unknown;
 }
 
-// Integer inputs read as a non-data operand (index >= 1): shapes, axes,
-// bounds, repeats; in an export these are constants.
-std::set<const Value *> shapeLikeInputs(const Graph &g) {
+// Inputs that decide a shape or are read as a compile-time parameter
+// (shapes, axes, pads, repeats, Range's bounds, OneHot's depth): in an
+// export these are constants. `all`: every integer input (those that reach
+// a shape through arithmetic, as a window op's size does).
+std::set<const Value *> shapeLikeInputs(const Graph &g, bool all) {
+  static const std::map<std::string, std::set<size_t>> slots = {
+      {"Reshape", {1}}, {"Expand", {1}}, {"Tile", {1}}, {"Pad", {1, 3}}, {"Slice", {1, 2, 3, 4}},
+      {"Squeeze", {1}}, {"Unsqueeze", {1}}, {"TopK", {1}}, {"OneHot", {1}}, {"Split", {1}},
+      {"CumSum", {1}}, {"Range", {0, 1, 2}}, {"ConstantOfShape", {0}}, {"ReduceSum", {1}},
+      {"ReduceMean", {1}}, {"ReduceMax", {1}}, {"ReduceMin", {1}}, {"ReduceProd", {1}}, {"ReduceL1", {1}},
+      {"ReduceL2", {1}}, {"ReduceSumSquare", {1}}, {"ReduceLogSum", {1}}, {"ReduceLogSumExp", {1}},
+      {"Resize", {1, 2, 3}}, {"Trilu", {1}}};
   std::set<const Value *> r;
-  for (const auto &op : g.ops())
-    for (size_t i = 0; i < op->inputs.size(); ++i) {
-      const Value *v = op->inputs[i];
-      bool first = i == 0 && (op->kind == "Range" || op->kind == "ConstantOfShape");
-      if (v && (i >= 1 || first) && g.isGraphInput(v) && !isFloat(v->type.dtype) && v->type.dtype != DType::Bool)
-        r.insert(v);
-    }
+  for (const Value *v : g.inputs)
+    if (all && !isFloat(v->type.dtype) && v->type.dtype != DType::Bool) r.insert(v);
+  for (const auto &op : g.ops()) {
+    auto it = slots.find(op->kind);
+    if (it == slots.end()) continue;
+    for (size_t i : it->second)
+      if (op->input(i) && g.isGraphInput(op->input(i))) r.insert(op->input(i));
+  }
   return r;
 }
 
@@ -109,22 +119,26 @@ void prepareCase(CompileCase &c, const Graph &imported, const std::vector<const 
     for (size_t i = 0; i < g.inputs.size(); ++i) g.inputs[i]->type = feeds[i]->type();
     inferGraphTypes(g);
     std::vector<const Tensor *> kept(feeds.begin(), feeds.end());
-    if (hasUnknownDims(g)) {
-      std::set<const Value *> fold = shapeLikeInputs(g);
+    // Parameters first, then every integer input, while the graph has
+    // unknown dims or does not lower.
+    for (int stage = 0; stage < 2 && (hasUnknownDims(g) || !precheck(g).empty()); ++stage) {
+      std::set<const Value *> fold = shapeLikeInputs(g, stage == 1);
+      if (fold.empty()) continue;
       std::vector<Value *> inputs;
-      kept.clear();
+      std::vector<const Tensor *> still;
       for (size_t i = 0; i < g.inputs.size(); ++i) {
         Value *in = g.inputs[i];
         if (!fold.count(in)) {
           inputs.push_back(in);
-          kept.push_back(feeds[i]);
+          still.push_back(kept[i]);
           continue;
         }
-        Op *k = g.addOp("Constant", {}, {{"value", *feeds[i]}}, {{in->name + ".const", in->type}}, firstOp(g));
+        Op *k = g.addOp("Constant", {}, {{"value", *kept[i]}}, {{in->name + ".const", in->type}}, firstOp(g));
         g.replaceAllUsesWith(in, k->output());
       }
-      c.specialized = !fold.empty();
+      c.specialized = true;
       g.inputs = inputs;
+      kept = still;
       inferGraphTypes(g);
     }
     for (const Tensor *t : kept) c.feeds.push_back(*t);
@@ -195,7 +209,8 @@ std::string prefix(size_t i) { return "c" + std::to_string(i) + "_"; }
 
 // One library for all of `cases`: "" if it was compiled, built and run (the
 // cases' outputs are then compared one by one), else what failed.
-std::string runBatch(const std::vector<CompileCase *> &cases, const fs::path &dir, double rtol, double atol) {
+std::string runBatch(const std::vector<CompileCase *> &cases, const fs::path &dir, double rtol, double atol,
+                     std::string &timing) {
   fs::remove_all(dir);
   fs::create_directories(dir / "in");
   Graph merged;
@@ -212,7 +227,9 @@ std::string runBatch(const std::vector<CompileCase *> &cases, const fs::path &di
       writeTensor(path, cases[i]->feeds[j]);
       runArgs += " --input " + name + "=" + path;
     }
-    for (const auto &op : g.ops()) cloneOp(merged, *op, map);
+    // Every value prefixed, so that a failure message names its case.
+    for (const auto &op : g.ops())
+      for (Value *r : cloneOp(merged, *op, map)->outputs) merged.rename(r, prefix(i) + r->name);
     for (size_t j = 0; j < g.outputs.size(); ++j) {
       Value *v = map.at(g.outputs[j]);
       std::string name = prefix(i) + "out" + std::to_string(j);
@@ -228,25 +245,36 @@ std::string runBatch(const std::vector<CompileCase *> &cases, const fs::path &di
   o.progress = false;
   o.force = true;
   fs::path lib = dir / "lib";
+  auto t0 = std::chrono::steady_clock::now();
+  auto lap = [&t0] {
+    auto t1 = std::chrono::steady_clock::now();
+    int s = int(std::chrono::duration<double>(t1 - t0).count());
+    t0 = t1;
+    return std::to_string(s) + " s";
+  };
   try {
     codegen::compileModel(merged, lib.string(), o);
   } catch (const std::exception &e) {
     return std::string("etac compile: ") + e.what();
   }
+  timing = "etac compile " + lap();
   fs::path build = dir / "build";
   if (std::string e = runLogged("cmake -S " + lib.string() + " -B " + build.string() +
-                                    " -G Ninja -DCMAKE_BUILD_TYPE= -DCMAKE_CXX_FLAGS=-O1",
+                                    " -G Ninja -DCMAKE_BUILD_TYPE= -DCMAKE_CXX_FLAGS=-O0",
                                 (dir / "configure.log").string());
       !e.empty())
     return "cmake configure: " + e;
+  timing += ", configure " + lap();
   if (std::string e = runLogged("cmake --build " + build.string() + " -j 2", (dir / "build.log").string()); !e.empty())
     return "build: " + e;
+  timing += ", build " + lap();
   fs::path outDir = dir / "out";
   if (std::string e = runLogged((build / "conformance_run").string() + runArgs + " --threads 1 --output-dir " +
                                     outDir.string(),
                                 (dir / "run.log").string());
       !e.empty())
     return "run: " + e;
+  timing += ", run " + lap();
   for (size_t i = 0; i < cases.size(); ++i)
     for (size_t j = 0; j < outs[i].size(); ++j) {
       if (!cases[i]->expected.at(j)) continue;  // no stored output
@@ -281,11 +309,12 @@ void runSplitting(std::vector<CompileCase *> cases, const fs::path &dir, double 
                   int depth) {
   while (!cases.empty()) {
     auto t0 = std::chrono::steady_clock::now();
-    std::string e = runBatch(cases, dir, rtol, atol);
+    std::string timing;
+    std::string e = runBatch(cases, dir, rtol, atol, timing);
     double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (progress)
       std::cerr << "conformance: " << std::string(2 * depth, ' ') << "batch of " << cases.size() << " cases: "
-                << (e.empty() ? "ran" : "failed (" + e.substr(0, 300) + ")") << " in " << int(secs) << " s\n";
+                << (e.empty() ? "ran" : "failed (" + e.substr(0, 300) + ")") << " in " << int(secs) << " s (" << timing << ")\n";
     if (e.empty()) return;
     if (cases.size() == 1) {
       cases[0]->error = e;

@@ -18,6 +18,10 @@ Halide::Type halideType(DType t) {
     case DType::F64: return Halide::Float(64);
     case DType::I64: return Halide::Int(64);
     case DType::I32: return Halide::Int(32);
+    case DType::I16: return Halide::Int(16);
+    case DType::U16: return Halide::UInt(16);
+    case DType::U32: return Halide::UInt(32);
+    case DType::U64: return Halide::UInt(64);
     case DType::I8: return Halide::Int(8);
     case DType::U8: return Halide::UInt(8);
     case DType::Bool: return Halide::UInt(8);  // IR bools are one byte

@@ -29,6 +29,10 @@ std::optional<std::vector<int64_t>> reducedAxes(const Builder &b, bool &noop) {
   int64_t rank = static_cast<int64_t>(b.inType(0).rank());
   std::vector<int64_t> axes;
   noop = false;
+  if (op.kind.rfind("Global", 0) == 0) {  // GlobalAveragePool / GlobalMaxPool: the spatial dims
+    for (int64_t a = 2; a < rank; ++a) axes.push_back(a);
+    return axes;
+  }
   if (op.kind == "ReduceSum" || (op.inputs.size() > 1 && op.inputs[1])) {
     if (b.has(1)) {
       const Tensor *c = constantOperand(op, 1);
@@ -88,7 +92,9 @@ std::optional<Kernel> reduceKernel(Builder &b) {
   bool keep = op.getInt("keepdims", 1) != 0;
   std::vector<Var> v = Builder::vars(o.rank());
   std::vector<Expr> ve = Builder::exprs(v);
-  const std::string &kind = op.kind;
+  const std::string kind = op.kind == "GlobalAveragePool" ? "ReduceMean"
+                           : op.kind == "GlobalMaxPool"   ? "ReduceMax"
+                                                          : op.kind;
   if (noop || axes.empty()) {  // nothing reduced: the elementwise part alone
     Expr x = b.in(0)(ve);
     Func out("reduced");
@@ -287,12 +293,36 @@ std::optional<Kernel> softmaxKernel(Builder &b) {
   return b.finish();
 }
 
+// Inference-mode BatchNormalization: per channel (axis 1),
+// (x - mean) / sqrt(var + epsilon) * scale + B.
+std::optional<Kernel> batchNormKernel(Builder &b) {
+  const Op &op = b.op;
+  if (op.outputs.size() != 1 || op.getInt("training_mode", 0) != 0)
+    throw KernelUnsupported("training mode (running statistics as results) is not supported");
+  const TensorType &xt = b.inType(0);
+  size_t r = xt.rank();
+  std::vector<Var> v = Builder::vars(r);
+  Expr c = r >= 2 ? Expr(v[hdim(r, 1)]) : Expr(0);
+  Halide::Type t = halideType(xt.dtype);
+  Expr x = b.in(0)(Builder::exprs(v));
+  Expr eps = make_const(t, op.getFloat("epsilon", 1e-5));
+  Expr y = (x - b.in(3)(c)) / Halide::sqrt(b.in(4)(c) + eps) * b.in(1)(c) + b.in(2)(c);
+  Func out("batch_norm");
+  out(Builder::exprs(v)) = y;
+  b.schedule = scheduleElementwise(b, out, v, xt);
+  b.output(out);
+  return b.finish();
+}
+
 }  // namespace
 
 void addReduceKernels(KernelTable &t) {
   for (const char *k : {"ReduceSum", "ReduceMean", "ReduceMax", "ReduceMin", "ReduceProd", "ReduceL1", "ReduceL2",
                         "ReduceSumSquare", "ReduceLogSum", "ReduceLogSumExp"})
     t[k] = {reduceKernel};
+  t["GlobalAveragePool"] = {reduceKernel};
+  t["GlobalMaxPool"] = {reduceKernel};
+  t["BatchNormalization"] = {batchNormKernel};
   t["ArgMax"] = {argReduceKernel};
   t["ArgMin"] = {argReduceKernel};
   t["CumSum"] = {cumSumKernel};
