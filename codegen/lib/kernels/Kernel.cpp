@@ -32,9 +32,14 @@ std::optional<Kernel> always(Builder &b) {
   return F(b);
 }
 
+// The fast kernel for the last axis with one f32 result; the general one
+// (Reduce.cpp, registered first under the same kind) otherwise.
+std::optional<Kernel> (*generalLayerNorm)(Builder &) = nullptr;
 std::optional<Kernel> layerNorm(Builder &b) {
-  if (b.op.outputs.size() != 1) throw KernelUnsupported("the mean and inverse-std results are not supported");
-  return layerNormKernel(b);
+  int64_t axis = b.op.getInt("axis", -1), r = static_cast<int64_t>(b.inType(0).rank());
+  bool last = axis == -1 || axis == r - 1;
+  if (b.op.outputs.size() == 1 && last && b.inType(0).dtype == DType::F32) return layerNormKernel(b);
+  return generalLayerNorm(b);
 }
 
 const KernelTable &table() {
@@ -48,7 +53,8 @@ const KernelTable &table() {
     t["SwiGLU"] = {always<swiGluKernel>, true};
     t["Attention"] = {always<attentionKernel>, true};
     t["RMSNorm"] = {always<rmsNormKernel>, true};
-    t["LayerNormalization"] = {layerNorm, true};
+    generalLayerNorm = t.at("LayerNormalization").write;
+    t["LayerNormalization"] = {layerNorm};
     t["Conv"] = {always<convKernel>, true};
     t["Transpose"] = {always<transposeKernel>};
     t["Concat"] = {always<concatKernel>};

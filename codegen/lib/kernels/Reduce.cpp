@@ -314,6 +314,65 @@ std::optional<Kernel> batchNormKernel(Builder &b) {
   return b.finish();
 }
 
+// LayerNormalization over the dims from `axis` on, with the optional mean
+// and inverse-std results (Norm.cpp has the fast kernel for the common
+// case: the last axis, one result, f32).
+std::optional<Kernel> layerNormAnyAxisKernel(Builder &b) {
+  const Op &op = b.op;
+  const TensorType &xt = b.inType(0);
+  int64_t r = static_cast<int64_t>(xt.rank());
+  int64_t axis = op.getInt("axis", -1);
+  if (axis < 0) axis += r;
+  int inner = static_cast<int>(r - axis);  // normalised halide dims 0..inner-1
+  std::vector<Var> v = Builder::vars(r);
+  std::vector<Expr> ve = Builder::exprs(v);
+  std::vector<Expr> row(ve.begin() + inner, ve.end());
+  Halide::Region ranges;
+  Expr count = 1;
+  for (int h = 0; h < inner; ++h) {
+    ranges.emplace_back(0, b.in(0).dim(h).extent());
+    count = count * b.in(0).dim(h).extent();
+  }
+  RDom rd(ranges, "r");
+  std::vector<Expr> at;
+  for (int h = 0; h < inner; ++h) at.push_back(rd[h]);
+  at.insert(at.end(), row.begin(), row.end());
+  Halide::Type t = halideType(xt.dtype);
+  Expr n = Halide::cast(t, count);
+  Func sum("ln_sum"), mean("ln_mean"), sq("ln_sq"), inv("ln_invstd");
+  sum(row) = make_zero(t);
+  sum(row) += b.in(0)(at);
+  mean(row) = sum(row) / n;
+  sq(row) = make_zero(t);
+  Expr d = b.in(0)(at) - mean(row);
+  sq(row) += d * d;
+  inv(row) = make_const(t, 1) / Halide::sqrt(sq(row) / n + make_const(t, op.getFloat("epsilon", 1e-5)));
+  auto bcast = [&](size_t i) {
+    const TensorType &st = b.inType(i);
+    std::vector<Expr> idx;
+    for (size_t h = 0; h < st.rank(); ++h)
+      idx.push_back(staticExtent(st, hdim(st.rank(), h)) == 1 && staticExtent(xt, hdim(r, h)) != 1 ? Expr(0)
+                                                                                                  : Expr(v[h]));
+    return b.in(i)(idx);
+  };
+  Expr y = (b.in(0)(ve) - mean(row)) * inv(row) * bcast(1);
+  if (b.has(2)) y = y + bcast(2);
+  Func out("layer_norm");
+  out(ve) = y;
+  if (b.manual()) {
+    mean.compute_root();
+    inv.compute_root();
+  }
+  b.schedule = scheduleElementwise(b, out, v, xt) + "; row statistics at root";
+  b.output(out);
+  for (size_t k = 1; k < op.outputs.size(); ++k) {
+    Func s(k == 1 ? "mean" : "invstd");
+    s(ve) = k == 1 ? mean(row) : inv(row);
+    b.output(s);
+  }
+  return b.finish();
+}
+
 }  // namespace
 
 void addReduceKernels(KernelTable &t) {
@@ -323,6 +382,7 @@ void addReduceKernels(KernelTable &t) {
   t["GlobalAveragePool"] = {reduceKernel};
   t["GlobalMaxPool"] = {reduceKernel};
   t["BatchNormalization"] = {batchNormKernel};
+  t["LayerNormalization"] = {layerNormAnyAxisKernel};
   t["ArgMax"] = {argReduceKernel};
   t["ArgMin"] = {argReduceKernel};
   t["CumSum"] = {cumSumKernel};
