@@ -2,6 +2,9 @@
 // emit the library into a temporary folder and move it into place, so a
 // failed compile never leaves a half-written OUT.
 #include <stdlib.h>
+#if defined(__x86_64__) || defined(__i386__)
+#include <cpuid.h>
+#endif
 
 #include <cstdlib>
 #include <filesystem>
@@ -119,14 +122,15 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       k.kernel.pipeline.compile_to_object((dir / "kernels" / (k.fn + ".o")).string(), inputArguments(k.kernel), k.fn,
                                           kt);
     };
+    const Op *op = nullptr;  // the first op the kernel is for, for messages
+    for (const Step &s : p.steps)
+      if (!op && s.kind == StepKind::Kernel && s.kernel == static_cast<int>(i)) op = s.op;
     try {
       compile();
     } catch (const Halide::Error &e) {
-      if (k.kernel.autoscheduler.empty()) fail("Halide failed to compile kernel ", k.kernel.key, ": ", e.what());
+      if (k.kernel.autoscheduler.empty())
+        fail("Halide failed to compile the kernel of ", op->describe(), " (", k.kernel.key, "): ", e.what());
       // An autoscheduled pipeline Halide rejects: the default schedule.
-      const Op *op = nullptr;
-      for (const Step &s : p.steps)
-        if (s.kind == StepKind::Kernel && s.kernel == static_cast<int>(i)) op = s.op;
       std::string msg = e.what();
       if (size_t nl = msg.find('\n'); nl != std::string::npos) msg = msg.substr(0, nl);
       std::cerr << "etac: warning: the " << k.kernel.autoscheduler << " schedule of kernel " << k.kernel.key
@@ -136,7 +140,7 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       try {
         compile();
       } catch (const Halide::Error &e2) {
-        fail("Halide failed to compile kernel ", k.kernel.key, ": ", e2.what());
+        fail("Halide failed to compile the kernel of ", op->describe(), " (", k.kernel.key, "): ", e2.what());
       }
     }
   }
@@ -158,8 +162,27 @@ void moveIntoPlace(const fs::path &tmp, const fs::path &out) {
 
 }  // namespace
 
+namespace {
+
+// Halide 14 reports Sapphire Rapids for any CPU with AVX512-BF16, and LLVM's
+// sapphirerapids CPU has AVX512-FP16, which such a CPU may lack (then a
+// kernel moving 16-bit or byte lanes dies of SIGILL on vmovsh). The feature
+// stays only where CPUID says AVX512-FP16 is there.
+Halide::Target hostTarget() {
+  Halide::Target t = Halide::get_host_target();
+#if defined(__x86_64__) || defined(__i386__)
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  bool fp16 = __get_cpuid_count(7, 0, &a, &b, &c, &d) && (d & (1u << 23));
+  if (!fp16 && t.has_feature(Halide::Target::AVX512_SapphireRapids))
+    t = t.without_feature(Halide::Target::AVX512_SapphireRapids);
+#endif
+  return t;
+}
+
+}  // namespace
+
 Halide::Target parseTargetSpec(const std::string &s) {
-  if (s == "host") return Halide::get_host_target();
+  if (s == "host") return hostTarget();
   check(Halide::Target::validate_target_string(s), "--target '", s,
         "' is not a target (host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux, or any Halide "
         "target string)");
@@ -282,7 +305,10 @@ CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::str
   KernelOptions kopts = kernelOptions(opts, parseTarget(opts.target), db);
   KernelProvider real = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
   auto provider = [&](const Op &op, const KernelOptions &ko) -> std::optional<Kernel> {
-    if (auto k = real(op, ko)) return k;
+    try {
+      if (auto k = real(op, ko)) return k;
+    } catch (const KernelUnsupported &) {
+    }
     if (hasFallback(op)) return std::nullopt;
     if (missing) ++(*missing)[op.kind];
     Kernel k;  // a stand-in, never compiled
