@@ -96,9 +96,9 @@ add_test(NAME onnx_conformance_compile
          COMMAND onnx_conformance --expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/expected_failures.txt
                  --compile --work ${CMAKE_BINARY_DIR}/conformance-compile
                  --compile-expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/compile_expected_failures.txt
-                 --min-in-scope 600 --min-percent 86)
-# The goal is 95 % (issue 12); 86 is what passes now (MaxPool, AveragePool,
-# f16, Scatter*, TopK, Einsum and a few more are missing: see
+                 --min-in-scope 600 --min-percent 88)
+# The goal is 95 % (issue 12); 88 is what passes now (MaxPool, AveragePool,
+# f16, Scatter*, TopK and a few more are missing: see
 # conformance/compile_expected_failures.txt). Raise it as they land.
 set_tests_properties(onnx_conformance_compile PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 
