@@ -34,11 +34,6 @@ In constant(Tensor t) { return {t.type(), t, true}; }
 In absent() { return {TensorType::unranked(DType::F32), Tensor(), false, true}; }
 
 Tensor ints(Ints shape, const Ints &v) { return tensor<int64_t>(DType::I64, std::move(shape), v); }
-Tensor iota(int64_t n) {
-  Ints v(n);
-  for (int64_t i = 0; i < n; ++i) v[i] = i;
-  return i64s(v);
-}
 
 // A Halide view of a dense row-major tensor (dim 0 = innermost axis).
 Halide::Buffer<> view(Tensor &t) {
