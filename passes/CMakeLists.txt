@@ -11,6 +11,7 @@ add_library(etac_passes STATIC
   lib/Fuse.cpp
   lib/FuseAttention.cpp
   lib/FormBlocks.cpp
+  lib/Remarks.cpp
   lib/CostModel.cpp
   lib/TokenLayout.cpp
   lib/IlsaSpec.cpp

@@ -1,123 +1,439 @@
 // form-blocks: outlines the model's building blocks into Block ops
-// (ir/lib/ops/Structure.cpp), recognised by the structure of their fused ops
-// (after fuse-attention), never by names:
-//   llm.layer      h1 = h + Linear(Attention(Linear(n)x3)), n = RMSNorm(h);
-//                  out = h1 + SwiGLU(RMSNorm(h1))                (LLaMA, pre-norm)
-//   vit.block      the same with LayerNorm and a GELU MLP      (pre-LN ViT block)
-//   tfm            Div(ReduceSum(Mul(B(...B(x + E)), w)), s): the time embedding
-//                  add, the temporal pre-LN blocks (tfm.block) and the
-//                  normalised time-weighted sum (paper eq. 1-2)
-//   decoder.layer  x2 = LN(x1 + Linear(Attention(q, Linear(mem)x2))),
-//                  out = LN(x2 + Linear(GELU(Linear(x2)))), with the self-attention
-//                  sublayer x1 = LN(x0 + Linear(Attention(Linear(x0)x3))) when it is
-//                  not constant (the first decoder layer's reads only the learned
-//                  queries and is folded), and q = Linear(x1) or a folded constant.
+// (ir/lib/ops/Structure.cpp). Blocks are recognised by structure, from each
+// fused Attention outward, never by names or by one spelling:
+//
+//   sublayer   the residual stream value `in`, an Attention whose q is
+//              computed from `in`, its output projection (any chain of ops
+//              that read it and otherwise only constants: Linear, bias,
+//              reshapes), the residual Add(in, .) in either operand order,
+//              and for a post-norm sublayer (q read `in` itself, not a norm of
+//              it) the norm of that Add. Self-attention when k is computed
+//              from `in`, else cross-attention (k, v from a memory).
+//   MLP        the next residual Add(s, f(s)) of the sublayer's output s with
+//              f free of attention and with a projection (Linear, MatMul,
+//              SwiGLU), plus the norm after it if post-norm.
+//   llm.layer      a self-attention sublayer that is causal or has RoPE, + MLP
+//   prenorm.block  a non-causal self-attention sublayer without RoPE, + MLP
+//                  (pre- or post-norm); in the TFM tfm.block, else vit.block
+//   decoder.layer  [a self-attention sublayer +] a cross-attention sublayer +
+//                  MLP (a first layer whose self-attention reads only the
+//                  learned queries is folded to a constant stream)
+//   tfm            [x + E, the time embedding] a chain of prenorm.blocks, and
+//                  the time-weighted sum after it: ops that read the chain's
+//                  end and constants (Mul, MatMul, Einsum, ReduceSum, Div,
+//                  reshapes), ending in the last arithmetic op, that reduce
+//                  its element count (the frame axis)
+//
+// A block is the slice of ops between its entry values (the stream input, a
+// memory) and its output (opsBetween), without the index computations that
+// depend only on shapes (Positions, Range, cos/sin tables gathered by
+// positions: they stay outside, as operands shared by the layers), and
+// without ops whose values are also read outside the block. A block whose
+// attention, residual Adds or MLP would be among those is not formed, and
+// the reason is recorded as a remark (etac/passes/Remarks.h), as it is for
+// every attention that no block takes.
 // Blocks of one kind are numbered from 1 in graph order. Preserves the
 // graph's values and names; the ops move into block bodies.
+#include <functional>
 #include <map>
+#include <optional>
+#include <set>
 
-#include "Pattern.h"
+#include "etac/ir/Error.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
+#include "etac/passes/Remarks.h"
 
 namespace etac {
 
 namespace {
 
-using namespace pattern;
+const char *kPass = "form-blocks";
 
-// Linear(x, W) or Linear(x, W, b).
-P linear(const P &x) { return oneOf({op("Linear", {x, any()}), op("Linear", {x, any(), any()})}); }
-
-// Attention over projections of q-side and kv-side values, with or without
-// mask and RoPE operands (trailing absent operands are not stored).
-P attention(const P &q, const P &kv) {
-  P k = linear(kv), v = linear(kv);
-  return oneOf({op("Attention", {q, k, v}), op("Attention", {q, k, v, any()}),
-                op("Attention", {q, k, v, optional(any()), any(), any()})});
-}
-
-P layerNorm(const P &x, std::string name = "") {
-  return oneOf({op("LayerNormalization", {x, any(), any()}, name), op("LayerNormalization", {x, any()}, name)});
-}
-
-P llmLayer() {
-  P h = any("h");
-  P n = op("RMSNorm", {h, any()}, "n1");
-  P h1 = op("Add", {h, linear(attention(linear(n), n))}, "h1");
-  return op("Add", {h1, op("SwiGLU", {op("RMSNorm", {h1, any()}), any(), any(), any()})});
-}
-
-P preLnBlock() {
-  P x = any("x");
-  P n = layerNorm(x, "n1");
-  P h1 = op("Add", {x, linear(attention(linear(n), n))}, "h1");
-  return op("Add", {h1, linear(op("GELU", {linear(layerNorm(h1))}))});
-}
-
-P decoderLayer() {
-  P x0 = any("x0");
-  P selfAttn = layerNorm(op("Add", {x0, linear(attention(linear(x0), x0))}), "x1");
-  P x1 = oneOf({selfAttn, any("x1")});
-  P q = oneOf({linear(x1), constant("")});
-  P x2 = layerNorm(op("Add", {x1, linear(attention(q, any("mem")))}), "x2");
-  return layerNorm(op("Add", {x2, linear(op("GELU", {linear(x2)}))}));
-}
-
+bool isAttention(const Op *o) { return o && (o->kind == "Attention" || o->kind == "ILSAAttention"); }
+bool isNorm(const Op *o) { return o && (o->kind == "RMSNorm" || o->kind == "LayerNormalization"); }
+bool isConstant(const Value *v) { return v && v->producer && v->producer->kind == "Constant"; }
 bool isBlock(const Op *o, const std::string &kind) {
   return o && o->kind == "Block" && o->getString("block", "") == kind;
 }
 
-// Outlines the first match of `pattern` (from the end of the graph); false if
-// none.
-bool outlineFirst(Graph &g, const P &pattern, const std::string &kind) {
-  Uses uses(g);
-  for (auto it = g.ops().rbegin(); it != g.ops().rend(); ++it) {
-    std::optional<Match> m = match(pattern, it->get(), g, uses);
-    if (!m) continue;
-    std::vector<Op *> ops;
+// What the graph's structure says, for one state of the top level.
+class Structure {
+ public:
+  explicit Structure(Graph &g) : g_(g) {
     for (const auto &o : g.ops())
-      if (m->tree.count(o.get())) ops.push_back(o.get());
-    outlineBlock(g, ops, kind, 0);
+      for (Value *in : o->inputs)
+        if (in) users_[in].push_back(o.get());
+  }
+  Graph &graph() { return g_; }
+
+  const std::vector<Op *> &users(const Value *v) const {
+    static const std::vector<Op *> none;
+    auto it = users_.find(v);
+    return it == users_.end() ? none : it->second;
+  }
+  // Number of readers, a graph output counting as one.
+  size_t uses(const Value *v) const { return users(v).size() + (g_.isGraphOutput(v) ? 1 : 0); }
+
+  // Whether v is computed from x.
+  bool dependsOn(const Value *v, const Value *x) const {
+    std::set<const Value *> seen;
+    std::vector<const Value *> work{v};
+    while (!work.empty()) {
+      const Value *w = work.back();
+      work.pop_back();
+      if (!w || !seen.insert(w).second) continue;
+      if (w == x) return true;
+      if (w->producer)
+        for (const Value *in : w->producer->inputs) work.push_back(in);
+    }
+    return false;
+  }
+
+  // Whether v depends only on shapes and constants (Positions, Shape, ...).
+  bool shapeOnly(const Value *v) {
+    if (!v) return true;
+    auto it = shapeOnly_.find(v);
+    if (it != shapeOnly_.end()) return it->second;
+    const Op *p = v->producer;
+    bool r = false;
+    if (!p) r = false;
+    else if (p->kind == "Constant" || p->kind == "Shape" || p->kind == "Size" || p->kind == "Positions") r = true;
+    else {
+      r = true;
+      for (const Value *in : p->inputs) r = r && shapeOnly(in);
+    }
+    return shapeOnly_[v] = r;
+  }
+
+ private:
+  Graph &g_;
+  std::map<const Value *, std::vector<Op *>> users_;
+  std::map<const Value *, bool> shapeOnly_;
+};
+
+Value *otherOperand(const Op *add, const Value *v) { return add->input(0) == v ? add->input(1) : add->input(0); }
+
+// The residual Add after `v`: the chain of sole readers that read v and
+// otherwise only constants (a projection, its bias, reshapes), up to the
+// first Add of the chain's value with another non-constant value. Null, with
+// `why`, if the chain branches or ends otherwise.
+Op *residualAfter(const Structure &s, Value *v, std::string &why) {
+  for (int steps = 0; steps < 16; ++steps) {
+    if (s.uses(v) != 1) {
+      why = "'" + v->name + "' read by " + std::to_string(s.uses(v)) + " ops (or a graph output)";
+      return nullptr;
+    }
+    Op *u = s.users(v).front();
+    size_t others = 0;
+    for (Value *in : u->inputs) others += in && in != v && !isConstant(in);
+    // A constant of the full shape is a folded stream (a decoder layer after
+    // learned queries), not a bias.
+    Value *other = u->kind == "Add" && u->inputs.size() == 2 ? otherOperand(u, v) : nullptr;
+    if (other && (others == 1 || (isConstant(other) && other->type == u->output()->type))) return u;
+    if (others != 0 || u->outputs.size() != 1 || isAttention(u)) {
+      why = u->kind + " '" + u->output()->name + "' reading another value";
+      return nullptr;
+    }
+    v = u->output();
+  }
+  why = "no residual Add within 16 ops";
+  return nullptr;
+}
+
+// Whether `q` is computed from a norm of `in` (pre-norm); the norm if so.
+Op *preNormOf(const Structure &s, const Value *in, const Value *q) {
+  for (Op *u : s.users(in))
+    if (isNorm(u) && s.dependsOn(q, u->output())) return u;
+  return nullptr;
+}
+
+// A residual's value after its norm, for a post-norm sublayer.
+Op *postNormOf(const Structure &s, Op *residual) {
+  const std::vector<Op *> &us = s.users(residual->output());
+  return s.uses(residual->output()) == 1 && isNorm(us.front()) ? us.front() : nullptr;
+}
+
+struct Sublayer {
+  Op *attention = nullptr;
+  Value *in = nullptr;
+  Op *residual = nullptr, *norm = nullptr;  // norm: post-norm only
+  Value *out = nullptr;
+  bool pre = false, cross = false;
+  Value *memory = nullptr;  // cross: where k and v come from
+};
+
+// The value k (or v) is projected from: back through ops with one
+// non-constant operand, as long as each value has one reader.
+Value *memoryOf(const Structure &s, Value *k) {
+  static const std::set<std::string> projection = {"Linear", "MatMul", "Add", "Mul", "Div", "Reshape", "Transpose",
+                                                   "Split", "Slice", "Squeeze", "Unsqueeze", "Cast", "Gather"};
+  Value *v = k;
+  for (int steps = 0; steps < 16; ++steps) {
+    const Op *p = v->producer;
+    if (!p || !projection.count(p->kind)) return v;
+    Value *data = nullptr;
+    size_t n = 0;
+    for (Value *in : p->inputs)
+      if (in && !isConstant(in)) data = in, ++n;
+    if (n != 1) return v;
+    v = data;
+    if (s.uses(v) != 1) return v;
+  }
+  return v;
+}
+
+std::optional<Sublayer> sublayerOf(Structure &s, Op *a, std::string &why) {
+  Sublayer sl;
+  sl.attention = a;
+  sl.residual = residualAfter(s, a->output(0), why);
+  if (!sl.residual) {
+    why = "after the attention, " + why;
+    return std::nullopt;
+  }
+  // The residual's other operand is the stream; q must be computed from it
+  // (or both be constants: a decoder layer after folded learned queries).
+  Value *proj = sl.residual->input(0)->producer && s.dependsOn(sl.residual->input(0), a->output(0))
+                    ? sl.residual->input(0)
+                    : sl.residual->input(1);
+  sl.in = otherOperand(sl.residual, proj);
+  Value *q = a->input(0), *k = a->input(1);
+  if (!s.dependsOn(q, sl.in) && !(isConstant(sl.in) && s.shapeOnly(q))) {
+    why = "the residual Add '" + sl.residual->output()->name + "' adds '" + sl.in->name +
+          "', from which the attention's q is not computed";
+    return std::nullopt;
+  }
+  sl.cross = !s.dependsOn(k, sl.in) || isConstant(sl.in);
+  if (sl.cross) sl.memory = memoryOf(s, k);
+  sl.pre = preNormOf(s, sl.in, q) != nullptr;
+  sl.norm = sl.pre ? nullptr : postNormOf(s, sl.residual);
+  sl.out = sl.norm ? sl.norm->output() : sl.residual->output();
+  return sl;
+}
+
+struct Mlp {
+  Op *residual = nullptr, *norm = nullptr;
+  Value *out = nullptr;
+};
+
+// The MLP sublayer reading `in` (the attention sublayer's output).
+std::optional<Mlp> mlpAfter(Structure &s, Value *in, bool pre, std::string &why) {
+  std::string found;
+  for (Op *u : s.users(in)) {
+    if (u->kind != "Add" || u->inputs.size() != 2 || u->input(0) == u->input(1)) continue;
+    Value *f = otherOperand(u, in);
+    if (isConstant(f) || !s.dependsOn(f, in)) continue;
+    std::vector<Op *> ops = opsBetween(s.graph(), {in}, {f});
+    bool attention = false, projection = false;
+    for (Op *o : ops) {
+      attention = attention || isAttention(o) || o->kind == "Softmax";
+      projection = projection || o->kind == "Linear" || o->kind == "MatMul" || o->kind == "SwiGLU";
+    }
+    if (attention) {
+      found = "the next residual Add '" + u->output()->name + "' adds an attention";
+      continue;
+    }
+    if (!projection) {
+      found = "the next residual Add '" + u->output()->name + "' adds no projection";
+      continue;
+    }
+    Mlp m;
+    m.residual = u;
+    m.norm = pre ? nullptr : postNormOf(s, u);
+    m.out = m.norm ? m.norm->output() : u->output();
+    return m;
+  }
+  why = found.empty() ? "no residual Add(x, f(x)) reads the attention sublayer's output '" + in->name + "'" : found;
+  return std::nullopt;
+}
+
+bool hasRope(const Op *a) {
+  if (a->kind == "ILSAAttention") return true;
+  if (a->input(4)) return true;
+  const Op *q = a->input(0)->producer;
+  return q && q->kind == "RotaryEmbedding";
+}
+
+// A candidate block: its kind, boundary and the ops that must be inside.
+struct Candidate {
+  std::string kind;
+  std::vector<Value *> entries, exits;
+  std::vector<Op *> core;
+};
+
+// The candidate around attention `a`, or nullopt with `why`.
+std::optional<Candidate> candidateAt(Structure &s, Op *a, std::string &why) {
+  std::optional<Sublayer> sl = sublayerOf(s, a, why);
+  if (!sl) return std::nullopt;
+  Candidate c;
+  c.core = {a, sl->residual};
+  if (sl->norm) c.core.push_back(sl->norm);
+  c.entries = {sl->in};
+  if (sl->cross) {
+    c.kind = "decoder.layer";
+    c.entries.push_back(sl->memory);
+    // A self-attention sublayer before it, whose output is this one's stream.
+    const Op *n = sl->in->producer;
+    if (n && !isConstant(sl->in)) {
+      Op *r = isNorm(n) ? const_cast<Op *>(n)->input(0)->producer : const_cast<Op *>(n);
+      std::string ignored;
+      for (const auto &op : s.graph().ops()) {
+        Op *o = op.get();
+        if (!isAttention(o) || o == a) continue;
+        std::optional<Sublayer> self = sublayerOf(s, o, ignored);
+        if (self && !self->cross && self->out == sl->in && self->residual == r) {
+          c.entries[0] = self->in;
+          c.core.push_back(o), c.core.push_back(self->residual);
+          if (self->norm) c.core.push_back(self->norm);
+          break;
+        }
+      }
+    }
+  } else {
+    c.kind = a->getInt("causal", 0) == 1 || hasRope(a) ? "llm.layer" : "prenorm.block";
+  }
+  std::optional<Mlp> mlp = mlpAfter(s, sl->out, sl->pre, why);
+  if (!mlp) return std::nullopt;
+  c.core.push_back(mlp->residual);
+  if (mlp->norm) c.core.push_back(mlp->norm);
+  c.exits = {mlp->out};
+  return c;
+}
+
+// The ops of a candidate (see the file comment); nullopt with `why` if a core
+// op is shared with the outside.
+std::optional<std::vector<Op *>> blockOps(Structure &s, const Candidate &c, std::string &why) {
+  std::vector<Op *> slice = opsBetween(s.graph(), c.entries, c.exits);
+  std::set<Op *> in;
+  for (Op *o : slice)
+    if (o->outputs.size() != 1 || !s.shapeOnly(o->output())) in.insert(o);
+  std::set<const Value *> exits(c.exits.begin(), c.exits.end());
+  for (bool changed = true; changed;) {
+    changed = false;
+    for (auto it = in.begin(); it != in.end();) {
+      bool shared = false;
+      for (const Value *v : (*it)->outputs) {
+        if (exits.count(v)) continue;
+        shared = shared || s.graph().isGraphOutput(v);
+        for (Op *u : s.users(v)) shared = shared || !in.count(u);
+      }
+      if (shared) it = in.erase(it), changed = true;
+      else ++it;
+    }
+  }
+  for (Op *o : c.core)
+    if (!in.count(o)) {
+      why = o->kind + " '" + o->output()->name + "' is also read outside the " + c.kind;
+      return std::nullopt;
+    }
+  std::vector<Op *> ops;
+  for (Op *o : slice)
+    if (in.count(o)) ops.push_back(o);
+  return ops;
+}
+
+// Outlines the last block of `kind` (from the end of the graph); false if
+// none. Attentions that yield a candidate of another kind are skipped.
+bool outlineLast(Graph &g, const std::string &kind) {
+  Structure s(g);
+  std::vector<Op *> attentions;
+  for (const auto &o : g.ops())
+    if (isAttention(o.get())) attentions.push_back(o.get());
+  for (auto it = attentions.rbegin(); it != attentions.rend(); ++it) {
+    std::string why;
+    std::optional<Candidate> c = candidateAt(s, *it, why);
+    if (!c || c->kind != kind) continue;
+    std::optional<std::vector<Op *>> ops = blockOps(s, *c, why);
+    if (!ops) continue;
+    try {
+      outlineBlock(g, *ops, kind, 0);
+    } catch (const Error &) {
+      continue;  // not convex: reported with the leftovers
+    }
     return true;
   }
   return false;
 }
 
-// The TFM around already outlined pre-LN blocks: Div(ReduceSum(Mul(y, w), axes), s)
-// with y the end of a chain of blocks that starts at Add(x, E).
+// The time-weighted sum after `y`: the ops of the chain, or empty.
+std::vector<Op *> weightedSumAfter(const Structure &s, Value *y) {
+  static const std::set<std::string> chainKinds = {"Mul", "Div", "ReduceSum", "MatMul", "Einsum",
+                                                   "Transpose", "Reshape", "Squeeze", "Unsqueeze"};
+  static const std::set<std::string> arithmetic = {"Mul", "Div", "ReduceSum", "MatMul", "Einsum"};
+  std::vector<Op *> chain;
+  size_t lastArith = 0;
+  bool reduced = false;
+  Value *v = y;
+  while (s.uses(v) == 1) {
+    Op *u = s.users(v).front();
+    size_t others = 0;
+    for (Value *in : u->inputs) others += in && in != v && !isConstant(in);
+    if (!chainKinds.count(u->kind) || others || u->outputs.size() != 1) break;
+    chain.push_back(u);
+    if (arithmetic.count(u->kind)) lastArith = chain.size();
+    reduced = reduced || u->kind == "ReduceSum" || u->kind == "MatMul" || u->kind == "Einsum";
+    v = u->output();
+  }
+  chain.resize(lastArith);
+  auto numel = [](const Value *x) -> std::optional<int64_t> {
+    if (!x->type.ranked) return std::nullopt;
+    int64_t n = 1;
+    for (const Dim &d : x->type.dims) {
+      if (!d.isConstant()) return std::nullopt;
+      n *= d.value();
+    }
+    return n;
+  };
+  if (chain.empty() || !reduced) return {};
+  auto before = numel(y), after = numel(chain.back()->output());
+  if (!before || !after || *after >= *before) return {};
+  return chain;
+}
+
+// The TFM around already outlined encoder blocks.
 bool outlineTfm(Graph &g) {
-  P y = any("y", [](const Value &v) { return isBlock(v.producer, "prenorm.block"); });
-  P pattern = op("Div", {op("ReduceSum", {op("Mul", {y, constant("w")}), constant("axes")}), constant("s")});
-  Uses uses(g);
+  Structure s(g);
   for (auto it = g.ops().rbegin(); it != g.ops().rend(); ++it) {
-    std::optional<Match> m = match(pattern, it->get(), g, uses);
-    if (!m) continue;
-    std::vector<Op *> chain;
-    Value *v = m->value("y");
-    while (isBlock(v->producer, "prenorm.block") && v->producer->inputs.size() == 1 &&
-           uses.users[v].size() == 1) {
+    Op *last = it->get();
+    if (!isBlock(last, "prenorm.block")) continue;
+    std::vector<Op *> sum = weightedSumAfter(s, last->output());
+    if (sum.empty()) continue;
+    std::vector<Op *> chain{last};
+    Value *v = last->input(0);
+    while (isBlock(v->producer, "prenorm.block") && v->producer->outputs.size() == 1 && s.uses(v) == 1) {
       chain.insert(chain.begin(), v->producer);
       v = v->producer->input(0);
     }
+    std::vector<Op *> ops;
     Op *add = v->producer;
-    bool embedded = add && add->kind == "Add" && add->input(1) && add->input(1)->producer &&
-                    add->input(1)->producer->kind == "Constant" && uses.users[v].size() == 1;
-    if (chain.empty() || !embedded) continue;
+    if (add && add->kind == "Add" && s.uses(v) == 1 && (isConstant(add->input(0)) || isConstant(add->input(1))))
+      ops.push_back(add);  // the time embedding
     for (Op *b : chain) b->attrs["block"] = std::string("tfm.block");
-    std::vector<Op *> ops{add};
     ops.insert(ops.end(), chain.begin(), chain.end());
-    for (const auto &o : g.ops())
-      if (m->tree.count(o.get())) ops.push_back(o.get());
+    ops.insert(ops.end(), sum.begin(), sum.end());
     outlineBlock(g, ops, "tfm", 0);
     return true;
   }
   return false;
 }
 
+// After outlining: why each attention left at the top level has no block.
+void remarkLeftovers(Graph &g) {
+  if (!remarksEnabled()) return;
+  Structure s(g);
+  for (const auto &o : g.ops()) {
+    if (!isAttention(o.get())) continue;
+    std::string why;
+    std::optional<Candidate> c = candidateAt(s, o.get(), why);
+    if (c && blockOps(s, *c, why)) why = "a region that is not convex (a path leaves it and comes back)";
+    remarkMissed(kPass, {o.get()}, "building block around Attention",
+                 "a self- or cross-attention sublayer and an MLP between residual Adds", why);
+  }
+}
+
 class FormBlocksPass : public Pass {
  public:
-  std::string name() const override { return "form-blocks"; }
+  std::string name() const override { return kPass; }
   std::string description() const override {
     return "Outline ViT blocks, the TFM, LLM decoder layers and action-decoder layers into Block ops";
   }
@@ -125,11 +441,11 @@ class FormBlocksPass : public Pass {
   std::vector<std::string> establishes() const override { return {"blocks-formed"}; }
   bool run(Graph &g) override {
     bool changed = false;
-    while (outlineFirst(g, llmLayer(), "llm.layer")) changed = true;
-    while (outlineFirst(g, decoderLayer(), "decoder.layer")) changed = true;
-    while (outlineFirst(g, preLnBlock(), "prenorm.block")) changed = true;
+    for (const char *kind : {"llm.layer", "decoder.layer", "prenorm.block"})
+      while (outlineLast(g, kind)) changed = true;
     while (outlineTfm(g)) changed = true;
-    // Pre-LN blocks outside the TFM are the ViT's; then number every kind.
+    remarkLeftovers(g);
+    // Encoder blocks outside the TFM are the ViT's; then number every kind.
     std::map<std::string, int64_t> count;
     for (const auto &o : g.ops()) {
       if (o->kind != "Block") continue;

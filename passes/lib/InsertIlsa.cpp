@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <map>
+#include <set>
 
 #include "etac/ir/Error.h"
 #include "etac/ir/Verifier.h"
@@ -36,6 +37,21 @@ std::string specText(const IlsaSpec &s) {
   return "layer=" + std::to_string(s.layer) + ",prune=" + prune;
 }
 
+// Whether v is computed from x (in one graph).
+bool dependsOn(const Value *v, const Value *x) {
+  std::vector<const Value *> work{v};
+  std::set<const Value *> seen;
+  while (!work.empty()) {
+    const Value *w = work.back();
+    work.pop_back();
+    if (!w || !seen.insert(w).second) continue;
+    if (w == x) return true;
+    if (w->producer)
+      for (const Value *in : w->producer->inputs) work.push_back(in);
+  }
+  return false;
+}
+
 // The LLM layer's attention inside its body (Attention, or ILSAAttention if
 // an earlier spec fused it), and what it reads.
 struct LayerParts {
@@ -47,8 +63,19 @@ struct LayerParts {
 LayerParts layerParts(Op &block) {
   Graph &body = *block.regions.at(0);
   LayerParts p;
+  auto where = [&](const std::string &what) {
+    return "llm.layer " + std::to_string(block.getInt("index")) + ": " + what;
+  };
   for (const auto &o : body.ops()) {
-    if (o->kind == "Attention" && o->getInt("causal", 0) == 1 && o->input(4)) {
+    if (o->kind == "Attention" && (o->input(4) || o->getInt("causal", 0) == 1)) {
+      if (p.attention) fail("insert-ilsa: ", where("has two causal or RoPE attentions"));
+      if (o->getInt("causal", 0) != 1)
+        fail("insert-ilsa: ", where("its attention '" + o->output()->name +
+                                    "' is not causal (causal = 0: its mask was not proved causal)"));
+      if (o->input(3))
+        fail("insert-ilsa: ", where("its attention '" + o->output()->name + "' has a mask operand '" +
+                                    o->input(3)->name + "' besides causal = 1; ILSAAttention takes none"));
+      if (!o->input(4)) fail("insert-ilsa: ", where("its attention '" + o->output()->name + "' has no RoPE"));
       p.attention = o.get();
       p.positions = o->input(4), p.invFreq = o->input(5);
     } else if (o->kind == "ILSAAttention") {
@@ -56,22 +83,41 @@ LayerParts layerParts(Op &block) {
       p.positions = o->input(3), p.invFreq = o->input(4);
     }
   }
-  auto where = [&](const char *what) {
-    return "llm.layer " + std::to_string(block.getInt("index")) + ": " + what;
-  };
   if (!p.attention) fail("insert-ilsa: ", where("has no causal RoPE Attention"));
-  // q = Linear(RMSNorm(h)): h is the layer input the selection scores.
-  const Op *q = p.attention->input(0)->producer;
-  const Op *norm = q && q->kind == "Linear" ? q->input(0)->producer : nullptr;
-  if (!norm || norm->kind != "RMSNorm") fail("insert-ilsa: ", where("its attention's q is not Linear(RMSNorm(h))"));
-  auto indexOf = [&](const Value *v, const char *what) {
+  auto indexOf = [&](const Value *v, const std::string &what) {
     auto it = std::find(body.inputs.begin(), body.inputs.end(), v);
     if (it == body.inputs.end()) fail("insert-ilsa: ", where(what));
     return static_cast<size_t>(it - body.inputs.begin());
   };
-  p.hInput = indexOf(norm->input(0), "its input norm does not read the layer input");
-  p.posInput = indexOf(p.positions, "its positions are not an operand of the block");
+  // The layer input (the residual stream) is the operand typed as the
+  // layer's output from which the attention's q is computed.
+  std::vector<size_t> stream;
+  for (size_t i = 0; i < body.inputs.size(); ++i)
+    if (body.inputs[i]->type == block.output(0)->type && dependsOn(p.attention->input(0), body.inputs[i]))
+      stream.push_back(i);
+  if (stream.size() != 1)
+    fail("insert-ilsa: ", where("expected one operand typed as its output (" + block.output(0)->type.str() +
+                                ") from which the attention's q is computed, found " + std::to_string(stream.size())));
+  p.hInput = stream[0];
+  p.posInput = indexOf(p.positions, "its positions '" + p.positions->name +
+                                        "' are computed inside the layer, not an operand of it");
   return p;
+}
+
+// The axes of `v` whose dim is the sequence length `len`.
+std::vector<int64_t> sequenceAxes(const Value &v, const Dim &len) {
+  std::vector<int64_t> axes;
+  if (!v.type.ranked) return axes;
+  for (size_t i = 0; i < v.type.rank(); ++i)
+    if (v.type.dims[i] == len) axes.push_back(static_cast<int64_t>(i));
+  return axes;
+}
+
+// The attributes ILSAAttention takes from the Attention it replaces.
+std::map<std::string, Attribute> ilsaAttrs(const Op &a) {
+  std::map<std::string, Attribute> attrs = {{"heads", a.getInt("heads")}, {"scale", a.getFloat("scale", 0)}};
+  if (a.hasAttr("kv_heads")) attrs["kv_heads"] = a.getInt("kv_heads");  // grouped-query attention
+  return attrs;
 }
 
 // Rebuilds `block` with one more result, the body value `v`; returns it.
@@ -90,6 +136,9 @@ Value *addBlockResult(Graph &g, Op *&block, Value *v, const std::string &name) {
   block = nb;
   return nb->outputs.back();
 }
+
+// Whether v (a top-level value of g) is computed from x.
+bool dependsOnTop(const Graph &, const Value *v, const Value *x) { return dependsOn(v, x); }
 
 // Every use of `from` in `g`'s top level, except by `keep`, reads `to`.
 void replaceUsesExcept(Graph &g, Value *from, Value *to, const Op *keep) {
@@ -161,7 +210,7 @@ class InsertIlsaPass : public Pass {
         body.rename(a->output(), outName + ".unfused");
         Op *fused = body.addOp("ILSAAttention",
                                {a->input(0), a->input(1), a->input(2), a->input(4), a->input(5), anchors->output()},
-                               {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)}},
+                               ilsaAttrs(*a),
                                {{outName, a->output()->type}, {"ilsa.score", TensorType::unranked(DType::F32)}}, a);
         body.replaceAllUsesWith(a->output(), fused->output(0));
         body.eraseDeadOps();
@@ -182,10 +231,35 @@ class InsertIlsaPass : public Pass {
       Op *gh = g.addOp("Gather", {out, kept}, {{"axis", int64_t(1)}}, {{out->name + ".ilsa", out->type}});
       Op *gp = g.addOp("Gather", {pos, kept}, {{"axis", int64_t(0)}}, {{"ilsa_positions_" + tag, pos->type}});
       replaceUsesExcept(g, out, gh->output(), gh);
-      for (auto &[index, later] : layers)
-        if (index > spec.layer)
-          for (Value *&in : later->inputs)
-            if (in == pos) in = gp->output();
+      // Every per-position value a later layer reads (positions, cos/sin
+      // tables, masks: operands with the sequence length as a dim) is
+      // gathered at the kept positions, along each such axis. Positions
+      // computed from the pruned sequence would restart at 0: refused.
+      const Dim len = h->type.dims.at(1);
+      std::map<Value *, Value *> gathered = {{pos, gp->output()}};
+      for (auto &[index, later] : layers) {
+        if (index <= spec.layer) continue;
+        LayerParts lp = layerParts(*later);
+        Value *lpos = later->input(lp.posInput);
+        if (lpos != pos && dependsOnTop(g, lpos, gh->output()))
+          fail("insert-ilsa: llm.layer ", index, " reads positions '", lpos->name,
+               "' computed from the pruned sequence of layer ", spec.layer,
+               " (they would restart at 0); the positions must be computed once, before the first ILSA layer");
+        for (size_t i = 0; i < later->inputs.size(); ++i) {
+          Value *in = later->inputs[i];
+          if (i == lp.hInput || !in) continue;
+          auto it = gathered.find(in);
+          if (it == gathered.end()) {
+            std::vector<int64_t> axes = sequenceAxes(*in, len);
+            if (axes.empty() || dependsOnTop(g, in, gh->output())) continue;
+            Value *v = in;
+            for (int64_t axis : axes)
+              v = g.addOp("Gather", {v, kept}, {{"axis", axis}}, {{in->name + ".ilsa_" + tag, in->type}})->output();
+            it = gathered.emplace(in, v).first;
+          }
+          later->inputs[i] = it->second;
+        }
+      }
       if (keptOutputs_) g.outputs.push_back(kept);
       keptAt[spec.layer] = kept;
       visual = ilsaBudget(spec.prune, spec.recycle, visual).kept;

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <functional>
 #include <map>
+#include <optional>
+#include <set>
 
 #include "etac/ir/Error.h"
 
@@ -79,6 +81,189 @@ class ImageDependence {
   std::map<const Value *, bool> memo_;
 };
 
+// ---- the camera axis, traced back to the images input ----
+//
+// A factor of C cameras is tracked through the ops that compute a value: at
+// value v it is the factor of size `c` of axis `axis`, with `outer` indices
+// of that axis before it (the axis splits as [outer, c, rest]). Reshapes map
+// it by flat extents (the factor must lie within one axis on both sides),
+// Transposes by their permutation; ops that keep the axis (element-wise,
+// Linear and norms on another axis, reductions and Concats over other axes,
+// Conv's batch, attention's rows, block bodies) pass it to their data
+// operand. It must arrive at the images input's camera axis (the axis
+// before the 3 colour channels), whole. Anything else stops the trace and
+// says where.
+struct Factor {
+  const Value *v;
+  int64_t axis, outer, c;
+};
+
+std::optional<std::vector<int64_t>> staticShape(const Value &v) {
+  if (!v.type.ranked) return std::nullopt;
+  std::vector<int64_t> s;
+  for (const Dim &d : v.type.dims) {
+    if (!d.isConstant()) return std::nullopt;
+    s.push_back(d.value());
+  }
+  return s;
+}
+
+int64_t product(const std::vector<int64_t> &s, size_t from, size_t to) {
+  int64_t p = 1;
+  for (size_t i = from; i < to; ++i) p *= s[i];
+  return p;
+}
+
+bool isConst(const Value *v) { return v && v->producer && v->producer->kind == "Constant"; }
+
+std::optional<std::vector<int64_t>> constInts(const Value *v) {
+  if (!isConst(v) || isFloat(v->type.dtype)) return std::nullopt;
+  return v->producer->getTensor("value").toInts();
+}
+
+int64_t normAxis(int64_t a, size_t rank) { return a < 0 ? a + static_cast<int64_t>(rank) : a; }
+
+// The camera axis of the images input: the one before the 3 colour
+// channels (rank >= 5: [.., C, 3, H, W]); -1 if none.
+int64_t cameraAxisOf(const Value &images) {
+  auto s = staticShape(images);
+  if (!s || s->size() < 5 || (*s)[s->size() - 3] != 3) return -1;
+  return static_cast<int64_t>(s->size()) - 4;
+}
+
+class CameraTrace {
+ public:
+  explicit CameraTrace(ImageDependence &fromImages) : fromImages_(fromImages) {}
+  std::string stoppedAt;  // why the last trace failed
+
+  // Whether the factor reaches the images' camera axis, whole.
+  bool reaches(Factor f) {
+    std::vector<const Op *> blocks;  // the Blocks whose bodies the trace is in
+    for (int steps = 0; steps < 100000; ++steps) {
+      const Op *p = f.v->producer;
+      if (!p && !blocks.empty()) {  // a body input: the block's operand
+        const std::vector<Value *> &ins = blocks.back()->regions.at(0)->inputs;
+        auto it = std::find(ins.begin(), ins.end(), f.v);
+        if (it == ins.end()) return stop("a value of a block body without a producer");
+        f.v = blocks.back()->input(it - ins.begin());
+        blocks.pop_back();
+        continue;
+      }
+      if (!p) {
+        int64_t axis = cameraAxisOf(*f.v);
+        auto s = staticShape(*f.v);
+        if (axis >= 0 && f.axis == axis && f.outer == 1 && s && (*s)[axis] == f.c) return true;
+        return stop("the input '" + f.v->name + "' " + f.v->type.str() + " at axis " + std::to_string(f.axis) +
+                    ", which is not the images' camera axis");
+      }
+      if (p->kind == "Block") {  // into the body
+        blocks.push_back(p);
+        f.v = p->regions.at(0)->outputs.at(f.v->resultIndex);
+        continue;
+      }
+      std::optional<Factor> next = step(*p, f);
+      if (!next) return false;
+      f = *next;
+    }
+    return stop("a chain of more than 100000 ops");
+  }
+
+ private:
+  ImageDependence &fromImages_;
+
+  bool stop(const std::string &why) {
+    stoppedAt = why;
+    return false;
+  }
+  std::optional<Factor> fail(const Op &p, const std::string &why) {
+    stop(p.kind + " '" + p.output()->name + "': " + why);
+    return std::nullopt;
+  }
+
+  // The one operand that carries the data (not constant; image-dependent
+  // if several are not constant).
+  const Value *dataOperand(const Op &p) {
+    const Value *d = nullptr;
+    int n = 0;
+    for (const Value *in : p.inputs)
+      if (in && !isConst(in) && in->type.dtype == p.output()->type.dtype) d = in, ++n;
+    if (n > 1) {
+      d = nullptr, n = 0;
+      for (const Value *in : p.inputs)
+        if (in && !isConst(in) && fromImages_(in)) d = in, ++n;
+    }
+    return n == 1 ? d : nullptr;
+  }
+
+  std::optional<Factor> step(const Op &p, const Factor &f) {
+    const std::string &k = p.kind;
+    size_t rank = f.v->type.rank();
+    if (k == "Reshape" || k == "Flatten" || k == "Squeeze" || k == "Unsqueeze") {
+      auto out = staticShape(*f.v), in = staticShape(*p.input(0));
+      if (!out || !in) return fail(p, "a dynamic shape");
+      int64_t pre = product(*out, 0, f.axis) * f.outer;
+      for (size_t j = 0; j < in->size(); ++j) {
+        int64_t pj = product(*in, 0, j), pj1 = pj * (*in)[j];
+        if (pj <= pre && pre * f.c <= pj1 && pre % pj == 0 && pj1 % (pre * f.c) == 0 && (*in)[j] > 1)
+          return Factor{p.input(0), static_cast<int64_t>(j), pre / pj, f.c};
+      }
+      return fail(p, "the camera factor is split across axes");
+    }
+    if (k == "Transpose") {
+      std::vector<int64_t> perm = p.getInts("perm", {});
+      if (perm.size() != rank) return fail(p, "no perm");
+      return Factor{p.input(0), perm[f.axis], f.outer, f.c};
+    }
+    if (k == "Concat" || k == "Split" || k == "Slice" || k == "ReduceMean" || k == "ReduceSum" || k == "Gather" ||
+        k == "Softmax") {
+      // Over other axes only.
+      std::vector<int64_t> axes;
+      if (k == "Concat" || k == "Gather" || k == "Softmax" || k == "Split")
+        axes = {normAxis(p.getInt("axis", k == "Softmax" ? -1 : 0), p.input(0)->type.rank())};
+      else if (k == "Slice") {
+        auto a = constInts(p.input(3));
+        if (!a) return fail(p, "non-constant axes");
+        axes = *a;
+      } else {
+        auto a = p.hasAttr("axes") ? std::optional(p.getInts("axes")) : constInts(p.input(1));
+        if (!a) return fail(p, "no constant axes");
+        axes = *a;
+      }
+      size_t inRank = p.input(0)->type.rank();
+      for (int64_t &a : axes) a = normAxis(a, inRank);
+      bool keep = k == "Concat" || k == "Split" || k == "Slice" || k == "Softmax" || p.getInt("keepdims", 1) == 1;
+      if (k == "Gather") keep = p.input(1)->type.rank() == 1;
+      int64_t inAxis = f.axis;
+      if (!keep)
+        for (int64_t a : axes)
+          if (a <= inAxis) ++inAxis;
+      for (int64_t a : axes)
+        if (a == inAxis) return fail(p, "it acts on the camera axis");
+      const Value *d = k == "Concat" ? dataOperand(p) : p.input(0);
+      if (!d) return fail(p, "no single image-dependent operand");
+      return Factor{d, inAxis, f.outer, f.c};
+    }
+    // Ops that keep every axis but the last (or all): element-wise, Linear,
+    // norms, activations, MatMul by a constant, Conv's batch, attention rows.
+    static const std::set<std::string> lastAxis = {"Linear", "MatMul", "LayerNormalization", "RMSNorm", "SwiGLU",
+                                                   "Attention", "ILSAAttention", "Gemm"};
+    static const std::set<std::string> elementwise = {"Add", "Sub", "Mul", "Div", "GELU", "SiLU", "Relu", "Sigmoid",
+                                                      "Tanh", "Erf", "Cast", "Identity", "Neg", "Sqrt", "Pow",
+                                                      "Where", "Dropout"};
+    if (k == "Conv") {
+      if (f.axis != 0) return fail(p, "the camera factor is not its batch axis");
+      return Factor{p.input(0), 0, f.outer, f.c};
+    }
+    if (lastAxis.count(k) || elementwise.count(k)) {
+      if (lastAxis.count(k) && f.axis == static_cast<int64_t>(rank) - 1) return fail(p, "it acts on the camera axis");
+      const Value *d = lastAxis.count(k) ? p.input(0) : dataOperand(p);
+      if (!d || d->type.rank() != rank) return fail(p, "no single data operand of the same rank");
+      return Factor{d, f.axis, f.outer, f.c};
+    }
+    return fail(p, "not an op the camera trace knows");
+  }
+};
+
 struct Part {
   int64_t length;
   bool visual;
@@ -98,7 +283,29 @@ int64_t concatAxis(const Op &op) {
 }
 
 // The parts of an operand of the assembling Concat; false if it cannot tell.
-void partsOf(const Value &v, ImageDependence &fromImages, std::vector<Part> &parts, bool &dynamicText) {
+// The images input (with a camera axis) that `v` is computed from, or null.
+const Value *imagesInput(const Graph &g, const Value &v) {
+  const Value *found = nullptr;
+  for (const Value *in : g.inputs) {
+    if (!isFloat(in->type.dtype) || cameraAxisOf(*in) < 0) continue;
+    std::vector<const Value *> work{&v};
+    std::set<const Value *> seen;
+    while (!work.empty()) {
+      const Value *w = work.back();
+      work.pop_back();
+      if (!w || !seen.insert(w).second) continue;
+      if (w == in) found = in;
+      if (w->producer)
+        for (const Value *x : w->producer->inputs) work.push_back(x);
+    }
+  }
+  return found;
+}
+
+// `separateOperands`: how many operands of the assembling Concat are visual;
+// as many as there are cameras, each is one camera, in sequence order.
+void partsOf(const Graph &g, const Value &v, ImageDependence &fromImages, int64_t separateOperands,
+             std::vector<Part> &parts, bool &dynamicText) {
   if (!fromImages(&v)) {
     int64_t n;
     if (staticDim(v, 1, n)) parts.push_back({n, false, -1});
@@ -123,15 +330,61 @@ void partsOf(const Value &v, ImageDependence &fromImages, std::vector<Part> &par
   }
   int64_t n;
   if (!staticDim(v, 1, n)) fail("token layout: visual operand '", v.name, "' has a dynamic length");
+  // All cameras in one operand: their boundaries come from the camera axis
+  // of the images input, traced back from the operand's sequence axis.
+  const Value *images = imagesInput(g, v);
+  int64_t cams = images ? images->type.dims[cameraAxisOf(*images)].value() : 1;
+  if (cams > 1) {
+    CameraTrace trace(fromImages);
+    if (trace.reaches({&v, 1, 1, cams}) && n % cams == 0) {
+      for (int64_t c = 0; c < cams; ++c) parts.push_back({n / cams, true, c});
+      return;
+    }
+    // A Slice of such a value along the sequence: one camera's tokens.
+    if (p && p->kind == "Slice" && p->inputs.size() >= 4) {
+      auto st = constInts(p->input(1)), en = constInts(p->input(2)), ax = constInts(p->input(3));
+      int64_t total;
+      const Value *x = p->input(0);
+      if (st && en && ax && st->size() == 1 && ax->size() == 1 && normAxis((*ax)[0], 3) == 1 &&
+          (p->inputs.size() < 5 || constInts(p->input(4)) == std::vector<int64_t>{1}) && staticDim(*x, 1, total) &&
+          total % cams == 0 && CameraTrace(fromImages).reaches({x, 1, 1, cams})) {
+        int64_t per = total / cams, start = (*st)[0], view = start / per;
+        if (start >= 0 && start + n <= (view + 1) * per) {
+          parts.push_back({n, true, view});
+          return;
+        }
+      }
+    }
+    if (separateOperands < cams)
+      fail("token layout: cannot tell the camera boundaries in visual operand '", v.name, "' ", v.type.str(), ": the ",
+           cams, " cameras of the images input '", images->name, "' ", images->type.str(),
+           " could not be traced to its sequence axis (stopped at ", trace.stoppedAt, ")");
+  }
   parts.push_back({n, true, -1});
 }
 
 TokenLayout traceLayout(const Graph &g, const Value &llmInput) {
-  const Op *cat = llmInput.producer;
-  if (!cat || cat->kind != "Concat" || llmInput.type.rank() != 3 || concatAxis(*cat) != 1)
+  // The assembling Concat, maybe behind ops that keep the shape (a Cast, a
+  // scale or bias by a constant).
+  const Value *seq = &llmInput;
+  while (seq->producer && seq->producer->kind != "Concat") {
+    const Op *p = seq->producer;
+    const Value *data = nullptr;
+    int n = 0;
+    for (const Value *in : p->inputs)
+      if (in && !isConst(in)) data = in, ++n;
+    if (n != 1 || p->outputs.size() != 1 || data->type != TensorType(data->type.dtype, seq->type.dims) ||
+        (p->kind != "Cast" && p->kind != "Mul" && p->kind != "Add" && p->kind != "Identity" && p->kind != "Dropout"))
+      break;
+    seq = data;
+  }
+  const Op *cat = seq->producer;
+  if (!cat || cat->kind != "Concat" || seq->type.rank() != 3 || concatAxis(*cat) != 1)
     fail("token layout: the graph has no metadata etac.token_layout and the LLM input '", llmInput.name,
          "' is not a Concat along the sequence axis, so the visual tokens cannot be located");
   ImageDependence fromImages(g);
+  int64_t separate = 0;
+  for (const Value *in : cat->inputs) separate += fromImages(in);
   std::vector<Part> parts;
   bool dynamicText = false;
   TokenLayout layout;
@@ -139,12 +392,14 @@ TokenLayout traceLayout(const Graph &g, const Value &llmInput) {
   int64_t offset = 0, nextView = 0;
   for (const Value *in : cat->inputs) {
     size_t first = parts.size();
-    partsOf(*in, fromImages, parts, dynamicText);
+    partsOf(g, *in, fromImages, separate, parts, dynamicText);
     for (size_t i = first; i < parts.size(); ++i) {
       const Part &pt = parts[i];
       if (pt.visual) {
         if (offset < 0)
-          fail("token layout: visual tokens of '", in->name, "' follow text of dynamic length; not supported");
+          fail("token layout: visual tokens of '", in->name,
+               "' follow text of dynamic length; the ILSA ops take static visual offsets (put the dynamic text "
+               "after the visual tokens, or export a static text length)");
         int64_t view = pt.view >= 0 ? pt.view : nextView;
         layout.visual.push_back({offset, pt.length, view});
         nextView = std::max(nextView, view + 1);

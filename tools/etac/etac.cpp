@@ -8,6 +8,7 @@
 #include <iomanip>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <set>
 
 #include "Analyze.h"
@@ -22,6 +23,7 @@
 #include "etac/ir/Printer.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/IlsaSpec.h"
+#include "etac/passes/Remarks.h"
 #include "etac/passes/PassManager.h"
 
 namespace cl = llvm::cl;
@@ -57,6 +59,10 @@ cl::list<std::string> IlsaSpecs("ilsa",
                                          "several layers"),
                                 cl::value_desc("SPEC"), cl::sub(OptCmd), cl::sub(RunCmd), cl::sub(AnalyzeCmd),
                                 cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
+cl::opt<bool> Remarks("remarks",
+                      cl::desc("After the pipeline, print one 'remark:' line to stderr per Softmax, attention-like "
+                               "MatMul chain or norm-like subgraph left unfused and per block kind not formed"),
+                      cl::sub(OptCmd), cl::cat(kCategory));
 cl::opt<bool> IlsaKeptOutputs("ilsa-kept-outputs",
                               cl::desc("Add the kept indices of each ILSA layer as graph outputs "
                                        "ilsa_kept_layer<L> (always on for run)"),
@@ -246,7 +252,14 @@ int runOpt() {
   auto g = loadModel(Model);
   auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
   auto [before, beforeNested] = countOpsBoth(*g);
-  pm->run(*g);
+  RemarkSink remarks;
+  {
+    std::optional<ScopedRemarks> scope;
+    if (Remarks) scope.emplace(remarks);
+    pm->run(*g);
+  }
+  if (Remarks)
+    for (const Remark &r : missedFusionReport(*g, remarks)) std::cerr << r.line() << "\n";
   auto [after, afterNested] = countOpsBoth(*g);
   std::cerr << "etac opt: " << before << " ops";
   if (beforeNested != before) std::cerr << " (" << beforeNested << " including block bodies)";
