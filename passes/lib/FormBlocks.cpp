@@ -120,7 +120,7 @@ Value *otherOperand(const Op *add, const Value *v) { return add->input(0) == v ?
 // `why`, if the chain branches or ends otherwise.
 Op *residualAfter(const Structure &s, Value *v, std::string &why) {
   for (int steps = 0; steps < 16; ++steps) {
-    if (s.uses(v) != 1) {
+    if (s.uses(v) != 1 || s.users(v).size() != 1) {
       why = "'" + v->name + "' read by " + std::to_string(s.uses(v)) + " ops (or a graph output)";
       return nullptr;
     }
@@ -151,7 +151,7 @@ Op *preNormOf(const Structure &s, const Value *in, const Value *q) {
 // A residual's value after its norm, for a post-norm sublayer.
 Op *postNormOf(const Structure &s, Op *residual) {
   const std::vector<Op *> &us = s.users(residual->output());
-  return s.uses(residual->output()) == 1 && isNorm(us.front()) ? us.front() : nullptr;
+  return s.uses(residual->output()) == 1 && us.size() == 1 && isNorm(us.front()) ? us.front() : nullptr;
 }
 
 struct Sublayer {
@@ -357,24 +357,13 @@ bool outlineLast(Graph &g, const std::string &kind) {
 
 // The time-weighted sum after `y`: the ops of the chain, or empty.
 std::vector<Op *> weightedSumAfter(const Structure &s, Value *y) {
-  static const std::set<std::string> chainKinds = {"Mul", "Div", "ReduceSum", "MatMul", "Einsum",
+  static const std::set<std::string> chainKinds = {"Mul", "Div", "ReduceSum", "MatMul", "Linear", "Einsum",
                                                    "Transpose", "Reshape", "Squeeze", "Unsqueeze"};
-  static const std::set<std::string> arithmetic = {"Mul", "Div", "ReduceSum", "MatMul", "Einsum"};
+  static const std::set<std::string> arithmetic = {"Mul", "Div", "ReduceSum", "MatMul", "Linear", "Einsum"};
   std::vector<Op *> chain;
   size_t lastArith = 0;
   bool reduced = false;
   Value *v = y;
-  while (s.uses(v) == 1) {
-    Op *u = s.users(v).front();
-    size_t others = 0;
-    for (Value *in : u->inputs) others += in && in != v && !isConstant(in);
-    if (!chainKinds.count(u->kind) || others || u->outputs.size() != 1) break;
-    chain.push_back(u);
-    if (arithmetic.count(u->kind)) lastArith = chain.size();
-    reduced = reduced || u->kind == "ReduceSum" || u->kind == "MatMul" || u->kind == "Einsum";
-    v = u->output();
-  }
-  chain.resize(lastArith);
   auto numel = [](const Value *x) -> std::optional<int64_t> {
     if (!x->type.ranked) return std::nullopt;
     int64_t n = 1;
@@ -384,6 +373,20 @@ std::vector<Op *> weightedSumAfter(const Structure &s, Value *y) {
     }
     return n;
   };
+  while (s.uses(v) == 1 && s.users(v).size() == 1) {
+    Op *u = s.users(v).front();
+    // Once the frame axis is summed away, only the normalisation follows.
+    auto now = numel(v), start = numel(y);
+    if (now && start && *now < *start && u->kind != "Div" && u->kind != "Mul" && u->kind != "Squeeze") break;
+    size_t others = 0;
+    for (Value *in : u->inputs) others += in && in != v && !isConstant(in);
+    if (!chainKinds.count(u->kind) || others || u->outputs.size() != 1) break;
+    chain.push_back(u);
+    if (arithmetic.count(u->kind)) lastArith = chain.size();
+    reduced = reduced || u->kind == "ReduceSum" || u->kind == "MatMul" || u->kind == "Linear" || u->kind == "Einsum";
+    v = u->output();
+  }
+  chain.resize(lastArith);
   if (chain.empty() || !reduced) return {};
   auto before = numel(y), after = numel(chain.back()->output());
   if (!before || !after || *after >= *before) return {};
