@@ -308,22 +308,30 @@ std::optional<std::vector<Op *>> blockOps(Structure &s, const Candidate &c, std:
   for (Op *o : slice)
     if (o->outputs.size() != 1 || !s.shapeOnly(o->output())) in.insert(o);
   std::set<const Value *> exits(c.exits.begin(), c.exits.end());
+  std::string firstShared;  // the first value read outside (graph order), for the remark
+  auto readerOutside = [&](const Value *v) -> std::string {
+    if (exits.count(v)) return "";
+    if (s.graph().isGraphOutput(v)) return "a graph output";
+    for (Op *u : s.users(v))
+      if (!in.count(u)) return u->kind + " '" + u->output()->name + "'";
+    return "";
+  };
+  for (Op *o : slice)
+    for (const Value *v : o->outputs)
+      if (in.count(o) && firstShared.empty() && !readerOutside(v).empty())
+        firstShared = "'" + v->name + "' is also read outside the " + c.kind + " (by " + readerOutside(v) + ")";
   for (bool changed = true; changed;) {
     changed = false;
     for (auto it = in.begin(); it != in.end();) {
       bool shared = false;
-      for (const Value *v : (*it)->outputs) {
-        if (exits.count(v)) continue;
-        shared = shared || s.graph().isGraphOutput(v);
-        for (Op *u : s.users(v)) shared = shared || !in.count(u);
-      }
+      for (const Value *v : (*it)->outputs) shared = shared || !readerOutside(v).empty();
       if (shared) it = in.erase(it), changed = true;
       else ++it;
     }
   }
   for (Op *o : c.core)
     if (!in.count(o)) {
-      why = o->kind + " '" + o->output()->name + "' is also read outside the " + c.kind;
+      why = firstShared;
       return std::nullopt;
     }
   std::vector<Op *> ops;
