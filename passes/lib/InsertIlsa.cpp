@@ -116,7 +116,8 @@ std::vector<int64_t> sequenceAxes(const Value &v, const Dim &len) {
 // The attributes ILSAAttention takes from the Attention it replaces.
 std::map<std::string, Attribute> ilsaAttrs(const Op &a) {
   std::map<std::string, Attribute> attrs = {{"heads", a.getInt("heads")}, {"scale", a.getFloat("scale", 0)}};
-  if (a.hasAttr("kv_heads")) attrs["kv_heads"] = a.getInt("kv_heads");  // grouped-query attention
+  for (const char *k : {"kv_heads", "interleaved"})  // grouped-query, GPT-J RoPE (fuse-attention)
+    if (a.hasAttr(k)) attrs[k] = a.getInt(k);
   return attrs;
 }
 
@@ -190,6 +191,8 @@ class InsertIlsaPass : public Pass {
         LayerParts pp = layerParts(*probe);
         Graph &body = *probe->regions.at(0);
         Op *a = pp.attention;
+        if (a->hasAttr("kv_heads") || a->getInt("interleaved", 0))
+          fail("insert-ilsa: fastv scoring of grouped-query or interleaved-RoPE attention is not supported");
         Op *row = body.addOp("ILSAProbeScore", {a->input(0), a->input(1), pp.positions, pp.invFreq},
                              {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)}, {"visual_segments", segs}},
                              {{"ilsa.probe", TensorType::unranked(DType::F32)}}, a);

@@ -192,6 +192,12 @@ class CameraTrace {
       for (const Value *in : p.inputs)
         if (in && !isConst(in) && fromImages_(in)) d = in, ++n;
     }
+    // Several full-shape operands (a residual Add): each is indexed like the
+    // result, so either carries the factor; the trace still has to reach the
+    // images' camera axis.
+    if (n != 1)
+      for (const Value *in : p.inputs)
+        if (in && !isConst(in) && in->type.dims == p.output()->type.dims) return in;
     return n == 1 ? d : nullptr;
   }
 
@@ -250,6 +256,11 @@ class CameraTrace {
     static const std::set<std::string> elementwise = {"Add", "Sub", "Mul", "Div", "GELU", "SiLU", "Relu", "Sigmoid",
                                                       "Tanh", "Erf", "Cast", "Identity", "Neg", "Sqrt", "Pow",
                                                       "Where", "Dropout"};
+    if (k == "MatMul" && f.axis < static_cast<int64_t>(rank) - 2) {  // a batch axis, maybe broadcast
+      const Value *d = dataOperand(p);
+      if (!d || d->type.rank() != rank) return fail(p, "no single data operand of the same rank");
+      return Factor{d, f.axis, f.outer, f.c};
+    }
     if (k == "Conv") {
       if (f.axis != 0) return fail(p, "the camera factor is not its batch axis");
       return Factor{p.input(0), 0, f.outer, f.c};
@@ -304,17 +315,18 @@ const Value *imagesInput(const Graph &g, const Value &v) {
 
 // `separateOperands`: how many operands of the assembling Concat are visual;
 // as many as there are cameras, each is one camera, in sequence order.
-void partsOf(const Graph &g, const Value &v, ImageDependence &fromImages, int64_t separateOperands,
+void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fromImages, int64_t separateOperands,
              std::vector<Part> &parts, bool &dynamicText) {
   if (!fromImages(&v)) {
     int64_t n;
-    if (staticDim(v, 1, n)) parts.push_back({n, false, -1});
+    if (staticDim(v, seqAxis, n)) parts.push_back({n, false, -1});
     else dynamicText = true, parts.push_back({-1, false, -1});
     return;
   }
   const Op *p = v.producer;
   // Reshape [1, C, S, D] -> [1, C*S, D] of a Concat along axis 2: per camera.
-  if (p && p->kind == "Reshape" && p->input(0)->producer && p->input(0)->producer->kind == "Concat") {
+  if (seqAxis == 1 && p && p->kind == "Reshape" && p->input(0)->producer &&
+      p->input(0)->producer->kind == "Concat") {
     const Op &cat = *p->input(0)->producer;
     int64_t cams;
     if (cat.output()->type.rank() == 4 && concatAxis(cat) == 2 && staticDim(*cat.output(), 1, cams) &&
@@ -329,25 +341,36 @@ void partsOf(const Graph &g, const Value &v, ImageDependence &fromImages, int64_
     }
   }
   int64_t n;
-  if (!staticDim(v, 1, n)) fail("token layout: visual operand '", v.name, "' has a dynamic length");
+  if (!staticDim(v, seqAxis, n)) fail("token layout: visual operand '", v.name, "' has a dynamic length");
   // All cameras in one operand: their boundaries come from the camera axis
   // of the images input, traced back from the operand's sequence axis.
   const Value *images = imagesInput(g, v);
   int64_t cams = images ? images->type.dims[cameraAxisOf(*images)].value() : 1;
   if (cams > 1) {
     CameraTrace trace(fromImages);
-    if (trace.reaches({&v, 1, 1, cams}) && n % cams == 0) {
+    if (trace.reaches({&v, static_cast<int64_t>(seqAxis), 1, cams}) && n % cams == 0) {
       for (int64_t c = 0; c < cams; ++c) parts.push_back({n / cams, true, c});
       return;
     }
+    // Gather(X, c) of one index along X's camera axis: camera c's tokens.
+    if (p && p->kind == "Gather" && p->input(1)->type.rank() == 0) {
+      auto index = constInts(p->input(1));
+      const Value *x = p->input(0);
+      int64_t axis = normAxis(p->getInt("axis", 0), x->type.rank()), size;
+      if (index && index->size() == 1 && staticDim(*x, axis, size) && size == cams &&
+          trace.reaches({x, axis, 1, cams})) {
+        parts.push_back({n, true, ((*index)[0] + cams) % cams});
+        return;
+      }
+    }
     // A Slice of such a value along the sequence: one camera's tokens.
-    if (p && p->kind == "Slice" && p->inputs.size() >= 4) {
+    if (seqAxis == 1 && p && p->kind == "Slice" && p->inputs.size() >= 4) {
       auto st = constInts(p->input(1)), en = constInts(p->input(2)), ax = constInts(p->input(3));
       int64_t total;
       const Value *x = p->input(0);
       if (st && en && ax && st->size() == 1 && ax->size() == 1 && normAxis((*ax)[0], 3) == 1 &&
           (p->inputs.size() < 5 || constInts(p->input(4)) == std::vector<int64_t>{1}) && staticDim(*x, 1, total) &&
-          total % cams == 0 && CameraTrace(fromImages).reaches({x, 1, 1, cams})) {
+          total % cams == 0 && trace.reaches({x, 1, 1, cams})) {
         int64_t per = total / cams, start = (*st)[0], view = start / per;
         if (start >= 0 && start + n <= (view + 1) * per) {
           parts.push_back({n, true, view});
@@ -378,8 +401,16 @@ TokenLayout traceLayout(const Graph &g, const Value &llmInput) {
       break;
     seq = data;
   }
+  // [L, D] unsqueezed to [1, L, D]: the sequence is axis 0 of the Concat.
+  size_t seqAxis = 1;
+  if (seq->producer && seq->producer->kind == "Unsqueeze" && seq->type.rank() == 3 &&
+      constInts(seq->producer->input(1)) == std::vector<int64_t>{0}) {
+    seq = seq->producer->input(0);
+    seqAxis = 0;
+  }
   const Op *cat = seq->producer;
-  if (!cat || cat->kind != "Concat" || seq->type.rank() != 3 || concatAxis(*cat) != 1)
+  if (!cat || cat->kind != "Concat" || seq->type.rank() != seqAxis + 2 ||
+      concatAxis(*cat) != static_cast<int64_t>(seqAxis))
     fail("token layout: the graph has no metadata etac.token_layout and the LLM input '", llmInput.name,
          "' is not a Concat along the sequence axis, so the visual tokens cannot be located");
   ImageDependence fromImages(g);
@@ -392,7 +423,7 @@ TokenLayout traceLayout(const Graph &g, const Value &llmInput) {
   int64_t offset = 0, nextView = 0;
   for (const Value *in : cat->inputs) {
     size_t first = parts.size();
-    partsOf(g, *in, fromImages, separate, parts, dynamicText);
+    partsOf(g, *in, seqAxis, fromImages, separate, parts, dynamicText);
     for (size_t i = first; i < parts.size(); ++i) {
       const Part &pt = parts[i];
       if (pt.visual) {
