@@ -95,6 +95,12 @@ std::pair<std::string, std::string> attentionDiagnosis(const Op &softmax, const 
   int64_t axis = softmax.getInt("axis", -1);
   if (rank > 0 && axis != -1 && axis != rank - 1)
     return {"softmax over the last (key) axis", "axis " + std::to_string(axis) + " of rank " + std::to_string(rank)};
+  // Fusion needs the shapes: a score matrix of unknown dims cannot be matched.
+  for (const Op *o : before)
+    for (const Value *out : o->outputs)
+      for (const Dim &d : out->type.ranked ? out->type.dims : std::vector<Dim>{Dim::unknown()})
+        if (d.isUnknown())
+          return {"scores of static or symbolic shape (shape inference)", "'" + out->name + "' " + out->type.str()};
   for (const Op *o : before) {
     if (o->kind != "Mul" && o->kind != "Div") continue;
     for (size_t i = 0; i < o->inputs.size(); ++i) {
