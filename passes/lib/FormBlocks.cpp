@@ -66,6 +66,7 @@ class Structure {
         if (in) users_[in].push_back(o.get());
   }
   Graph &graph() { return g_; }
+  const Graph &graph() const { return g_; }
 
   const std::vector<Op *> &users(const Value *v) const {
     static const std::vector<Op *> none;
@@ -91,7 +92,7 @@ class Structure {
   }
 
   // Whether v depends only on shapes and constants (Positions, Shape, ...).
-  bool shapeOnly(const Value *v) {
+  bool shapeOnly(const Value *v) const {
     if (!v) return true;
     auto it = shapeOnly_.find(v);
     if (it != shapeOnly_.end()) return it->second;
@@ -109,7 +110,7 @@ class Structure {
  private:
   Graph &g_;
   std::map<const Value *, std::vector<Op *>> users_;
-  std::map<const Value *, bool> shapeOnly_;
+  mutable std::map<const Value *, bool> shapeOnly_;
 };
 
 Value *otherOperand(const Op *add, const Value *v) { return add->input(0) == v ? add->input(1) : add->input(0); }
@@ -118,15 +119,21 @@ Value *otherOperand(const Op *add, const Value *v) { return add->input(0) == v ?
 // otherwise only constants (a projection, its bias, reshapes), up to the
 // first Add of the chain's value with another non-constant value. Null, with
 // `why`, if the chain branches or ends otherwise.
-Op *residualAfter(const Structure &s, Value *v, std::string &why) {
+Op *residualAfter(Structure &s, Value *v, std::string &why) {
   for (int steps = 0; steps < 16; ++steps) {
-    if (s.uses(v) != 1 || s.users(v).size() != 1) {
-      why = "'" + v->name + "' read by " + std::to_string(s.uses(v)) + " ops (or a graph output)";
+    // Readers of the shape alone (a reshape's target computed by Shape) do
+    // not branch the dataflow.
+    std::vector<Op *> readers;
+    for (Op *u : s.users(v))
+      if (u->kind != "Shape" && u->kind != "Size") readers.push_back(u);
+    if (readers.size() != 1 || s.graph().isGraphOutput(v)) {
+      why = "'" + v->name + "' read by " + std::to_string(readers.size()) + " ops" +
+            (s.graph().isGraphOutput(v) ? " and a graph output" : "");
       return nullptr;
     }
-    Op *u = s.users(v).front();
-    size_t others = 0;
-    for (Value *in : u->inputs) others += in && in != v && !isConstant(in);
+    Op *u = readers.front();
+    size_t others = 0;  // data operands besides v (shape operands do not count)
+    for (Value *in : u->inputs) others += in && in != v && !isConstant(in) && !s.shapeOnly(in);
     // A constant of the full shape is a folded stream (a decoder layer after
     // learned queries), not a bias.
     Value *other = u->kind == "Add" && u->inputs.size() == 2 ? otherOperand(u, v) : nullptr;
@@ -304,9 +311,24 @@ std::optional<Candidate> candidateAt(Structure &s, Op *a, std::string &why) {
 // op is shared with the outside.
 std::optional<std::vector<Op *>> blockOps(Structure &s, const Candidate &c, std::string &why) {
   std::vector<Op *> slice = opsBetween(s.graph(), c.entries, c.exits);
+  // Index computations from the shapes of values outside the block (the
+  // entries' Positions, Shape, Range, tables gathered by them) stay outside;
+  // a Shape of a value computed inside (a reshape's target) stays inside.
   std::set<Op *> in;
-  for (Op *o : slice)
-    if (o->outputs.size() != 1 || !s.shapeOnly(o->output())) in.insert(o);
+  std::set<const Value *> outsideIndex;
+  for (Op *o : slice) {
+    bool index = o->kind != "Block";
+    if (o->kind == "Shape" || o->kind == "Size" || o->kind == "Positions") {
+      const Value *x = o->input(0);
+      index = !x || !x->producer || !in.count(x->producer);
+    } else {
+      for (const Value *x : o->inputs)
+        index = index && (!x || isConstant(x) || outsideIndex.count(x) || (s.shapeOnly(x) && !in.count(x->producer)));
+    }
+    if (index)
+      for (const Value *v : o->outputs) outsideIndex.insert(v);
+    else in.insert(o);
+  }
   std::set<const Value *> exits(c.exits.begin(), c.exits.end());
   std::string firstShared;  // the first value read outside (graph order), for the remark
   auto readerOutside = [&](const Value *v) -> std::string {
