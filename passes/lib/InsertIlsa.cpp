@@ -60,7 +60,9 @@ struct LayerParts {
   size_t hInput = 0, posInput = 0;  // body input indices of the layer input and positions
 };
 
-LayerParts layerParts(Op &block) {
+// `fused`: the layer whose attention becomes ILSAAttention (which takes no
+// mask); other layers only need their stream and positions found.
+LayerParts layerParts(Op &block, bool fused = true) {
   Graph &body = *block.regions.at(0);
   LayerParts p;
   auto where = [&](const std::string &what) {
@@ -69,10 +71,10 @@ LayerParts layerParts(Op &block) {
   for (const auto &o : body.ops()) {
     if (o->kind == "Attention" && (o->input(4) || o->getInt("causal", 0) == 1)) {
       if (p.attention) fail("insert-ilsa: ", where("has two causal or RoPE attentions"));
-      if (o->getInt("causal", 0) != 1)
+      if (fused && o->getInt("causal", 0) != 1)
         fail("insert-ilsa: ", where("its attention '" + o->output()->name +
                                     "' is not causal (causal = 0: its mask was not proved causal)"));
-      if (o->input(3))
+      if (fused && o->input(3))
         fail("insert-ilsa: ", where("its attention '" + o->output()->name + "' has a mask operand '" +
                                     o->input(3)->name + "' besides causal = 1; ILSAAttention takes none"));
       if (!o->input(4)) fail("insert-ilsa: ", where("its attention '" + o->output()->name + "' has no RoPE"));
@@ -242,7 +244,7 @@ class InsertIlsaPass : public Pass {
       std::map<Value *, Value *> gathered = {{pos, gp->output()}};
       for (auto &[index, later] : layers) {
         if (index <= spec.layer) continue;
-        LayerParts lp = layerParts(*later);
+        LayerParts lp = layerParts(*later, /*fused=*/false);
         Value *lpos = later->input(lp.posInput);
         if (lpos != pos && dependsOnTop(g, lpos, gh->output()))
           fail("insert-ilsa: llm.layer ", index, " reads positions '", lpos->name,
