@@ -220,11 +220,23 @@ class CameraTrace {
       if (perm.size() != rank) return fail(p, "no perm");
       return Factor{p.input(0), perm[f.axis], f.outer, f.c};
     }
-    if (k == "Concat" || k == "Split" || k == "Slice" || k == "ReduceMean" || k == "ReduceSum" || k == "Gather" ||
-        k == "Softmax") {
+    if (k == "Gather") {  // output axes: [0, a) input's, [a, a + r) the indices', then input's after a
+      int64_t a = normAxis(p.getInt("axis", 0), p.input(0)->type.rank());
+      int64_t r = static_cast<int64_t>(p.input(1)->type.rank());
+      if (f.axis < a) return Factor{p.input(0), f.axis, f.outer, f.c};
+      if (f.axis >= a + r) return Factor{p.input(0), f.axis - r + 1, f.outer, f.c};
+      return fail(p, "it gathers along the camera axis");
+    }
+    if (k == "Pad") {  // an axis without padding is kept
+      auto pads = constInts(p.input(1));
+      if (!pads || pads->size() != 2 * rank) return fail(p, "non-constant pads");
+      if ((*pads)[f.axis] != 0 || (*pads)[f.axis + rank] != 0) return fail(p, "it pads the camera axis");
+      return Factor{p.input(0), f.axis, f.outer, f.c};
+    }
+    if (k == "Concat" || k == "Split" || k == "Slice" || k == "ReduceMean" || k == "ReduceSum" || k == "Softmax") {
       // Over other axes only.
       std::vector<int64_t> axes;
-      if (k == "Concat" || k == "Gather" || k == "Softmax" || k == "Split")
+      if (k == "Concat" || k == "Softmax" || k == "Split")
         axes = {normAxis(p.getInt("axis", k == "Softmax" ? -1 : 0), p.input(0)->type.rank())};
       else if (k == "Slice") {
         auto a = constInts(p.input(3));
@@ -238,7 +250,6 @@ class CameraTrace {
       size_t inRank = p.input(0)->type.rank();
       for (int64_t &a : axes) a = normAxis(a, inRank);
       bool keep = k == "Concat" || k == "Split" || k == "Slice" || k == "Softmax" || p.getInt("keepdims", 1) == 1;
-      if (k == "Gather") keep = p.input(1)->type.rank() == 1;
       int64_t inAxis = f.axis;
       if (!keep)
         for (int64_t a : axes)
