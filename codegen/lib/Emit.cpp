@@ -297,9 +297,12 @@ class RunWriter {
     auto i64 = [&](int b) { return "static_cast<const int64_t *>(" + ptr(b) + ")"; };
     std::string scratch = "A + " + std::to_string(s.scratchOffset);
     auto layout = [&] {
+      // The offsets as given: end-relative ones (< 0) are resolved by the
+      // runtime from the actual length and the op's `visual` (etac/ir/Ilsa.h).
       std::vector<int64_t> segs = op.getInts("visual_segments");
       os_ << "    static const int64_t segs[] = {" << intList(segs) << "};\n"
-          << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << "};\n";
+          << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << ", " << op.getInt("visual", -1)
+          << "};\n";
     };
     auto failIf = [&](const std::string &call, const std::string &what) {
       os_ << "    if (!" << call << ")\n      return Status::error(" << cppString(op.describe() + ": " + what) << ");\n";
@@ -307,8 +310,9 @@ class RunWriter {
     if (op.kind == "ILSAAnchors") {
       int h = s.inputs[0];
       layout();
-      os_ << "    etac::rt::ilsaAnchors(" << f(h) << ", s" << h << "[1], s" << h << "[2], " << i64(s.inputs[1])
-          << ", layout, " << scratch << ", static_cast<bool *>(" << ptr(out) << "));\n";
+      failIf("etac::rt::ilsaAnchors(" + f(h) + ", s" + std::to_string(h) + "[1], s" + std::to_string(h) + "[2], " +
+                 i64(s.inputs[1]) + ", layout, " + scratch + ", static_cast<bool *>(" + ptr(out) + "))",
+             "visual_segments do not fit the sequence, or its positions hold another number of visual tokens");
       return;
     }
     bool attention = op.kind == "ILSAScore" || op.kind == "ILSAProbeScore";
@@ -326,7 +330,7 @@ class RunWriter {
       failIf("etac::rt::ilsaProbeScore(" + f(q) + ", " + f(k) + ", " + i64(s.inputs[2]) + ", " + f(s.inputs[3]) + ", s" +
                  std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd + ", " + scale + ", layout, " +
                  scratch + ", static_cast<float *>(" + ptr(out) + "))",
-             "no text position to probe");
+             "no text position to probe, or visual_segments do not fit the sequence");
     } else if (op.kind == "ILSASelect") {
       bool scored = op.input(0) != nullptr;
       int score = scored ? s.inputs[0] : -1, h = s.inputs[scored ? 1 : 0], pos = s.inputs[scored ? 2 : 1];

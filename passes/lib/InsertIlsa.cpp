@@ -182,6 +182,16 @@ class InsertIlsaPass : public Pass {
     std::vector<int64_t> segs = layout.attribute();
     int64_t visual = layout.visualTokens();
     std::map<int64_t, Value *> keptAt;  // layer -> kept indices into its input
+    // The visual tokens at the input of layer `index`: every op that reads
+    // the layout is told them, as end-relative segments resolve against the
+    // original length L - visual + V (etac/ir/Ilsa.h).
+    std::map<int64_t, int64_t> keptAfter;  // ILSA layer -> its visual tokens kept
+    auto visualAt = [&](int64_t index) {
+      int64_t v = layout.visualTokens();
+      for (const auto &[l, kept] : keptAfter)
+        if (l < index) v = kept;
+      return v;
+    };
 
     for (const IlsaSpec &spec : specs) {
       Op *block = layers.at(spec.layer);
@@ -196,7 +206,9 @@ class InsertIlsaPass : public Pass {
         if (a->hasAttr("kv_heads") || a->getInt("interleaved", 0))
           fail("insert-ilsa: fastv scoring of grouped-query or interleaved-RoPE attention is not supported");
         Op *row = body.addOp("ILSAProbeScore", {a->input(0), a->input(1), pp.positions, pp.invFreq},
-                             {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)}, {"visual_segments", segs}},
+                             {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)},
+                              {"visual_segments", segs},
+                              {"visual", visualAt(probeLayer)}},
                              {{"ilsa.probe", TensorType::unranked(DType::F32)}}, a);
         score = addBlockResult(g, probe, row->output(), "ilsa_probe_layer" + std::to_string(probeLayer));
         if (probeLayer != spec.layer && keptAt.count(probeLayer))  // align the row with layer L's input
@@ -209,7 +221,7 @@ class InsertIlsaPass : public Pass {
         Op *a = parts.attention;
         Value *hBody = body.inputs[parts.hInput];
         if (a->kind != "Attention") fail("insert-ilsa: llm.layer ", spec.layer, " already has ILSA");
-        Op *anchors = body.addOp("ILSAAnchors", {hBody, parts.positions}, {{"visual_segments", segs}},
+        Op *anchors = body.addOp("ILSAAnchors", {hBody, parts.positions}, {{"visual_segments", segs}, {"visual", visual}},
                                  {{"ilsa.anchors", TensorType::unranked(DType::Bool)}}, a);
         std::string outName = a->output()->name;
         body.rename(a->output(), outName + ".unfused");
@@ -268,6 +280,7 @@ class InsertIlsaPass : public Pass {
       if (keptOutputs_) g.outputs.push_back(kept);
       keptAt[spec.layer] = kept;
       visual = ilsaBudget(spec.prune, spec.recycle, visual).kept;
+      keptAfter[spec.layer] = visual;
     }
     g.topoSort();
     g.eraseDeadOps();

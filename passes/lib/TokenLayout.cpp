@@ -428,26 +428,40 @@ TokenLayout traceLayout(const Graph &g, const Value &llmInput) {
   int64_t separate = 0;
   for (const Value *in : cat->inputs) separate += fromImages(in);
   std::vector<Part> parts;
+  std::vector<const Value *> operandOf;  // the Concat operand of each part, for messages
   bool dynamicText = false;
+  for (const Value *in : cat->inputs) {
+    partsOf(g, *in, seqAxis, fromImages, separate, parts, dynamicText);
+    operandOf.resize(parts.size(), in);
+  }
+  // Offsets: static up to the first text of dynamic length; after the last
+  // one, relative to the end of the sequence (negative, etac/ir/Ilsa.h), the
+  // tail after it being static. Visual tokens between two dynamic texts have
+  // neither.
+  size_t firstDynamic = parts.size(), lastDynamic = 0;
+  for (size_t i = 0; i < parts.size(); ++i)
+    if (parts[i].length < 0) firstDynamic = std::min(firstDynamic, i), lastDynamic = i;
+  std::vector<int64_t> offsets(parts.size(), 0);
+  for (size_t i = 0, offset = 0; i < firstDynamic && i < parts.size(); offset += parts[i].length, ++i)
+    offsets[i] = static_cast<int64_t>(offset);
+  if (firstDynamic < parts.size())
+    for (size_t i = parts.size(), fromEnd = 0; i-- > lastDynamic + 1;) {
+      fromEnd += parts[i].length;
+      offsets[i] = -static_cast<int64_t>(fromEnd);
+    }
   TokenLayout layout;
   layout.source = "graph structure";
-  int64_t offset = 0, nextView = 0;
-  for (const Value *in : cat->inputs) {
-    size_t first = parts.size();
-    partsOf(g, *in, seqAxis, fromImages, separate, parts, dynamicText);
-    for (size_t i = first; i < parts.size(); ++i) {
-      const Part &pt = parts[i];
-      if (pt.visual) {
-        if (offset < 0)
-          fail("token layout: visual tokens of '", in->name,
-               "' follow text of dynamic length; the ILSA ops take static visual offsets (put the dynamic text "
-               "after the visual tokens, or export a static text length)");
-        int64_t view = pt.view >= 0 ? pt.view : nextView;
-        layout.visual.push_back({offset, pt.length, view});
-        nextView = std::max(nextView, view + 1);
-      }
-      offset = (pt.length < 0 || offset < 0) ? -1 : offset + pt.length;
-    }
+  int64_t nextView = 0;
+  for (size_t i = 0; i < parts.size(); ++i) {
+    const Part &pt = parts[i];
+    if (!pt.visual) continue;
+    if (i > firstDynamic && i < lastDynamic)
+      fail("token layout: visual tokens of '", operandOf[i]->name,
+           "' lie between two texts of dynamic length, so their offset is neither static nor relative to the end "
+           "of the sequence (the ILSA ops take one or the other)");
+    int64_t view = pt.view >= 0 ? pt.view : nextView;
+    layout.visual.push_back({offsets[i], pt.length, view});
+    nextView = std::max(nextView, view + 1);
   }
   if (layout.visual.empty())
     fail("token layout: no operand of the LLM input Concat '", llmInput.name, "' depends on the image input");

@@ -83,10 +83,37 @@ int64_t scoreAndRecycle(const float *s, const float *d, const int64_t *members, 
 
 }  // namespace
 
+bool IlsaLayout::resolve(int64_t L, char *err, size_t errLen) {
+  int64_t capacity = 0;
+  for (int i = 0; i < count; ++i) capacity += segments[3 * i + 1];
+  end = L - (visual < 0 ? capacity : visual) + capacity;
+  for (int i = 0, last = 0; i < count; ++i) {
+    const int64_t *s = segments + 3 * i;
+    int64_t offset = s[0] < 0 ? end + s[0] : s[0];
+    if (offset < last || s[1] < 1 || offset + s[1] > end) {
+      if (err)
+        std::snprintf(err, errLen,
+                      "ILSA: visual segment %d (offset %lld, length %lld) lies outside the %lld positions of the "
+                      "original sequence or overlaps the one before",
+                      i, static_cast<long long>(s[0]), static_cast<long long>(s[1]), static_cast<long long>(end));
+      return false;
+    }
+    last = static_cast<int>(offset + s[1]);
+  }
+  return true;
+}
+
+bool IlsaLayout::countsVisual() const {
+  bool endRelative = false;
+  for (int i = 0; i < count; ++i) endRelative |= segments[3 * i] < 0;
+  return visual >= 0 || endRelative;
+}
+
 int64_t IlsaLayout::viewOf(int64_t position) const {
   for (int i = 0; i < count; ++i) {
     const int64_t *s = segments + 3 * i;
-    if (position >= s[0] && position < s[0] + s[1]) return s[2];
+    int64_t offset = s[0] < 0 ? end + s[0] : s[0];
+    if (position >= offset && position < offset + s[1]) return s[2];
   }
   return -1;
 }
@@ -97,6 +124,27 @@ int64_t IlsaLayout::views() const {
   return n;
 }
 
+namespace {
+// The layout resolved for L positions, with its visual count checked
+// against `positions` where it matters (IlsaLayout::countsVisual).
+bool resolved(const IlsaLayout &layout, int64_t L, const int64_t *positions, IlsaLayout &out, char *err,
+              size_t errLen) {
+  out = layout;
+  if (!out.resolve(L, err, errLen)) return false;
+  if (!out.countsVisual()) return true;
+  int64_t n = 0, expected = out.visual;
+  if (expected < 0) {  // all of the segments' positions
+    expected = 0;
+    for (int i = 0; i < out.count; ++i) expected += out.segments[3 * i + 1];
+  }
+  for (int64_t i = 0; i < L; ++i) n += out.viewOf(positions[i]) >= 0;
+  if (n != expected && err)
+    std::snprintf(err, errLen, "ILSA: the positions hold %lld visual tokens, the model was compiled for %lld",
+                  static_cast<long long>(n), static_cast<long long>(expected));
+  return n == expected;
+}
+}  // namespace
+
 size_t ilsaAnchorsScratchBytes(int64_t L) {
   size_t t = 0;
   Scratch::bytes<float>(t, L);
@@ -104,8 +152,10 @@ size_t ilsaAnchorsScratchBytes(int64_t L) {
   return Scratch::bytes<int64_t>(t, L);
 }
 
-void ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions, const IlsaLayout &layout,
+bool ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions, const IlsaLayout &given,
                  void *scratch, bool *anchors) {
+  IlsaLayout layout;
+  if (!resolved(given, L, positions, layout, nullptr, 0)) return false;
   Scratch mem(scratch);
   float *row = mem.take<float>(L), *m = mem.take<float>(L);
   int64_t *text = mem.take<int64_t>(L), T = 0, V = 0;
@@ -128,6 +178,7 @@ void ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions,
   for (int64_t t = 0; t < T && V > 0; ++t) any |= (anchors[text[t]] = m[t] > tau);
   if (!any)
     for (int64_t t = 0; t < T; ++t) anchors[text[t]] = true;
+  return true;
 }
 
 size_t ilsaScoreScratchBytes(int64_t L) {
@@ -175,8 +226,10 @@ void rope(const float *x, int64_t d, int64_t pos, const float *invFreq, float *y
 }  // namespace
 
 bool ilsaProbeScore(const float *q, const float *k, const int64_t *positions, const float *invFreq, int64_t L,
-                    int64_t heads, int64_t headDim, float scale, const IlsaLayout &layout, void *scratch,
+                    int64_t heads, int64_t headDim, float scale, const IlsaLayout &given, void *scratch,
                     float *score) {
+  IlsaLayout layout;
+  if (!resolved(given, L, positions, layout, nullptr, 0)) return false;
   Scratch mem(scratch);
   float *row = mem.take<float>(L), *qr = mem.take<float>(headDim), *kr = mem.take<float>(headDim);
   int64_t p = -1, E = heads * headDim;
@@ -224,7 +277,10 @@ size_t ilsaSelectScratchBytes(int64_t L, int64_t D, const IlsaSelectParams &p) {
 }
 
 bool ilsaSelect(const float *score, const float *h, const int64_t *positions, int64_t L, int64_t D,
-                const IlsaSelectParams &p, void *scratch, int64_t *kept, char *err, size_t errLen) {
+                const IlsaSelectParams &given, void *scratch, int64_t *kept, char *err, size_t errLen) {
+  IlsaSelectParams p = given;
+  p.layout.visual = p.visual;
+  if (!p.layout.resolve(L, err, errLen)) return false;
   Scratch mem(scratch);
   int64_t V = p.visual, views = p.layout.views();
   int64_t *vis = mem.take<int64_t>(V), *visView = mem.take<int64_t>(V);

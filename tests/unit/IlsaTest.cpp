@@ -251,6 +251,113 @@ TEST(Ilsa, SelectChecksTheVisualCountAtRunTime) {
   }
 }
 
+// End-relative visual_segments (etac/ir/Ilsa.h): [text T][view 0: 4][tag 1]
+// [view 1: 4] is [-9, 4, 0, -4, 4, 1] for every T, and [T, 4, 0, T + 5, 4, 1]
+// at one T.
+Ints tailSegments() { return {-9, 4, 0, -4, 4, 1}; }
+Ints staticTail(int64_t T) { return {T, 4, 0, T + 5, 4, 1}; }
+
+TEST(Ilsa, EndRelativeSegmentTypes) {
+  Dim t = sym("text_len"), L = t + Dim(9);
+  Attrs segs = {{"visual_segments", tailSegments()}};
+  EXPECT_EQ(infer("ILSAAnchors", {f32({1, L, 8}), i64({L})}, segs), "bool[text_len+9]");
+  EXPECT_EQ(parseVisualSegments({0, 2, 0, -9, 4, 1}).size(), 2u);  // static, then end-relative
+  auto rejected = [&](const Ints &attr, int64_t len) {
+    return rejection("ILSAAnchors", {f32({1, len, 8}), i64({len})}, {{"visual_segments", attr}});
+  };
+  EXPECT_TRUE(mentions(rejected({-4, 4, 0, 0, 2, 1}, 12), "is static but follows an end-relative one"));
+  EXPECT_TRUE(mentions(rejected({-3, 4, 0}, 12), "reaches past the end of the sequence"));
+  EXPECT_TRUE(mentions(rejected({-4, 4, 0, -6, 2, 1}, 12), "overlaps or precedes"));
+  // A constant length: resolved at type inference. 8 positions hold no [-9, 4).
+  EXPECT_TRUE(mentions(rejected(tailSegments(), 8), "visual segment 0 (offset -9, length 4) lies outside the 8"));
+  // A static segment [0, 6) and an end-relative [L0 - 4, L0) overlap at L0 = 9.
+  EXPECT_TRUE(mentions(rejected({0, 6, 0, -4, 4, 1}, 9), "overlaps the one before it in a sequence of 9"));
+  // A later layer: 4 of the 8 visual tokens left on text_len+5 positions, so
+  // the original text_len+9 holds the segments; a constant length is checked:
+  // 4 positions with 4 visual are an original 8, too short.
+  Dim L2 = t + Dim(5);
+  Attrs a = {{"visual_segments", tailSegments()}, {"visual", int64_t{4}}};
+  EXPECT_EQ(infer("ILSAAnchors", {f32({1, L2, 8}), i64({L2})}, a), "bool[text_len+5]");
+  EXPECT_EQ(infer("ILSAAnchors", {f32({1, 5, 8}), i64({5})}, a), "bool[5]");
+  EXPECT_TRUE(mentions(rejection("ILSAAnchors", {f32({1, 4, 8}), i64({4})}, a), "lies outside the 8 positions"));
+  // Static [0, 2) and an end-relative tail of 9 need 11 original positions:
+  // text_len+5 (all 10 visual present) may have them, 10 never.
+  Attrs b = {{"visual_segments", Ints{0, 2, 0, -9, 4, 1, -4, 4, 2}}};
+  EXPECT_EQ(infer("ILSAAnchors", {f32({1, L2, 8}), i64({L2})}, b), "bool[text_len+5]");
+  EXPECT_TRUE(mentions(rejection("ILSAAnchors", {f32({1, 10, 8}), i64({10})}, b), "overlaps the one before it in a sequence of 10"));
+}
+
+// ILSA over two layers with end-relative segments gives the kept indices of
+// the same layout given by static offsets at a fixed text length: the first
+// layer on text T + 9 positions, the second on its survivors (original
+// position ids, L = T + 1 + kept), as insert-ilsa wires it.
+TEST(Ilsa, EndRelativeSegmentsMatchStaticOffsets) {
+  for (int64_t T : {1, 3, 7}) {
+    int64_t L = T + 9;
+    Ints ids(L);
+    for (int64_t i = 0; i < L; ++i) ids[i] = i;
+    Tensor h = randn({1, L, 6}, 10 + T), q = randn({1, L, 8}, 20 + T), k = randn({1, L, 8}, 30 + T);
+    Tensor pos = i64s(ids), invFreq = f32s({1, 2}, {1.0f, 0.1f});
+    Ints kept[2];
+    Floats probes[2];
+    for (int form = 0; form < 2; ++form) {
+      Ints segs = form ? tailSegments() : staticTail(T);
+      Tensor anchors = runOne("ILSAAnchors", {&h, &pos}, {{"visual_segments", segs}});
+      Tensor score = runOne("ILSAScore", {&q, &k, &anchors}, {{"heads", int64_t{2}}, {"scale", 0.5}});
+      Tensor probe = runOne("ILSAProbeScore", {&q, &k, &pos, &invFreq},
+                            {{"heads", int64_t{2}}, {"scale", 0.5}, {"visual_segments", segs}});
+      Attrs sel = {{"visual_segments", segs}, {"visual", int64_t{8}}, {"prune", 0.5}, {"recycle", 0.25},
+                   {"strategy", std::string("ilsa")}};
+      Tensor k1 = runOne("ILSASelect", {&score, &h, &pos}, sel);
+      sel["strategy"] = std::string("per-view");
+      Tensor kv = runOne("ILSASelect", {&probe, &h, &pos}, sel);
+      // The second layer: positions and a new stream at the survivors.
+      Ints survivors;
+      for (int64_t i : values<int64_t>(k1)) survivors.push_back(ids[i]);
+      int64_t L2 = static_cast<int64_t>(survivors.size());
+      EXPECT_EQ(L2, T + 1 + 4);
+      Tensor pos2 = i64s(survivors), h2 = randn({1, L2, 6}, 40 + T);
+      Tensor a2 = runOne("ILSAAnchors", {&h2, &pos2}, {{"visual_segments", segs}, {"visual", int64_t{4}}});
+      Tensor s2 = runOne("ILSAScore", {&h2, &h2, &a2}, {{"heads", int64_t{2}}, {"scale", 0.5}});
+      sel = {{"visual_segments", segs}, {"visual", int64_t{4}}, {"prune", 0.5}, {"recycle", 0.0},
+             {"strategy", std::string("ilsa")}};
+      Tensor k2 = runOne("ILSASelect", {&s2, &h2, &pos2}, sel);
+      for (const Tensor *t : {&anchors, &k1, &kv, &a2, &k2}) {
+        Ints v = t->dtype() == DType::Bool ? Ints() : values<int64_t>(*t);
+        if (t->dtype() == DType::Bool)
+          for (bool b : values<bool>(*t)) v.push_back(b);
+        kept[form].insert(kept[form].end(), v.begin(), v.end());
+        kept[form].push_back(-1);
+      }
+      probes[form] = values<float>(probe);
+    }
+    EXPECT_EQ(kept[1], kept[0]) << "text_len " << T;
+    EXPECT_EQ(probes[1], probes[0]) << "text_len " << T;
+  }
+}
+
+TEST(Ilsa, EndRelativeSegmentsCheckTheLengthAtRunTime) {
+  // Unknown length in the types: the kernel resolves [-9, 4) against 6 positions.
+  Tensor h = randn({1, 6, 2}, 1), pos = i64s({0, 1, 2, 3, 4, 5});
+  try {
+    runOne("ILSAAnchors", {&h, &pos}, {{"visual_segments", tailSegments()}});
+    ADD_FAILURE() << "accepted";
+  } catch (const Error &e) {
+    EXPECT_TRUE(mentions(e.what(), "lies outside the 6 positions")) << e.what();
+  }
+  // With visual = 2 of 13 positions the original length is 19: [10, 14) and
+  // [15, 19); positions [0, 13) hold 3 visual tokens there, not the 2 the op says.
+  Ints ids(13);
+  for (int64_t i = 0; i < 13; ++i) ids[i] = i;
+  Tensor h13 = randn({1, 13, 2}, 2), pos13 = i64s(ids);
+  try {
+    runOne("ILSAAnchors", {&h13, &pos13}, {{"visual_segments", tailSegments()}, {"visual", int64_t{2}}});
+    ADD_FAILURE() << "accepted";
+  } catch (const Error &e) {
+    EXPECT_TRUE(mentions(e.what(), "positions hold 3 visual tokens but the op was built for visual = 2")) << e.what();
+  }
+}
+
 TEST(Ilsa, AnchorsAndProbeByHand) {
   // Text rows 0 and 1, visual rows 2 and 3 (positions 2, 3 in the segment).
   // h_V h_T^T = [[2, 0], [2, 0]]: text 0 takes most of the mass, it alone is an anchor.

@@ -95,5 +95,80 @@ TEST(RuntimeIlsa, RejectsPositionsWithAnotherVisualCount) {
   EXPECT_STREQ(err, "ILSA: the positions hold 96 visual tokens, the model was compiled for 63");
 }
 
+// End-relative segments (visual tokens after text of dynamic length): the
+// runtime resolves [-34, 16, 0, -16, 16, 1] ([text T][view 0][2 tags][view 1])
+// from L and `visual`, and must keep what the evaluator keeps for the static
+// offsets [T, 16, 0, T + 18, 16, 1], at a first layer and at a second one on
+// the survivors' original position ids.
+TEST(RuntimeIlsa, EndRelativeSegmentsMatchStaticOffsets) {
+  const int64_t T = 11, L = T + 34, D = 8, heads = 2, hd = 4;
+  std::vector<int64_t> tail = {-34, 16, 0, -16, 16, 1}, fixed = {T, 16, 0, T + 18, 16, 1};
+  Tensor h = randn({1, L, D}, 7), q = randn({1, L, D}, 8), k = randn({1, L, D}, 9), pos = i64s(iota(L));
+  Tensor invFreq = f32s({hd / 2}, {1.0f, 0.01f});
+  std::vector<unsigned char> scratch(1 << 20);
+  float scale = 0.5f;
+  char err[200] = "";
+  std::vector<int64_t> positions = iota(L);
+  Tensor hl = h;
+  int64_t visual = 32;
+  for (double prune : {0.35, 0.5}) {  // two ILSA layers
+    int64_t n = static_cast<int64_t>(positions.size());
+    Tensor p = i64s(positions);
+    Tensor anchorsRef = run("ILSAAnchors", {&hl, &p}, {{"visual_segments", fixed}, {"visual", visual}})[0];
+    rt::IlsaLayout layout{tail.data(), 2, visual};
+    std::vector<char> anchors(n);
+    ASSERT_TRUE(rt::ilsaAnchors(hl.data<float>(), n, D, positions.data(), layout, scratch.data(),
+                                reinterpret_cast<bool *>(anchors.data())));
+    for (int64_t i = 0; i < n; ++i) EXPECT_EQ(anchors[i] != 0, anchorsRef.data<bool>()[i]) << i;
+    Tensor probeRef = run("ILSAProbeScore", {&q, &k, &pos, &invFreq},
+                          {{"heads", heads}, {"scale", double(scale)}, {"visual_segments", fixed}})[0];
+    std::vector<float> probe(L);
+    rt::IlsaLayout full{tail.data(), 2};
+    ASSERT_TRUE(rt::ilsaProbeScore(q.data<float>(), k.data<float>(), pos.data<int64_t>(), invFreq.data<float>(), L,
+                                   heads, hd, scale, full, scratch.data(), probe.data()));
+    for (int64_t i = 0; i < L; ++i) EXPECT_EQ(probe[i], probeRef.data<float>()[i]) << i;
+
+    Tensor score = randn({n}, 100 + n);
+    std::vector<int64_t> survivors;
+    for (const std::string strategy : {"ilsa", "per-view", "fastv"}) {
+      Attrs attrs{{"visual_segments", fixed}, {"visual", visual}, {"prune", prune}, {"recycle", 0.2},
+                  {"strategy", strategy}};
+      Tensor want = run("ILSASelect", {&score, &hl, &p}, attrs)[0];
+      rt::IlsaSelectParams prm{{tail.data(), 2}, visual, prune, 0.2, strategyOf(strategy), 0};
+      std::vector<int64_t> kept(rt::ilsaKeptLength(n, prm));
+      ASSERT_TRUE(rt::ilsaSelect(score.data<float>(), hl.data<float>(), positions.data(), n, D, prm, scratch.data(),
+                                 kept.data(), err, sizeof err))
+          << err;
+      ASSERT_EQ(kept, values<int64_t>(want)) << strategy << " prune=" << prune;
+      if (strategy == "ilsa") survivors = kept;
+    }
+    std::vector<int64_t> next;  // the survivors' original ids, the next layer's input
+    for (int64_t i : survivors) next.push_back(positions[i]);
+    positions = next;
+    visual = visual - static_cast<int64_t>(std::floor(prune * static_cast<double>(visual) + 1e-9));
+    hl = randn({1, static_cast<int64_t>(positions.size()), D}, 50 + n);
+  }
+  EXPECT_EQ(static_cast<int64_t>(positions.size()), T + 2 + 11);  // text and tags, 32 -> 21 -> 11 visual
+}
+
+TEST(RuntimeIlsa, RejectsSegmentsOutsideTheSequence) {
+  // [-34, 16) needs 34 positions; 20 positions of which all 32 "visual": L0 = 20.
+  std::vector<int64_t> tail = {-34, 16, 0, -16, 16, 1};
+  std::vector<int64_t> pos = iota(20);
+  std::vector<float> h(20 * 4, 1.0f);
+  std::vector<unsigned char> scratch(1 << 16);
+  char err[200] = "";
+  rt::IlsaLayout layout{tail.data(), 2};
+  std::vector<char> anchors(20);
+  EXPECT_FALSE(rt::ilsaAnchors(h.data(), 20, 4, pos.data(), layout, scratch.data(),
+                               reinterpret_cast<bool *>(anchors.data())));
+  rt::IlsaSelectParams p{layout, 32, 0.5, 0.0, rt::IlsaStrategy::Random, 0};
+  std::vector<int64_t> kept(64);
+  EXPECT_FALSE(rt::ilsaSelect(nullptr, h.data(), pos.data(), 20, 4, p, scratch.data(), kept.data(), err, sizeof err));
+  EXPECT_STREQ(err,
+               "ILSA: visual segment 0 (offset -34, length 16) lies outside the 20 positions of the original "
+               "sequence or overlaps the one before");
+}
+
 }  // namespace
 }  // namespace etac

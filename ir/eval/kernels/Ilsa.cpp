@@ -27,12 +27,24 @@ using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::Ro
 using ConstMap = Eigen::Map<const RowMatrix>;
 using Index = std::vector<int64_t>;
 
-// The view of every current position (-1: text), from its original position id.
+// The view of every current position (-1: text), from its original position
+// id. End-relative segments resolve against the original length L0 = L -
+// visual + capacity (etac/ir/Ilsa.h), from the op's `visual`; a segment
+// outside [0, L0) is an error, and so is a count of visual positions other
+// than `visual` (the wiring that L0 relies on).
 Index viewsOf(const Op &op, const Tensor &positions) {
   std::vector<IlsaSegment> segs = parseVisualSegments(op.getInts("visual_segments"));
+  int64_t L = positions.numel(), visual = op.getInt("visual", ilsaCapacity(segs));
+  bool endRelative = ilsaEndRelative(segs);
+  segs = resolveVisualSegments(segs, ilsaOriginalLength(segs, L, visual));
   Index views;
-  for (int64_t i = 0; i < positions.numel(); ++i)
+  int64_t n = 0;
+  for (int64_t i = 0; i < L; ++i) {
     views.push_back(ilsaViewOf(segs, positions.data<int64_t>()[i]));
+    n += views.back() >= 0;
+  }
+  check(n == visual || (!op.hasAttr("visual") && !endRelative), "positions hold ", n,
+        " visual tokens but the op was built for visual = ", visual);
   return views;
 }
 
@@ -222,7 +234,6 @@ Kernels selectKernel(const Op &op, const Args &in) {
   int64_t outLen = resultShapes(op, in)[0][0];
   Index views = viewsOf(op, positions), vis = where(views, false), txt = where(views, true);
   int64_t V = op.getInt("visual"), n = static_cast<int64_t>(vis.size());
-  check(n == V, "positions hold ", n, " visual tokens but the op was built for visual = ", V);
   std::string strategy = op.getString("strategy", "");
   double recycle = op.getFloat("recycle", 0.1);
   IlsaBudget b = ilsaBudget(op.getFloat("prune", 0.0), recycle, V);

@@ -2,13 +2,19 @@
 // a pass inserts at an LLM decoder layer (semantics: models/README.md, "ILSA
 // reference"). L is the current sequence length, `positions` the original
 // position id of each current position; its view comes from the static
-// `visual_segments` attribute (etac/ir/Ilsa.h). All scoring is float32.
-//   ILSAAnchors(h[1,L,D], positions[L]) {visual_segments} -> bool[L]
+// `visual_segments` attribute of [offset, length, view] triples by original
+// position id (etac/ir/Ilsa.h). An offset o < 0 is end-relative, for visual
+// tokens after text of dynamic length: it means L0 + o, L0 the original
+// sequence length, resolved at run time as L0 = L - visual + (sum of the
+// segments' lengths) from the op's `visual` (visual positions present; an
+// optional attribute of ILSAAnchors and ILSAProbeScore, default all). A
+// segment outside [0, L0) is an error. All scoring is float32.
+//   ILSAAnchors(h[1,L,D], positions[L]) {visual_segments, visual?} -> bool[L]
 //       Stage 0: text anchors.
 //   ILSAScore(q[1,L,H*d], k[1,L,G*d], anchors[L]) {heads, scale, kv_heads} -> f32[L]
 //       Stage 1: RoPE-free, mask-free attention of the anchor rows; query
 //       head h against k head h / (H/G) (G = kv_heads, default H).
-//   ILSAProbeScore(q, k, positions, inv_freq) {heads, scale, visual_segments} -> f32[L]
+//   ILSAProbeScore(q, k, positions, inv_freq) {heads, scale, visual_segments, visual?} -> f32[L]
 //       fastv: causal RoPE'd attention of the last text position.
 //   ILSASelect(score[L]?, h[1,L,D], positions[L]) {visual_segments, visual,
 //              prune, recycle, strategy, seed} -> i64[L - visual + kept]
@@ -81,16 +87,53 @@ std::vector<IlsaSegment> parseVisualSegments(const std::vector<int64_t> &a) {
   for (size_t i = 0; i < a.size(); i += 3) {
     IlsaSegment s{a[i], a[i + 1], a[i + 2]};
     size_t n = i / 3;
-    check(s.offset >= 0, "segment ", n, " has a negative offset ", s.offset);
     check(s.length >= 1, "segment ", n, " has length ", s.length, ", expected at least 1");
     check(s.view >= 0, "segment ", n, " has view ", s.view, ", expected at least 0");
+    // An end-relative segment (offset < 0, see Ilsa.h) must end by the end.
+    check(s.offset >= 0 || s.offset + s.length <= 0, "segment ", n, " (offset ", s.offset, ", length ", s.length,
+          ") is end-relative but reaches past the end of the sequence");
     // Ascending and disjoint, as the exporter lists them (sequence order):
-    // then a position's view is unambiguous.
-    check(segs.empty() || segs.back().offset + segs.back().length <= s.offset, "segment ", n, " (offset ",
-          s.offset, ") overlaps or precedes the one before it");
+    // static ones, then end-relative ones; then a position's view is
+    // unambiguous (a static segment against an end-relative one is checked
+    // when the length is known, resolveVisualSegments).
+    if (!segs.empty()) {
+      const IlsaSegment &b = segs.back();
+      check(!(b.offset < 0 && s.offset >= 0), "segment ", n, " (offset ", s.offset,
+            ") is static but follows an end-relative one");
+      check((b.offset < 0) != (s.offset < 0) || b.offset + b.length <= s.offset, "segment ", n, " (offset ",
+            s.offset, ") overlaps or precedes the one before it");
+    }
     segs.push_back(s);
   }
   return segs;
+}
+
+bool ilsaEndRelative(const std::vector<IlsaSegment> &segs) {
+  return std::any_of(segs.begin(), segs.end(), [](const IlsaSegment &s) { return s.offset < 0; });
+}
+
+int64_t ilsaCapacity(const std::vector<IlsaSegment> &segs) {
+  int64_t n = 0;
+  for (const IlsaSegment &s : segs) n += s.length;
+  return n;
+}
+
+int64_t ilsaOriginalLength(const std::vector<IlsaSegment> &segs, int64_t L, int64_t visual) {
+  return L - visual + ilsaCapacity(segs);
+}
+
+std::vector<IlsaSegment> resolveVisualSegments(const std::vector<IlsaSegment> &segs, int64_t L0) {
+  std::vector<IlsaSegment> r;
+  for (size_t n = 0; n < segs.size(); ++n) {
+    IlsaSegment s = segs[n];
+    if (s.offset < 0) s.offset += L0;
+    check(s.offset >= 0 && s.offset + s.length <= L0, "visual segment ", n, " (offset ", segs[n].offset,
+          ", length ", s.length, ") lies outside the ", L0, " positions of the original sequence");
+    check(r.empty() || r.back().offset + r.back().length <= s.offset, "visual segment ", n, " (offset ",
+          segs[n].offset, ") overlaps the one before it in a sequence of ", L0, " positions");
+    r.push_back(s);
+  }
+  return r;
 }
 
 int64_t ilsaViewOf(const std::vector<IlsaSegment> &segs, int64_t pos) {
@@ -139,11 +182,37 @@ std::vector<IlsaSegment> segments(InferContext &c) {
   }
 }
 
-// Total visual positions the layout has room for.
-int64_t capacity(const std::vector<IlsaSegment> &segs) {
-  int64_t n = 0;
-  for (const IlsaSegment &s : segs) n += s.length;
-  return n;
+// The segments, checked against the sequence length L of the op's input:
+// with `visual` of its positions visual, the original length is
+// L0 = L - visual + capacity (Ilsa.h); every segment must lie in [0, L0),
+// which is provable for a symbolic L or checked at run time (the kernels).
+std::vector<IlsaSegment> checkedSegments(InferContext &c, const Dim &L, int64_t visual) {
+  std::vector<IlsaSegment> segs = segments(c);
+  int64_t cap = ilsaCapacity(segs);
+  if (visual < 0) c.error("visual must not be negative, got " + str(visual));
+  if (visual > cap) c.error("visual = " + str(visual) + " exceeds the " + str(cap) + " positions of visual_segments");
+  if (L.isUnknown()) return segs;
+  Dim L0 = L - Dim(visual) + Dim(cap);
+  if (L0.isConstant()) {
+    try {
+      resolveVisualSegments(segs, L0.value());
+    } catch (const Error &e) {
+      c.error(std::string("visual_segments: ") + e.what());
+    }
+    return segs;
+  }
+  // The smallest original length the segments need: every static one ends
+  // by it, and the end-relative ones fit after the last static one.
+  int64_t staticEnd = 0, tail = 0;
+  for (const IlsaSegment &s : segs) {
+    if (s.offset >= 0) staticEnd = s.offset + s.length;
+    else tail = std::max(tail, -s.offset);
+  }
+  Dim spare = L0 - Dim(staticEnd + tail);
+  if (spare.isConstant() && spare.value() < 0)
+    c.error("visual_segments need at least " + str(staticEnd + tail) + " positions, the original sequence has " +
+            L0.str() + " (the input's " + L.str() + " with " + str(visual) + " visual)");
+  return segs;
 }
 
 // heads >= 1 dividing the width E of q and k; the width of a head.
@@ -160,11 +229,17 @@ void requireScale(InferContext &c) {
   if (!std::isfinite(s) || s <= 0) c.error("scale must be finite and positive, got " + std::to_string(s));
 }
 
+// The `visual` attribute of ILSAAnchors and ILSAProbeScore: the visual
+// positions of the op's input, by default all the segments' positions.
+int64_t visualPresent(InferContext &c) {
+  return c.op.getInt("visual", ilsaCapacity(segments(c)));
+}
+
 void inferAnchors(InferContext &c) {
-  segments(c);
   const Dims &h = sequence3(c, 0, "h");
   Dim L = sameLength(c, h[1], operand(c, 1, DType::I64, 1, "positions").dims[0],
                      "sequence length of h and positions");
+  checkedSegments(c, L, visualPresent(c));
   result(c, TensorType(DType::Bool, {L}));
 }
 
@@ -188,11 +263,11 @@ void inferScore(InferContext &c) {
 }
 
 void inferProbeScore(InferContext &c) {
-  segments(c);
   const Dims &q = sequence3(c, 0, "q"), &k = sequence3(c, 1, "k");
   Dim L = sameLength(c, q[1], k[1], "sequence length of q and k");
   L = sameLength(c, L, operand(c, 2, DType::I64, 1, "positions").dims[0],
                  "sequence length of q and positions");
+  checkedSegments(c, L, visualPresent(c));
   Dim d = headDim(c, mergeDims(q[2], k[2], c, "width of q and k"));
   if (d.isConstant() && d.value() % 2 != 0)
     c.error("head width " + d.str() + " must be even for rotate-half RoPE");
@@ -209,7 +284,6 @@ void inferProbeScore(InferContext &c) {
 void inferSelect(InferContext &c) {
   if (c.numInputs() != 3)
     c.error("expects 3 operands (score or _, h, positions), got " + str(static_cast<int64_t>(c.numInputs())));
-  std::vector<IlsaSegment> segs = segments(c);
   std::string strategy = c.op.getString("strategy", "");
   if (!isIlsaStrategy(strategy)) {
     std::string all;
@@ -229,13 +303,11 @@ void inferSelect(InferContext &c) {
   if (!(prune >= 0 && prune <= 1)) c.error("prune must be in [0, 1], got " + std::to_string(prune));
   if (!(recycle >= 0 && recycle <= 1)) c.error("recycle must be in [0, 1], got " + std::to_string(recycle));
   int64_t V = c.op.getInt("visual");
-  if (V < 0) c.error("visual must not be negative, got " + str(V));
-  if (V > capacity(segs))
-    c.error("visual = " + str(V) + " exceeds the " + str(capacity(segs)) + " positions of visual_segments");
   // Every symbol is at least 1; a sequence that may hold fewer than V
   // positions is a wiring mistake, not something to find at run time.
   if (!L.isUnknown() && !provablyLE(Dim(V), L))
     c.error("visual = " + str(V) + " exceeds the sequence length " + L.str());
+  checkedSegments(c, L, V);
   IlsaBudget b = ilsaBudget(prune, recycle, V);
   result(c, TensorType(DType::I64, {L.isUnknown() ? L : L - Dim(V - b.kept)}));
 }
@@ -286,7 +358,7 @@ void registerIlsaOps(OpRegistry &r) {
          2,
          1,
          1,
-         {{"visual_segments", AttrKind::Ints, true}},
+         {{"visual_segments", AttrKind::Ints, true}, {"visual", AttrKind::Int}},
          inferAnchors,
          "ILSA stage 0: text positions whose mean softmax(H_V H_T^T) share exceeds the mean"});
   r.add({"ILSAScore",
@@ -305,7 +377,8 @@ void registerIlsaOps(OpRegistry &r) {
          1,
          {{"heads", AttrKind::Int, true},
           {"scale", AttrKind::Float, true},
-          {"visual_segments", AttrKind::Ints, true}},
+          {"visual_segments", AttrKind::Ints, true},
+          {"visual", AttrKind::Int}},
          inferProbeScore,
          "ILSA fastv score: head-mean causal RoPE'd attention row of the last text position"});
   r.add({"ILSAAttention",

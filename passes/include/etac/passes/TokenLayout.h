@@ -11,8 +11,10 @@
 //    Concat along axis 2 interleaves per camera c the parts of that Concat
 //    (text tags and visual tokens of view c); any other visual operand is one
 //    view of its own, numbered in sequence order.
-// Visual segments must have static offsets and lengths (the dynamic text may
-// only follow them); anything else is an error naming what was found.
+// Visual segments must have static lengths, and static offsets, or offsets
+// relative to the end of the sequence when they follow the text of dynamic
+// length (negative: L0 + offset, etac/ir/Ilsa.h); visual tokens between two
+// texts of dynamic length are an error naming what was found.
 #pragma once
 
 #include <cstdint>
@@ -24,7 +26,7 @@
 namespace etac {
 
 struct VisualSegment {
-  int64_t offset = 0, length = 0, view = 0;
+  int64_t offset = 0, length = 0, view = 0;  // offset < 0: end-relative (etac/ir/Ilsa.h)
 };
 
 struct TokenLayout {

@@ -11,6 +11,9 @@ from LLM.rope and causal_mask. Cases:
   second  a second ILSA layer on tiny: the positions kept by ilsa P=0.35 (63
           visual survivors, gathered, non-contiguous position ids)
   odd     views of different sizes (7, 12, 1, 5; one view with a single token)
+  tail    visual tokens after the text of dynamic length: end-relative
+          visual_segments (the hf_llama variant's layout), symbolic text_len
+  tail_second  a second ILSA layer on tail's survivors
   ties    ILSASelect on a given score with many equal values (the tie rule:
           lower sequence index first), reference with that score substituted
   randperm  strategy=random on 2200 visual tokens with several seeds
@@ -33,7 +36,9 @@ import eta_vla as ev  # noqa: E402
 class Layout:
     """Segments in sequence order: ("text", n) or ("visual", n); n may be text_len-dependent."""
 
-    def __init__(self, parts):
+    def __init__(self, parts, end_relative=False):
+        """end_relative: the visual tokens follow text of dynamic length, so
+        visual_segments gives their offsets from the end (offset - L < 0)."""
         self.parts = parts
         self.view_ids, self.segments, off, view = [], [], 0, 0
         for kind, n in parts:
@@ -46,6 +51,8 @@ class Layout:
             off += n
         self.L = off
         self.V = sum(n for k, n in parts if k == "visual")
+        if end_relative:
+            self.segments = [x - off if i % 3 == 0 else x for i, x in enumerate(self.segments)]
 
 
 def tiny_layout(text_len):
@@ -138,10 +145,10 @@ def write_case(out, name, layout, positions, view_ids, D, H, specs, seed, text_l
         f"  %x = RMSNorm(%h, %norm_w) {{epsilon = 1e-06}} : f32[1,{Ld},{D}]",
         f"  %q = Linear(%x, %wq) : f32[1,{Ld},{D}]",
         f"  %k = Linear(%x, %wk) : f32[1,{Ld},{D}]",
-        f"  %anchors = ILSAAnchors(%h, %positions) {{visual_segments = {ints(segs)}}} : bool[{Ld}]",
+        f"  %anchors = ILSAAnchors(%h, %positions) {{visual_segments = {ints(segs)}, visual = {V}}} : bool[{Ld}]",
         f"  %score = ILSAScore(%q, %k, %anchors) {{heads = {H}, scale = {scale!r}}} : f32[{Ld}]",
         f"  %probe = ILSAProbeScore(%q, %k, %positions, %inv_freq) "
-        f"{{heads = {H}, scale = {scale!r}, visual_segments = {ints(segs)}}} : f32[{Ld}]",
+        f"{{heads = {H}, scale = {scale!r}, visual_segments = {ints(segs)}, visual = {V}}} : f32[{Ld}]",
     ]
     for key, spec in specs.items():
         kept_len = ev.ilsa_budget(spec.prune, spec.recycle, V)[0]
@@ -248,6 +255,16 @@ def main():
                   ("visual", 5), ("text", 6)])
     write_case(out, "odd", odd, list(range(odd.L)), odd.view_ids, 24, 3, all_strategies(0.5, 0.25, 0.4), seed=3)
     write_ties_case(out, odd, seed=4)
+    # The hf_llama variant's layout: the visual tokens (2 views, each after 2
+    # tags) follow all the text, so their offsets are end-relative
+    # ([-34, 16, 0, -16, 16, 1]); then a second layer on the survivors of ilsa P=0.35.
+    tail = Layout([("text", text_len - 4), ("text", 2), ("visual", 16), ("text", 2), ("visual", 16)],
+                  end_relative=True)
+    kept = write_case(out, "tail", tail, list(range(tail.L)), tail.view_ids, 32, 4,
+                      all_strategies(0.35, 0.1, 0.6), seed=6, text_len=text_len)
+    keep = kept["kept_ilsa"].tolist()
+    write_case(out, "tail_second", tail, keep, [tail.view_ids[i] for i in keep], 32, 4,
+               all_strategies(0.6, 0.1, 0.35), seed=7, text_len=text_len)
     write_randperm_case(out)
 
 

@@ -7,6 +7,8 @@ usage: layout_vla.py OUT.onnx LAYOUT ORDER
   LAYOUT: before   [visual][text]
           between  [text[:2]][visual][text[2:]]
           after    [text][visual] (after text of dynamic length)
+          tail     [text][visual][text[:2]] (after dynamic text, a static tail)
+          sandwich [text][visual][text] (dynamic text on both sides)
   ORDER:  camera   camera-major visual tokens (c * T + t)
           token    token-major (t * C + c): the camera boundaries are not
                    contiguous, which the layout trace must refuse"""
@@ -69,6 +71,10 @@ class LayoutVla(nn.Module):
             h = torch.cat((vis, text), dim=1)
         elif self.layout == "between":
             h = torch.cat((text[:, :2], vis, text[:, 2:]), dim=1)
+        elif self.layout == "tail":
+            h = torch.cat((text, vis, text[:, :2]), dim=1)
+        elif self.layout == "sandwich":
+            h = torch.cat((text, vis, text), dim=1)
         else:
             h = torch.cat((text, vis), dim=1)
         pos = torch.arange(h.shape[1])
