@@ -301,8 +301,8 @@ class RunWriter {
       // runtime from the actual length and the op's `visual` (etac/ir/Ilsa.h).
       std::vector<int64_t> segs = op.getInts("visual_segments");
       os_ << "    static const int64_t segs[] = {" << intList(segs) << "};\n"
-          << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << ", " << op.getInt("visual", -1)
-          << "};\n";
+          << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << ", "
+          << op.getInt("visual", -1) << "};\n";
     };
     auto failIf = [&](const std::string &call, const std::string &what) {
       os_ << "    if (!" << call << ")\n      return Status::error(" << cppString(op.describe() + ": " + what) << ");\n";
@@ -310,9 +310,11 @@ class RunWriter {
     if (op.kind == "ILSAAnchors") {
       int h = s.inputs[0];
       layout();
-      failIf("etac::rt::ilsaAnchors(" + f(h) + ", s" + std::to_string(h) + "[1], s" + std::to_string(h) + "[2], " +
-                 i64(s.inputs[1]) + ", layout, " + scratch + ", static_cast<bool *>(" + ptr(out) + "))",
-             "visual_segments do not fit the sequence, or its positions hold another number of visual tokens");
+      failIf(
+          "etac::rt::ilsaAnchors(" + f(h) + ", s" + std::to_string(h) + "[1], s" + std::to_string(h) +
+              "[2], " + i64(s.inputs[1]) + ", layout, " + scratch + ", static_cast<bool *>(" + ptr(out) +
+              "))",
+          "visual_segments do not fit the sequence, or its positions hold another number of visual tokens");
       return;
     }
     bool attention = op.kind == "ILSAScore" || op.kind == "ILSAProbeScore";
@@ -327,9 +329,9 @@ class RunWriter {
              "no anchor position");
     } else if (op.kind == "ILSAProbeScore") {
       layout();
-      failIf("etac::rt::ilsaProbeScore(" + f(q) + ", " + f(k) + ", " + i64(s.inputs[2]) + ", " + f(s.inputs[3]) + ", s" +
-                 std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd + ", " + scale + ", layout, " +
-                 scratch + ", static_cast<float *>(" + ptr(out) + "))",
+      failIf("etac::rt::ilsaProbeScore(" + f(q) + ", " + f(k) + ", " + i64(s.inputs[2]) + ", " +
+                 f(s.inputs[3]) + ", s" + std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd +
+                 ", " + scale + ", layout, " + scratch + ", static_cast<float *>(" + ptr(out) + "))",
              "no text position to probe, or visual_segments do not fit the sequence");
     } else if (op.kind == "ILSASelect") {
       bool scored = op.input(0) != nullptr;

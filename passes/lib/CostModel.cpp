@@ -69,7 +69,8 @@ std::pair<double, double> visualAndText(const Op &op, double L) {
   double v = 0;
   std::vector<int64_t> segs = op.getInts("visual_segments");
   for (size_t i = 1; i < segs.size(); i += 3) v += static_cast<double>(segs[i]);
-  if (op.hasAttr("visual")) v = static_cast<double>(op.getInt("visual"));  // the tokens present (etac/ir/Ilsa.h)
+  if (op.hasAttr("visual"))
+    v = static_cast<double>(op.getInt("visual"));  // the tokens present (etac/ir/Ilsa.h)
   v = std::min(v, L);
   return {v, L - v};
 }

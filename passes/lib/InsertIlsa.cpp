@@ -206,7 +206,8 @@ class InsertIlsaPass : public Pass {
         if (a->hasAttr("kv_heads") || a->getInt("interleaved", 0))
           fail("insert-ilsa: fastv scoring of grouped-query or interleaved-RoPE attention is not supported");
         Op *row = body.addOp("ILSAProbeScore", {a->input(0), a->input(1), pp.positions, pp.invFreq},
-                             {{"heads", a->getInt("heads")}, {"scale", a->getFloat("scale", 0)},
+                             {{"heads", a->getInt("heads")},
+                              {"scale", a->getFloat("scale", 0)},
                               {"visual_segments", segs},
                               {"visual", visualAt(probeLayer)}},
                              {{"ilsa.probe", TensorType::unranked(DType::F32)}}, a);
@@ -221,7 +222,8 @@ class InsertIlsaPass : public Pass {
         Op *a = parts.attention;
         Value *hBody = body.inputs[parts.hInput];
         if (a->kind != "Attention") fail("insert-ilsa: llm.layer ", spec.layer, " already has ILSA");
-        Op *anchors = body.addOp("ILSAAnchors", {hBody, parts.positions}, {{"visual_segments", segs}, {"visual", visual}},
+        Op *anchors = body.addOp("ILSAAnchors", {hBody, parts.positions},
+                                 {{"visual_segments", segs}, {"visual", visual}},
                                  {{"ilsa.anchors", TensorType::unranked(DType::Bool)}}, a);
         std::string outName = a->output()->name;
         body.rename(a->output(), outName + ".unfused");

@@ -457,7 +457,8 @@ TokenLayout traceLayout(const Graph &g, const Value &llmInput) {
     if (!pt.visual) continue;
     if (i > firstDynamic && i < lastDynamic)
       fail("token layout: visual tokens of '", operandOf[i]->name,
-           "' lie between two texts of dynamic length, so their offset is neither static nor relative to the end "
+           "' lie between two texts of dynamic length, so their offset is neither static nor relative to the "
+           "end "
            "of the sequence (the ILSA ops take one or the other)");
     int64_t view = pt.view >= 0 ? pt.view : nextView;
     layout.visual.push_back({offsets[i], pt.length, view});

@@ -92,10 +92,11 @@ bool IlsaLayout::resolve(int64_t L, char *err, size_t errLen) {
     int64_t offset = s[0] < 0 ? end + s[0] : s[0];
     if (offset < last || s[1] < 1 || offset + s[1] > end) {
       if (err)
-        std::snprintf(err, errLen,
-                      "ILSA: visual segment %d (offset %lld, length %lld) lies outside the %lld positions of the "
-                      "original sequence or overlaps the one before",
-                      i, static_cast<long long>(s[0]), static_cast<long long>(s[1]), static_cast<long long>(end));
+        std::snprintf(
+            err, errLen,
+            "ILSA: visual segment %d (offset %lld, length %lld) lies outside the %lld positions of the "
+            "original sequence or overlaps the one before",
+            i, static_cast<long long>(s[0]), static_cast<long long>(s[1]), static_cast<long long>(end));
       return false;
     }
     last = static_cast<int>(offset + s[1]);

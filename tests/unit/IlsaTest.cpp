@@ -254,8 +254,12 @@ TEST(Ilsa, SelectChecksTheVisualCountAtRunTime) {
 // End-relative visual_segments (etac/ir/Ilsa.h): [text T][view 0: 4][tag 1]
 // [view 1: 4] is [-9, 4, 0, -4, 4, 1] for every T, and [T, 4, 0, T + 5, 4, 1]
 // at one T.
-Ints tailSegments() { return {-9, 4, 0, -4, 4, 1}; }
-Ints staticTail(int64_t T) { return {T, 4, 0, T + 5, 4, 1}; }
+Ints tailSegments() {
+  return {-9, 4, 0, -4, 4, 1};
+}
+Ints staticTail(int64_t T) {
+  return {T, 4, 0, T + 5, 4, 1};
+}
 
 TEST(Ilsa, EndRelativeSegmentTypes) {
   Dim t = sym("text_len"), L = t + Dim(9);
@@ -269,7 +273,8 @@ TEST(Ilsa, EndRelativeSegmentTypes) {
   EXPECT_TRUE(mentions(rejected({-3, 4, 0}, 12), "reaches past the end of the sequence"));
   EXPECT_TRUE(mentions(rejected({-4, 4, 0, -6, 2, 1}, 12), "overlaps or precedes"));
   // A constant length: resolved at type inference. 8 positions hold no [-9, 4).
-  EXPECT_TRUE(mentions(rejected(tailSegments(), 8), "visual segment 0 (offset -9, length 4) lies outside the 8"));
+  EXPECT_TRUE(
+      mentions(rejected(tailSegments(), 8), "visual segment 0 (offset -9, length 4) lies outside the 8"));
   // A static segment [0, 6) and an end-relative [L0 - 4, L0) overlap at L0 = 9.
   EXPECT_TRUE(mentions(rejected({0, 6, 0, -4, 4, 1}, 9), "overlaps the one before it in a sequence of 9"));
   // A later layer: 4 of the 8 visual tokens left on text_len+5 positions, so
@@ -279,12 +284,14 @@ TEST(Ilsa, EndRelativeSegmentTypes) {
   Attrs a = {{"visual_segments", tailSegments()}, {"visual", int64_t{4}}};
   EXPECT_EQ(infer("ILSAAnchors", {f32({1, L2, 8}), i64({L2})}, a), "bool[text_len+5]");
   EXPECT_EQ(infer("ILSAAnchors", {f32({1, 5, 8}), i64({5})}, a), "bool[5]");
-  EXPECT_TRUE(mentions(rejection("ILSAAnchors", {f32({1, 4, 8}), i64({4})}, a), "lies outside the 8 positions"));
+  EXPECT_TRUE(
+      mentions(rejection("ILSAAnchors", {f32({1, 4, 8}), i64({4})}, a), "lies outside the 8 positions"));
   // Static [0, 2) and an end-relative tail of 9 need 11 original positions:
   // text_len+5 (all 10 visual present) may have them, 10 never.
   Attrs b = {{"visual_segments", Ints{0, 2, 0, -9, 4, 1, -4, 4, 2}}};
   EXPECT_EQ(infer("ILSAAnchors", {f32({1, L2, 8}), i64({L2})}, b), "bool[text_len+5]");
-  EXPECT_TRUE(mentions(rejection("ILSAAnchors", {f32({1, 10, 8}), i64({10})}, b), "overlaps the one before it in a sequence of 10"));
+  EXPECT_TRUE(mentions(rejection("ILSAAnchors", {f32({1, 10, 8}), i64({10})}, b),
+                       "overlaps the one before it in a sequence of 10"));
 }
 
 // ILSA over two layers with end-relative segments gives the kept indices of
@@ -306,7 +313,10 @@ TEST(Ilsa, EndRelativeSegmentsMatchStaticOffsets) {
       Tensor score = runOne("ILSAScore", {&q, &k, &anchors}, {{"heads", int64_t{2}}, {"scale", 0.5}});
       Tensor probe = runOne("ILSAProbeScore", {&q, &k, &pos, &invFreq},
                             {{"heads", int64_t{2}}, {"scale", 0.5}, {"visual_segments", segs}});
-      Attrs sel = {{"visual_segments", segs}, {"visual", int64_t{8}}, {"prune", 0.5}, {"recycle", 0.25},
+      Attrs sel = {{"visual_segments", segs},
+                   {"visual", int64_t{8}},
+                   {"prune", 0.5},
+                   {"recycle", 0.25},
                    {"strategy", std::string("ilsa")}};
       Tensor k1 = runOne("ILSASelect", {&score, &h, &pos}, sel);
       sel["strategy"] = std::string("per-view");
@@ -319,7 +329,10 @@ TEST(Ilsa, EndRelativeSegmentsMatchStaticOffsets) {
       Tensor pos2 = i64s(survivors), h2 = randn({1, L2, 6}, 40 + T);
       Tensor a2 = runOne("ILSAAnchors", {&h2, &pos2}, {{"visual_segments", segs}, {"visual", int64_t{4}}});
       Tensor s2 = runOne("ILSAScore", {&h2, &h2, &a2}, {{"heads", int64_t{2}}, {"scale", 0.5}});
-      sel = {{"visual_segments", segs}, {"visual", int64_t{4}}, {"prune", 0.5}, {"recycle", 0.0},
+      sel = {{"visual_segments", segs},
+             {"visual", int64_t{4}},
+             {"prune", 0.5},
+             {"recycle", 0.0},
              {"strategy", std::string("ilsa")}};
       Tensor k2 = runOne("ILSASelect", {&s2, &h2, &pos2}, sel);
       for (const Tensor *t : {&anchors, &k1, &kv, &a2, &k2}) {
@@ -354,7 +367,8 @@ TEST(Ilsa, EndRelativeSegmentsCheckTheLengthAtRunTime) {
     runOne("ILSAAnchors", {&h13, &pos13}, {{"visual_segments", tailSegments()}, {"visual", int64_t{2}}});
     ADD_FAILURE() << "accepted";
   } catch (const Error &e) {
-    EXPECT_TRUE(mentions(e.what(), "positions hold 3 visual tokens but the op was built for visual = 2")) << e.what();
+    EXPECT_TRUE(mentions(e.what(), "positions hold 3 visual tokens but the op was built for visual = 2"))
+        << e.what();
   }
 }
 

@@ -124,20 +124,24 @@ TEST(RuntimeIlsa, EndRelativeSegmentsMatchStaticOffsets) {
                           {{"heads", heads}, {"scale", double(scale)}, {"visual_segments", fixed}})[0];
     std::vector<float> probe(L);
     rt::IlsaLayout full{tail.data(), 2};
-    ASSERT_TRUE(rt::ilsaProbeScore(q.data<float>(), k.data<float>(), pos.data<int64_t>(), invFreq.data<float>(), L,
-                                   heads, hd, scale, full, scratch.data(), probe.data()));
+    ASSERT_TRUE(rt::ilsaProbeScore(q.data<float>(), k.data<float>(), pos.data<int64_t>(),
+                                   invFreq.data<float>(), L, heads, hd, scale, full, scratch.data(),
+                                   probe.data()));
     for (int64_t i = 0; i < L; ++i) EXPECT_EQ(probe[i], probeRef.data<float>()[i]) << i;
 
     Tensor score = randn({n}, 100 + n);
     std::vector<int64_t> survivors;
     for (const std::string strategy : {"ilsa", "per-view", "fastv"}) {
-      Attrs attrs{{"visual_segments", fixed}, {"visual", visual}, {"prune", prune}, {"recycle", 0.2},
+      Attrs attrs{{"visual_segments", fixed},
+                  {"visual", visual},
+                  {"prune", prune},
+                  {"recycle", 0.2},
                   {"strategy", strategy}};
       Tensor want = run("ILSASelect", {&score, &hl, &p}, attrs)[0];
       rt::IlsaSelectParams prm{{tail.data(), 2}, visual, prune, 0.2, strategyOf(strategy), 0};
       std::vector<int64_t> kept(rt::ilsaKeptLength(n, prm));
-      ASSERT_TRUE(rt::ilsaSelect(score.data<float>(), hl.data<float>(), positions.data(), n, D, prm, scratch.data(),
-                                 kept.data(), err, sizeof err))
+      ASSERT_TRUE(rt::ilsaSelect(score.data<float>(), hl.data<float>(), positions.data(), n, D, prm,
+                                 scratch.data(), kept.data(), err, sizeof err))
           << err;
       ASSERT_EQ(kept, values<int64_t>(want)) << strategy << " prune=" << prune;
       if (strategy == "ilsa") survivors = kept;
@@ -164,7 +168,8 @@ TEST(RuntimeIlsa, RejectsSegmentsOutsideTheSequence) {
                                reinterpret_cast<bool *>(anchors.data())));
   rt::IlsaSelectParams p{layout, 32, 0.5, 0.0, rt::IlsaStrategy::Random, 0};
   std::vector<int64_t> kept(64);
-  EXPECT_FALSE(rt::ilsaSelect(nullptr, h.data(), pos.data(), 20, 4, p, scratch.data(), kept.data(), err, sizeof err));
+  EXPECT_FALSE(
+      rt::ilsaSelect(nullptr, h.data(), pos.data(), 20, 4, p, scratch.data(), kept.data(), err, sizeof err));
   EXPECT_STREQ(err,
                "ILSA: visual segment 0 (offset -34, length 16) lies outside the 20 positions of the original "
                "sequence or overlaps the one before");

@@ -90,8 +90,8 @@ std::vector<IlsaSegment> parseVisualSegments(const std::vector<int64_t> &a) {
     check(s.length >= 1, "segment ", n, " has length ", s.length, ", expected at least 1");
     check(s.view >= 0, "segment ", n, " has view ", s.view, ", expected at least 0");
     // An end-relative segment (offset < 0, see Ilsa.h) must end by the end.
-    check(s.offset >= 0 || s.offset + s.length <= 0, "segment ", n, " (offset ", s.offset, ", length ", s.length,
-          ") is end-relative but reaches past the end of the sequence");
+    check(s.offset >= 0 || s.offset + s.length <= 0, "segment ", n, " (offset ", s.offset, ", length ",
+          s.length, ") is end-relative but reaches past the end of the sequence");
     // Ascending and disjoint, as the exporter lists them (sequence order):
     // static ones, then end-relative ones; then a position's view is
     // unambiguous (a static segment against an end-relative one is checked
@@ -190,7 +190,8 @@ std::vector<IlsaSegment> checkedSegments(InferContext &c, const Dim &L, int64_t 
   std::vector<IlsaSegment> segs = segments(c);
   int64_t cap = ilsaCapacity(segs);
   if (visual < 0) c.error("visual must not be negative, got " + str(visual));
-  if (visual > cap) c.error("visual = " + str(visual) + " exceeds the " + str(cap) + " positions of visual_segments");
+  if (visual > cap)
+    c.error("visual = " + str(visual) + " exceeds the " + str(cap) + " positions of visual_segments");
   if (L.isUnknown()) return segs;
   Dim L0 = L - Dim(visual) + Dim(cap);
   if (L0.isConstant()) {
@@ -205,13 +206,16 @@ std::vector<IlsaSegment> checkedSegments(InferContext &c, const Dim &L, int64_t 
   // by it, and the end-relative ones fit after the last static one.
   int64_t staticEnd = 0, tail = 0;
   for (const IlsaSegment &s : segs) {
-    if (s.offset >= 0) staticEnd = s.offset + s.length;
-    else tail = std::max(tail, -s.offset);
+    if (s.offset >= 0)
+      staticEnd = s.offset + s.length;
+    else
+      tail = std::max(tail, -s.offset);
   }
   Dim spare = L0 - Dim(staticEnd + tail);
   if (spare.isConstant() && spare.value() < 0)
-    c.error("visual_segments need at least " + str(staticEnd + tail) + " positions, the original sequence has " +
-            L0.str() + " (the input's " + L.str() + " with " + str(visual) + " visual)");
+    c.error("visual_segments need at least " + str(staticEnd + tail) +
+            " positions, the original sequence has " + L0.str() + " (the input's " + L.str() + " with " +
+            str(visual) + " visual)");
   return segs;
 }
 
