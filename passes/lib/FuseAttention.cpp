@@ -285,18 +285,38 @@ std::optional<Tensor> provenCacheFrequencies(const Tensor &c, const Tensor &s, b
   return Tensor::fromVector<float>(DType::F32, {half}, f);
 }
 
-// A constant cache [P, d], possibly sliced to its first rows.
-const Tensor *cacheTable(const Value *v) {
+// The non-unit dims of t, and the axis of t each one is.
+std::vector<std::pair<Dim, int64_t>> nonUnitDims(const TensorType &t) {
+  std::vector<std::pair<Dim, int64_t>> r;
+  for (size_t k = 0; k < t.rank(); ++k)
+    if (!(t.dims[k].isConstant() && t.dims[k].value() == 1)) r.emplace_back(t.dims[k], static_cast<int64_t>(k));
+  return r;
+}
+
+// A constant cos/sin cache [P, d], possibly sliced to its first rows, as a
+// [P, d] table. Unit dims are immaterial: HF keeps the caches as
+// [1, 1, P, d], slices them along the rows (axis 2) and squeezes the leading
+// unit dims before gathering.
+std::optional<Tensor> cacheTable(const Value *v) {
   v = stripUnit(v);
   if (const Op *s = producedBy(v, "Slice")) {
+    const TensorType &in = s->input(0)->type;
+    auto nu = in.ranked ? nonUnitDims(in) : std::vector<std::pair<Dim, int64_t>>{};
     auto st = constInts(s->input(1));
     auto ax = s->input(3) ? constInts(s->input(3)) : std::optional<std::vector<int64_t>>(std::vector<int64_t>{0});
     bool step1 = !s->input(4) || constIntsAre(s->input(4), {1});
-    if (!st || !ax || *st != std::vector<int64_t>{0} || *ax != std::vector<int64_t>{0} || !step1) return nullptr;
-    v = s->input(0);
+    if (!st || !ax || st->size() != 1 || ax->size() != 1 || (*st)[0] != 0 || !step1 || nu.size() != 2) return std::nullopt;
+    // The sliced axis must be the rows: the first of the two non-unit dims
+    // (the other one, d, is last).
+    int64_t axis = (*ax)[0] < 0 ? (*ax)[0] + rankOf(*s->input(0)) : (*ax)[0];
+    if (axis != nu[0].second || nu[1].second != rankOf(*s->input(0)) - 1) return std::nullopt;
+    v = stripUnit(s->input(0));
   }
   const Tensor *t = constantOf(v);
-  return t && isFloat(t->dtype()) && t->rank() == 2 ? t : nullptr;
+  if (!t || !isFloat(t->dtype())) return std::nullopt;
+  auto nu = nonUnitDims(t->type());
+  if (nu.size() != 2 || nu[1].second != static_cast<int64_t>(t->rank()) - 1) return std::nullopt;
+  return t->reshaped({nu[0].first.value(), nu[1].first.value()});
 }
 
 // The angles of C = cos and S = sin, for a rotation of that kind.
@@ -312,7 +332,7 @@ std::optional<Angles> anglesOf(const Value *c, const Value *s, bool interleaved)
   }
   if (co->kind == "Gather" && so->kind == "Gather" && co->input(1) == so->input(1) && co->getInt("axis", 0) == 0 &&
       so->getInt("axis", 0) == 0) {
-    const Tensor *tc = cacheTable(co->input(0)), *ts = cacheTable(so->input(0));
+    auto tc = cacheTable(co->input(0)), ts = cacheTable(so->input(0));
     Value *ids = co->input(1);
     if (!tc || !ts || ids->type.dtype != DType::I64) return std::nullopt;
     auto f = provenCacheFrequencies(*tc, *ts, interleaved);
@@ -345,9 +365,16 @@ bool sameOrUnknown(const TensorType &a, const TensorType &b) {
   return true;
 }
 
+// What the RoPEs of one run share: fuse-attention requires q and k to read the
+// same position and frequency values, so each is made once.
+struct RopeShared {
+  std::vector<Value *> invFreqs;                 // one constant per recovered vector
+  std::map<const Value *, Value *> flatPositions;  // ids [1, L] -> their [L] Reshape
+};
+
 // Replaces `root` (the value x*C + rot(x)*S) by RotaryEmbedding(x, ...);
 // false if the positions do not fit.
-bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int seq, std::vector<Value *> &recovered) {
+bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int seq, RopeShared &shared) {
   Op *add = root;
   const Dim &len = x->type.dims[x->type.rank() - seq];
   // Positions [L] (ids [1, L] of batch 1 flattened).
@@ -362,23 +389,27 @@ bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int s
                     add)
                 ->output();
   }
-  if (const Op *u = producedBy(pos, "Unsqueeze"))  // ids = positions[None]
-    if (rankOf(*u->input(0)) == 1 && constIntsAre(u->input(1), {0})) pos = u->input(0);
+  // ids = positions[None] (an Unsqueeze, or HF's view(-1, L)): the positions.
+  if (const Value *p = stripUnit(pos); rankOf(*p) == 1 && p->type.dims[0] == len) pos = const_cast<Value *>(p);
   if (rankOf(*pos) == 2 && pos->type.dims[0] == Dim(1) && pos->type.dims[1] == len) {
-    Tensor shape = Tensor::fromVector<int64_t>(DType::I64, {1}, {-1});
-    Value *sv = g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)->output();
-    pos = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)->output();
+    Value *&flat = shared.flatPositions[pos];
+    if (!flat) {
+      Tensor shape = Tensor::fromVector<int64_t>(DType::I64, {1}, {-1});
+      Value *sv = g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)->output();
+      flat = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)->output();
+    }
+    pos = flat;
   }
   if (rankOf(*pos) != 1 || pos->type.dims[0] != len) return false;
   Value *inv = ang.invFreq;
   if (!inv) {  // one constant per recovered vector: q and k then share it
-    for (Value *c : recovered)
+    for (Value *c : shared.invFreqs)
       if (c->producer->getTensor("value").bitwiseEqual(*ang.recovered)) inv = c;
     if (!inv) {
       inv = g.addOp("Constant", {}, {{"value", *ang.recovered}}, {{"rope.inv_freq", ang.recovered->type()}},
                     g.ops().front().get())
                 ->output();
-      recovered.push_back(inv);
+      shared.invFreqs.push_back(inv);
     }
   }
   std::map<std::string, Attribute> attrs;
@@ -407,7 +438,7 @@ size_t fuseRope(Graph &g) {
   for (const auto &o : g.ops())
     if (o->kind == "Add") adds.push_back(o.get());
   size_t fused = 0;
-  std::vector<Value *> recovered;
+  RopeShared shared;
   // The products and the rotation must have no other use (else they stay
   // and the fusion saves nothing).
   std::map<const Value *, int> uses;
@@ -448,7 +479,7 @@ size_t fuseRope(Graph &g) {
           ang = anglesOf(c, s, inter);
         }
       if (!ang || !sameOrUnknown(x->type, add->output()->type) || x->type.dtype != DType::F32) continue;
-      if (!emitRope(g, add, x, *ang, inter, seq, recovered)) continue;
+      if (!emitRope(g, add, x, *ang, inter, seq, shared)) continue;
       ++fused;
       break;
     }
@@ -504,7 +535,7 @@ size_t fuseRope(Graph &g) {
     const Value *trigOperand = m->input(0)->producer && m->input(0)->producer->kind == "Slice" ? m->input(1) : m->input(0);
     int seq = seqAxisOf(*trigOperand, half);
     (void)ht;
-    if (!ang || !seq || !emitRope(g, r, x, *ang, true, seq, recovered)) continue;
+    if (!ang || !seq || !emitRope(g, r, x, *ang, true, seq, shared)) continue;
     ++fused;
   }
   if (fused) {
