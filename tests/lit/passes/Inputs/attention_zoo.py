@@ -2,7 +2,9 @@
 (HF LLaMA / Qwen2, GPT-J, CLIP, timm, nn.MultiheadAttention), exported to
 ONNX for the fuse-attention lit tests. Nothing generated is committed.
 
-usage: attention_zoo.py NAME OUT.onnx   (NAME: see MODELS)
+usage: attention_zoo.py NAME OUT.onnx [DIR]   (NAME: see MODELS)
+DIR: also write the inputs (x.npy, position_ids.npy) and PyTorch's output
+(ref/y.npy) there, for `etac run --interpret` comparisons.
 A name ending in "-bad-..." is a deliberately wrong variant that must not fuse
 (or must not be marked causal)."""
 import math
@@ -70,6 +72,54 @@ class Llama(nn.Module):
         else:
             mask = torch.triu(torch.full((l, l), mn), diagonal=self.diag)[None, None]
         s = s + mask
+        p = F.softmax(s, dim=-1, dtype=torch.float32).to(q.dtype)
+        o = torch.matmul(p, v).transpose(1, 2).contiguous().reshape(b, l, H * D)
+        return self.o_proj(o)
+
+
+class LlamaHfCache(nn.Module):
+    """HF LLaMA's own RoPE: [1, 1, P, d] cos/sin caches sliced to the key length
+    along axis 2, squeeze(1).squeeze(0) (exports If: the sliced length is
+    unknown to ONNX shape inference), gathered by position_ids [1, L] (from
+    arange(l).unsqueeze(0).view(-1, l), or a graph input when `ids`) and
+    unsqueezed for the heads axis; applied to q and to the kv heads before
+    repeat_kv. bad: the sin cache is off by 1e-3 in its last row, so it is not
+    sin(p * f) and must not be read as RoPE."""
+
+    def __init__(self, ids=False, bad=False):
+        super().__init__()
+        self.ids = ids
+        self.q_proj = nn.Linear(E, H * D, bias=False)
+        self.k_proj = nn.Linear(E, KV * D, bias=False)
+        self.v_proj = nn.Linear(E, KV * D, bias=False)
+        self.o_proj = nn.Linear(H * D, E, bias=False)
+        inv_freq = 1.0 / (10000 ** (torch.arange(0, D, 2).float() / D))
+        freqs = torch.outer(torch.arange(64, dtype=torch.float32), inv_freq)
+        emb = torch.cat((freqs, freqs), dim=-1)
+        sin = emb.sin()
+        if bad:
+            sin[-1] += 1e-3
+        self.register_buffer("cos_cached", emb.cos()[None, None, :, :], persistent=False)
+        self.register_buffer("sin_cached", sin[None, None, :, :], persistent=False)
+
+    def forward(self, x, position_ids=None):
+        b, l, _ = x.shape
+        if position_ids is None:
+            position_ids = torch.arange(l).unsqueeze(0).view(-1, l)
+        q = self.q_proj(x).view(b, l, H, D).transpose(1, 2)
+        k = self.k_proj(x).view(b, l, KV, D).transpose(1, 2)
+        v = self.v_proj(x).view(b, l, KV, D).transpose(1, 2)
+        kv_len = k.shape[-2]
+        cos = self.cos_cached[:, :, :kv_len, ...].to(dtype=v.dtype).squeeze(1).squeeze(0)
+        sin = self.sin_cached[:, :, :kv_len, ...].to(dtype=v.dtype).squeeze(1).squeeze(0)
+        cos, sin = cos[position_ids].unsqueeze(1), sin[position_ids].unsqueeze(1)
+        q = (q * cos) + (rotate_half(q) * sin)
+        k = (k * cos) + (rotate_half(k) * sin)
+        rep = H // KV
+        k = k[:, :, None, :, :].expand(b, KV, rep, l, D).reshape(b, H, l, D)
+        v = v[:, :, None, :, :].expand(b, KV, rep, l, D).reshape(b, H, l, D)
+        s = torch.matmul(q, k.transpose(2, 3)) / math.sqrt(D)
+        s = s + torch.triu(torch.full((l, l), torch.finfo(torch.float32).min), diagonal=1)[None, None]
         p = F.softmax(s, dim=-1, dtype=torch.float32).to(q.dtype)
         o = torch.matmul(p, v).transpose(1, 2).contiguous().reshape(b, l, H * D)
         return self.o_proj(o)
@@ -219,6 +269,9 @@ MODELS = {
     "llama-bad-mask": lambda: Llama(diag=2),
     "qwen2-bad-mask": lambda: Llama(bias=True, where_mask=True, scale=D**-0.5, diag=2),
     "llama-bad-scale": lambda: Llama(scale=D**-0.5 * 1.25),
+    "llama-hf-cache": lambda: LlamaHfCache(),
+    "llama-hf-cache-ids": lambda: LlamaHfCache(ids=True),
+    "llama-hf-cache-bad-sin": lambda: LlamaHfCache(bad=True),
     "gptj": lambda: GptJ(),
     "gptj-bad-mask": lambda: GptJ(bad=True),
     "pairs": lambda: MetaPairs(),
@@ -236,15 +289,26 @@ MODELS = {
 
 
 def main():
-    name, out = sys.argv[1], sys.argv[2]
+    name, out, npy_dir = sys.argv[1], sys.argv[2], (sys.argv[3] if len(sys.argv) > 3 else None)
     m = MODELS[name]().eval()
     seq_first = name.startswith(("mha", "encoder-layer")) and not name.endswith("-bf")
     x = torch.randn((7, 1, E) if seq_first else (1, 7, E))
     axes = {0: "n"} if seq_first else {1: "n"}
-    opset = 17 if name.startswith(("qwen2", "timm")) else 14
+    opset = 17 if name.startswith(("qwen2", "timm", "llama-hf")) else 14
+    args, names, dyn = (x,), ["x"], {"x": axes, "y": axes}
+    if getattr(m, "ids", False):  # position ids as a graph input [1, n], not in order
+        ids = torch.tensor([[6, 0, 3, 1, 5, 2, 4]])
+        args, names, dyn = (x, ids), ["x", "position_ids"], dict(dyn, position_ids={1: "n"})
+    if npy_dir:
+        import os
+        import numpy as np
+        os.makedirs(os.path.join(npy_dir, "ref"), exist_ok=True)
+        for n, a in zip(names, args):
+            np.save(os.path.join(npy_dir, n + ".npy"), a.numpy())
+        with torch.no_grad():
+            np.save(os.path.join(npy_dir, "ref", "y.npy"), m(*args).numpy())
     # Grad enabled: under no_grad torch 1.13's MHA takes a fused path with no export.
-    torch.onnx.export(m, (x,), out, input_names=["x"], output_names=["y"], dynamic_axes={"x": axes, "y": axes},
-                      opset_version=opset)
+    torch.onnx.export(m, args, out, input_names=names, output_names=["y"], dynamic_axes=dyn, opset_version=opset)
 
 
 if __name__ == "__main__":
