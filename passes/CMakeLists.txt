@@ -14,6 +14,7 @@ add_library(etac_passes STATIC
   lib/AttentionLayout.cpp
   lib/MaskProof.cpp
   lib/FormBlocks.cpp
+  lib/Remarks.cpp
   lib/CostModel.cpp
   lib/TokenLayout.cpp
   lib/IlsaSpec.cpp
