@@ -19,6 +19,7 @@
 #include "etac/ir/OpRegistry.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/Pass.h"
+#include "etac/passes/Remarks.h"
 
 namespace etac {
 
@@ -620,11 +621,20 @@ class AttentionFuser {
 
   // Fuses the attention around `softmax`; false (and why()) if it does not prove out.
   bool fuse(Op *softmax);
+  // The first reason the proof stopped: what was found, and what the stage
+  // it stopped at expected (for `etac opt --remarks`).
   const std::string &why() const { return why_; }
+  const std::string &expected() const { return expected_; }
+  // The ops of the chain seen so far: the Softmax, the score and the output
+  // products.
+  const std::vector<const Op *> &chain() const { return chain_; }
 
  private:
-  bool fail(const std::string &why) {
-    if (why_.empty()) why_ = why;
+  bool fail(const std::string &why, const std::string &expected = "") {
+    if (why_.empty()) {
+      why_ = why;
+      expected_ = expected.empty() ? stage_ : expected;
+    }
     return false;
   }
 
@@ -647,7 +657,9 @@ class AttentionFuser {
   Graph &g_;
   std::map<const Value *, std::vector<Op *>> users_;
   std::map<const Value *, Value *> batchFirst_;
-  std::string why_;
+  std::string why_, expected_;
+  std::string stage_;  // what the proof expects at the step it is at
+  std::vector<const Op *> chain_;
 };
 
 bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
@@ -662,10 +674,14 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
         s.scale *= c;
         return walkScores(o->input(side), after * c, s);
       }
-    return fail("a Mul of the scores by a non-scalar (" + o->describe() + ")");
+    const Value *by = constantOf(o->input(1)) || !o->input(0)->producer ? o->input(0) : o->input(1);
+    return fail("Mul by '" + by->name + "' (" + (by->producer ? by->producer->kind : std::string("graph input")) +
+                    "), not a constant scalar",
+                "a constant scale");
   }
   if (o->kind == "Div") {
-    if (!scalarConst(o->input(1), c) || c == 0) return fail("a Div of the scores by a non-scalar");
+    if (!scalarConst(o->input(1), c) || c == 0)
+      return fail("Div by '" + o->input(1)->name + "', not a nonzero constant scalar", "a constant scale");
     s.scale /= c;
     return walkScores(o->input(0), after / c, s);
   }
@@ -673,12 +689,12 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
     for (int side = 0; side < 2; ++side) {
       Scores t = s;
       t.masks.push_back({ScoreMask::Additive, o->input(1 - side), after, 0});
-      std::string saved = why_;
+      std::string saved = why_, savedExpected = expected_;
       if (walkScores(o->input(side), after, t)) {
         s = t;
         return true;
       }
-      if (side == 0) why_ = saved;
+      if (side == 0) why_ = saved, expected_ = savedExpected;
     }
     return false;
   }
@@ -695,6 +711,7 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
   }
   if (o->kind == "MatMul") {
     s.product = o;
+    chain_.push_back(o);
     return true;
   }
   return fail("the softmax input comes from " + o->describe() + ", not a product of q and k");
@@ -887,25 +904,39 @@ std::optional<TensorType> probeType(const std::string &kind, const std::vector<V
 
 bool AttentionFuser::fuse(Op *softmax) {
   why_.clear();
+  chain_ = {softmax};
+  stage_ = "softmax over the last axis of [B, H, Lq, Lk] or [B*H, Lq, Lk] scores";
   const Value *probsV = softmax->output();
   int64_t rank = rankOf(*probsV);
-  if (!isLastAxis(softmax->getInt("axis", -1), rank)) return fail("softmax over a non-last axis");
+  if (!isLastAxis(softmax->getInt("axis", -1), rank))
+    return fail("axis " + std::to_string(softmax->getInt("axis", -1)) + " of rank " + std::to_string(rank),
+                "softmax over the last (key) axis");
   if (rank != 3 && rank != 4) return fail("softmax of rank " + std::to_string(rank) + ", expected 3 or 4");
   Scores sc;
+  stage_ = "scores q k^T through float casts, constant scalar scales and masks";
   if (!walkScores(softmax->input(0), 1, sc)) return false;
   Op *qk = sc.product;
   // The product with v, after float casts of the probabilities.
   Value *p = softmax->output();
   Op *pv = soleUser(p);
   while (pv && isFloatCast(pv)) pv = soleUser(p = pv->output());
+  stage_ = "the probabilities multiplied by v alone";
+  if (pv) chain_.push_back(pv);
   if (!pv || pv->kind != "MatMul" || pv->input(0) != p) return fail("the probabilities are not only multiplied by v");
 
   Value *qHeads = qk->input(0);
   const Tensor *constQ = constantOf(qHeads);
   Side q, k, v;
   std::optional<HeadSplit> qs, ks, vs;
+  auto headStage = [&](const char *what) {
+    stage_ = std::string(what) +
+             " heads split from a [B, L, E] or [L, B, E] activation (movement, RoPE, float casts, scalar scales)";
+  };
+  headStage("k");
   if (!traceSide(qk->input(1), k) || !(ks = splitOf(k, true, "k"))) return false;
+  headStage("v");
   if (!traceSide(pv->input(1), v) || !(vs = splitOf(v, false, "v"))) return false;
+  headStage("q");
   if (constQ && (constQ->rank() == 4 || constQ->rank() == 3)) {
     // The decoder's learned queries fold to constant heads [B, H, Lq, d] or
     // bmm's [B*H, Lq, d] (H from k).
@@ -916,6 +947,7 @@ bool AttentionFuser::fuse(Op *softmax) {
     constQ = nullptr;
     if (!traceSide(qHeads, q) || !(qs = splitOf(q, false, "q"))) return false;
   }
+  stage_ = "q, k and v heads that agree (k and v heads repeated to q's for grouped-query attention)";
   if (qs->repeat != 1) return fail("q heads are broadcast");
   if (ks->heads != vs->heads || ks->repeat != vs->repeat) return fail("k and v split into different heads");
   if (ks->heads * ks->repeat != qs->heads)
@@ -927,7 +959,9 @@ bool AttentionFuser::fuse(Op *softmax) {
   if (k.source != v.source && ks->seq != vs->seq) return fail("k and v layouts differ");
   int64_t heads = qs->heads, kvHeads = ks->heads;
   double scale = sc.scale * q.scale * k.scale * v.scale;
-  if (!(scale > 0) || !std::isfinite(scale)) return fail("the score scale is not finite and positive");
+  if (!(scale > 0) || !std::isfinite(scale))
+    return fail("the score scale " + std::to_string(scale), "a finite positive scale");
+  stage_ = "RoPE on q and k alone, by the same positions and frequencies";
   if (v.rope) return fail("RoPE on v");
   if (static_cast<bool>(q.rope) != static_cast<bool>(k.rope)) return fail("RoPE on only one of q and k");
   if (q.rope && (q.rope->input(1) != k.rope->input(1) || q.rope->input(2) != k.rope->input(2) ||
@@ -936,10 +970,12 @@ bool AttentionFuser::fuse(Op *softmax) {
 
   bool causal = false;
   Value *maskOperand = nullptr;
+  stage_ = "masks proven causal from their constants, or one additive mask operand";
   for (const ScoreMask &m : sc.masks)
     if (!proveMask(m, *qk->output(), causal, maskOperand)) return false;
 
   // Forward to the head merge: [B, L, H*dv] or [L, B, H*dv] (or those flattened).
+  stage_ = "the output heads merged back to [B, L, H*dv] or [L, B, H*dv]";
   const TensorType &ot = pv->output()->type;
   if (!ot.ranked || ot.rank() != static_cast<size_t>(rank)) return fail("the output product is not of the scores' rank");
   int64_t dv = vs->d;
@@ -1013,7 +1049,7 @@ bool AttentionFuser::fuse(Op *softmax) {
     if (q.rope->getInt("interleaved", 0)) attrs["interleaved"] = int64_t{1};
   }
   auto at = probeType("Attention", ins, attrs);
-  if (!at) return fail("the Attention op does not type-check");
+  if (!at) return fail("the Attention op does not type-check", "an Attention op that type-checks");
   std::string name = end->name;
   bool out = g_.isGraphOutput(end);
   bool direct = !seqFirst && at->dims == et.dims;
@@ -1054,6 +1090,8 @@ class FuseAttentionPass : public Pass {
       else {
         lastDeclines_.push_back(s->output()->name + ": " + f.why());
         if (std::getenv("ETAC_DEBUG_ATTENTION")) std::fprintf(stderr, "fuse-attention: %s\n", lastDeclines_.back().c_str());
+        remarkMissed("fuse-attention", f.chain(), "attention (MatMul -> [scale/mask] -> Softmax -> MatMul)",
+                     f.expected(), f.why());
       }
     }
     if (fused) g.eraseDeadOps();

@@ -166,12 +166,15 @@ struct Reporter {
   std::vector<Remark> out;
   std::set<std::string> done;  // anchor nodes reported
 
-  // The recorded remark naming the anchor, else the given diagnosis.
+  // The recorded remark naming the anchor, else the given diagnosis. A
+  // remark the fallback's own pass recorded names the chain as seen here
+  // (the pass may have stopped before it saw all of it).
   void report(const Op &anchor, std::vector<const Op *> ops, Remark fallback) {
     std::string name = onnxNodeName(anchor);
     if (!done.insert(name).second) return;
     if (const Remark *r = recordedFor(sink, name)) {
       out.push_back(*r);
+      if (r->pass == fallback.pass && !ops.empty()) out.back().nodes = namesOf(ops);
       return;
     }
     fallback.nodes = namesOf(ops);
