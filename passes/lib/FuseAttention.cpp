@@ -290,7 +290,8 @@ std::optional<Tensor> provenCacheFrequencies(const Tensor &c, const Tensor &s, b
 std::vector<std::pair<Dim, int64_t>> nonUnitDims(const TensorType &t) {
   std::vector<std::pair<Dim, int64_t>> r;
   for (size_t k = 0; k < t.rank(); ++k)
-    if (!(t.dims[k].isConstant() && t.dims[k].value() == 1)) r.emplace_back(t.dims[k], static_cast<int64_t>(k));
+    if (!(t.dims[k].isConstant() && t.dims[k].value() == 1))
+      r.emplace_back(t.dims[k], static_cast<int64_t>(k));
   return r;
 }
 
@@ -306,7 +307,8 @@ std::optional<Tensor> cacheTable(const Value *v) {
     auto st = constInts(s->input(1));
     auto ax = s->input(3) ? constInts(s->input(3)) : std::optional<std::vector<int64_t>>(std::vector<int64_t>{0});
     bool step1 = !s->input(4) || constIntsAre(s->input(4), {1});
-    if (!st || !ax || st->size() != 1 || ax->size() != 1 || (*st)[0] != 0 || !step1 || nu.size() != 2) return std::nullopt;
+    if (!st || !ax || st->size() != 1 || ax->size() != 1 || (*st)[0] != 0 || !step1 || nu.size() != 2)
+      return std::nullopt;
     // The sliced axis must be the rows: the first of the two non-unit dims
     // (the other one, d, is last).
     int64_t axis = (*ax)[0] < 0 ? (*ax)[0] + rankOf(*s->input(0)) : (*ax)[0];
@@ -369,7 +371,7 @@ bool sameOrUnknown(const TensorType &a, const TensorType &b) {
 // What the RoPEs of one run share: fuse-attention requires q and k to read the
 // same position and frequency values, so each is made once.
 struct RopeShared {
-  std::vector<Value *> invFreqs;                 // one constant per recovered vector
+  std::vector<Value *> invFreqs;                   // one constant per recovered vector
   std::map<const Value *, Value *> flatPositions;  // ids [1, L] -> their [L] Reshape
 };
 
@@ -391,13 +393,17 @@ bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int s
                 ->output();
   }
   // ids = positions[None] (an Unsqueeze, or HF's view(-1, L)): the positions.
-  if (const Value *p = stripUnit(pos); rankOf(*p) == 1 && p->type.dims[0] == len) pos = const_cast<Value *>(p);
+  if (const Value *p = stripUnit(pos); rankOf(*p) == 1 && p->type.dims[0] == len)
+    pos = const_cast<Value *>(p);
   if (rankOf(*pos) == 2 && pos->type.dims[0] == Dim(1) && pos->type.dims[1] == len) {
     Value *&flat = shared.flatPositions[pos];
     if (!flat) {
       Tensor shape = Tensor::fromVector<int64_t>(DType::I64, {1}, {-1});
-      Value *sv = g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)->output();
-      flat = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)->output();
+      Value *sv =
+          g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)
+              ->output();
+      flat = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)
+                 ->output();
     }
     pos = flat;
   }
@@ -675,7 +681,8 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
         return walkScores(o->input(side), after * c, s);
       }
     const Value *by = constantOf(o->input(1)) || !o->input(0)->producer ? o->input(0) : o->input(1);
-    return fail("Mul by '" + by->name + "' (" + (by->producer ? by->producer->kind : std::string("graph input")) +
+    return fail("Mul by '" + by->name + "' (" +
+                    (by->producer ? by->producer->kind : std::string("graph input")) +
                     "), not a constant scalar",
                 "a constant scale");
   }
@@ -929,8 +936,9 @@ bool AttentionFuser::fuse(Op *softmax) {
   Side q, k, v;
   std::optional<HeadSplit> qs, ks, vs;
   auto headStage = [&](const char *what) {
-    stage_ = std::string(what) +
-             " heads split from a [B, L, E] or [L, B, E] activation (movement, RoPE, float casts, scalar scales)";
+    stage_ =
+        std::string(what) +
+        " heads split from a [B, L, E] or [L, B, E] activation (movement, RoPE, float casts, scalar scales)";
   };
   headStage("k");
   if (!traceSide(qk->input(1), k) || !(ks = splitOf(k, true, "k"))) return false;
