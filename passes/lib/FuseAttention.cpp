@@ -19,6 +19,7 @@
 #include "etac/ir/OpRegistry.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/Pass.h"
+#include "etac/passes/Remarks.h"
 
 namespace etac {
 
@@ -285,18 +286,40 @@ std::optional<Tensor> provenCacheFrequencies(const Tensor &c, const Tensor &s, b
   return Tensor::fromVector<float>(DType::F32, {half}, f);
 }
 
-// A constant cache [P, d], possibly sliced to its first rows.
-const Tensor *cacheTable(const Value *v) {
+// The non-unit dims of t, and the axis of t each one is.
+std::vector<std::pair<Dim, int64_t>> nonUnitDims(const TensorType &t) {
+  std::vector<std::pair<Dim, int64_t>> r;
+  for (size_t k = 0; k < t.rank(); ++k)
+    if (!(t.dims[k].isConstant() && t.dims[k].value() == 1))
+      r.emplace_back(t.dims[k], static_cast<int64_t>(k));
+  return r;
+}
+
+// A constant cos/sin cache [P, d], possibly sliced to its first rows, as a
+// [P, d] table. Unit dims are immaterial: HF keeps the caches as
+// [1, 1, P, d], slices them along the rows (axis 2) and squeezes the leading
+// unit dims before gathering.
+std::optional<Tensor> cacheTable(const Value *v) {
   v = stripUnit(v);
   if (const Op *s = producedBy(v, "Slice")) {
+    const TensorType &in = s->input(0)->type;
+    auto nu = in.ranked ? nonUnitDims(in) : std::vector<std::pair<Dim, int64_t>>{};
     auto st = constInts(s->input(1));
     auto ax = s->input(3) ? constInts(s->input(3)) : std::optional<std::vector<int64_t>>(std::vector<int64_t>{0});
     bool step1 = !s->input(4) || constIntsAre(s->input(4), {1});
-    if (!st || !ax || *st != std::vector<int64_t>{0} || *ax != std::vector<int64_t>{0} || !step1) return nullptr;
-    v = s->input(0);
+    if (!st || !ax || st->size() != 1 || ax->size() != 1 || (*st)[0] != 0 || !step1 || nu.size() != 2)
+      return std::nullopt;
+    // The sliced axis must be the rows: the first of the two non-unit dims
+    // (the other one, d, is last).
+    int64_t axis = (*ax)[0] < 0 ? (*ax)[0] + rankOf(*s->input(0)) : (*ax)[0];
+    if (axis != nu[0].second || nu[1].second != rankOf(*s->input(0)) - 1) return std::nullopt;
+    v = stripUnit(s->input(0));
   }
   const Tensor *t = constantOf(v);
-  return t && isFloat(t->dtype()) && t->rank() == 2 ? t : nullptr;
+  if (!t || !isFloat(t->dtype())) return std::nullopt;
+  auto nu = nonUnitDims(t->type());
+  if (nu.size() != 2 || nu[1].second != static_cast<int64_t>(t->rank()) - 1) return std::nullopt;
+  return t->reshaped({nu[0].first.value(), nu[1].first.value()});
 }
 
 // The angles of C = cos and S = sin, for a rotation of that kind.
@@ -312,7 +335,7 @@ std::optional<Angles> anglesOf(const Value *c, const Value *s, bool interleaved)
   }
   if (co->kind == "Gather" && so->kind == "Gather" && co->input(1) == so->input(1) && co->getInt("axis", 0) == 0 &&
       so->getInt("axis", 0) == 0) {
-    const Tensor *tc = cacheTable(co->input(0)), *ts = cacheTable(so->input(0));
+    auto tc = cacheTable(co->input(0)), ts = cacheTable(so->input(0));
     Value *ids = co->input(1);
     if (!tc || !ts || ids->type.dtype != DType::I64) return std::nullopt;
     auto f = provenCacheFrequencies(*tc, *ts, interleaved);
@@ -345,9 +368,16 @@ bool sameOrUnknown(const TensorType &a, const TensorType &b) {
   return true;
 }
 
+// What the RoPEs of one run share: fuse-attention requires q and k to read the
+// same position and frequency values, so each is made once.
+struct RopeShared {
+  std::vector<Value *> invFreqs;                   // one constant per recovered vector
+  std::map<const Value *, Value *> flatPositions;  // ids [1, L] -> their [L] Reshape
+};
+
 // Replaces `root` (the value x*C + rot(x)*S) by RotaryEmbedding(x, ...);
 // false if the positions do not fit.
-bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int seq, std::vector<Value *> &recovered) {
+bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int seq, RopeShared &shared) {
   Op *add = root;
   const Dim &len = x->type.dims[x->type.rank() - seq];
   // Positions [L] (ids [1, L] of batch 1 flattened).
@@ -362,23 +392,31 @@ bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int s
                     add)
                 ->output();
   }
-  if (const Op *u = producedBy(pos, "Unsqueeze"))  // ids = positions[None]
-    if (rankOf(*u->input(0)) == 1 && constIntsAre(u->input(1), {0})) pos = u->input(0);
+  // ids = positions[None] (an Unsqueeze, or HF's view(-1, L)): the positions.
+  if (const Value *p = stripUnit(pos); rankOf(*p) == 1 && p->type.dims[0] == len)
+    pos = const_cast<Value *>(p);
   if (rankOf(*pos) == 2 && pos->type.dims[0] == Dim(1) && pos->type.dims[1] == len) {
-    Tensor shape = Tensor::fromVector<int64_t>(DType::I64, {1}, {-1});
-    Value *sv = g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)->output();
-    pos = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)->output();
+    Value *&flat = shared.flatPositions[pos];
+    if (!flat) {
+      Tensor shape = Tensor::fromVector<int64_t>(DType::I64, {1}, {-1});
+      Value *sv =
+          g.addOp("Constant", {}, {{"value", shape}}, {{pos->name + ".flat_shape", shape.type()}}, add)
+              ->output();
+      flat = g.addOp("Reshape", {pos, sv}, {}, {{pos->name + ".flat", TensorType(DType::I64, {len})}}, add)
+                 ->output();
+    }
+    pos = flat;
   }
   if (rankOf(*pos) != 1 || pos->type.dims[0] != len) return false;
   Value *inv = ang.invFreq;
   if (!inv) {  // one constant per recovered vector: q and k then share it
-    for (Value *c : recovered)
+    for (Value *c : shared.invFreqs)
       if (c->producer->getTensor("value").bitwiseEqual(*ang.recovered)) inv = c;
     if (!inv) {
       inv = g.addOp("Constant", {}, {{"value", *ang.recovered}}, {{"rope.inv_freq", ang.recovered->type()}},
                     g.ops().front().get())
                 ->output();
-      recovered.push_back(inv);
+      shared.invFreqs.push_back(inv);
     }
   }
   std::map<std::string, Attribute> attrs;
@@ -407,7 +445,7 @@ size_t fuseRope(Graph &g) {
   for (const auto &o : g.ops())
     if (o->kind == "Add") adds.push_back(o.get());
   size_t fused = 0;
-  std::vector<Value *> recovered;
+  RopeShared shared;
   // The products and the rotation must have no other use (else they stay
   // and the fusion saves nothing).
   std::map<const Value *, int> uses;
@@ -448,7 +486,7 @@ size_t fuseRope(Graph &g) {
           ang = anglesOf(c, s, inter);
         }
       if (!ang || !sameOrUnknown(x->type, add->output()->type) || x->type.dtype != DType::F32) continue;
-      if (!emitRope(g, add, x, *ang, inter, seq, recovered)) continue;
+      if (!emitRope(g, add, x, *ang, inter, seq, shared)) continue;
       ++fused;
       break;
     }
@@ -504,7 +542,7 @@ size_t fuseRope(Graph &g) {
     const Value *trigOperand = m->input(0)->producer && m->input(0)->producer->kind == "Slice" ? m->input(1) : m->input(0);
     int seq = seqAxisOf(*trigOperand, half);
     (void)ht;
-    if (!ang || !seq || !emitRope(g, r, x, *ang, true, seq, recovered)) continue;
+    if (!ang || !seq || !emitRope(g, r, x, *ang, true, seq, shared)) continue;
     ++fused;
   }
   if (fused) {
@@ -589,11 +627,20 @@ class AttentionFuser {
 
   // Fuses the attention around `softmax`; false (and why()) if it does not prove out.
   bool fuse(Op *softmax);
+  // The first reason the proof stopped: what was found, and what the stage
+  // it stopped at expected (for `etac opt --remarks`).
   const std::string &why() const { return why_; }
+  const std::string &expected() const { return expected_; }
+  // The ops of the chain seen so far: the Softmax, the score and the output
+  // products.
+  const std::vector<const Op *> &chain() const { return chain_; }
 
  private:
-  bool fail(const std::string &why) {
-    if (why_.empty()) why_ = why;
+  bool fail(const std::string &why, const std::string &expected = "") {
+    if (why_.empty()) {
+      why_ = why;
+      expected_ = expected.empty() ? stage_ : expected;
+    }
     return false;
   }
 
@@ -616,7 +663,9 @@ class AttentionFuser {
   Graph &g_;
   std::map<const Value *, std::vector<Op *>> users_;
   std::map<const Value *, Value *> batchFirst_;
-  std::string why_;
+  std::string why_, expected_;
+  std::string stage_;  // what the proof expects at the step it is at
+  std::vector<const Op *> chain_;
 };
 
 bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
@@ -631,10 +680,15 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
         s.scale *= c;
         return walkScores(o->input(side), after * c, s);
       }
-    return fail("a Mul of the scores by a non-scalar (" + o->describe() + ")");
+    const Value *by = constantOf(o->input(1)) || !o->input(0)->producer ? o->input(0) : o->input(1);
+    return fail("Mul by '" + by->name + "' (" +
+                    (by->producer ? by->producer->kind : std::string("graph input")) +
+                    "), not a constant scalar",
+                "a constant scale");
   }
   if (o->kind == "Div") {
-    if (!scalarConst(o->input(1), c) || c == 0) return fail("a Div of the scores by a non-scalar");
+    if (!scalarConst(o->input(1), c) || c == 0)
+      return fail("Div by '" + o->input(1)->name + "', not a nonzero constant scalar", "a constant scale");
     s.scale /= c;
     return walkScores(o->input(0), after / c, s);
   }
@@ -642,12 +696,12 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
     for (int side = 0; side < 2; ++side) {
       Scores t = s;
       t.masks.push_back({ScoreMask::Additive, o->input(1 - side), after, 0});
-      std::string saved = why_;
+      std::string saved = why_, savedExpected = expected_;
       if (walkScores(o->input(side), after, t)) {
         s = t;
         return true;
       }
-      if (side == 0) why_ = saved;
+      if (side == 0) why_ = saved, expected_ = savedExpected;
     }
     return false;
   }
@@ -664,6 +718,7 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
   }
   if (o->kind == "MatMul") {
     s.product = o;
+    chain_.push_back(o);
     return true;
   }
   return fail("the softmax input comes from " + o->describe() + ", not a product of q and k");
@@ -856,25 +911,40 @@ std::optional<TensorType> probeType(const std::string &kind, const std::vector<V
 
 bool AttentionFuser::fuse(Op *softmax) {
   why_.clear();
+  chain_ = {softmax};
+  stage_ = "softmax over the last axis of [B, H, Lq, Lk] or [B*H, Lq, Lk] scores";
   const Value *probsV = softmax->output();
   int64_t rank = rankOf(*probsV);
-  if (!isLastAxis(softmax->getInt("axis", -1), rank)) return fail("softmax over a non-last axis");
+  if (!isLastAxis(softmax->getInt("axis", -1), rank))
+    return fail("axis " + std::to_string(softmax->getInt("axis", -1)) + " of rank " + std::to_string(rank),
+                "softmax over the last (key) axis");
   if (rank != 3 && rank != 4) return fail("softmax of rank " + std::to_string(rank) + ", expected 3 or 4");
   Scores sc;
+  stage_ = "scores q k^T through float casts, constant scalar scales and masks";
   if (!walkScores(softmax->input(0), 1, sc)) return false;
   Op *qk = sc.product;
   // The product with v, after float casts of the probabilities.
   Value *p = softmax->output();
   Op *pv = soleUser(p);
   while (pv && isFloatCast(pv)) pv = soleUser(p = pv->output());
+  stage_ = "the probabilities multiplied by v alone";
+  if (pv) chain_.push_back(pv);
   if (!pv || pv->kind != "MatMul" || pv->input(0) != p) return fail("the probabilities are not only multiplied by v");
 
   Value *qHeads = qk->input(0);
   const Tensor *constQ = constantOf(qHeads);
   Side q, k, v;
   std::optional<HeadSplit> qs, ks, vs;
+  auto headStage = [&](const char *what) {
+    stage_ =
+        std::string(what) +
+        " heads split from a [B, L, E] or [L, B, E] activation (movement, RoPE, float casts, scalar scales)";
+  };
+  headStage("k");
   if (!traceSide(qk->input(1), k) || !(ks = splitOf(k, true, "k"))) return false;
+  headStage("v");
   if (!traceSide(pv->input(1), v) || !(vs = splitOf(v, false, "v"))) return false;
+  headStage("q");
   if (constQ && (constQ->rank() == 4 || constQ->rank() == 3)) {
     // The decoder's learned queries fold to constant heads [B, H, Lq, d] or
     // bmm's [B*H, Lq, d] (H from k).
@@ -885,6 +955,7 @@ bool AttentionFuser::fuse(Op *softmax) {
     constQ = nullptr;
     if (!traceSide(qHeads, q) || !(qs = splitOf(q, false, "q"))) return false;
   }
+  stage_ = "q, k and v heads that agree (k and v heads repeated to q's for grouped-query attention)";
   if (qs->repeat != 1) return fail("q heads are broadcast");
   if (ks->heads != vs->heads || ks->repeat != vs->repeat) return fail("k and v split into different heads");
   if (ks->heads * ks->repeat != qs->heads)
@@ -896,7 +967,9 @@ bool AttentionFuser::fuse(Op *softmax) {
   if (k.source != v.source && ks->seq != vs->seq) return fail("k and v layouts differ");
   int64_t heads = qs->heads, kvHeads = ks->heads;
   double scale = sc.scale * q.scale * k.scale * v.scale;
-  if (!(scale > 0) || !std::isfinite(scale)) return fail("the score scale is not finite and positive");
+  if (!(scale > 0) || !std::isfinite(scale))
+    return fail("the score scale " + std::to_string(scale), "a finite positive scale");
+  stage_ = "RoPE on q and k alone, by the same positions and frequencies";
   if (v.rope) return fail("RoPE on v");
   if (static_cast<bool>(q.rope) != static_cast<bool>(k.rope)) return fail("RoPE on only one of q and k");
   if (q.rope && (q.rope->input(1) != k.rope->input(1) || q.rope->input(2) != k.rope->input(2) ||
@@ -905,10 +978,12 @@ bool AttentionFuser::fuse(Op *softmax) {
 
   bool causal = false;
   Value *maskOperand = nullptr;
+  stage_ = "masks proven causal from their constants, or one additive mask operand";
   for (const ScoreMask &m : sc.masks)
     if (!proveMask(m, *qk->output(), causal, maskOperand)) return false;
 
   // Forward to the head merge: [B, L, H*dv] or [L, B, H*dv] (or those flattened).
+  stage_ = "the output heads merged back to [B, L, H*dv] or [L, B, H*dv]";
   const TensorType &ot = pv->output()->type;
   if (!ot.ranked || ot.rank() != static_cast<size_t>(rank)) return fail("the output product is not of the scores' rank");
   int64_t dv = vs->d;
@@ -982,7 +1057,7 @@ bool AttentionFuser::fuse(Op *softmax) {
     if (q.rope->getInt("interleaved", 0)) attrs["interleaved"] = int64_t{1};
   }
   auto at = probeType("Attention", ins, attrs);
-  if (!at) return fail("the Attention op does not type-check");
+  if (!at) return fail("the Attention op does not type-check", "an Attention op that type-checks");
   std::string name = end->name;
   bool out = g_.isGraphOutput(end);
   bool direct = !seqFirst && at->dims == et.dims;
@@ -1023,6 +1098,8 @@ class FuseAttentionPass : public Pass {
       else {
         lastDeclines_.push_back(s->output()->name + ": " + f.why());
         if (std::getenv("ETAC_DEBUG_ATTENTION")) std::fprintf(stderr, "fuse-attention: %s\n", lastDeclines_.back().c_str());
+        remarkMissed("fuse-attention", f.chain(), "attention (MatMul -> [scale/mask] -> Softmax -> MatMul)",
+                     f.expected(), f.why());
       }
     }
     if (fused) g.eraseDeadOps();
