@@ -95,7 +95,9 @@ int run(const Shape &s, int repeat) {
   std::vector<Tensor *> values = {&a, &w};
   if (s.swiglu) values = {&a, &w, &wu, &wd};
   for (size_t i = 1; i < values.size(); ++i)
-    operands.push_back(g.addOp("Constant", {}, {{"value", *values[i]}}, {{"w" + std::to_string(i), values[i]->type()}})->output());
+    operands.push_back(
+        g.addOp("Constant", {}, {{"value", *values[i]}}, {{"w" + std::to_string(i), values[i]->type()}})
+            ->output());
   Op *op = g.addOp(s.swiglu ? "SwiGLU" : "Linear", operands, {}, {{"y", TensorType::unranked(DType::F32)}});
   op->output()->type = inferOpTypes(*op).at(0);
   codegen::KernelOptions opts;
@@ -112,45 +114,45 @@ int run(const Shape &s, int repeat) {
     for (const codegen::PackedOperand &pk : k->packed)
       if (pk.operand == i) bound.back() = pk.pack(*values[i]);
   }
-  for (size_t i = 0; i < bound.size(); ++i) k->params.at(i).set(view(bound[i].data<float>(), bound[i].shape()));
+  for (size_t i = 0; i < bound.size(); ++i)
+    k->params.at(i).set(view(bound[i].data<float>(), bound[i].shape()));
   std::vector<float> ce(s.m * cols), cb(s.m * cols), gate, up;
   if (s.swiglu) gate.resize(s.m * s.n), up.resize(s.m * s.n);
   Halide::Buffer<float> out = view(ce.data(), {s.m, cols});
   if (!dumpDir.empty()) {
-    std::string base = dumpDir + "/linear_" + std::to_string(s.m) + "x" + std::to_string(s.k) + "x" + std::to_string(s.n);
+    std::string base =
+        dumpDir + "/linear_" + std::to_string(s.m) + "x" + std::to_string(s.k) + "x" + std::to_string(s.n);
     k->pipeline.compile_to_assembly(base + ".s", k->arguments, "linear", opts.target);
     k->pipeline.compile_to_lowered_stmt(base + ".stmt", k->arguments, Halide::Text, opts.target);
   }
   k->pipeline.compile_jit(opts.target);
-  auto [te, tb] = timeBoth([&] { k->pipeline.realize(Halide::Realization({out}), opts.target); },
-                           [&] {
-                             if (!s.swiglu) {
-                               cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k),
-                                           1.f, a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, cb.data(),
-                                           int(s.n));
-                               return;
-                             }
-                             // gate and up, SiLU(gate) * up in place, then down.
-                             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k),
-                                         1.f, a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, gate.data(),
-                                         int(s.n));
-                             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k),
-                                         1.f, a.data<float>(), int(s.k), wu.data<float>(), int(s.n), 0.f, up.data(),
-                                         int(s.n));
-                             for (size_t i = 0; i < gate.size(); ++i)
-                               gate[i] = gate[i] / (1.f + std::exp(-gate[i])) * up[i];
-                             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.k), int(s.n),
-                                         1.f, gate.data(), int(s.n), wd.data<float>(), int(s.k), 0.f, cb.data(),
-                                         int(s.k));
-                           },
-                           repeat);
+  auto [te, tb] = timeBoth(
+      [&] { k->pipeline.realize(Halide::Realization({out}), opts.target); },
+      [&] {
+        if (!s.swiglu) {
+          cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
+                      a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, cb.data(), int(s.n));
+          return;
+        }
+        // gate and up, SiLU(gate) * up in place, then down.
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
+                    a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, gate.data(), int(s.n));
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
+                    a.data<float>(), int(s.k), wu.data<float>(), int(s.n), 0.f, up.data(), int(s.n));
+        for (size_t i = 0; i < gate.size(); ++i) gate[i] = gate[i] / (1.f + std::exp(-gate[i])) * up[i];
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.k), int(s.n), 1.f, gate.data(),
+                    int(s.n), wd.data<float>(), int(s.k), 0.f, cb.data(), int(s.k));
+      },
+      repeat);
   double etacMs = te[te.size() / 2], blasMs = tb[tb.size() / 2];
   double err = 0, ref = 0;
-  for (size_t i = 0; i < ce.size(); ++i) err = std::max<double>(err, std::abs(ce[i] - cb[i])), ref = std::max<double>(ref, std::abs(cb[i]));
+  for (size_t i = 0; i < ce.size(); ++i)
+    err = std::max<double>(err, std::abs(ce[i] - cb[i])), ref = std::max<double>(ref, std::abs(cb[i]));
   double gflop = (s.swiglu ? 6.0 : 2.0) * double(s.m) * double(s.k) * double(s.n) / 1e9;
   std::printf("| %s%lld | %lld | %lld | %.2f | %.1f (%.1f) | %.2f | %.1f (%.1f) | %.2f (%.2f) | %.1e |\n",
-              s.swiglu ? "SwiGLU " : "", (long long)s.m, (long long)s.k, (long long)s.n, etacMs, gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs,
-              gflop / blasMs * 1e3, gflop / tb[0] * 1e3, blasMs / etacMs, tb[0] / te[0], err / std::max(ref, 1e-30));
+              s.swiglu ? "SwiGLU " : "", (long long)s.m, (long long)s.k, (long long)s.n, etacMs,
+              gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs, gflop / blasMs * 1e3, gflop / tb[0] * 1e3,
+              blasMs / etacMs, tb[0] / te[0], err / std::max(ref, 1e-30));
   std::fflush(stdout);
   if (err > 1e-4 * std::max(ref, 1.0)) {
     std::fprintf(stderr, "etac_gemm_bench: %lldx%lldx%lld: etac and OpenBLAS differ (max |diff| %g)\n",
@@ -181,8 +183,10 @@ int main(int argc, char **argv) {
     s.swiglu = arg.rfind("swiglu:", 0) == 0;
     if (s.swiglu) arg = arg.substr(7);
     if (std::sscanf(arg.c_str(), "%ld,%ld,%ld", &s.m, &s.k, &s.n) != 3 || s.m < 1 || s.k < 1 || s.n < 1) {
-      std::fprintf(stderr, "etac_gemm_bench: '%s' is not M,K,N (usage: etac_gemm_bench [--threads T] [--repeat N] "
-                           "[--dump DIR] M,K,N ...)\n", arg.c_str());
+      std::fprintf(stderr,
+                   "etac_gemm_bench: '%s' is not M,K,N (usage: etac_gemm_bench [--threads T] [--repeat N] "
+                   "[--dump DIR] M,K,N ...)\n",
+                   arg.c_str());
       return 2;
     }
     shapes.push_back(s);
@@ -196,8 +200,9 @@ int main(int argc, char **argv) {
     setenv("HL_NUM_THREADS", std::to_string(threads).c_str(), 1);
     openblas_set_num_threads(threads);
   }
-  std::printf("| M | K | N | etac ms | etac GFLOP/s (best) | OpenBLAS ms | OpenBLAS GFLOP/s (best) | etac / OpenBLAS "
-              "(best) | max rel diff |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf(
+      "| M | K | N | etac ms | etac GFLOP/s (best) | OpenBLAS ms | OpenBLAS GFLOP/s (best) | etac / OpenBLAS "
+      "(best) | max rel diff |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const Shape &s : shapes)
     if (int rc = run(s, repeat)) return rc;
   return 0;

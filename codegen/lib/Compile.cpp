@@ -24,7 +24,9 @@ namespace etac::codegen {
 
 namespace {
 
-Halide::Target parseTarget(const std::string &s) { return parseTargetSpec(s); }
+Halide::Target parseTarget(const std::string &s) {
+  return parseTargetSpec(s);
+}
 
 bool writtenByEtac(const fs::path &dir) {
   std::ifstream f(dir / "manifest.json");
@@ -119,8 +121,8 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       std::cerr << "etac compile: [" << i + 1 << "/" << total << "] kernel " << k.fn << " (" << k.uses
                 << " call" << (k.uses == 1 ? "" : "s") << ")\n";
     auto compile = [&] {
-      k.kernel.pipeline.compile_to_object((dir / "kernels" / (k.fn + ".o")).string(), inputArguments(k.kernel), k.fn,
-                                          kt);
+      k.kernel.pipeline.compile_to_object((dir / "kernels" / (k.fn + ".o")).string(),
+                                          inputArguments(k.kernel), k.fn, kt);
     };
     const Op *op = nullptr;  // the first op the kernel is for, for messages
     for (const Step &s : p.steps)
@@ -183,9 +185,10 @@ Halide::Target hostTarget() {
 
 Halide::Target parseTargetSpec(const std::string &s) {
   if (s == "host") return hostTarget();
-  check(Halide::Target::validate_target_string(s), "--target '", s,
-        "' is not a target (host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux, or any Halide "
-        "target string)");
+  check(
+      Halide::Target::validate_target_string(s), "--target '", s,
+      "' is not a target (host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux, or any Halide "
+      "target string)");
   return Halide::Target(s);
 }
 
@@ -218,8 +221,9 @@ Value *repeatKvHeads(Graph &g, Value *k, int64_t heads, int64_t kvHeads, const O
     TensorType t = k->type;
     t.dims[2] = d;
     int64_t start = h / group * d;
-    parts.push_back(g.addOp("Slice", {k, i64(start), i64(start + d), i64(2)}, {}, {{k->name + ".kv", t}}, before)
-                        ->output());
+    parts.push_back(
+        g.addOp("Slice", {k, i64(start), i64(start + d), i64(2)}, {}, {{k->name + ".kv", t}}, before)
+            ->output());
   }
   TensorType t = k->type;
   t.dims[2] = heads * d;
@@ -244,8 +248,9 @@ void splitIlsaAttention(Graph &g) {
     std::string outName = out->name, scoreName = score->name;
     g.rename(out, outName + ".fused");
     g.rename(score, scoreName + ".fused");
-    Op *a = g.addOp("Attention", {op->input(0), op->input(1), op->input(2), nullptr, op->input(3), op->input(4)}, attn,
-                    {{outName, out->type}}, op);
+    Op *a =
+        g.addOp("Attention", {op->input(0), op->input(1), op->input(2), nullptr, op->input(3), op->input(4)},
+                attn, {{outName, out->type}}, op);
     Value *k = kvHeads == heads ? op->input(1) : repeatKvHeads(g, op->input(1), heads, kvHeads, op);
     Op *s = g.addOp("ILSAScore", {op->input(0), k, op->input(5)}, attrs, {{scoreName, score->type}}, op);
     g.replaceAllUsesWith(out, a->output());
@@ -320,8 +325,8 @@ CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::str
 }
 
 CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOptions &opts) {
-  check(!opts.name.empty() && identifier(opts.name) == opts.name && opts.name[0] != '_', "--name '", opts.name,
-        "' must be a C identifier (letters, digits, _; not starting with a digit or _)");
+  check(!opts.name.empty() && identifier(opts.name) == opts.name && opts.name[0] != '_', "--name '",
+        opts.name, "' must be a C identifier (letters, digits, _; not starting with a digit or _)");
   Halide::Target target = parseTarget(opts.target);
   fs::path out = fs::absolute(outDir).lexically_normal();
   if (out.filename().empty()) out = out.parent_path();

@@ -3,14 +3,13 @@
 // shapes are computed from the dynamic dims read off the input shapes.
 #include "Emit.h"
 
-#include "Profile.h"
-
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "Profile.h"
 #include "etac/ir/Error.h"
 #include "etac/runtime/Checksum.h"
 
@@ -29,23 +28,35 @@ void writeFile(const std::string &path, const std::string &text) {
 
 const char *dtypeEnum(DType t) {
   switch (t) {
-    case DType::F32: return "f32";
-    case DType::F64: return "f64";
-    case DType::F16: return "f16";
-    case DType::BF16: return "bf16";
-    case DType::I8: return "i8";
-    case DType::I16: return "i16";
-    case DType::I32: return "i32";
-    case DType::I64: return "i64";
-    case DType::U8: return "u8";
-    case DType::U16: return "u16";
-    case DType::U32: return "u32";
-    case DType::U64: return "u64";
-    case DType::Bool: return "boolean";
+    case DType::F32:
+      return "f32";
+    case DType::F64:
+      return "f64";
+    case DType::F16:
+      return "f16";
+    case DType::BF16:
+      return "bf16";
+    case DType::I8:
+      return "i8";
+    case DType::I16:
+      return "i16";
+    case DType::I32:
+      return "i32";
+    case DType::I64:
+      return "i64";
+    case DType::U8:
+      return "u8";
+    case DType::U16:
+      return "u16";
+    case DType::U32:
+      return "u32";
+    case DType::U64:
+      return "u64";
+    case DType::Bool:
+      return "boolean";
   }
   return "f32";
 }
-
 
 // A dim as a C++ expression over the d_<symbol> variables of run().
 std::string dimExpr(const Dim &d) {
@@ -78,11 +89,15 @@ std::string describeOp(const Op &op) {
 }
 
 std::string halideTypeExpr(const Halide::Type &t) {
-  const char *code = t.is_float() ? "halide_type_float" : t.is_uint() ? "halide_type_uint" : "halide_type_int";
+  const char *code = t.is_float()  ? "halide_type_float"
+                     : t.is_uint() ? "halide_type_uint"
+                                   : "halide_type_int";
   return "halide_type_t(" + std::string(code) + ", " + std::to_string(t.bits()) + ")";
 }
 
-int64_t normAxis(int64_t a, size_t rank) { return a < 0 ? a + int64_t(rank) : a; }
+int64_t normAxis(int64_t a, size_t rank) {
+  return a < 0 ? a + int64_t(rank) : a;
+}
 
 std::string intList(const std::vector<int64_t> &v) {
   std::string r;
@@ -115,8 +130,10 @@ class RunWriter {
       const Step &s = p_.steps[i];
       os_ << "\n  // " << describeOp(*s.op) << "\n  {\n";
       if (profile) os_ << "    const auto t0 = std::chrono::steady_clock::now();\n";
-      if (s.kind == StepKind::Kernel) kernelCall(s);
-      else fallbackCall(s);
+      if (s.kind == StepKind::Kernel)
+        kernelCall(s);
+      else
+        fallbackCall(s);
       if (profile) os_ << "    impl_->prof.add(" << i << ", t0, " << stepFlopsExpr(s, p_) << ");\n";
       os_ << "  }\n";
     }
@@ -125,8 +142,8 @@ class RunWriter {
     for (size_t j = 0; j < g.outputs.size(); ++j) {
       int b = p_.bufferOf.at(g.outputs[j]);
       os_ << "  out.t[" << j << "] = tensor(" << ptr(b) << ", DType::" << dtypeEnum(g.outputs[j]->type.dtype)
-          << ", " << g.outputs[j]->type.rank() << ", s" << b << ", out_bytes[" << j << "]);  // " << g.outputs[j]->name
-          << "\n"
+          << ", " << g.outputs[j]->type.rank() << ", s" << b << ", out_bytes[" << j << "]);  // "
+          << g.outputs[j]->name << "\n"
           << "  if (out.into[" << j << "].data) {\n"
           << "    std::memcpy(out.into[" << j << "].data, " << ptr(b) << ", out_bytes[" << j << "]);\n"
           << "    out.t[" << j << "].data = out.into[" << j << "].data;\n  }\n";
@@ -148,13 +165,14 @@ class RunWriter {
     std::string name = cppString(v->name);
     os_ << "  {  // input " << v->name << ": " << v->type.str() << "\n"
         << "    const Tensor &t = in.t[" << i << "];\n"
-        << "    if (!t.data && !empty_shape(t)) return Status::error(std::string(\"input '\") + " << name << " + \"' has no data\");\n"
+        << "    if (!t.data && !empty_shape(t)) return Status::error(std::string(\"input '\") + " << name
+        << " + \"' has no data\");\n"
         << "    if (t.dtype != DType::" << dtypeEnum(v->type.dtype)
-        << ") return Status::error(std::string(\"input '\") + " << name << " + \"' has dtype \" + dtype_name(t.dtype) + \", expected "
-        << dtypeName(v->type.dtype) << "\");\n"
-        << "    if (t.rank != " << v->type.rank() << ") return Status::error(std::string(\"input '\") + " << name
-        << " + \"' has rank \" + std::to_string(t.rank) + \", expected " << v->type.rank() << " (" << v->type.str()
-        << ")\");\n";
+        << ") return Status::error(std::string(\"input '\") + " << name
+        << " + \"' has dtype \" + dtype_name(t.dtype) + \", expected " << dtypeName(v->type.dtype) << "\");\n"
+        << "    if (t.rank != " << v->type.rank() << ") return Status::error(std::string(\"input '\") + "
+        << name << " + \"' has rank \" + std::to_string(t.rank) + \", expected " << v->type.rank() << " ("
+        << v->type.str() << ")\");\n";
     for (size_t a = 0; a < v->type.rank(); ++a)
       if (auto s = v->type.dims[a].asSymbol())
         os_ << "    if (d_" << identifier(*s) << " < 0) d_" << identifier(*s) << " = t.shape[" << a << "];\n";
@@ -174,23 +192,23 @@ class RunWriter {
     const Graph &g = in_.graph;
     for (size_t i = 0; i < g.inputs.size(); ++i)
       os_ << "  if (in.t[" << i << "].bytes && in.t[" << i << "].bytes < " << bytesExpr(g.inputs[i]->type)
-          << ") return bytes_error(\"input\", " << cppString(g.inputs[i]->name) << ", in.t[" << i << "].bytes, "
-          << bytesExpr(g.inputs[i]->type) << ");\n";
+          << ") return bytes_error(\"input\", " << cppString(g.inputs[i]->name) << ", in.t[" << i
+          << "].bytes, " << bytesExpr(g.inputs[i]->type) << ");\n";
     os_ << "  const size_t out_bytes[] = {";
     for (size_t j = 0; j < g.outputs.size(); ++j) os_ << (j ? ", " : "") << bytesExpr(g.outputs[j]->type);
     os_ << "};\n";
     for (size_t j = 0; j < g.outputs.size(); ++j)
       os_ << "  if (out.into[" << j << "].data && out.into[" << j << "].bytes < out_bytes[" << j
-          << "]) return bytes_error(\"output buffer\", " << cppString(g.outputs[j]->name) << ", out.into[" << j
-          << "].bytes, out_bytes[" << j << "]);\n";
+          << "]) return bytes_error(\"output buffer\", " << cppString(g.outputs[j]->name) << ", out.into["
+          << j << "].bytes, out_bytes[" << j << "]);\n";
   }
 
   void checkInputDims(size_t i) {
     const Value *v = in_.graph.inputs[i];
     for (size_t a = 0; a < v->type.rank(); ++a)
       os_ << "  if (in.t[" << i << "].shape[" << a << "] != " << dimExpr(v->type.dims[a])
-          << ") return dim_error(" << cppString(v->name) << ", " << a << ", in.t[" << i << "].shape[" << a << "], "
-          << cppString(v->type.dims[a].str()) << ", " << dimExpr(v->type.dims[a]) << ");\n";
+          << ") return dim_error(" << cppString(v->name) << ", " << a << ", in.t[" << i << "].shape[" << a
+          << "], " << cppString(v->type.dims[a].str()) << ", " << dimExpr(v->type.dims[a]) << ");\n";
   }
 
   void declareBuffer(int b) {
@@ -213,7 +231,8 @@ class RunWriter {
     }
     os_ << " const int64_t s" << b << "[" << std::max(1, buf.rank()) << "] = {";
     if (buf.pack) {
-      for (size_t a = 0; a < buf.packedShape.size(); ++a) os_ << (a ? ", " : "") << buf.packedShape[a] << "LL";
+      for (size_t a = 0; a < buf.packedShape.size(); ++a)
+        os_ << (a ? ", " : "") << buf.packedShape[a] << "LL";
     } else {
       for (size_t a = 0; a < v->type.rank(); ++a) os_ << (a ? ", " : "") << dimExpr(v->type.dims[a]);
     }
@@ -233,8 +252,8 @@ class RunWriter {
     for (size_t i = 0; i < args.size(); ++i) {
       int b = args[i];
       os_ << "    halide_dimension_t hd" << i << "[" << std::max(1, rank(b)) << "];\n"
-          << "    halide_buffer_t hb" << i << " = hbuf(" << ptr(b) << ", " << halideTypeExpr(k.argTypes.at(i)) << ", "
-          << rank(b) << ", s" << b << ", hd" << i << ");\n";
+          << "    halide_buffer_t hb" << i << " = hbuf(" << ptr(b) << ", " << halideTypeExpr(k.argTypes.at(i))
+          << ", " << rank(b) << ", s" << b << ", hd" << i << ");\n";
     }
     os_ << "    if (int e = " << k.fn << "(";
     for (size_t i = 0; i < args.size(); ++i) os_ << (i ? ", " : "") << "&hb" << i;
@@ -258,16 +277,23 @@ class RunWriter {
       os_ << "    const etac::rt::Buf parts[] = {";
       for (size_t i = 0; i < many.size(); ++i) os_ << (i ? ", " : "") << rb(many[i]);
       os_ << "};\n";
-      if (concat) os_ << "    etac::rt::concat(parts, " << many.size() << ", " << rb(out) << ", " << axis << ");\n";
-      else os_ << "    etac::rt::split(" << rb(s.inputs[0]) << ", parts, " << many.size() << ", " << axis << ");\n";
+      if (concat)
+        os_ << "    etac::rt::concat(parts, " << many.size() << ", " << rb(out) << ", " << axis << ");\n";
+      else
+        os_ << "    etac::rt::split(" << rb(s.inputs[0]) << ", parts, " << many.size() << ", " << axis
+            << ");\n";
     } else if (op.kind == "Slice") {
       std::vector<int64_t> starts = constantOf(op.input(1))->toInts(), axes, steps;
       size_t r = op.input(0)->type.rank();
-      if (const Tensor *t = constantOf(op.input(3))) axes = t->toInts();
-      else for (size_t i = 0; i < starts.size(); ++i) axes.push_back(int64_t(i));
+      if (const Tensor *t = constantOf(op.input(3)))
+        axes = t->toInts();
+      else
+        for (size_t i = 0; i < starts.size(); ++i) axes.push_back(int64_t(i));
       for (int64_t &a : axes) a = normAxis(a, r);
-      if (const Tensor *t = constantOf(op.input(4))) steps = t->toInts();
-      else steps.assign(starts.size(), 1);
+      if (const Tensor *t = constantOf(op.input(4)))
+        steps = t->toInts();
+      else
+        steps.assign(starts.size(), 1);
       os_ << "    static const int64_t starts[] = {" << intList(starts) << "}, axes[] = {" << intList(axes)
           << "}, steps[] = {" << intList(steps) << "};\n"
           << "    etac::rt::slice(" << rb(s.inputs[0]) << ", " << rb(out) << ", starts, axes, steps, "
@@ -278,7 +304,8 @@ class RunWriter {
       int64_t axis = normAxis(op.getInt("axis", 0), op.input(0)->type.rank());
       os_ << "    char err[160];\n"
           << "    if (!etac::rt::gather(" << rb(s.inputs[0]) << ", " << rb(s.inputs[1]) << ", "
-          << (it == DType::I64 ? "true" : "false") << ", " << rb(out) << ", " << axis << ", err, sizeof err))\n"
+          << (it == DType::I64 ? "true" : "false") << ", " << rb(out) << ", " << axis
+          << ", err, sizeof err))\n"
           << "      return Status::error(std::string(" << cppString(op.describe() + ": ") << ") + err);\n";
     } else if (op.kind == "Positions") {
       os_ << "    etac::rt::positions(" << rb(out) << ");\n";
@@ -305,7 +332,8 @@ class RunWriter {
           << op.getInt("visual", -1) << "};\n";
     };
     auto failIf = [&](const std::string &call, const std::string &what) {
-      os_ << "    if (!" << call << ")\n      return Status::error(" << cppString(op.describe() + ": " + what) << ");\n";
+      os_ << "    if (!" << call << ")\n      return Status::error(" << cppString(op.describe() + ": " + what)
+          << ");\n";
     };
     if (op.kind == "ILSAAnchors") {
       int h = s.inputs[0];
@@ -324,8 +352,8 @@ class RunWriter {
     std::string hd = "s" + std::to_string(q) + "[2] / " + std::to_string(heads);
     if (op.kind == "ILSAScore") {
       failIf("etac::rt::ilsaScore(" + f(q) + ", " + f(k) + ", static_cast<const bool *>(" + ptr(s.inputs[2]) +
-                 "), s" + std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd + ", " + scale + ", " +
-                 scratch + ", static_cast<float *>(" + ptr(out) + "))",
+                 "), s" + std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd + ", " + scale +
+                 ", " + scratch + ", static_cast<float *>(" + ptr(out) + "))",
              "no anchor position");
     } else if (op.kind == "ILSAProbeScore") {
       layout();
@@ -336,23 +364,25 @@ class RunWriter {
     } else if (op.kind == "ILSASelect") {
       bool scored = op.input(0) != nullptr;
       int score = scored ? s.inputs[0] : -1, h = s.inputs[scored ? 1 : 0], pos = s.inputs[scored ? 2 : 1];
-      static const std::map<std::string, std::string> strategies = {
-          {"ilsa", "Ilsa"}, {"topk-only", "TopkOnly"}, {"random", "Random"}, {"per-view", "PerView"}, {"fastv", "FastV"}};
+      static const std::map<std::string, std::string> strategies = {{"ilsa", "Ilsa"},
+                                                                    {"topk-only", "TopkOnly"},
+                                                                    {"random", "Random"},
+                                                                    {"per-view", "PerView"},
+                                                                    {"fastv", "FastV"}};
       layout();
       os_ << "    const etac::rt::IlsaSelectParams prm{layout, " << op.getInt("visual") << ", "
           << cppDouble(op.getFloat("prune", 0)) << ", " << cppDouble(op.getFloat("recycle", 0.1))
           << ", etac::rt::IlsaStrategy::" << strategies.at(op.getString("strategy", "ilsa")) << ", "
           << op.getInt("seed", 0) << "};\n"
           << "    char err[200];\n"
-          << "    if (!etac::rt::ilsaSelect(" << (scored ? f(score) : std::string("nullptr")) << ", " << f(h) << ", "
-          << i64(pos) << ", s" << h << "[1], s" << h << "[2], prm, " << scratch << ", static_cast<int64_t *>("
-          << ptr(out) << "), err, sizeof err))\n"
+          << "    if (!etac::rt::ilsaSelect(" << (scored ? f(score) : std::string("nullptr")) << ", " << f(h)
+          << ", " << i64(pos) << ", s" << h << "[1], s" << h << "[2], prm, " << scratch
+          << ", static_cast<int64_t *>(" << ptr(out) << "), err, sizeof err))\n"
           << "      return Status::error(std::string(" << cppString(op.describe() + ": ") << ") + err);\n";
     } else {
       fail("internal: no emitter for ", op.kind);
     }
   }
-
 
   const EmitInput &in_;
   const Program &p_;
@@ -362,8 +392,8 @@ class RunWriter {
 std::string ioTable(const std::vector<Value *> &vs) {
   std::ostringstream os;
   for (const Value *v : vs)
-    os << "    {" << cppString(v->name) << ", DType::" << dtypeEnum(v->type.dtype) << ", " << v->type.rank() << ", "
-       << cppString(shapeText(v->type)) << "},\n";
+    os << "    {" << cppString(v->name) << ", DType::" << dtypeEnum(v->type.dtype) << ", " << v->type.rank()
+       << ", " << cppString(shapeText(v->type)) << "},\n";
   return os.str();
 }
 
@@ -403,7 +433,8 @@ std::string header(const EmitInput &in) {
      << "struct TensorInfo {\n  const char *name;\n  DType dtype;\n  int rank;\n  const char *shape;\n};\n\n"
      << "constexpr int kNumInputs = " << g.inputs.size() << ", kNumOutputs = " << g.outputs.size() << ";\n";
   os << "// Input and output positions, by name.\nenum : int {";
-  for (size_t i = 0; i < g.inputs.size(); ++i) os << (i ? ", " : " ") << "kInput_" << identifier(g.inputs[i]->name) << " = " << i;
+  for (size_t i = 0; i < g.inputs.size(); ++i)
+    os << (i ? ", " : " ") << "kInput_" << identifier(g.inputs[i]->name) << " = " << i;
   os << " };\nenum : int {";
   for (size_t i = 0; i < g.outputs.size(); ++i)
     os << (i ? ", " : " ") << "kOutput_" << identifier(g.outputs[i]->name) << " = " << i;
@@ -416,7 +447,8 @@ std::string header(const EmitInput &in) {
      << "  // Maps the weights file written beside the library (weights.bin).\n"
      << "  explicit Model(const std::string &weights_path);\n"
      << "  // Uses the weights compiled into the library (etac compile --embed-weights).\n"
-     << "  Model();\n  ~Model();\n  Model(const Model &) = delete;\n  Model &operator=(const Model &) = delete;\n\n"
+     << "  Model();\n  ~Model();\n  Model(const Model &) = delete;\n  Model &operator=(const Model &) = "
+        "delete;\n\n"
      << "  // Whether construction succeeded (weights found and valid, arena allocated).\n"
      << "  const Status &status() const;\n"
      << "  // Checks the inputs (data present, dtype, rank, every dim, dynamic dims\n"
@@ -456,7 +488,8 @@ std::string cHeader(const EmitInput &in) {
      << "   outputs are in the order of " << n << "_input_name / " << n << "_output_name; input\n"
      << "   dtypes must be the declared ones. Every call checks its arguments and\n"
      << "   returns non-zero with a message in " << n << "_error() instead of crashing. */\n"
-     << "#pragma once\n#include <stddef.h>\n#include <stdint.h>\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+     << "#pragma once\n#include <stddef.h>\n#include <stdint.h>\n\n#ifdef __cplusplus\nextern \"C\" "
+        "{\n#endif\n\n"
      << "typedef struct " << n << "_model " << n << "_model;\n\n"
      << "/* weights_path NULL: the embedded weights. NULL only when out of memory;\n"
      << "   otherwise check " << n << "_error() (\"\" when the model is ready). */\n"
@@ -466,13 +499,15 @@ std::string cHeader(const EmitInput &in) {
      << "const char *" << n << "_error(const " << n << "_model *m);\n"
      << "/* 0 on success. input_shapes[i] has the rank of input i; output_shapes[j]\n"
      << "   receives up to 8 dims of output j. */\n"
-     << "int " << n << "_run(" << n << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
+     << "int " << n << "_run(" << n
+     << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
      << "        const void **outputs, int64_t (*output_shapes)[8]);\n"
      << "/* The same, with byte counts: input_bytes[i] is the size of inputs[i]\n"
      << "   (refused if smaller than its shape needs), and output j is copied into\n"
      << "   outputs[j], which has output_bytes[j] bytes (refused before anything is\n"
      << "   computed if too small; " << n << "_output_max_bytes(j) is always enough). */\n"
-     << "int " << n << "_run_into(" << n << "_model *m, const void *const *inputs, const size_t *input_bytes,\n"
+     << "int " << n << "_run_into(" << n
+     << "_model *m, const void *const *inputs, const size_t *input_bytes,\n"
      << "             const int64_t *const *input_shapes, void *const *outputs, const size_t *output_bytes,\n"
      << "             int64_t (*output_shapes)[8]);\n"
      << "int " << n << "_num_inputs(void);\nint " << n << "_num_outputs(void);\n"
@@ -495,7 +530,8 @@ std::string source(const EmitInput &in) {
      << "#include <fcntl.h>\n#include <sys/mman.h>\n#include <sys/stat.h>\n#include <unistd.h>\n\n"
      << "#include <cstdio>\n#include <cstdlib>\n#include <cstring>\n#include <mutex>\n#include <new>\n"
      << (in.opts.profile ? "#include <algorithm>\n#include <chrono>\n#include <vector>\n" : "") << "\n"
-     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Checksum.h\"\n#include \"etac/runtime/Fallbacks.h\"\n"
+     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Checksum.h\"\n#include "
+        "\"etac/runtime/Fallbacks.h\"\n"
      << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Scratch.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
   for (const CompiledKernel &k : p.kernels) {
@@ -503,12 +539,15 @@ std::string source(const EmitInput &in) {
     for (size_t i = 0; i < k.argTypes.size(); ++i) os << (i ? ", " : "") << "halide_buffer_t *";
     os << ");  // " << k.kernel.key << "\n";
   }
-  if (in.opts.embedWeights) os << "extern const uint64_t " << n << "_embedded_weights[];  // src/" << n << "_weights.cpp\n";
+  if (in.opts.embedWeights)
+    os << "extern const uint64_t " << n << "_embedded_weights[];  // src/" << n << "_weights.cpp\n";
   os << "}\n\nnamespace " << n << " {\n\nnamespace {\n\n"
      << "constexpr uint64_t kWeightsFileBytes = " << in.weights.size() << ";\n"
      << "constexpr uint64_t kWeightsFingerprint = " << in.fingerprint << "ULL;\n"
-     << "const TensorInfo kInputs[] = {\n" << ioTable(g.inputs) << "};\n"
-     << "const TensorInfo kOutputs[] = {\n" << ioTable(g.outputs) << "};\n"
+     << "const TensorInfo kInputs[] = {\n"
+     << ioTable(g.inputs) << "};\n"
+     << "const TensorInfo kOutputs[] = {\n"
+     << ioTable(g.outputs) << "};\n"
      << "const char *const kDimNames[] = {";
   for (const std::string &s : p.symbols) os << cppString(s) << ", ";
   os << "nullptr};\nconst size_t kOutputMaxBytes[] = {";
@@ -626,7 +665,8 @@ struct Model::Impl {
   const char *weights = nullptr;
   void *map = nullptr;  // the mapped weights file, if any
   size_t mapBytes = 0;
-)GEN" << (in.opts.profile ? "  ProfileData prof;  // --profile: time per step\n" : "") << R"GEN(
+)GEN" << (in.opts.profile ? "  ProfileData prof;  // --profile: time per step\n" : "")
+     << R"GEN(
 
   // The header (magic, file size, checksum of the payload), then the payload
   // itself: every byte is read once here so run() never sees bad weights.
@@ -698,7 +738,8 @@ Model::Model() : impl_(new Impl) {
     os << "  if (impl_->checkWeights(reinterpret_cast<const char *>(" << n
        << "_embedded_weights), kWeightsFileBytes)) impl_->allocateArena();\n";
   else
-    os << "  impl_->status = Status::error(\"this library has no embedded weights (compile with --embed-weights); "
+    os << "  impl_->status = Status::error(\"this library has no embedded weights (compile with "
+          "--embed-weights); "
           "construct the model from weights.bin\");\n";
   os << R"GEN(}
 
@@ -753,14 +794,16 @@ int Model::output_index(const char *name) {
      << "  for (int i = 0; i < " << n << "::kNumInputs; ++i) {\n"
      << "    const " << n << "::TensorInfo &info = " << n << "::Model::input_info(i);\n"
      << "    if (!input_shapes[i]) {\n"
-     << "      m->error = std::string(\"" << n << "_run: the shape of input '\") + info.name + \"' is NULL\";\n"
+     << "      m->error = std::string(\"" << n
+     << "_run: the shape of input '\") + info.name + \"' is NULL\";\n"
      << "      return 1;\n    }\n"
      << "    in.t[i].data = inputs[i];\n    in.t[i].dtype = info.dtype;\n    in.t[i].rank = info.rank;\n"
      << "    in.t[i].bytes = input_bytes ? input_bytes[i] : 0;\n"
      << "    for (int a = 0; a < info.rank; ++a) in.t[i].shape[a] = input_shapes[i][a];\n  }\n"
      << "  " << n << "::Outputs out;\n"
      << "  for (int j = 0; outputs && j < " << n << "::kNumOutputs; ++j) {\n"
-     << "    out.into[j].data = outputs[j];\n    out.into[j].bytes = output_bytes ? output_bytes[j] : 0;\n  }\n"
+     << "    out.into[j].data = outputs[j];\n    out.into[j].bytes = output_bytes ? output_bytes[j] : 0;\n  "
+        "}\n"
      << "  " << n << "::Status s = m->model->run(in, out);\n"
      << "  if (!s) {\n    m->error = s.message;\n    return 1;\n  }\n"
      << "  m->error.clear();\n"
@@ -773,26 +816,33 @@ int Model::output_index(const char *name) {
      << "  auto *m = new (std::nothrow) " << n << "_model;\n  if (!m) return nullptr;\n"
      << "  m->model = weights_path ? new " << n << "::Model(weights_path) : new " << n << "::Model();\n"
      << "  m->error = m->model->status().message;\n  return m;\n}\n"
-     << "void " << n << "_destroy(" << n << "_model *m) {\n  if (!m) return;\n  delete m->model;\n  delete m;\n}\n"
+     << "void " << n << "_destroy(" << n
+     << "_model *m) {\n  if (!m) return;\n  delete m->model;\n  delete m;\n}\n"
      << "const char *" << n << "_error(const " << n << "_model *m) {\n"
      << "  return m ? m->error.c_str() : \"" << n << ": the model handle is NULL\";\n}\n"
-     << "int " << n << "_run(" << n << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
+     << "int " << n << "_run(" << n
+     << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
      << "        const void **outputs, int64_t (*output_shapes)[8]) {\n"
-     << "  if (m && !outputs) {\n    m->error = \"" << n << "_run: outputs must not be NULL\";\n    return 1;\n  }\n"
+     << "  if (m && !outputs) {\n    m->error = \"" << n
+     << "_run: outputs must not be NULL\";\n    return 1;\n  }\n"
      << "  return run_c(m, inputs, nullptr, input_shapes, nullptr, nullptr, outputs, output_shapes);\n}\n"
-     << "int " << n << "_run_into(" << n << "_model *m, const void *const *inputs, const size_t *input_bytes,\n"
+     << "int " << n << "_run_into(" << n
+     << "_model *m, const void *const *inputs, const size_t *input_bytes,\n"
      << "             const int64_t *const *input_shapes, void *const *outputs, const size_t *output_bytes,\n"
      << "             int64_t (*output_shapes)[8]) {\n"
      << "  if (m && (!input_bytes || !outputs || !output_bytes)) {\n"
      << "    m->error = \"" << n << "_run_into: input_bytes, outputs and output_bytes must not be NULL\";\n"
      << "    return 1;\n  }\n"
-     << "  return run_c(m, inputs, input_bytes, input_shapes, outputs, output_bytes, nullptr, output_shapes);\n}\n"
+     << "  return run_c(m, inputs, input_bytes, input_shapes, outputs, output_bytes, nullptr, "
+        "output_shapes);\n}\n"
      << "int " << n << "_num_inputs(void) { return " << n << "::kNumInputs; }\n"
      << "int " << n << "_num_outputs(void) { return " << n << "::kNumOutputs; }\n"
      << "const char *" << n << "_input_name(int i) {\n"
-     << "  return i >= 0 && i < " << n << "::kNumInputs ? " << n << "::Model::input_info(i).name : nullptr;\n}\n"
+     << "  return i >= 0 && i < " << n << "::kNumInputs ? " << n
+     << "::Model::input_info(i).name : nullptr;\n}\n"
      << "const char *" << n << "_output_name(int i) {\n"
-     << "  return i >= 0 && i < " << n << "::kNumOutputs ? " << n << "::Model::output_info(i).name : nullptr;\n}\n"
+     << "  return i >= 0 && i < " << n << "::kNumOutputs ? " << n
+     << "::Model::output_info(i).name : nullptr;\n}\n"
      << "size_t " << n << "_output_max_bytes(int j) { return " << n << "::Model::output_max_bytes(j); }\n"
      << "size_t " << n << "_arena_bytes(void) { return " << n << "::Model::kArenaBytes; }\n"
      << "void " << n << "_set_num_threads(int n) { halide_set_num_threads(n); }\n"
@@ -997,7 +1047,8 @@ void emitWeights(const std::string &dir, const EmitInput &in) {
   }
   // As 8-byte words: a fifth of the text of a byte list, and quicker to compile.
   std::ostringstream os;
-  os << "// The weights of " << in.opts.name << ", embedded by etac compile --embed-weights.\n#include <cstdint>\n\n"
+  os << "// The weights of " << in.opts.name
+     << ", embedded by etac compile --embed-weights.\n#include <cstdint>\n\n"
      << "extern \"C\" alignas(64) const uint64_t " << in.opts.name << "_embedded_weights[] = {\n";
   for (size_t i = 0; i < in.weights.size(); i += 8) {
     uint64_t w = 0;

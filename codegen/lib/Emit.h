@@ -15,7 +15,7 @@ struct EmitInput {
   const Graph &graph;
   const Program &program;
   const CompileOptions &opts;
-  std::string halideTarget;  // the Halide target string kernels were compiled for
+  std::string halideTarget;            // the Halide target string kernels were compiled for
   std::vector<unsigned char> weights;  // weights.bin: header, then the constants
   uint64_t fingerprint = 0;            // of the payload, checked when loading
 };

@@ -2,11 +2,10 @@
 // plan needs. Nothing here generates code; Emit.cpp prints the program.
 #include "Lower.h"
 
-#include "etac/codegen/Codegen.h"
-
 #include <algorithm>
 #include <set>
 
+#include "etac/codegen/Codegen.h"
 #include "etac/ir/Error.h"
 #include "etac/runtime/Ilsa.h"
 
@@ -17,8 +16,9 @@ namespace {
 constexpr uint64_t kWeightsHeader = 64;  // magic, payload size, fingerprint
 
 bool isFallbackKind(const std::string &k) {
-  static const std::set<std::string> kinds = {"Transpose",   "Concat",    "Slice",          "Gather",    "Positions",
-                                              "Split",       "ILSAAnchors", "ILSAScore", "ILSAProbeScore", "ILSASelect"};
+  static const std::set<std::string> kinds = {"Transpose",      "Concat",    "Slice",       "Gather",
+                                              "Positions",      "Split",     "ILSAAnchors", "ILSAScore",
+                                              "ILSAProbeScore", "ILSASelect"};
   return kinds.count(k) != 0;
 }
 
@@ -44,7 +44,8 @@ uint64_t scratchBytes(const Op &op, const std::map<std::string, int64_t> &maxDim
     return rt::ilsaProbeScoreScratchBytes(maxOf(op.input(0), 1), maxOf(op.input(0), 2) / op.getInt("heads"));
   if (op.kind == "ILSASelect") {
     std::vector<int64_t> segs = op.getInts("visual_segments");
-    rt::IlsaSelectParams p{{segs.data(), int(segs.size() / 3)}, op.getInt("visual"), 0, 0, rt::IlsaStrategy::Ilsa, 0};
+    rt::IlsaSelectParams p{
+        {segs.data(), int(segs.size() / 3)}, op.getInt("visual"), 0, 0, rt::IlsaStrategy::Ilsa, 0};
     return rt::ilsaSelectScratchBytes(maxOf(op.input(1), 1), maxOf(op.input(1), 2), p);
   }
   return 0;
@@ -80,15 +81,17 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
       for (const auto &[s, c] : d.terms()) all.insert(s);
     }
   for (const std::string &s : all)
-    check(bare.count(s), "dynamic dim '", s, "' appears in no input shape on its own, so it cannot be read from the inputs");
+    check(bare.count(s), "dynamic dim '", s,
+          "' appears in no input shape on its own, so it cannot be read from the inputs");
   p.symbols.assign(bare.begin(), bare.end());
   for (const auto &[s, n] : maxDims) {
-    check(bare.count(s), "--max-dim ", s, ": the model has no dynamic dim of that name",
-          p.symbols.empty() ? std::string(" (it has none)") : " (dynamic dims: " + [&] {
-            std::string r;
-            for (const auto &x : p.symbols) r += (r.empty() ? "" : ", ") + x;
-            return r;
-          }() + ")");
+    check(
+        bare.count(s), "--max-dim ", s, ": the model has no dynamic dim of that name",
+        p.symbols.empty() ? std::string(" (it has none)") : " (dynamic dims: " + [&] {
+          std::string r;
+          for (const auto &x : p.symbols) r += (r.empty() ? "" : ", ") + x;
+          return r;
+        }() + ")");
     check(n >= 1, "--max-dim ", s, " must be positive");
   }
   for (const std::string &s : p.symbols) {
@@ -142,8 +145,10 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     auto own = p.bufferOf.find(v);
     std::optional<int> before = own == p.bufferOf.end() ? std::nullopt : std::optional<int>(own->second);
     int b = addBuffer(v, Storage::Weight);
-    if (before) p.bufferOf[v] = *before;
-    else p.bufferOf.erase(v);
+    if (before)
+      p.bufferOf[v] = *before;
+    else
+      p.bufferOf.erase(v);
     Buffer &buf = p.buffers[b];
     buf.packedShape = pk.shape;
     buf.pack = pk.pack;
@@ -156,14 +161,16 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     return b;
   };
 
-  for (size_t i = 0; i < g.inputs.size(); ++i) p.buffers[addBuffer(g.inputs[i], Storage::Input)].input = int(i);
+  for (size_t i = 0; i < g.inputs.size(); ++i)
+    p.buffers[addBuffer(g.inputs[i], Storage::Input)].input = int(i);
 
   // Ops without a kernel or fallback: "Kind %value: why", in graph order.
   std::vector<std::string> missing;
   std::map<std::string, int> kernelByKey;
   for (const auto &opPtr : g.ops()) {
     const Op &op = *opPtr;
-    check(op.regions.empty(), "internal: ", op.describe(), " still has a body; inline blocks before lowering");
+    check(op.regions.empty(), "internal: ", op.describe(),
+          " still has a body; inline blocks before lowering");
     if (op.kind == "Constant") continue;  // a weight when something reads it
     if (isView(op)) {
       int src = rootOf(bufferFor(op.input(0)));
@@ -224,7 +231,8 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     std::string list;
     for (size_t i = 0; i < missing.size() && i < 4; ++i) list += (i ? "; " : "") + missing[i];
     if (missing.size() > 4) list += "; and " + std::to_string(missing.size() - 4) + " more";
-    fail("no kernel or runtime fallback for ", missing.size(), " op", missing.size() == 1 ? "" : "s", ": ", list);
+    fail("no kernel or runtime fallback for ", missing.size(), " op", missing.size() == 1 ? "" : "s", ": ",
+         list);
   }
   for (const Value *v : g.outputs) bufferFor(v);  // a returned constant is a weight
 
@@ -242,8 +250,8 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     r.last = int(p.steps.size());
   }
   for (const std::string &s : p.symbols)
-    check(p.minDims[s] <= p.maxDims[s], "--max-dim ", s, "=", p.maxDims[s], " is below the smallest value the model allows (",
-          p.minDims[s], ")");
+    check(p.minDims[s] <= p.maxDims[s], "--max-dim ", s, "=", p.maxDims[s],
+          " is below the smallest value the model allows (", p.minDims[s], ")");
   std::vector<PlanBuffer> planned;
   for (size_t b = 0; b < p.buffers.size(); ++b)
     if (p.buffers[b].storage == Storage::Arena) {

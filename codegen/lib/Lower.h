@@ -39,17 +39,17 @@ enum class StepKind { Kernel, Fallback };
 struct Step {
   const Op *op = nullptr;
   StepKind kind = StepKind::Kernel;
-  int kernel = -1;             // Kernel: index into Program::kernels
-  std::vector<int> inputs;     // buffers read (kernels: every present operand)
+  int kernel = -1;                 // Kernel: index into Program::kernels
+  std::vector<int> inputs;         // buffers read (kernels: every present operand)
   std::vector<int> operandBuffer;  // Kernel: per operand of the op, its buffer (-1: absent)
-  std::vector<int> outputs;    // buffers written
-  uint64_t scratchBytes = 0;   // Fallback: working memory in the arena (ILSA), live during the step
+  std::vector<int> outputs;        // buffers written
+  uint64_t scratchBytes = 0;       // Fallback: working memory in the arena (ILSA), live during the step
   uint64_t scratchOffset = 0;
 };
 
 struct CompiledKernel {
   Kernel kernel;
-  std::string fn;  // C symbol of the compiled pipeline
+  std::string fn;                      // C symbol of the compiled pipeline
   std::vector<Halide::Type> argTypes;  // per call argument: inputs, then outputs
   std::vector<size_t> operands;        // the op's operand passed as each input argument
   int uses = 0;

@@ -8,9 +8,13 @@
 
 namespace etac::codegen {
 
-uint64_t alignUp(uint64_t n, uint64_t a) { return (n + a - 1) / a * a; }
+uint64_t alignUp(uint64_t n, uint64_t a) {
+  return (n + a - 1) / a * a;
+}
 
-bool livesOverlap(const PlanBuffer &a, const PlanBuffer &b) { return a.first <= b.last && b.first <= a.last; }
+bool livesOverlap(const PlanBuffer &a, const PlanBuffer &b) {
+  return a.first <= b.last && b.first <= a.last;
+}
 
 MemoryPlan planMemory(const std::vector<PlanBuffer> &buffers) {
   MemoryPlan plan;

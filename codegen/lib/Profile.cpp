@@ -48,20 +48,23 @@ std::string stepFlopsExpr(const Step &s, const Program &p) {
   double predicted = f[0] + 3 * d1 + 3 * d2;
   if (std::abs(predicted - f[3]) > 1e-9 * std::max(1.0, std::abs(f[3]))) return "-1.0";
   std::string t = "double(d_" + identifier(sym) + " - " + std::to_string(x0) + ")";
-  return "(" + cppDouble(f[0]) + " + " + t + " * " + cppDouble(d1) + " + " + t + " * (" + t + " - 1) * " + cppDouble(d2 / 2) + ")";
+  return "(" + cppDouble(f[0]) + " + " + t + " * " + cppDouble(d1) + " + " + t + " * (" + t + " - 1) * " +
+         cppDouble(d2 / 2) + ")";
 }
 
 std::string profileTables(const Program &p, const std::vector<std::string> &stepDescriptions) {
   std::ostringstream os;
   os << "// --profile: per step, what it runs; the times accumulate in Impl::prof.\n"
-     << "struct ProfStep {\n  const char *op;\n  const char *kernel;  // kernel symbol, or the runtime fallback\n"
+     << "struct ProfStep {\n  const char *op;\n  const char *kernel;  // kernel symbol, or the runtime "
+        "fallback\n"
      << "  const char *schedule;\n};\n"
      << "const ProfStep kProfSteps[] = {\n";
   for (size_t i = 0; i < p.steps.size(); ++i) {
     const Step &s = p.steps[i];
     std::string kernel = s.kind == StepKind::Kernel ? p.kernels[s.kernel].fn : "runtime " + s.op->kind;
     std::string schedule = s.kind == StepKind::Kernel ? p.kernels[s.kernel].kernel.schedule : "plain C++";
-    os << "    {" << cppString(stepDescriptions.at(i)) << ", " << cppString(kernel) << ", " << cppString(schedule) << "},\n";
+    os << "    {" << cppString(stepDescriptions.at(i)) << ", " << cppString(kernel) << ", "
+       << cppString(schedule) << "},\n";
   }
   if (p.steps.empty()) os << "    {\"\", \"\", \"\"},\n";
   os << "};\nconstexpr int kProfNumSteps = " << p.steps.size() << ";\n\n";

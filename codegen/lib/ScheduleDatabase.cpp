@@ -19,7 +19,9 @@ namespace {
 
 constexpr int64_t kFormat = 1;
 
-bool knownAutoscheduler(const std::string &s) { return s == "adams2019" || s == "mullapudi2016" || s == "li2018"; }
+bool knownAutoscheduler(const std::string &s) {
+  return s == "adams2019" || s == "mullapudi2016" || s == "li2018";
+}
 
 // Milliseconds rounded to 4 decimals (the timings are not more precise).
 llvm::json::Value ms(double v) {
@@ -41,17 +43,18 @@ void writeScheduleDatabase(const std::string &path, const TuneResult &r, const T
       for (int v : kn.candidates) c.push_back(v);
       candidates[kn.name] = std::move(c);
     }
-    llvm::json::Object e{{"key", k.key},
-                         {"op", k.op},
-                         {"calls", k.calls},
-                         {"knobs", std::move(knobs)},
-                         {"candidates", std::move(candidates)},
-                         {"default_ms", ms(k.defaultMs)},
-                         {"tuned_ms", ms(k.tunedMs)},
-                         {"speedup", k.tunedMs > 0 ? llvm::json::Value(std::round(k.defaultMs / k.tunedMs * 1000) / 1000)
-                                                   : llvm::json::Value(nullptr)},
-                         {"trials", k.trials},
-                         {"schedule", k.schedule}};
+    llvm::json::Object e{
+        {"key", k.key},
+        {"op", k.op},
+        {"calls", k.calls},
+        {"knobs", std::move(knobs)},
+        {"candidates", std::move(candidates)},
+        {"default_ms", ms(k.defaultMs)},
+        {"tuned_ms", ms(k.tunedMs)},
+        {"speedup", k.tunedMs > 0 ? llvm::json::Value(std::round(k.defaultMs / k.tunedMs * 1000) / 1000)
+                                  : llvm::json::Value(nullptr)},
+        {"trials", k.trials},
+        {"schedule", k.schedule}};
     if (!k.autoscheduler.empty()) e["autoscheduler"] = k.autoscheduler;
     if (!opts.autoscheduler.empty()) {
       llvm::json::Object a{{"name", opts.autoscheduler}, {"ms", ms(k.autoMs)}};

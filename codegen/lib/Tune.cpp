@@ -22,7 +22,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 // A timing is "better" only past the noise of a shared machine.
 constexpr double kMargin = 0.98;
@@ -34,7 +36,8 @@ Halide::Buffer<> randomBuffer(const TensorType &t, const SymbolBindings &dims, s
   std::vector<int> shape;
   for (size_t h = 0; h < t.rank(); ++h) {
     std::optional<int64_t> e = t.dims[kernels::hdim(t.rank(), h)].evaluate(dims);
-    if (!e || *e < 0 || *e > (1 << 30)) fail(what, " has shape ", t.str(), " with no size at the tuning dims");
+    if (!e || *e < 0 || *e > (1 << 30))
+      fail(what, " has shape ", t.str(), " with no size at the tuning dims");
     shape.push_back(static_cast<int>(*e));
   }
   Halide::Buffer<> b(kernels::halideType(t.dtype), shape);
@@ -51,7 +54,7 @@ Halide::Buffer<> randomBuffer(const TensorType &t, const SymbolBindings &dims, s
 
 // The buffers one call of a kernel reads and writes, at the tuning dims.
 struct Buffers {
-  std::map<size_t, Halide::Buffer<>> operands;  // by operand index
+  std::map<size_t, Halide::Buffer<>> operands;     // by operand index
   std::map<std::string, Halide::Buffer<>> packed;  // by operand and layout
   std::vector<Halide::Buffer<>> outputs;
   std::mt19937 rng{99};
@@ -60,7 +63,9 @@ struct Buffers {
 Buffers makeBuffers(const Op &op, const SymbolBindings &dims, std::mt19937 &rng) {
   Buffers b;
   for (size_t i = 0; i < op.inputs.size(); ++i)
-    if (op.input(i)) b.operands[i] = randomBuffer(op.input(i)->type, dims, rng, op.describe() + " operand " + std::to_string(i));
+    if (op.input(i))
+      b.operands[i] =
+          randomBuffer(op.input(i)->type, dims, rng, op.describe() + " operand " + std::to_string(i));
   for (const Value *v : op.outputs) b.outputs.push_back(randomBuffer(v->type, dims, rng, "%" + v->name));
   return b;
 }
@@ -112,7 +117,9 @@ std::string knobText(const std::vector<Knob> &knobs) {
   return s.empty() ? "no knobs" : s;
 }
 
-std::string shortKey(const std::string &key) { return key.size() <= 90 ? key : key.substr(0, 87) + "..."; }
+std::string shortKey(const std::string &key) {
+  return key.size() <= 90 ? key : key.substr(0, 87) + "...";
+}
 
 struct Group {
   const Op *op = nullptr;
@@ -133,16 +140,18 @@ void checkRunnableHere(const Halide::Target &t, const std::string &spelling) {
   };
   std::vector<std::string> want = tokens(t), have = tokens(host);
   // Features that do not need the CPU to have something.
-  static const std::set<std::string> benign = {"no_runtime", "no_asserts", "no_bounds_query", "debug", "jit",
-                                               "strict_float", "profile", "large_buffers", "user_context"};
+  static const std::set<std::string> benign = {"no_runtime", "no_asserts",    "no_bounds_query",
+                                               "debug",      "jit",           "strict_float",
+                                               "profile",    "large_buffers", "user_context"};
   std::string missing;
   if (t.arch != host.arch || t.bits != host.bits || t.os != host.os) missing = "another architecture or OS";
   for (size_t i = 3; missing.empty() && i < want.size(); ++i)
     if (!benign.count(want[i]) && std::find(have.begin(), have.end(), want[i]) == have.end())
       missing = "feature " + want[i] + " missing";
   if (!missing.empty())
-    fail("--target '", spelling, "' (", t.to_string(), ") cannot run on this machine (", host.to_string(), ": ",
-         missing, "); tuning times kernels here, so tune on a machine of the target (or use --target host)");
+    fail("--target '", spelling, "' (", t.to_string(), ") cannot run on this machine (", host.to_string(),
+         ": ", missing,
+         "); tuning times kernels here, so tune on a machine of the target (or use --target host)");
 }
 
 TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
@@ -187,12 +196,14 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     gr.cost += flops + elements;
   }
   r.totalKernels = groups.size();
-  std::stable_sort(groups.begin(), groups.end(), [](const Group &a, const Group &b) { return a.cost > b.cost; });
+  std::stable_sort(groups.begin(), groups.end(),
+                   [](const Group &a, const Group &b) { return a.cost > b.cost; });
 
   // Kernels without knobs have nothing to try (unless an autoscheduler is
   // compared): they keep their defaults and are not listed.
   if (opts.autoscheduler.empty()) {
-    auto none = std::stable_partition(groups.begin(), groups.end(), [](const Group &g) { return !g.def.knobs.empty(); });
+    auto none = std::stable_partition(groups.begin(), groups.end(),
+                                      [](const Group &g) { return !g.def.knobs.empty(); });
     r.withoutKnobs = static_cast<size_t>(groups.end() - none);
     groups.erase(none, groups.end());
   }
@@ -211,7 +222,8 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     // even share so that cheap kernels get a few trials too; half as much
     // again, because most small kernels run out of candidates before their
     // share (on bench a plain share left a quarter of the budget unused).
-    double share = std::max(remainingCost > 0 ? gr.cost / remainingCost : 0, 0.5 / double(groups.size() - gi));
+    double share =
+        std::max(remainingCost > 0 ? gr.cost / remainingCost : 0, 0.5 / double(groups.size() - gi));
     double slice = std::min(left, 1.5 * left * share);
     remainingCost -= gr.cost;
     Clock::time_point kstart = Clock::now();
@@ -225,7 +237,8 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     Buffers bufs = makeBuffers(*gr.op, dims, rng);
     // Builds and times the kernel with `knobs` (and an autoscheduler);
     // nullopt if Halide rejects it.
-    auto build = [&](const std::map<std::string, int> &knobs, const std::string &autosched) -> std::optional<Kernel> {
+    auto build = [&](const std::map<std::string, int> &knobs,
+                     const std::string &autosched) -> std::optional<Kernel> {
       ScheduleDatabase db;
       db.path = "(etac tune)";
       db.kernels[gr.def.scheduleKey].knobs = knobs;
@@ -239,8 +252,10 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
       } catch (const std::exception &e) {
         // Halide rejecting a schedule (or a setting the kernel refuses):
         // that setting is out, the search goes on.
-        if (autosched.empty()) std::cerr << "etac tune: a setting of " << shortKey(gr.def.key) << " failed: " << e.what() << "\n";
-        else tk.autoError = e.what();
+        if (autosched.empty())
+          std::cerr << "etac tune: a setting of " << shortKey(gr.def.key) << " failed: " << e.what() << "\n";
+        else
+          tk.autoError = e.what();
         return std::nullopt;
       }
     };
@@ -275,7 +290,8 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     // Time the winner and the default again, side by side: a win measured
     // while the machine was briefly quieter must hold up.
     if (bestKernel) {
-      double again = timeRuns(*bestKernel, bufs, target, perTrial), defAgain = timeRuns(*defKernel, bufs, target, perTrial);
+      double again = timeRuns(*bestKernel, bufs, target, perTrial),
+             defAgain = timeRuns(*defKernel, bufs, target, perTrial);
       defMs = std::min(defMs, defAgain);
       bestMs = std::max(bestMs, again);
       if (bestMs >= defMs * kMargin) {
@@ -290,7 +306,8 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     tk.schedule = bestKernel ? bestKernel->schedule : defKernel->schedule;
     if (!opts.autoscheduler.empty() && since(start) < opts.budgetSeconds) {
       std::optional<Kernel> a = build(best, opts.autoscheduler);
-      if (a && a->autoscheduler.empty()) tk.autoError = "failed (see the warning above); default schedule used";
+      if (a && a->autoscheduler.empty())
+        tk.autoError = "failed (see the warning above); default schedule used";
       if (a && !a->autoscheduler.empty()) {
         tk.autoMs = timeRuns(*a, bufs, target, perTrial);
         if (tk.autoMs < tk.tunedMs * kMargin) {
@@ -303,11 +320,13 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     if (opts.progress) {
       std::ostringstream line;
       line << std::fixed << std::setprecision(3) << "etac tune: [" << gi + 1 << "/" << groups.size() << "] "
-           << shortKey(tk.key) << " x" << tk.calls << ": default " << tk.defaultMs << " ms, best " << tk.tunedMs
-           << " ms (" << (tk.autoscheduler.empty() ? knobText(tk.knobs) : tk.autoscheduler) << ", " << tk.trials
-           << " trials";
-      if (tk.autoMs >= 0) line << "; " << opts.autoscheduler << " " << tk.autoMs << " ms";
-      else if (!tk.autoError.empty()) line << "; " << opts.autoscheduler << " failed";
+           << shortKey(tk.key) << " x" << tk.calls << ": default " << tk.defaultMs << " ms, best "
+           << tk.tunedMs << " ms (" << (tk.autoscheduler.empty() ? knobText(tk.knobs) : tk.autoscheduler)
+           << ", " << tk.trials << " trials";
+      if (tk.autoMs >= 0)
+        line << "; " << opts.autoscheduler << " " << tk.autoMs << " ms";
+      else if (!tk.autoError.empty())
+        line << "; " << opts.autoscheduler << " failed";
       line << std::setprecision(0) << "); " << std::max(0.0, opts.budgetSeconds - since(start)) << " s left";
       std::cerr << line.str() << "\n";
     }

@@ -2,8 +2,8 @@
 // a synthetic multi-camera clip and a driving instruction in, a trajectory
 // and the latency out.
 #include <algorithm>
-#include <chrono>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -32,7 +32,8 @@ std::vector<int64_t> dimsOf(const tiny::TensorInfo &info, int64_t textLen) {
 }  // namespace
 
 int main(int argc, char **argv) {
-  std::string instruction = argc > 1 ? argv[1] : "turn left at the next intersection, then stop behind the bus";
+  std::string instruction =
+      argc > 1 ? argv[1] : "turn left at the next intersection, then stop behind the bus";
   tiny::Model model(TINY_WEIGHTS);
   if (!model.status()) {
     std::fprintf(stderr, "vla_demo: %s\n", model.status().message.c_str());
@@ -79,7 +80,8 @@ int main(int argc, char **argv) {
   std::printf("instruction: \"%s\" (%zu tokens)\n", instruction.c_str(), ids.size());
   std::printf("trajectory (x, y, heading):\n");
   for (int64_t i = 0; i < traj.shape[1]; ++i)
-    std::printf("  %2lld: % .4f % .4f % .4f\n", static_cast<long long>(i), p[3 * i], p[3 * i + 1], p[3 * i + 2]);
+    std::printf("  %2lld: % .4f % .4f % .4f\n", static_cast<long long>(i), p[3 * i], p[3 * i + 1],
+                p[3 * i + 2]);
   std::printf("latency: median %.3f ms over %zu runs (arena %zu KiB)\n", ms[ms.size() / 2], ms.size(),
               model.arena_bytes() / 1024);
   return 0;

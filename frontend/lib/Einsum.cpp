@@ -84,9 +84,13 @@ std::vector<std::string> split(const std::string &s, char sep) {
   return r;
 }
 
-bool contains(const Labels &l, Label x) { return std::find(l.begin(), l.end(), x) != l.end(); }
+bool contains(const Labels &l, Label x) {
+  return std::find(l.begin(), l.end(), x) != l.end();
+}
 
-size_t position(const Labels &l, Label x) { return std::find(l.begin(), l.end(), x) - l.begin(); }
+size_t position(const Labels &l, Label x) {
+  return std::find(l.begin(), l.end(), x) - l.begin();
+}
 
 class Lowering {
  public:
@@ -152,7 +156,8 @@ class Lowering {
       Tensor zero(x.v->type.dtype, {1});
       Value *eye = emit_("EyeLike", {emit_("ConstantOfShape", {dims}, {{"value", zero}})}, {});
       int64_t last = static_cast<int64_t>(moved.size()) + 1;
-      Value *d = emit_("ReduceSum", {emit_("Mul", {t, eye}, {}), constInts({last})}, {{"keepdims", int64_t(0)}});
+      Value *d =
+          emit_("ReduceSum", {emit_("Mul", {t, eye}, {}), constInts({last})}, {{"keepdims", int64_t(0)}});
       moved.push_back(l);
       x = {d, moved};
     }
@@ -238,7 +243,8 @@ Value *lowerEinsum(const std::string &equationIn, const std::vector<Value *> &in
   std::string lhs = equation.substr(0, arrow);
   std::vector<std::string> termText = split(lhs, ',');
   if (termText.size() != inputs.size())
-    fail("equation '", equationIn, "' has ", termText.size(), " operand terms for ", inputs.size(), " inputs");
+    fail("equation '", equationIn, "' has ", termText.size(), " operand terms for ", inputs.size(),
+         " inputs");
   if (inputs.empty()) fail("needs at least one input");
 
   std::vector<Term> terms;
@@ -248,7 +254,8 @@ Value *lowerEinsum(const std::string &equationIn, const std::vector<Value *> &in
     const TensorType &t = inputs[k]->type;
     if (!t.ranked) fail("input ", k, " has an unknown rank");
     size_t numLetters = terms[k].letters.size() - (terms[k].ellipsis ? 1 : 0);
-    if (terms[k].ellipsis && t.rank() >= numLetters) numEllipsis = std::max(numEllipsis, t.rank() - numLetters);
+    if (terms[k].ellipsis && t.rank() >= numLetters)
+      numEllipsis = std::max(numEllipsis, t.rank() - numLetters);
   }
   std::vector<Lowering::Operand> ops;
   std::map<Label, int> uses;

@@ -28,9 +28,7 @@ ExternalDataResolver::ExternalDataResolver(const std::string &modelPath) {
 }
 
 std::shared_ptr<MappedFile> ExternalDataResolver::open(const std::string &location, const std::string &what) {
-  auto bad = [&](const std::string &why) {
-    fail(what, ": external data location '", location, "' ", why);
-  };
+  auto bad = [&](const std::string &why) { fail(what, ": external data location '", location, "' ", why); };
   if (location.empty()) bad("is empty");
   if (location.find('\0') != std::string::npos) bad("contains a NUL byte");
   fs::path rel(location);

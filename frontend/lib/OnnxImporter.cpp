@@ -174,12 +174,22 @@ Tensor tensorFromProto(const ::onnx::TensorProto &tp, const std::string &what, E
       bad("has " + std::to_string(have) + " values, its shape needs " + std::to_string(numel));
   };
   switch (*dt) {
-    case DType::F32: need(tp.float_data_size()); break;
-    case DType::F64: need(tp.double_data_size()); break;
-    case DType::I64: need(tp.int64_data_size()); break;
+    case DType::F32:
+      need(tp.float_data_size());
+      break;
+    case DType::F64:
+      need(tp.double_data_size());
+      break;
+    case DType::I64:
+      need(tp.int64_data_size());
+      break;
     case DType::U32:
-    case DType::U64: need(tp.uint64_data_size()); break;
-    default: need(tp.int32_data_size()); break;
+    case DType::U64:
+      need(tp.uint64_data_size());
+      break;
+    default:
+      need(tp.int32_data_size());
+      break;
   }
   Tensor t(*dt, shape);
   if (numel == 0) return t;  // empty repeated fields may have a null data(): no memcpy from it
@@ -332,7 +342,7 @@ class Importer {
       auto count = [&](const char *what, int have, int lo, int hi) {
         if (have >= lo && have <= hi) return;
         std::string range = hi == std::numeric_limits<int>::max() ? "at least " + std::to_string(lo)
-                            : lo == hi ? std::to_string(lo)
+                            : lo == hi                            ? std::to_string(lo)
                                        : std::to_string(lo) + " to " + std::to_string(hi);
         std::string noun = std::string(what) + (hi == 1 ? "" : "s");
         failNode(n, "expects " + range + " " + noun + in + ", got " + std::to_string(have));
@@ -369,13 +379,15 @@ class Importer {
     const auto &graph = model_.graph();
     std::set<std::string> defined;
     for (const auto &init : graph.initializer())
-      if (!defined.insert(init.name()).second) fail(path_, ": initializer '", init.name(), "' is defined twice");
+      if (!defined.insert(init.name()).second)
+        fail(path_, ": initializer '", init.name(), "' is defined twice");
     for (const auto &in : graph.input()) defined.insert(in.name());
     sortedNodes(graph, defined);
     for (const auto &n : graph.node())
       for (const auto &o : n.output()) defined.insert(o);
     for (const auto &o : graph.output())
-      if (!defined.count(o.name())) fail(path_, ": graph output '", o.name(), "' is not produced by any node");
+      if (!defined.count(o.name()))
+        fail(path_, ": graph output '", o.name(), "' is not produced by any node");
   }
 
   // One error listing every unsupported op type, with a node that uses it.
@@ -384,7 +396,8 @@ class Importer {
     std::map<std::string, std::string> unsupported;
     for (const auto &n : graph.node()) {
       bool defaultDomain = n.domain().empty() || n.domain() == "ai.onnx";
-      if (defaultDomain && (OpRegistry::get().find(n.op_type()) || n.op_type() == "If" || n.op_type() == "Einsum"))
+      if (defaultDomain &&
+          (OpRegistry::get().find(n.op_type()) || n.op_type() == "If" || n.op_type() == "Einsum"))
         continue;
       std::string key = defaultDomain ? n.op_type() : n.domain() + "." + n.op_type();
       if (!unsupported.count(key)) unsupported[key] = n.name().empty() ? "<unnamed>" : n.name();
@@ -450,7 +463,8 @@ class Importer {
   // already; sorting here turns a cycle or a dangling input into a clear error.
   // The outer-scope names that the subgraphs of `n` (If branches) use: inputs
   // of `n` as much as its listed ones, for ordering and for dangling checks.
-  static void outerNames(const ::onnx::GraphProto &g, std::set<std::string> &local, std::set<std::string> &out) {
+  static void outerNames(const ::onnx::GraphProto &g, std::set<std::string> &local,
+                         std::set<std::string> &out) {
     for (const auto &i : g.initializer()) local.insert(i.name());
     for (const auto &i : g.input()) local.insert(i.name());
     for (const auto &n : g.node()) {
@@ -646,7 +660,8 @@ class Importer {
     std::optional<bool> taken = foldedCondition(cond);
     if (!taken)
       fail(path_, ": unsupported op: If (node '", n.name().empty() ? "<unnamed>" : n.name(),
-           "'): its condition ", cond.type.str(), " is not known at import (only an If on shapes is resolved)");
+           "'): its condition ", cond.type.str(),
+           " is not known at import (only an If on shapes is resolved)");
     const char *which = *taken ? "then_branch" : "else_branch";
     const ::onnx::GraphProto *branch = nullptr;
     for (const auto &a : n.attribute())

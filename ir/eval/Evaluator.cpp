@@ -32,7 +32,9 @@ const Kernel *KernelRegistry::find(const std::string &op) const {
 
 namespace {
 
-bool isHalf(DType t) { return t == DType::F16 || t == DType::BF16; }
+bool isHalf(DType t) {
+  return t == DType::F16 || t == DType::BF16;
+}
 
 // Kernels compute f16/bf16 in f32: widen the operands, narrow the results the
 // op declares as half. Cast and CastLike convert between types themselves;
@@ -62,8 +64,7 @@ std::vector<Tensor> runKernel(const Kernel &k, const Op &op, const std::vector<c
 void checkAgainstType(const Value &v, const Tensor &t, SymbolBindings &syms, const std::string &who) {
   const TensorType &ty = v.type;
   auto mismatch = [&](const std::string &what) {
-    fail(who, ": computed %", v.name, " as ", t.type().str(), " but its type is ", ty.str(), " (",
-         what, ")");
+    fail(who, ": computed %", v.name, " as ", t.type().str(), " but its type is ", ty.str(), " (", what, ")");
   };
   if (t.dtype() != ty.dtype) mismatch("element type");
   if (!ty.ranked) return;
@@ -164,16 +165,19 @@ std::map<std::string, Tensor> randomInputs(const Graph &g, const SymbolBindings 
         std::string missing = d.isUnknown() ? "?" : d.str();
         for (const auto &[sym, coeff] : d.terms())
           if (!dims.count(sym)) missing = sym;
-        fail("input '", v->name, "' (", v->type.str(), ") needs a value for dim '", missing,
-             "' (pass --dim ", missing, "=N)");
+        fail("input '", v->name, "' (", v->type.str(), ") needs a value for dim '", missing, "' (pass --dim ",
+             missing, "=N)");
       }
       shape.push_back(*val);
     }
     Tensor t(v->type.dtype, shape);
     for (int64_t i = 0; i < t.numel(); ++i) {
-      if (isFloat(t.dtype())) t.setDouble(i, normal(rng));
-      else if (t.dtype() == DType::Bool) t.data<bool>()[i] = small(rng) & 1;
-      else t.setDouble(i, small(rng));
+      if (isFloat(t.dtype()))
+        t.setDouble(i, normal(rng));
+      else if (t.dtype() == DType::Bool)
+        t.data<bool>()[i] = small(rng) & 1;
+      else
+        t.setDouble(i, small(rng));
     }
     inputs[v->name] = t;
   }

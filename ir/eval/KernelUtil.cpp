@@ -48,8 +48,7 @@ std::vector<int64_t> broadcastIndex(const std::vector<int64_t> &in, const std::v
 }
 
 int64_t normAxis(int64_t axis, int64_t rank, const Op &op) {
-  if (axis < -rank || axis >= rank)
-    fail(op.describe(), ": axis ", axis, " is out of range for rank ", rank);
+  if (axis < -rank || axis >= rank) fail(op.describe(), ": axis ", axis, " is out of range for rank ", rank);
   return axis < 0 ? axis + rank : axis;
 }
 

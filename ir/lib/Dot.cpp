@@ -34,11 +34,15 @@ void printDot(std::ostream &os, const Graph &g) {
     // (a dozen layers, not thousands of ops); its body's own dump is the
     // place for the inside.
     if (op.kind == "Block")
-      label += " " + escape(op.getString("block", "?")) + " " + std::to_string(op.getInt("index", 0)) + "\\n(" +
-               std::to_string(op.regions.empty() ? 0 : countOps(*op.regions[0], true, false)) + " ops)";
+      label += " " + escape(op.getString("block", "?")) + " " + std::to_string(op.getInt("index", 0)) +
+               "\\n(" + std::to_string(op.regions.empty() ? 0 : countOps(*op.regions[0], true, false)) +
+               " ops)";
     for (const Value *v : op.outputs) label += "\\n%" + escape(v->name) + ": " + v->type.str();
-    os << "  " << id << " [shape=" << (op.kind == "Constant" ? "note" : op.kind == "Block" ? "box3d" : "box") << ", label=\"" << label
-       << "\"];\n";
+    os << "  " << id << " [shape="
+       << (op.kind == "Constant" ? "note"
+           : op.kind == "Block"  ? "box3d"
+                                 : "box")
+       << ", label=\"" << label << "\"];\n";
     for (const Value *in : op.inputs)
       if (in) os << "  " << source[in] << " -> " << id << ";\n";
   }

@@ -8,7 +8,9 @@
 
 namespace etac {
 
-AttrKind attrKind(const Attribute &a) { return static_cast<AttrKind>(a.index()); }
+AttrKind attrKind(const Attribute &a) {
+  return static_cast<AttrKind>(a.index());
+}
 
 const char *attrKindName(AttrKind k) {
   static const char *names[] = {"int", "float", "string", "ints", "floats", "strings", "tensor", "type"};
@@ -36,7 +38,9 @@ const T &getAs(const Op &op, const std::string &n, AttrKind want) {
 }
 }  // namespace
 
-int64_t Op::getInt(const std::string &n) const { return getAs<int64_t>(*this, n, AttrKind::Int); }
+int64_t Op::getInt(const std::string &n) const {
+  return getAs<int64_t>(*this, n, AttrKind::Int);
+}
 int64_t Op::getInt(const std::string &n, int64_t dflt) const {
   return hasAttr(n) ? getInt(n) : dflt;
 }
@@ -55,7 +59,9 @@ std::vector<int64_t> Op::getInts(const std::string &n, const std::vector<int64_t
 const Tensor &Op::getTensor(const std::string &n) const {
   return getAs<Tensor>(*this, n, AttrKind::Tensor);
 }
-DType Op::getType(const std::string &n) const { return getAs<DType>(*this, n, AttrKind::Type); }
+DType Op::getType(const std::string &n) const {
+  return getAs<DType>(*this, n, AttrKind::Type);
+}
 
 std::string uniqueName(const std::string &hint, const std::map<std::string, Value *> &taken) {
   std::string base = hint.empty() ? "v" : hint;
@@ -82,8 +88,7 @@ Value *Graph::addInput(const std::string &name, TensorType type) {
   return v;
 }
 
-Op *Graph::addOp(const std::string &kind, std::vector<Value *> ins,
-                 std::map<std::string, Attribute> attrs,
+Op *Graph::addOp(const std::string &kind, std::vector<Value *> ins, std::map<std::string, Attribute> attrs,
                  const std::vector<std::pair<std::string, TensorType>> &outs, const Op *before) {
   auto op = std::make_unique<Op>();
   op->kind = kind;
@@ -96,7 +101,8 @@ Op *Graph::addOp(const std::string &kind, std::vector<Value *> ins,
     op->outputs.push_back(v);
   }
   Op *result = op.get();
-  auto pos = std::find_if(ops_.begin(), ops_.end(), [&](const std::unique_ptr<Op> &o) { return o.get() == before; });
+  auto pos =
+      std::find_if(ops_.begin(), ops_.end(), [&](const std::unique_ptr<Op> &o) { return o.get() == before; });
   ops_.insert(pos, std::move(op));
   return result;
 }
@@ -183,7 +189,8 @@ void Graph::eraseOps(const std::set<const Op *> &doomed) {
   for (const auto &op : ops_) {
     if (doomed.count(op.get())) continue;
     for (const Value *in : op->inputs)
-      check(!in || !dead.count(in), "internal: erasing %", in ? in->name : "", " still read by ", op->describe());
+      check(!in || !dead.count(in), "internal: erasing %", in ? in->name : "", " still read by ",
+            op->describe());
   }
   for (const Value *v : outputs) check(!dead.count(v), "internal: erasing graph output %", v->name);
   std::erase_if(ops_, [&](const std::unique_ptr<Op> &op) { return doomed.count(op.get()) != 0; });

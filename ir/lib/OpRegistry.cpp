@@ -71,7 +71,9 @@ const TensorType &InferContext::in(size_t i) const {
   return *inputTypes[i];
 }
 
-void InferContext::error(const std::string &msg) const { fail(op.describe(), ": ", msg); }
+void InferContext::error(const std::string &msg) const {
+  fail(op.describe(), ": ", msg);
+}
 
 OpRegistry &OpRegistry::get() {
   static OpRegistry *registry = [] {
@@ -103,7 +105,7 @@ std::vector<std::string> OpRegistry::names() const {
 
 static void checkCount(const Op &op, const char *what, size_t n, int lo, int hi) {
   if (static_cast<int>(n) < lo || (hi >= 0 && static_cast<int>(n) > hi)) {
-    std::string range = hi < 0 ? "at least " + std::to_string(lo)
+    std::string range = hi < 0     ? "at least " + std::to_string(lo)
                         : lo == hi ? std::to_string(lo)
                                    : std::to_string(lo) + " to " + std::to_string(hi);
     fail(op.describe(), ": expects ", range, " ", what, ", got ", n);
@@ -123,8 +125,8 @@ InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf, const TypeOf &type
       check(!spec.required, op.describe(), ": missing required attribute '", spec.name, "'");
       continue;
     }
-    check(attrKind(it->second) == spec.kind, op.describe(), ": attribute '", spec.name,
-          "' must be ", attrKindName(spec.kind), ", got ", attrKindName(attrKind(it->second)));
+    check(attrKind(it->second) == spec.kind, op.describe(), ": attribute '", spec.name, "' must be ",
+          attrKindName(spec.kind), ", got ", attrKindName(attrKind(it->second)));
   }
   for (const auto &[name, value] : op.attrs) {
     bool known = false;
@@ -146,8 +148,8 @@ InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf, const TypeOf &type
     c.inputValues.push_back(valueOf ? valueOf(*v) : v->shapeValue ? &*v->shapeValue : nullptr);
   }
   def->inferTypes(c);
-  check(c.results.size() == op.outputs.size(), "internal: type function of ", op.kind,
-        " gave ", c.results.size(), " results for ", op.outputs.size(), " outputs");
+  check(c.results.size() == op.outputs.size(), "internal: type function of ", op.kind, " gave ",
+        c.results.size(), " results for ", op.outputs.size(), " outputs");
   InferredOp r{std::move(c.results), {}};
   c.resultValues.resize(r.types.size());
   for (size_t i = 0; i < r.types.size(); ++i)
@@ -155,7 +157,9 @@ InferredOp inferOp(const Op &op, const ShapeValueOf &valueOf, const TypeOf &type
   return r;
 }
 
-std::vector<TensorType> inferOpTypes(const Op &op) { return inferOp(op).types; }
+std::vector<TensorType> inferOpTypes(const Op &op) {
+  return inferOp(op).types;
+}
 
 InferredOp inferRegion(const Graph &body, const std::vector<TensorType> &inputTypes,
                        const std::vector<const ShapeValue *> &inputValues) {

@@ -9,7 +9,9 @@ namespace etac {
 
 namespace {
 
-bool isConstantOp(const Op *op) { return op && op->kind == "Constant"; }
+bool isConstantOp(const Op *op) {
+  return op && op->kind == "Constant";
+}
 
 }  // namespace
 
@@ -56,7 +58,8 @@ Op *outlineBlock(Graph &g, const std::vector<Op *> &ops, const std::string &bloc
   for (Op *op : members)
     for (Value *v : op->outputs)
       if (usedOutside.count(v)) results.push_back(v);
-  check(!results.empty(), "outlining '", block, "' ", index, ": nothing the ops compute is used outside them");
+  check(!results.empty(), "outlining '", block, "' ", index,
+        ": nothing the ops compute is used outside them");
 
   // The body: inputs named as the operands, constants copied on first use,
   // the members copied in order.

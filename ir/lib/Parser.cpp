@@ -98,7 +98,12 @@ class Parser {
   [[noreturn]] void error(const std::string &msg) const {
     size_t line = 1, col = 1;
     for (size_t i = 0; i < pos_ && i < s_.size(); ++i) {
-      if (s_[i] == '\n') { ++line; col = 1; } else { ++col; }
+      if (s_[i] == '\n') {
+        ++line;
+        col = 1;
+      } else {
+        ++col;
+      }
     }
     fail(file_, ":", line, ":", col, ": ", msg);
   }
@@ -126,9 +131,7 @@ class Parser {
   void expect(char c) {
     if (!accept(c)) error(std::string("expected '") + c + "'");
   }
-  static bool isNameChar(char c) {
-    return isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.';
-  }
+  static bool isNameChar(char c) { return isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.'; }
   bool peekWord(const char *w) {
     skipWs();
     size_t n = std::strlen(w);
@@ -237,9 +240,13 @@ class Parser {
         d = parseDimTerm();
       }
       for (;;) {
-        if (accept('+')) d = d + parseDimTerm();
-        else if (peek() == '-') { ++pos_; d = d - parseDimTerm(); }
-        else return d;
+        if (accept('+'))
+          d = d + parseDimTerm();
+        else if (peek() == '-') {
+          ++pos_;
+          d = d - parseDimTerm();
+        } else
+          return d;
       }
     } catch (const Error &e) {
       // Dim arithmetic overflow: say where. (Our own errors already do.)
@@ -347,8 +354,10 @@ class Parser {
           result.data<uint64_t>()[i] = std::strtoull(text.c_str(), nullptr, 10);
         } else {
           int64_t v = std::strtoll(text.c_str(), nullptr, 10);
-          if (t.dtype == DType::Bool) result.data<bool>()[i] = v != 0;
-          else result.setDouble(i, static_cast<double>(v));
+          if (t.dtype == DType::Bool)
+            result.data<bool>()[i] = v != 0;
+          else
+            result.setDouble(i, static_cast<double>(v));
           if (t.dtype == DType::I64) result.data<int64_t>()[i] = v;  // exact beyond 2^53
         }
       }
@@ -390,8 +399,7 @@ class Parser {
       do anyFloat |= parseNumberText().second;
       while (accept(','));
       pos_ = save;
-      if (anyFloat)
-        return parseListTail<double>([&] { return toDouble(parseNumberText().first); });
+      if (anyFloat) return parseListTail<double>([&] { return toDouble(parseNumberText().first); });
       return parseListTail<int64_t>([&] { return parseInt(); });
     }
     if (isalpha(static_cast<unsigned char>(c)) && !peekWord("nan") && !peekWord("inf"))
@@ -414,7 +422,8 @@ class Parser {
       pos_ = at;
       for (const Graph *outer : enclosing_)
         if (outer->findValue(n))
-          error("%" + n + " is defined outside this body; a body reads only its inputs (pass it as an operand)");
+          error("%" + n +
+                " is defined outside this body; a body reads only its inputs (pass it as an operand)");
       error("use of undefined value %" + n);
     }
     return v;

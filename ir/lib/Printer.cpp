@@ -38,9 +38,13 @@ std::string quoted(const std::string &s) {
   return r + "\"";
 }
 
-std::string name(const std::string &s) { return isBareName(s) ? s : quoted(s); }
+std::string name(const std::string &s) {
+  return isBareName(s) ? s : quoted(s);
+}
 
-std::string valueRef(const Value *v) { return v ? "%" + name(v->name) : "_"; }
+std::string valueRef(const Value *v) {
+  return v ? "%" + name(v->name) : "_";
+}
 
 // Shortest text that reads back to the same value of type T (float or
 // double), always with a '.', 'e', or a non-finite name so that it never
@@ -61,12 +65,16 @@ std::string formatFloat(T v) {
 
 std::string formatElement(const Tensor &t, int64_t i) {
   switch (t.dtype()) {
-    case DType::F64: return formatFloat(t.getDouble(i));
+    case DType::F64:
+      return formatFloat(t.getDouble(i));
     case DType::F32:
     case DType::F16:
-    case DType::BF16: return formatFloat(static_cast<float>(t.getDouble(i)));
-    case DType::U64: return std::to_string(t.data<uint64_t>()[i]);
-    default: return std::to_string(t.getInt(i));
+    case DType::BF16:
+      return formatFloat(static_cast<float>(t.getDouble(i)));
+    case DType::U64:
+      return std::to_string(t.data<uint64_t>()[i]);
+    default:
+      return std::to_string(t.getInt(i));
   }
 }
 
@@ -106,19 +114,23 @@ std::string formatList(const std::vector<T> &v, const char *emptyName, F &&fmt) 
 
 std::string printAttribute(const Attribute &a, const PrintOptions &opts) {
   switch (attrKind(a)) {
-    case AttrKind::Int: return std::to_string(std::get<int64_t>(a));
-    case AttrKind::Float: return formatFloat(std::get<double>(a));
-    case AttrKind::String: return quoted(std::get<std::string>(a));
+    case AttrKind::Int:
+      return std::to_string(std::get<int64_t>(a));
+    case AttrKind::Float:
+      return formatFloat(std::get<double>(a));
+    case AttrKind::String:
+      return quoted(std::get<std::string>(a));
     case AttrKind::Ints:
       return formatList(std::get<std::vector<int64_t>>(a), "ints",
                         [](int64_t x) { return std::to_string(x); });
     case AttrKind::Floats:
-      return formatList(std::get<std::vector<double>>(a), "floats",
-                        [](double x) { return formatFloat(x); });
+      return formatList(std::get<std::vector<double>>(a), "floats", [](double x) { return formatFloat(x); });
     case AttrKind::Strings:
       return formatList(std::get<std::vector<std::string>>(a), "strings", quoted);
-    case AttrKind::Tensor: return formatTensor(std::get<Tensor>(a), opts);
-    case AttrKind::Type: return dtypeName(std::get<DType>(a));
+    case AttrKind::Tensor:
+      return formatTensor(std::get<Tensor>(a), opts);
+    case AttrKind::Type:
+      return dtypeName(std::get<DType>(a));
   }
   return "";
 }
@@ -147,8 +159,7 @@ void printOps(std::ostream &os, const Graph &g, const PrintOptions &opts, const 
       os << "}";
     }
     os << " :";
-    for (size_t i = 0; i < op->outputs.size(); ++i)
-      os << (i ? ", " : " ") << op->outputs[i]->type.str();
+    for (size_t i = 0; i < op->outputs.size(); ++i) os << (i ? ", " : " ") << op->outputs[i]->type.str();
     for (const auto &r : op->regions) printRegion(os, *r, opts, indent);
     os << "\n";
   }

@@ -17,7 +17,10 @@ float halfToFloat(uint16_t h) {
       bits = sign;
     } else {  // subnormal: normalise
       int e = -1;
-      do { ++e; mant <<= 1; } while (!(mant & 0x400));
+      do {
+        ++e;
+        mant <<= 1;
+      } while (!(mant & 0x400));
       bits = sign | ((127 - 15 - e) << 23) | ((mant & 0x3ff) << 13);
     }
   } else if (exp == 31) {
@@ -38,7 +41,7 @@ uint16_t floatToHalf(float f) {
   if (absx >= 0x7f800000u)  // inf or nan
     return sign | 0x7c00 | (absx > 0x7f800000u ? 0x200 : 0);
   if (absx >= 0x477ff000u) return sign | 0x7c00;  // rounds to inf
-  if (absx < 0x38800000u) {                        // subnormal or zero in half
+  if (absx < 0x38800000u) {                       // subnormal or zero in half
     // Scale so the half subnormal grid has spacing 1 and round to even.
     float a;
     std::memcpy(&a, &absx, 4);
@@ -98,7 +101,8 @@ Tensor Tensor::placeholder(DType dtype, std::vector<int64_t> shape) {
   t.shape_ = std::move(shape);
   t.numel_ = checkedNumel(t.shape_);
   size_t bytes = 0;
-  check(!__builtin_mul_overflow(static_cast<size_t>(t.numel_), dtypeSize(dtype), &bytes), "tensor byte size overflows");
+  check(!__builtin_mul_overflow(static_cast<size_t>(t.numel_), dtypeSize(dtype), &bytes),
+        "tensor byte size overflows");
   bytes += 8;  // non-null even when empty
   // Untouched anonymous pages read as zeros and take no memory.
   void *p = mmap(nullptr, bytes, PROT_READ, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
@@ -117,10 +121,12 @@ Tensor Tensor::fromBytes(DType dtype, std::vector<int64_t> shape, const void *by
   return t;
 }
 
-Tensor::Tensor(DType dtype, std::vector<int64_t> shape, std::shared_ptr<const void> owner,
-               const void *data)
-    : dtype_(dtype), shape_(std::move(shape)), numel_(checkedNumel(shape_)),
-      owner_(std::move(owner)), data_(data) {}
+Tensor::Tensor(DType dtype, std::vector<int64_t> shape, std::shared_ptr<const void> owner, const void *data)
+    : dtype_(dtype),
+      shape_(std::move(shape)),
+      numel_(checkedNumel(shape_)),
+      owner_(std::move(owner)),
+      data_(data) {}
 
 Tensor Tensor::scalar(DType dtype, double v) {
   Tensor t(dtype, {});
@@ -133,25 +139,26 @@ TensorType Tensor::type() const {
   return TensorType(dtype_, std::move(dims));
 }
 
-
 double Tensor::getDouble(int64_t i) const {
   if (dtype_ == DType::F16) return halfToFloat(data<uint16_t>()[i]);
   if (dtype_ == DType::BF16) return bf16ToFloat(data<uint16_t>()[i]);
-  return dispatch(dtype_, [&](auto tag) {
-    return static_cast<double>(data<decltype(tag)>()[i]);
-  });
+  return dispatch(dtype_, [&](auto tag) { return static_cast<double>(data<decltype(tag)>()[i]); });
 }
 
 int64_t Tensor::getInt(int64_t i) const {
   if (isFloat(dtype_)) return static_cast<int64_t>(getDouble(i));
-  return dispatch(dtype_, [&](auto tag) {
-    return static_cast<int64_t>(data<decltype(tag)>()[i]);
-  });
+  return dispatch(dtype_, [&](auto tag) { return static_cast<int64_t>(data<decltype(tag)>()[i]); });
 }
 
 void Tensor::setDouble(int64_t i, double v) {
-  if (dtype_ == DType::F16) { data<uint16_t>()[i] = floatToHalf(static_cast<float>(v)); return; }
-  if (dtype_ == DType::BF16) { data<uint16_t>()[i] = floatToBf16(static_cast<float>(v)); return; }
+  if (dtype_ == DType::F16) {
+    data<uint16_t>()[i] = floatToHalf(static_cast<float>(v));
+    return;
+  }
+  if (dtype_ == DType::BF16) {
+    data<uint16_t>()[i] = floatToBf16(static_cast<float>(v));
+    return;
+  }
   dispatch(dtype_, [&](auto tag) {
     using T = decltype(tag);
     data<T>()[i] = saturatingCast<T>(v);

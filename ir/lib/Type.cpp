@@ -13,17 +13,22 @@ struct DTypeInfo {
   size_t size;
 };
 constexpr DTypeInfo kDTypes[] = {
-    {DType::F32, "f32", 4}, {DType::F64, "f64", 8},  {DType::F16, "f16", 2},
-    {DType::BF16, "bf16", 2}, {DType::I8, "i8", 1},  {DType::I16, "i16", 2},
-    {DType::I32, "i32", 4}, {DType::I64, "i64", 8},  {DType::U8, "u8", 1},
-    {DType::U16, "u16", 2}, {DType::U32, "u32", 4},  {DType::U64, "u64", 8},
+    {DType::F32, "f32", 4},   {DType::F64, "f64", 8}, {DType::F16, "f16", 2}, {DType::BF16, "bf16", 2},
+    {DType::I8, "i8", 1},     {DType::I16, "i16", 2}, {DType::I32, "i32", 4}, {DType::I64, "i64", 8},
+    {DType::U8, "u8", 1},     {DType::U16, "u16", 2}, {DType::U32, "u32", 4}, {DType::U64, "u64", 8},
     {DType::Bool, "bool", 1},
 };
-const DTypeInfo &info(DType t) { return kDTypes[static_cast<int>(t)]; }
+const DTypeInfo &info(DType t) {
+  return kDTypes[static_cast<int>(t)];
+}
 }  // namespace
 
-const char *dtypeName(DType t) { return info(t).name; }
-size_t dtypeSize(DType t) { return info(t).size; }
+const char *dtypeName(DType t) {
+  return info(t).name;
+}
+size_t dtypeSize(DType t) {
+  return info(t).size;
+}
 
 std::optional<DType> parseDType(const std::string &s) {
   for (const auto &i : kDTypes)
@@ -50,8 +55,7 @@ int64_t Dim::value() const {
 }
 
 std::optional<std::string> Dim::asSymbol() const {
-  if (unknown_ || constant_ != 0 || terms_.size() != 1 || terms_.begin()->second != 1)
-    return std::nullopt;
+  if (unknown_ || constant_ != 0 || terms_.size() != 1 || terms_.begin()->second != 1) return std::nullopt;
   return terms_.begin()->first;
 }
 
@@ -62,7 +66,8 @@ std::optional<int64_t> Dim::evaluate(const SymbolBindings &b) const {
     auto it = b.find(s);
     if (it == b.end()) return std::nullopt;
     int64_t term = 0;
-    if (__builtin_mul_overflow(c, it->second, &term) || __builtin_add_overflow(v, term, &v)) return std::nullopt;
+    if (__builtin_mul_overflow(c, it->second, &term) || __builtin_add_overflow(v, term, &v))
+      return std::nullopt;
   }
   return v;
 }
@@ -87,7 +92,9 @@ Dim operator+(const Dim &a, const Dim &b) {
   return r;
 }
 
-Dim operator-(const Dim &a, const Dim &b) { return a + b * Dim(-1); }
+Dim operator-(const Dim &a, const Dim &b) {
+  return a + b * Dim(-1);
+}
 
 Dim operator*(const Dim &a, const Dim &b) {
   if (a.unknown_ || b.unknown_) return Dim::unknown();
@@ -127,17 +134,22 @@ std::string Dim::str() const {
   std::ostringstream os;
   bool first = true;
   for (const auto &[s, c] : terms_) {
-    if (c < 0) os << "-";
-    else if (!first) os << "+";
+    if (c < 0)
+      os << "-";
+    else if (!first)
+      os << "+";
     // |c| as unsigned: -INT64_MIN does not fit in int64.
     uint64_t mag = c < 0 ? 0 - static_cast<uint64_t>(c) : static_cast<uint64_t>(c);
     if (mag != 1) os << mag << "*";
     os << s;
     first = false;
   }
-  if (first) os << constant_;
-  else if (constant_ > 0) os << "+" << constant_;
-  else if (constant_ < 0) os << constant_;
+  if (first)
+    os << constant_;
+  else if (constant_ > 0)
+    os << "+" << constant_;
+  else if (constant_ < 0)
+    os << constant_;
   return os.str();
 }
 

@@ -67,7 +67,8 @@ void verifyInto(const Graph &g, const std::string &where, const Scopes &outer,
       define(out);
     }
     for (size_t r = 0; r < op->regions.size(); ++r) {
-      std::string in = where + "in " + (op->regions.size() > 1 ? "region " + std::to_string(r) + " of " : "body of ") +
+      std::string in = where + "in " +
+                       (op->regions.size() > 1 ? "region " + std::to_string(r) + " of " : "body of ") +
                        op->describe() + ": ";
       verifyInto(*op->regions[r], in, inner, problems);
     }
@@ -86,8 +87,9 @@ void verifyInto(const Graph &g, const std::string &where, const Scopes &outer,
     }
   }
   for (const Value *v : g.outputs)
-    if (!defined.count(v)) problem((outer.empty() ? "graph output %" : "body output %") + v->name + " is not defined" +
-                                   (isOuter(v) ? " in the body (it is an outer value)" : ""));
+    if (!defined.count(v))
+      problem((outer.empty() ? "graph output %" : "body output %") + v->name + " is not defined" +
+              (isOuter(v) ? " in the body (it is an outer value)" : ""));
   if (g.outputs.empty()) problem(outer.empty() ? "the graph has no outputs" : "the body has no outputs");
 }
 

@@ -6,7 +6,9 @@ namespace etac::algebra {
 
 namespace {
 
-bool isIntegral(double e) { return e == std::floor(e); }
+bool isIntegral(double e) {
+  return e == std::floor(e);
+}
 
 void multiply(ProductForm &into, const ProductForm &f, double power) {
   into.coef *= std::pow(f.coef, power);
@@ -62,7 +64,9 @@ std::optional<double> scalarConstant(const Value *v) {
   return t.getDouble(0);
 }
 
-bool near(double a, double b, double tol) { return std::fabs(a - b) <= tol * std::max(1.0, std::fabs(b)); }
+bool near(double a, double b, double tol) {
+  return std::fabs(a - b) <= tol * std::max(1.0, std::fabs(b));
+}
 
 std::optional<std::pair<Value *, double>> plusConstant(Value *v) {
   Op *o = v ? v->producer : nullptr;

@@ -25,7 +25,9 @@ std::optional<std::vector<int64_t>> constInts(const Value *v) {
   return r;
 }
 
-bool isOne(const Dim &d) { return d.isConstant() && d.value() == 1; }
+bool isOne(const Dim &d) {
+  return d.isConstant() && d.value() == 1;
+}
 
 // a = k * b for a constant k: k, or nullopt.
 std::optional<int64_t> ratio(const Dim &a, const Dim &b) {
@@ -55,7 +57,9 @@ void dropUnitAtoms(std::vector<Atom> &atoms) {
   atoms = kept;
 }
 
-int64_t normalize(int64_t axis, int64_t rank) { return axis < 0 ? axis + rank : axis; }
+int64_t normalize(int64_t axis, int64_t rank) {
+  return axis < 0 ? axis + rank : axis;
+}
 
 // Regroups the atoms (major first) into axes of `dims`.
 std::optional<Layout> reshape(const Layout &in, const std::vector<Dim> &dims, std::string &why) {
@@ -154,7 +158,8 @@ std::optional<Layout> apply(const Layout &in, const Op &op, const Value &out, st
   if (op.kind == "Reshape") return reshape(in, t.dims, why);
   if (op.kind == "Transpose") {
     std::vector<int64_t> perm;
-    if (op.hasAttr("perm")) perm = op.getInts("perm");
+    if (op.hasAttr("perm"))
+      perm = op.getInts("perm");
     else
       for (int64_t i = rank - 1; i >= 0; --i) perm.push_back(i);
     if (static_cast<int64_t>(perm.size()) != rank) return std::nullopt;
@@ -187,7 +192,8 @@ std::optional<Layout> apply(const Layout &in, const Op &op, const Value &out, st
       return std::nullopt;
     }
     std::vector<int64_t> axes;
-    if (ax) axes = *ax;
+    if (ax)
+      axes = *ax;
     else
       for (size_t i = 0; i < st->size(); ++i) axes.push_back(static_cast<int64_t>(i));
     for (size_t i = 0; i < axes.size(); ++i) {

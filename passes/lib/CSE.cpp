@@ -39,7 +39,8 @@ std::string keyOf(const Op &op) {
 
 bool sameTensors(const Op &a, const Op &b) {
   for (const auto &[name, attr] : a.attrs)
-    if (attrKind(attr) == AttrKind::Tensor && !std::get<Tensor>(attr).bitwiseEqual(std::get<Tensor>(b.attrs.at(name))))
+    if (attrKind(attr) == AttrKind::Tensor &&
+        !std::get<Tensor>(attr).bitwiseEqual(std::get<Tensor>(b.attrs.at(name))))
       return false;
   return true;
 }
@@ -61,7 +62,8 @@ class CsePass : public Pass {
       if (!op->regions.empty()) continue;
       auto [it, inserted] = seen.emplace(keyOf(*op), op);
       if (inserted || !sameTensors(*it->second, *op)) continue;
-      for (size_t i = 0; i < op->outputs.size(); ++i) g.replaceAllUsesWith(op->outputs[i], it->second->outputs[i]);
+      for (size_t i = 0; i < op->outputs.size(); ++i)
+        g.replaceAllUsesWith(op->outputs[i], it->second->outputs[i]);
       changed = true;
     }
     if (changed) {
@@ -74,6 +76,8 @@ class CsePass : public Pass {
 
 }  // namespace
 
-std::unique_ptr<Pass> createCsePass() { return std::make_unique<CsePass>(); }
+std::unique_ptr<Pass> createCsePass() {
+  return std::make_unique<CsePass>();
+}
 
 }  // namespace etac

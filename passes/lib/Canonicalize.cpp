@@ -38,6 +38,8 @@ class CanonicalizePass : public Pass {
 
 }  // namespace
 
-std::unique_ptr<Pass> createCanonicalizePass() { return std::make_unique<CanonicalizePass>(); }
+std::unique_ptr<Pass> createCanonicalizePass() {
+  return std::make_unique<CanonicalizePass>();
+}
 
 }  // namespace etac

@@ -42,9 +42,13 @@ struct Shapes {
 
 using Rule = std::function<OpCost(const Op &, const Shapes &)>;
 
-OpCost perOutputElement(double f, const Shapes &s) { return {f * numel(s.out.at(0)), 0}; }
+OpCost perOutputElement(double f, const Shapes &s) {
+  return {f * numel(s.out.at(0)), 0};
+}
 
-OpCost product(double m, double k, double n) { return {2 * m * k * n, m * k * n}; }
+OpCost product(double m, double k, double n) {
+  return {2 * m * k * n, m * k * n};
+}
 
 // Attention(q, k, v, mask?, positions?, inv_freq?): QK^T and PV over the full
 // score matrix, softmax, and RoPE on q and k when positions are given.
@@ -57,8 +61,8 @@ OpCost attention(const Op &op, const Shapes &s) {
   OpCost pv = product(b * heads * lq, lk, dv);
   c.flops += pv.flops + 5 * b * heads * lq * lk;
   c.macs += pv.macs;
-  if (s.has(3)) c.flops += b * heads * lq * lk;                // additive mask
-  if (s.has(4)) c.flops += 3 * (numel(q) + numel(k));          // rotate and add
+  if (s.has(3)) c.flops += b * heads * lq * lk;        // additive mask
+  if (s.has(4)) c.flops += 3 * (numel(q) + numel(k));  // rotate and add
   return c;
 }
 
@@ -88,18 +92,26 @@ const std::map<std::string, Rule> &rules() {
   static const std::map<std::string, Rule> table = [] {
     std::map<std::string, Rule> t;
     // Data movement and shape ops: no arithmetic.
-    for (const char *k : {"Constant", "Identity", "Reshape", "Transpose", "Concat", "Slice", "Gather", "GatherElements",
-                          "GatherND", "Shape", "Size", "Squeeze", "Unsqueeze", "Flatten", "Expand", "Tile", "Split",
-                          "Cast", "CastLike", "ConstantOfShape", "Range", "Positions", "Pad", "DepthToSpace",
-                          "SpaceToDepth", "EyeLike", "Trilu", "Dropout", "ScatterElements", "ScatterND", "OneHot"})
+    for (const char *k : {"Constant",        "Identity",  "Reshape",  "Transpose",
+                          "Concat",          "Slice",     "Gather",   "GatherElements",
+                          "GatherND",        "Shape",     "Size",     "Squeeze",
+                          "Unsqueeze",       "Flatten",   "Expand",   "Tile",
+                          "Split",           "Cast",      "CastLike", "ConstantOfShape",
+                          "Range",           "Positions", "Pad",      "DepthToSpace",
+                          "SpaceToDepth",    "EyeLike",   "Trilu",    "Dropout",
+                          "ScatterElements", "ScatterND", "OneHot"})
       t[k] = [](const Op &, const Shapes &) { return OpCost{}; };
     // One FLOP per output element.
     for (const char *k :
-         {"Add", "Sub", "Mul", "Div", "Pow", "Neg", "Abs", "Sqrt", "Reciprocal", "Exp", "Log", "Sin", "Cos", "Tan",
-          "Tanh", "Erf", "Sigmoid", "Relu", "LeakyRelu", "Elu", "Selu", "Celu", "PRelu", "HardSigmoid", "HardSwish",
-          "Softplus", "Softsign", "ThresholdedRelu", "Sign", "Floor", "Ceil", "Round", "Max", "Min", "Mean", "Sum",
-          "Mod", "Clip", "Where", "Equal", "Greater", "GreaterOrEqual", "Less", "LessOrEqual", "And", "Or", "Xor",
-          "Not", "IsNaN", "IsInf", "BitShift", "Acos", "Acosh", "Asin", "Asinh", "Atan", "Atanh", "Cosh", "Sinh"})
+         {"Add",   "Sub",         "Mul",         "Div",       "Pow",       "Neg",      "Abs",
+          "Sqrt",  "Reciprocal",  "Exp",         "Log",       "Sin",       "Cos",      "Tan",
+          "Tanh",  "Erf",         "Sigmoid",     "Relu",      "LeakyRelu", "Elu",      "Selu",
+          "Celu",  "PRelu",       "HardSigmoid", "HardSwish", "Softplus",  "Softsign", "ThresholdedRelu",
+          "Sign",  "Floor",       "Ceil",        "Round",     "Max",       "Min",      "Mean",
+          "Sum",   "Mod",         "Clip",        "Where",     "Equal",     "Greater",  "GreaterOrEqual",
+          "Less",  "LessOrEqual", "And",         "Or",        "Xor",       "Not",      "IsNaN",
+          "IsInf", "BitShift",    "Acos",        "Acosh",     "Asin",      "Asinh",    "Atan",
+          "Atanh", "Cosh",        "Sinh"})
       t[k] = [](const Op &, const Shapes &s) { return perOutputElement(1, s); };
     t["GELU"] = [](const Op &, const Shapes &s) { return perOutputElement(8, s); };
     t["SiLU"] = [](const Op &, const Shapes &s) { return perOutputElement(4, s); };
@@ -109,13 +121,15 @@ const std::map<std::string, Rule> &rules() {
     t["LogSoftmax"] = [](const Op &, const Shapes &s) { return perOutputElement(5, s); };
     t["RotaryEmbedding"] = [](const Op &, const Shapes &s) { return perOutputElement(3, s); };
     // Reductions: one FLOP per input element.
-    for (const char *k : {"ReduceMean", "ReduceSum", "ReduceMax", "ReduceMin", "ReduceProd", "ReduceSumSquare",
-                          "ReduceL1", "ReduceL2", "ReduceLogSum", "ReduceLogSumExp", "ArgMax", "ArgMin", "CumSum"})
+    for (const char *k :
+         {"ReduceMean", "ReduceSum", "ReduceMax", "ReduceMin", "ReduceProd", "ReduceSumSquare", "ReduceL1",
+          "ReduceL2", "ReduceLogSum", "ReduceLogSumExp", "ArgMax", "ArgMin", "CumSum"})
       t[k] = [](const Op &, const Shapes &s) { return OpCost{numel(s.in.at(0)), 0}; };
     // Matrix products.
     t["Linear"] = [](const Op &, const Shapes &s) {
       const Shape &x = s.in.at(0), &w = s.in.at(1);
-      OpCost c = product(numel(x) / static_cast<double>(w[0]), static_cast<double>(w[0]), static_cast<double>(w[1]));
+      OpCost c =
+          product(numel(x) / static_cast<double>(w[0]), static_cast<double>(w[0]), static_cast<double>(w[1]));
       if (s.has(2)) c.flops += numel(s.out.at(0));
       return c;
     };
@@ -178,7 +192,8 @@ const std::map<std::string, Rule> &rules() {
       c.flops += 5 * heads * L + 6 * static_cast<double>(q[2]) * (L + 1);
       return c;
     };
-    t["ILSASelect"] = [](const Op &op, const Shapes &s) {  // diversity: normalise, per-view sums, dot products
+    t["ILSASelect"] = [](const Op &op,
+                         const Shapes &s) {  // diversity: normalise, per-view sums, dot products
       const Shape &h = s.in.at(1);
       double v = static_cast<double>(op.getInt("visual"));
       return OpCost{4 * v * static_cast<double>(h[2]), 0};
@@ -214,8 +229,8 @@ void walk(const Graph &g, const SymbolBindings &dims, const std::string &block, 
     const Op &op = *opPtr;
     if (op.kind == "Constant") continue;
     if (op.kind == "Block") {  // its results are its body's values
-      std::string name = block.empty() ? op.getString("block", "") + "[" + std::to_string(op.getInt("index")) + "]"
-                                       : block;
+      std::string name =
+          block.empty() ? op.getString("block", "") + "[" + std::to_string(op.getInt("index")) + "]" : block;
       walk(*op.regions.at(0), dims, name, r);
       continue;
     }

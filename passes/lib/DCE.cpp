@@ -12,6 +12,8 @@ class DcePass : public Pass {
 };
 }  // namespace
 
-std::unique_ptr<Pass> createDcePass() { return std::make_unique<DcePass>(); }
+std::unique_ptr<Pass> createDcePass() {
+  return std::make_unique<DcePass>();
+}
 
 }  // namespace etac

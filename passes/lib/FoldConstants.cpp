@@ -21,13 +21,15 @@ constexpr int64_t kAlwaysFoldElements = 4096;
 // Absent operands count as constant; placeholder weights (unknown contents,
 // graph-only import) do not.
 bool isConstant(const Value *v) {
-  return !v || (v->producer && v->producer->kind == "Constant" && !v->producer->getTensor("value").isPlaceholder());
+  return !v ||
+         (v->producer && v->producer->kind == "Constant" && !v->producer->getTensor("value").isPlaceholder());
 }
 
 // The tensor of `v` if shape inference knows every element: an integer value
 // of static shape whose shape value has only constant dims.
 std::optional<Tensor> knownShapeValue(const Value &v) {
-  if (!v.shapeValue || !v.type.ranked || (v.type.dtype != DType::I64 && v.type.dtype != DType::I32)) return std::nullopt;
+  if (!v.shapeValue || !v.type.ranked || (v.type.dtype != DType::I64 && v.type.dtype != DType::I32))
+    return std::nullopt;
   std::vector<int64_t> shape;
   int64_t n = 1;
   for (const Dim &d : v.type.dims) {
@@ -40,8 +42,10 @@ std::optional<Tensor> knownShapeValue(const Value &v) {
   for (int64_t i = 0; i < n; ++i) {
     const Dim &d = (*v.shapeValue)[i];
     if (!d.isConstant()) return std::nullopt;
-    if (v.type.dtype == DType::I64) t.data<int64_t>()[i] = d.value();
-    else t.data<int32_t>()[i] = static_cast<int32_t>(d.value());
+    if (v.type.dtype == DType::I64)
+      t.data<int64_t>()[i] = d.value();
+    else
+      t.data<int32_t>()[i] = static_cast<int32_t>(d.value());
   }
   return t;
 }
@@ -98,6 +102,8 @@ class FoldConstantsPass : public Pass {
 
 }  // namespace
 
-std::unique_ptr<Pass> createFoldConstantsPass() { return std::make_unique<FoldConstantsPass>(); }
+std::unique_ptr<Pass> createFoldConstantsPass() {
+  return std::make_unique<FoldConstantsPass>();
+}
 
 }  // namespace etac

@@ -50,9 +50,15 @@ namespace {
 
 const char *kPass = "form-blocks";
 
-bool isAttention(const Op *o) { return o && (o->kind == "Attention" || o->kind == "ILSAAttention"); }
-bool isNorm(const Op *o) { return o && (o->kind == "RMSNorm" || o->kind == "LayerNormalization"); }
-bool isConstant(const Value *v) { return v && v->producer && v->producer->kind == "Constant"; }
+bool isAttention(const Op *o) {
+  return o && (o->kind == "Attention" || o->kind == "ILSAAttention");
+}
+bool isNorm(const Op *o) {
+  return o && (o->kind == "RMSNorm" || o->kind == "LayerNormalization");
+}
+bool isConstant(const Value *v) {
+  return v && v->producer && v->producer->kind == "Constant";
+}
 bool isBlock(const Op *o, const std::string &kind) {
   return o && o->kind == "Block" && o->getString("block", "") == kind;
 }
@@ -98,8 +104,10 @@ class Structure {
     if (it != shapeOnly_.end()) return it->second;
     const Op *p = v->producer;
     bool r = false;
-    if (!p) r = false;
-    else if (p->kind == "Constant" || p->kind == "Shape" || p->kind == "Size" || p->kind == "Positions") r = true;
+    if (!p)
+      r = false;
+    else if (p->kind == "Constant" || p->kind == "Shape" || p->kind == "Size" || p->kind == "Positions")
+      r = true;
     else {
       r = true;
       for (const Value *in : p->inputs) r = r && shapeOnly(in);
@@ -113,7 +121,9 @@ class Structure {
   mutable std::map<const Value *, bool> shapeOnly_;
 };
 
-Value *otherOperand(const Op *add, const Value *v) { return add->input(0) == v ? add->input(1) : add->input(0); }
+Value *otherOperand(const Op *add, const Value *v) {
+  return add->input(0) == v ? add->input(1) : add->input(0);
+}
 
 // The residual Add after `v`: the chain of sole readers that read v and
 // otherwise only constants (a projection, its bias, reshapes), up to the
@@ -173,8 +183,9 @@ struct Sublayer {
 // The value k (or v) is projected from: back through ops with one
 // non-constant operand, as long as each value has one reader.
 Value *memoryOf(const Structure &s, Value *k) {
-  static const std::set<std::string> projection = {"Linear", "MatMul", "Add", "Mul", "Div", "Reshape", "Transpose",
-                                                   "Split", "Slice", "Squeeze", "Unsqueeze", "Cast", "Gather"};
+  static const std::set<std::string> projection = {"Linear",    "MatMul",    "Add",   "Mul",   "Div",
+                                                   "Reshape",   "Transpose", "Split", "Slice", "Squeeze",
+                                                   "Unsqueeze", "Cast",      "Gather"};
   Value *v = k;
   for (int steps = 0; steps < 16; ++steps) {
     const Op *p = v->producer;
@@ -250,7 +261,8 @@ std::optional<Mlp> mlpAfter(Structure &s, Value *in, bool pre, std::string &why)
     m.out = m.norm ? m.norm->output() : u->output();
     return m;
   }
-  why = found.empty() ? "no residual Add(x, f(x)) reads the attention sublayer's output '" + in->name + "'" : found;
+  why = found.empty() ? "no residual Add(x, f(x)) reads the attention sublayer's output '" + in->name + "'"
+                      : found;
   return std::nullopt;
 }
 
@@ -323,11 +335,13 @@ std::optional<std::vector<Op *>> blockOps(Structure &s, const Candidate &c, std:
       index = !x || !x->producer || !in.count(x->producer);
     } else {
       for (const Value *x : o->inputs)
-        index = index && (!x || isConstant(x) || outsideIndex.count(x) || (s.shapeOnly(x) && !in.count(x->producer)));
+        index = index &&
+                (!x || isConstant(x) || outsideIndex.count(x) || (s.shapeOnly(x) && !in.count(x->producer)));
     }
     if (index)
       for (const Value *v : o->outputs) outsideIndex.insert(v);
-    else in.insert(o);
+    else
+      in.insert(o);
   }
   std::set<const Value *> exits(c.exits.begin(), c.exits.end());
   std::string firstShared;  // the first value read outside (graph order), for the remark
@@ -341,14 +355,17 @@ std::optional<std::vector<Op *>> blockOps(Structure &s, const Candidate &c, std:
   for (Op *o : slice)
     for (const Value *v : o->outputs)
       if (in.count(o) && firstShared.empty() && !readerOutside(v).empty())
-        firstShared = "'" + v->name + "' is also read outside the " + c.kind + " (by " + readerOutside(v) + ")";
+        firstShared =
+            "'" + v->name + "' is also read outside the " + c.kind + " (by " + readerOutside(v) + ")";
   for (bool changed = true; changed;) {
     changed = false;
     for (auto it = in.begin(); it != in.end();) {
       bool shared = false;
       for (const Value *v : (*it)->outputs) shared = shared || !readerOutside(v).empty();
-      if (shared) it = in.erase(it), changed = true;
-      else ++it;
+      if (shared)
+        it = in.erase(it), changed = true;
+      else
+        ++it;
     }
   }
   for (Op *o : c.core)
@@ -387,8 +404,9 @@ bool outlineLast(Graph &g, const std::string &kind) {
 
 // The time-weighted sum after `y`: the ops of the chain, or empty.
 std::vector<Op *> weightedSumAfter(const Structure &s, Value *y) {
-  static const std::set<std::string> chainKinds = {"Mul", "Div", "ReduceSum", "MatMul", "Linear", "Einsum",
-                                                   "Transpose", "Reshape", "Squeeze", "Unsqueeze"};
+  static const std::set<std::string> chainKinds = {"Mul",     "Div",      "ReduceSum", "MatMul",
+                                                   "Linear",  "Einsum",   "Transpose", "Reshape",
+                                                   "Squeeze", "Unsqueeze"};
   static const std::set<std::string> arithmetic = {"Mul", "Div", "ReduceSum", "MatMul", "Linear", "Einsum"};
   std::vector<Op *> chain;
   size_t lastArith = 0;
@@ -413,7 +431,8 @@ std::vector<Op *> weightedSumAfter(const Structure &s, Value *y) {
     if (!chainKinds.count(u->kind) || others || u->outputs.size() != 1) break;
     chain.push_back(u);
     if (arithmetic.count(u->kind)) lastArith = chain.size();
-    reduced = reduced || u->kind == "ReduceSum" || u->kind == "MatMul" || u->kind == "Linear" || u->kind == "Einsum";
+    reduced = reduced || u->kind == "ReduceSum" || u->kind == "MatMul" || u->kind == "Linear" ||
+              u->kind == "Einsum";
     v = u->output();
   }
   chain.resize(lastArith);
@@ -439,7 +458,8 @@ bool outlineTfm(Graph &g) {
     }
     std::vector<Op *> ops;
     Op *add = v->producer;
-    if (add && add->kind == "Add" && s.uses(v) == 1 && (isConstant(add->input(0)) || isConstant(add->input(1))))
+    if (add && add->kind == "Add" && s.uses(v) == 1 &&
+        (isConstant(add->input(0)) || isConstant(add->input(1))))
       ops.push_back(add);  // the time embedding
     for (Op *b : chain) b->attrs["block"] = std::string("tfm.block");
     ops.insert(ops.end(), chain.begin(), chain.end());
@@ -497,6 +517,8 @@ class FormBlocksPass : public Pass {
 
 }  // namespace
 
-std::unique_ptr<Pass> createFormBlocksPass() { return std::make_unique<FormBlocksPass>(); }
+std::unique_ptr<Pass> createFormBlocksPass() {
+  return std::make_unique<FormBlocksPass>();
+}
 
 }  // namespace etac

@@ -19,9 +19,8 @@
 #include <tuple>
 
 #include "Algebra.h"
-#include "etac/ir/Outline.h"
-
 #include "Pattern.h"
+#include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
 
 namespace etac {
@@ -54,8 +53,8 @@ class FusePass : public Pass {
 };
 
 // The replacement `kind` with the captured values `names` as operands.
-std::function<std::optional<Replacement>(const Match &)> replaceBy(std::string kind, std::vector<std::string> names,
-                                                                   std::map<std::string, Attribute> attrs = {}) {
+std::function<std::optional<Replacement>(const Match &)> replaceBy(
+    std::string kind, std::vector<std::string> names, std::map<std::string, Attribute> attrs = {}) {
   return [=](const Match &m) -> std::optional<Replacement> {
     Replacement r{kind, {}, attrs};
     for (const std::string &n : names) r.inputs.push_back(m.value(n));
@@ -63,7 +62,9 @@ std::function<std::optional<Replacement>(const Match &)> replaceBy(std::string k
   };
 }
 
-bool floatValue(const Value &v) { return isFloat(v.type.dtype); }
+bool floatValue(const Value &v) {
+  return isFloat(v.type.dtype);
+}
 
 // ---- fuse-linear ----
 
@@ -72,7 +73,8 @@ bool floatValue(const Value &v) { return isFloat(v.type.dtype); }
 // new constant.
 std::optional<Replacement> linearOfGemm(Graph &g, const Match &m) {
   const Op &gemm = *m.root;
-  if (gemm.getFloat("alpha", 1.0) != 1.0 || gemm.getFloat("beta", 1.0) != 1.0 || gemm.getInt("transA", 0) != 0)
+  if (gemm.getFloat("alpha", 1.0) != 1.0 || gemm.getFloat("beta", 1.0) != 1.0 ||
+      gemm.getInt("transA", 0) != 0)
     return std::nullopt;
   const Tensor &w = m.tensor("W");
   if (w.dtype() != DType::F32 || w.isPlaceholder()) return std::nullopt;
@@ -146,7 +148,9 @@ std::optional<double> multipleOf(Value *v, Value *x) {
   return q.coef;
 }
 
-bool isOp(const Value *v, const char *kind) { return v && v->producer && v->producer->kind == kind && v->resultIndex == 0; }
+bool isOp(const Value *v, const char *kind) {
+  return v && v->producer && v->producer->kind == kind && v->resultIndex == 0;
+}
 
 // mean(z) over the last axis (ReduceMean, or ReduceSum times 1/N): z.
 Value *meanOverLast(Value *m) {
@@ -157,14 +161,16 @@ Value *meanOverLast(Value *m) {
   if (!isOp(s, "ReduceSum") || s->producer->getInt("keepdims", 1) != 1) return nullptr;
   const Op &sum = *s->producer;
   std::vector<int64_t> axes;
-  if (sum.hasAttr("axes")) axes = sum.getInts("axes");
+  if (sum.hasAttr("axes"))
+    axes = sum.getInts("axes");
   else if (const Value *a = sum.input(1); a && a->producer && a->producer->kind == "Constant")
     axes = a->producer->getTensor("value").toInts();
   const Value *in = sum.input(0);
   if (!in->type.ranked || axes.size() != 1) return nullptr;
   int64_t last = static_cast<int64_t>(in->type.rank()) - 1;
   const Dim &n = in->type.dims.back();
-  if ((axes[0] != -1 && axes[0] != last) || !n.isConstant() || !algebra::near(f.coef * n.value(), 1)) return nullptr;
+  if ((axes[0] != -1 && axes[0] != last) || !n.isConstant() || !algebra::near(f.coef * n.value(), 1))
+    return nullptr;
   return sum.input(0);
 }
 
@@ -214,7 +220,8 @@ std::optional<Value *> normWeight(Graph &g, ProductForm rest, const Value &x, Op
   if (algebra::near(rest.coef, 1) && w) return w;
   // A constant scale (or no weight at all): a new weight constant.
   if (!d.isConstant() || x.type.dtype != DType::F32) return std::nullopt;
-  const Tensor *wt = w && w->producer && w->producer->kind == "Constant" ? &w->producer->getTensor("value") : nullptr;
+  const Tensor *wt =
+      w && w->producer && w->producer->kind == "Constant" ? &w->producer->getTensor("value") : nullptr;
   if (w && !wt) return std::nullopt;
   Tensor t(DType::F32, {d.value()});
   for (int64_t i = 0; i < d.value(); ++i)
@@ -222,7 +229,9 @@ std::optional<Value *> normWeight(Graph &g, ProductForm rest, const Value &x, Op
   return g.addOp("Constant", {}, {{"value", t}}, {{x.name + ".norm_weight", t.type()}}, before)->output();
 }
 
-P anyBinary(const char *kind) { return op(kind, {any(), any()}); }
+P anyBinary(const char *kind) {
+  return op(kind, {any(), any()});
+}
 
 // Whether the ops that compute `root` from the replacement's operands are
 // read by nothing else (and are not graph outputs), so that the fused op
@@ -249,7 +258,8 @@ bool noSideUses(const Graph &g, const Op &root, const Replacement &r) {
 
 // A rewrite anchored on any binary op of `kind` whose replacement `build`
 // finds by the algebra, and which subsumes what it replaces.
-Rewrite algebraic(Graph &g, const char *kind, std::function<std::optional<Replacement>(const Match &)> build) {
+Rewrite algebraic(Graph &g, const char *kind,
+                  std::function<std::optional<Replacement>(const Match &)> build) {
   return {anyBinary(kind), [&g, build](const Match &m) -> std::optional<Replacement> {
             std::optional<Replacement> r = build(m);
             if (r && !noSideUses(g, *m.root, *r)) return std::nullopt;
@@ -334,7 +344,8 @@ std::optional<Replacement> geluOf(const Match &m) {
     } else {
       // arg = sqrt(2/pi) * (x + 0.044715 x^3): the sum is the one factor of arg.
       ProductForm af = algebra::productForm(arg);
-      if (af.factors.size() != 1 || af.factors.begin()->second != 1 || !algebra::near(af.coef, std::sqrt(2 / M_PI)))
+      if (af.factors.size() != 1 || af.factors.begin()->second != 1 ||
+          !algebra::near(af.coef, std::sqrt(2 / M_PI)))
         continue;
       Value *sum = af.factors.begin()->first;
       if (!isOp(sum, "Add")) continue;
@@ -359,7 +370,9 @@ std::optional<Replacement> geluOf(const Match &m) {
   return std::nullopt;
 }
 
-std::vector<Rewrite> geluRewrites(Graph &g) { return {algebraic(g, "Mul", geluOf), algebraic(g, "Div", geluOf)}; }
+std::vector<Rewrite> geluRewrites(Graph &g) {
+  return {algebraic(g, "Mul", geluOf), algebraic(g, "Div", geluOf)};
+}
 
 // ---- fuse-silu ----
 
@@ -399,14 +412,16 @@ std::optional<Replacement> siluOf(const Match &m) {
   return std::nullopt;
 }
 
-std::vector<Rewrite> siluRewrites(Graph &g) { return {algebraic(g, "Mul", siluOf), algebraic(g, "Div", siluOf)}; }
+std::vector<Rewrite> siluRewrites(Graph &g) {
+  return {algebraic(g, "Mul", siluOf), algebraic(g, "Div", siluOf)};
+}
 
 // ---- fuse-swiglu ----
 
 std::vector<Rewrite> swigluRewrites(Graph &) {
   P x = any("x");
   P silu = op("SiLU", {op("Linear", {x, any("Wg")})}, "",
-             [](const Op &o) { return o.getFloat("alpha", 1.0) == 1.0; });
+              [](const Op &o) { return o.getFloat("alpha", 1.0) == 1.0; });
   P h = op("Mul", {silu, op("Linear", {x, any("Wu")})});
   return {{op("Linear", {h, any("Wd")}), replaceBy("SwiGLU", {"x", "Wg", "Wu", "Wd"})}};
 }
@@ -414,28 +429,30 @@ std::vector<Rewrite> swigluRewrites(Graph &) {
 }  // namespace
 
 std::unique_ptr<Pass> createFuseLinearPass() {
-  return std::make_unique<FusePass>("fuse-linear", "Fuse MatMul by a constant [in, out] weight (+ bias) into Linear",
-                                    linearRewrites, std::vector<std::string>{},
-                                    std::vector<std::string>{"linear-fused"});
+  return std::make_unique<FusePass>(
+      "fuse-linear", "Fuse MatMul by a constant [in, out] weight (+ bias) into Linear", linearRewrites,
+      std::vector<std::string>{}, std::vector<std::string>{"linear-fused"});
 }
 std::unique_ptr<Pass> createFuseRMSNormPass() {
-  return std::make_unique<FusePass>("fuse-rmsnorm", "Fuse x / sqrt(mean(x^2, -1) + eps) * weight into RMSNorm",
-                                    rmsNormRewrites);
+  return std::make_unique<FusePass>(
+      "fuse-rmsnorm", "Fuse x / sqrt(mean(x^2, -1) + eps) * weight into RMSNorm", rmsNormRewrites);
 }
 std::unique_ptr<Pass> createFuseLayerNormPass() {
-  return std::make_unique<FusePass>("fuse-layernorm",
-                                    "Fuse the decomposed layer norm over the last axis into LayerNormalization",
-                                    layerNormRewrites);
+  return std::make_unique<FusePass>(
+      "fuse-layernorm", "Fuse the decomposed layer norm over the last axis into LayerNormalization",
+      layerNormRewrites);
 }
 std::unique_ptr<Pass> createFuseGELUPass() {
-  return std::make_unique<FusePass>("fuse-gelu", "Fuse the erf and tanh forms of GELU into GELU", geluRewrites);
+  return std::make_unique<FusePass>("fuse-gelu", "Fuse the erf and tanh forms of GELU into GELU",
+                                    geluRewrites);
 }
 std::unique_ptr<Pass> createFuseSiLUPass() {
   return std::make_unique<FusePass>("fuse-silu", "Fuse x * Sigmoid(x) into SiLU", siluRewrites,
                                     std::vector<std::string>{}, std::vector<std::string>{"silu-fused"});
 }
 std::unique_ptr<Pass> createFuseSwiGLUPass() {
-  return std::make_unique<FusePass>("fuse-swiglu", "Fuse the LLaMA MLP (Linear, SiLU, Mul, Linear) into SwiGLU",
+  return std::make_unique<FusePass>("fuse-swiglu",
+                                    "Fuse the LLaMA MLP (Linear, SiLU, Mul, Linear) into SwiGLU",
                                     swigluRewrites, std::vector<std::string>{"linear-fused", "silu-fused"});
 }
 

@@ -53,15 +53,23 @@ std::optional<std::vector<int64_t>> constInts(const Value *v) {
   return r;
 }
 
-bool constIntsAre(const Value *v, const std::vector<int64_t> &want) { return constInts(v) == want; }
+bool constIntsAre(const Value *v, const std::vector<int64_t> &want) {
+  return constInts(v) == want;
+}
 
-int64_t rankOf(const Value &v) { return v.type.ranked ? static_cast<int64_t>(v.type.rank()) : -1; }
+int64_t rankOf(const Value &v) {
+  return v.type.ranked ? static_cast<int64_t>(v.type.rank()) : -1;
+}
 
 // An axis attribute (or the axes of an Unsqueeze operand) naming the last of
 // `rank` axes.
-bool isLastAxis(int64_t axis, int64_t rank) { return rank > 0 && (axis == -1 || axis == rank - 1); }
+bool isLastAxis(int64_t axis, int64_t rank) {
+  return rank > 0 && (axis == -1 || axis == rank - 1);
+}
 
-bool concatOnLastAxis(const Op &o) { return isLastAxis(o.getInt("axis"), rankOf(*o.output())); }
+bool concatOnLastAxis(const Op &o) {
+  return isLastAxis(o.getInt("axis"), rankOf(*o.output()));
+}
 
 // ---- fuse-rope ----
 //
@@ -147,7 +155,8 @@ std::optional<std::pair<Value *, bool>> rotationOf(const Value *r) {
     // The stack's new axis is last: cat is [.., d/2, 2].
     const TensorType &ct = cat->output()->type;
     if (!ct.ranked || ct.rank() != x->type.rank() + 1 || ct.dims.back() != Dim(2)) return std::nullopt;
-    if (lastAxisSliceFrom(odd->producer, x, 2, d.value()) != 1 || lastAxisSliceFrom(evenS, x, 2, d.value()) != 0)
+    if (lastAxisSliceFrom(odd->producer, x, 2, d.value()) != 1 ||
+        lastAxisSliceFrom(evenS, x, 2, d.value()) != 0)
       return std::nullopt;
     return std::make_pair(x, true);
   }
@@ -169,14 +178,16 @@ struct Angles {
 // float(0, 1, ..., n-1) as Range(0, Cast(Gather(Shape(v), axis)), 1): v and axis.
 std::optional<std::pair<Value *, int64_t>> floatIotaOfDim(const Value *r) {
   const Op *range = producedBy(r, "Range");
-  const Tensor *st = range ? constantOf(range->input(0)) : nullptr, *dl = range ? constantOf(range->input(2)) : nullptr;
+  const Tensor *st = range ? constantOf(range->input(0)) : nullptr,
+               *dl = range ? constantOf(range->input(2)) : nullptr;
   if (!st || !dl || st->numel() != 1 || dl->numel() != 1 || st->getDouble(0) != 0 || dl->getDouble(0) != 1)
     return std::nullopt;
   const Op *cast = producedBy(range->input(1), "Cast");
   const Op *gather = cast ? producedBy(cast->input(0), "Gather") : nullptr;
   const Op *shape = gather ? producedBy(gather->input(0), "Shape") : nullptr;
   auto idx = gather ? constInts(gather->input(1)) : std::nullopt;
-  if (!shape || !idx || idx->size() != 1 || shape->hasAttr("start") || shape->hasAttr("end")) return std::nullopt;
+  if (!shape || !idx || idx->size() != 1 || shape->hasAttr("start") || shape->hasAttr("end"))
+    return std::nullopt;
   Value *v = shape->input(0);
   int64_t axis = (*idx)[0] < 0 ? (*idx)[0] + rankOf(*v) : (*idx)[0];
   if (axis < 0 || axis >= rankOf(*v)) return std::nullopt;
@@ -280,7 +291,8 @@ std::optional<Tensor> provenCacheFrequencies(const Tensor &c, const Tensor &s, b
   for (int64_t p = 0; p < rows; ++p)
     for (int64_t e = 0; e < d; ++e) {
       float ang = static_cast<float>(p) * f[pair(e)];
-      if (std::fabs(std::cos(ang) - c.getDouble(p * d + e)) > 2e-6 || std::fabs(std::sin(ang) - s.getDouble(p * d + e)) > 2e-6)
+      if (std::fabs(std::cos(ang) - c.getDouble(p * d + e)) > 2e-6 ||
+          std::fabs(std::sin(ang) - s.getDouble(p * d + e)) > 2e-6)
         return std::nullopt;
     }
   return Tensor::fromVector<float>(DType::F32, {half}, f);
@@ -305,7 +317,8 @@ std::optional<Tensor> cacheTable(const Value *v) {
     const TensorType &in = s->input(0)->type;
     auto nu = in.ranked ? nonUnitDims(in) : std::vector<std::pair<Dim, int64_t>>{};
     auto st = constInts(s->input(1));
-    auto ax = s->input(3) ? constInts(s->input(3)) : std::optional<std::vector<int64_t>>(std::vector<int64_t>{0});
+    auto ax =
+        s->input(3) ? constInts(s->input(3)) : std::optional<std::vector<int64_t>>(std::vector<int64_t>{0});
     bool step1 = !s->input(4) || constIntsAre(s->input(4), {1});
     if (!st || !ax || st->size() != 1 || ax->size() != 1 || (*st)[0] != 0 || !step1 || nu.size() != 2)
       return std::nullopt;
@@ -333,8 +346,8 @@ std::optional<Angles> anglesOf(const Value *c, const Value *s, bool interleaved)
     const Value *f = pairAngles(e, interleaved);
     return f ? outerAngles(f) : std::nullopt;
   }
-  if (co->kind == "Gather" && so->kind == "Gather" && co->input(1) == so->input(1) && co->getInt("axis", 0) == 0 &&
-      so->getInt("axis", 0) == 0) {
+  if (co->kind == "Gather" && so->kind == "Gather" && co->input(1) == so->input(1) &&
+      co->getInt("axis", 0) == 0 && so->getInt("axis", 0) == 0) {
     auto tc = cacheTable(co->input(0)), ts = cacheTable(so->input(0));
     Value *ids = co->input(1);
     if (!tc || !ts || ids->type.dtype != DType::I64) return std::nullopt;
@@ -354,7 +367,8 @@ int seqAxisOf(const Value &c, const Value &x) {
   for (size_t k = 2; k <= t.rank(); ++k) {
     const Dim &d = t.dims[t.rank() - k];
     if (d.isConstant() && d.value() == 1) continue;
-    if (found || (d != xt.dims[xt.rank() - k] && !d.isUnknown())) return 0;  // '?': a length shape inference lost
+    if (found || (d != xt.dims[xt.rank() - k] && !d.isUnknown()))
+      return 0;  // '?': a length shape inference lost
     found = static_cast<int>(k);
   }
   return found == 0 && xt.rank() >= 2 && xt.dims[xt.rank() - 2] == Dim(1) ? 2 : found;
@@ -386,10 +400,11 @@ bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int s
     if (ang.shapeOf->type.dims[ang.axis] != len) return false;
     pos = nullptr;
     for (const auto &o : g.ops())  // one Positions per dim: q and k share it
-      if (o->kind == "Positions" && o->input(0) == ang.shapeOf && o->getInt("axis") == ang.axis) pos = o->output();
+      if (o->kind == "Positions" && o->input(0) == ang.shapeOf && o->getInt("axis") == ang.axis)
+        pos = o->output();
     if (!pos)
-      pos = g.addOp("Positions", {ang.shapeOf}, {{"axis", ang.axis}}, {{"rope.positions", TensorType(DType::I64, {len})}},
-                    add)
+      pos = g.addOp("Positions", {ang.shapeOf}, {{"axis", ang.axis}},
+                    {{"rope.positions", TensorType(DType::I64, {len})}}, add)
                 ->output();
   }
   // ids = positions[None] (an Unsqueeze, or HF's view(-1, L)): the positions.
@@ -434,7 +449,8 @@ bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int s
     std::swap(t.dims[r - 3], t.dims[r - 2]);
     in = g.addOp("Transpose", {x}, {{"perm", perm}}, {{x->name + ".seq", t}}, add)->output();
   }
-  res = g.addOp("RotaryEmbedding", {in, pos, inv}, attrs, {{seq == 3 ? name + ".rot" : name, in->type}}, add)->output();
+  res = g.addOp("RotaryEmbedding", {in, pos, inv}, attrs, {{seq == 3 ? name + ".rot" : name, in->type}}, add)
+            ->output();
   if (seq == 3) res = g.addOp("Transpose", {res}, {{"perm", perm}}, {{name, x->type}}, add)->output();
   g.replaceAllUsesWith(old, res);
   return true;
@@ -499,8 +515,11 @@ size_t fuseRope(Graph &g) {
     if (o->kind == "Reshape" || o->kind == "Flatten") flats.push_back(o.get());
   for (Op *r : flats) {
     const Op *cat = producedBy(r->input(0), "Concat");
-    if (!cat || cat->inputs.size() != 2 || !concatOnLastAxis(*cat) || cat->output()->type.dims.back() != Dim(2)) continue;
-    const Op *sub = producedBy(stripUnit(cat->input(0)), "Sub"), *sum = producedBy(stripUnit(cat->input(1)), "Add");
+    if (!cat || cat->inputs.size() != 2 || !concatOnLastAxis(*cat) ||
+        cat->output()->type.dims.back() != Dim(2))
+      continue;
+    const Op *sub = producedBy(stripUnit(cat->input(0)), "Sub"),
+             *sum = producedBy(stripUnit(cat->input(1)), "Add");
     if (!sub || !sum) continue;
     // A product slice * trig: the slice's start (0 even, 1 odd), x, and Cos/Sin.
     struct Term {
@@ -524,12 +543,14 @@ size_t fuseRope(Graph &g) {
       }
       return std::nullopt;
     };
-    auto a1 = term(sub->input(0)), a2 = term(sub->input(1)), b1 = term(sum->input(0)), b2 = term(sum->input(1));
+    auto a1 = term(sub->input(0)), a2 = term(sub->input(1)), b1 = term(sum->input(0)),
+         b2 = term(sum->input(1));
     if (!a1 || !a2 || !b1 || !b2) continue;
     if (b1->start == 1) std::swap(b1, b2);
     // x1*c - x2*s and x1*s + x2*c, one x, one angle.
-    bool ok = a1->start == 0 && a2->start == 1 && std::string(a1->trig) == "Cos" && std::string(a2->trig) == "Sin" &&
-              b1->start == 0 && b2->start == 1 && std::string(b1->trig) == "Sin" && std::string(b2->trig) == "Cos";
+    bool ok = a1->start == 0 && a2->start == 1 && std::string(a1->trig) == "Cos" &&
+              std::string(a2->trig) == "Sin" && b1->start == 0 && b2->start == 1 &&
+              std::string(b1->trig) == "Sin" && std::string(b2->trig) == "Cos";
     Value *x = a1->x;
     for (const Term *t : {&*a2, &*b1, &*b2}) ok = ok && t->x == x && t->angle == a1->angle;
     if (!ok || !sameOrUnknown(x->type, r->output()->type) || x->type.dtype != DType::F32) continue;
@@ -539,7 +560,8 @@ size_t fuseRope(Graph &g) {
     half.type = x->type;
     half.type.dims.back() = Dim(x->type.dims.back().value() / 2);
     const Op *m = producedBy(sub->input(0), "Mul");
-    const Value *trigOperand = m->input(0)->producer && m->input(0)->producer->kind == "Slice" ? m->input(1) : m->input(0);
+    const Value *trigOperand =
+        m->input(0)->producer && m->input(0)->producer->kind == "Slice" ? m->input(1) : m->input(0);
     int seq = seqAxisOf(*trigOperand, half);
     (void)ht;
     if (!ang || !seq || !emitRope(g, r, x, *ang, true, seq, shared)) continue;
@@ -583,13 +605,15 @@ bool isFloatCast(const Op *o) {
   return o && o->kind == "Cast" && isFloat(o->output()->type.dtype) && isFloat(o->input(0)->type.dtype);
 }
 
-bool isUnit(const Dim &d) { return d.isConstant() && d.value() == 1; }
+bool isUnit(const Dim &d) {
+  return d.isConstant() && d.value() == 1;
+}
 
 struct ScoreMask {
   enum Kind { Additive, FillWhere, KeepWhere } kind;
-  Value *value;       // the mask, or the Where's condition
-  double after = 1;   // the scale applied to the scores after it
-  double fill = 0;    // a Where's fill value
+  Value *value;      // the mask, or the Where's condition
+  double after = 1;  // the scale applied to the scores after it
+  double fill = 0;   // a Where's fill value
 };
 
 // The score modifiers between the product and the softmax.
@@ -610,11 +634,11 @@ struct Side {
 
 // What a head layout proves.
 struct HeadSplit {
-  int seq = 1;          // source axis of the sequence: [B, L, E] (1) or [L, B, E] (0)
-  int64_t heads = 1;    // distinct heads read
-  int64_t repeat = 1;   // each read by this many consecutive heads (GQA)
-  int64_t d = 0;        // head size
-  int64_t offset = 0;   // the heads' start in E
+  int seq = 1;         // source axis of the sequence: [B, L, E] (1) or [L, B, E] (0)
+  int64_t heads = 1;   // distinct heads read
+  int64_t repeat = 1;  // each read by this many consecutive heads (GQA)
+  int64_t d = 0;       // head size
+  int64_t offset = 0;  // the heads' start in E
 };
 
 class AttentionFuser {
@@ -732,18 +756,23 @@ bool AttentionFuser::traceSide(Value *head, Side &side) {
   while (v->producer) {
     const Op *o = v->producer;
     Value *next = nullptr;
-    if (layout::isMovement(*o) || isFloatCast(o) || o->kind == "RotaryEmbedding") next = o->input(0);
-    else if (o->kind == "Mul" && scalarConst(o->input(1), c)) next = o->input(0);
-    else if (o->kind == "Mul" && scalarConst(o->input(0), c)) next = o->input(1);
-    else if (o->kind == "Div" && scalarConst(o->input(1), c)) next = o->input(0);
+    if (layout::isMovement(*o) || isFloatCast(o) || o->kind == "RotaryEmbedding")
+      next = o->input(0);
+    else if (o->kind == "Mul" && scalarConst(o->input(1), c))
+      next = o->input(0);
+    else if (o->kind == "Mul" && scalarConst(o->input(0), c))
+      next = o->input(1);
+    else if (o->kind == "Div" && scalarConst(o->input(1), c))
+      next = o->input(0);
     if (!next) break;
     chain.push_back({o, v});
     v = next;
   }
   side.source = v;
   const TensorType &t = v->type;
-  if (!t.ranked || t.rank() != 3) return fail("head tensor %" + head->name + " comes from %" + v->name + " (" +
-                                              t.str() + "), not a [B, L, E] activation");
+  if (!t.ranked || t.rank() != 3)
+    return fail("head tensor %" + head->name + " comes from %" + v->name + " (" + t.str() +
+                "), not a [B, L, E] activation");
   side.layout = Layout::identity(t.dims);
   for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
     const Op *o = it->first;
@@ -798,7 +827,8 @@ std::optional<HeadSplit> AttentionFuser::splitOf(const Side &s, bool transposed,
     if (a != dAxis && a != lAxis) lead.insert(lead.end(), l.axes[a].begin(), l.axes[a].end());
   size_t i = 0;
   if (!isUnit(src[batch])) {
-    if (lead.empty() || !(lead[0] == Atom{batch, src[batch], 1})) return no("the batch is not the leading axis");
+    if (lead.empty() || !(lead[0] == Atom{batch, src[batch], 1}))
+      return no("the batch is not the leading axis");
     i = 1;
   }
   if (i < lead.size() && lead[i].src == 2 && lead[i].stride == h.d && lead[i].size.isConstant())
@@ -807,7 +837,8 @@ std::optional<HeadSplit> AttentionFuser::splitOf(const Side &s, bool transposed,
   if (i != lead.size()) return no("the heads are not a run of the feature axis split by the head size");
   if (l.offset[0] || l.offset[1]) return no("a slice of the batch or the sequence");
   h.offset = l.offset[2];
-  if (!src[2].isConstant() || h.offset + h.heads * h.d > src[2].value()) return no("a feature axis of unknown size");
+  if (!src[2].isConstant() || h.offset + h.heads * h.d > src[2].value())
+    return no("a feature axis of unknown size");
   if (s.rope && s.ropeSeq != h.seq) return no("RoPE along another axis than the sequence");
   return h;
 }
@@ -818,17 +849,20 @@ bool AttentionFuser::proveMask(const ScoreMask &m, const Value &scores, bool &ca
   const TensorType &mt = m.value->type, &st = scores.type;
   size_t sr = st.rank();
   Dim lq = st.dims[sr - 2], lk = st.dims[sr - 1];
-  bool square = mt.ranked && mt.rank() >= 2 && lq == lk && mt.dims[mt.rank() - 1] == lk && mt.dims[mt.rank() - 2] == lq;
+  bool square =
+      mt.ranked && mt.rank() >= 2 && lq == lk && mt.dims[mt.rank() - 1] == lk && mt.dims[mt.rank() - 2] == lq;
   if (a && square) {
     mask::Causal region = mask::causalRegion(*a);
     double huge = mask::kHugeNegative;
     bool proven = false;
     if (m.kind == ScoreMask::Additive && !a->boolean) {
-      double future = region == mask::Causal::Future ? a->tv : a->fv, past = region == mask::Causal::Future ? a->fv : a->tv;
+      double future = region == mask::Causal::Future ? a->tv : a->fv,
+             past = region == mask::Causal::Future ? a->fv : a->tv;
       proven = region != mask::Causal::No && past == 0 && future * m.after <= huge;
     } else if (m.kind != ScoreMask::Additive && a->boolean) {
       // The condition's value on the future positions: the fill goes there.
-      double future = region == mask::Causal::Future ? a->tv : a->fv, past = region == mask::Causal::Future ? a->fv : a->tv;
+      double future = region == mask::Causal::Future ? a->tv : a->fv,
+             past = region == mask::Causal::Future ? a->fv : a->tv;
       bool fillFuture = m.kind == ScoreMask::FillWhere ? future != 0 && past == 0 : future == 0 && past != 0;
       proven = region != mask::Causal::No && fillFuture && m.fill * m.after <= huge;
     }
@@ -837,7 +871,8 @@ bool AttentionFuser::proveMask(const ScoreMask &m, const Value &scores, bool &ca
       return true;
     }
   }
-  if (a && !a->select && a->a.isConstant() && a->a.c0 == 0 && m.kind == ScoreMask::Additive) return true;  // + 0
+  if (a && !a->select && a->a.isConstant() && a->a.c0 == 0 && m.kind == ScoreMask::Additive)
+    return true;  // + 0
   if (m.kind == ScoreMask::Additive && m.after == 1 && !operand && mt.ranked && mt.dtype == st.dtype &&
       mt.rank() <= 4) {
     // An explicit mask: Attention broadcasts it to [B, H, Lq, Lk]; bmm scores
@@ -862,7 +897,8 @@ Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, int64_t widt
     if (!bf) {
       TensorType t = x->type;
       std::swap(t.dims[0], t.dims[1]);
-      bf = g_.addOp("Transpose", {x}, {{"perm", std::vector<int64_t>{1, 0, 2}}}, {{x->name + ".bf", t}}, before)
+      bf = g_.addOp("Transpose", {x}, {{"perm", std::vector<int64_t>{1, 0, 2}}}, {{x->name + ".bf", t}},
+                    before)
                ->output();
     }
     x = bf;
@@ -870,8 +906,11 @@ Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, int64_t widt
   if (h.offset != 0 || x->type.dims[2] != Dim(width)) {
     TensorType t = x->type;
     t.dims[2] = width;
-    auto i64 = [&](int64_t v) { return constant(Tensor::fromVector<int64_t>(DType::I64, {1}, {v}), x->name + ".b", before); };
-    x = g_.addOp("Slice", {x, i64(h.offset), i64(h.offset + width), i64(2)}, {}, {{x->name + ".heads", t}}, before)
+    auto i64 = [&](int64_t v) {
+      return constant(Tensor::fromVector<int64_t>(DType::I64, {1}, {v}), x->name + ".b", before);
+    };
+    x = g_.addOp("Slice", {x, i64(h.offset), i64(h.offset + width), i64(2)}, {}, {{x->name + ".heads", t}},
+                 before)
             ->output();
   }
   return x;
@@ -888,7 +927,8 @@ Tensor mergedHeads(const Tensor &t, int64_t h) {
   for (int64_t ib = 0; ib < b; ++ib)
     for (int64_t ih = 0; ih < h; ++ih)
       for (int64_t il = 0; il < l; ++il)
-        std::memcpy(dst + (((ib * l + il) * h + ih) * d) * es, src + (((ib * h + ih) * l + il) * d) * es, d * es);
+        std::memcpy(dst + (((ib * l + il) * h + ih) * d) * es, src + (((ib * h + ih) * l + il) * d) * es,
+                    d * es);
   return out;
 }
 
@@ -929,7 +969,8 @@ bool AttentionFuser::fuse(Op *softmax) {
   while (pv && isFloatCast(pv)) pv = soleUser(p = pv->output());
   stage_ = "the probabilities multiplied by v alone";
   if (pv) chain_.push_back(pv);
-  if (!pv || pv->kind != "MatMul" || pv->input(0) != p) return fail("the probabilities are not only multiplied by v");
+  if (!pv || pv->kind != "MatMul" || pv->input(0) != p)
+    return fail("the probabilities are not only multiplied by v");
 
   Value *qHeads = qk->input(0);
   const Tensor *constQ = constantOf(qHeads);
@@ -949,7 +990,9 @@ bool AttentionFuser::fuse(Op *softmax) {
     // The decoder's learned queries fold to constant heads [B, H, Lq, d] or
     // bmm's [B*H, Lq, d] (H from k).
     int64_t h = constQ->rank() == 4 ? constQ->dim(1) : ks->heads * ks->repeat;
-    if (constQ->rank() == 3 && constQ->dim(0) % h) return fail("constant q of " + std::to_string(constQ->dim(0)) + " rows for " + std::to_string(h) + " heads");
+    if (constQ->rank() == 3 && constQ->dim(0) % h)
+      return fail("constant q of " + std::to_string(constQ->dim(0)) + " rows for " + std::to_string(h) +
+                  " heads");
     qs = HeadSplit{1, h, 1, constQ->dim(constQ->rank() - 1), 0};
   } else {
     constQ = nullptr;
@@ -959,8 +1002,8 @@ bool AttentionFuser::fuse(Op *softmax) {
   if (qs->repeat != 1) return fail("q heads are broadcast");
   if (ks->heads != vs->heads || ks->repeat != vs->repeat) return fail("k and v split into different heads");
   if (ks->heads * ks->repeat != qs->heads)
-    return fail("q has " + std::to_string(qs->heads) + " heads, k and v " + std::to_string(ks->heads) + " x " +
-                std::to_string(ks->repeat));
+    return fail("q has " + std::to_string(qs->heads) + " heads, k and v " + std::to_string(ks->heads) +
+                " x " + std::to_string(ks->repeat));
   if (qs->d != ks->d) return fail("q and k head sizes differ");
   if (!constQ && qs->seq != ks->seq) return fail("q and k differ in batch/sequence order");
   if (ks->seq != vs->seq) return fail("k and v differ in batch/sequence order");
@@ -985,7 +1028,8 @@ bool AttentionFuser::fuse(Op *softmax) {
   // Forward to the head merge: [B, L, H*dv] or [L, B, H*dv] (or those flattened).
   stage_ = "the output heads merged back to [B, L, H*dv] or [L, B, H*dv]";
   const TensorType &ot = pv->output()->type;
-  if (!ot.ranked || ot.rank() != static_cast<size_t>(rank)) return fail("the output product is not of the scores' rank");
+  if (!ot.ranked || ot.rank() != static_cast<size_t>(rank))
+    return fail("the output product is not of the scores' rank");
   int64_t dv = vs->d;
   Layout ol;
   ol.srcDims = {Dim::unknown(), Dim(heads), Dim::unknown(), Dim(dv)};
@@ -1014,7 +1058,8 @@ bool AttentionFuser::fuse(Op *softmax) {
     want.push_back({3, Dim(dv), 1});
     if (last != want) return false;
     std::vector<Atom> lead, bf, sf;
-    for (size_t a = 0; a + 1 < l.axes.size(); ++a) lead.insert(lead.end(), l.axes[a].begin(), l.axes[a].end());
+    for (size_t a = 0; a + 1 < l.axes.size(); ++a)
+      lead.insert(lead.end(), l.axes[a].begin(), l.axes[a].end());
     Atom ba{0, l.srcDims[0], 1}, la{2, l.srcDims[2], 1};
     for (const Atom &a : {ba, la})
       if (!isUnit(a.size)) bf.push_back(a);
@@ -1042,11 +1087,14 @@ bool AttentionFuser::fuse(Op *softmax) {
   // Build before `root` (the last op replaced) so every operand is defined.
   Op *root = end->producer;
   Value *qIn = nullptr;
-  if (constQ) qIn = constant(mergedHeads(*constQ, heads), qHeads->name + ".merged", root);
-  else qIn = operandOf(q, *qs, heads * qs->d, root);
+  if (constQ)
+    qIn = constant(mergedHeads(*constQ, heads), qHeads->name + ".merged", root);
+  else
+    qIn = operandOf(q, *qs, heads * qs->d, root);
   Value *kIn = operandOf(k, *ks, kvHeads * ks->d, root);
-  Value *vIn = k.source == v.source && ks->offset == vs->offset && ks->seq == vs->seq ? kIn
-                                                                                       : operandOf(v, *vs, kvHeads * dv, root);
+  Value *vIn = k.source == v.source && ks->offset == vs->offset && ks->seq == vs->seq
+                   ? kIn
+                   : operandOf(v, *vs, kvHeads * dv, root);
   std::map<std::string, Attribute> attrs{{"heads", heads}, {"scale", scale}, {"causal", int64_t{causal}}};
   if (kvHeads != heads) attrs["kv_heads"] = kvHeads;
   std::vector<Value *> ins{qIn, kIn, vIn};
@@ -1066,7 +1114,8 @@ bool AttentionFuser::fuse(Op *softmax) {
   if (seqFirst) {
     TensorType t = res->type;
     std::swap(t.dims[0], t.dims[1]);
-    res = g_.addOp("Transpose", {res}, {{"perm", std::vector<int64_t>{1, 0, 2}}}, {{name + ".sf", t}}, root)->output();
+    res = g_.addOp("Transpose", {res}, {{"perm", std::vector<int64_t>{1, 0, 2}}}, {{name + ".sf", t}}, root)
+              ->output();
   }
   if (res->type.dims != et.dims) {
     // Flattened: a Reshape to the end's dims (at most one of them symbolic, as -1).
@@ -1084,7 +1133,8 @@ class FuseAttentionPass : public Pass {
  public:
   std::string name() const override { return "fuse-attention"; }
   std::string description() const override {
-    return "Fuse multi-head attention (head split, RoPE, q k^T, scale, mask, softmax, @ v, merge) into Attention";
+    return "Fuse multi-head attention (head split, RoPE, q k^T, scale, mask, softmax, @ v, merge) into "
+           "Attention";
   }
   std::vector<std::string> establishes() const override { return {"attention-fused"}; }
   bool run(Graph &g) override {
@@ -1094,10 +1144,12 @@ class FuseAttentionPass : public Pass {
     size_t fused = 0;
     for (Op *s : softmaxes) {
       AttentionFuser f(g);  // fresh use lists: earlier fusions rewired values
-      if (f.fuse(s)) ++fused;
+      if (f.fuse(s))
+        ++fused;
       else {
         lastDeclines_.push_back(s->output()->name + ": " + f.why());
-        if (std::getenv("ETAC_DEBUG_ATTENTION")) std::fprintf(stderr, "fuse-attention: %s\n", lastDeclines_.back().c_str());
+        if (std::getenv("ETAC_DEBUG_ATTENTION"))
+          std::fprintf(stderr, "fuse-attention: %s\n", lastDeclines_.back().c_str());
         remarkMissed("fuse-attention", f.chain(), "attention (MatMul -> [scale/mask] -> Softmax -> MatMul)",
                      f.expected(), f.why());
       }
@@ -1113,7 +1165,8 @@ std::unique_ptr<Pass> createFuseRoPEPass() {
   struct RoPEPass : Pass {
     std::string name() const override { return "fuse-rope"; }
     std::string description() const override {
-      return "Fuse RoPE (x*cos + rot(x)*sin, rotate-half or interleaved pairs, angles pos*inv_freq computed or "
+      return "Fuse RoPE (x*cos + rot(x)*sin, rotate-half or interleaved pairs, angles pos*inv_freq computed "
+             "or "
              "gathered from cos/sin caches) into RotaryEmbedding";
     }
     bool run(Graph &g) override { return fuseRope(g) > 0; }
@@ -1121,6 +1174,8 @@ std::unique_ptr<Pass> createFuseRoPEPass() {
   return std::make_unique<RoPEPass>();
 }
 
-std::unique_ptr<Pass> createFuseAttentionPass() { return std::make_unique<FuseAttentionPass>(); }
+std::unique_ptr<Pass> createFuseAttentionPass() {
+  return std::make_unique<FuseAttentionPass>();
+}
 
 }  // namespace etac

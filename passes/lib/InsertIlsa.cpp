@@ -98,8 +98,9 @@ LayerParts layerParts(Op &block, bool fused = true) {
     if (body.inputs[i]->type == block.output(0)->type && dependsOn(p.attention->input(0), body.inputs[i]))
       stream.push_back(i);
   if (stream.size() != 1)
-    fail("insert-ilsa: ", where("expected one operand typed as its output (" + block.output(0)->type.str() +
-                                ") from which the attention's q is computed, found " + std::to_string(stream.size())));
+    fail("insert-ilsa: ",
+         where("expected one operand typed as its output (" + block.output(0)->type.str() +
+               ") from which the attention's q is computed, found " + std::to_string(stream.size())));
   p.hInput = stream[0];
   p.posInput = indexOf(p.positions, "its positions '" + p.positions->name +
                                         "' are computed inside the layer, not an operand of it");
@@ -141,7 +142,9 @@ Value *addBlockResult(Graph &g, Op *&block, Value *v, const std::string &name) {
 }
 
 // Whether v (a top-level value of g) is computed from x.
-bool dependsOnTop(const Graph &, const Value *v, const Value *x) { return dependsOn(v, x); }
+bool dependsOnTop(const Graph &, const Value *v, const Value *x) {
+  return dependsOn(v, x);
+}
 
 // Every use of `from` in `g`'s top level, except by `keep`, reads `to`.
 void replaceUsesExcept(Graph &g, Value *from, Value *to, const Op *keep) {
@@ -155,7 +158,8 @@ void replaceUsesExcept(Graph &g, Value *from, Value *to, const Op *keep) {
 
 class InsertIlsaPass : public Pass {
  public:
-  InsertIlsaPass(std::vector<IlsaSpec> specs, bool keptOutputs) : specs_(std::move(specs)), keptOutputs_(keptOutputs) {}
+  InsertIlsaPass(std::vector<IlsaSpec> specs, bool keptOutputs)
+      : specs_(std::move(specs)), keptOutputs_(keptOutputs) {}
   std::string name() const override { return "insert-ilsa"; }
   std::string description() const override {
     return "Insert ILSA token pruning at the LLM layers given by --ilsa (fused attention + scoring, gathers)";
@@ -166,17 +170,22 @@ class InsertIlsaPass : public Pass {
     if (specs_.empty()) fail("insert-ilsa: no --ilsa spec given");
     std::map<int64_t, Op *> layers;
     for (const auto &o : g.ops())
-      if (o->kind == "Block" && o->getString("block", "") == "llm.layer") layers[o->getInt("index")] = o.get();
+      if (o->kind == "Block" && o->getString("block", "") == "llm.layer")
+        layers[o->getInt("index")] = o.get();
     if (layers.empty())
-      fail("insert-ilsa: the graph has no LLM decoder layer (no llm.layer block: RMSNorm, causal RoPE Attention, "
-           "SwiGLU); cannot place ILSA");
+      fail(
+          "insert-ilsa: the graph has no LLM decoder layer (no llm.layer block: RMSNorm, causal RoPE "
+          "Attention, "
+          "SwiGLU); cannot place ILSA");
     std::vector<IlsaSpec> specs = specs_;
-    std::sort(specs.begin(), specs.end(), [](const IlsaSpec &a, const IlsaSpec &b) { return a.layer < b.layer; });
+    std::sort(specs.begin(), specs.end(),
+              [](const IlsaSpec &a, const IlsaSpec &b) { return a.layer < b.layer; });
     for (size_t i = 0; i < specs.size(); ++i) {
       if (!layers.count(specs[i].layer))
         fail("--ilsa ", specText(specs[i]), ": layer ", specs[i].layer, " is out of range: the model has ",
              layers.size(), " LLM decoder layers (1..", layers.size(), ")");
-      if (i > 0 && specs[i].layer == specs[i - 1].layer) fail("--ilsa: layer ", specs[i].layer, " is given twice");
+      if (i > 0 && specs[i].layer == specs[i - 1].layer)
+        fail("--ilsa: layer ", specs[i].layer, " is given twice");
     }
     TokenLayout layout = findTokenLayout(g, *layers.begin()->second->input(0));
     std::vector<int64_t> segs = layout.attribute();
@@ -227,10 +236,11 @@ class InsertIlsaPass : public Pass {
                                  {{"ilsa.anchors", TensorType::unranked(DType::Bool)}}, a);
         std::string outName = a->output()->name;
         body.rename(a->output(), outName + ".unfused");
-        Op *fused = body.addOp("ILSAAttention",
-                               {a->input(0), a->input(1), a->input(2), a->input(4), a->input(5), anchors->output()},
-                               ilsaAttrs(*a),
-                               {{outName, a->output()->type}, {"ilsa.score", TensorType::unranked(DType::F32)}}, a);
+        Op *fused =
+            body.addOp("ILSAAttention",
+                       {a->input(0), a->input(1), a->input(2), a->input(4), a->input(5), anchors->output()},
+                       ilsaAttrs(*a),
+                       {{outName, a->output()->type}, {"ilsa.score", TensorType::unranked(DType::F32)}}, a);
         body.replaceAllUsesWith(a->output(), fused->output(0));
         body.eraseDeadOps();
         score = addBlockResult(g, block, fused->output(1), "ilsa_score_layer" + std::to_string(spec.layer));
@@ -261,9 +271,10 @@ class InsertIlsaPass : public Pass {
         LayerParts lp = layerParts(*later, /*fused=*/false);
         Value *lpos = later->input(lp.posInput);
         if (lpos != pos && dependsOnTop(g, lpos, gh->output()))
-          fail("insert-ilsa: llm.layer ", index, " reads positions '", lpos->name,
-               "' computed from the pruned sequence of layer ", spec.layer,
-               " (they would restart at 0); the positions must be computed once, before the first ILSA layer");
+          fail(
+              "insert-ilsa: llm.layer ", index, " reads positions '", lpos->name,
+              "' computed from the pruned sequence of layer ", spec.layer,
+              " (they would restart at 0); the positions must be computed once, before the first ILSA layer");
         for (size_t i = 0; i < later->inputs.size(); ++i) {
           Value *in = later->inputs[i];
           if (i == lp.hInput || !in) continue;
@@ -273,7 +284,8 @@ class InsertIlsaPass : public Pass {
             if (axes.empty() || dependsOnTop(g, in, gh->output())) continue;
             Value *v = in;
             for (int64_t axis : axes)
-              v = g.addOp("Gather", {v, kept}, {{"axis", axis}}, {{in->name + ".ilsa_" + tag, in->type}})->output();
+              v = g.addOp("Gather", {v, kept}, {{"axis", axis}}, {{in->name + ".ilsa_" + tag, in->type}})
+                      ->output();
             it = gathered.emplace(in, v).first;
           }
           later->inputs[i] = it->second;

@@ -13,7 +13,9 @@ const Tensor *constantOf(const Value *v) {
   return v && v->producer && v->producer->kind == "Constant" ? &v->producer->getTensor("value") : nullptr;
 }
 
-bool isInt(double x) { return std::isfinite(x) && x == std::floor(x); }
+bool isInt(double x) {
+  return std::isfinite(x) && x == std::floor(x);
+}
 
 Abstract constant(double c, bool boolean = false) {
   Abstract r;
@@ -57,7 +59,9 @@ Affine scaled(const Affine &x, double s) {
   return r;
 }
 
-bool sameAffine(const Affine &x, const Affine &y) { return x.coef == y.coef && x.c0 == y.c0; }
+bool sameAffine(const Affine &x, const Affine &y) {
+  return x.coef == y.coef && x.c0 == y.c0;
+}
 
 // Not(a >= 0) on integers: -a - 1 >= 0.
 Affine negated(const Affine &a) {
@@ -207,8 +211,10 @@ Result evalOp(const Op &o, const Value *v, std::string &why, int depth) {
     DType to = v->type.dtype;
     if (to == DType::Bool) {
       if (!x->select && !x->a.isConstant()) return fail(why, "a Cast of an index to bool");
-      if (x->select) x->tv = x->tv != 0, x->fv = x->fv != 0;
-      else x->a.c0 = x->a.c0 != 0;
+      if (x->select)
+        x->tv = x->tv != 0, x->fv = x->fv != 0;
+      else
+        x->a.c0 = x->a.c0 != 0;
       x->boolean = true;
     } else {
       x->boolean = false;
@@ -251,7 +257,8 @@ Result evalOp(const Op &o, const Value *v, std::string &why, int depth) {
     if (!st || (o.input(3) && !ax) || (o.input(4) && !steps)) return fail(why, "a Slice by non-constants");
     int64_t rank = static_cast<int64_t>(o.input(0)->type.rank());
     for (size_t i = 0; i < st->size(); ++i) {
-      if ((steps && (*steps)[i] != 1) || (*st)[i] < 0) return fail(why, "a Slice with a step or negative start");
+      if ((steps && (*steps)[i] != 1) || (*st)[i] < 0)
+        return fail(why, "a Slice with a step or negative start");
       int64_t axis = ax ? (*ax)[i] : static_cast<int64_t>(i);
       if (axis < 0) axis += rank;
       int kk = static_cast<int>(rank - axis);
@@ -280,8 +287,10 @@ Result evalOp(const Op &o, const Value *v, std::string &why, int depth) {
     r.tv = x->a.c0;
     r.fv = 0;
     r.boolean = x->boolean;
-    if (o.getInt("upper", 1)) r.a.coef = {{1, 1.0}, {2, -1.0}}, r.a.c0 = -diag;  // j - i >= k
-    else r.a.coef = {{1, -1.0}, {2, 1.0}}, r.a.c0 = diag;                         // j - i <= k
+    if (o.getInt("upper", 1))
+      r.a.coef = {{1, 1.0}, {2, -1.0}}, r.a.c0 = -diag;  // j - i >= k
+    else
+      r.a.coef = {{1, -1.0}, {2, 1.0}}, r.a.c0 = diag;  // j - i <= k
     r.a.integral = isInt(diag);
     return r;
   }
@@ -306,15 +315,19 @@ Result evalOp(const Op &o, const Value *v, std::string &why, int depth) {
   if (k == "Not") {
     Result x = in(0);
     if (!x) return x;
-    if (x->select) std::swap(x->tv, x->fv);
-    else x->a.c0 = x->a.c0 == 0;
+    if (x->select)
+      std::swap(x->tv, x->fv);
+    else
+      x->a.c0 = x->a.c0 == 0;
     return x;
   }
   if (k == "Neg") {
     Result x = in(0);
     if (!x) return x;
-    if (x->select) x->tv = -x->tv, x->fv = -x->fv;
-    else x->a = scaled(x->a, -1);
+    if (x->select)
+      x->tv = -x->tv, x->fv = -x->fv;
+    else
+      x->a = scaled(x->a, -1);
     return x;
   }
   if (k == "Add" || k == "Sub" || k == "Mul" || k == "Div" || k == "And" || k == "Or") {
@@ -324,12 +337,24 @@ Result evalOp(const Op &o, const Value *v, std::string &why, int depth) {
       return fail(why, "a Div by a non-constant");
     if (k == "Mul" && !x->select && !x->a.isConstant() && !y->select) std::swap(x, y);
     Result r;
-    if (k == "Add") r = binary(*x, *y, [](double a, double b) { return a + b; }, true, 1, why);
-    if (k == "Sub") r = binary(*x, *y, [](double a, double b) { return a - b; }, true, -1, why);
-    if (k == "Mul") r = binary(*x, *y, [](double a, double b) { return a * b; }, false, 1, why);
-    if (k == "Div") r = binary(*x, *y, [](double a, double b) { return a / b; }, false, 1, why);
-    if (k == "And") r = binary(*x, *y, [](double a, double b) { return double(a != 0 && b != 0); }, false, 1, why);
-    if (k == "Or") r = binary(*x, *y, [](double a, double b) { return double(a != 0 || b != 0); }, false, 1, why);
+    if (k == "Add")
+      r = binary(
+          *x, *y, [](double a, double b) { return a + b; }, true, 1, why);
+    if (k == "Sub")
+      r = binary(
+          *x, *y, [](double a, double b) { return a - b; }, true, -1, why);
+    if (k == "Mul")
+      r = binary(
+          *x, *y, [](double a, double b) { return a * b; }, false, 1, why);
+    if (k == "Div")
+      r = binary(
+          *x, *y, [](double a, double b) { return a / b; }, false, 1, why);
+    if (k == "And")
+      r = binary(
+          *x, *y, [](double a, double b) { return double(a != 0 && b != 0); }, false, 1, why);
+    if (k == "Or")
+      r = binary(
+          *x, *y, [](double a, double b) { return double(a != 0 || b != 0); }, false, 1, why);
     if (r) r->boolean = k == "And" || k == "Or";
     return r;
   }
@@ -368,7 +393,9 @@ Result eval(const Value *v, std::string &why, int depth) {
 
 }  // namespace
 
-std::optional<Abstract> evaluate(const Value *v, std::string &why) { return eval(v, why, 0); }
+std::optional<Abstract> evaluate(const Value *v, std::string &why) {
+  return eval(v, why, 0);
+}
 
 Causal causalRegion(const Abstract &m) {
   if (!m.select || !m.a.integral) return Causal::No;

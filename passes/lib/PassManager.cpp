@@ -31,7 +31,9 @@ PassRegistry &PassRegistry::get() {
   return *registry;
 }
 
-void PassRegistry::add(const std::string &name, Factory f) { factories_[name] = std::move(f); }
+void PassRegistry::add(const std::string &name, Factory f) {
+  factories_[name] = std::move(f);
+}
 
 std::unique_ptr<Pass> PassRegistry::create(const std::string &name) const {
   auto it = factories_.find(name);
@@ -45,8 +47,8 @@ std::vector<std::string> PassRegistry::names() const {
 }
 
 std::vector<std::string> defaultPipeline() {
-  return {"canonicalize", "fuse-rmsnorm",   "fuse-layernorm", "fuse-gelu",  "fuse-silu",  "fuse-linear",
-          "fuse-swiglu",  "fuse-rope",      "fuse-attention", "canonicalize", "form-blocks"};
+  return {"canonicalize", "fuse-rmsnorm", "fuse-layernorm", "fuse-gelu",    "fuse-silu",  "fuse-linear",
+          "fuse-swiglu",  "fuse-rope",    "fuse-attention", "canonicalize", "form-blocks"};
 }
 
 PassManager::PassManager(PassManagerOptions opts) : opts_(std::move(opts)) {}
@@ -57,7 +59,8 @@ void PassManager::addPass(std::unique_ptr<Pass> p) {
   for (const auto &q : passes_)
     for (const auto &e : q->establishes()) have.insert(e);
   for (const auto &r : p->needs())
-    check(have.count(r), "pass '", p->name(), "' needs '", r, "', which no earlier pass of the pipeline establishes");
+    check(have.count(r), "pass '", p->name(), "' needs '", r,
+          "', which no earlier pass of the pipeline establishes");
   passes_.push_back(std::move(p));
 }
 

@@ -26,8 +26,12 @@ P oneOf(std::vector<P> alternatives) {
   return std::make_shared<Node>(Node{Node::Kind::OneOf, "", "", std::move(alternatives), {}, {}, {}});
 }
 
-P absent() { return std::make_shared<Node>(Node{Node::Kind::Absent, "", "", {}, {}, {}, {}}); }
-P optional(P p) { return oneOf({absent(), std::move(p)}); }
+P absent() {
+  return std::make_shared<Node>(Node{Node::Kind::Absent, "", "", {}, {}, {}, {}});
+}
+P optional(P p) {
+  return oneOf({absent(), std::move(p)});
+}
 
 bool allNear(const Tensor &t, double x, double tol) {
   if (t.numel() == 0 || !isFloat(t.dtype()) || t.isPlaceholder()) return false;
@@ -41,7 +45,9 @@ Value *Match::value(const std::string &name) const {
   check(it != values.end(), "pattern: nothing captured as '", name, "'");
   return it->second;
 }
-const Tensor &Match::tensor(const std::string &name) const { return value(name)->producer->getTensor("value"); }
+const Tensor &Match::tensor(const std::string &name) const {
+  return value(name)->producer->getTensor("value");
+}
 Op *Match::capturedOp(const std::string &name) const {
   auto it = ops.find(name);
   check(it != ops.end(), "pattern: no op captured as '", name, "'");
@@ -96,7 +102,8 @@ bool matchValue(const Node &p, Value *v, Match &m, const Cont &k) {
       return false;
     case Node::Kind::Op: {
       Op *o = v ? v->producer : nullptr;
-      if (!o || o->kind != p.opKind || v->resultIndex != 0 || o->inputs.size() != p.operands.size()) return false;
+      if (!o || o->kind != p.opKind || v->resultIndex != 0 || o->inputs.size() != p.operands.size())
+        return false;
       if (p.opPred && !p.opPred(*o)) return false;
       std::vector<std::vector<size_t>> orders = {{}};
       for (size_t i = 0; i < p.operands.size(); ++i) orders[0].push_back(i);
@@ -135,9 +142,8 @@ std::optional<Match> match(const P &pattern, Op *root, const Graph &g, const Use
   if (root->outputs.empty()) return std::nullopt;
   Match m;
   m.root = root;
-  bool ok = matchValue(*pattern, root->outputs[0], m, [&](Match &mm) {
-    return mm.tree.count(root) && noSideUses(mm, g, uses);
-  });
+  bool ok = matchValue(*pattern, root->outputs[0], m,
+                       [&](Match &mm) { return mm.tree.count(root) && noSideUses(mm, g, uses); });
   if (!ok) return std::nullopt;
   return m;
 }

@@ -38,10 +38,10 @@ using P = std::shared_ptr<const Node>;
 
 struct Node {
   enum class Kind { Any, Constant, Op, OneOf, Absent } kind;
-  std::string name;                 // capture name, "" = none
-  std::string opKind;               // Op
-  std::vector<P> operands;          // Op: operands; OneOf: alternatives
-  std::function<bool(const Value &)> valuePred;  // Any
+  std::string name;                               // capture name, "" = none
+  std::string opKind;                             // Op
+  std::vector<P> operands;                        // Op: operands; OneOf: alternatives
+  std::function<bool(const Value &)> valuePred;   // Any
   std::function<bool(const Tensor &)> constPred;  // Constant
   std::function<bool(const Op &)> opPred;         // Op
 };
@@ -49,7 +49,8 @@ struct Node {
 P any(std::string name = "", std::function<bool(const Value &)> pred = {});
 P constant(std::string name, std::function<bool(const Tensor &)> pred = {});
 P scalar(double x, double tol = 1e-6, std::string name = "");
-P op(std::string kind, std::vector<P> operands, std::string name = "", std::function<bool(const Op &)> pred = {});
+P op(std::string kind, std::vector<P> operands, std::string name = "",
+     std::function<bool(const Op &)> pred = {});
 P oneOf(std::vector<P> alternatives);
 // An absent optional operand; optional(p) = oneOf({absent(), p}).
 P absent();
@@ -65,8 +66,8 @@ struct Match {
   std::map<std::string, Op *> ops;        // captured ops
   std::set<Op *> tree;                    // every op matched by op(), root included
 
-  Value *value(const std::string &name) const;            // throws if not captured
-  const Tensor &tensor(const std::string &name) const;    // a captured constant's tensor
+  Value *value(const std::string &name) const;          // throws if not captured
+  const Tensor &tensor(const std::string &name) const;  // a captured constant's tensor
   Op *capturedOp(const std::string &name) const;
 };
 

@@ -17,9 +17,13 @@ namespace {
 
 thread_local RemarkSink *currentSink = nullptr;
 
-const Op *producer(const Value *v) { return v ? v->producer : nullptr; }
+const Op *producer(const Value *v) {
+  return v ? v->producer : nullptr;
+}
 
-bool isConstant(const Value *v) { return v && v->producer && v->producer->kind == "Constant"; }
+bool isConstant(const Value *v) {
+  return v && v->producer && v->producer->kind == "Constant";
+}
 
 std::string kindsOf(const std::vector<const Op *> &ops) {
   std::string s;
@@ -33,7 +37,9 @@ std::string intsText(const std::vector<int64_t> &v) {
   return s + "]";
 }
 
-int64_t rankOf(const Value *v) { return v && v->type.ranked ? static_cast<int64_t>(v->type.rank()) : -1; }
+int64_t rankOf(const Value *v) {
+  return v && v->type.ranked ? static_cast<int64_t>(v->type.rank()) : -1;
+}
 
 // Users of every value, over one graph (a body's ops read only that body).
 using Users = std::map<const Value *, std::vector<const Op *>>;
@@ -90,17 +96,20 @@ const Op *valueMatMul(const Value *v, const Users &users, std::vector<const Op *
 }
 
 // Why an attention-like chain did not fuse, as far as the structure tells.
-std::pair<std::string, std::string> attentionDiagnosis(const Op &softmax, const std::vector<const Op *> &before) {
+std::pair<std::string, std::string> attentionDiagnosis(const Op &softmax,
+                                                       const std::vector<const Op *> &before) {
   int64_t rank = rankOf(softmax.input(0));
   int64_t axis = softmax.getInt("axis", -1);
   if (rank > 0 && axis != -1 && axis != rank - 1)
-    return {"softmax over the last (key) axis", "axis " + std::to_string(axis) + " of rank " + std::to_string(rank)};
+    return {"softmax over the last (key) axis",
+            "axis " + std::to_string(axis) + " of rank " + std::to_string(rank)};
   // Fusion needs the shapes: a score matrix of unknown dims cannot be matched.
   for (const Op *o : before)
     for (const Value *out : o->outputs)
       for (const Dim &d : out->type.ranked ? out->type.dims : std::vector<Dim>{Dim::unknown()})
         if (d.isUnknown())
-          return {"scores of static or symbolic shape (shape inference)", "'" + out->name + "' " + out->type.str()};
+          return {"scores of static or symbolic shape (shape inference)",
+                  "'" + out->name + "' " + out->type.str()};
   for (const Op *o : before) {
     if (o->kind != "Mul" && o->kind != "Div") continue;
     for (size_t i = 0; i < o->inputs.size(); ++i) {
@@ -113,9 +122,10 @@ std::pair<std::string, std::string> attentionDiagnosis(const Op &softmax, const 
                                         "), not a constant"};
     }
   }
-  return {"a spelling fuse-attention recognises (heads split, q k^T, constant scale, mask, softmax(-1), @ v, "
-          "heads merged)",
-          kindsOf(before) + " -> Softmax"};
+  return {
+      "a spelling fuse-attention recognises (heads split, q k^T, constant scale, mask, softmax(-1), @ v, "
+      "heads merged)",
+      kindsOf(before) + " -> Softmax"};
 }
 
 // The axes of a ReduceMean (attribute, or constant operand from opset 18).
@@ -194,14 +204,22 @@ struct Reporter {
         ops.insert(ops.end(), after.begin(), after.end());
         if (qk && av) {
           auto [expected, found] = attentionDiagnosis(o, before);
-          report(o, ops, {"fuse-attention", {}, "attention (MatMul -> [scale/mask] -> Softmax -> MatMul)", expected,
-                          found});
+          report(o, ops,
+                 {"fuse-attention",
+                  {},
+                  "attention (MatMul -> [scale/mask] -> Softmax -> MatMul)",
+                  expected,
+                  found});
         } else {
           std::string up = o.input(0) && o.input(0)->producer ? o.input(0)->producer->kind : "graph input";
           auto it = users.find(o.output());
           std::string down = it == users.end() || it->second.empty() ? "nothing" : it->second.front()->kind;
-          report(o, {&o}, {"fuse-attention", {}, "attention (MatMul -> [scale/mask] -> Softmax -> MatMul)",
-                           "a Softmax between two MatMuls", up + " -> Softmax -> " + down});
+          report(o, {&o},
+                 {"fuse-attention",
+                  {},
+                  "attention (MatMul -> [scale/mask] -> Softmax -> MatMul)",
+                  "a Softmax between two MatMuls",
+                  up + " -> Softmax -> " + down});
         }
       } else if (o.kind == "ReduceMean" && reachesRoot(o.output(), users)) {
         const Value *x = squared(o.input(0));
@@ -216,11 +234,20 @@ struct Reporter {
         int64_t rank = rankOf(o.input(0));
         bool lastOnly = axes && axes->size() == 1 && ((*axes)[0] == -1 || (*axes)[0] == rank - 1);
         if (!lastOnly)
-          report(o, ops, {pass, {}, pattern, "the mean over the last axis only",
-                          axes ? "axes " + intsText(*axes) + " of rank " + std::to_string(rank) : "no constant axes"});
+          report(
+              o, ops,
+              {pass,
+               {},
+               pattern,
+               "the mean over the last axis only",
+               axes ? "axes " + intsText(*axes) + " of rank " + std::to_string(rank) : "no constant axes"});
         else
-          report(o, ops, {pass, {}, pattern, "a spelling " + pass + " recognises",
-                          "ReduceMean(" + producer(o.input(0))->kind + ") left unfused"});
+          report(o, ops,
+                 {pass,
+                  {},
+                  pattern,
+                  "a spelling " + pass + " recognises",
+                  "ReduceMean(" + producer(o.input(0))->kind + ") left unfused"});
       }
       for (const auto &body : o.regions) graph(*body);
     }
@@ -236,10 +263,16 @@ std::string Remark::line() const {
   return "remark: " + pass + ": " + names + ": " + pattern + ": expected " + expected + ", found " + found;
 }
 
-ScopedRemarks::ScopedRemarks(RemarkSink &sink) : previous_(currentSink) { currentSink = &sink; }
-ScopedRemarks::~ScopedRemarks() { currentSink = previous_; }
+ScopedRemarks::ScopedRemarks(RemarkSink &sink) : previous_(currentSink) {
+  currentSink = &sink;
+}
+ScopedRemarks::~ScopedRemarks() {
+  currentSink = previous_;
+}
 
-bool remarksEnabled() { return currentSink != nullptr; }
+bool remarksEnabled() {
+  return currentSink != nullptr;
+}
 
 void remarkMissed(const std::string &pass, const std::vector<const Op *> &ops, const std::string &pattern,
                   const std::string &expected, const std::string &found) {
@@ -270,13 +303,17 @@ std::vector<Remark> missedFusionReport(const Graph &g, const RemarkSink &recorde
   for (const auto &op : g.ops())
     if (op->kind == "Attention" || op->kind == "ILSAAttention")
       r.report(*op, {op.get()},
-               {"form-blocks", {}, "building block around Attention", "a self- or cross-attention sublayer and an MLP "
-                                                                       "between residual Adds",
+               {"form-blocks",
+                {},
+                "building block around Attention",
+                "a self- or cross-attention sublayer and an MLP "
+                "between residual Adds",
                 "no block (no reason recorded)"});
   if (!attention) return r.out;
   static const std::vector<std::pair<std::string, std::string>> kinds = {
       {"vit.block", "a non-causal self-attention sublayer and an MLP sublayer, outside the TFM"},
-      {"tfm", "encoder blocks after a time-embedding Add, then a time-weighted sum (Mul or MatMul, ReduceSum, Div)"},
+      {"tfm",
+       "encoder blocks after a time-embedding Add, then a time-weighted sum (Mul or MatMul, ReduceSum, Div)"},
       {"llm.layer", "a causal or RoPE self-attention sublayer and an MLP sublayer (residual Adds, norms)"},
       {"decoder.layer", "a cross-attention sublayer (k, v from a memory) and an MLP sublayer"}};
   for (const auto &[kind, expected] : kinds)

@@ -20,7 +20,9 @@ bool isConstantScalarEqualTo(const Value *v, double x) {
 
 // The result has exactly the operand's type, so bypassing it changes nothing
 // downstream (no broadcasting, no dtype change).
-bool sameTypeAsInput(const Op &op) { return op.inputs[0] && op.outputs[0]->type == op.inputs[0]->type; }
+bool sameTypeAsInput(const Op &op) {
+  return op.inputs[0] && op.outputs[0]->type == op.inputs[0]->type;
+}
 
 struct NoOpRule {
   const char *kind;

@@ -22,6 +22,8 @@ class TestFlipSignPass : public Pass {
 };
 }  // namespace
 
-std::unique_ptr<Pass> createTestFlipSignPass() { return std::make_unique<TestFlipSignPass>(); }
+std::unique_ptr<Pass> createTestFlipSignPass() {
+  return std::make_unique<TestFlipSignPass>();
+}
 
 }  // namespace etac

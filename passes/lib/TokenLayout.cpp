@@ -70,7 +70,8 @@ class ImageDependence {
     auto it = memo_.find(v);
     if (it != memo_.end()) return it->second;
     bool r = false;
-    if (!v->producer) r = g_.isGraphInput(v) && isFloat(v->type.dtype);
+    if (!v->producer)
+      r = g_.isGraphInput(v) && isFloat(v->type.dtype);
     else
       for (const Value *in : v->producer->inputs) r = r || (in && (*this)(in));
     return memo_[v] = r;
@@ -114,14 +115,18 @@ int64_t product(const std::vector<int64_t> &s, size_t from, size_t to) {
   return p;
 }
 
-bool isConst(const Value *v) { return v && v->producer && v->producer->kind == "Constant"; }
+bool isConst(const Value *v) {
+  return v && v->producer && v->producer->kind == "Constant";
+}
 
 std::optional<std::vector<int64_t>> constInts(const Value *v) {
   if (!isConst(v) || isFloat(v->type.dtype)) return std::nullopt;
   return v->producer->getTensor("value").toInts();
 }
 
-int64_t normAxis(int64_t a, size_t rank) { return a < 0 ? a + static_cast<int64_t>(rank) : a; }
+int64_t normAxis(int64_t a, size_t rank) {
+  return a < 0 ? a + static_cast<int64_t>(rank) : a;
+}
 
 // The camera axis of the images input: the one before the 3 colour
 // channels (rank >= 5: [.., C, 3, H, W]); -1 if none.
@@ -153,8 +158,8 @@ class CameraTrace {
         int64_t axis = cameraAxisOf(*f.v);
         auto s = staticShape(*f.v);
         if (axis >= 0 && f.axis == axis && f.outer == 1 && s && (*s)[axis] == f.c) return true;
-        return stop("the input '" + f.v->name + "' " + f.v->type.str() + " at axis " + std::to_string(f.axis) +
-                    ", which is not the images' camera axis");
+        return stop("the input '" + f.v->name + "' " + f.v->type.str() + " at axis " +
+                    std::to_string(f.axis) + ", which is not the images' camera axis");
       }
       if (p->kind == "Block") {  // into the body
         blocks.push_back(p);
@@ -233,7 +238,8 @@ class CameraTrace {
       if ((*pads)[f.axis] != 0 || (*pads)[f.axis + rank] != 0) return fail(p, "it pads the camera axis");
       return Factor{p.input(0), f.axis, f.outer, f.c};
     }
-    if (k == "Concat" || k == "Split" || k == "Slice" || k == "ReduceMean" || k == "ReduceSum" || k == "Softmax") {
+    if (k == "Concat" || k == "Split" || k == "Slice" || k == "ReduceMean" || k == "ReduceSum" ||
+        k == "Softmax") {
       // Over other axes only.
       std::vector<int64_t> axes;
       if (k == "Concat" || k == "Softmax" || k == "Split")
@@ -249,7 +255,8 @@ class CameraTrace {
       }
       size_t inRank = p.input(0)->type.rank();
       for (int64_t &a : axes) a = normAxis(a, inRank);
-      bool keep = k == "Concat" || k == "Split" || k == "Slice" || k == "Softmax" || p.getInt("keepdims", 1) == 1;
+      bool keep =
+          k == "Concat" || k == "Split" || k == "Slice" || k == "Softmax" || p.getInt("keepdims", 1) == 1;
       int64_t inAxis = f.axis;
       if (!keep)
         for (int64_t a : axes)
@@ -262,11 +269,11 @@ class CameraTrace {
     }
     // Ops that keep every axis but the last (or all): element-wise, Linear,
     // norms, activations, MatMul by a constant, Conv's batch, attention rows.
-    static const std::set<std::string> lastAxis = {"Linear", "MatMul", "LayerNormalization", "RMSNorm", "SwiGLU",
-                                                   "Attention", "ILSAAttention", "Gemm"};
-    static const std::set<std::string> elementwise = {"Add", "Sub", "Mul", "Div", "GELU", "SiLU", "Relu", "Sigmoid",
-                                                      "Tanh", "Erf", "Cast", "Identity", "Neg", "Sqrt", "Pow",
-                                                      "Where", "Dropout"};
+    static const std::set<std::string> lastAxis = {"Linear", "MatMul",    "LayerNormalization", "RMSNorm",
+                                                   "SwiGLU", "Attention", "ILSAAttention",      "Gemm"};
+    static const std::set<std::string> elementwise = {
+        "Add", "Sub",  "Mul",      "Div", "GELU", "SiLU", "Relu",  "Sigmoid", "Tanh",
+        "Erf", "Cast", "Identity", "Neg", "Sqrt", "Pow",  "Where", "Dropout"};
     if (k == "MatMul" && f.axis < static_cast<int64_t>(rank) - 2) {  // a batch axis, maybe broadcast
       const Value *d = dataOperand(p);
       if (!d || d->type.rank() != rank) return fail(p, "no single data operand of the same rank");
@@ -277,7 +284,8 @@ class CameraTrace {
       return Factor{p.input(0), 0, f.outer, f.c};
     }
     if (lastAxis.count(k) || elementwise.count(k)) {
-      if (lastAxis.count(k) && f.axis == static_cast<int64_t>(rank) - 1) return fail(p, "it acts on the camera axis");
+      if (lastAxis.count(k) && f.axis == static_cast<int64_t>(rank) - 1)
+        return fail(p, "it acts on the camera axis");
       const Value *d = lastAxis.count(k) ? p.input(0) : dataOperand(p);
       if (!d || d->type.rank() != rank) return fail(p, "no single data operand of the same rank");
       return Factor{d, f.axis, f.outer, f.c};
@@ -326,12 +334,14 @@ const Value *imagesInput(const Graph &g, const Value &v) {
 
 // `separateOperands`: how many operands of the assembling Concat are visual;
 // as many as there are cameras, each is one camera, in sequence order.
-void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fromImages, int64_t separateOperands,
-             std::vector<Part> &parts, bool &dynamicText) {
+void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fromImages,
+             int64_t separateOperands, std::vector<Part> &parts, bool &dynamicText) {
   if (!fromImages(&v)) {
     int64_t n;
-    if (staticDim(v, seqAxis, n)) parts.push_back({n, false, -1});
-    else dynamicText = true, parts.push_back({-1, false, -1});
+    if (staticDim(v, seqAxis, n))
+      parts.push_back({n, false, -1});
+    else
+      dynamicText = true, parts.push_back({-1, false, -1});
     return;
   }
   const Op *p = v.producer;
@@ -345,7 +355,8 @@ void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fr
       for (int64_t c = 0; c < cams; ++c)
         for (const Value *in : cat.inputs) {
           int64_t n;
-          if (!staticDim(*in, 2, n)) fail("token layout: a per-camera part '", in->name, "' has a dynamic length");
+          if (!staticDim(*in, 2, n))
+            fail("token layout: a per-camera part '", in->name, "' has a dynamic length");
           parts.push_back({n, fromImages(in), c});
         }
       return;
@@ -380,8 +391,8 @@ void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fr
       int64_t total;
       const Value *x = p->input(0);
       if (st && en && ax && st->size() == 1 && ax->size() == 1 && normAxis((*ax)[0], 3) == 1 &&
-          (p->inputs.size() < 5 || constInts(p->input(4)) == std::vector<int64_t>{1}) && staticDim(*x, 1, total) &&
-          total % cams == 0 && trace.reaches({x, 1, 1, cams})) {
+          (p->inputs.size() < 5 || constInts(p->input(4)) == std::vector<int64_t>{1}) &&
+          staticDim(*x, 1, total) && total % cams == 0 && trace.reaches({x, 1, 1, cams})) {
         int64_t per = total / cams, start = (*st)[0], view = start / per;
         if (start >= 0 && start + n <= (view + 1) * per) {
           parts.push_back({n, true, view});
@@ -390,8 +401,8 @@ void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fr
       }
     }
     if (separateOperands < cams)
-      fail("token layout: cannot tell the camera boundaries in visual operand '", v.name, "' ", v.type.str(), ": the ",
-           cams, " cameras of the images input '", images->name, "' ", images->type.str(),
+      fail("token layout: cannot tell the camera boundaries in visual operand '", v.name, "' ", v.type.str(),
+           ": the ", cams, " cameras of the images input '", images->name, "' ", images->type.str(),
            " could not be traced to its sequence axis (stopped at ", trace.stoppedAt, ")");
   }
   parts.push_back({n, true, -1});
@@ -408,7 +419,8 @@ TokenLayout traceLayout(const Graph &g, const Value &llmInput) {
     for (const Value *in : p->inputs)
       if (in && !isConst(in)) data = in, ++n;
     if (n != 1 || p->outputs.size() != 1 || data->type != TensorType(data->type.dtype, seq->type.dims) ||
-        (p->kind != "Cast" && p->kind != "Mul" && p->kind != "Add" && p->kind != "Identity" && p->kind != "Dropout"))
+        (p->kind != "Cast" && p->kind != "Mul" && p->kind != "Add" && p->kind != "Identity" &&
+         p->kind != "Dropout"))
       break;
     seq = data;
   }

@@ -129,7 +129,8 @@ bool gather(const Buf &data, const Buf &indices, bool idxIs64, const Buf &out, i
   const char *src = static_cast<const char *>(data.data);
   char *dst = static_cast<char *>(out.data);
   for (int64_t j = 0; j < nIdx; ++j) {  // check first: never read out of bounds
-    int64_t k = idxIs64 ? static_cast<const int64_t *>(indices.data)[j] : static_cast<const int32_t *>(indices.data)[j];
+    int64_t k = idxIs64 ? static_cast<const int64_t *>(indices.data)[j]
+                        : static_cast<const int32_t *>(indices.data)[j];
     if (k < -dim || k >= dim) {
       std::snprintf(err, errLen, "Gather index %lld out of range [%lld, %lld)", static_cast<long long>(k),
                     static_cast<long long>(-dim), static_cast<long long>(dim));

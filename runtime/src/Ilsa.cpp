@@ -33,7 +33,9 @@ class Scratch {
 };
 
 // floor(a * n) with the reference's 1e-9 guard (0.29 * 100 -> 29).
-int64_t floorFrac(double a, int64_t n) { return static_cast<int64_t>(std::floor(a * static_cast<double>(n) + 1e-9)); }
+int64_t floorFrac(double a, int64_t n) {
+  return static_cast<int64_t>(std::floor(a * static_cast<double>(n) + 1e-9));
+}
 
 struct Budget {
   int64_t kept, K, kRec;
@@ -61,14 +63,15 @@ float dot(const float *a, const float *b, int64_t n) {
 // Sorts idx[0..n) by value descending, ties to the lower index first (the
 // reference's stable sort of -value), and returns min(k, n).
 int64_t topk(int64_t *idx, int64_t n, int64_t k, const float *value) {
-  std::sort(idx, idx + n, [&](int64_t a, int64_t b) { return value[a] > value[b] || (value[a] == value[b] && a < b); });
+  std::sort(idx, idx + n,
+            [&](int64_t a, int64_t b) { return value[a] > value[b] || (value[a] == value[b] && a < b); });
   return std::min(k, n);
 }
 
 // Appends to `out` the top-K of members by s, then the top-kRec by d among
 // the rest; `work` and `taken` are scratch of the members' size and of V.
-int64_t scoreAndRecycle(const float *s, const float *d, const int64_t *members, int64_t n, int64_t K, int64_t kRec,
-                        int64_t *work, unsigned char *taken, int64_t *out) {
+int64_t scoreAndRecycle(const float *s, const float *d, const int64_t *members, int64_t n, int64_t K,
+                        int64_t kRec, int64_t *work, unsigned char *taken, int64_t *out) {
   std::copy(members, members + n, work);
   int64_t top = topk(work, n, K, s), count = 0;
   for (int64_t i = 0; i < top; ++i) taken[work[i]] = 1, out[count++] = work[i];
@@ -162,8 +165,10 @@ bool ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions,
   int64_t *text = mem.take<int64_t>(L), T = 0, V = 0;
   for (int64_t i = 0; i < L; ++i) {
     anchors[i] = false;
-    if (layout.viewOf(positions[i]) < 0) text[T++] = i;
-    else ++V;
+    if (layout.viewOf(positions[i]) < 0)
+      text[T++] = i;
+    else
+      ++V;
   }
   std::fill(m, m + T, 0.0f);
   for (int64_t v = 0; v < L && T > 0; ++v) {  // S = softmax(H_V H_T^T) over the text axis, summed over rows
@@ -197,7 +202,8 @@ bool ilsaScore(const float *q, const float *k, const bool *anchors, int64_t L, i
     if (!anchors[a]) continue;  // only the anchor rows are computed
     ++A;
     for (int64_t hd = 0; hd < heads; ++hd) {
-      for (int64_t j = 0; j < L; ++j) row[j] = scale * dot(q + a * E + hd * headDim, k + j * E + hd * headDim, headDim);
+      for (int64_t j = 0; j < L; ++j)
+        row[j] = scale * dot(q + a * E + hd * headDim, k + j * E + hd * headDim, headDim);
       softmax(row, L);
       for (int64_t j = 0; j < L; ++j) score[j] += row[j];
     }
@@ -247,32 +253,35 @@ bool ilsaProbeScore(const float *q, const float *k, const int64_t *positions, co
       row[j] = scale * dot(qr, kr, headDim);
       mx = std::max(mx, row[j]);
     }
-    for (int64_t j = 0; j < L; ++j) sum += (row[j] = positions[j] > positions[p] ? 0.0f : std::exp(row[j] - mx));
+    for (int64_t j = 0; j < L; ++j)
+      sum += (row[j] = positions[j] > positions[p] ? 0.0f : std::exp(row[j] - mx));
     for (int64_t j = 0; j < L; ++j) score[j] += row[j] / sum;
   }
   for (int64_t j = 0; j < L; ++j) score[j] /= static_cast<float>(heads);
   return true;
 }
 
-int64_t ilsaKeptLength(int64_t L, const IlsaSelectParams &p) { return L - p.visual + budget(p).kept; }
+int64_t ilsaKeptLength(int64_t L, const IlsaSelectParams &p) {
+  return L - p.visual + budget(p).kept;
+}
 
 size_t ilsaSelectScratchBytes(int64_t L, int64_t D, const IlsaSelectParams &p) {
   int64_t V = p.visual, views = p.layout.views();
   size_t t = 0;
-  Scratch::bytes<int64_t>(t, V);      // vis
-  Scratch::bytes<int64_t>(t, V);      // view of each visual token
-  Scratch::bytes<float>(t, V);        // s
-  Scratch::bytes<float>(t, V);        // d
-  Scratch::bytes<int64_t>(t, V);      // work
-  Scratch::bytes<int64_t>(t, V);      // members
-  Scratch::bytes<int64_t>(t, V);      // chosen
+  Scratch::bytes<int64_t>(t, V);        // vis
+  Scratch::bytes<int64_t>(t, V);        // view of each visual token
+  Scratch::bytes<float>(t, V);          // s
+  Scratch::bytes<float>(t, V);          // d
+  Scratch::bytes<int64_t>(t, V);        // work
+  Scratch::bytes<int64_t>(t, V);        // members
+  Scratch::bytes<int64_t>(t, V);        // chosen
   Scratch::bytes<unsigned char>(t, V);  // taken
-  Scratch::bytes<float>(t, D);        // one normalised row
+  Scratch::bytes<float>(t, D);          // one normalised row
   Scratch::bytes<float>(t, views * D);  // per-view sums of normalised rows
-  Scratch::bytes<int64_t>(t, views);  // tokens per view
-  Scratch::bytes<int64_t>(t, views);  // budget per view
-  Scratch::bytes<int64_t>(t, views);  // views by remainder
-  Scratch::bytes<float>(t, V);        // norms
+  Scratch::bytes<int64_t>(t, views);    // tokens per view
+  Scratch::bytes<int64_t>(t, views);    // budget per view
+  Scratch::bytes<int64_t>(t, views);    // views by remainder
+  Scratch::bytes<float>(t, V);          // norms
   (void)L;
   return t;
 }
@@ -289,7 +298,8 @@ bool ilsaSelect(const float *score, const float *h, const int64_t *positions, in
   int64_t *work = mem.take<int64_t>(V), *members = mem.take<int64_t>(V), *chosen = mem.take<int64_t>(V);
   unsigned char *taken = mem.take<unsigned char>(V);
   float *hn = mem.take<float>(D), *sums = mem.take<float>(views * D);
-  int64_t *perView = mem.take<int64_t>(views), *viewBudget = mem.take<int64_t>(views), *byRem = mem.take<int64_t>(views);
+  int64_t *perView = mem.take<int64_t>(views), *viewBudget = mem.take<int64_t>(views),
+          *byRem = mem.take<int64_t>(views);
   float *norm = mem.take<float>(V);
 
   int64_t n = 0, out = 0;
@@ -338,7 +348,8 @@ bool ilsaSelect(const float *score, const float *h, const int64_t *positions, in
       for (int64_t c = 0; c < D; ++c) hn[c] = x[c] / norm[i];
       int64_t count = perView[visView[i]];
       d[i] = count == 1 ? 1.0f
-                        : 1.0f - (dot(hn, sums + visView[i] * D, D) - dot(hn, hn, D)) / static_cast<float>(count - 1);
+                        : 1.0f - (dot(hn, sums + visView[i] * D, D) - dot(hn, hn, D)) /
+                                     static_cast<float>(count - 1);
     }
     if (p.strategy == IlsaStrategy::PerView) {
       // Largest-remainder split of `kept` over the views present, then per view.
@@ -371,8 +382,10 @@ bool ilsaSelect(const float *score, const float *h, const int64_t *positions, in
   for (int64_t i = 0; i < nChosen; ++i) taken[chosen[i]] = 1;
   for (int64_t i = 0, j = 0; i < L; ++i) {
     bool visual = j < V && vis[j] == i;
-    if (!visual) kept[out++] = i;
-    else if (taken[j++]) kept[out++] = i;
+    if (!visual)
+      kept[out++] = i;
+    else if (taken[j++])
+      kept[out++] = i;
   }
   return true;
 }

@@ -17,8 +17,8 @@ struct DescrInfo {
   size_t size;
 };
 constexpr DescrInfo kDescrs[] = {
-    {"<f4", 4}, {"<f8", 8}, {"<f2", 2}, {"|i1", 1}, {"<i2", 2}, {"<i4", 4}, {"<i8", 8},
-    {"|u1", 1}, {"<u2", 2}, {"<u4", 4}, {"<u8", 8}, {"|b1", 1},
+    {"<f4", 4}, {"<f8", 8}, {"<f2", 2}, {"|i1", 1}, {"<i2", 2}, {"<i4", 4},
+    {"<i8", 8}, {"|u1", 1}, {"<u2", 2}, {"<u4", 4}, {"<u8", 8}, {"|b1", 1},
 };
 
 // Value of `key` in the header dict: the text after "'key':" up to the end
@@ -31,8 +31,10 @@ bool findValue(const std::string &h, const std::string &key, std::string &val) {
   size_t s = h.find_first_not_of(' ', c + 1);
   if (s == std::string::npos) return false;
   size_t e;
-  if (h[s] == '\'') e = h.find('\'', s + 1);
-  else if (h[s] == '(') e = h.find(')', s);
+  if (h[s] == '\'')
+    e = h.find('\'', s + 1);
+  else if (h[s] == '(')
+    e = h.find(')', s);
   else {
     // A word (True, False) ends at ',' or '}'; spaces before those are not part of it.
     e = h.find_first_of(",}", s);
@@ -76,11 +78,11 @@ std::string parseNpy(const unsigned char *bytes, size_t size, NpyArray &out) {
   std::string h(reinterpret_cast<const char *>(bytes + hstart), hlen);
 
   std::string descr, order, shape;
-  if (!findValue(h, "descr", descr) || !findValue(h, "fortran_order", order) ||
-      !findValue(h, "shape", shape))
+  if (!findValue(h, "descr", descr) || !findValue(h, "fortran_order", order) || !findValue(h, "shape", shape))
     return "malformed .npy header";
   out.descr = descr.size() >= 2 ? descr.substr(1, descr.size() - 2) : "";
-  if (out.descr.size() == 3 && out.descr[0] == '<' && (out.descr[1] == 'i' || out.descr[1] == 'u' || out.descr[1] == 'b') && out.descr[2] == '1')
+  if (out.descr.size() == 3 && out.descr[0] == '<' &&
+      (out.descr[1] == 'i' || out.descr[1] == 'u' || out.descr[1] == 'b') && out.descr[2] == '1')
     out.descr[0] = '|';
   size_t esize = npyElementSize(out.descr);
   if (!esize) return "unsupported .npy dtype '" + out.descr + "'";
@@ -127,7 +129,8 @@ std::string readNpy(const std::string &path, NpyArray &out) {
 
 std::string writeNpy(const std::string &path, const NpyArray &a) {
   std::string shape = "(";
-  for (size_t i = 0; i < a.shape.size(); ++i) shape += std::to_string(a.shape[i]) + (a.shape.size() == 1 || i + 1 < a.shape.size() ? "," : "");
+  for (size_t i = 0; i < a.shape.size(); ++i)
+    shape += std::to_string(a.shape[i]) + (a.shape.size() == 1 || i + 1 < a.shape.size() ? "," : "");
   shape += ")";
   std::string h = "{'descr': '" + a.descr + "', 'fortran_order': False, 'shape': " + shape + ", }";
   // Pad so that the data starts at a multiple of 64 bytes; header ends in '\n'.

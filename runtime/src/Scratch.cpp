@@ -16,10 +16,10 @@ constexpr size_t kNone = SIZE_MAX;
 
 // In front of every block, slab or heap; kAlign bytes so the data stays aligned.
 struct alignas(kAlign) Header {
-  size_t prev;    // slab offset of the block below this one, kNone if none
-  size_t bytes;   // of the block, header included
-  bool heap;      // served by the heap (did not fit)
-  bool freed;     // freed, but a block above it is still live
+  size_t prev;   // slab offset of the block below this one, kNone if none
+  size_t bytes;  // of the block, header included
+  bool heap;     // served by the heap (did not fit)
+  bool freed;    // freed, but a block above it is still live
 };
 static_assert(sizeof(Header) == kAlign);
 
@@ -83,12 +83,16 @@ thread_local Slab t_slab;
 
 }  // namespace
 
-void *scratchAlloc(void *, size_t bytes) { return t_slab.alloc(bytes); }
+void *scratchAlloc(void *, size_t bytes) {
+  return t_slab.alloc(bytes);
+}
 
 void scratchFree(void *, void *ptr) {
   if (ptr) t_slab.free(ptr);
 }
 
-ScratchStats scratchStats() { return {t_slab.capacity, t_slab.fallbacks}; }
+ScratchStats scratchStats() {
+  return {t_slab.capacity, t_slab.fallbacks};
+}
 
 }  // namespace etac::rt

@@ -48,7 +48,8 @@ bool hasUnknownDims(const Graph &g) {
   bool unknown = false;
   for (const auto &op : g.ops())
     for (const Value *v : op->outputs)
-      if (!v->type.ranked) unknown = true;
+      if (!v->type.ranked)
+        unknown = true;
       else
         for (const Dim &d : v->type.dims) unknown = unknown || !d.isConstant();
   return unknown;
@@ -59,13 +60,31 @@ bool hasUnknownDims(const Graph &g) {
 // export these are constants. `all`: every integer input (those that reach
 // a shape through arithmetic, as a window op's size does).
 std::set<const Value *> shapeLikeInputs(const Graph &g, bool all) {
-  static const std::map<std::string, std::set<size_t>> slots = {
-      {"Reshape", {1}}, {"Expand", {1}}, {"Tile", {1}}, {"Pad", {1, 3}}, {"Slice", {1, 2, 3, 4}},
-      {"Squeeze", {1}}, {"Unsqueeze", {1}}, {"TopK", {1}}, {"OneHot", {1}}, {"Split", {1}},
-      {"CumSum", {1}}, {"Range", {0, 1, 2}}, {"ConstantOfShape", {0}}, {"ReduceSum", {1}},
-      {"ReduceMean", {1}}, {"ReduceMax", {1}}, {"ReduceMin", {1}}, {"ReduceProd", {1}}, {"ReduceL1", {1}},
-      {"ReduceL2", {1}}, {"ReduceSumSquare", {1}}, {"ReduceLogSum", {1}}, {"ReduceLogSumExp", {1}},
-      {"Resize", {1, 2, 3}}, {"Trilu", {1}}};
+  static const std::map<std::string, std::set<size_t>> slots = {{"Reshape", {1}},
+                                                                {"Expand", {1}},
+                                                                {"Tile", {1}},
+                                                                {"Pad", {1, 3}},
+                                                                {"Slice", {1, 2, 3, 4}},
+                                                                {"Squeeze", {1}},
+                                                                {"Unsqueeze", {1}},
+                                                                {"TopK", {1}},
+                                                                {"OneHot", {1}},
+                                                                {"Split", {1}},
+                                                                {"CumSum", {1}},
+                                                                {"Range", {0, 1, 2}},
+                                                                {"ConstantOfShape", {0}},
+                                                                {"ReduceSum", {1}},
+                                                                {"ReduceMean", {1}},
+                                                                {"ReduceMax", {1}},
+                                                                {"ReduceMin", {1}},
+                                                                {"ReduceProd", {1}},
+                                                                {"ReduceL1", {1}},
+                                                                {"ReduceL2", {1}},
+                                                                {"ReduceSumSquare", {1}},
+                                                                {"ReduceLogSum", {1}},
+                                                                {"ReduceLogSumExp", {1}},
+                                                                {"Resize", {1, 2, 3}},
+                                                                {"Trilu", {1}}};
   std::set<const Value *> r;
   for (const Value *v : g.inputs)
     if (all && !isFloat(v->type.dtype) && v->type.dtype != DType::Bool) r.insert(v);
@@ -78,7 +97,9 @@ std::set<const Value *> shapeLikeInputs(const Graph &g, bool all) {
   return r;
 }
 
-const Op *firstOp(const Graph &g) { return g.ops().empty() ? nullptr : g.ops().front().get(); }
+const Op *firstOp(const Graph &g) {
+  return g.ops().empty() ? nullptr : g.ops().front().get();
+}
 
 // Lowers a copy of the case's graph without compiling anything: the reason
 // it cannot compile, or "".
@@ -153,19 +174,32 @@ namespace {
 
 const char *npyDescr(DType t) {
   switch (t) {
-    case DType::F32: return "<f4";
-    case DType::F64: return "<f8";
-    case DType::F16: return "<f2";
-    case DType::I8: return "|i1";
-    case DType::I16: return "<i2";
-    case DType::I32: return "<i4";
-    case DType::I64: return "<i8";
-    case DType::U8: return "|u1";
-    case DType::U16: return "<u2";
-    case DType::U32: return "<u4";
-    case DType::U64: return "<u8";
-    case DType::Bool: return "|b1";
-    default: return nullptr;
+    case DType::F32:
+      return "<f4";
+    case DType::F64:
+      return "<f8";
+    case DType::F16:
+      return "<f2";
+    case DType::I8:
+      return "|i1";
+    case DType::I16:
+      return "<i2";
+    case DType::I32:
+      return "<i4";
+    case DType::I64:
+      return "<i8";
+    case DType::U8:
+      return "|u1";
+    case DType::U16:
+      return "<u2";
+    case DType::U32:
+      return "<u4";
+    case DType::U64:
+      return "<u8";
+    case DType::Bool:
+      return "|b1";
+    default:
+      return nullptr;
   }
 }
 
@@ -200,12 +234,15 @@ std::string runLogged(const std::string &cmd, const std::string &log) {
   std::vector<std::string> lines;
   for (std::string l; std::getline(f, l);) lines.push_back(l);
   std::string tail;
-  for (size_t i = lines.size() > 3 ? lines.size() - 3 : 0; i < lines.size(); ++i) tail += (tail.empty() ? "" : " | ") + lines[i];
+  for (size_t i = lines.size() > 3 ? lines.size() - 3 : 0; i < lines.size(); ++i)
+    tail += (tail.empty() ? "" : " | ") + lines[i];
   return "exit " + std::to_string(WIFEXITED(rc) ? WEXITSTATUS(rc) : rc) + ": " + tail;
 }
 
 // The prefix of case i's values in the merged graph.
-std::string prefix(size_t i) { return "c" + std::to_string(i) + "_"; }
+std::string prefix(size_t i) {
+  return "c" + std::to_string(i) + "_";
+}
 
 // One library for all of `cases`: "" if it was compiled, built and run (the
 // cases' outputs are then compared one by one), else what failed.
@@ -233,9 +270,12 @@ std::string runBatch(const std::vector<CompileCase *> &cases, const fs::path &di
     for (size_t j = 0; j < g.outputs.size(); ++j) {
       Value *v = map.at(g.outputs[j]);
       std::string name = prefix(i) + "out" + std::to_string(j);
-      bool taken = merged.isGraphInput(v) || merged.isGraphOutput(v) || (v->producer && v->producer->kind == "Constant");
-      if (taken) v = merged.addOp("Identity", {v}, {}, {{name, v->type}})->output();
-      else check(merged.rename(v, name), "internal: name ", name, " taken");
+      bool taken = merged.isGraphInput(v) || merged.isGraphOutput(v) ||
+                   (v->producer && v->producer->kind == "Constant");
+      if (taken)
+        v = merged.addOp("Identity", {v}, {}, {{name, v->type}})->output();
+      else
+        check(merged.rename(v, name), "internal: name ", name, " taken");
       merged.outputs.push_back(v);
       outs[i].push_back(v);
     }
@@ -265,13 +305,14 @@ std::string runBatch(const std::vector<CompileCase *> &cases, const fs::path &di
       !e.empty())
     return "cmake configure: " + e;
   timing += ", configure " + lap();
-  if (std::string e = runLogged("cmake --build " + build.string() + " -j 2", (dir / "build.log").string()); !e.empty())
+  if (std::string e = runLogged("cmake --build " + build.string() + " -j 2", (dir / "build.log").string());
+      !e.empty())
     return "build: " + e;
   timing += ", build " + lap();
   fs::path outDir = dir / "out";
-  if (std::string e = runLogged((build / "conformance_run").string() + runArgs + " --threads 1 --output-dir " +
-                                    outDir.string(),
-                                (dir / "run.log").string());
+  if (std::string e = runLogged(
+          (build / "conformance_run").string() + runArgs + " --threads 1 --output-dir " + outDir.string(),
+          (dir / "run.log").string());
       !e.empty())
     return "run: " + e;
   timing += ", run " + lap();
@@ -305,16 +346,17 @@ int namedCase(const std::string &msg, size_t n) {
 
 // Runs the batch; a failure that names its case fails that case alone and
 // the rest runs again; any other failure splits the batch in halves.
-void runSplitting(std::vector<CompileCase *> cases, const fs::path &dir, double rtol, double atol, bool progress,
-                  int depth) {
+void runSplitting(std::vector<CompileCase *> cases, const fs::path &dir, double rtol, double atol,
+                  bool progress, int depth) {
   while (!cases.empty()) {
     auto t0 = std::chrono::steady_clock::now();
     std::string timing;
     std::string e = runBatch(cases, dir, rtol, atol, timing);
     double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (progress)
-      std::cerr << "conformance: " << std::string(2 * depth, ' ') << "batch of " << cases.size() << " cases: "
-                << (e.empty() ? "ran" : "failed (" + e.substr(0, 300) + ")") << " in " << int(secs) << " s (" << timing << ")\n";
+      std::cerr << "conformance: " << std::string(2 * depth, ' ') << "batch of " << cases.size()
+                << " cases: " << (e.empty() ? "ran" : "failed (" + e.substr(0, 300) + ")") << " in "
+                << int(secs) << " s (" << timing << ")\n";
     if (e.empty()) return;
     if (cases.size() == 1) {
       cases[0]->error = e;
@@ -334,8 +376,8 @@ void runSplitting(std::vector<CompileCase *> cases, const fs::path &dir, double 
 
 }  // namespace
 
-void runCompiledCases(std::vector<CompileCase *> &cases, const std::string &workDir, size_t batch, double rtol,
-                      double atol, bool progress) {
+void runCompiledCases(std::vector<CompileCase *> &cases, const std::string &workDir, size_t batch,
+                      double rtol, double atol, bool progress) {
   std::vector<CompileCase *> ready;
   for (CompileCase *c : cases)
     if (c->error.empty()) ready.push_back(c);

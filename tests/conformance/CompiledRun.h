@@ -24,12 +24,12 @@ namespace etac::conformance {
 // data's static shapes, and integer inputs that decide shapes (Expand's
 // shape, Range's limit, ...) were made constants, as in a real export.
 struct CompileCase {
-  std::string test;                    // node test name
+  std::string test;  // node test name
   std::unique_ptr<Graph> graph;
-  std::vector<Tensor> feeds;           // one per graph input, in order
+  std::vector<Tensor> feeds;                    // one per graph input, in order
   std::vector<std::optional<Tensor>> expected;  // one per graph output (nullopt: no stored output)
-  bool specialized = false;            // some inputs became constants
-  std::string error;                   // set when the case fails (precheck, build, run or compare)
+  bool specialized = false;                     // some inputs became constants
+  std::string error;                            // set when the case fails (precheck, build, run or compare)
 };
 
 // Prepares the case from an imported graph and its data set: static input
@@ -40,8 +40,8 @@ void prepareCase(CompileCase &c, const Graph &imported, const std::vector<const 
 // Compiles, builds and runs the cases in batches of at most `batch` under
 // `workDir`, comparing every output (rtol, atol); sets `error` on the cases
 // that fail. `progress` prints one line per batch.
-void runCompiledCases(std::vector<CompileCase *> &cases, const std::string &workDir, size_t batch, double rtol,
-                      double atol, bool progress);
+void runCompiledCases(std::vector<CompileCase *> &cases, const std::string &workDir, size_t batch,
+                      double rtol, double atol, bool progress);
 
 // The output comparison shared with interpret mode: "" if equal within tolerance.
 std::string compareTensors(const Tensor &got, const Tensor &want, double rtol, double atol);

@@ -47,7 +47,8 @@ Tensor asBf16(const Tensor &bits) {
 
 // Runs one test directory; `why` says what failed or why it was skipped.
 // With `cases`, also prepares one compile-mode case per data set.
-Outcome runTest(const fs::path &dir, std::string &why, std::vector<conformance::CompileCase> *cases = nullptr) {
+Outcome runTest(const fs::path &dir, std::string &why,
+                std::vector<conformance::CompileCase> *cases = nullptr) {
   std::unique_ptr<Graph> g;
   try {
     g = importOnnx((dir / "model.onnx").string());
@@ -57,7 +58,8 @@ Outcome runTest(const fs::path &dir, std::string &why, std::vector<conformance::
   }
   std::vector<fs::path> sets;
   for (const auto &e : fs::directory_iterator(dir))
-    if (e.is_directory() && e.path().filename().string().rfind("test_data_set_", 0) == 0) sets.push_back(e.path());
+    if (e.is_directory() && e.path().filename().string().rfind("test_data_set_", 0) == 0)
+      sets.push_back(e.path());
   std::sort(sets.begin(), sets.end());
   if (sets.empty()) {
     why = "no test_data_set_*";
@@ -122,7 +124,8 @@ std::set<std::string> readList(const std::string &path) {
 
 void usage() {
   std::cerr << "usage: onnx_conformance [--data DIR] [--expected-failures FILE] [--filter REGEX] [-v]\n"
-               "                        [--min-in-scope N] [--compile --work DIR [--compile-expected-failures FILE]\n"
+               "                        [--min-in-scope N] [--compile --work DIR "
+               "[--compile-expected-failures FILE]\n"
                "                         [--batch N] [--min-percent P]]\n"
                "  --data DIR               node test folder (default /usr/share/libonnx-testdata/data/node)\n"
                "  --expected-failures FILE known failures; others fail the run\n"
@@ -133,7 +136,8 @@ void usage() {
                "  --work DIR               where compile mode builds its libraries\n"
                "  --compile-expected-failures FILE  known compile-mode failures\n"
                "  --batch N                node test data sets per library (default 400)\n"
-               "  --min-percent P          compile mode: fail below P % of the in-scope tests passing (default 95)\n";
+               "  --min-percent P          compile mode: fail below P % of the in-scope tests passing "
+               "(default 95)\n";
 }
 
 }  // namespace
@@ -153,16 +157,26 @@ int main(int argc, char **argv) {
       }
       return argv[++i];
     };
-    if (a == "--data") data = next();
-    else if (a == "--expected-failures") xfailPath = next();
-    else if (a == "--filter") filter = next();
-    else if (a == "-v") verbose = true;
-    else if (a == "--compile") compile = true;
-    else if (a == "--work") workDir = next();
-    else if (a == "--compile-expected-failures") compileXfailPath = next();
-    else if (a == "--batch") batch = std::max<size_t>(1, std::stoul(next()));
-    else if (a == "--min-in-scope") minInScope = std::stoul(next());
-    else if (a == "--min-percent") minPercent = std::stod(next());
+    if (a == "--data")
+      data = next();
+    else if (a == "--expected-failures")
+      xfailPath = next();
+    else if (a == "--filter")
+      filter = next();
+    else if (a == "-v")
+      verbose = true;
+    else if (a == "--compile")
+      compile = true;
+    else if (a == "--work")
+      workDir = next();
+    else if (a == "--compile-expected-failures")
+      compileXfailPath = next();
+    else if (a == "--batch")
+      batch = std::max<size_t>(1, std::stoul(next()));
+    else if (a == "--min-in-scope")
+      minInScope = std::stoul(next());
+    else if (a == "--min-percent")
+      minPercent = std::stod(next());
     else {
       usage();
       return a == "--help" || a == "-h" ? 0 : 2;
@@ -208,9 +222,12 @@ int main(int argc, char **argv) {
         }
       } else {
         ++failCount;
-        if (expected) ++xfailed;
-        else ++regressions;
-        if (verbose || !expected) std::cout << (expected ? "XFAIL " : "FAIL  ") << name << ": " << why << "\n";
+        if (expected)
+          ++xfailed;
+        else
+          ++regressions;
+        if (verbose || !expected)
+          std::cout << (expected ? "XFAIL " : "FAIL  ") << name << ": " << why << "\n";
       }
     }
     int inScope = pass + failCount;
@@ -220,7 +237,8 @@ int main(int argc, char **argv) {
     std::cout << "conformance: " << pass << " passed, " << regressions + xpassed << " failed\n";
     bool ok = regressions + xpassed == 0;
     if (size_t(inScope) < minInScope) {
-      std::cout << "conformance: FAIL: only " << inScope << " tests in scope, expected at least " << minInScope << "\n";
+      std::cout << "conformance: FAIL: only " << inScope << " tests in scope, expected at least "
+                << minInScope << "\n";
       ok = false;
     }
     if (!compile) return ok ? 0 : 1;
@@ -251,12 +269,13 @@ int main(int argc, char **argv) {
       } else {
         ++cfail;
         expected ? ++cxfail : ++cregress;
-        if (verbose || !expected) std::cout << (expected ? "XFAIL " : "FAIL  ") << name << " (compile mode): " << why << "\n";
+        if (verbose || !expected)
+          std::cout << (expected ? "XFAIL " : "FAIL  ") << name << " (compile mode): " << why << "\n";
       }
     }
     double pct = inScope ? 100.0 * cpass / inScope : 0.0;
-    std::cout << "conformance (compile mode): " << cpass << " of " << inScope << " in-scope node tests pass (" << pct
-              << "%), " << cfail << " fail (" << cxfail << " expected); " << specialized
+    std::cout << "conformance (compile mode): " << cpass << " of " << inScope << " in-scope node tests pass ("
+              << pct << "%), " << cfail << " fail (" << cxfail << " expected); " << specialized
               << " data sets had shape-deciding inputs made constants\n";
     if (cregress + cxpass) ok = false;
     if (pct < minPercent) {

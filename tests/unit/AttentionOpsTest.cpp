@@ -32,7 +32,8 @@ struct AttnCase {
 
 // softmax(scale q k^T + mask) v per batch and head, from the definition.
 std::vector<double> naiveAttention(const AttnCase &c, const Tensor &q, const Tensor &k, const Tensor &v,
-                                   const Tensor *mask, const Tensor *pos, const Tensor *invFreq, double scale) {
+                                   const Tensor *mask, const Tensor *pos, const Tensor *invFreq,
+                                   double scale) {
   std::vector<double> out(c.b * c.lq * c.h * c.dv);
   const float *Q = q.data<float>(), *K = k.data<float>(), *V = v.data<float>();
   for (int64_t b = 0; b < c.b; ++b)
@@ -58,7 +59,8 @@ std::vector<double> naiveAttention(const AttnCase &c, const Tensor &q, const Ten
         for (double &x : s) sum += x = std::exp(x - max);
         for (int64_t e = 0; e < c.dv; ++e) {
           double acc = 0;
-          for (int64_t j = 0; j < c.lk; ++j) acc += s[j] / sum * V[(b * c.lk + j) * c.h * c.dv + h * c.dv + e];
+          for (int64_t j = 0; j < c.lk; ++j)
+            acc += s[j] / sum * V[(b * c.lk + j) * c.h * c.dv + h * c.dv + e];
           out[(b * c.lq + i) * c.h * c.dv + h * c.dv + e] = acc;
         }
       }
@@ -90,8 +92,8 @@ TEST(AttentionOps, TypeFunctions) {
   EXPECT_EQ(infer("Attention", {f32({2, 8, 64}), f32({2, L, 64}), f32({2, L, 64}), f32({1, 4, 8, L})}, a),
             "f32[2,8,64]");
   Attrs causal = {{"heads", int64_t{4}}, {"scale", 0.25}, {"causal", int64_t{1}}};
-  EXPECT_EQ(infer("Attention", {f32({1, L, 128}), f32({1, L, 128}), f32({1, L, 128}), std::nullopt, i64({L}),
-                                f32({16})},
+  EXPECT_EQ(infer("Attention",
+                  {f32({1, L, 128}), f32({1, L, 128}), f32({1, L, 128}), std::nullopt, i64({L}), f32({16})},
                   causal),
             "f32[1,n+96,128]");
   EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 60}), f32({1, 8, 60}), f32({1, 8, 60})},
@@ -101,16 +103,15 @@ TEST(AttentionOps, TypeFunctions) {
                        "query and key lengths"));
   EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 32}), f32({1, 8, 64})}, a),
                        "feature size"));
-  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64}), f32({3, 8, 8})},
-                                 a),
-                       "mask"));
-  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64}), std::nullopt,
-                                               i64({8})},
-                                 a),
-                       "go together"));
-  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64})},
-                                 {{"heads", int64_t{4}}}),
-                       "scale"));
+  EXPECT_TRUE(
+      mentions(rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64}), f32({3, 8, 8})}, a),
+               "mask"));
+  EXPECT_TRUE(mentions(
+      rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64}), std::nullopt, i64({8})}, a),
+      "go together"));
+  EXPECT_TRUE(mentions(
+      rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64})}, {{"heads", int64_t{4}}}),
+      "scale"));
 
   EXPECT_EQ(infer("Positions", {f32({1, L, 8})}, {{"axis", int64_t{1}}}), "i64[n+96]");
   EXPECT_EQ(infer("Positions", {f32({3, 5})}, {{"axis", int64_t{-1}}}), "i64[5]");
@@ -124,7 +125,8 @@ TEST(AttentionOps, RotaryEmbeddingMatchesNaive) {
     Tensor y = runOne("RotaryEmbedding", {&x, &pos, &inv});
     std::vector<double> ref;
     for (int64_t r = 0; r < rows * len; ++r) {
-      std::vector<double> row = ropeRow(x.data<float>() + r * d, d, pos.data<int64_t>()[r % len], inv.data<float>());
+      std::vector<double> row =
+          ropeRow(x.data<float>() + r * d, d, pos.data<int64_t>()[r % len], inv.data<float>());
       ref.insert(ref.end(), row.begin(), row.end());
     }
     expectMatches(y, ref);
@@ -141,8 +143,8 @@ TEST(AttentionOps, AttentionMatchesNaive) {
   };
   uint64_t seed = 100;
   for (const AttnCase &c : cases) {
-    SCOPED_TRACE(testing::Message() << "b" << c.b << " lq" << c.lq << " lk" << c.lk << " h" << c.h << " causal"
-                                    << c.causal << " rope" << c.rope << " mask" << c.mask);
+    SCOPED_TRACE(testing::Message() << "b" << c.b << " lq" << c.lq << " lk" << c.lk << " h" << c.h
+                                    << " causal" << c.causal << " rope" << c.rope << " mask" << c.mask);
     Tensor q = randn({c.b, c.lq, c.h * c.dk}, ++seed), k = randn({c.b, c.lk, c.h * c.dk}, ++seed),
            v = randn({c.b, c.lk, c.h * c.dv}, ++seed), mask = randn({c.lq, c.lk}, ++seed);
     Tensor pos = i64s(std::vector<int64_t>(c.lq)), inv = invFreqOf(c.dk);
@@ -170,8 +172,10 @@ TEST(AttentionOps, CausalMatchesMinusInfMask) {
 
 TEST(AttentionOps, Positions) {
   Tensor x = randn({2, 3, 5}, 1);
-  EXPECT_EQ(values<int64_t>(runOne("Positions", {&x}, {{"axis", int64_t{2}}})), (std::vector<int64_t>{0, 1, 2, 3, 4}));
-  EXPECT_EQ(values<int64_t>(runOne("Positions", {&x}, {{"axis", int64_t{-2}}})), (std::vector<int64_t>{0, 1, 2}));
+  EXPECT_EQ(values<int64_t>(runOne("Positions", {&x}, {{"axis", int64_t{2}}})),
+            (std::vector<int64_t>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(values<int64_t>(runOne("Positions", {&x}, {{"axis", int64_t{-2}}})),
+            (std::vector<int64_t>{0, 1, 2}));
 }
 
 }  // namespace
@@ -186,7 +190,8 @@ Tensor repeatKv(const Tensor &k, int64_t kvHeads, int64_t group) {
   for (int64_t i = 0; i < b * l; ++i)
     for (int64_t h = 0; h < kvHeads * group; ++h)
       for (int64_t e = 0; e < d; ++e)
-        r.data<float>()[(i * kvHeads * group + h) * d + e] = k.data<float>()[(i * kvHeads + h / group) * d + e];
+        r.data<float>()[(i * kvHeads * group + h) * d + e] =
+            k.data<float>()[(i * kvHeads + h / group) * d + e];
   return r;
 }
 
@@ -212,9 +217,11 @@ TEST(AttentionOps, GroupedQueryTypes) {
   EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 32}), f32({1, 8, 16}), f32({1, 8, 16})},
                                  {{"heads", int64_t{4}}, {"scale", 0.5}, {"kv_heads", int64_t{3}}}),
                        "kv_heads"));
-  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 32}), f32({1, 8, 8}), f32({1, 8, 16})}, a), "head size"));
-  EXPECT_TRUE(mentions(rejection("RotaryEmbedding", {f32({5, 8}), i64({5}), f32({4})}, {{"interleaved", int64_t{2}}}),
-                       "interleaved"));
+  EXPECT_TRUE(
+      mentions(rejection("Attention", {f32({1, 8, 32}), f32({1, 8, 8}), f32({1, 8, 16})}, a), "head size"));
+  EXPECT_TRUE(
+      mentions(rejection("RotaryEmbedding", {f32({5, 8}), i64({5}), f32({4})}, {{"interleaved", int64_t{2}}}),
+               "interleaved"));
 }
 
 TEST(AttentionOps, GroupedQueryIsRepeatedKv) {
@@ -244,7 +251,8 @@ TEST(AttentionOps, InterleavedRopeMatchesGptJ) {
   Tensor y = runOne("RotaryEmbedding", {&x, &pos, &inv}, {{"interleaved", int64_t{1}}});
   std::vector<double> ref;
   for (int64_t r = 0; r < rows * len; ++r) {
-    std::vector<double> row = interleavedRow(x.data<float>() + r * d, d, pos.data<int64_t>()[r % len], inv.data<float>());
+    std::vector<double> row =
+        interleavedRow(x.data<float>() + r * d, d, pos.data<int64_t>()[r % len], inv.data<float>());
     ref.insert(ref.end(), row.begin(), row.end());
   }
   expectMatches(y, ref);
@@ -256,8 +264,8 @@ TEST(AttentionOps, InterleavedRopeMatchesGptJ) {
     Tensor out(DType::F32, {1, len, h * d});
     for (int64_t i = 0; i < len; ++i)
       for (int64_t j = 0; j < h; ++j) {
-        std::vector<double> row = interleavedRow(heads.data<float>() + (i * h + j) * d, d, pos.data<int64_t>()[i],
-                                                 inv.data<float>());
+        std::vector<double> row = interleavedRow(heads.data<float>() + (i * h + j) * d, d,
+                                                 pos.data<int64_t>()[i], inv.data<float>());
         for (int64_t e = 0; e < d; ++e) out.data<float>()[(i * h + j) * d + e] = static_cast<float>(row[e]);
       }
     return out;
@@ -265,8 +273,8 @@ TEST(AttentionOps, InterleavedRopeMatchesGptJ) {
   Tensor qr = rotated(q), kr = rotated(k);
   Attrs a = {{"heads", h}, {"scale", 0.3}, {"causal", int64_t{1}}, {"interleaved", int64_t{1}}};
   Attrs plain = {{"heads", h}, {"scale", 0.3}, {"causal", int64_t{1}}};
-  expectClose(runOne("Attention", {&q, &k, &v, nullptr, &pos, &inv}, a), runOne("Attention", {&qr, &kr, &v}, plain),
-              1e-5);
+  expectClose(runOne("Attention", {&q, &k, &v, nullptr, &pos, &inv}, a),
+              runOne("Attention", {&qr, &kr, &v}, plain), 1e-5);
 }
 
 TEST(AttentionOps, IlsaScoreGroupedQuery) {

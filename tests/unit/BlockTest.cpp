@@ -104,8 +104,9 @@ TEST(Outline, ResultsReadOutsideAndGraphOutputs) {
   auto g = parseGraph(kLayer);
   auto before = run(*g);
   // %a is read by %d inside and, once %d stays outside, outside too.
-  Op *b = outlineBlock(*g, {const_cast<Op *>(opNamed(*g, "a")), const_cast<Op *>(opNamed(*g, "b")),
-                            const_cast<Op *>(opNamed(*g, "c"))},
+  Op *b = outlineBlock(*g,
+                       {const_cast<Op *>(opNamed(*g, "a")), const_cast<Op *>(opNamed(*g, "b")),
+                        const_cast<Op *>(opNamed(*g, "c"))},
                        "x.part", 0);
   verifyOrThrow(*g);
   ASSERT_EQ(b->outputs.size(), 2u);  // a (read by d), c (read by d)
@@ -113,8 +114,8 @@ TEST(Outline, ResultsReadOutsideAndGraphOutputs) {
   EXPECT_EQ(b->outputs[1]->name, "c");
   expectSameOutputs(before, run(*g));
   // A block whose result is a graph output directly: %e and %f.
-  Op *tail = outlineBlock(*g, {const_cast<Op *>(opNamed(*g, "e")), const_cast<Op *>(opNamed(*g, "f"))},
-                          "x.tail", 1);
+  Op *tail =
+      outlineBlock(*g, {const_cast<Op *>(opNamed(*g, "e")), const_cast<Op *>(opNamed(*g, "f"))}, "x.tail", 1);
   verifyOrThrow(*g);
   EXPECT_EQ(g->outputs[0], tail->outputs.back());
   EXPECT_EQ(g->outputs[0]->name, "f");
@@ -203,8 +204,9 @@ TEST(Block, VerifierChecksTheBody) {
   EXPECT_NE(problems().find("not defined before its use"), std::string::npos) << problems();
   b->inputs.back() = g->inputs[1];
   body.inputs[1]->type = TensorType(DType::F32, {Dim(1), Dim::symbol("text_len"), Dim(5)});
-  EXPECT_NE(problems().find("operand 1 has type f32[1,text_len,4] but body input %pos has type f32[1,text_len,5]"),
-            std::string::npos)
+  EXPECT_NE(
+      problems().find("operand 1 has type f32[1,text_len,4] but body input %pos has type f32[1,text_len,5]"),
+      std::string::npos)
       << problems();
 }
 
@@ -214,7 +216,8 @@ TEST(Block, PrintingElidesConstantsInBodies) {
   PrintOptions opts;
   opts.elideTensorsAbove = 2;
   std::string text = printGraph(*g, opts);
-  EXPECT_NE(text.find("    %w = Constant() {value = dense<f32[4]: ...>} : f32[4]"), std::string::npos) << text;
+  EXPECT_NE(text.find("    %w = Constant() {value = dense<f32[4]: ...>} : f32[4]"), std::string::npos)
+      << text;
   EXPECT_NE(text.find("  %d = Block(%x, %pos) {block = \"llm.layer\", index = 3} : f32[1,text_len,4] {\n"
                       "    inputs(%x: f32[1,text_len,4], %pos: f32[1,text_len,4])\n"),
             std::string::npos)

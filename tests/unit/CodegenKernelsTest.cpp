@@ -3,13 +3,12 @@
 // random inputs and compares with evaluateOp (max|diff| / max|ref| <= 1e-5);
 // one configuration per op is also cross-compiled for AVX-512 and ARM64.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <climits>
 #include <cstdio>
 #include <filesystem>
 #include <random>
-
-#include <unistd.h>
 
 #include "OpTestUtil.h"
 #include "etac/codegen/Kernel.h"
@@ -28,12 +27,22 @@ struct In {
   bool constant = false;
   bool absent = false;
 };
-In input(Tensor t) { return {t.type(), t}; }
-In input(TensorType type, Tensor t) { return {std::move(type), std::move(t)}; }
-In constant(Tensor t) { return {t.type(), t, true}; }
-In absent() { return {TensorType::unranked(DType::F32), Tensor(), false, true}; }
+In input(Tensor t) {
+  return {t.type(), t};
+}
+In input(TensorType type, Tensor t) {
+  return {std::move(type), std::move(t)};
+}
+In constant(Tensor t) {
+  return {t.type(), t, true};
+}
+In absent() {
+  return {TensorType::unranked(DType::F32), Tensor(), false, true};
+}
 
-Tensor ints(Ints shape, const Ints &v) { return tensor<int64_t>(DType::I64, std::move(shape), v); }
+Tensor ints(Ints shape, const Ints &v) {
+  return tensor<int64_t>(DType::I64, std::move(shape), v);
+}
 
 // A Halide view of a dense row-major tensor (dim 0 = innermost axis).
 Halide::Buffer<> view(Tensor &t) {
@@ -78,7 +87,8 @@ std::unique_ptr<OneOp> build(const std::string &kind, const std::vector<In> &ins
 // Runs the kernel of `kind` on `ins` and checks it against the evaluator;
 // with `cross`, also compiles it for AVX-512 and ARM64. `jit` overrides the
 // host target (an AVX2 target runs the AVX2 schedule on an AVX-512 host).
-void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool cross = false, const char *jit = nullptr) {
+void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool cross = false,
+           const char *jit = nullptr) {
   std::unique_ptr<OneOp> o = build(kind, ins, attrs);
   Tensor ref = evaluateOp(*o->op, o->args).at(0);
   KernelOptions opts;
@@ -115,8 +125,8 @@ void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool 
   Halide::Realization rz(obs);
   k->pipeline.realize(rz, opts.target);
   double err = relativeError(out, ref);
-  std::printf("  %-18s %-40s max rel err %.3g  [%s]\n", kind.c_str(), o->op->output()->type.str().c_str(), err,
-              k->schedule.c_str());
+  std::printf("  %-18s %-40s max rel err %.3g  [%s]\n", kind.c_str(), o->op->output()->type.str().c_str(),
+              err, k->schedule.c_str());
   EXPECT_LE(err, 1e-5) << k->key;
   if (!cross) return;
   // One folder per test process: ctest runs the kernel tests in parallel,
@@ -150,22 +160,27 @@ TEST(CodegenKernels, Linear) {
   check("Linear", {input(dyn({1, 17, 64}, 1), randn({1, 17, 64}, 6)), input(randn({64, 128}, 7))});
   check("Linear", {input(randn({1, 120, 128}, 8)), input(randn({128, 344}, 9)), input(randn({344}, 10))});
   check("Linear", {input(randn({3, 4}, 11)), input(randn({4, 5}, 12))});
-  check("Linear", {input(randn({3, 40, 16}, 13)), input(randn({16, 24}, 14)), input(randn({24}, 15))});  // tiles x images
+  check("Linear", {input(randn({3, 40, 16}, 13)), input(randn({16, 24}, 14)),
+                   input(randn({24}, 15))});  // tiles x images
   // The AVX2 register blocking (16x6), run on the host.
   check("Linear", {input(randn({2, 5, 33}, 4)), input(randn({33, 40}, 5))}, {}, false, kAvx2);
-  check("Linear", {input(dyn({1, 23, 64}, 1), randn({1, 23, 64}, 6)), input(randn({64, 24}, 7))}, {}, false, kAvx2);
+  check("Linear", {input(dyn({1, 23, 64}, 1), randn({1, 23, 64}, 6)), input(randn({64, 24}, 7))}, {}, false,
+        kAvx2);
 }
 
 // Constant weights: packed into column panels [N/nr][K][nr] at compile time.
 // Column counts below the vector, not a multiple of nr (guarded tail),
 // dynamic rows, and one K x N large enough to be swept in L2 panels.
 TEST(CodegenKernels, LinearPackedWeights) {
-  check("Linear", {input(randn({7, 33}, 1)), constant(randn({33, 13}, 2)), constant(randn({13}, 3))}, {}, true);
-  check("Linear", {input(randn({1, 120, 128}, 8)), constant(randn({128, 344}, 9)), constant(randn({344}, 10))});
+  check("Linear", {input(randn({7, 33}, 1)), constant(randn({33, 13}, 2)), constant(randn({13}, 3))}, {},
+        true);
+  check("Linear",
+        {input(randn({1, 120, 128}, 8)), constant(randn({128, 344}, 9)), constant(randn({344}, 10))});
   check("Linear", {input(dyn({1, 17, 64}, 1), randn({1, 17, 64}, 6)), constant(randn({64, 128}, 7))});
   check("Linear", {input(dyn({1, 5, 64}, 1), randn({1, 5, 64}, 6)), constant(randn({64, 40}, 7))});
   check("Linear", {input(randn({3, 40, 16}, 13)), constant(randn({16, 24}, 14)), constant(randn({24}, 15))});
-  check("Linear", {input(randn({1, 29, 1024}, 16)), constant(randn({1024, 1024}, 17)), constant(randn({1024}, 18))});
+  check("Linear",
+        {input(randn({1, 29, 1024}, 16)), constant(randn({1024, 1024}, 17)), constant(randn({1024}, 18))});
   check("Linear", {input(randn({2, 5, 33}, 4)), constant(randn({33, 40}, 5))}, {}, false, kAvx2);
   check("Linear", {input(randn({1, 29, 512}, 16)), constant(randn({512, 1000}, 17))}, {}, false, kAvx2);
 }
@@ -173,11 +188,13 @@ TEST(CodegenKernels, LinearPackedWeights) {
 TEST(CodegenKernels, SwiGLU) {
   check("SwiGLU", {input(dyn({1, 17, 32}, 1), randn({1, 17, 32}, 1)), input(randn({32, 44}, 2)),
                    input(randn({32, 44}, 3)), input(randn({44, 24}, 4))});
-  check("SwiGLU", {input(randn({7, 16}, 5)), input(randn({16, 13}, 6)), input(randn({16, 13}, 7)),
-                   input(randn({13, 9}, 8))},
+  check("SwiGLU",
+        {input(randn({7, 16}, 5)), input(randn({16, 13}, 6)), input(randn({16, 13}, 7)),
+         input(randn({13, 9}, 8))},
         {}, true);
-  check("SwiGLU", {input(randn({7, 16}, 5)), input(randn({16, 13}, 6)), input(randn({16, 13}, 7)),
-                   input(randn({13, 9}, 8))},
+  check("SwiGLU",
+        {input(randn({7, 16}, 5)), input(randn({16, 13}, 6)), input(randn({16, 13}, 7)),
+         input(randn({13, 9}, 8))},
         {}, false, kAvx2);
   check("SwiGLU", {input(randn({2, 29, 16}, 9)), input(randn({16, 40}, 10)), input(randn({16, 40}, 11)),
                    input(randn({40, 16}, 12))});
@@ -186,19 +203,22 @@ TEST(CodegenKernels, SwiGLU) {
 TEST(CodegenKernels, SwiGLUPackedWeights) {
   check("SwiGLU", {input(dyn({1, 17, 32}, 1), randn({1, 17, 32}, 1)), constant(randn({32, 44}, 2)),
                    constant(randn({32, 44}, 3)), constant(randn({44, 24}, 4))});
-  check("SwiGLU", {input(randn({7, 16}, 5)), constant(randn({16, 13}, 6)), constant(randn({16, 13}, 7)),
-                   constant(randn({13, 9}, 8))},
+  check("SwiGLU",
+        {input(randn({7, 16}, 5)), constant(randn({16, 13}, 6)), constant(randn({16, 13}, 7)),
+         constant(randn({13, 9}, 8))},
         {}, true);
-  check("SwiGLU", {input(randn({2, 29, 16}, 9)), constant(randn({16, 40}, 10)), constant(randn({16, 40}, 11)),
-                   constant(randn({40, 16}, 12))}, {}, false, kAvx2);
+  check("SwiGLU",
+        {input(randn({2, 29, 16}, 9)), constant(randn({16, 40}, 10)), constant(randn({16, 40}, 11)),
+         constant(randn({40, 16}, 12))},
+        {}, false, kAvx2);
   // Panels on both products (2 * K x F and F x N beyond half of L2).
-  check("SwiGLU", {input(randn({1, 30, 256}, 13)), constant(randn({256, 1400}, 14)), constant(randn({256, 1400}, 15)),
-                   constant(randn({1400, 256}, 16))});
+  check("SwiGLU", {input(randn({1, 30, 256}, 13)), constant(randn({256, 1400}, 14)),
+                   constant(randn({256, 1400}, 15)), constant(randn({1400, 256}, 16))});
 }
 
-void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal, bool rope,
-                    bool dynamic, bool cross = false, std::optional<Ints> maskShape = {}, const char *jit = nullptr,
-                    int64_t kvHeads = 0, bool interleaved = false) {
+void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal,
+                    bool rope, bool dynamic, bool cross = false, std::optional<Ints> maskShape = {},
+                    const char *jit = nullptr, int64_t kvHeads = 0, bool interleaved = false) {
   int64_t kv = kvHeads ? kvHeads : heads;
   Tensor q = randn({b, lq, heads * dk}, 1), k = randn({b, lk, kv * dk}, 2), v = randn({b, lk, kv * dv}, 3);
   auto ty = [&](const Tensor &t) { return dynamic ? dyn(t.shape(), 1, "n") : t.type(); };
@@ -218,8 +238,7 @@ void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk
     for (int64_t i = 0; i < dk / 2; ++i) f[i] = std::pow(10000.f, -2.f * i / dk);
     ins.push_back(input(f32s({dk / 2}, f)));
   }
-  Attrs attrs{
-      {"heads", heads}, {"scale", 1.0 / std::sqrt(double(dk))}, {"causal", int64_t(causal)}};
+  Attrs attrs{{"heads", heads}, {"scale", 1.0 / std::sqrt(double(dk))}, {"causal", int64_t(causal)}};
   if (kvHeads) attrs["kv_heads"] = kvHeads;
   if (interleaved) attrs["interleaved"] = int64_t{1};
   check(std::string("Attention"), ins, attrs, cross, jit);
@@ -233,9 +252,9 @@ TEST(CodegenKernels, AttentionGroupedQueryAndInterleavedRope) {
 }
 
 TEST(CodegenKernels, Attention) {
-  checkAttention(3, 16, 16, 4, 16, 16, false, false, false);         // ViT
-  checkAttention(96, 3, 3, 4, 16, 16, false, false, false);          // temporal
-  checkAttention(1, 8, 13, 4, 16, 16, false, false, true);           // decoder cross-attention, dynamic keys
+  checkAttention(3, 16, 16, 4, 16, 16, false, false, false);  // ViT
+  checkAttention(96, 3, 3, 4, 16, 16, false, false, false);   // temporal
+  checkAttention(1, 8, 13, 4, 16, 16, false, false, true);    // decoder cross-attention, dynamic keys
   checkAttention(1, 5, 7, 2, 8, 8, false, false, false, false, Ints{5, 7});  // additive mask
   checkAttention(1, 6, 6, 2, 8, 8, false, false, false, false, Ints{1, 2, 1, 6});
   for (int64_t l : {5, 17, 120}) checkAttention(1, l, l, 4, 32, 32, true, true, true, l == 17);  // LLM
@@ -285,17 +304,19 @@ TEST(CodegenKernels, DataMovement) {
         {{"axis", int64_t(1)}}, true);
   check("Concat", {input(randn({5, 3}, 6)), input(randn({5, 9}, 7))}, {{"axis", int64_t(-1)}});
   Tensor x = randn({1, 20, 16}, 8);
-  check("Slice", {input(dyn(x.shape(), 1), x), constant(i64s({16})), constant(i64s({INT64_MAX})), constant(i64s({1}))},
+  check("Slice",
+        {input(dyn(x.shape(), 1), x), constant(i64s({16})), constant(i64s({INT64_MAX})), constant(i64s({1}))},
         {}, true);
   check("Slice", {input(x), constant(i64s({-7, 1})), constant(i64s({-1, 16})), constant(i64s({1, 2})),
                   constant(i64s({2, 3}))});
-  check("Slice", {input(x), constant(i64s({-1})), constant(i64s({-30})), constant(i64s({1})), constant(i64s({-3}))});
+  check("Slice",
+        {input(x), constant(i64s({-1})), constant(i64s({-30})), constant(i64s({1})), constant(i64s({-3}))});
 }
 
 TEST(CodegenKernels, Gather) {
   Tensor ids = ints({1, 9}, {0, 5, 255, 3, -1, 7, 7, 100, 2});
-  check("Gather", {input(randn({256, 128}, 1)), input(TensorType(DType::I64, {1, Dim::symbol("n")}), ids)}, {},
-        true);
+  check("Gather", {input(randn({256, 128}, 1)), input(TensorType(DType::I64, {1, Dim::symbol("n")}), ids)},
+        {}, true);
   Tensor h = randn({1, 17, 16}, 2);
   check("Gather", {input(dyn(h.shape(), 1), h), input(i64s({0, 2, 3, 9, 16}))}, {{"axis", int64_t(1)}});
   check("Positions", {input(dyn({1, 17, 8}, 1), randn({1, 17, 8}, 3))}, {{"axis", int64_t(1)}}, true);
@@ -350,7 +371,8 @@ void checkKnobs(const std::string &kind, std::vector<In> ins, Attrs attrs = {}) 
     Tensor got = run(*k, *o, ins, ref, opts.target);
     EXPECT_LE(relativeError(got, ref), 1e-5) << def->key << setting;
     EXPECT_LE(relativeError(got, base), 1e-6) << def->key << setting;
-    std::printf("  %-10s %-16s matches with%s\n", kind.c_str(), o->op->output()->type.str().c_str(), setting.c_str());
+    std::printf("  %-10s %-16s matches with%s\n", kind.c_str(), o->op->output()->type.str().c_str(),
+                setting.c_str());
   }
 }
 
@@ -360,12 +382,13 @@ TEST(CodegenKnobs, ExtremeCandidatesGiveTheSameResults) {
   // Packed weights (the layout follows nr) swept in panels (panel_kib).
   checkKnobs("Linear", {input(dyn({1, 17, 512}, 1), randn({1, 17, 512}, 6)), constant(randn({512, 136}, 7)),
                         constant(randn({136}, 8))});
-  checkKnobs("SwiGLU", {input(randn({1, 9, 64}, 1)), constant(randn({64, 104}, 2)), constant(randn({64, 104}, 3)),
-                        constant(randn({104, 40}, 4))});
+  checkKnobs("SwiGLU", {input(randn({1, 9, 64}, 1)), constant(randn({64, 104}, 2)),
+                        constant(randn({64, 104}, 3)), constant(randn({104, 40}, 4))});
   checkKnobs("SwiGLU", {input(dyn({1, 17, 32}, 1), randn({1, 17, 32}, 1)), input(randn({32, 48}, 2)),
                         input(randn({32, 48}, 3)), input(randn({48, 24}, 4))});
   Tensor q = randn({1, 17, 64}, 1), k = randn({1, 17, 64}, 2), v = randn({1, 17, 64}, 3);
-  checkKnobs("Attention", {input(dyn(q.shape(), 1), q), input(dyn(k.shape(), 1), k), input(dyn(v.shape(), 1), v)},
+  checkKnobs("Attention",
+             {input(dyn(q.shape(), 1), q), input(dyn(k.shape(), 1), k), input(dyn(v.shape(), 1), v)},
              {{"heads", int64_t(2)}, {"scale", 0.17}, {"causal", int64_t(1)}});
   checkKnobs("GELU", {input(randn({3, 17, 40}, 2))}, {{"approximate", std::string("none")}});
   checkKnobs("RMSNorm", {input(randn({3, 5, 33}, 3)), input(randn({33}, 4))}, {{"epsilon", 1e-6}});
@@ -388,7 +411,8 @@ TEST(CodegenKnobs, BadDatabaseEntriesAreErrors) {
     FAIL() << "mr=5 accepted";
   } catch (const Error &e) {
     EXPECT_NE(std::string(e.what()).find("bad.json: kernel 'Linear("), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("knob 'mr' = 5 is not one of its values"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("knob 'mr' = 5 is not one of its values"), std::string::npos)
+        << e.what();
   }
   db.kernels[def->scheduleKey].knobs = {{"tile", 4}};
   try {

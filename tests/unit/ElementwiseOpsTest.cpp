@@ -27,8 +27,7 @@ TEST(ElementwiseTypes, ResultElementTypes) {
   TensorType i64n(DType::I64, {n});
   EXPECT_EQ(infer("Less", {f32({n, 1}), f32({4})}), "bool[n,4]");
   EXPECT_EQ(infer("IsNaN", {f32({n})}), "bool[n]");
-  EXPECT_EQ(infer("Where", {TensorType(DType::Bool, {n, 1}), i64n, TensorType(DType::I64, {})}),
-            "i64[n,n]");
+  EXPECT_EQ(infer("Where", {TensorType(DType::Bool, {n, 1}), i64n, TensorType(DType::I64, {})}), "i64[n,n]");
   EXPECT_EQ(infer("Pow", {i64n, f32({1})}), "i64[n]");  // the base's type
   EXPECT_EQ(infer("Cast", {f32({n, 2})}, {{"to", DType::F16}}), "f16[n,2]");
   EXPECT_EQ(infer("CastLike", {f32({n}), i64n}), "i64[n]");
@@ -62,7 +61,9 @@ TEST(ElementwiseTypes, RejectsInvalidOps) {
 TEST(ElementwiseTypes, DropoutRejectsConstantTrainingMode) {
   Graph g;
   Value *x = g.addInput("x", f32({sym("n")}));
-  auto constant = [&](Tensor t) { return g.addOp("Constant", {}, {{"value", t}}, {{"c", t.type()}})->output(); };
+  auto constant = [&](Tensor t) {
+    return g.addOp("Constant", {}, {{"value", t}}, {{"c", t.type()}})->output();
+  };
   Value *ratio = constant(Tensor::scalar(DType::F32, 0.1));
   Value *training = constant(Tensor::scalar(DType::Bool, 1));
   Op *op = g.addOp("Dropout", {x, ratio, training}, {}, {{"y", x->type}});

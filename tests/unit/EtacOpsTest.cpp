@@ -20,7 +20,8 @@ TEST(EtacOps, TypeFunctions) {
   EXPECT_NE(rejection("Linear", {f32({n, 4}), f32({4, 6}), f32({5})}).find("bias size"), std::string::npos);
   EXPECT_EQ(infer("RMSNorm", {f32({2, n, 8}), f32({8})}, {{"epsilon", 1e-6}}), "f32[2,n,8]");
   EXPECT_NE(rejection("RMSNorm", {f32({2, 8}), f32({8})}).find("epsilon"), std::string::npos);
-  EXPECT_NE(rejection("RMSNorm", {f32({2, 8}), f32({4})}, {{"epsilon", 1e-6}}).find("weight size"), std::string::npos);
+  EXPECT_NE(rejection("RMSNorm", {f32({2, 8}), f32({4})}, {{"epsilon", 1e-6}}).find("weight size"),
+            std::string::npos);
   EXPECT_EQ(infer("GELU", {f32({n, 3})}, {{"approximate", std::string("tanh")}}), "f32[n,3]");
   EXPECT_NE(rejection("GELU", {f32({3})}, {{"approximate", std::string("fast")}}).find("approximate"),
             std::string::npos);

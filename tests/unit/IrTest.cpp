@@ -37,9 +37,10 @@ namespace {
 const char *kSample = R"(graph @sample(%x: f32[1,text_len,4], %"odd name": i64[2]) {
   meta "etac.note" = "quote \" and \\ and \x01"
   %w = Constant() {value = dense<f32[4]: 0.5, -1.0, 3.0e+38, 1.0e-45>} : f32[4]
-  %big = Constant() {value = dense<i64[70]: 0x)" "0100000000000000"
-                       "@REST@"
-                       R"(>} : i64[70]
+  %big = Constant() {value = dense<i64[70]: 0x)"
+                      "0100000000000000"
+                      "@REST@"
+                      R"(>} : i64[70]
   %y = Add(%x, %w) : f32[1,text_len,4]
   %a, %b = Split(%y, _) {axis = 2, num_outputs = 2, names = ["p", "q"], f = [1.5, 2.0], e = ints[]} : f32[1,text_len,2], f32[1,text_len,2]
   return %a, %"odd name"
@@ -77,7 +78,11 @@ TEST(PrinterParser, FloatsRoundTripBitExactly) {
   Graph g;
   std::vector<float> vals = {0.1f, 1.0f / 3.0f, -0.0f, 16777217.0f, 1e-40f, 65504.0f};
   Tensor t = Tensor::fromVector<float>(DType::F32, {6}, vals);
-  Op *c = g.addOp("Constant", {}, {{"value", t}, }, {{"c", t.type()}});
+  Op *c = g.addOp("Constant", {},
+                  {
+                      {"value", t},
+                  },
+                  {{"c", t.type()}});
   g.outputs.push_back(c->output());
   auto g2 = parseGraph(printGraph(g));
   EXPECT_TRUE(g2->ops()[0]->getTensor("value").bitwiseEqual(t));
@@ -92,8 +97,10 @@ TEST(Parser, ReportsLineAndColumn) {
     EXPECT_NE(std::string(e.what()).find("undefined value %nope"), std::string::npos) << e.what();
   }
   EXPECT_THROW(parseGraph("graph @g(%x: q7[2]) {\n return %x\n}"), Error);
-  EXPECT_THROW(parseGraph("graph @g(%x: f32[2]) {\n  %c = Constant() {value = dense<f32[2]: ...>} : f32[2]\n  return %c\n}"),
-               Error);
+  EXPECT_THROW(
+      parseGraph(
+          "graph @g(%x: f32[2]) {\n  %c = Constant() {value = dense<f32[2]: ...>} : f32[2]\n  return %c\n}"),
+      Error);
   EXPECT_THROW(parseGraph("graph @g(%x: f32[2]) {\n  %x = Neg(%x) : f32[2]\n  return %x\n}"), Error);
 }
 
@@ -101,7 +108,8 @@ TEST(Verifier, CatchesWrongTypesAndUnknownOps) {
   auto g = parseGraph("graph @g(%x: f32[2,3]) {\n  %y = Add(%x, %x) : f32[2,4]\n  return %y\n}");
   auto problems = verifyGraph(*g);
   ASSERT_EQ(problems.size(), 1u);
-  EXPECT_NE(problems[0].find("has type f32[2,4] but the op gives f32[2,3]"), std::string::npos) << problems[0];
+  EXPECT_NE(problems[0].find("has type f32[2,4] but the op gives f32[2,3]"), std::string::npos)
+      << problems[0];
 
   auto g2 = parseGraph("graph @g(%x: f32[2]) {\n  %y = NoSuchOp(%x) : f32[2]\n  return %y\n}");
   problems = verifyGraph(*g2);

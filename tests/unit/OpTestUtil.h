@@ -23,24 +23,38 @@ using Attrs = std::map<std::string, Attribute>;
 
 // ---- types and tensors ----
 
-inline Dim sym(const char *s) { return Dim::symbol(s); }
-inline TensorType f32(std::vector<Dim> d) { return TensorType(DType::F32, std::move(d)); }
-inline TensorType i64(std::vector<Dim> d) { return TensorType(DType::I64, std::move(d)); }
+inline Dim sym(const char *s) {
+  return Dim::symbol(s);
+}
+inline TensorType f32(std::vector<Dim> d) {
+  return TensorType(DType::F32, std::move(d));
+}
+inline TensorType i64(std::vector<Dim> d) {
+  return TensorType(DType::I64, std::move(d));
+}
 
 template <typename T>
 Tensor tensor(DType dt, Ints shape, std::vector<T> v) {
   return Tensor::fromVector<T>(dt, std::move(shape), v);
 }
-inline Tensor f32s(Ints shape, Floats v) { return tensor<float>(DType::F32, std::move(shape), std::move(v)); }
+inline Tensor f32s(Ints shape, Floats v) {
+  return tensor<float>(DType::F32, std::move(shape), std::move(v));
+}
 // A 1-D i64 tensor of the values.
 inline Tensor i64s(Ints v) {
   Ints shape{static_cast<int64_t>(v.size())};
   return tensor<int64_t>(DType::I64, std::move(shape), std::move(v));
 }
-inline Tensor i64Scalar(int64_t v) { return tensor<int64_t>(DType::I64, {}, {v}); }
-inline Tensor zeros(DType dt, Ints shape) { return Tensor(dt, std::move(shape)); }
+inline Tensor i64Scalar(int64_t v) {
+  return tensor<int64_t>(DType::I64, {}, {v});
+}
+inline Tensor zeros(DType dt, Ints shape) {
+  return Tensor(dt, std::move(shape));
+}
 // An f32 scalar (rank 0).
-inline Tensor scalar(double v) { return Tensor::scalar(DType::F32, v); }
+inline Tensor scalar(double v) {
+  return Tensor::scalar(DType::F32, v);
+}
 // A random f32 tensor of the shape, as randomInputs makes it from the seed.
 inline Tensor randn(Ints shape, uint64_t seed) {
   Graph g;
@@ -69,8 +83,8 @@ struct Operand {
 
 // Builds `kind` with `results` results on the operands and returns its
 // inferred result types.
-inline std::vector<TensorType> inferAll(const std::string &kind, const std::vector<Operand> &ins, Attrs attrs = {},
-                                        size_t results = 1) {
+inline std::vector<TensorType> inferAll(const std::string &kind, const std::vector<Operand> &ins,
+                                        Attrs attrs = {}, size_t results = 1) {
   Graph g;
   std::vector<Value *> vs;
   for (const Operand &o : ins) {
@@ -89,7 +103,8 @@ inline std::vector<TensorType> inferAll(const std::string &kind, const std::vect
 inline std::string infer(const std::string &kind, const std::vector<Operand> &ins, Attrs attrs = {},
                          size_t results = 1) {
   std::string s;
-  for (const TensorType &t : inferAll(kind, ins, std::move(attrs), results)) s += (s.empty() ? "" : " ") + t.str();
+  for (const TensorType &t : inferAll(kind, ins, std::move(attrs), results))
+    s += (s.empty() ? "" : " ") + t.str();
   return s;
 }
 
@@ -106,8 +121,8 @@ inline std::string rejection(const std::string &kind, const std::vector<Operand>
 
 // Runs `kind` on concrete operands (null: absent) through the evaluator and
 // returns all its results.
-inline std::vector<Tensor> run(const std::string &kind, const std::vector<const Tensor *> &ins, Attrs attrs = {},
-                               size_t results = 1) {
+inline std::vector<Tensor> run(const std::string &kind, const std::vector<const Tensor *> &ins,
+                               Attrs attrs = {}, size_t results = 1) {
   Graph g;
   std::vector<Value *> vs;
   for (const Tensor *t : ins)
@@ -138,6 +153,8 @@ inline void expectClose(const Tensor &a, const Tensor &b, double tol = 1e-5) {
   EXPECT_LE(relativeError(a, b), tol);
 }
 
-inline bool mentions(const std::string &msg, const char *what) { return msg.find(what) != std::string::npos; }
+inline bool mentions(const std::string &msg, const char *what) {
+  return msg.find(what) != std::string::npos;
+}
 
 }  // namespace etac::test

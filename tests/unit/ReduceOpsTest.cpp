@@ -82,14 +82,16 @@ TEST(ReduceKernels, NormsExtremaAndIntegers) {
 TEST(ReduceKernels, ArgExtremaAndCumSum) {
   Tensor x = Tensor::fromVector<float>(DType::F32, {2, 3}, {1, 5, 5, 7, 0, 7});
   EXPECT_EQ(values<int64_t>(runOne("ArgMax", {&x}, {{"axis", int64_t{1}}})), (Ints{1, 0}));
-  EXPECT_EQ(values<int64_t>(runOne("ArgMax", {&x}, {{"axis", int64_t{1}}, {"select_last_index", int64_t{1}}})),
-            (Ints{2, 2}));
+  EXPECT_EQ(
+      values<int64_t>(runOne("ArgMax", {&x}, {{"axis", int64_t{1}}, {"select_last_index", int64_t{1}}})),
+      (Ints{2, 2}));
   Tensor argmin = runOne("ArgMin", {&x}, {{"axis", int64_t{0}}, {"keepdims", int64_t{0}}});
   EXPECT_EQ(argmin.shape(), (Ints{3}));
   EXPECT_EQ(values<int64_t>(argmin), (Ints{0, 1, 0}));
 
   Tensor axis = Tensor::scalar(DType::I64, 1);
   EXPECT_EQ(values<float>(runOne("CumSum", {&x, &axis})), (std::vector<float>{1, 6, 11, 7, 7, 14}));
-  EXPECT_EQ(values<float>(runOne("CumSum", {&x, &axis}, {{"exclusive", int64_t{1}}, {"reverse", int64_t{1}}})),
-            (std::vector<float>{10, 5, 0, 7, 7, 0}));
+  EXPECT_EQ(
+      values<float>(runOne("CumSum", {&x, &axis}, {{"exclusive", int64_t{1}}, {"reverse", int64_t{1}}})),
+      (std::vector<float>{10, 5, 0, 7, 7, 0}));
 }

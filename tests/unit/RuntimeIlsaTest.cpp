@@ -58,8 +58,8 @@ TEST(RuntimeIlsa, MatchesTheReferenceEvaluator) {
                             scratch.data(), score.data()));
   Tensor probeRef = run("ILSAProbeScore", {&q, &k, &pos, &invFreq},
                         {{"heads", heads}, {"scale", double(scale)}, {"visual_segments", segs}})[0];
-  ASSERT_TRUE(rt::ilsaProbeScore(q.data<float>(), k.data<float>(), pos.data<int64_t>(), invFreq.data<float>(), L,
-                                 heads, hd, scale, layout, scratch.data(), probe.data()));
+  ASSERT_TRUE(rt::ilsaProbeScore(q.data<float>(), k.data<float>(), pos.data<int64_t>(), invFreq.data<float>(),
+                                 L, heads, hd, scale, layout, scratch.data(), probe.data()));
   for (int64_t i = 0; i < L; ++i) {
     EXPECT_NEAR(score[i], scoreRef.data<float>()[i], 1e-6f) << i;
     EXPECT_NEAR(probe[i], probeRef.data<float>()[i], 1e-6f) << i;
@@ -69,16 +69,16 @@ TEST(RuntimeIlsa, MatchesTheReferenceEvaluator) {
   for (const std::string strategy : {"ilsa", "topk-only", "random", "per-view", "fastv"})
     for (double prune : {0.0, 0.35, 0.6, 0.85}) {
       const Tensor *s = strategy == "random" ? nullptr : strategy == "fastv" ? &probeRef : &scoreRef;
-      Attrs attrs{{"visual_segments", segs}, {"visual", int64_t(96)}, {"prune", prune}, {"recycle", 0.2},
-                  {"strategy", strategy},   {"seed", int64_t(5)}};
+      Attrs attrs{{"visual_segments", segs}, {"visual", int64_t(96)}, {"prune", prune},
+                  {"recycle", 0.2},          {"strategy", strategy},  {"seed", int64_t(5)}};
       Tensor want = run("ILSASelect", {s, &h, &pos}, attrs)[0];
       rt::IlsaSelectParams p{layout, 96, prune, 0.2, strategyOf(strategy), 5};
       ASSERT_LE(rt::ilsaSelectScratchBytes(L, D, p), scratch.size());
       ASSERT_EQ(rt::ilsaKeptLength(L, p), want.numel());
       std::vector<int64_t> kept(want.numel());
       char err[200];
-      ASSERT_TRUE(rt::ilsaSelect(s ? s->data<float>() : nullptr, h.data<float>(), pos.data<int64_t>(), L, D, p,
-                                 scratch.data(), kept.data(), err, sizeof err));
+      ASSERT_TRUE(rt::ilsaSelect(s ? s->data<float>() : nullptr, h.data<float>(), pos.data<int64_t>(), L, D,
+                                 p, scratch.data(), kept.data(), err, sizeof err));
       EXPECT_EQ(kept, values<int64_t>(want)) << strategy << " prune=" << prune;
     }
 }
@@ -91,7 +91,8 @@ TEST(RuntimeIlsa, RejectsPositionsWithAnotherVisualCount) {
   std::vector<unsigned char> scratch(rt::ilsaSelectScratchBytes(120, 4, p));
   std::vector<int64_t> kept(rt::ilsaKeptLength(120, p));
   char err[200] = "";
-  EXPECT_FALSE(rt::ilsaSelect(nullptr, h.data(), pos.data(), 120, 4, p, scratch.data(), kept.data(), err, sizeof err));
+  EXPECT_FALSE(
+      rt::ilsaSelect(nullptr, h.data(), pos.data(), 120, 4, p, scratch.data(), kept.data(), err, sizeof err));
   EXPECT_STREQ(err, "ILSA: the positions hold 96 visual tokens, the model was compiled for 63");
 }
 

@@ -1,6 +1,4 @@
 // The kernels' per-thread scratch slabs (runtime/include/etac/runtime/Scratch.h).
-#include "etac/runtime/Scratch.h"
-
 #include <gtest/gtest.h>
 
 #include <cstdint>
@@ -8,13 +6,17 @@
 #include <thread>
 #include <vector>
 
+#include "etac/runtime/Scratch.h"
+
 namespace {
 
 using etac::rt::scratchAlloc;
 using etac::rt::scratchFree;
 using etac::rt::scratchStats;
 
-bool aligned(void *p) { return reinterpret_cast<uintptr_t>(p) % 128 == 0; }
+bool aligned(void *p) {
+  return reinterpret_cast<uintptr_t>(p) % 128 == 0;
+}
 
 // One "kernel": nested allocations, written whole, freed in `order`.
 void kernel(const std::vector<size_t> &sizes, bool reverse) {

@@ -6,13 +6,13 @@
 // types are worked out by hand from the ONNX semantics of each op.
 #include <gtest/gtest.h>
 
+#include "OpTestUtil.h"
 #include "etac/eval/Evaluator.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/OpRegistry.h"
 #include "etac/ir/Parser.h"
 #include "etac/ir/Printer.h"
 #include "etac/ir/Verifier.h"
-#include "OpTestUtil.h"
 
 using namespace etac;
 using namespace etac::test;

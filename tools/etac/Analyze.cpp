@@ -19,8 +19,12 @@ std::string fixed(double x, int decimals) {
   return buf;
 }
 
-std::string giga(double x) { return fixed(x / 1e9, 3); }
-std::string mib(double x) { return fixed(x / (1024.0 * 1024.0), 2); }
+std::string giga(double x) {
+  return fixed(x / 1e9, 3);
+}
+std::string mib(double x) {
+  return fixed(x / (1024.0 * 1024.0), 2);
+}
 
 std::string dimsText(const SymbolBindings &dims) {
   std::string s;
@@ -42,8 +46,10 @@ class Table {
       }
     for (const auto &r : rows_) {
       for (size_t i = 0; i < r.size(); ++i) {
-        if (i == 0) os << std::left << std::setw(static_cast<int>(w[i])) << r[i];
-        else os << "  " << std::right << std::setw(static_cast<int>(w[i])) << r[i];
+        if (i == 0)
+          os << std::left << std::setw(static_cast<int>(w[i])) << r[i];
+        else
+          os << "  " << std::right << std::setw(static_cast<int>(w[i])) << r[i];
       }
       os << "\n";
     }
@@ -102,7 +108,8 @@ void printAnalysisTable(std::ostream &os, const Analysis &a) {
   };
   add("GFLOPs", [](const AnalyzedConfig &c) { return giga(c.cost.flops); });
   add("GMACs (matrix products)", [](const AnalyzedConfig &c) { return giga(c.cost.macs); });
-  add("FLOPs vs dense", [&](const AnalyzedConfig &c) { return fixed(100 * c.cost.flops / dense.cost.flops, 1) + "%"; });
+  add("FLOPs vs dense",
+      [&](const AnalyzedConfig &c) { return fixed(100 * c.cost.flops / dense.cost.flops, 1) + "%"; });
   add("activations (MiB, sum)", [](const AnalyzedConfig &c) { return mib(c.cost.activationBytes); });
   add("largest activation (MiB)", [](const AnalyzedConfig &c) { return mib(c.cost.largestActivationBytes); });
   add("ops", [](const AnalyzedConfig &c) { return std::to_string(c.cost.ops); });
@@ -110,9 +117,11 @@ void printAnalysisTable(std::ostream &os, const Analysis &a) {
 
   os << "\nGFLOPs per block\n";
   Table b(header("block", configs));
-  for (const std::string &k : keysInOrder(configs, [](const AnalyzedConfig &c) { return c.cost.blockOrder; })) {
+  for (const std::string &k :
+       keysInOrder(configs, [](const AnalyzedConfig &c) { return c.cost.blockOrder; })) {
     std::vector<std::string> r{k};
-    for (const auto &c : configs) r.push_back(c.cost.byBlock.count(k) ? giga(c.cost.byBlock.at(k).flops) : "-");
+    for (const auto &c : configs)
+      r.push_back(c.cost.byBlock.count(k) ? giga(c.cost.byBlock.at(k).flops) : "-");
     b.row(r);
   }
   b.print(os);
@@ -125,7 +134,8 @@ void printAnalysisTable(std::ostream &os, const Analysis &a) {
          return v;
        })) {
     std::vector<std::string> r{kind};
-    for (const auto &c : configs) r.push_back(c.cost.byKind.count(kind) ? giga(c.cost.byKind.at(kind).flops) : "-");
+    for (const auto &c : configs)
+      r.push_back(c.cost.byKind.count(kind) ? giga(c.cost.byKind.at(kind).flops) : "-");
     k.row(r);
   }
   k.print(os);
@@ -143,7 +153,8 @@ void printAnalysisTable(std::ostream &os, const Analysis &a) {
   }
   for (const auto &c : configs)
     for (const auto &[kind, n] : c.cost.uncounted)
-      os << "note: " << c.name << ": " << n << " " << kind << " op(s) have no cost rule and are not counted\n";
+      os << "note: " << c.name << ": " << n << " " << kind
+         << " op(s) have no cost rule and are not counted\n";
 }
 
 void printAnalysisJson(std::ostream &os, const Analysis &a) {

@@ -20,7 +20,7 @@ struct AnalyzedConfig {
 struct Analysis {
   std::string model;
   SymbolBindings dims;
-  ParameterCount parameters;  // of the model as imported
+  ParameterCount parameters;            // of the model as imported
   std::vector<AnalyzedConfig> configs;  // dense first
 };
 

@@ -7,7 +7,7 @@
 
 namespace etac {
 
-Tensor readNpyTensor(const std::string &path);   // throws etac::Error
+Tensor readNpyTensor(const std::string &path);  // throws etac::Error
 void writeNpyTensor(const std::string &path, const Tensor &t);
 
 }  // namespace etac

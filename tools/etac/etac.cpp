@@ -5,8 +5,8 @@
 
 #include <chrono>
 #include <filesystem>
-#include <iomanip>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
 #include <optional>
 #include <set>
@@ -23,8 +23,8 @@
 #include "etac/ir/Printer.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/IlsaSpec.h"
-#include "etac/passes/Remarks.h"
 #include "etac/passes/PassManager.h"
+#include "etac/passes/Remarks.h"
 
 namespace cl = llvm::cl;
 namespace fs = std::filesystem;
@@ -37,39 +37,45 @@ cl::OptionCategory kCategory("etac options");
 cl::SubCommand ImportCmd("import", "Import an ONNX model and print its etac IR");
 cl::SubCommand RunCmd("run", "Run a model on .npy inputs and write its outputs as .npy");
 cl::SubCommand OpsCmd("ops", "List the ops etac supports, with a one-line summary");
-cl::SubCommand CompileCmd("compile", "Compile a model to a standalone C++ inference library (OUT/: headers, sources, kernels, CMake)");
+cl::SubCommand CompileCmd(
+    "compile",
+    "Compile a model to a standalone C++ inference library (OUT/: headers, sources, kernels, CMake)");
 cl::SubCommand OptCmd("opt", "Run IR passes on a model or .etair file and print or write the result");
 cl::SubCommand AnalyzeCmd("analyze", "Report parameters, FLOPs per op kind and per block, activation sizes");
-cl::SubCommand TuneCmd("tune", "Search kernel schedules on this machine; write a schedule database for compile --schedules");
+cl::SubCommand TuneCmd(
+    "tune", "Search kernel schedules on this machine; write a schedule database for compile --schedules");
 
 cl::opt<std::string> Model(cl::Positional, cl::desc("<model.onnx|model.etair>"), cl::Required,
                            cl::sub(ImportCmd), cl::sub(RunCmd), cl::sub(CompileCmd), cl::sub(OptCmd),
                            cl::sub(AnalyzeCmd), cl::sub(TuneCmd), cl::cat(kCategory));
 
 cl::opt<std::string> OutputFile("o", cl::desc("Write the IR to <file> (exact: no constant is elided)"),
-                                cl::value_desc("file"), cl::sub(ImportCmd), cl::sub(OptCmd), cl::cat(kCategory));
+                                cl::value_desc("file"), cl::sub(ImportCmd), cl::sub(OptCmd),
+                                cl::cat(kCategory));
 cl::opt<int64_t> ElideAbove("elide-constants",
                             cl::desc("When printing to stdout, elide tensors with more than N elements "
                                      "(-1: print everything)"),
                             cl::init(16), cl::value_desc("N"), cl::sub(ImportCmd), cl::sub(OptCmd),
                             cl::cat(kCategory));
-cl::list<std::string> IlsaSpecs("ilsa",
-                                cl::desc("Insert ILSA token pruning at an LLM layer: layer=L,prune=P[,recycle=R]"
-                                         "[,strategy=ilsa|topk-only|random|per-view|fastv][,seed=N]; repeat for "
-                                         "several layers"),
-                                cl::value_desc("SPEC"), cl::sub(OptCmd), cl::sub(RunCmd), cl::sub(AnalyzeCmd),
-                                cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
-cl::opt<bool> Remarks("remarks",
-                      cl::desc("After the pipeline, print one 'remark:' line to stderr per Softmax, attention-like "
-                               "MatMul chain or norm-like subgraph left unfused and per block kind not formed"),
-                      cl::sub(OptCmd), cl::cat(kCategory));
+cl::list<std::string> IlsaSpecs(
+    "ilsa",
+    cl::desc("Insert ILSA token pruning at an LLM layer: layer=L,prune=P[,recycle=R]"
+             "[,strategy=ilsa|topk-only|random|per-view|fastv][,seed=N]; repeat for "
+             "several layers"),
+    cl::value_desc("SPEC"), cl::sub(OptCmd), cl::sub(RunCmd), cl::sub(AnalyzeCmd), cl::sub(CompileCmd),
+    cl::sub(TuneCmd), cl::cat(kCategory));
+cl::opt<bool> Remarks(
+    "remarks",
+    cl::desc("After the pipeline, print one 'remark:' line to stderr per Softmax, attention-like "
+             "MatMul chain or norm-like subgraph left unfused and per block kind not formed"),
+    cl::sub(OptCmd), cl::cat(kCategory));
 cl::opt<bool> IlsaKeptOutputs("ilsa-kept-outputs",
                               cl::desc("Add the kept indices of each ILSA layer as graph outputs "
                                        "ilsa_kept_layer<L> (always on for run)"),
                               cl::sub(OptCmd), cl::sub(CompileCmd), cl::cat(kCategory));
-cl::list<std::string> Sweep("sweep",
-                            cl::desc("Also analyze this ILSA configuration (specs separated by ';'); repeatable"),
-                            cl::value_desc("SPEC[;SPEC...]"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
+cl::list<std::string> Sweep(
+    "sweep", cl::desc("Also analyze this ILSA configuration (specs separated by ';'); repeatable"),
+    cl::value_desc("SPEC[;SPEC...]"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> Json("json", cl::desc("Print the report as JSON"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> NoExternalData("no-external-data",
                              cl::desc("Do not map external weight files (graph-only analysis)"),
@@ -82,65 +88,77 @@ cl::list<std::string> Inputs("input", cl::desc("Bind graph input NAME to the arr
 cl::opt<std::string> OutputDir("output-dir", cl::desc("Write each output to DIR/<output name>.npy"),
                                cl::value_desc("DIR"), cl::sub(RunCmd), cl::cat(kCategory));
 
-cl::opt<std::string> CompileOut("o", cl::desc("Write the generated library into folder <dir>"), cl::value_desc("dir"),
-                                cl::sub(CompileCmd), cl::cat(kCategory));
-cl::opt<std::string> LibName("name", cl::desc("Library, namespace and file name of the generated code (default: model)"),
-                             cl::init("model"), cl::sub(CompileCmd), cl::cat(kCategory));
-cl::opt<std::string> Target("target",
-                            cl::desc("host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux (default: host)"),
-                            cl::init("host"), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
-cl::opt<std::string> Schedules("schedules",
-                               cl::desc("Use the tuned schedules of FILE (written by etac tune); kernels it does not "
-                                        "list keep their defaults"),
-                               cl::value_desc("FILE"), cl::sub(CompileCmd), cl::cat(kCategory));
-cl::opt<std::string> Autoschedule("autoschedule",
-                                  cl::desc("compile: schedule kernels with Halide's autoscheduler NAME instead of by "
-                                           "hand; tune: also time it per kernel (adams2019, mullapudi2016, li2018)"),
-                                  cl::value_desc("NAME"), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
+cl::opt<std::string> CompileOut("o", cl::desc("Write the generated library into folder <dir>"),
+                                cl::value_desc("dir"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> LibName(
+    "name", cl::desc("Library, namespace and file name of the generated code (default: model)"),
+    cl::init("model"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> Target(
+    "target", cl::desc("host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux (default: host)"),
+    cl::init("host"), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
+cl::opt<std::string> Schedules(
+    "schedules",
+    cl::desc("Use the tuned schedules of FILE (written by etac tune); kernels it does not "
+             "list keep their defaults"),
+    cl::value_desc("FILE"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> Autoschedule(
+    "autoschedule",
+    cl::desc("compile: schedule kernels with Halide's autoscheduler NAME instead of by "
+             "hand; tune: also time it per kernel (adams2019, mullapudi2016, li2018)"),
+    cl::value_desc("NAME"), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
 cl::opt<std::string> TuneOut("o", cl::desc("Write the schedule database to <file> (schedules.json)"),
                              cl::value_desc("file"), cl::sub(TuneCmd), cl::cat(kCategory));
 cl::opt<double> BudgetSeconds("budget-seconds", cl::desc("Wall-time budget of the search (default 600)"),
                               cl::init(600), cl::value_desc("N"), cl::sub(TuneCmd), cl::cat(kCategory));
-cl::list<std::string> MaxDims("max-dim",
-                              cl::desc("Largest value of a dynamic dim the library accepts; sizes the arena (default 256)"),
-                              cl::value_desc("NAME=N"), cl::sub(CompileCmd), cl::cat(kCategory));
-cl::opt<bool> EmbedWeights("embed-weights", cl::desc("Compile the weights into the library instead of weights.bin"),
+cl::list<std::string> MaxDims(
+    "max-dim", cl::desc("Largest value of a dynamic dim the library accepts; sizes the arena (default 256)"),
+    cl::value_desc("NAME=N"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> EmbedWeights("embed-weights",
+                           cl::desc("Compile the weights into the library instead of weights.bin"),
                            cl::sub(CompileCmd), cl::cat(kCategory));
-cl::opt<bool> Profile("profile",
-                      cl::desc("Time every step of run(); the runner prints the top kernels and steps (ms, %, GFLOP/s)"),
-                      cl::sub(CompileCmd), cl::cat(kCategory));
-cl::opt<bool> PlanOnly("plan-only",
-                       cl::desc("Lower and plan memory only: print the arena and what lacks a kernel; write nothing"),
-                       cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> Profile(
+    "profile",
+    cl::desc("Time every step of run(); the runner prints the top kernels and steps (ms, %, GFLOP/s)"),
+    cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> PlanOnly(
+    "plan-only",
+    cl::desc("Lower and plan memory only: print the arena and what lacks a kernel; write nothing"),
+    cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<bool> Force("force", cl::desc("Replace an existing OUT that etac did not write"), cl::sub(CompileCmd),
                     cl::cat(kCategory));
 
 // Pass pipeline and pass-level debugging (opt, and later compile/analyze).
 cl::OptionCategory kPassCategory("pass options");
-#define PASS_SUBS cl::sub(OptCmd), cl::sub(AnalyzeCmd), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kPassCategory)
-cl::opt<std::string> Passes("passes", cl::desc("Comma-separated pass pipeline (default: the default pipeline)"),
+#define PASS_SUBS \
+  cl::sub(OptCmd), cl::sub(AnalyzeCmd), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kPassCategory)
+cl::opt<std::string> Passes("passes",
+                            cl::desc("Comma-separated pass pipeline (default: the default pipeline)"),
                             cl::value_desc("p1,p2,..."), PASS_SUBS);
-cl::opt<bool> PrintAfterAll("print-after-all", cl::desc("Print the IR after every pass (to stderr)"), PASS_SUBS);
+cl::opt<bool> PrintAfterAll("print-after-all", cl::desc("Print the IR after every pass (to stderr)"),
+                            PASS_SUBS);
 cl::opt<bool> PrintBeforeAll("print-before-all", cl::desc("Print the IR before every pass"), PASS_SUBS);
 cl::list<std::string> PrintBefore("print-before", cl::desc("Print the IR before pass P"), cl::value_desc("P"),
                                   cl::CommaSeparated, PASS_SUBS);
 cl::list<std::string> PrintAfter("print-after", cl::desc("Print the IR after pass P"), cl::value_desc("P"),
                                  cl::CommaSeparated, PASS_SUBS);
-cl::opt<bool> PrintChanged("print-changed", cl::desc("Print the IR after each pass that changed it"), PASS_SUBS);
+cl::opt<bool> PrintChanged("print-changed", cl::desc("Print the IR after each pass that changed it"),
+                           PASS_SUBS);
 cl::opt<std::string> DumpDir("dump-dir", cl::desc("Write NN-<pass>.etair and .dot after every pass into DIR"),
                              cl::value_desc("DIR"), PASS_SUBS);
 cl::opt<bool> TimePasses("time-passes", cl::desc("Print a table of wall time per pass"), PASS_SUBS);
 cl::opt<bool> VerifyEach("verify-each", cl::desc("Run the verifier after every pass"), PASS_SUBS);
-cl::opt<bool> CheckNumerics("check-numerics",
-                            cl::desc("Evaluate on random inputs before and after every pass; fail at the first "
-                                     "pass whose outputs move by more than the tolerance"),
-                            PASS_SUBS);
+cl::opt<bool> CheckNumerics(
+    "check-numerics",
+    cl::desc("Evaluate on random inputs before and after every pass; fail at the first "
+             "pass whose outputs move by more than the tolerance"),
+    PASS_SUBS);
 cl::opt<double> NumericsTolerance("numerics-tolerance", cl::desc("Relative tolerance of --check-numerics"),
                                   cl::init(1e-4), PASS_SUBS);
-cl::list<std::string> DimValues("dim",
-                                cl::desc("Value of a symbolic dim (for --check-numerics, analyze, tune's timing "
-                                         "and the autoscheduler's estimates; tune default 64)"),
-                                cl::value_desc("NAME=N"), PASS_SUBS);
+cl::list<std::string> DimValues(
+    "dim",
+    cl::desc("Value of a symbolic dim (for --check-numerics, analyze, tune's timing "
+             "and the autoscheduler's estimates; tune default 64)"),
+    cl::value_desc("NAME=N"), PASS_SUBS);
 cl::opt<std::string> StopAfter("stop-after", cl::desc("Stop the pipeline after pass P"), cl::value_desc("P"),
                                PASS_SUBS);
 #undef PASS_SUBS
@@ -220,7 +238,8 @@ std::vector<IlsaSpec> parseIlsaSpecs(const std::vector<std::string> &texts) {
 }
 
 // The pass pipeline of the command line, then ILSA insertion for `ilsa`.
-std::unique_ptr<PassManager> makePassManager(const std::vector<IlsaSpec> &ilsa = {}, bool keptOutputs = false) {
+std::unique_ptr<PassManager> makePassManager(const std::vector<IlsaSpec> &ilsa = {},
+                                             bool keptOutputs = false) {
   PassManagerOptions o;
   o.verifyEach = VerifyEach;
   o.printAfterAll = PrintAfterAll;
@@ -235,10 +254,14 @@ std::unique_ptr<PassManager> makePassManager(const std::vector<IlsaSpec> &ilsa =
   o.dims = parseDims();
   o.stopAfter = StopAfter;
   auto pm = std::make_unique<PassManager>(o);
-  if (Passes.getNumOccurrences()) pm->addPipeline(Passes.getValue());
-  else pm->addPipeline(defaultPipeline());
-  for (const std::string &p : PrintBefore) check(PassRegistry::get().create(p) != nullptr, "--print-before: unknown pass '", p, "'");
-  for (const std::string &p : PrintAfter) check(PassRegistry::get().create(p) != nullptr, "--print-after: unknown pass '", p, "'");
+  if (Passes.getNumOccurrences())
+    pm->addPipeline(Passes.getValue());
+  else
+    pm->addPipeline(defaultPipeline());
+  for (const std::string &p : PrintBefore)
+    check(PassRegistry::get().create(p) != nullptr, "--print-before: unknown pass '", p, "'");
+  for (const std::string &p : PrintAfter)
+    check(PassRegistry::get().create(p) != nullptr, "--print-after: unknown pass '", p, "'");
   if (!StopAfter.empty()) {
     auto names = pm->passNames();
     check(std::find(names.begin(), names.end(), StopAfter.getValue()) != names.end(), "--stop-after: pass '",
@@ -287,7 +310,8 @@ int runAnalyze() {
     auto g = loadModel(Model, /*externalData=*/false);
     std::set<std::string> missing = unboundSymbols(*g, a.dims);
     if (!missing.empty())
-      fail(Model, ": give a value to symbolic dim '", *missing.begin(), "' with --dim ", *missing.begin(), "=N");
+      fail(Model, ": give a value to symbolic dim '", *missing.begin(), "' with --dim ", *missing.begin(),
+           "=N");
     if (a.configs.empty()) a.parameters = countParameters(*g);
     makePassManager(ilsa)->run(*g);
     a.configs.push_back({name, analyzeCost(*g, a.dims), llmSequenceLengths(*g, a.dims)});
@@ -309,8 +333,10 @@ int runAnalyze() {
     }
     analyze(join(parts), parseIlsaSpecs(parts));
   }
-  if (Json) printAnalysisJson(std::cout, a);
-  else printAnalysisTable(std::cout, a);
+  if (Json)
+    printAnalysisJson(std::cout, a);
+  else
+    printAnalysisTable(std::cout, a);
   return 0;
 }
 
@@ -352,8 +378,7 @@ int runRun() {
     bool fits = t.dtype() == want.dtype && (!want.ranked || want.rank() == t.shape().size());
     for (size_t i = 0; fits && want.ranked && i < want.rank(); ++i)
       fits = !want.dims[i].isConstant() || want.dims[i].value() == t.shape()[i];
-    if (!fits)
-      fail(file, ": the array is ", t.type().str(), " but input '", name, "' is ", want.str());
+    if (!fits) fail(file, ": the array is ", t.type().str(), " but input '", name, "' is ", want.str());
     feeds[name] = t;
   }
   for (const Value *v : g->inputs)
@@ -394,18 +419,20 @@ int runCompile() {
       PlanOnly ? codegen::planModel(*g, o, &missing) : codegen::compileModel(*g, CompileOut, o);
   double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   auto mib = [](uint64_t b) { return std::to_string(b / 1024) + " KiB"; };
-  std::cerr << "etac compile: " << (PlanOnly ? std::string("plan only") : CompileOut.getValue()) << ": " << s.kernels << " kernels (" << s.kernelCalls << " calls), "
-            << s.fallbackCalls << " runtime fallback calls, " << s.views << " views; arena " << mib(s.arenaBytes)
-            << " for " << mib(s.sumBytes) << " of intermediates; weights " << mib(s.weightBytes) << "; "
-            << std::fixed << std::setprecision(1) << secs << " s\n";
+  std::cerr << "etac compile: " << (PlanOnly ? std::string("plan only") : CompileOut.getValue()) << ": "
+            << s.kernels << " kernels (" << s.kernelCalls << " calls), " << s.fallbackCalls
+            << " runtime fallback calls, " << s.views << " views; arena " << mib(s.arenaBytes) << " for "
+            << mib(s.sumBytes) << " of intermediates; weights " << mib(s.weightBytes) << "; " << std::fixed
+            << std::setprecision(1) << secs << " s\n";
   if (!Schedules.empty())
-    std::cerr << "etac compile: " << s.tunedKernels << " of " << s.kernels << " kernels use tuned schedules from "
-              << Schedules << " (the others their defaults)\n";
+    std::cerr << "etac compile: " << s.tunedKernels << " of " << s.kernels
+              << " kernels use tuned schedules from " << Schedules << " (the others their defaults)\n";
   if (!o.autoscheduler.empty())
     // Kernels the autoscheduler failed on were warned about and counted out.
     std::cerr << "etac compile: " << s.autoscheduledKernels << " of " << s.kernels << " kernels scheduled by "
               << o.autoscheduler
-              << (s.autoscheduledKernels < s.kernels ? " (the others: their default or tuned schedules)" : "") << "\n";
+              << (s.autoscheduledKernels < s.kernels ? " (the others: their default or tuned schedules)" : "")
+              << "\n";
   if (PlanOnly && !missing.empty()) {
     std::cerr << "etac compile: no kernel yet for (counted as kernel calls above):";
     for (const auto &[kind, n] : missing) std::cerr << " " << kind << " (" << n << ")";
@@ -435,12 +462,13 @@ int runTune() {
     tuned += k.tunedMs * k.calls;
     improved += k.tunedMs < k.defaultMs;
   }
-  std::cerr << std::fixed << std::setprecision(2) << "etac tune: " << TuneOut.getValue() << ": " << r.kernels.size()
-            << " of " << r.totalKernels << " kernels tuned (" << improved << " faster than their default"
+  std::cerr << std::fixed << std::setprecision(2) << "etac tune: " << TuneOut.getValue() << ": "
+            << r.kernels.size() << " of " << r.totalKernels << " kernels tuned (" << improved
+            << " faster than their default"
             << (r.untried ? ", " + std::to_string(r.untried) + " not tried: budget spent" : std::string())
             << (r.withoutKnobs ? ", " + std::to_string(r.withoutKnobs) + " without knobs" : std::string())
-            << "); sum over calls " << def << " ms -> " << tuned << " ms; " << std::setprecision(0) << r.seconds
-            << " s\n";
+            << "); sum over calls " << def << " ms -> " << tuned << " ms; " << std::setprecision(0)
+            << r.seconds << " s\n";
   return 0;
 }
 
@@ -460,10 +488,11 @@ int runOps() {
 int main(int argc, char **argv) {
   llvm::InitLLVM init(argc, argv);
   cl::HideUnrelatedOptions({&kCategory, &kPassCategory});
-  cl::ParseCommandLineOptions(argc, argv,
-                              "etac: an ahead-of-time compiler for ETA-VLA vision-language-action models\n\n"
-                              "  etac import model.onnx             print the etac IR of an ONNX model\n"
-                              "  etac run model.onnx --interpret --input images=x.npy ... --output-dir out\n");
+  cl::ParseCommandLineOptions(
+      argc, argv,
+      "etac: an ahead-of-time compiler for ETA-VLA vision-language-action models\n\n"
+      "  etac import model.onnx             print the etac IR of an ONNX model\n"
+      "  etac run model.onnx --interpret --input images=x.npy ... --output-dir out\n");
   try {
     if (ImportCmd) return runImport();
     if (RunCmd) return runRun();

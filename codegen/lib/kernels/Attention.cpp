@@ -33,7 +33,9 @@ AttentionTiles attentionTiles(TargetFamily f) {
 
 // Rows read at or past `n` are clamped: tiles are rounded up, values past
 // the end are computed and thrown away.
-Expr clampRow(Expr i, Expr n) { return Halide::clamp(i, 0, n - 1); }
+Expr clampRow(Expr i, Expr n) {
+  return Halide::clamp(i, 0, n - 1);
+}
 
 }  // namespace
 
@@ -92,7 +94,8 @@ Kernel attentionKernel(Builder &b) {
     // The mask broadcasts to [B, H, Lq, Lk] from the right; unit dims read 0.
     const TensorType &mt = b.inType(3);
     std::vector<Expr> full = {clampRow(j, lk), clampRow(i, lq), h, bb}, idx;
-    for (size_t d = 0; d < mt.rank(); ++d) idx.push_back(staticExtent(mt, hdim(mt.rank(), d)) == 1 ? Expr(0) : full[d]);
+    for (size_t d = 0; d < mt.rank(); ++d)
+      idx.push_back(staticExtent(mt, hdim(mt.rank(), d)) == 1 ? Expr(0) : full[d]);
     score = score + b.in(3)(idx);
   }
   Func s("scores");
@@ -189,12 +192,7 @@ Kernel attentionKernel(Builder &b) {
   // The score block: vec keys x T queries in registers, head dim outermost.
   Var jo("jo"), ji("ji"), it("it"), iu("iu");
   dot.compute_at(out, hh).vectorize(j, kv);
-  dot.update()
-      .split(j, jo, ji, kv)
-      .split(i, it, iu, tq)
-      .reorder(ji, iu, r, jo, it)
-      .vectorize(ji)
-      .unroll(iu);
+  dot.update().split(j, jo, ji, kv).split(i, it, iu, tq).reorder(ji, iu, r, jo, it).vectorize(ji).unroll(iu);
   // One parallel loop over (head, batch): many small batches (the temporal
   // attention has 1536) must not each start a parallel loop of their own.
   Var hb("hb");
@@ -206,7 +204,8 @@ Kernel attentionKernel(Builder &b) {
   b.output(out);
   b.schedule = std::string("fused flash-style: parallel over (batch, ") + std::to_string(tq) +
                "-query tile), per head a " + std::to_string(kv) + "x" + std::to_string(tq) +
-               " register-blocked score strip, softmax and PV in the tile" + (causal ? ", keys bounded by query" : "") +
+               " register-blocked score strip, softmax and PV in the tile" +
+               (causal ? ", keys bounded by query" : "") +
                (rope ? ", RoPE on q per tile and on k once (transposed)" : "");
   return b.finish();
 }

@@ -64,7 +64,7 @@ std::optional<Kernel> matMulKernel(Builder &b) {
   std::vector<Expr> ve = Builder::exprs(v);
   Halide::Type t = halideType(o.dtype);
   acc(ve) = make_zero(t);
-  acc(ve) += b.in(0)(ia) * b.in(1)(ib);
+  acc(ve) += b.in(0)(ia)*b.in(1)(ib);
   Func out("matmul");
   out(ve) = acc(ve);
   return finishProduct(b, acc, out, v);
@@ -86,7 +86,7 @@ std::optional<Kernel> gemmKernel(Builder &b) {
   Halide::Type t = halideType(o.dtype);
   Func acc("gemm_acc");
   acc(n, m) = make_zero(t);
-  acc(n, m) += b.in(0)(ia) * b.in(1)(ib);
+  acc(n, m) += b.in(0)(ia)*b.in(1)(ib);
   Expr y = acc(n, m);
   if (alpha != 1.0) y = make_const(t, alpha) * y;
   if (b.has(2)) {

@@ -14,11 +14,14 @@ Kernel convKernel(Builder &b) {
   if (xt.rank() != 4 || op.getInt("group", 1) != 1)
     throw Error(op.describe() + ": the kernel handles 2-D convolutions with group 1");
   std::string autoPad = op.getString("auto_pad", "NOTSET");
-  if (autoPad != "NOTSET" && autoPad != "VALID") throw Error(op.describe() + ": auto_pad " + autoPad + " is not supported");
-  int64_t m = staticExtent(wt, 0), c = staticExtent(wt, 1), kh = staticExtent(wt, 2), kw = staticExtent(wt, 3);
+  if (autoPad != "NOTSET" && autoPad != "VALID")
+    throw Error(op.describe() + ": auto_pad " + autoPad + " is not supported");
+  int64_t m = staticExtent(wt, 0), c = staticExtent(wt, 1), kh = staticExtent(wt, 2),
+          kw = staticExtent(wt, 3);
   if (m < 0 || c < 0 || kh < 0 || kw < 0) throw Error(op.describe() + ": the weight shape must be static");
   std::vector<int64_t> s = op.getInts("strides", {1, 1}), d = op.getInts("dilations", {1, 1});
-  std::vector<int64_t> p = autoPad == "VALID" ? std::vector<int64_t>{0, 0, 0, 0} : op.getInts("pads", {0, 0, 0, 0});
+  std::vector<int64_t> p =
+      autoPad == "VALID" ? std::vector<int64_t>{0, 0, 0, 0} : op.getInts("pads", {0, 0, 0, 0});
   bool padded = std::any_of(p.begin(), p.end(), [](int64_t e) { return e != 0; });
 
   ImageParam xp = b.in(0), w = b.in(1);
@@ -29,8 +32,9 @@ Kernel convKernel(Builder &b) {
   RDom r(0, static_cast<int>(kw), 0, static_cast<int>(kh), 0, static_cast<int>(c), "r");
   Func acc("conv_acc");
   acc(oc, ox, oy, n) = b.has(2) ? b.in(2)(oc) : Expr(0.f);
-  acc(oc, ox, oy, n) += x(ox * int(s[1]) + r.x * int(d[1]) - int(p[1]), oy * int(s[0]) + r.y * int(d[0]) - int(p[0]), r.z, n) *
-                        wT(oc, r.x, r.y, r.z);
+  acc(oc, ox, oy, n) +=
+      x(ox * int(s[1]) + r.x * int(d[1]) - int(p[1]), oy * int(s[0]) + r.y * int(d[0]) - int(p[0]), r.z, n) *
+      wT(oc, r.x, r.y, r.z);
   Func out("conv");
   out(ox, oy, oc, n) = acc(oc, ox, oy, n);
 
@@ -42,12 +46,16 @@ Kernel convKernel(Builder &b) {
   out.parallel(n);
   acc.compute_at(out, n).vectorize(oc, vw);
   Var oco("oco"), oci("oci");
-  acc.update().split(oc, oco, oci, vw, m % vw ? Halide::TailStrategy::GuardWithIf : Halide::TailStrategy::Auto).reorder(oci, oco, r.x, r.y, r.z, ox, oy).vectorize(oci);
+  acc.update()
+      .split(oc, oco, oci, vw, m % vw ? Halide::TailStrategy::GuardWithIf : Halide::TailStrategy::Auto)
+      .reorder(oci, oco, r.x, r.y, r.z, ox, oy)
+      .vectorize(oci);
   if (m / vw <= 8) acc.update().unroll(oco);
   wT.compute_root().vectorize(oc, vw);
   b.output(out);
-  b.schedule = "per image (parallel): output channels innermost (vector " + std::to_string(vw) +
-               ", unrolled across channels), kernel window and input channels reduced, weights transposed once";
+  b.schedule =
+      "per image (parallel): output channels innermost (vector " + std::to_string(vw) +
+      ", unrolled across channels), kernel window and input channels reduced, weights transposed once";
   return b.finish();
 }
 

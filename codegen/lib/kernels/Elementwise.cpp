@@ -29,10 +29,18 @@ Expr broadcastRead(Builder &b, size_t i, const std::vector<Var> &v) {
 }
 
 // A scalar constant of x's type.
-Expr k(const Expr &x, double v) { return make_const(x.type(), v); }
-Expr asBool(const Expr &c) { return Halide::cast(Halide::UInt(8), c); }
-Expr truthy(const Expr &x) { return x != make_zero(x.type()); }
-bool isFloatExpr(const Expr &x) { return x.type().is_float(); }
+Expr k(const Expr &x, double v) {
+  return make_const(x.type(), v);
+}
+Expr asBool(const Expr &c) {
+  return Halide::cast(Halide::UInt(8), c);
+}
+Expr truthy(const Expr &x) {
+  return x != make_zero(x.type());
+}
+bool isFloatExpr(const Expr &x) {
+  return x.type().is_float();
+}
 
 using Unary = std::function<Expr(Expr, const Op &)>;
 using Binary = std::function<Expr(Expr, Expr, const Op &)>;
@@ -55,17 +63,18 @@ const std::map<std::string, Unary> &unaryOps() {
       {"GELU",
        [](Expr x, const Op &op) {
          if (op.getString("approximate", "none") == "tanh")
-           return k(x, 0.5) * x * (k(x, 1) + Halide::tanh(k(x, 0.7978845608028654) * (x + k(x, 0.044715) * x * x * x)));
+           return k(x, 0.5) * x *
+                  (k(x, 1) + Halide::tanh(k(x, 0.7978845608028654) * (x + k(x, 0.044715) * x * x * x)));
          return k(x, 0.5) * x * (k(x, 1) + Halide::erf(x * k(x, 0.7071067811865476)));
        }},
       {"SiLU",
        [](Expr x, const Op &op) {
          double alpha = op.getFloat("alpha", 1.0);  // 1.702: QuickGELU
-         return alpha == 1.0 ? x / (k(x, 1) + Halide::exp(-x)) : x / (k(x, 1) + Halide::exp(-k(x, alpha) * x));
+         return alpha == 1.0 ? x / (k(x, 1) + Halide::exp(-x))
+                             : x / (k(x, 1) + Halide::exp(-k(x, alpha) * x));
        }},
       {"Sigmoid", [](Expr x, const Op &) { return k(x, 1) / (k(x, 1) + Halide::exp(-x)); }},
-      {"Abs",
-       [](Expr x, const Op &) { return x.type().is_uint() ? x : Halide::select(x < k(x, 0), -x, x); }},
+      {"Abs", [](Expr x, const Op &) { return x.type().is_uint() ? x : Halide::select(x < k(x, 0), -x, x); }},
       {"Neg", [](Expr x, const Op &) { return -x; }},
       {"Exp", [](Expr x, const Op &) { return Halide::exp(x); }},
       {"Log", [](Expr x, const Op &) { return Halide::log(x); }},
@@ -92,7 +101,9 @@ const std::map<std::string, Unary> &unaryOps() {
       {"Acosh", [](Expr x, const Op &) { return Halide::acosh(x); }},
       {"Atanh", [](Expr x, const Op &) { return Halide::atanh(x); }},
       {"LeakyRelu",
-       [](Expr x, const Op &op) { return Halide::select(x < k(x, 0), k(x, op.getFloat("alpha", 0.01)) * x, x); }},
+       [](Expr x, const Op &op) {
+         return Halide::select(x < k(x, 0), k(x, op.getFloat("alpha", 0.01)) * x, x);
+       }},
       {"Elu",
        [](Expr x, const Op &op) {
          return Halide::select(x < k(x, 0), k(x, op.getFloat("alpha", 1.0)) * (Halide::exp(x) - k(x, 1)), x);
@@ -109,7 +120,9 @@ const std::map<std::string, Unary> &unaryOps() {
          return Halide::select(x >= k(x, 0), x, k(x, alpha) * (Halide::exp(x / k(x, alpha)) - k(x, 1)));
        }},
       {"HardSigmoid",
-       [](Expr x, const Op &op) { return hardSigmoid(x, op.getFloat("alpha", 0.2), op.getFloat("beta", 0.5)); }},
+       [](Expr x, const Op &op) {
+         return hardSigmoid(x, op.getFloat("alpha", 0.2), op.getFloat("beta", 0.5));
+       }},
       {"HardSwish", [](Expr x, const Op &) { return x * hardSigmoid(x, 1.0 / 6, 0.5); }},
       {"Softplus",
        [](Expr x, const Op &) {
@@ -138,7 +151,7 @@ const std::map<std::string, Unary> &unaryOps() {
       {"Shrink",
        [](Expr x, const Op &op) {
          double lambd = op.getFloat("lambd", 0.5), bias = op.getFloat("bias", 0.0);
-         return Halide::select(x < k(x, -lambd), x + k(x, bias), x > k(x, lambd), x - k(x, bias), k(x, 0));
+         return Halide::select(x<k(x, -lambd), x + k(x, bias), x> k(x, lambd), x - k(x, bias), k(x, 0));
        }},
   };
   return ops;
@@ -225,7 +238,8 @@ std::optional<Kernel> binaryKernel(Builder &b) {
   if (variadicOps().count(op.kind) && op.inputs.size() != 2) {
     std::vector<Var> v = Builder::vars(b.outType().rank());
     Expr acc = broadcastRead(b, 0, v);
-    for (size_t i = 1; i < op.inputs.size(); ++i) acc = variadicOps().at(op.kind)(acc, broadcastRead(b, i, v));
+    for (size_t i = 1; i < op.inputs.size(); ++i)
+      acc = variadicOps().at(op.kind)(acc, broadcastRead(b, i, v));
     if (op.kind == "Mean") acc = acc / k(acc, double(op.inputs.size()));
     Func out("elementwise");
     out(Builder::exprs(v)) = acc;
@@ -233,8 +247,9 @@ std::optional<Kernel> binaryKernel(Builder &b) {
   }
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out("elementwise");
-  Expr e = binaryOps().count(op.kind) ? binaryOps().at(op.kind)(broadcastRead(b, 0, v), broadcastRead(b, 1, v), op)
-                                      : variadicOps().at(op.kind)(broadcastRead(b, 0, v), broadcastRead(b, 1, v));
+  Expr e = binaryOps().count(op.kind)
+               ? binaryOps().at(op.kind)(broadcastRead(b, 0, v), broadcastRead(b, 1, v), op)
+               : variadicOps().at(op.kind)(broadcastRead(b, 0, v), broadcastRead(b, 1, v));
   if (op.kind == "Mean") e = e / k(e, 2);
   out(Builder::exprs(v)) = e;
   return finishElementwise(b, out, v);
@@ -243,7 +258,8 @@ std::optional<Kernel> binaryKernel(Builder &b) {
 std::optional<Kernel> whereKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out("where");
-  out(Builder::exprs(v)) = Halide::select(truthy(broadcastRead(b, 0, v)), broadcastRead(b, 1, v), broadcastRead(b, 2, v));
+  out(Builder::exprs(v)) =
+      Halide::select(truthy(broadcastRead(b, 0, v)), broadcastRead(b, 1, v), broadcastRead(b, 2, v));
   return finishElementwise(b, out, v);
 }
 

@@ -14,22 +14,36 @@ namespace etac::codegen::kernels {
 
 Halide::Type halideType(DType t) {
   switch (t) {
-    case DType::F32: return Halide::Float(32);
-    case DType::F64: return Halide::Float(64);
-    case DType::I64: return Halide::Int(64);
-    case DType::I32: return Halide::Int(32);
-    case DType::I16: return Halide::Int(16);
-    case DType::U16: return Halide::UInt(16);
-    case DType::U32: return Halide::UInt(32);
-    case DType::U64: return Halide::UInt(64);
-    case DType::I8: return Halide::Int(8);
-    case DType::U8: return Halide::UInt(8);
-    case DType::Bool: return Halide::UInt(8);  // IR bools are one byte
-    default: throw Error(std::string("kernels do not take element type ") + dtypeName(t));
+    case DType::F32:
+      return Halide::Float(32);
+    case DType::F64:
+      return Halide::Float(64);
+    case DType::I64:
+      return Halide::Int(64);
+    case DType::I32:
+      return Halide::Int(32);
+    case DType::I16:
+      return Halide::Int(16);
+    case DType::U16:
+      return Halide::UInt(16);
+    case DType::U32:
+      return Halide::UInt(32);
+    case DType::U64:
+      return Halide::UInt(64);
+    case DType::I8:
+      return Halide::Int(8);
+    case DType::U8:
+      return Halide::UInt(8);
+    case DType::Bool:
+      return Halide::UInt(8);  // IR bools are one byte
+    default:
+      throw Error(std::string("kernels do not take element type ") + dtypeName(t));
   }
 }
 
-int vectorWidth(const Halide::Target &t) { return std::max(1, t.natural_vector_size(Halide::Float(32))); }
+int vectorWidth(const Halide::Target &t) {
+  return std::max(1, t.natural_vector_size(Halide::Float(32)));
+}
 
 int64_t staticExtent(const TensorType &t, int64_t axis) {
   const Dim &d = t.dims.at(axis);
@@ -110,7 +124,8 @@ Builder::Builder(const Op &op, const KernelOptions &opts) : op(op), opts(opts) {
   key = kernelKey(op, family(), {});
   if (opts.schedules)
     if (auto it = opts.schedules->kernels.find(key); it != opts.schedules->kernels.end()) tuned = &it->second;
-  if (!opts.manual) autoscheduler = tuned && !tuned->autoscheduler.empty() ? tuned->autoscheduler : opts.autoscheduler;
+  if (!opts.manual)
+    autoscheduler = tuned && !tuned->autoscheduler.empty() ? tuned->autoscheduler : opts.autoscheduler;
 }
 
 int Builder::knob(const std::string &name, int def, std::vector<int> candidates) {
@@ -131,7 +146,9 @@ int Builder::knob(const std::string &name, int def, std::vector<int> candidates)
   return value;
 }
 
-bool Builder::isConstant(size_t i) const { return constantOperand(op, i) != nullptr; }
+bool Builder::isConstant(size_t i) const {
+  return constantOperand(op, i) != nullptr;
+}
 
 std::vector<Var> Builder::vars(size_t rank) {
   std::vector<Var> v;
@@ -177,7 +194,8 @@ void loadAutoscheduler(const std::string &name) {
   try {
     Halide::load_plugin(chosen);
   } catch (const Halide::Error &e) {
-    throw Error("cannot load the " + name + " autoscheduler (" + lib + "; set ETAC_HALIDE_PLUGIN_DIR): " + e.what());
+    throw Error("cannot load the " + name + " autoscheduler (" + lib +
+                "; set ETAC_HALIDE_PLUGIN_DIR): " + e.what());
   }
   loaded.insert(name);
 }
@@ -229,8 +247,8 @@ Kernel Builder::finish() {
       if (!read) {
         std::string names;
         for (const Knob &kn : knobs) names += (names.empty() ? "" : ", ") + kn.name;
-        throw Error(opts.schedules->path + ": kernel '" + key + "' has no knob '" + name + "' (its knobs: " +
-                    (names.empty() ? std::string("none") : names) + ")");
+        throw Error(opts.schedules->path + ": kernel '" + key + "' has no knob '" + name +
+                    "' (its knobs: " + (names.empty() ? std::string("none") : names) + ")");
       }
     }
   }
@@ -249,7 +267,8 @@ Kernel Builder::finish() {
       params[i].set_estimates(r);
     }
     for (size_t i = 0; i < outputs.size(); ++i) outputs[i].set_estimates(estimates(outType(i), opts));
-    int par = opts.parallelism > 0 ? opts.parallelism : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    int par = opts.parallelism > 0 ? opts.parallelism
+                                   : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     // Parallelism, last-level cache, and the cost of a load vs. an op (Halide's default balance).
     Halide::MachineParams machine(par, 16 * 1024 * 1024, 40);
     try {

@@ -22,7 +22,9 @@ using Halide::ImageParam;
 using Halide::RDom;
 using Halide::Var;
 
-inline int hdim(size_t rank, int64_t axis) { return static_cast<int>(rank) - 1 - static_cast<int>(axis); }
+inline int hdim(size_t rank, int64_t axis) {
+  return static_cast<int>(rank) - 1 - static_cast<int>(axis);
+}
 
 // The Halide element type of an IR dtype (throws for the ones kernels do not take).
 Halide::Type halideType(DType t);
@@ -51,11 +53,11 @@ struct Builder {
   std::vector<ImageParam> params;  // one per operand, null ImageParam for absent ones
   std::vector<Func> outputs;
   std::string schedule;
-  std::vector<PackedOperand> packed;  // operands whose parameter reads a packed layout
-  std::string key;  // Kernel::scheduleKey, known before building (the database lookup)
-  std::vector<Knob> knobs;                  // read so far
-  const TunedSchedule *tuned = nullptr;     // the database entry for `key`, if any
-  std::string autoscheduler;                // non-empty: no hand-written schedule
+  std::vector<PackedOperand> packed;     // operands whose parameter reads a packed layout
+  std::string key;                       // Kernel::scheduleKey, known before building (the database lookup)
+  std::vector<Knob> knobs;               // read so far
+  const TunedSchedule *tuned = nullptr;  // the database entry for `key`, if any
+  std::string autoscheduler;             // non-empty: no hand-written schedule
 
   Builder(const Op &op, const KernelOptions &opts);
   // The value of schedule knob `name`: the database's if it lists this

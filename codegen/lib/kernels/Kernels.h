@@ -11,17 +11,17 @@
 
 namespace etac::codegen::kernels {
 
-Kernel linearKernel(Builder &b);        // Linear.cpp
-Kernel swiGluKernel(Builder &b);        // SwiGLU.cpp
-Kernel attentionKernel(Builder &b);     // Attention.cpp
-Kernel rmsNormKernel(Builder &b);       // Norm.cpp
-Kernel layerNormKernel(Builder &b);     // Norm.cpp
-Kernel convKernel(Builder &b);          // Conv.cpp
-Kernel transposeKernel(Builder &b);     // Layout.cpp
-Kernel concatKernel(Builder &b);        // Layout.cpp
+Kernel linearKernel(Builder &b);                // Linear.cpp
+Kernel swiGluKernel(Builder &b);                // SwiGLU.cpp
+Kernel attentionKernel(Builder &b);             // Attention.cpp
+Kernel rmsNormKernel(Builder &b);               // Norm.cpp
+Kernel layerNormKernel(Builder &b);             // Norm.cpp
+Kernel convKernel(Builder &b);                  // Conv.cpp
+Kernel transposeKernel(Builder &b);             // Layout.cpp
+Kernel concatKernel(Builder &b);                // Layout.cpp
 std::optional<Kernel> sliceKernel(Builder &b);  // Layout.cpp (constant bounds only)
-Kernel gatherKernel(Builder &b);        // Gather.cpp
-Kernel positionsKernel(Builder &b);     // Gather.cpp
+Kernel gatherKernel(Builder &b);                // Gather.cpp
+Kernel positionsKernel(Builder &b);             // Gather.cpp
 
 // The lowering of each op kind that has a kernel: one table, filled by the
 // families below (Kernel.cpp adds the single-kernel files). A writer returns
@@ -32,10 +32,10 @@ struct KernelEntry {
   bool f32Only = false;  // the float math is written for f32 (other floats are refused)
 };
 using KernelTable = std::map<std::string, KernelEntry>;
-void addElementwiseKernels(KernelTable &t);   // Elementwise.cpp: unary, binary, variadic, Where, Clip, Cast
-void addReduceKernels(KernelTable &t);        // Reduce.cpp: Reduce*, ArgMax/Min, CumSum, Softmax family
-void addBatchMatMulKernels(KernelTable &t);   // BatchMatMul.cpp: MatMul, Gemm
-void addMovementKernels(KernelTable &t);      // Movement.cpp: Expand, Tile, Pad, Trilu, Range, Shape, ...
+void addElementwiseKernels(KernelTable &t);  // Elementwise.cpp: unary, binary, variadic, Where, Clip, Cast
+void addReduceKernels(KernelTable &t);       // Reduce.cpp: Reduce*, ArgMax/Min, CumSum, Softmax family
+void addBatchMatMulKernels(KernelTable &t);  // BatchMatMul.cpp: MatMul, Gemm
+void addMovementKernels(KernelTable &t);     // Movement.cpp: Expand, Tile, Pad, Trilu, Range, Shape, ...
 
 // The common schedule of an elementwise-shaped output: innermost dim
 // vectorised, the others fused and split into parallel chunks (knobs "vec":

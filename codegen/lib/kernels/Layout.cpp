@@ -35,14 +35,16 @@ Kernel concatKernel(Builder &b) {
   Expr off = 0, value;
   std::vector<std::pair<Expr, Expr>> parts;
   for (size_t i = 0; i < b.op.inputs.size(); ++i) {
-    if (staticExtent(b.inType(i), axis) == 0) continue;  // empty: nothing to read (nor any element to clamp to)
+    if (staticExtent(b.inType(i), axis) == 0)
+      continue;  // empty: nothing to read (nor any element to clamp to)
     Expr e = b.in(i).dim(h).extent();
     std::vector<Expr> idx = Builder::exprs(v);
     idx[h] = Halide::clamp(v[h] - off, 0, Halide::max(e - 1, 0));
     parts.push_back({v[h] < off + e, b.in(i)(idx)});
     off = off + e;
   }
-  if (parts.empty()) parts.push_back({Halide::Internal::const_true(), Halide::Internal::make_zero(halideType(o.dtype))});
+  if (parts.empty())
+    parts.push_back({Halide::Internal::const_true(), Halide::Internal::make_zero(halideType(o.dtype))});
   value = parts.back().second;
   for (size_t i = parts.size() - 1; i-- > 0;) value = Halide::select(parts[i].first, parts[i].second, value);
   Func out("concat");

@@ -46,8 +46,8 @@ Kernel linearKernel(Builder &b) {
   }
   if (b.manual()) tile.set(scheduleRowsOut(out, v, xt, t, b.in(0)).block);
   b.output(out);
-  b.schedule = how + "register block " + std::to_string(t.nr) + "x" + std::to_string(t.mr) + " (cols x rows), vector " +
-               std::to_string(t.v) + ", K=" + std::to_string(k) +
+  b.schedule = how + "register block " + std::to_string(t.nr) + "x" + std::to_string(t.mr) +
+               " (cols x rows), vector " + std::to_string(t.v) + ", K=" + std::to_string(k) +
                (t.ku > 1 ? " unrolled by " + std::to_string(t.ku) : "") + ", row tiles parallel";
   return b.finish();
 }

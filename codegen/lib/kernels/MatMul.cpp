@@ -22,10 +22,18 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
   int nvec = 2, mr = 4;
   int64_t l2 = 512 << 10;
   switch (b.family()) {
-    case TargetFamily::X86Avx2: nvec = 2, mr = 6, l2 = 1 << 20; break;
-    case TargetFamily::X86Avx512: nvec = 2, mr = 12, l2 = 2 << 20; break;
-    case TargetFamily::Arm64Neon: nvec = 4, mr = 6, l2 = 1 << 20; break;
-    case TargetFamily::Generic: nvec = 2, mr = 4; break;
+    case TargetFamily::X86Avx2:
+      nvec = 2, mr = 6, l2 = 1 << 20;
+      break;
+    case TargetFamily::X86Avx512:
+      nvec = 2, mr = 12, l2 = 2 << 20;
+      break;
+    case TargetFamily::Arm64Neon:
+      nvec = 4, mr = 6, l2 = 1 << 20;
+      break;
+    case TargetFamily::Generic:
+      nvec = 2, mr = 4;
+      break;
   }
   if (n < vec) {
     t.v = static_cast<int>(n);
@@ -108,8 +116,8 @@ Func panelView(const ImageParam &w, int64_t n, int nr, const std::string &name) 
   return f;
 }
 
-Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, const Func &bias, const Tiles &t,
-                 const Halide::LoopLevel &at) {
+Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, const Func &bias,
+                 const Tiles &t, const Halide::LoopLevel &at) {
   Var j("j"), q("p"), m("m"), jo("jo"), ji("ji"), mo("mo"), mi("mi");
   RDom r(0, k, name + "_k");
   Func acc(name);
@@ -118,7 +126,13 @@ Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, 
   if (!t.scheduled) return acc;
   // k outermost inside the block, the mr x nr accumulators unrolled into
   // registers: per k, nr/v vector loads of the panel and mr broadcasts.
-  acc.compute_at(at).split(m, mo, mi, t.mr).split(j, jo, ji, t.v).reorder(ji, jo, mi, q, mo).vectorize(ji).unroll(jo).unroll(mi);
+  acc.compute_at(at)
+      .split(m, mo, mi, t.mr)
+      .split(j, jo, ji, t.v)
+      .reorder(ji, jo, mi, q, mo)
+      .vectorize(ji)
+      .unroll(jo)
+      .unroll(mi);
   Halide::Stage u = acc.update();
   u.split(m, mo, mi, t.mr).split(j, jo, ji, t.v);
   if (t.ku > 1 && k % t.ku == 0) {
@@ -131,15 +145,21 @@ Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, 
   return acc;
 }
 
-Func registerBlock(const std::string &name, const Func &a, const Func &w, int k, const Func &bias, const Tiles &t,
-                   const Halide::LoopLevel &at) {
+Func registerBlock(const std::string &name, const Func &a, const Func &w, int k, const Func &bias,
+                   const Tiles &t, const Halide::LoopLevel &at) {
   Var n("n"), m("m"), no("no"), ni("ni"), mo("mo"), mi("mi");
   RDom r(0, k, name + "_k");
   Func acc(name);
   acc(n, m) = bias.defined() ? bias(n) : Expr(0.f);
   acc(n, m) += a(r, m) * w(n, r);
   if (!t.scheduled) return acc;
-  acc.compute_at(at).split(m, mo, mi, t.mr).split(n, no, ni, t.v).reorder(ni, no, mi, mo).vectorize(ni).unroll(no).unroll(mi);
+  acc.compute_at(at)
+      .split(m, mo, mi, t.mr)
+      .split(n, no, ni, t.v)
+      .reorder(ni, no, mi, mo)
+      .vectorize(ni)
+      .unroll(no)
+      .unroll(mi);
   Halide::Stage u = acc.update();
   u.split(m, mo, mi, t.mr).split(n, no, ni, t.v);
   if (t.ku > 1 && k % t.ku == 0) {
@@ -266,6 +286,5 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
   loops.block = Halide::LoopLevel(out, no);
   return loops;
 }
-
 
 }  // namespace etac::codegen::kernels

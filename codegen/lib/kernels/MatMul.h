@@ -20,7 +20,7 @@ struct Tiles {
   // sweep one panel of panel*nr columns (its K x panel*nr weights sized to
   // stay in L2) before the next; 0 = one panel of all columns.
   int panel = 0;
-  bool packed = false;  // the blocks read packed panels (set by the kernel writer)
+  bool packed = false;    // the blocks read packed panels (set by the kernel writer)
   int ku = 1;             // the K loop unrolled by ku (divides K)
   bool scheduled = true;  // false: leave the Funcs unscheduled for an autoscheduler
 };
@@ -51,15 +51,15 @@ Func panelView(const ImageParam &w, int64_t n, int nr, const std::string &name);
 // acc(j, p, m) = bias(p*nr + j) (or 0) + sum_k a(k, m) * wp(j, k, p): the
 // register block over packed panels, evaluated once per output block at `at`
 // (one panel p, mr rows). `bias` must accept columns up to a multiple of nr.
-Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, const Func &bias, const Tiles &t,
-                 const Halide::LoopLevel &at);
+Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, const Func &bias,
+                 const Tiles &t, const Halide::LoopLevel &at);
 
 // acc(n, m) = bias(n) (or 0) + sum_k a(k, m) * w(n, k), scheduled as one
 // register block per evaluation at `at` (k outermost, rows unrolled,
 // columns vectorised and unrolled). `a` must tolerate rows past the end
 // (rows are rounded up to mr): see clampedRows.
-Func registerBlock(const std::string &name, const Func &a, const Func &w, int k, const Func &bias, const Tiles &t,
-                   const Halide::LoopLevel &at);
+Func registerBlock(const std::string &name, const Func &a, const Func &w, int k, const Func &bias,
+                   const Tiles &t, const Halide::LoopLevel &at);
 
 // The rows of x (all Halide dims but 0) as one flattened index m, clamped to
 // the last row so register blocks may read past the end: f(k, m).

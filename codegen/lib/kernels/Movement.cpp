@@ -192,7 +192,8 @@ std::optional<Kernel> shapeKernel(Builder &b) {
   end = std::clamp<int64_t>(end, start, r);
   Expr value = Halide::cast<int64_t>(0);
   for (int64_t a = end - 1; a >= start; --a)
-    value = Halide::select(i == int(a - start), Halide::cast<int64_t>(b.in(0).dim(hdim(r, a)).extent()), value);
+    value =
+        Halide::select(i == int(a - start), Halide::cast<int64_t>(b.in(0).dim(hdim(r, a)).extent()), value);
   out(i) = value;
   b.output(out);
   return b.finish();

@@ -47,7 +47,9 @@ Halide::LoopLevel scheduleRows(Func out, const std::vector<Var> &v, int d, int v
 }
 
 // The parallel grain knob: elements of the rows one task normalises.
-int rowGrain(Builder &b) { return b.knob("grain", 8192, {2048, 8192, 32768}); }
+int rowGrain(Builder &b) {
+  return b.knob("grain", 8192, {2048, 8192, 32768});
+}
 
 int lastDim(const Builder &b) {
   int64_t d = staticExtent(b.inType(0), b.inType(0).rank() - 1);
@@ -72,8 +74,13 @@ Kernel rmsNormKernel(Builder &b) {
   std::vector<Expr> rows(v.begin() + 1, v.end());
   Func out("rmsnorm");
   Halide::LoopLevel at;  // bound below, once the row loop exists
-  Func sq = rowSum("sumsq", [&](Expr i, const std::vector<Expr> &r) { Expr e = x(withFirst(i, r)); return e * e; },
-                   rank, d, vec, at);
+  Func sq = rowSum(
+      "sumsq",
+      [&](Expr i, const std::vector<Expr> &r) {
+        Expr e = x(withFirst(i, r));
+        return e * e;
+      },
+      rank, d, vec, at);
   Expr inv = 1.f / Halide::sqrt(sq(rows) / static_cast<float>(d) + eps);
   out(Builder::exprs(v)) = x(Builder::exprs(v)) * inv * w(v[0]);
   if (b.manual()) at.set(scheduleRows(out, v, d, vec, rowGrain(b)));
@@ -103,14 +110,18 @@ Kernel layerNormKernel(Builder &b) {
     return b.in(i)(idx);
   };
   Halide::LoopLevel at;  // bound below, once the row loop exists
-  Func sum = rowSum("sum", [&](Expr i, const std::vector<Expr> &r) { return x(withFirst(i, r)); }, rank, d, vec, at);
+  Func sum = rowSum(
+      "sum", [&](Expr i, const std::vector<Expr> &r) { return x(withFirst(i, r)); }, rank, d, vec, at);
   Func mean("mean");
   mean(rows) = sum(rows) / static_cast<float>(d);
   // Two passes (mean, then squared deviations) as the reference does.
-  Func sq = rowSum("sqdev", [&](Expr i, const std::vector<Expr> &r) {
-    Expr e = x(withFirst(i, r)) - mean(r);
-    return e * e;
-  }, rank, d, vec, at);
+  Func sq = rowSum(
+      "sqdev",
+      [&](Expr i, const std::vector<Expr> &r) {
+        Expr e = x(withFirst(i, r)) - mean(r);
+        return e * e;
+      },
+      rank, d, vec, at);
   Expr inv = 1.f / Halide::sqrt(sq(rows) / static_cast<float>(d) + eps);
   Expr y = (x(Builder::exprs(v)) - mean(rows)) * inv * lane(1, v[0]);
   if (b.has(2)) y = y + lane(2, v[0]);

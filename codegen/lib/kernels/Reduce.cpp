@@ -98,10 +98,14 @@ std::optional<Kernel> reduceKernel(Builder &b) {
   if (noop || axes.empty()) {  // nothing reduced: the elementwise part alone
     Expr x = b.in(0)(ve);
     Func out("reduced");
-    if (kind == "ReduceL1") x = Halide::select(x < make_zero(x.type()), -x, x);
-    else if (kind == "ReduceSumSquare") x = x * x;
-    else if (kind == "ReduceL2") x = Halide::sqrt(x * x);
-    else if (kind == "ReduceLogSum") x = Halide::log(x);
+    if (kind == "ReduceL1")
+      x = Halide::select(x < make_zero(x.type()), -x, x);
+    else if (kind == "ReduceSumSquare")
+      x = x * x;
+    else if (kind == "ReduceL2")
+      x = Halide::sqrt(x * x);
+    else if (kind == "ReduceLogSum")
+      x = Halide::log(x);
     out(ve) = x;
     b.schedule = scheduleElementwise(b, out, v, o);
     b.output(out);
@@ -141,17 +145,24 @@ std::optional<Kernel> reduceKernel(Builder &b) {
     acc(ve) = acc(ve) * x;
   } else {
     Expr term = x;
-    if (kind == "ReduceL1") term = Halide::select(x < make_zero(t), -x, x);
-    else if (kind == "ReduceL2" || kind == "ReduceSumSquare") term = x * x;
-    else if (kind == "ReduceLogSumExp") term = Halide::exp(x - mx(ve));
+    if (kind == "ReduceL1")
+      term = Halide::select(x < make_zero(t), -x, x);
+    else if (kind == "ReduceL2" || kind == "ReduceSumSquare")
+      term = x * x;
+    else if (kind == "ReduceLogSumExp")
+      term = Halide::exp(x - mx(ve));
     acc(ve) = make_zero(t);
     acc(ve) += term;
   }
   Expr res = acc(ve);
-  if (kind == "ReduceMean") res = t.is_float() ? res / Halide::cast(t, count) : res / Halide::cast(t, count);
-  else if (kind == "ReduceL2") res = t.is_float() ? Halide::sqrt(res) : Halide::cast(t, Halide::sqrt(Halide::cast<double>(res)));
-  else if (kind == "ReduceLogSum") res = Halide::log(res);
-  else if (kind == "ReduceLogSumExp") res = Halide::log(res) + mx(ve);
+  if (kind == "ReduceMean")
+    res = t.is_float() ? res / Halide::cast(t, count) : res / Halide::cast(t, count);
+  else if (kind == "ReduceL2")
+    res = t.is_float() ? Halide::sqrt(res) : Halide::cast(t, Halide::sqrt(Halide::cast<double>(res)));
+  else if (kind == "ReduceLogSum")
+    res = Halide::log(res);
+  else if (kind == "ReduceLogSumExp")
+    res = Halide::log(res) + mx(ve);
   Func out("reduced");
   out(ve) = res;
   b.schedule = scheduleElementwise(b, out, v, o);
@@ -269,7 +280,8 @@ std::optional<Kernel> softmaxKernel(Builder &b) {
     arg(row) = Halide::Tuple(0, lowest(t));
     Expr x = b.in(0)(along(r.x));
     Expr better = x > arg(row)[1] || r.x == 0;
-    arg(row) = Halide::Tuple(Halide::select(better, r.x, arg(row)[0]), Halide::select(better, x, arg(row)[1]));
+    arg(row) =
+        Halide::Tuple(Halide::select(better, r.x, arg(row)[0]), Halide::select(better, x, arg(row)[1]));
     out(ve) = Halide::select(v[h] == arg(row)[0], make_const(t, 1), make_zero(t));
     if (b.manual()) arg.compute_root();
     b.output(out);
@@ -281,8 +293,10 @@ std::optional<Kernel> softmaxKernel(Builder &b) {
   sum(row) = make_zero(t);
   sum(row) += Halide::exp(b.in(0)(along(r.x)) - mx(row));
   Expr x = b.in(0)(ve);
-  if (op.kind == "Softmax") out(ve) = Halide::exp(x - mx(row)) / sum(row);
-  else out(ve) = x - mx(row) - Halide::log(sum(row));
+  if (op.kind == "Softmax")
+    out(ve) = Halide::exp(x - mx(row)) / sum(row);
+  else
+    out(ve) = x - mx(row) - Halide::log(sum(row));
   if (b.manual()) {
     // The statistics of every row first (one pass each), then the output.
     mx.compute_root();
@@ -344,18 +358,19 @@ std::optional<Kernel> layerNormAnyAxisKernel(Builder &b) {
   sum(row) += b.in(0)(at);
   mean(row) = sum(row) / n;
   sq(row) = make_zero(t);
-  Expr d = b.in(0)(at) - mean(row);
+  Expr d = b.in(0)(at)-mean(row);
   sq(row) += d * d;
   inv(row) = make_const(t, 1) / Halide::sqrt(sq(row) / n + make_const(t, op.getFloat("epsilon", 1e-5)));
   auto bcast = [&](size_t i) {
     const TensorType &st = b.inType(i);
     std::vector<Expr> idx;
     for (size_t h = 0; h < st.rank(); ++h)
-      idx.push_back(staticExtent(st, hdim(st.rank(), h)) == 1 && staticExtent(xt, hdim(r, h)) != 1 ? Expr(0)
-                                                                                                  : Expr(v[h]));
+      idx.push_back(staticExtent(st, hdim(st.rank(), h)) == 1 && staticExtent(xt, hdim(r, h)) != 1
+                        ? Expr(0)
+                        : Expr(v[h]));
     return b.in(i)(idx);
   };
-  Expr y = (b.in(0)(ve) - mean(row)) * inv(row) * bcast(1);
+  Expr y = (b.in(0)(ve)-mean(row)) * inv(row) * bcast(1);
   if (b.has(2)) y = y + bcast(2);
   Func out("layer_norm");
   out(ve) = y;
@@ -376,8 +391,8 @@ std::optional<Kernel> layerNormAnyAxisKernel(Builder &b) {
 }  // namespace
 
 void addReduceKernels(KernelTable &t) {
-  for (const char *k : {"ReduceSum", "ReduceMean", "ReduceMax", "ReduceMin", "ReduceProd", "ReduceL1", "ReduceL2",
-                        "ReduceSumSquare", "ReduceLogSum", "ReduceLogSumExp"})
+  for (const char *k : {"ReduceSum", "ReduceMean", "ReduceMax", "ReduceMin", "ReduceProd", "ReduceL1",
+                        "ReduceL2", "ReduceSumSquare", "ReduceLogSum", "ReduceLogSumExp"})
     t[k] = {reduceKernel};
   t["GlobalAveragePool"] = {reduceKernel};
   t["GlobalMaxPool"] = {reduceKernel};

@@ -17,7 +17,8 @@ std::string scheduleElementwise(Builder &b, Func out, const std::vector<Var> &v,
     if (widths.size() > 1) vw = b.knob("vec", vec, widths);
   }
   // A dynamic innermost dim may be shorter than a vector: guard the tail.
-  out.vectorize(v[0], vw, inner >= vw ? Halide::TailStrategy::ShiftInwards : Halide::TailStrategy::GuardWithIf);
+  out.vectorize(v[0], vw,
+                inner >= vw ? Halide::TailStrategy::ShiftInwards : Halide::TailStrategy::GuardWithIf);
   std::string s = "vectorize " + std::to_string(vw);
   if (r == 1) return s;
   Var outer = v[1];

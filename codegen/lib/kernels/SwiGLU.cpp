@@ -12,7 +12,8 @@ namespace etac::codegen::kernels {
 
 Kernel swiGluKernel(Builder &b) {
   const TensorType &xt = b.inType(0);
-  int64_t k = staticExtent(b.inType(1), 0), f = staticExtent(b.inType(1), 1), n = staticExtent(b.inType(3), 1);
+  int64_t k = staticExtent(b.inType(1), 0), f = staticExtent(b.inType(1), 1),
+          n = staticExtent(b.inType(3), 1);
   if (k < 0 || f < 0 || n < 0) throw Error(b.op.describe() + ": the weight shapes must be static");
   int64_t rows = staticRows(xt);
   // The hidden product's knobs are h_*: its panels hold gate and up weights (2K rows).
@@ -57,8 +58,10 @@ Kernel swiGluKernel(Builder &b) {
   Var pn("pn"), fIn("f_in"), fo("fo"), fi("fi"), mo("mo"), mi("mi");
   h.compute_root();
   auto up_ = Halide::TailStrategy::RoundUp;
-  if (th.panel) h.split(nn, pn, fIn, th.panel * th.nr, up_).split(fIn, fo, fi, th.nr, up_);
-  else h.split(nn, fo, fi, th.nr, up_);
+  if (th.panel)
+    h.split(nn, pn, fIn, th.panel * th.nr, up_).split(fIn, fo, fi, th.nr, up_);
+  else
+    h.split(nn, fo, fi, th.nr, up_);
   h.split(m, mo, mi, th.mr, Halide::TailStrategy::RoundUp);
   h.vectorize(fi, th.v);
   if (th.panel) {

@@ -15,7 +15,6 @@
 namespace etac {
 namespace {
 
-
 // ---- element types ----
 
 // The element type classes of the op definitions (lib/ops/Elementwise.cpp);
@@ -26,12 +25,18 @@ template <Types C, typename T>
 constexpr bool admits() {
   constexpr bool isBool = std::is_same_v<T, bool>;
   switch (C) {
-    case Types::Float: return std::is_floating_point_v<T>;
-    case Types::Signed: return std::is_signed_v<T>;
-    case Types::Numeric: return !isBool;
-    case Types::Unsigned: return std::is_unsigned_v<T> && !isBool;
-    case Types::Bool: return isBool;
-    case Types::Any: return true;
+    case Types::Float:
+      return std::is_floating_point_v<T>;
+    case Types::Signed:
+      return std::is_signed_v<T>;
+    case Types::Numeric:
+      return !isBool;
+    case Types::Unsigned:
+      return std::is_unsigned_v<T> && !isBool;
+    case Types::Bool:
+      return isBool;
+    case Types::Any:
+      return true;
   }
   return false;
 }
@@ -40,23 +45,35 @@ constexpr bool admits() {
 template <Types C, typename F>
 Tensor dispatchIn(DType dt, F &&f) {
   return dispatch(dt, [&](auto tag) -> Tensor {
-    if constexpr (admits<C, decltype(tag)>()) return f(tag);
-    else fail("element type ", dtypeName(dt), " is not supported by this op");
+    if constexpr (admits<C, decltype(tag)>())
+      return f(tag);
+    else
+      fail("element type ", dtypeName(dt), " is not supported by this op");
   });
 }
 
 template <typename T>
 constexpr DType dtypeOf() {
-  if constexpr (std::is_same_v<T, float>) return DType::F32;
-  else if constexpr (std::is_same_v<T, double>) return DType::F64;
-  else if constexpr (std::is_same_v<T, int8_t>) return DType::I8;
-  else if constexpr (std::is_same_v<T, int16_t>) return DType::I16;
-  else if constexpr (std::is_same_v<T, int32_t>) return DType::I32;
-  else if constexpr (std::is_same_v<T, int64_t>) return DType::I64;
-  else if constexpr (std::is_same_v<T, uint8_t>) return DType::U8;
-  else if constexpr (std::is_same_v<T, uint16_t>) return DType::U16;
-  else if constexpr (std::is_same_v<T, uint32_t>) return DType::U32;
-  else if constexpr (std::is_same_v<T, uint64_t>) return DType::U64;
+  if constexpr (std::is_same_v<T, float>)
+    return DType::F32;
+  else if constexpr (std::is_same_v<T, double>)
+    return DType::F64;
+  else if constexpr (std::is_same_v<T, int8_t>)
+    return DType::I8;
+  else if constexpr (std::is_same_v<T, int16_t>)
+    return DType::I16;
+  else if constexpr (std::is_same_v<T, int32_t>)
+    return DType::I32;
+  else if constexpr (std::is_same_v<T, int64_t>)
+    return DType::I64;
+  else if constexpr (std::is_same_v<T, uint8_t>)
+    return DType::U8;
+  else if constexpr (std::is_same_v<T, uint16_t>)
+    return DType::U16;
+  else if constexpr (std::is_same_v<T, uint32_t>)
+    return DType::U32;
+  else if constexpr (std::is_same_v<T, uint64_t>)
+    return DType::U64;
   else {
     static_assert(std::is_same_v<T, bool>, "no DType for this C++ type");
     return DType::Bool;
@@ -66,8 +83,7 @@ constexpr DType dtypeOf() {
 // The result element type of a scalar function on T: bool for predicates,
 // otherwise T (integer promotion inside the function must not leak out).
 template <typename T, typename F, typename... Args>
-using ResultOf =
-    std::conditional_t<std::is_same_v<std::invoke_result_t<F, Args...>, bool>, bool, T>;
+using ResultOf = std::conditional_t<std::is_same_v<std::invoke_result_t<F, Args...>, bool>, bool, T>;
 
 // Integer arithmetic wraps around (two's complement) as in ONNX runtimes. It
 // is done in an unsigned type at least as wide as int, because signed
@@ -90,8 +106,10 @@ T negate(T x) {
 
 template <typename T>
 bool isNaN(T x) {
-  if constexpr (std::is_floating_point_v<T>) return std::isnan(x);
-  else return false;
+  if constexpr (std::is_floating_point_v<T>)
+    return std::isnan(x);
+  else
+    return false;
 }
 
 // ---- broadcasting ----
@@ -186,7 +204,8 @@ Tensor broadcastMap(F f, const std::array<const Tensor *, sizeof...(Ts)> &ins) {
     forEachBroadcast<N>(plan, [&](int64_t i, const std::array<int64_t, N> &idx) {
       o[i] = static_cast<R>(f(std::get<K>(data)[idx[K]]...));
     });
-  }(std::index_sequence_for<Ts...>{});
+  }
+  (std::index_sequence_for<Ts...>{});
   return out;
 }
 
@@ -325,9 +344,12 @@ T intPow(T x, E e) {
 
 template <typename T, typename E>
 T power(T x, E e) {
-  if constexpr (std::is_integral_v<T> && std::is_integral_v<E>) return intPow(x, e);
-  else if constexpr (std::is_floating_point_v<T>) return std::pow(x, static_cast<T>(e));
-  else return saturatingCast<T>(std::pow(static_cast<double>(x), static_cast<double>(e)));
+  if constexpr (std::is_integral_v<T> && std::is_integral_v<E>)
+    return intPow(x, e);
+  else if constexpr (std::is_floating_point_v<T>)
+    return std::pow(x, static_cast<T>(e));
+  else
+    return saturatingCast<T>(std::pow(static_cast<double>(x), static_cast<double>(e)));
 }
 
 // ---- registration ----
@@ -335,9 +357,12 @@ T power(T x, E e) {
 void registerUnary(KernelRegistry &r) {
   r.add("Abs", unary<Types::Numeric>([](auto x) {
           using T = decltype(x);
-          if constexpr (std::is_unsigned_v<T>) return x;
-          else if constexpr (std::is_floating_point_v<T>) return std::abs(x);
-          else return x < 0 ? negate(x) : x;
+          if constexpr (std::is_unsigned_v<T>)
+            return x;
+          else if constexpr (std::is_floating_point_v<T>)
+            return std::abs(x);
+          else
+            return x < 0 ? negate(x) : x;
         }));
   r.add("Neg", unary<Types::Signed>([](auto x) { return negate(x); }));
   r.add("Sqrt", unary<Types::Float>([](auto x) { return std::sqrt(x); }));
@@ -362,9 +387,7 @@ void registerUnary(KernelRegistry &r) {
   // Written so that NaN passes through.
   r.add("Relu", unary<Types::Signed>([](auto x) { return x < 0 ? decltype(x)(0) : x; }));
   r.add("LeakyRelu", unaryKernel<Types::Float>([](const Op &op) {
-          return [alpha = op.getFloat("alpha", 0.01)](auto x) {
-            return x < 0 ? decltype(x)(alpha) * x : x;
-          };
+          return [alpha = op.getFloat("alpha", 0.01)](auto x) { return x < 0 ? decltype(x)(alpha) * x : x; };
         }));
   r.add("Elu", unaryKernel<Types::Float>([](const Op &op) {
           return [alpha = op.getFloat("alpha", 1.0)](auto x) {
@@ -414,24 +437,23 @@ void registerUnary(KernelRegistry &r) {
   r.add("Round", unary<Types::Float>([](auto x) { return std::nearbyint(x); }));
   r.add("Sign", unary<Types::Numeric>([](auto x) {
           using T = decltype(x);
-          if constexpr (std::is_unsigned_v<T>) return T(x != 0);
-          else return isNaN(x) ? x : T((x > 0) - (x < 0));
+          if constexpr (std::is_unsigned_v<T>)
+            return T(x != 0);
+          else
+            return isNaN(x) ? x : T((x > 0) - (x < 0));
         }));
   r.add("Not", unary<Types::Bool>([](bool x) { return !x; }));
   r.add("IsNaN", unary<Types::Float>([](auto x) { return std::isnan(x); }));
   r.add("IsInf", unaryKernel<Types::Float>([](const Op &op) {
-          return [neg = op.getInt("detect_negative", 1) != 0,
-                  pos = op.getInt("detect_positive", 1) != 0](auto x) {
-            return std::isinf(x) && (x > 0 ? pos : neg);
-          };
+          return [neg = op.getInt("detect_negative", 1) != 0, pos = op.getInt("detect_positive", 1) != 0](
+                     auto x) { return std::isinf(x) && (x > 0 ? pos : neg); };
         }));
 }
 
 void registerBinary(KernelRegistry &r) {
   r.add("Add", binary<Types::Numeric>([](auto a, auto b) { return wrapping(a, b, std::plus<>{}); }));
   r.add("Sub", binary<Types::Numeric>([](auto a, auto b) { return wrapping(a, b, std::minus<>{}); }));
-  r.add("Mul", binary<Types::Numeric>(
-                   [](auto a, auto b) { return wrapping(a, b, std::multiplies<>{}); }));
+  r.add("Mul", binary<Types::Numeric>([](auto a, auto b) { return wrapping(a, b, std::multiplies<>{}); }));
   r.add("Div", binary<Types::Numeric>([](auto a, auto b) { return divide(a, b); }));
   r.add("Mod", binaryKernel<Types::Numeric>([](const Op &op) {
           return [cStyle = op.getInt("fmod", 0) != 0](auto a, auto b) { return remainder(a, b, cStyle); };
@@ -461,7 +483,8 @@ void registerBinary(KernelRegistry &r) {
                                        [](auto tag, const Tensor &sum, size_t n) {
                                          using T = decltype(tag);
                                          T count = static_cast<T>(n);
-                                         return broadcastMap<T, T>([count](T s) { return s / count; }, {&sum});
+                                         return broadcastMap<T, T>([count](T s) { return s / count; },
+                                                                   {&sum});
                                        }));
 
   // The base and the exponent may have different types; the result has the base's.
@@ -528,9 +551,8 @@ void registerConversions(KernelRegistry &r) {
   r.add("CastLike", [](const Op &, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
     return {in[0]->castTo(in[1]->dtype())};
   });
-  r.add("Identity", [](const Op &, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
-    return {*in[0]};
-  });
+  r.add("Identity",
+        [](const Op &, const std::vector<const Tensor *> &in) -> std::vector<Tensor> { return {*in[0]}; });
   // Inference mode, or training with ratio 0: the output is the input and
   // the mask is all true.
   r.add("Dropout", [](const Op &op, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {

@@ -147,8 +147,10 @@ void rotate(const T *src, int64_t stride, T *dst, int64_t l, const RopeTables &t
   int64_t d = t.d, half = d / 2;
   for (int64_t i = 0; i < d; ++i) {
     T rot;
-    if (t.interleaved) rot = i % 2 == 0 ? -src[(i + 1) * stride] : src[(i - 1) * stride];
-    else rot = i < half ? -src[(i + half) * stride] : src[(i - half) * stride];
+    if (t.interleaved)
+      rot = i % 2 == 0 ? -src[(i + 1) * stride] : src[(i - 1) * stride];
+    else
+      rot = i < half ? -src[(i + half) * stride] : src[(i - half) * stride];
     dst[i] = src[i * stride] * static_cast<T>(t.cos[l * d + i]) + rot * static_cast<T>(t.sin[l * d + i]);
   }
 }
@@ -189,7 +191,8 @@ Kernels attentionKernel(const Op &op, const Args &in) {
     for (int64_t b = 0; b < batch; ++b)
       for (int64_t h = 0; h < heads; ++h) {
         // This head's q and k rows, contiguous (and rotated).
-        const T *qb = q.data<T>() + b * lq * q.dim(2) + h * dk, *kb = k.data<T>() + b * lk * k.dim(2) + h / group * dk;
+        const T *qb = q.data<T>() + b * lq * q.dim(2) + h * dk,
+                *kb = k.data<T>() + b * lk * k.dim(2) + h / group * dk;
         for (int64_t i = 0; i < lq; ++i)
           for (int64_t e = 0; e < dk; ++e) qh[i * dk + e] = qb[i * q.dim(2) + e];
         for (int64_t j = 0; j < lk; ++j)

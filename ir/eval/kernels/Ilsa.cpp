@@ -8,8 +8,8 @@
 
 #include <Eigen/Core>
 #include <algorithm>
-#include <map>
 #include <cmath>
+#include <map>
 #include <random>
 #include <string>
 #include <vector>
@@ -299,8 +299,8 @@ namespace {
 
 // The fused op's reference is the composition of the two ops it fuses.
 Kernels ilsaAttentionKernel(const Op &op, const Args &in) {
-  auto run = [&](const std::string &kind, std::vector<const Tensor *> args, std::map<std::string, Attribute> attrs,
-                 const Value *like) {
+  auto run = [&](const std::string &kind, std::vector<const Tensor *> args,
+                 std::map<std::string, Attribute> attrs, const Value *like) {
     Value result = *like;
     Op probe;
     probe.kind = kind;

@@ -11,7 +11,6 @@
 namespace etac {
 namespace {
 
-
 // Flat offsets (row-major over the selected dims, the others fixed at 0) of
 // every element of the sub-grid of `shape` spanned by the dims in `select`.
 std::vector<int64_t> offsetsOver(const std::vector<int64_t> &shape, const std::vector<bool> &select) {
@@ -37,8 +36,10 @@ std::vector<int64_t> reducedShape(const std::vector<int64_t> &shape, const std::
                                   bool keepdims) {
   std::vector<int64_t> out;
   for (size_t d = 0; d < shape.size(); ++d) {
-    if (!reduced[d]) out.push_back(shape[d]);
-    else if (keepdims) out.push_back(1);
+    if (!reduced[d])
+      out.push_back(shape[d]);
+    else if (keepdims)
+      out.push_back(1);
   }
   return out;
 }
@@ -54,23 +55,30 @@ using Acc = std::conditional_t<std::is_floating_point_v<T>, T, uint64_t>;
 // An accumulated value as a number: signed integers read back as int64_t.
 template <typename T>
 auto accValue(Acc<T> a) {
-  if constexpr (std::is_integral_v<T> && std::is_signed_v<T>) return static_cast<int64_t>(a);
-  else return a;
+  if constexpr (std::is_integral_v<T> && std::is_signed_v<T>)
+    return static_cast<int64_t>(a);
+  else
+    return a;
 }
 
 template <typename T>
 Acc<T> absAcc(T x) {
-  if constexpr (std::is_floating_point_v<T>) return std::abs(x);
-  else if constexpr (std::is_signed_v<T>) return x < 0 ? Acc<T>(0) - Acc<T>(x) : Acc<T>(x);
-  else return x;
+  if constexpr (std::is_floating_point_v<T>)
+    return std::abs(x);
+  else if constexpr (std::is_signed_v<T>)
+    return x < 0 ? Acc<T>(0) - Acc<T>(x) : Acc<T>(x);
+  else
+    return x;
 }
 
 // f(s) for a real-valued f (sqrt, log) of an accumulated s: in T for floats,
 // in double for integers with the result truncated.
 template <typename T, typename F>
 T realOf(Acc<T> s, F f) {
-  if constexpr (std::is_floating_point_v<T>) return f(s);
-  else return saturatingCast<T>(f(static_cast<double>(accValue<T>(s))));
+  if constexpr (std::is_floating_point_v<T>)
+    return f(s);
+  else
+    return saturatingCast<T>(f(static_cast<double>(accValue<T>(s))));
 }
 
 // One reduced group: the elements x[base + offs[i]].
@@ -137,8 +145,8 @@ T mean(const Group<T> &g) {
 template <bool Max, typename T>
 T extremum(const Group<T> &g) {
   using L = std::numeric_limits<T>;
-  T best = Max ? (L::has_infinity ? -L::infinity() : L::lowest())
-               : (L::has_infinity ? L::infinity() : L::max());
+  T best =
+      Max ? (L::has_infinity ? -L::infinity() : L::lowest()) : (L::has_infinity ? L::infinity() : L::max());
   for (int64_t i = 0; i < g.size(); ++i) {
     T x = g[i];
     if constexpr (std::is_floating_point_v<T>)
@@ -158,8 +166,10 @@ T logSumExp(const Group<T> &g) {
   R s = 0;
   for (int64_t i = 0; i < g.size(); ++i) s += std::exp(R(g[i]) - m);
   R r = m + std::log(s);
-  if constexpr (std::is_floating_point_v<T>) return r;
-  else return saturatingCast<T>(r);
+  if constexpr (std::is_floating_point_v<T>)
+    return r;
+  else
+    return saturatingCast<T>(r);
 }
 
 // ---- drivers ----
@@ -180,31 +190,33 @@ std::vector<bool> reducedDims(const std::vector<int64_t> &axes, size_t rank, con
 // Axes come from the `axes` attribute or, for ReduceSum, the second operand.
 template <typename F>
 Kernel reduction(F reduceGroup, bool axesOperand) {
-  return [reduceGroup, axesOperand](const Op &op,
-                                    const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
-    const Tensor &x = *in[0];
-    std::vector<int64_t> axes;
-    if (!axesOperand) axes = op.getInts("axes", {});
-    else if (in.size() > 1 && in[1]) axes = in[1]->toInts();
-    if (axes.empty() && op.getInt("noop_with_empty_axes", 0) != 0) return {x};
+  return
+      [reduceGroup, axesOperand](const Op &op, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
+        const Tensor &x = *in[0];
+        std::vector<int64_t> axes;
+        if (!axesOperand)
+          axes = op.getInts("axes", {});
+        else if (in.size() > 1 && in[1])
+          axes = in[1]->toInts();
+        if (axes.empty() && op.getInt("noop_with_empty_axes", 0) != 0) return {x};
 
-    std::vector<bool> reduced = reducedDims(axes, x.rank(), op);
-    std::vector<int64_t> bases = offsetsOver(x.shape(), inverted(reduced));
-    std::vector<int64_t> offs = offsetsOver(x.shape(), reduced);
-    Tensor out(x.dtype(), reducedShape(x.shape(), reduced, op.getInt("keepdims", 1) != 0));
-    dispatch(x.dtype(), [&](auto tag) {
-      using T = decltype(tag);
-      if constexpr (std::is_same_v<T, bool>) {
-        fail("bool operands are not supported");
-      } else {
-        const T *src = x.data<T>();
-        T *dst = out.data<T>();
-        for (size_t o = 0; o < bases.size(); ++o)
-          dst[o] = static_cast<T>(reduceGroup(Group<T>{src + bases[o], offs}));
-      }
-    });
-    return {out};
-  };
+        std::vector<bool> reduced = reducedDims(axes, x.rank(), op);
+        std::vector<int64_t> bases = offsetsOver(x.shape(), inverted(reduced));
+        std::vector<int64_t> offs = offsetsOver(x.shape(), reduced);
+        Tensor out(x.dtype(), reducedShape(x.shape(), reduced, op.getInt("keepdims", 1) != 0));
+        dispatch(x.dtype(), [&](auto tag) {
+          using T = decltype(tag);
+          if constexpr (std::is_same_v<T, bool>) {
+            fail("bool operands are not supported");
+          } else {
+            const T *src = x.data<T>();
+            T *dst = out.data<T>();
+            for (size_t o = 0; o < bases.size(); ++o)
+              dst[o] = static_cast<T>(reduceGroup(Group<T>{src + bases[o], offs}));
+          }
+        });
+        return {out};
+      };
 }
 
 // Walks each line of `x` along `axis`: f(T-typed data, base offset, stride,
@@ -273,9 +285,7 @@ Tensor cumSum(const Op &op, const Tensor &x, int64_t axisArg) {
 }  // namespace
 
 void registerReduceKernels(KernelRegistry &r) {
-  auto withAttrAxes = [&](const char *name, auto reduceGroup) {
-    r.add(name, reduction(reduceGroup, false));
-  };
+  auto withAttrAxes = [&](const char *name, auto reduceGroup) { r.add(name, reduction(reduceGroup, false)); };
   withAttrAxes("ReduceMean", [](const auto &g) { return mean(g); });
   withAttrAxes("ReduceMax", [](const auto &g) { return extremum<true>(g); });
   withAttrAxes("ReduceMin", [](const auto &g) { return extremum<false>(g); });

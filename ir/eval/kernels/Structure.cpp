@@ -29,6 +29,8 @@ Kernels block(const Op &op, const Args &in) {
 
 }  // namespace eval
 
-void registerStructureKernels(KernelRegistry &r) { r.add("Block", eval::block); }
+void registerStructureKernels(KernelRegistry &r) {
+  r.add("Block", eval::block);
+}
 
 }  // namespace etac

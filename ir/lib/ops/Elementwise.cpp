@@ -77,8 +77,12 @@ Dim divValue(const std::vector<Dim> &a) {
   if (a[0].value() == INT64_MIN && d == -1) return Dim::unknown();
   return a[0].value() / d;
 }
-Dim negValue(const std::vector<Dim> &a) { return subValue({Dim(0), a[0]}); }
-Dim identityValue(const std::vector<Dim> &a) { return a[0]; }
+Dim negValue(const std::vector<Dim> &a) {
+  return subValue({Dim(0), a[0]});
+}
+Dim identityValue(const std::vector<Dim> &a) {
+  return a[0];
+}
 
 // Comparisons: 1 or 0 when provable (symbols are at least 1), else unknown.
 Dim lessValue(const Dim &a, const Dim &b, bool orEqual) {
@@ -136,24 +140,36 @@ enum class Types { Float, Signed, Numeric, Unsigned, Bool, Any };
 
 bool admits(Types cls, DType t) {
   switch (cls) {
-    case Types::Float: return isFloat(t);
-    case Types::Signed: return isFloat(t) || isSigned(t);
-    case Types::Numeric: return t != DType::Bool;
-    case Types::Unsigned: return !isFloat(t) && !isSigned(t) && t != DType::Bool;
-    case Types::Bool: return t == DType::Bool;
-    case Types::Any: return true;
+    case Types::Float:
+      return isFloat(t);
+    case Types::Signed:
+      return isFloat(t) || isSigned(t);
+    case Types::Numeric:
+      return t != DType::Bool;
+    case Types::Unsigned:
+      return !isFloat(t) && !isSigned(t) && t != DType::Bool;
+    case Types::Bool:
+      return t == DType::Bool;
+    case Types::Any:
+      return true;
   }
   return false;
 }
 
 const char *describe(Types cls) {
   switch (cls) {
-    case Types::Float: return "a floating-point type";
-    case Types::Signed: return "a floating-point or signed integer type";
-    case Types::Numeric: return "a numeric type";
-    case Types::Unsigned: return "an unsigned integer type";
-    case Types::Bool: return "bool";
-    case Types::Any: return "any type";
+    case Types::Float:
+      return "a floating-point type";
+    case Types::Signed:
+      return "a floating-point or signed integer type";
+    case Types::Numeric:
+      return "a numeric type";
+    case Types::Unsigned:
+      return "an unsigned integer type";
+    case Types::Bool:
+      return "bool";
+    case Types::Any:
+      return "any type";
   }
   return "?";
 }
@@ -171,11 +187,16 @@ void requireTypes(InferContext &c, Types cls, size_t first = 0, size_t last = SI
 void requireSingleElement(InferContext &c, size_t i, const char *what) {
   if (!c.has(i) || !c.in(i).ranked) return;
   for (const Dim &d : c.in(i).dims)
-    if (d.isConstant() && d.value() != 1) c.error(std::string(what) + " must be a scalar, got " + c.in(i).str());
+    if (d.isConstant() && d.value() != 1)
+      c.error(std::string(what) + " must be a scalar, got " + c.in(i).str());
 }
 
-AttrSpec floatAttr(const char *name) { return {name, AttrKind::Float}; }
-AttrSpec intAttr(const char *name) { return {name, AttrKind::Int}; }
+AttrSpec floatAttr(const char *name) {
+  return {name, AttrKind::Float};
+}
+AttrSpec intAttr(const char *name) {
+  return {name, AttrKind::Int};
+}
 
 // ---- unary ----
 
@@ -184,7 +205,7 @@ struct UnarySpec {
   Types types;
   std::vector<AttrSpec> attrs;
   const char *summary;
-  bool toBool = false;  // predicate (IsNaN, IsInf): result is bool
+  bool toBool = false;      // predicate (IsNaN, IsInf): result is bool
   ValueFn value = nullptr;  // on shape values
 };
 
@@ -227,11 +248,12 @@ void registerUnary(OpRegistry &r) {
       {"Relu", Types::Signed, {}, "max(x, 0)"},
       {"LeakyRelu", Types::Float, {floatAttr("alpha")}, "x < 0 ? alpha*x : x"},
       {"Elu", Types::Float, {floatAttr("alpha")}, "x < 0 ? alpha*(e^x-1) : x"},
-      {"Selu", Types::Float, {floatAttr("alpha"), floatAttr("gamma")},
+      {"Selu",
+       Types::Float,
+       {floatAttr("alpha"), floatAttr("gamma")},
        "gamma * (x <= 0 ? alpha*(e^x-1) : x)"},
       {"Celu", Types::Float, {floatAttr("alpha")}, "max(0,x) + min(0, alpha*(e^(x/alpha)-1))"},
-      {"HardSigmoid", Types::Float, {floatAttr("alpha"), floatAttr("beta")},
-       "clamp(alpha*x+beta, 0, 1)"},
+      {"HardSigmoid", Types::Float, {floatAttr("alpha"), floatAttr("beta")}, "clamp(alpha*x+beta, 0, 1)"},
       {"HardSwish", Types::Float, {}, "x * clamp(x/6+1/2, 0, 1)"},
       {"Softplus", Types::Float, {}, "log(e^x + 1)"},
       {"Softsign", Types::Float, {}, "x/(1+|x|)"},
@@ -242,8 +264,11 @@ void registerUnary(OpRegistry &r) {
       {"Sign", Types::Numeric, {}, "-1, 0 or 1"},
       {"Not", Types::Bool, {}, "logical not", false, notValue},
       {"IsNaN", Types::Float, {}, "x is NaN", true},
-      {"IsInf", Types::Float, {intAttr("detect_negative"), intAttr("detect_positive")},
-       "x is +inf / -inf (as selected)", true},
+      {"IsInf",
+       Types::Float,
+       {intAttr("detect_negative"), intAttr("detect_positive")},
+       "x is +inf / -inf (as selected)",
+       true},
       {"Identity", Types::Any, {}, "x", false, identityValue},
   };
   for (const UnarySpec &s : specs) addUnary(r, s);
@@ -300,7 +325,12 @@ void registerBroadcasting(OpRegistry &r) {
   for (const Spec &s : specs)
     addBroadcasting(r, s.name, s.minIn, s.maxIn, s.types, s.result, {}, s.summary, s.value);
 
-  r.add(OpDef{"Mod", 2, 2, 1, 1, {intAttr("fmod")},
+  r.add(OpDef{"Mod",
+              2,
+              2,
+              1,
+              1,
+              {intAttr("fmod")},
               [](InferContext &c) {
                 requireTypes(c, Types::Numeric);
                 requireSameDType(c);
@@ -310,7 +340,12 @@ void registerBroadcasting(OpRegistry &r) {
               },
               "remainder: sign of the divisor (fmod=0) or of the dividend (fmod=1)"});
 
-  r.add(OpDef{"BitShift", 2, 2, 1, 1, {{"direction", AttrKind::String, true}},
+  r.add(OpDef{"BitShift",
+              2,
+              2,
+              1,
+              1,
+              {{"direction", AttrKind::String, true}},
               [](InferContext &c) {
                 requireTypes(c, Types::Unsigned);
                 requireSameDType(c);
@@ -322,7 +357,12 @@ void registerBroadcasting(OpRegistry &r) {
               "x << y or x >> y"});
 
   // Base and exponent may differ in type; the result has the base's.
-  r.add(OpDef{"Pow", 2, 2, 1, 1, {},
+  r.add(OpDef{"Pow",
+              2,
+              2,
+              1,
+              1,
+              {},
               [](InferContext &c) {
                 requireTypes(c, Types::Numeric);
                 c.results.push_back(broadcastTypes(c));
@@ -344,7 +384,12 @@ bool broadcastsTo(const TensorType &from, const TensorType &to) {
 }
 
 void registerSelections(OpRegistry &r) {
-  r.add(OpDef{"PRelu", 2, 2, 1, 1, {},
+  r.add(OpDef{"PRelu",
+              2,
+              2,
+              1,
+              1,
+              {},
               [](InferContext &c) {
                 requireTypes(c, Types::Numeric);
                 requireSameDType(c);
@@ -354,7 +399,12 @@ void registerSelections(OpRegistry &r) {
               },
               "x < 0 ? slope*x : x, slope broadcast to x"});
 
-  r.add(OpDef{"Where", 3, 3, 1, 1, {},
+  r.add(OpDef{"Where",
+              3,
+              3,
+              1,
+              1,
+              {},
               [](InferContext &c) {
                 requireTypes(c, Types::Bool, 0, 1);
                 requireSameDType(c, 1, 3);
@@ -363,7 +413,12 @@ void registerSelections(OpRegistry &r) {
               },
               "cond ? x : y, broadcasting all three"});
 
-  r.add(OpDef{"Clip", 1, 3, 1, 1, {},
+  r.add(OpDef{"Clip",
+              1,
+              3,
+              1,
+              1,
+              {},
               [](InferContext &c) {
                 requireTypes(c, Types::Numeric);
                 requireSameDType(c);
@@ -375,13 +430,23 @@ void registerSelections(OpRegistry &r) {
 }
 
 void registerConversions(OpRegistry &r) {
-  r.add(OpDef{"Cast", 1, 1, 1, 1, {{"to", AttrKind::Type, true}},
+  r.add(OpDef{"Cast",
+              1,
+              1,
+              1,
+              1,
+              {{"to", AttrKind::Type, true}},
               [](InferContext &c) {
                 c.results.push_back(withDType(c.in(0), c.op.getType("to")));
                 castValue(c, c.op.getType("to"));
               },
               "element type conversion (float to integer truncates)"});
-  r.add(OpDef{"CastLike", 2, 2, 1, 1, {},
+  r.add(OpDef{"CastLike",
+              2,
+              2,
+              1,
+              1,
+              {},
               [](InferContext &c) {
                 c.results.push_back(withDType(c.in(0), c.in(1).dtype));
                 castValue(c, c.in(1).dtype);
@@ -390,7 +455,12 @@ void registerConversions(OpRegistry &r) {
 
   // Inference-mode Dropout is the identity (mask all true). Training mode with
   // a non-zero ratio is random, which we do not model.
-  r.add(OpDef{"Dropout", 1, 3, 1, 2, {intAttr("seed")},
+  r.add(OpDef{"Dropout",
+              1,
+              3,
+              1,
+              2,
+              {intAttr("seed")},
               [](InferContext &c) {
                 requireTypes(c, Types::Float, 0, 2);
                 requireTypes(c, Types::Bool, 2, 3);

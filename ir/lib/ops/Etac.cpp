@@ -111,8 +111,10 @@ void requireInvFreq(InferContext &c, size_t i, const Dim &d) {
   if (!isFloat(f.dtype)) c.error("inv_freq must be floating-point, got " + f.str());
   if (d.isConstant() && d.value() % 2) c.error("the rotated dim must be even, got " + d.str());
   if (!f.ranked) return;
-  if (f.rank() == 2) mergeDims(f.dims[0], 1, c, "leading dim of inv_freq");
-  else if (f.rank() != 1) c.error("inv_freq must have rank 1 or 2, got " + f.str());
+  if (f.rank() == 2)
+    mergeDims(f.dims[0], 1, c, "leading dim of inv_freq");
+  else if (f.rank() != 1)
+    c.error("inv_freq must have rank 1 or 2, got " + f.str());
   mergeDims(f.dims.back(), d.divExact(2), c, "inv_freq size (half the rotated dim)");
 }
 
@@ -158,7 +160,8 @@ void inferAttention(InferContext &c) {
   requireSameDType(c, 0, 3);
   if (c.has(3)) requireSameDType(c, 0, 4);
   for (size_t i = 0; i < 3; ++i) {
-    if (!isFloat(c.in(i).dtype)) c.error("operand " + str(i) + " must be floating-point, got " + c.in(i).str());
+    if (!isFloat(c.in(i).dtype))
+      c.error("operand " + str(i) + " must be floating-point, got " + c.in(i).str());
     requireRank(c, i, 3, i == 0 ? "q" : i == 1 ? "k" : "v");
   }
   const TensorType &q = c.in(0), &k = c.in(1), &v = c.in(2);
@@ -171,8 +174,10 @@ void inferAttention(InferContext &c) {
   Dim b = mergeDims(mergeDims(q.dims[0], k.dims[0], c, "batch of q and k"), v.dims[0], c, "batch of v");
   Dim lq = q.dims[1], lk = mergeDims(k.dims[1], v.dims[1], c, "key length of k and v");
   Dim dk = perHead(q.dims[2], heads, "q");
-  if (kvHeads == heads) mergeDims(q.dims[2], k.dims[2], c, "feature size of q and k");
-  else mergeDims(dk, perHead(k.dims[2], kvHeads, "k"), c, "head size of q and k (kv_heads)");
+  if (kvHeads == heads)
+    mergeDims(q.dims[2], k.dims[2], c, "feature size of q and k");
+  else
+    mergeDims(dk, perHead(k.dims[2], kvHeads, "k"), c, "head size of q and k (kv_heads)");
   Dim dv = perHead(v.dims[2], kvHeads, "v");
   Dim outWidth = kvHeads == heads ? v.dims[2] : dv * Dim(heads);
   if (causal || c.has(4)) lq = lk = mergeDims(lq, lk, c, "query and key lengths (causal or RoPE)");
@@ -207,7 +212,14 @@ void inferPositions(InferContext &c) {
 }  // namespace
 
 void registerEtacOps(OpRegistry &r) {
-  r.add({"Linear", 2, 3, 1, 1, {}, inferLinear, "x[..., K] @ W[K, N] (+ b[N]): a linear layer, weights [in, out]"});
+  r.add({"Linear",
+         2,
+         3,
+         1,
+         1,
+         {},
+         inferLinear,
+         "x[..., K] @ W[K, N] (+ b[N]): a linear layer, weights [in, out]"});
   r.add({"RMSNorm",
          2,
          2,
@@ -224,7 +236,13 @@ void registerEtacOps(OpRegistry &r) {
          {{"approximate", AttrKind::String}},
          inferGELU,
          "x * Phi(x), exact (erf, approximate \"none\") or by tanh (\"tanh\")"});
-  r.add({"SiLU", 1, 1, 1, 1, {{"alpha", AttrKind::Float}}, inferSiLU,
+  r.add({"SiLU",
+         1,
+         1,
+         1,
+         1,
+         {{"alpha", AttrKind::Float}},
+         inferSiLU,
          "x * sigmoid(alpha * x), alpha 1 by default (1.702: QuickGELU)"});
   r.add({"SwiGLU",
          4,

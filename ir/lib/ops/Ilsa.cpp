@@ -28,8 +28,8 @@
 #include "etac/ir/Ilsa.h"
 
 #include <algorithm>
-#include <map>
 #include <cmath>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -260,8 +260,10 @@ void inferScore(InferContext &c) {
   Dim L = sameLength(c, q[1], k[1], "sequence length of q and k");
   L = sameLength(c, L, operand(c, 2, DType::Bool, 1, "anchors").dims[0], "sequence length of q and anchors");
   int64_t kv = kvHeads(c), heads = c.op.getInt("heads");
-  if (kv == heads) headDim(c, mergeDims(q[2], k[2], c, "width of q and k"));
-  else mergeDims(headDim(c, q[2]), k[2].divExact(kv), c, "head size of q and k (kv_heads)");
+  if (kv == heads)
+    headDim(c, mergeDims(q[2], k[2], c, "width of q and k"));
+  else
+    mergeDims(headDim(c, q[2]), k[2].divExact(kv), c, "head size of q and k (kv_heads)");
   requireScale(c);
   result(c, TensorType(DType::F32, {L}));
 }
@@ -318,8 +320,8 @@ void inferSelect(InferContext &c) {
 
 // The result types an op of `kind` would infer from these operand types: the
 // fused op is defined as the two ops it fuses, so it types as they do.
-std::vector<TensorType> typesAs(const InferContext &c, const std::string &kind, const std::vector<int> &operands,
-                                std::map<std::string, Attribute> attrs) {
+std::vector<TensorType> typesAs(const InferContext &c, const std::string &kind,
+                                const std::vector<int> &operands, std::map<std::string, Attribute> attrs) {
   std::vector<Value> values(operands.size());
   Op probe;
   probe.kind = kind;
@@ -345,7 +347,8 @@ std::vector<TensorType> typesAs(const InferContext &c, const std::string &kind, 
 
 void inferIlsaAttention(InferContext &c) {
   if (c.numInputs() != 6) c.error("expects 6 operands (q, k, v, positions, inv_freq, anchors)");
-  std::map<std::string, Attribute> attrs{{"heads", c.op.getInt("heads")}, {"scale", c.op.getFloat("scale", 0)}};
+  std::map<std::string, Attribute> attrs{{"heads", c.op.getInt("heads")},
+                                         {"scale", c.op.getFloat("scale", 0)}};
   if (c.op.hasAttr("kv_heads")) attrs["kv_heads"] = c.op.getInt("kv_heads");
   std::map<std::string, Attribute> attention = attrs;
   attention["causal"] = int64_t(1);

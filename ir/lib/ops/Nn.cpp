@@ -201,7 +201,6 @@ namespace {
 
 using namespace ops;
 
-
 void requireFloat(InferContext &c, size_t first = 0, size_t last = SIZE_MAX) {
   for (size_t i = first; i < std::min(last, c.numInputs()); ++i)
     if (c.has(i) && !isFloat(c.in(i).dtype))

@@ -6,8 +6,7 @@ Dim broadcastDim(const Dim &a, const Dim &b, InferContext &c) {
   if (a == b) return a;
   if (a.isConstant() && a.value() == 1) return b;
   if (b.isConstant() && b.value() == 1) return a;
-  if (a.isConstant() && b.isConstant())
-    c.error("cannot broadcast dims " + a.str() + " and " + b.str());
+  if (a.isConstant() && b.isConstant()) c.error("cannot broadcast dims " + a.str() + " and " + b.str());
   // A constant other than 1 against a symbolic or unknown dim: that one must
   // be 1 or the constant at run time, and the result is the constant.
   if (a.isConstant()) return a;
@@ -73,10 +72,11 @@ void requireSameDType(InferContext &c, size_t first, size_t last) {
   std::optional<DType> dt;
   for (size_t i = first; i < last; ++i) {
     if (!c.has(i)) continue;
-    if (!dt) dt = c.in(i).dtype;
+    if (!dt)
+      dt = c.in(i).dtype;
     else if (*dt != c.in(i).dtype)
-      c.error(std::string("operands must have the same element type, got ") + dtypeName(*dt) +
-              " and " + dtypeName(c.in(i).dtype));
+      c.error(std::string("operands must have the same element type, got ") + dtypeName(*dt) + " and " +
+              dtypeName(c.in(i).dtype));
   }
 }
 

@@ -12,9 +12,15 @@ TensorType broadcastTypes(InferContext &c, size_t first = 0, size_t last = SIZE_
 // against a symbolic or unknown dim -> the constant; else unknown or error.
 Dim broadcastDim(const Dim &a, const Dim &b, InferContext &c);
 // Small conveniences of the type functions.
-inline std::vector<Dim> unknownDims(size_t n) { return std::vector<Dim>(n, Dim::unknown()); }
-inline std::string str(int64_t v) { return std::to_string(v); }
-inline void result(InferContext &c, TensorType t) { c.results.push_back(std::move(t)); }
+inline std::vector<Dim> unknownDims(size_t n) {
+  return std::vector<Dim>(n, Dim::unknown());
+}
+inline std::string str(int64_t v) {
+  return std::to_string(v);
+}
+inline void result(InferContext &c, TensorType t) {
+  c.results.push_back(std::move(t));
+}
 
 // Numpy broadcast of two shapes.
 std::vector<Dim> broadcastShapes(std::vector<Dim> a, std::vector<Dim> b, InferContext &c);
@@ -58,8 +64,8 @@ int64_t rangeLength(const Tensor &start, const Tensor &limit, const Tensor &delt
 // The [start, end) dims that a Shape op returns for an input of `rank`.
 std::pair<int64_t, int64_t> shapeOpRange(const Op &op, int64_t rank);
 // Output spatial dims of a windowed op (Conv, pools); fills the effective pads.
-std::vector<Dim> windowOutputDims(const Op &op, const std::vector<Dim> &in, const std::vector<int64_t> &kernel,
-                                  std::vector<int64_t> *pads);
+std::vector<Dim> windowOutputDims(const Op &op, const std::vector<Dim> &in,
+                                  const std::vector<int64_t> &kernel, std::vector<int64_t> *pads);
 // Einsum's equation as label indices per operand (last entry: the output).
 std::vector<std::vector<int>> parseEinsum(const Op &op, const std::vector<size_t> &ranks);
 

@@ -30,8 +30,10 @@ TensorType reduceKnownAxes(InferContext &c, const TensorType &x, const std::vect
   std::vector<Dim> dims;
   for (int64_t i = 0; i < rank; ++i) {
     bool r = axes.empty() || reduced.count(i);
-    if (!r) dims.push_back(x.dims[i]);
-    else if (keepdims) dims.push_back(Dim(1));
+    if (!r)
+      dims.push_back(x.dims[i]);
+    else if (keepdims)
+      dims.push_back(Dim(1));
   }
   return TensorType(x.dtype, std::move(dims));
 }
@@ -125,17 +127,28 @@ void registerReduceOps(OpRegistry &r) {
     r.add(OpDef{name, 1, 1, 1, 1, attrAxes, inferReduceAttrAxes,
                 std::string(what) + " over the axes attribute (default all)"});
 
-  r.add(OpDef{"ReduceSum", 1, 2, 1, 1,
+  r.add(OpDef{"ReduceSum",
+              1,
+              2,
+              1,
+              1,
               {{"keepdims", AttrKind::Int}, {"noop_with_empty_axes", AttrKind::Int}},
-              inferReduceSum, "sum over the axes operand (absent or empty: all, or none)"});
+              inferReduceSum,
+              "sum over the axes operand (absent or empty: all, or none)"});
 
   const std::vector<AttrSpec> argAttrs = {
       {"axis", AttrKind::Int}, {"keepdims", AttrKind::Int}, {"select_last_index", AttrKind::Int}};
   r.add(OpDef{"ArgMax", 1, 1, 1, 1, argAttrs, inferArgReduce, "index of the maximum along axis"});
   r.add(OpDef{"ArgMin", 1, 1, 1, 1, argAttrs, inferArgReduce, "index of the minimum along axis"});
 
-  r.add(OpDef{"CumSum", 2, 2, 1, 1, {{"exclusive", AttrKind::Int}, {"reverse", AttrKind::Int}},
-              inferCumSum, "running sum along the axis operand"});
+  r.add(OpDef{"CumSum",
+              2,
+              2,
+              1,
+              1,
+              {{"exclusive", AttrKind::Int}, {"reverse", AttrKind::Int}},
+              inferCumSum,
+              "running sum along the axis operand"});
 }
 
 }  // namespace etac

@@ -35,7 +35,8 @@ void inferBlock(InferContext &c) {
             str(static_cast<int64_t>(body.outputs.size())) + " values");
   std::vector<TensorType> types;
   for (size_t i = 0; i < c.numInputs(); ++i) {
-    if (!c.has(i)) c.error("operand " + str(static_cast<int64_t>(i)) + " is absent; a body input needs a value");
+    if (!c.has(i))
+      c.error("operand " + str(static_cast<int64_t>(i)) + " is absent; a body input needs a value");
     const Value *in = body.inputs[i];
     if (!typesCompatible(in->type, c.in(i)))
       c.error("operand " + str(static_cast<int64_t>(i)) + " has type " + c.in(i).str() + " but body input %" +
@@ -59,7 +60,11 @@ void inferBlock(InferContext &c) {
 }  // namespace
 
 void registerStructureOps(OpRegistry &r) {
-  r.add({"Block", 0, -1, 1, -1,
+  r.add({"Block",
+         0,
+         -1,
+         1,
+         -1,
          {{"block", AttrKind::String, true}, {"index", AttrKind::Int, true}},
          inferBlock,
          "a composite building block (ViT block, LLM layer, ...): its body, isolated from above"});

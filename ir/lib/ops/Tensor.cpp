@@ -670,7 +670,8 @@ std::optional<Dim> rangeOperand(InferContext &c, size_t i) {
   }
   const Value *v = c.op.input(i);
   const Op *cast = v ? v->producer : nullptr;
-  if (!cast || cast->kind != "Cast" || !cast->input(0) || isFloat(cast->input(0)->type.dtype)) return std::nullopt;
+  if (!cast || cast->kind != "Cast" || !cast->input(0) || isFloat(cast->input(0)->type.dtype))
+    return std::nullopt;
   // The Cast's operand is not an operand of the Range: its shape value is
   // read as recorded on it (import and inferGraphTypes record them in order).
   const auto &sv = cast->input(0)->shapeValue;

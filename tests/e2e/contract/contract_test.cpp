@@ -87,8 +87,9 @@ void expect(bool ok, const std::string &what) {
 // An error status whose message contains `needle`.
 void expectError(const tiny::Status &s, const std::string &needle, const std::string &what) {
   bool ok = !s && s.message.find(needle) != std::string::npos;
-  expect(ok, what + (ok ? ": \"" + s.message + "\"" : ": got " + (s ? std::string("success") : "\"" + s.message + "\"") +
-                                                       ", expected an error containing \"" + needle + "\""));
+  expect(ok, what + (ok ? ": \"" + s.message + "\""
+                        : ": got " + (s ? std::string("success") : "\"" + s.message + "\"") +
+                              ", expected an error containing \"" + needle + "\""));
 }
 
 etac::rt::NpyArray load(const std::string &path) {
@@ -160,18 +161,22 @@ void badCalls(tiny::Model &m, const Case &good) {
     return m.run(in, out);
   };
   const int img = tiny::kInput_images, txt = tiny::kInput_text_ids;
-  expectError(with([&](tiny::Inputs &in) { in.t[img].data = nullptr; }), "'images' has no data", "null input data");
+  expectError(with([&](tiny::Inputs &in) { in.t[img].data = nullptr; }), "'images' has no data",
+              "null input data");
   expectError(with([&](tiny::Inputs &in) { in.t[txt].dtype = tiny::DType::f32; }), "'text_ids' has dtype f32",
               "wrong dtype");
   expectError(with([&](tiny::Inputs &in) { in.t[img].rank = 3; }), "'images' has rank 3", "wrong rank");
   expectError(with([&](tiny::Inputs &in) { in.t[img].rank = 1000; }), "has rank 1000", "absurd rank");
-  expectError(with([&](tiny::Inputs &in) { in.t[img].shape[1] += 1; }), "'images' has dim 1", "wrong static dim");
+  expectError(with([&](tiny::Inputs &in) { in.t[img].shape[1] += 1; }), "'images' has dim 1",
+              "wrong static dim");
   expectError(with([&](tiny::Inputs &in) { in.t[txt].shape[1] = 1 << 20; }), "outside",
               "dynamic dim beyond the compiled maximum");
   expectError(with([&](tiny::Inputs &in) { in.t[txt].shape[1] = -5; }), "outside", "negative dynamic dim");
   expectError(with([&](tiny::Inputs &in) { in.t[txt].shape[1] = 0; }), "outside", "zero dynamic dim");
-  expectError(with([&](tiny::Inputs &in) { in.t[img].bytes -= 4; }), "input 'images' has", "input buffer too small");
-  expectError(with([&](tiny::Inputs &in) { in.t[txt].shape[1] += 1; }), "input 'text_ids' has", "dims that disagree with the data size");
+  expectError(with([&](tiny::Inputs &in) { in.t[img].bytes -= 4; }), "input 'images' has",
+              "input buffer too small");
+  expectError(with([&](tiny::Inputs &in) { in.t[txt].shape[1] += 1; }), "input 'text_ids' has",
+              "dims that disagree with the data size");
 
   std::vector<float> small(3);
   out.into[tiny::kOutput_trajectory] = {small.data(), small.size() * sizeof(float)};
@@ -211,17 +216,19 @@ void cApi(const std::string &weights, const Case &good) {
   std::vector<float> traj(tiny_output_max_bytes(tiny::kOutput_trajectory) / sizeof(float));
   void *into[tiny::kNumOutputs] = {traj.data()};
   size_t small[tiny::kNumOutputs] = {8};
-  expectFails(tiny_run_into(m, inputs, bytes, shapes, into, small, outShapes), "output buffer 'trajectory' has 8",
-              "output too small");
+  expectFails(tiny_run_into(m, inputs, bytes, shapes, into, small, outShapes),
+              "output buffer 'trajectory' has 8", "output too small");
   size_t shortIn[tiny::kNumInputs];
   for (int i = 0; i < tiny::kNumInputs; ++i) shortIn[i] = bytes[i] / 2;
   size_t enough[tiny::kNumOutputs] = {traj.size() * sizeof(float)};
   expectFails(tiny_run_into(m, inputs, shortIn, shapes, into, enough, outShapes), "its shape needs",
               "input too small");
-  expect(tiny_run_into(m, inputs, bytes, shapes, into, enough, outShapes) == 0 && std::strlen(tiny_error(m)) == 0,
+  expect(tiny_run_into(m, inputs, bytes, shapes, into, enough, outShapes) == 0 &&
+             std::strlen(tiny_error(m)) == 0,
          "C: tiny_run_into succeeds and clears the error");
   size_t n = size_t(outShapes[0][0] * outShapes[0][1] * outShapes[0][2]);
-  double err = relError(std::vector<float>(traj.begin(), traj.begin() + std::min(n, traj.size())), good.reference);
+  double err =
+      relError(std::vector<float>(traj.begin(), traj.begin() + std::min(n, traj.size())), good.reference);
   expect(err < 1e-4, "C: tiny_run_into output vs PyTorch: " + std::to_string(err));
   tiny_destroy(m);
   tiny_destroy(nullptr);
@@ -274,10 +281,12 @@ int main(int argc, char **argv) {
   tiny::Status s = m.run(a.in, out);
   expect(bool(s), "run A: " + s.message);
   std::vector<float> goldA = trajectory(out);
-  expect(relError(goldA, a.reference) < 1e-4, "run A vs PyTorch: " + std::to_string(relError(goldA, a.reference)));
+  expect(relError(goldA, a.reference) < 1e-4,
+         "run A vs PyTorch: " + std::to_string(relError(goldA, a.reference)));
   s = m.run(b.in, out);
   std::vector<float> goldB = trajectory(out);
-  expect(s && relError(goldB, b.reference) < 1e-4, "run B vs PyTorch: " + std::to_string(relError(goldB, b.reference)));
+  expect(s && relError(goldB, b.reference) < 1e-4,
+         "run B vs PyTorch: " + std::to_string(relError(goldB, b.reference)));
 
   badCalls(m, a);
   s = m.run(a.in, out);
@@ -285,8 +294,8 @@ int main(int argc, char **argv) {
   std::vector<float> mine(goldA.size() + 5, -1.f);
   out.into[tiny::kOutput_trajectory] = {mine.data(), mine.size() * sizeof(float)};
   s = m.run(a.in, out);
-  expect(s && out.t[tiny::kOutput_trajectory].data == mine.data() && std::equal(goldA.begin(), goldA.end(), mine.begin()) &&
-             mine.back() == -1.f,
+  expect(s && out.t[tiny::kOutput_trajectory].data == mine.data() &&
+             std::equal(goldA.begin(), goldA.end(), mine.begin()) && mine.back() == -1.f,
          "output copied into the caller's buffer, nothing past it written");
   out.into[tiny::kOutput_trajectory] = {};
 
@@ -335,7 +344,8 @@ int main(int argc, char **argv) {
   int bad_runs = 0;
   for (int x : mismatches) bad_runs += x;
   expect(bad_runs == 0, std::to_string(kThreads) + " threads x " + std::to_string(kRuns) +
-                            " runs on separate models: " + std::to_string(bad_runs) + " differ from single-threaded");
+                            " runs on separate models: " + std::to_string(bad_runs) +
+                            " differ from single-threaded");
 
   std::printf("contract_test: %s (%d failed)\n", g_failures ? "FAILED" : "all ok", g_failures);
   return g_failures ? 1 : 0;

@@ -20,15 +20,15 @@ namespace etac::codegen {
 constexpr int64_t kDefaultMaxDim = 256;
 
 struct CompileOptions {
-  std::string name = "model";     // C++ namespace, library and file names
-  std::string target = "host";    // host, or a Halide target string (x86-64-linux-avx2, ...)
+  std::string name = "model";              // C++ namespace, library and file names
+  std::string target = "host";             // host, or a Halide target string (x86-64-linux-avx2, ...)
   std::map<std::string, int64_t> maxDims;  // per symbolic dim; absent: kDefaultMaxDim
-  bool embedWeights = false;      // weights compiled into the library instead of weights.bin
-  bool profile = false;           // run() times every step; Model::profile_report() (Profile.h)
-  bool force = false;             // replace an existing OUT not written by etac
-  std::string source;             // the model file, for the manifest
-  std::vector<std::string> passes;  // the pipeline that produced the graph, for the manifest
-  bool progress = true;           // "[N/M] kernel ..." on stderr
+  bool embedWeights = false;               // weights compiled into the library instead of weights.bin
+  bool profile = false;                    // run() times every step; Model::profile_report() (Profile.h)
+  bool force = false;                      // replace an existing OUT not written by etac
+  std::string source;                      // the model file, for the manifest
+  std::vector<std::string> passes;         // the pipeline that produced the graph, for the manifest
+  bool progress = true;                    // "[N/M] kernel ..." on stderr
   // A schedule database (schedules.json from `etac tune`): kernels it lists
   // get its knob values, the others their defaults. Must be for `target`.
   std::string schedules;

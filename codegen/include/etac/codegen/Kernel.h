@@ -43,7 +43,7 @@ struct Knob {
 // about one kernel: knob values, or an autoscheduler to use instead.
 struct TunedSchedule {
   std::map<std::string, int> knobs;
-  std::string autoscheduler;  // "" or adams2019 / mullapudi2016 / li2018
+  std::string autoscheduler;            // "" or adams2019 / mullapudi2016 / li2018
   double defaultMs = -1, tunedMs = -1;  // what tuning measured, for the record
 };
 
@@ -85,11 +85,11 @@ struct PackedOperand {
 constexpr int64_t kEstimateDim = 64;
 
 struct Kernel {
-  std::string key;    // dedupe key: op kind, static shapes, attributes, packed layouts, target family
+  std::string key;  // dedupe key: op kind, static shapes, attributes, packed layouts, target family
   // What a schedule database lists the kernel by: the key without the packed
   // layouts, which follow from knob values (the panel width is nr).
   std::string scheduleKey;
-  std::string opKind; // "Linear", ...
+  std::string opKind;  // "Linear", ...
   // One output Func per result, in result order. The compiled function takes
   // `arguments` followed by one output buffer per result.
   Halide::Pipeline pipeline;
@@ -97,11 +97,11 @@ struct Kernel {
   // compile_to_static_library / compile_to_object take as their argument list.
   std::vector<Halide::Argument> arguments;
   std::vector<Halide::ImageParam> params;  // the same inputs, for binding buffers when JIT-compiling
-  std::string schedule;  // one line describing the schedule, for manifest.json
-  std::vector<PackedOperand> packed;  // operands to bind in the kernel's own layout
-  std::vector<Knob> knobs;     // the knobs the kernel read, with the values used
-  bool tuned = false;          // a schedule database entry set its knobs
-  std::string autoscheduler;   // the autoscheduler that scheduled it, if any
+  std::string schedule;                    // one line describing the schedule, for manifest.json
+  std::vector<PackedOperand> packed;       // operands to bind in the kernel's own layout
+  std::vector<Knob> knobs;                 // the knobs the kernel read, with the values used
+  bool tuned = false;                      // a schedule database entry set its knobs
+  std::string autoscheduler;               // the autoscheduler that scheduled it, if any
 };
 
 // Thrown by a kernel writer for an op instance it cannot write (an element

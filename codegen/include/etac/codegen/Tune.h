@@ -31,15 +31,15 @@ struct TuneOptions {
 
 struct TunedKernel {
   std::string key, op;
-  int calls = 0;          // ops of the graph using the kernel
-  double flops = 0;       // of all its calls, at the tuning dims
-  std::vector<Knob> knobs;  // values: the best found
+  int calls = 0;                        // ops of the graph using the kernel
+  double flops = 0;                     // of all its calls, at the tuning dims
+  std::vector<Knob> knobs;              // values: the best found
   double defaultMs = -1, tunedMs = -1;  // median of one call
-  int trials = 0;         // settings timed (the default included)
-  std::string autoscheduler;  // set when the autoscheduled kernel won
-  double autoMs = -1;         // the autoscheduled kernel's time, if timed
-  std::string autoError;      // why the autoscheduler failed, if it did
-  std::string schedule;       // the winning schedule's one-line description
+  int trials = 0;                       // settings timed (the default included)
+  std::string autoscheduler;            // set when the autoscheduled kernel won
+  double autoMs = -1;                   // the autoscheduled kernel's time, if timed
+  std::string autoError;                // why the autoscheduler failed, if it did
+  std::string schedule;                 // the winning schedule's one-line description
 };
 
 struct TuneResult {

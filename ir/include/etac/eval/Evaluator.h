@@ -14,8 +14,7 @@
 namespace etac {
 
 // Computes an op's outputs from its inputs (null = absent optional input).
-using Kernel =
-    std::function<std::vector<Tensor>(const Op &op, const std::vector<const Tensor *> &in)>;
+using Kernel = std::function<std::vector<Tensor>(const Op &op, const std::vector<const Tensor *> &in)>;
 
 class KernelRegistry {
  public:
@@ -44,8 +43,7 @@ std::vector<Tensor> evaluateOp(const Op &op, const std::vector<const Tensor *> &
 
 // Runs the whole graph on named inputs; returns the graph outputs by name.
 // Every graph input must be given, with a matching dtype and shape.
-std::map<std::string, Tensor> evaluateGraph(const Graph &g,
-                                            const std::map<std::string, Tensor> &inputs,
+std::map<std::string, Tensor> evaluateGraph(const Graph &g, const std::map<std::string, Tensor> &inputs,
                                             const EvalOptions &opts = {});
 
 // Random inputs for every graph input (floats ~ N(0,1), integers uniform in

@@ -18,18 +18,30 @@ namespace etac {
 template <typename F>
 decltype(auto) dispatch(DType dt, F &&f) {
   switch (dt) {
-    case DType::F32: return f(float{});
-    case DType::F64: return f(double{});
-    case DType::I8: return f(int8_t{});
-    case DType::I16: return f(int16_t{});
-    case DType::I32: return f(int32_t{});
-    case DType::I64: return f(int64_t{});
-    case DType::U8: return f(uint8_t{});
-    case DType::U16: return f(uint16_t{});
-    case DType::U32: return f(uint32_t{});
-    case DType::U64: return f(uint64_t{});
-    case DType::Bool: return f(bool{});
-    default: fail("element type ", dtypeName(dt), " is not supported here");
+    case DType::F32:
+      return f(float{});
+    case DType::F64:
+      return f(double{});
+    case DType::I8:
+      return f(int8_t{});
+    case DType::I16:
+      return f(int16_t{});
+    case DType::I32:
+      return f(int32_t{});
+    case DType::I64:
+      return f(int64_t{});
+    case DType::U8:
+      return f(uint8_t{});
+    case DType::U16:
+      return f(uint16_t{});
+    case DType::U32:
+      return f(uint32_t{});
+    case DType::U64:
+      return f(uint64_t{});
+    case DType::Bool:
+      return f(bool{});
+    default:
+      fail("element type ", dtypeName(dt), " is not supported here");
   }
 }
 

@@ -21,9 +21,8 @@ namespace etac {
 class Op;
 class Graph;
 
-using Attribute = std::variant<int64_t, double, std::string, std::vector<int64_t>,
-                               std::vector<double>, std::vector<std::string>,
-                               Tensor, DType>;
+using Attribute = std::variant<int64_t, double, std::string, std::vector<int64_t>, std::vector<double>,
+                               std::vector<std::string>, Tensor, DType>;
 
 enum class AttrKind { Int, Float, String, Ints, Floats, Strings, Tensor, Type };
 AttrKind attrKind(const Attribute &a);
@@ -42,7 +41,7 @@ struct Value {
 
 class Op {
  public:
-  std::string kind;  // op name in the registry: "MatMul", "Conv", ...
+  std::string kind;             // op name in the registry: "MatMul", "Conv", ...
   std::vector<Value *> inputs;  // null = absent optional input
   std::vector<Value *> outputs;
   std::map<std::string, Attribute> attrs;
@@ -62,8 +61,7 @@ class Op {
   double getFloat(const std::string &n, double dflt) const;
   std::string getString(const std::string &n, const std::string &dflt) const;
   std::vector<int64_t> getInts(const std::string &n) const;
-  std::vector<int64_t> getInts(const std::string &n,
-                               const std::vector<int64_t> &dflt) const;
+  std::vector<int64_t> getInts(const std::string &n, const std::vector<int64_t> &dflt) const;
   const Tensor &getTensor(const std::string &n) const;
   DType getType(const std::string &n) const;
 
@@ -91,8 +89,7 @@ class Graph {
   Value *addInput(const std::string &name, TensorType type);
   // Creates an op and its outputs, placed just before `before` in the order
   // (at the end if null): rewrites put new ops where the ops they replace were.
-  Op *addOp(const std::string &kind, std::vector<Value *> inputs,
-            std::map<std::string, Attribute> attrs,
+  Op *addOp(const std::string &kind, std::vector<Value *> inputs, std::map<std::string, Attribute> attrs,
             const std::vector<std::pair<std::string, TensorType>> &outputs, const Op *before = nullptr);
   // Finds a value by name, or null.
   Value *findValue(const std::string &name) const;

@@ -53,9 +53,7 @@ struct InferContext {
   size_t numInputs() const { return inputTypes.size(); }
   bool has(size_t i) const { return i < inputTypes.size() && inputTypes[i].has_value(); }
   const TensorType &in(size_t i) const;  // throws if absent
-  const Tensor *constant(size_t i) const {
-    return i < constInputs.size() ? constInputs[i] : nullptr;
-  }
+  const Tensor *constant(size_t i) const { return i < constInputs.size() ? constInputs[i] : nullptr; }
   // What is known of operand i's elements: all of them for a constant
   // integer or bool tensor of rank 0 or 1 (of any length), else its shape
   // value from `inputValues`; nullopt when nothing is known.

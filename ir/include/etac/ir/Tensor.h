@@ -25,12 +25,10 @@ class Tensor {
   // Zero-initialised tensor of the given type and shape.
   Tensor(DType dtype, std::vector<int64_t> shape);
   // Tensor viewing external bytes that `owner` keeps alive (e.g. an mmap).
-  Tensor(DType dtype, std::vector<int64_t> shape,
-         std::shared_ptr<const void> owner, const void *data);
+  Tensor(DType dtype, std::vector<int64_t> shape, std::shared_ptr<const void> owner, const void *data);
 
   template <typename T>
-  static Tensor fromVector(DType dtype, std::vector<int64_t> shape,
-                           const std::vector<T> &values) {
+  static Tensor fromVector(DType dtype, std::vector<int64_t> shape, const std::vector<T> &values) {
     return fromBytes(dtype, std::move(shape), values.data());
   }
   static Tensor scalar(DType dtype, double v);
@@ -54,8 +52,14 @@ class Tensor {
 
   const void *raw() const { return data_; }
   void *raw() { return const_cast<void *>(data_); }
-  template <typename T> const T *data() const { return static_cast<const T *>(data_); }
-  template <typename T> T *data() { return static_cast<T *>(raw()); }
+  template <typename T>
+  const T *data() const {
+    return static_cast<const T *>(data_);
+  }
+  template <typename T>
+  T *data() {
+    return static_cast<T *>(raw());
+  }
 
   // Element i converted to double / int64 (for shape computations, printing).
   double getDouble(int64_t i) const;

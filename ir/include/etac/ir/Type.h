@@ -14,14 +14,26 @@
 namespace etac {
 
 enum class DType : uint8_t {
-  F32, F64, F16, BF16, I8, I16, I32, I64, U8, U16, U32, U64, Bool,
+  F32,
+  F64,
+  F16,
+  BF16,
+  I8,
+  I16,
+  I32,
+  I64,
+  U8,
+  U16,
+  U32,
+  U64,
+  Bool,
 };
 
-const char *dtypeName(DType t);           // "f32"
+const char *dtypeName(DType t);  // "f32"
 std::optional<DType> parseDType(const std::string &s);
-size_t dtypeSize(DType t);                 // bytes per element
+size_t dtypeSize(DType t);  // bytes per element
 bool isFloat(DType t);
-bool isSigned(DType t);                    // signed integer types
+bool isSigned(DType t);  // signed integer types
 
 using SymbolBindings = std::map<std::string, int64_t>;
 
@@ -75,7 +87,7 @@ struct TensorType {
   }
 
   size_t rank() const { return dims.size(); }
-  bool isStatic() const;  // ranked and every dim constant
+  bool isStatic() const;                       // ranked and every dim constant
   std::optional<int64_t> numElements() const;  // when static
   bool operator==(const TensorType &o) const;
   bool operator!=(const TensorType &o) const { return !(*this == o); }

@@ -35,15 +35,15 @@ bool opCost(const Op &op, const SymbolBindings &dims, OpCost &cost);
 
 struct CostReport {
   double flops = 0, macs = 0;
-  std::map<std::string, OpCost> byKind;   // op kind -> total
-  std::map<std::string, OpCost> byBlock;  // "llm.layer[3]", ..., "(outside blocks)"
-  std::vector<std::string> blockOrder;    // byBlock keys in graph order
+  std::map<std::string, OpCost> byKind;     // op kind -> total
+  std::map<std::string, OpCost> byBlock;    // "llm.layer[3]", ..., "(outside blocks)"
+  std::vector<std::string> blockOrder;      // byBlock keys in graph order
   std::map<std::string, size_t> uncounted;  // op kind -> number of ops
-  double parameters = 0;        // elements of floating-point constants (after folding)
+  double parameters = 0;                    // elements of floating-point constants (after folding)
   double parameterBytes = 0;
-  double activationBytes = 0;   // all op results that are not constants
+  double activationBytes = 0;  // all op results that are not constants
   double largestActivationBytes = 0;
-  size_t ops = 0;               // ops counted, nested ones included, constants not
+  size_t ops = 0;  // ops counted, nested ones included, constants not
 };
 
 // Walks every op, nested block bodies included.

@@ -20,7 +20,7 @@ struct PassManagerOptions {
   bool verifyEach = false;
   bool printBeforeAll = false, printAfterAll = false, printChanged = false;
   std::set<std::string> printBefore, printAfter;  // pass names
-  std::string dumpDir;                           // one NN-pass.etair + .dot per pass
+  std::string dumpDir;                            // one NN-pass.etair + .dot per pass
   bool timePasses = false;
   bool checkNumerics = false;
   double numericsTolerance = 1e-4;  // max|after - before| / max|before|

@@ -35,11 +35,13 @@ void split(const Buf &in, const Buf *outs, int n, int axis);
 // ONNX Slice with constant starts/steps for `n` axes (ends are implied by
 // out's shape, which the compiler computed from the IR type). Negative
 // starts count from the end; starts are clamped like ONNX does.
-void slice(const Buf &in, const Buf &out, const int64_t *starts, const int64_t *axes, const int64_t *steps, int n);
+void slice(const Buf &in, const Buf &out, const int64_t *starts, const int64_t *axes, const int64_t *steps,
+           int n);
 
 // ONNX Gather along `axis` with i64 (idxIs64) or i32 indices; negative
 // indices count from the end. False if an index is out of range.
-bool gather(const Buf &data, const Buf &indices, bool idxIs64, const Buf &out, int axis, char *err, size_t errLen);
+bool gather(const Buf &data, const Buf &indices, bool idxIs64, const Buf &out, int axis, char *err,
+            size_t errLen);
 
 // out (i64, n elements) = 0, 1, ..., n-1.
 void positions(const Buf &out);

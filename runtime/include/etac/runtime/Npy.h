@@ -10,7 +10,7 @@
 namespace etac::rt {
 
 struct NpyArray {
-  std::string descr;            // numpy dtype string: "<f4", "<i8", "|b1", ...
+  std::string descr;  // numpy dtype string: "<f4", "<i8", "|b1", ...
   std::vector<int64_t> shape;
   std::vector<unsigned char> data;  // row-major element bytes
 };
