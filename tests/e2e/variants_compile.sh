@@ -49,7 +49,7 @@ layers=$("$py" -c "import json; print(json.load(open('dense-t24/export.json'))['
 softmax=$(grep -c '= Softmax(' opt.etair || true)
 blocks=$(grep -c 'block = "llm.layer"' opt.etair || true)
 attention=$(grep -c '= Attention(' opt.etair || true)
-echo "$variant: etac opt: $(tail -1 opt.log); Attention $attention, Softmax left $softmax, llm.layer blocks $blocks of $layers"
+echo "$variant: $(tail -1 opt.log); Attention $attention, Softmax left $softmax, llm.layer blocks $blocks of $layers"
 [ "$softmax" = 0 ] || { echo "FAIL: $softmax Softmax outside an Attention"; grep '= Softmax(' opt.etair; exit 1; }
 [ "$blocks" = "$layers" ] || { echo "FAIL: $blocks llm.layer blocks, the model has $layers LLM layers"; exit 1; }
 
