@@ -1,29 +1,11 @@
 // The layout algebra of AttentionLayout.h.
 #include "AttentionLayout.h"
 
+#include "Values.h"
+
 namespace etac::layout {
 
 namespace {
-
-const Tensor *constantOf(const Value *v) {
-  return v && v->producer && v->producer->kind == "Constant" ? &v->producer->getTensor("value") : nullptr;
-}
-
-// The integer elements of a constant, or of a shape computation whose
-// elements are all known (e.g. Gather(Shape(x), -1) of a static dim).
-std::optional<std::vector<int64_t>> constInts(const Value *v) {
-  if (const Tensor *t = constantOf(v)) {
-    if (isFloat(t->dtype())) return std::nullopt;
-    return t->toInts();
-  }
-  if (!v || !v->shapeValue) return std::nullopt;
-  std::vector<int64_t> r;
-  for (const Dim &d : *v->shapeValue) {
-    if (!d.isConstant()) return std::nullopt;
-    r.push_back(d.value());
-  }
-  return r;
-}
 
 bool isOne(const Dim &d) {
   return d.isConstant() && d.value() == 1;

@@ -39,6 +39,7 @@
 #include <optional>
 #include <set>
 
+#include "Values.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
@@ -81,21 +82,6 @@ class Structure {
   }
   // Number of readers, a graph output counting as one.
   size_t uses(const Value *v) const { return users(v).size() + (g_.isGraphOutput(v) ? 1 : 0); }
-
-  // Whether v is computed from x.
-  bool dependsOn(const Value *v, const Value *x) const {
-    std::set<const Value *> seen;
-    std::vector<const Value *> work{v};
-    while (!work.empty()) {
-      const Value *w = work.back();
-      work.pop_back();
-      if (!w || !seen.insert(w).second) continue;
-      if (w == x) return true;
-      if (w->producer)
-        for (const Value *in : w->producer->inputs) work.push_back(in);
-    }
-    return false;
-  }
 
   // Whether v depends only on shapes and constants (Positions, Shape, ...).
   bool shapeOnly(const Value *v) const {
@@ -161,7 +147,7 @@ Op *residualAfter(Structure &s, Value *v, std::string &why) {
 // Whether `q` is computed from a norm of `in` (pre-norm); the norm if so.
 Op *preNormOf(const Structure &s, const Value *in, const Value *q) {
   for (Op *u : s.users(in))
-    if (isNorm(u) && s.dependsOn(q, u->output())) return u;
+    if (isNorm(u) && dependsOn(q, u->output())) return u;
   return nullptr;
 }
 
@@ -211,17 +197,17 @@ std::optional<Sublayer> sublayerOf(Structure &s, Op *a, std::string &why) {
   }
   // The residual's other operand is the stream; q must be computed from it
   // (or both be constants: a decoder layer after folded learned queries).
-  Value *proj = sl.residual->input(0)->producer && s.dependsOn(sl.residual->input(0), a->output(0))
+  Value *proj = sl.residual->input(0)->producer && dependsOn(sl.residual->input(0), a->output(0))
                     ? sl.residual->input(0)
                     : sl.residual->input(1);
   sl.in = otherOperand(sl.residual, proj);
   Value *q = a->input(0), *k = a->input(1);
-  if (!s.dependsOn(q, sl.in) && !(isConstant(sl.in) && s.shapeOnly(q))) {
+  if (!dependsOn(q, sl.in) && !(isConstant(sl.in) && s.shapeOnly(q))) {
     why = "the residual Add '" + sl.residual->output()->name + "' adds '" + sl.in->name +
           "', from which the attention's q is not computed";
     return std::nullopt;
   }
-  sl.cross = !s.dependsOn(k, sl.in) || isConstant(sl.in);
+  sl.cross = !dependsOn(k, sl.in) || isConstant(sl.in);
   if (sl.cross) sl.memory = memoryOf(s, k);
   sl.pre = preNormOf(s, sl.in, q) != nullptr;
   sl.norm = sl.pre ? nullptr : postNormOf(s, sl.residual);
@@ -240,7 +226,7 @@ std::optional<Mlp> mlpAfter(Structure &s, Value *in, bool pre, std::string &why)
   for (Op *u : s.users(in)) {
     if (u->kind != "Add" || u->inputs.size() != 2 || u->input(0) == u->input(1)) continue;
     Value *f = otherOperand(u, in);
-    if (isConstant(f) || !s.dependsOn(f, in)) continue;
+    if (isConstant(f) || !dependsOn(f, in)) continue;
     std::vector<Op *> ops = opsBetween(s.graph(), {in}, {f});
     bool attention = false, projection = false;
     for (Op *o : ops) {

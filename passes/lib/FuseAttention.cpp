@@ -15,6 +15,7 @@
 #include "AttentionLayout.h"
 #include "MaskProof.h"
 #include "Pattern.h"
+#include "Values.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/OpRegistry.h"
 #include "etac/ir/Verifier.h"
@@ -30,27 +31,6 @@ using namespace pattern;
 // The producer of v if it is an op of `kind` (result 0), else null.
 const Op *producedBy(const Value *v, const char *kind) {
   return v && v->producer && v->producer->kind == kind && v->resultIndex == 0 ? v->producer : nullptr;
-}
-
-const Tensor *constantOf(const Value *v) {
-  const Op *c = producedBy(v, "Constant");
-  return c ? &c->getTensor("value") : nullptr;
-}
-
-// The integer elements of a constant operand (or of a shape computation
-// whose elements are all known), or nullopt.
-std::optional<std::vector<int64_t>> constInts(const Value *v) {
-  if (const Tensor *t = constantOf(v)) {
-    if (isFloat(t->dtype())) return std::nullopt;
-    return t->toInts();
-  }
-  if (!v || !v->shapeValue) return std::nullopt;
-  std::vector<int64_t> r;
-  for (const Dim &d : *v->shapeValue) {
-    if (!d.isConstant()) return std::nullopt;
-    r.push_back(d.value());
-  }
-  return r;
 }
 
 bool constIntsAre(const Value *v, const std::vector<int64_t> &want) {

@@ -20,6 +20,7 @@
 #include <map>
 #include <set>
 
+#include "Values.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/IlsaSpec.h"
@@ -35,21 +36,6 @@ std::string specText(const IlsaSpec &s) {
   char prune[32];
   std::snprintf(prune, sizeof prune, "%g", s.prune);
   return "layer=" + std::to_string(s.layer) + ",prune=" + prune;
-}
-
-// Whether v is computed from x (in one graph).
-bool dependsOn(const Value *v, const Value *x) {
-  std::vector<const Value *> work{v};
-  std::set<const Value *> seen;
-  while (!work.empty()) {
-    const Value *w = work.back();
-    work.pop_back();
-    if (!w || !seen.insert(w).second) continue;
-    if (w == x) return true;
-    if (w->producer)
-      for (const Value *in : w->producer->inputs) work.push_back(in);
-  }
-  return false;
 }
 
 // The LLM layer's attention inside its body (Attention, or ILSAAttention if

@@ -3,15 +3,13 @@
 
 #include <cmath>
 
+#include "Values.h"
+
 namespace etac::mask {
 
 namespace {
 
 using Result = std::optional<Abstract>;
-
-const Tensor *constantOf(const Value *v) {
-  return v && v->producer && v->producer->kind == "Constant" ? &v->producer->getTensor("value") : nullptr;
-}
 
 bool isInt(double x) {
   return std::isfinite(x) && x == std::floor(x);
@@ -118,22 +116,6 @@ Result binary(const Abstract &x, const Abstract &y, F f, bool linear, double ys,
   r.a = cond;
   r.tv = f(v[0][0], v[1][0]);
   r.fv = f(v[0][1], v[1][1]);
-  return r;
-}
-
-// The integer elements of a constant, or of a shape computation whose
-// elements are all known (e.g. Gather(Shape(x), -1) of a static dim).
-std::optional<std::vector<int64_t>> constInts(const Value *v) {
-  if (const Tensor *t = constantOf(v)) {
-    if (isFloat(t->dtype())) return std::nullopt;
-    return t->toInts();
-  }
-  if (!v || !v->shapeValue) return std::nullopt;
-  std::vector<int64_t> r;
-  for (const Dim &d : *v->shapeValue) {
-    if (!d.isConstant()) return std::nullopt;
-    r.push_back(d.value());
-  }
   return r;
 }
 
