@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "Emit.h"
+#include "ScratchBound.h"
 #include "etac/codegen/Codegen.h"
 #include "etac/codegen/Tune.h"
 #include "etac/ir/Error.h"
@@ -121,8 +122,31 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       std::cerr << "etac compile: [" << i + 1 << "/" << total << "] kernel " << k.fn << " (" << k.uses
                 << " call" << (k.uses == 1 ? "" : "s") << ")\n";
     auto compile = [&] {
-      k.kernel.pipeline.compile_to_object((dir / "kernels" / (k.fn + ".o")).string(),
-                                          inputArguments(k.kernel), k.fn, kt);
+      Halide::Internal::Stmt body;
+      captureLoweredBody(k.kernel.pipeline, &body);
+      Halide::Module m = k.kernel.pipeline.compile_to_module(inputArguments(k.kernel), k.fn, kt);
+      k.kernel.pipeline.clear_custom_lowering_passes();
+      m.compile({{Halide::OutputFileType::object, (dir / "kernels" / (k.fn + ".o")).string()}});
+      std::vector<std::string> names;
+      for (const Halide::Internal::LoweredFunc &f : m.functions())
+        if (f.name == k.fn)
+          for (const Halide::Internal::LoweredArgument &a : f.args) names.push_back(a.name);
+      // Its scratch at every call's maximum shapes, for slabs sized up front.
+      for (const Step &s : p.steps) {
+        if (s.kind != StepKind::Kernel || s.kernel != static_cast<int>(i)) continue;
+        std::vector<std::vector<std::pair<int64_t, int64_t>>> extents;
+        for (const std::vector<int> *bufs : {&s.inputs, &s.outputs})
+          for (int b : *bufs) {
+            std::vector<std::pair<int64_t, int64_t>> shape = shapeRange(p, b);
+            extents.emplace_back(shape.rbegin(), shape.rend());  // Halide: innermost first
+          }
+        std::optional<uint64_t> bytes = peakScratchBytes(body, names, extents);
+        if (!bytes) {
+          p.unboundedScratch.push_back(k.fn);
+          break;
+        }
+        p.threadScratchBytes = std::max(p.threadScratchBytes, *bytes);
+      }
     };
     const Op *op = nullptr;  // the first op the kernel is for, for messages
     for (const Step &s : p.steps)
@@ -298,6 +322,8 @@ CompileSummary summarize(const Program &p) {
   s.arenaBytes = p.plan.arenaBytes;
   s.sumBytes = p.plan.sumBytes;
   s.weightBytes = p.weightBytes;
+  s.scratchBytesPerThread = p.threadScratchBytes;
+  s.unboundedScratchKernels = p.unboundedScratch.size();
   return s;
 }
 

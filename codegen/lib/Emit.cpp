@@ -397,6 +397,27 @@ std::string ioTable(const std::vector<Value *> &vs) {
   return os.str();
 }
 
+// The memory the library takes, stated up front (as Glow's bundles do):
+// everything is allocated at construction, none of it by run().
+std::string memoryMap(const EmitInput &in) {
+  const Program &p = in.program;
+  std::ostringstream os;
+  os << "  // Memory, at the compiled maxima of the dynamic dims. Everything is\n"
+     << "  // allocated (or mapped) at construction; run() allocates nothing.\n"
+     << "  //   weights: the mapped weights file (or the embedded copy);\n"
+     << "  //   arena: every intermediate value, planned;\n"
+     << "  //   scratch: the kernels' temporaries, one slab per kernel thread and one\n"
+     << "  //     per live Model, shared by the process's models;\n"
+     << "  //   output_max_bytes(j): what out.into[j] needs at most.\n"
+     << "  static constexpr size_t kWeightsBytes = " << in.weights.size() << ";\n"
+     << "  static constexpr size_t kArenaBytes = " << p.plan.arenaBytes << ";\n"
+     << "  static constexpr size_t kScratchBytesPerThread = " << p.threadScratchBytes << ";\n";
+  if (!p.unboundedScratch.empty())
+    os << "  // (a lower bound: the scratch of " << p.unboundedScratch.size()
+       << " kernel(s) has no static bound, so a first run may allocate)\n";
+  return os.str();
+}
+
 std::string header(const EmitInput &in) {
   const std::string &n = in.opts.name;
   const Graph &g = in.graph;
@@ -465,9 +486,7 @@ std::string header(const EmitInput &in) {
      << "  // The dynamic dims, the smallest value the model allows and the maximum it was compiled for.\n"
      << "  static int num_dynamic_dims();\n  static const char *dynamic_dim_name(int i);\n"
      << "  static int64_t dynamic_dim_min(int i);\n  static int64_t dynamic_dim_max(int i);\n\n"
-     << "  // Bytes of the arena holding every intermediate value (allocated once, at construction).\n"
-     << "  static constexpr size_t kArenaBytes = " << in.program.plan.arenaBytes << ";\n"
-     << "  size_t arena_bytes() const { return kArenaBytes; }\n"
+     << memoryMap(in) << "  size_t arena_bytes() const { return kArenaBytes; }\n"
      << "  // Threads of the kernels' thread pool (process-wide).\n"
      << "  void set_num_threads(int n);\n\n"
      << "  // Compiled with etac compile --profile: run() times every step, and\n"
@@ -654,10 +673,21 @@ const char *dtype_name(DType t) {
 struct Model::Impl {
   // The kernels' temporaries come from per-thread slabs, not the heap
   // (runtime/include/etac/runtime/Scratch.h); process-wide, idempotent.
+  // The slabs are sized here, for the largest legal input; the kernels'
+  // thread pool is started here too (a thread's creation allocates).
   Impl() {
     halide_set_custom_malloc(etac::rt::scratchAlloc);
     halide_set_custom_free(etac::rt::scratchFree);
     halide_set_error_handler(etac_halide_error);
+    etac::rt::scratchAttach(kScratchBytesPerThread, etac::rt::defaultKernelThreads());
+    startThreadPool();
+  }
+  ~Impl() { etac::rt::scratchDetach(); }
+  static void startThreadPool() {
+    static std::once_flag once;
+    std::call_once(once, [] {
+      halide_do_par_for(nullptr, [](void *, int, uint8_t *) { return 0; }, 0, 4 * etac::rt::defaultKernelThreads(), nullptr);
+    });
   }
 
   Status status;
@@ -770,7 +800,10 @@ int Model::output_index(const char *name) {
      << "const char *Model::dynamic_dim_name(int i) { return kDimNames[i]; }\n"
      << "int64_t Model::dynamic_dim_max(int i) { return kDimMax[i]; }\n"
      << "int64_t Model::dynamic_dim_min(int i) { return kDimMin[i]; }\n"
-     << "void Model::set_num_threads(int n) { halide_set_num_threads(n); }\n\n"
+     << "void Model::set_num_threads(int n) {\n"
+     << "  halide_set_num_threads(n);\n"
+     << "  etac::rt::scratchThreads(n > 0 ? n : etac::rt::defaultKernelThreads());\n"
+     << "}\n\n"
      << (in.opts.profile ? profileMethods()
                          : "std::string Model::profile_report(int) const { return \"\"; }\n"
                            "void Model::reset_profile() {}\n")
@@ -845,7 +878,10 @@ int Model::output_index(const char *name) {
      << "::Model::output_info(i).name : nullptr;\n}\n"
      << "size_t " << n << "_output_max_bytes(int j) { return " << n << "::Model::output_max_bytes(j); }\n"
      << "size_t " << n << "_arena_bytes(void) { return " << n << "::Model::kArenaBytes; }\n"
-     << "void " << n << "_set_num_threads(int n) { halide_set_num_threads(n); }\n"
+     << "void " << n << "_set_num_threads(int n) {\n"
+     << "  halide_set_num_threads(n);\n"
+     << "  etac::rt::scratchThreads(n > 0 ? n : etac::rt::defaultKernelThreads());\n"
+     << "}\n"
      << "}\n";
   return os.str();
 }

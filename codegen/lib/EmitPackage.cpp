@@ -203,8 +203,10 @@ void emitManifest(const std::string &dir, const EmitInput &in) {
   for (const auto &[k, c] : fallbacks) os << (first ? "" : ", ") << json(k) << ": " << c, first = false;
   os << "},\n  \"views\": " << p.views << ",\n";
   os << "  \"memory_plan\": {\n    \"arena_bytes\": " << p.plan.arenaBytes
-     << ",\n    \"sum_of_intermediates_bytes\": " << p.plan.sumBytes << ",\n    \"alignment\": " << kAlignment
-     << ",\n    \"buffers\": [";
+     << ",\n    \"sum_of_intermediates_bytes\": " << p.plan.sumBytes
+     << ",\n    \"scratch_bytes_per_thread\": " << p.threadScratchBytes
+     << ",\n    \"scratch_unbounded_kernels\": " << p.unboundedScratch.size()
+     << ",\n    \"alignment\": " << kAlignment << ",\n    \"buffers\": [";
   for (size_t i = 0; i < p.arenaBuffers.size(); ++i) {
     const Buffer &b = p.buffers[p.arenaBuffers[i]];
     os << (i ? "," : "") << "\n      {\"value\": " << json(b.value->name)

@@ -8,30 +8,19 @@
 #include "etac/codegen/Codegen.h"
 #include "etac/ir/Error.h"
 #include "etac/runtime/Ilsa.h"
+#include "etac/runtime/Weights.h"
 
 namespace etac::codegen {
 
 namespace {
 
-constexpr uint64_t kWeightsHeader = 64;  // magic, payload size, fingerprint
+constexpr uint64_t kWeightsHeader = rt::kWeightsHeaderBytes;  // runtime/.../Weights.h
 
 bool isFallbackKind(const std::string &k) {
   static const std::set<std::string> kinds = {"Transpose",      "Concat",    "Slice",       "Gather",
                                               "Positions",      "Split",     "ILSAAnchors", "ILSAScore",
                                               "ILSAProbeScore", "ILSASelect"};
   return kinds.count(k) != 0;
-}
-
-// The largest value a dim takes with every symbol in [1, max]: an affine
-// expression is extreme at the corners, and all-1 / all-max are the corners
-// that matter when the coefficients share a sign (as sequence lengths do).
-int64_t maxDim(const Dim &d, const std::map<std::string, int64_t> &maxDims) {
-  SymbolBindings lo, hi;
-  for (const auto &[s, c] : d.terms()) {
-    lo[s] = 1;
-    hi[s] = maxDims.at(s);
-  }
-  return std::max<int64_t>({0, *d.evaluate(lo), *d.evaluate(hi)});
 }
 
 // The scratch memory of an ILSA fallback (runtime/include/etac/runtime/Ilsa.h)
@@ -52,6 +41,37 @@ uint64_t scratchBytes(const Op &op, const std::map<std::string, int64_t> &maxDim
 }
 
 }  // namespace
+
+// The largest value a dim takes with every symbol in [1, max]: an affine
+// expression is extreme at the corners, and all-1 / all-max are the corners
+// that matter when the coefficients share a sign (as sequence lengths do).
+int64_t maxDim(const Dim &d, const std::map<std::string, int64_t> &maxDims) {
+  SymbolBindings lo, hi;
+  for (const auto &[s, c] : d.terms()) {
+    lo[s] = 1;
+    hi[s] = maxDims.at(s);
+  }
+  return std::max<int64_t>({0, *d.evaluate(lo), *d.evaluate(hi)});
+}
+
+std::vector<std::pair<int64_t, int64_t>> shapeRange(const Program &p, int b) {
+  const Buffer &buf = p.buffers[b];
+  std::vector<std::pair<int64_t, int64_t>> range;
+  if (buf.pack) {
+    for (int64_t e : buf.packedShape) range.push_back({e, e});
+    return range;
+  }
+  for (const Dim &d : buf.value->type.dims) {
+    SymbolBindings lo, hi;
+    for (const auto &[s, c] : d.terms()) {
+      lo[s] = p.minDims.count(s) ? p.minDims.at(s) : 1;
+      hi[s] = p.maxDims.at(s);
+    }
+    int64_t a = *d.evaluate(lo), z = *d.evaluate(hi);
+    range.push_back({std::max<int64_t>(0, std::min(a, z)), std::max<int64_t>({0, a, z})});
+  }
+  return range;
+}
 
 const Tensor *constantOf(const Value *v) {
   if (!v || !v->producer || v->producer->kind != "Constant") return nullptr;

@@ -69,7 +69,18 @@ struct Program {
   std::vector<int> arenaBuffers;  // plan index -> buffer
   uint64_t weightBytes = 0;       // payload of weights.bin after its header
   size_t views = 0;
+  // The most scratch (Halide's heap temporaries) one thread needs at the
+  // maximum dims, over every kernel call (ScratchBound.h); set when the
+  // kernels are compiled. unboundedScratch: kernels whose need has no bound.
+  uint64_t threadScratchBytes = 0;
+  std::vector<std::string> unboundedScratch;
 };
+
+// The largest value `d` takes with every symbol in [1, its maximum].
+int64_t maxDim(const Dim &d, const std::map<std::string, int64_t> &maxDims);
+// The [smallest, largest] extent of each of buffer b's dims (IR order) over
+// the legal values of the dynamic dims.
+std::vector<std::pair<int64_t, int64_t>> shapeRange(const Program &p, int b);
 
 // The op kinds the runtime implements without a kernel (Fallbacks.h).
 bool hasFallback(const Op &op);

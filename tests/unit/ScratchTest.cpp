@@ -85,6 +85,30 @@ TEST(Scratch, ThreadsHaveTheirOwnSlabs) {
   for (int t = 0; t < 4; ++t) EXPECT_EQ(fallbacksAtEnd[t], fallbacksAfterWarmup[t]) << "thread " << t;
 }
 
+// What a Model does at construction: after attaching with a need, new
+// threads (kernel workers, callers) get slabs that already fit it, so even
+// their first allocations never reach the heap.
+TEST(Scratch, AttachSizesTheSlabsBeforeTheFirstUse) {
+  const size_t need = 3 * 1024 * 1024;
+  etac::rt::scratchAttach(need, 3);
+  EXPECT_GE(scratchStats().slabs, 4u);  // 3 threads + 1 model
+  std::vector<std::thread> ts;
+  std::vector<size_t> fallbacks(3, 1), capacity(3, 0);
+  for (int t = 0; t < 3; ++t)
+    ts.emplace_back([&, t] {
+      size_t before = scratchStats().heapFallbacks;
+      kernel({need / 2 - 4096, need / 4, need / 8}, true);
+      fallbacks[t] = scratchStats().heapFallbacks - before;
+      capacity[t] = scratchStats().slabBytes;
+    });
+  for (auto &t : ts) t.join();
+  for (int t = 0; t < 3; ++t) {
+    EXPECT_EQ(fallbacks[t], 0u) << "thread " << t;
+    EXPECT_GE(capacity[t], need) << "thread " << t;
+  }
+  etac::rt::scratchDetach();
+}
+
 TEST(Scratch, ZeroBytesAndNull) {
   void *p = scratchAlloc(nullptr, 0);
   EXPECT_NE(p, nullptr);

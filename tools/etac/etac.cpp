@@ -422,8 +422,14 @@ int runCompile() {
   std::cerr << "etac compile: " << (PlanOnly ? std::string("plan only") : CompileOut.getValue()) << ": "
             << s.kernels << " kernels (" << s.kernelCalls << " calls), " << s.fallbackCalls
             << " runtime fallback calls, " << s.views << " views; arena " << mib(s.arenaBytes) << " for "
-            << mib(s.sumBytes) << " of intermediates; weights " << mib(s.weightBytes) << "; " << std::fixed
-            << std::setprecision(1) << secs << " s\n";
+            << mib(s.sumBytes) << " of intermediates; "
+            << (PlanOnly ? std::string() : "scratch " + mib(s.scratchBytesPerThread) + " per thread; ")
+            << "weights " << mib(s.weightBytes) << "; " << std::fixed << std::setprecision(1) << secs
+            << " s\n";
+  if (s.unboundedScratchKernels)
+    std::cerr
+        << "etac compile: warning: the scratch of " << s.unboundedScratchKernels
+        << " kernel(s) has no static bound; a run may allocate when their temporaries outgrow the slabs\n";
   if (!Schedules.empty())
     std::cerr << "etac compile: " << s.tunedKernels << " of " << s.kernels
               << " kernels use tuned schedules from " << Schedules << " (the others their defaults)\n";

@@ -107,6 +107,7 @@ struct Case {
   std::vector<etac::rt::NpyArray> arrays;
   etac::rt::NpyArray reference;
   tiny::Inputs in;
+  int dynamicInput = 0, dynamicAxis = 0;  // largestCase: where the dynamic dim is
 };
 
 Case loadCase(const std::string &dir) {
@@ -265,6 +266,36 @@ void badWeights(const std::string &weights, const std::string &work) {
   expectError(missing.status(), "cannot open", "weights: missing file");
 }
 
+// The inputs at the largest legal size: the one input axis that differs
+// between the two exports (the dynamic dim) stretched to the library's
+// compiled maximum, its data repeated along that axis.
+Case largestCase(const Case &a, const Case &b) {
+  Case c = b;
+  for (int i = 0; i < tiny::kNumInputs; ++i)
+    for (int d = 0; d < b.in.t[i].rank; ++d) {
+      if (a.in.t[i].shape[d] == b.in.t[i].shape[d]) continue;
+      int64_t max = tiny::Model::dynamic_dim_max(0);
+      const tiny::Tensor &t = b.in.t[i];
+      int64_t outer = 1, inner = 1;
+      for (int k = 0; k < d; ++k) outer *= t.shape[k];
+      for (int k = d + 1; k < t.rank; ++k) inner *= t.shape[k];
+      size_t elem = t.bytes / size_t(outer * t.shape[d] * inner);
+      std::vector<unsigned char> data(size_t(outer * max * inner) * elem);
+      const unsigned char *src = static_cast<const unsigned char *>(t.data);
+      for (int64_t o = 0; o < outer; ++o)
+        for (int64_t x = 0; x < max; ++x)
+          std::memcpy(&data[size_t((o * max + x) * inner) * elem],
+                      src + size_t((o * t.shape[d] + x % t.shape[d]) * inner) * elem, size_t(inner) * elem);
+      c.arrays[i].data = std::move(data);
+      c.in.t[i].data = c.arrays[i].data.data();
+      c.in.t[i].shape[d] = max;
+      c.in.t[i].bytes = c.arrays[i].data.size();
+      c.dynamicInput = i;
+      c.dynamicAxis = d;
+    }
+  return c;
+}
+
 }  // namespace
 
 int main(int argc, char **argv) {
@@ -305,16 +336,36 @@ int main(int argc, char **argv) {
 #ifdef ETAC_UNDER_ASAN
   std::printf("skip no-heap check (AddressSanitizer owns malloc)\n");
 #else
-  m.run(b.in, out);  // warm: the kernels' thread pool exists
+  // Positive control: the counter sees a deliberate allocation.
   g_allocations = 0;
   g_counting = true;
-  for (int r = 0; r < 3; ++r) {
-    s = m.run(r % 2 ? a.in : b.in, out);
-    if (!s) break;
+  {
+    std::vector<char> v(4096, 1);
+    asm volatile("" : : "r"(v.data()) : "memory");
   }
   g_counting = false;
-  expect(bool(s) && g_allocations == 0,
-         "run() makes no heap allocation (3 runs: " + std::to_string(g_allocations.load()) + " allocations)");
+  expect(g_allocations > 0, "the allocation counter sees a deliberate allocation (" +
+                                std::to_string(g_allocations.load()) + ")");
+  // A new model: its scratch is sized at construction for the compiled
+  // maxima, so its very first run, at the largest legal input, and every
+  // run after it allocate nothing.
+  Case big = largestCase(a, b);
+  {
+    tiny::Model fresh(weights);
+    tiny::Outputs o;
+    g_allocations = 0;
+    g_counting = true;
+    const tiny::Inputs *order[] = {&big.in, &a.in, &b.in, &big.in};
+    for (const tiny::Inputs *in : order) {
+      s = fresh.run(*in, o);
+      if (!s) break;
+    }
+    g_counting = false;
+    expect(bool(s) && g_allocations == 0,
+           "run() makes no heap allocation: a new model's first run at the compiled maximum (" +
+               std::to_string(big.in.t[big.dynamicInput].shape[big.dynamicAxis]) + ") then smaller ones (" +
+               std::to_string(g_allocations.load()) + " allocations" + (s ? "" : "; " + s.message) + ")");
+  }
   g_allocations = 0;
   g_counting = true;
   tiny::Inputs bad = a.in;

@@ -49,9 +49,11 @@ struct CompileSummary {
   uint64_t arenaBytes = 0;   // the planned arena
   uint64_t sumBytes = 0;     // all intermediates side by side
   uint64_t weightBytes = 0;
-  size_t tunedKernels = 0;          // kernels whose schedule came from the database
-  size_t autoscheduledKernels = 0;  // kernels an autoscheduler scheduled (failures not counted)
-  size_t autoscheduleFailures = 0;  // autoscheduled kernels Halide did not compile (default schedule used)
+  uint64_t scratchBytesPerThread = 0;  // the kernels' temporaries (compiled libraries only)
+  size_t unboundedScratchKernels = 0;  // kernels whose scratch has no static bound
+  size_t tunedKernels = 0;             // kernels whose schedule came from the database
+  size_t autoscheduledKernels = 0;     // kernels an autoscheduler scheduled (failures not counted)
+  size_t autoscheduleFailures = 0;     // autoscheduled kernels Halide did not compile (default schedule used)
 };
 
 // Writes the library for `g` (inlining its Block ops first) into `outDir`,
