@@ -15,8 +15,10 @@ set(ETAC_EMBEDDED
     "etac_rt/Npy.cpp=${_rt}/src/Npy.cpp"
     "etac_rt/Fallbacks.cpp=${_rt}/src/Fallbacks.cpp"
     "etac_rt/include/etac/runtime/Ilsa.h=${_rt}/include/etac/runtime/Ilsa.h"
+    "etac_rt/include/etac/runtime/IlsaBudget.h=${_rt}/include/etac/runtime/IlsaBudget.h"
     "etac_rt/Ilsa.cpp=${_rt}/src/Ilsa.cpp"
     "etac_rt/include/etac/runtime/Checksum.h=${_rt}/include/etac/runtime/Checksum.h"
+    "etac_rt/include/etac/runtime/Weights.h=${_rt}/include/etac/runtime/Weights.h"
     "etac_rt/include/etac/runtime/Scratch.h=${_rt}/include/etac/runtime/Scratch.h"
     "etac_rt/Scratch.cpp=${_rt}/src/Scratch.cpp"
     "HalideRuntime.h=${ETAC_HALIDE_RUNTIME_H}")

@@ -12,7 +12,10 @@ add_library(etac_ir STATIC
   lib/Dot.cpp
   lib/Outline.cpp
   ${ETAC_OP_DEFS})
-target_include_directories(etac_ir PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+# ir includes one header-only runtime file, the ILSA budget rules
+# (etac/runtime/IlsaBudget.h), so the compiler and the generated library
+# share them; it links nothing of the runtime.
+target_include_directories(etac_ir PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/runtime/include)
 
 # etac_eval: the reference evaluator, one kernel per op.
 file(GLOB ETAC_KERNELS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/eval/kernels/*.cpp)

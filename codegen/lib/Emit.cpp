@@ -9,9 +9,10 @@
 #include <fstream>
 #include <sstream>
 
+#include "Fallback.h"
 #include "Profile.h"
 #include "etac/ir/Error.h"
-#include "etac/runtime/Checksum.h"
+#include "etac/runtime/Weights.h"
 
 namespace fs = std::filesystem;
 
@@ -95,15 +96,15 @@ std::string halideTypeExpr(const Halide::Type &t) {
   return "halide_type_t(" + std::string(code) + ", " + std::to_string(t.bits()) + ")";
 }
 
-int64_t normAxis(int64_t a, size_t rank) {
-  return a < 0 ? a + int64_t(rank) : a;
-}
+}  // namespace
 
 std::string intList(const std::vector<int64_t> &v) {
   std::string r;
   for (size_t i = 0; i < v.size(); ++i) r += (i ? ", " : "") + std::to_string(v[i]) + "LL";
   return r;
 }
+
+namespace {
 
 // Prints run()'s body: pointers and shapes of every buffer, then the steps.
 class RunWriter {
@@ -260,128 +261,18 @@ class RunWriter {
     os_ << ")) return kernel_error(" << cppString(describeOp(*s.op)) << ", e);\n";
   }
 
+  // The call a runtime fallback registered for the op's kind writes (Fallback.h).
   void fallbackCall(const Step &s) {
-    const Op &op = *s.op;
-    int out = s.outputs.empty() ? -1 : s.outputs[0];
-    if (op.kind == "Transpose") {
-      size_t r = op.input(0)->type.rank();
-      std::vector<int64_t> perm(r);
-      for (size_t i = 0; i < r; ++i) perm[i] = int64_t(r - 1 - i);
-      perm = op.getInts("perm", perm);
-      os_ << "    static const int64_t perm[] = {" << intList(perm) << "};\n"
-          << "    etac::rt::transpose(" << rb(s.inputs[0]) << ", " << rb(out) << ", perm);\n";
-    } else if (op.kind == "Concat" || op.kind == "Split") {
-      bool concat = op.kind == "Concat";
-      const std::vector<int> &many = concat ? s.inputs : s.outputs;
-      int64_t axis = normAxis(op.getInt("axis", 0), op.input(0)->type.rank());
-      os_ << "    const etac::rt::Buf parts[] = {";
-      for (size_t i = 0; i < many.size(); ++i) os_ << (i ? ", " : "") << rb(many[i]);
-      os_ << "};\n";
-      if (concat)
-        os_ << "    etac::rt::concat(parts, " << many.size() << ", " << rb(out) << ", " << axis << ");\n";
-      else
-        os_ << "    etac::rt::split(" << rb(s.inputs[0]) << ", parts, " << many.size() << ", " << axis
-            << ");\n";
-    } else if (op.kind == "Slice") {
-      std::vector<int64_t> starts = constantOf(op.input(1))->toInts(), axes, steps;
-      size_t r = op.input(0)->type.rank();
-      if (const Tensor *t = constantOf(op.input(3)))
-        axes = t->toInts();
-      else
-        for (size_t i = 0; i < starts.size(); ++i) axes.push_back(int64_t(i));
-      for (int64_t &a : axes) a = normAxis(a, r);
-      if (const Tensor *t = constantOf(op.input(4)))
-        steps = t->toInts();
-      else
-        steps.assign(starts.size(), 1);
-      os_ << "    static const int64_t starts[] = {" << intList(starts) << "}, axes[] = {" << intList(axes)
-          << "}, steps[] = {" << intList(steps) << "};\n"
-          << "    etac::rt::slice(" << rb(s.inputs[0]) << ", " << rb(out) << ", starts, axes, steps, "
-          << starts.size() << ");\n";
-    } else if (op.kind == "Gather") {
-      DType it = op.input(1)->type.dtype;
-      check(it == DType::I64 || it == DType::I32, op.describe(), ": Gather indices must be i64 or i32");
-      int64_t axis = normAxis(op.getInt("axis", 0), op.input(0)->type.rank());
-      os_ << "    char err[160];\n"
-          << "    if (!etac::rt::gather(" << rb(s.inputs[0]) << ", " << rb(s.inputs[1]) << ", "
-          << (it == DType::I64 ? "true" : "false") << ", " << rb(out) << ", " << axis
-          << ", err, sizeof err))\n"
-          << "      return Status::error(std::string(" << cppString(op.describe() + ": ") << ") + err);\n";
-    } else if (op.kind == "Positions") {
-      os_ << "    etac::rt::positions(" << rb(out) << ");\n";
-    } else if (op.kind.rfind("ILSA", 0) == 0) {
-      ilsaCall(s, out);
-    } else {
-      fail("internal: no emitter for fallback ", op.kind);
-    }
-  }
-
-  // ILSA scoring and selection (runtime/include/etac/runtime/Ilsa.h), in the
-  // step's scratch memory; the sequence length is read off the buffer shapes.
-  void ilsaCall(const Step &s, int out) {
-    const Op &op = *s.op;
-    auto f = [&](int b) { return "static_cast<const float *>(" + ptr(b) + ")"; };
-    auto i64 = [&](int b) { return "static_cast<const int64_t *>(" + ptr(b) + ")"; };
-    std::string scratch = "A + " + std::to_string(s.scratchOffset);
-    auto layout = [&] {
-      // The offsets as given: end-relative ones (< 0) are resolved by the
-      // runtime from the actual length and the op's `visual` (etac/ir/Ilsa.h).
-      std::vector<int64_t> segs = op.getInts("visual_segments");
-      os_ << "    static const int64_t segs[] = {" << intList(segs) << "};\n"
-          << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << ", "
-          << op.getInt("visual", -1) << "};\n";
-    };
-    auto failIf = [&](const std::string &call, const std::string &what) {
-      os_ << "    if (!" << call << ")\n      return Status::error(" << cppString(op.describe() + ": " + what)
-          << ");\n";
-    };
-    if (op.kind == "ILSAAnchors") {
-      int h = s.inputs[0];
-      layout();
-      failIf(
-          "etac::rt::ilsaAnchors(" + f(h) + ", s" + std::to_string(h) + "[1], s" + std::to_string(h) +
-              "[2], " + i64(s.inputs[1]) + ", layout, " + scratch + ", static_cast<bool *>(" + ptr(out) +
-              "))",
-          "visual_segments do not fit the sequence, or its positions hold another number of visual tokens");
-      return;
-    }
-    bool attention = op.kind == "ILSAScore" || op.kind == "ILSAProbeScore";
-    int64_t heads = attention ? op.getInt("heads") : 0;
-    std::string scale = attention ? cppDouble(op.getFloat("scale", 0)) + "f" : "";
-    int q = s.inputs[0], k = s.inputs[1];
-    std::string hd = "s" + std::to_string(q) + "[2] / " + std::to_string(heads);
-    if (op.kind == "ILSAScore") {
-      failIf("etac::rt::ilsaScore(" + f(q) + ", " + f(k) + ", static_cast<const bool *>(" + ptr(s.inputs[2]) +
-                 "), s" + std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd + ", " + scale +
-                 ", " + scratch + ", static_cast<float *>(" + ptr(out) + "))",
-             "no anchor position");
-    } else if (op.kind == "ILSAProbeScore") {
-      layout();
-      failIf("etac::rt::ilsaProbeScore(" + f(q) + ", " + f(k) + ", " + i64(s.inputs[2]) + ", " +
-                 f(s.inputs[3]) + ", s" + std::to_string(q) + "[1], " + std::to_string(heads) + ", " + hd +
-                 ", " + scale + ", layout, " + scratch + ", static_cast<float *>(" + ptr(out) + "))",
-             "no text position to probe, or visual_segments do not fit the sequence");
-    } else if (op.kind == "ILSASelect") {
-      bool scored = op.input(0) != nullptr;
-      int score = scored ? s.inputs[0] : -1, h = s.inputs[scored ? 1 : 0], pos = s.inputs[scored ? 2 : 1];
-      static const std::map<std::string, std::string> strategies = {{"ilsa", "Ilsa"},
-                                                                    {"topk-only", "TopkOnly"},
-                                                                    {"random", "Random"},
-                                                                    {"per-view", "PerView"},
-                                                                    {"fastv", "FastV"}};
-      layout();
-      os_ << "    const etac::rt::IlsaSelectParams prm{layout, " << op.getInt("visual") << ", "
-          << cppDouble(op.getFloat("prune", 0)) << ", " << cppDouble(op.getFloat("recycle", 0.1))
-          << ", etac::rt::IlsaStrategy::" << strategies.at(op.getString("strategy", "ilsa")) << ", "
-          << op.getInt("seed", 0) << "};\n"
-          << "    char err[200];\n"
-          << "    if (!etac::rt::ilsaSelect(" << (scored ? f(score) : std::string("nullptr")) << ", " << f(h)
-          << ", " << i64(pos) << ", s" << h << "[1], s" << h << "[2], prm, " << scratch
-          << ", static_cast<int64_t *>(" << ptr(out) << "), err, sizeof err))\n"
-          << "      return Status::error(std::string(" << cppString(op.describe() + ": ") << ") + err);\n";
-    } else {
-      fail("internal: no emitter for ", op.kind);
-    }
+    const Fallback *fb = fallbackFor(*s.op);
+    check(fb && fb->emit, "internal: no runtime fallback for ", s.op->describe());
+    FallbackCall c{*s.op,
+                   s,
+                   os_,
+                   [this](int b) { return ptr(b); },
+                   [this](int b) { return rb(b); },
+                   "A + " + std::to_string(s.scratchOffset),
+                   s.outputs.empty() ? -1 : s.outputs[0]};
+    fb->emit(c);
   }
 
   const EmitInput &in_;
@@ -549,7 +440,7 @@ std::string source(const EmitInput &in) {
      << "#include <fcntl.h>\n#include <sys/mman.h>\n#include <sys/stat.h>\n#include <unistd.h>\n\n"
      << "#include <cstdio>\n#include <cstdlib>\n#include <cstring>\n#include <mutex>\n#include <new>\n"
      << (in.opts.profile ? "#include <algorithm>\n#include <chrono>\n#include <vector>\n" : "") << "\n"
-     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Checksum.h\"\n#include "
+     << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Weights.h\"\n#include "
         "\"etac/runtime/Fallbacks.h\"\n"
      << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Scratch.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
@@ -698,22 +589,12 @@ struct Model::Impl {
 )GEN" << (in.opts.profile ? "  ProfileData prof;  // --profile: time per step\n" : "")
      << R"GEN(
 
-  // The header (magic, file size, checksum of the payload), then the payload
-  // itself: every byte is read once here so run() never sees bad weights.
+  // The header, then every byte of the payload (runtime/.../Weights.h), read
+  // once here so run() never sees bad weights.
   bool checkWeights(const char *w, uint64_t size) {
-    uint64_t fileBytes = 0, fingerprint = 0;
-    if (size < 64 || std::memcmp(w, "ETACWTS1", 8) != 0) return fail("is not an etac weights file (no ETACWTS1 header)");
-    std::memcpy(&fileBytes, w + 8, 8);
-    std::memcpy(&fingerprint, w + 16, 8);
-    if (fileBytes != size)
-      return fail("is truncated or padded: it has " + std::to_string(size) + " bytes, its header says " +
-                  std::to_string(fileBytes));
-    if (size != kWeightsFileBytes || fingerprint != kWeightsFingerprint)
-      return fail("holds the weights of another compilation (" + std::to_string(size) + " bytes, checksum " +
-                  std::to_string(fingerprint) + "; this library was compiled with " + std::to_string(kWeightsFileBytes) +
-                  " bytes, checksum " + std::to_string(kWeightsFingerprint) + ")");
-    if (etac::rt::checksum(w + 64, size - 64) != fingerprint)
-      return fail("is corrupted: the checksum of its contents does not match its header");
+    std::string why = etac::rt::checkWeightsFile(reinterpret_cast<const unsigned char *>(w), size, kWeightsFileBytes,
+                                                 kWeightsFingerprint);
+    if (!why.empty()) return fail(why);
     weights = w;
     return true;
   }
@@ -1053,7 +934,7 @@ std::string identifier(const std::string &name) {
 }
 
 void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &fingerprint) {
-  file.assign(64 + alignUp(p.weightBytes), 0);
+  file.assign(rt::kWeightsHeaderBytes + alignUp(p.weightBytes), 0);
   for (const Buffer &b : p.buffers)
     if (b.storage == Storage::Weight) {
       const Tensor *t = constantOf(b.value);
@@ -1061,11 +942,8 @@ void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &
       if (b.pack) t = &packed;
       if (t->nbytes()) std::memcpy(file.data() + b.offset, t->raw(), t->nbytes());
     }
-  fingerprint = etac::rt::checksum(file.data() + 64, file.size() - 64);
-  uint64_t size = file.size();
-  std::memcpy(file.data(), "ETACWTS1", 8);
-  std::memcpy(file.data() + 8, &size, 8);
-  std::memcpy(file.data() + 16, &fingerprint, 8);
+  fingerprint = rt::checksum(file.data() + rt::kWeightsHeaderBytes, file.size() - rt::kWeightsHeaderBytes);
+  rt::writeWeightsHeader(file.data(), file.size(), fingerprint);
 }
 
 void emitSources(const std::string &dir, const EmitInput &in) {

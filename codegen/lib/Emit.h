@@ -40,5 +40,7 @@ std::string identifier(const std::string &name);
 // the generated sources.
 std::string cppString(const std::string &s);
 std::string cppDouble(double x);
+// A C++ initializer list of int64 literals ("1LL, -2LL").
+std::string intList(const std::vector<int64_t> &v);
 
 }  // namespace etac::codegen

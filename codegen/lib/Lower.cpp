@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <set>
 
+#include "Fallback.h"
 #include "etac/codegen/Codegen.h"
 #include "etac/ir/Error.h"
 #include "etac/runtime/Ilsa.h"
@@ -15,30 +16,6 @@ namespace etac::codegen {
 namespace {
 
 constexpr uint64_t kWeightsHeader = rt::kWeightsHeaderBytes;  // runtime/.../Weights.h
-
-bool isFallbackKind(const std::string &k) {
-  static const std::set<std::string> kinds = {"Transpose",      "Concat",    "Slice",       "Gather",
-                                              "Positions",      "Split",     "ILSAAnchors", "ILSAScore",
-                                              "ILSAProbeScore", "ILSASelect"};
-  return kinds.count(k) != 0;
-}
-
-// The scratch memory of an ILSA fallback (runtime/include/etac/runtime/Ilsa.h)
-// at the maximum of the dynamic dims; 0 for the other fallbacks.
-uint64_t scratchBytes(const Op &op, const std::map<std::string, int64_t> &maxDims) {
-  auto maxOf = [&](const Value *v, size_t axis) { return maxDim(v->type.dims.at(axis), maxDims); };
-  if (op.kind == "ILSAAnchors") return rt::ilsaAnchorsScratchBytes(maxOf(op.input(0), 1));
-  if (op.kind == "ILSAScore") return rt::ilsaScoreScratchBytes(maxOf(op.input(0), 1));
-  if (op.kind == "ILSAProbeScore")
-    return rt::ilsaProbeScoreScratchBytes(maxOf(op.input(0), 1), maxOf(op.input(0), 2) / op.getInt("heads"));
-  if (op.kind == "ILSASelect") {
-    std::vector<int64_t> segs = op.getInts("visual_segments");
-    rt::IlsaSelectParams p{
-        {segs.data(), int(segs.size() / 3)}, op.getInt("visual"), 0, 0, rt::IlsaStrategy::Ilsa, 0};
-    return rt::ilsaSelectScratchBytes(maxOf(op.input(1), 1), maxOf(op.input(1), 2), p);
-  }
-  return 0;
-}
 
 }  // namespace
 
@@ -79,12 +56,7 @@ const Tensor *constantOf(const Value *v) {
 }
 
 bool hasFallback(const Op &op) {
-  if (!isFallbackKind(op.kind)) return false;
-  // Slice: starts, axes and steps are compile-time constants.
-  if (op.kind == "Slice")
-    for (size_t i = 1; i < op.inputs.size(); ++i)
-      if (op.inputs[i] && !constantOf(op.inputs[i])) return false;
-  return true;
+  return fallbackFor(op) != nullptr;
 }
 
 Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::string, int64_t> &maxDims,
@@ -201,12 +173,12 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     }
     Step s;
     s.op = &op;
-    // Gather reads indices from the caller's data: the runtime's checks them
-    // and fails run() with a message, where a kernel would clamp them.
+    // A preferred fallback wins over a kernel (Fallback.h).
+    const Fallback *fb = fallbackFor(op);
     std::optional<Kernel> k;
     std::string why;
     try {
-      if (!(op.kind == "Gather" && hasFallback(op))) k = kernels(op, kopts);
+      if (!(fb && fb->preferred)) k = kernels(op, kopts);
     } catch (const KernelUnsupported &e) {
       why = e.what();
     }
@@ -230,13 +202,11 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
         s.operandBuffer.push_back(!v ? -1 : pk ? packedBufferFor(v, *pk) : bufferFor(v));
         if (v) s.inputs.push_back(s.operandBuffer.back());
       }
-    } else if (hasFallback(op)) {
+    } else if (fb) {
       s.kind = StepKind::Fallback;
-      // Slice's starts/ends/axes/steps are read at compile time, not buffers.
-      size_t data = op.kind == "Slice" ? 1 : op.kind == "Positions" ? 0 : op.inputs.size();
-      for (size_t i = 0; i < data; ++i)
+      for (size_t i = 0; i < std::min(fb->dataOperands, op.inputs.size()); ++i)
         if (op.inputs[i]) s.inputs.push_back(bufferFor(op.inputs[i]));
-      s.scratchBytes = scratchBytes(op, p.maxDims);
+      s.scratchBytes = fb->scratchBytes ? fb->scratchBytes(op, p.maxDims) : 0;
     } else {
       if (why.empty()) why = whyNoKernel(op, kopts);
       missing.push_back(op.describe() + ": " + (why.empty() ? "no kernel" : why));

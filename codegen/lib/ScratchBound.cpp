@@ -17,12 +17,12 @@ using namespace Halide::Internal;
 // the upper bound of its size. Allocations nest, so the live bytes along
 // the current path are their sum; the peak is the largest such sum.
 class Peak : public IRVisitor {
-public:
+ public:
   Scope<Interval> scope;
   uint64_t live = 0, peak = 0;
   bool bounded = true;
 
-private:
+ private:
   using IRVisitor::visit;
 
   std::optional<int64_t> upper(const Expr &e) {
@@ -52,7 +52,8 @@ private:
 
   void visit(const For *op) override {
     Interval lo = range(op->min), n = range(op->extent);
-    Expr hi = n.has_upper_bound() && lo.has_upper_bound() ? simplify(lo.max + n.max - 1) : Interval::pos_inf();
+    Expr hi =
+        n.has_upper_bound() && lo.has_upper_bound() ? simplify(lo.max + n.max - 1) : Interval::pos_inf();
     scope.push(op->name, Interval(lo.min, hi));
     op->body.accept(this);
     scope.pop(op->name);
@@ -93,7 +94,7 @@ private:
 
 // A lowering pass that changes nothing and keeps what it was given.
 class Capture : public IRMutator {
-public:
+ public:
   explicit Capture(Stmt *out) : out_(out) {}
   using IRMutator::mutate;
   Stmt mutate(const Stmt &s) override {
@@ -101,7 +102,7 @@ public:
     return s;
   }
 
-private:
+ private:
   Stmt *out_;
 };
 
@@ -111,8 +112,9 @@ void captureLoweredBody(Pipeline &pipeline, Stmt *out) {
   pipeline.add_custom_lowering_pass(new Capture(out));
 }
 
-std::optional<uint64_t> peakScratchBytes(const Stmt &body, const std::vector<std::string> &argNames,
-                                         const std::vector<std::vector<std::pair<int64_t, int64_t>>> &extents) {
+std::optional<uint64_t> peakScratchBytes(
+    const Stmt &body, const std::vector<std::string> &argNames,
+    const std::vector<std::vector<std::pair<int64_t, int64_t>>> &extents) {
   Peak p;
   for (size_t i = 0; i < argNames.size() && i < extents.size(); ++i)
     for (size_t d = 0; d < extents[i].size(); ++d) {

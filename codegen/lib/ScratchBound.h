@@ -30,7 +30,8 @@ void captureLoweredBody(Halide::Pipeline &pipeline, Halide::Internal::Stmt *out)
 // argument i's name and the [smallest, largest] legal extent of each of its
 // dims, Halide dim order (innermost first); the argument mins are 0.
 // nullopt: some allocation has no bound.
-std::optional<uint64_t> peakScratchBytes(const Halide::Internal::Stmt &body, const std::vector<std::string> &argNames,
-                                         const std::vector<std::vector<std::pair<int64_t, int64_t>>> &extents);
+std::optional<uint64_t> peakScratchBytes(
+    const Halide::Internal::Stmt &body, const std::vector<std::string> &argNames,
+    const std::vector<std::vector<std::pair<int64_t, int64_t>>> &extents);
 
 }  // namespace etac::codegen

@@ -11,6 +11,7 @@
 #include <set>
 #include <sstream>
 
+#include "Fallback.h"
 #include "Lower.h"
 #include "etac/ir/Error.h"
 #include "etac/passes/CostModel.h"
@@ -176,7 +177,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
   std::vector<Group> groups;
   std::map<std::string, size_t> byKey;
   for (const auto &op : g.ops()) {
-    if (op->kind == "Gather" && hasFallback(*op)) continue;
+    if (const Fallback *fb = fallbackFor(*op); fb && fb->preferred) continue;
     std::optional<Kernel> k = makeKernel(*op, base);
     if (!k) continue;
     OpCost c;

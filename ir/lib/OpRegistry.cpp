@@ -97,6 +97,64 @@ const OpDef *OpRegistry::find(const std::string &name) const {
   return it == defs_.end() ? nullptr : &it->second;
 }
 
+OpDef &OpRegistry::at(const std::string &name) {
+  auto it = defs_.find(name);
+  check(it != defs_.end(), "internal: op '", name, "' is not defined");
+  return it->second;
+}
+
+void OpRegistry::describe(const std::string &name, unsigned traits, CostFn cost) {
+  OpDef &d = at(name);
+  d.traits |= traits;
+  if (cost) d.cost = std::move(cost);
+}
+
+bool opHas(const Op &op, OpTrait t) {
+  const OpDef *d = OpRegistry::get().find(op.kind);
+  return d && d->has(t);
+}
+
+namespace {
+
+const Attribute &attrOrDefault(const Op &op, const std::string &name) {
+  auto it = op.attrs.find(name);
+  if (it != op.attrs.end()) return it->second;
+  const OpDef *d = OpRegistry::get().find(op.kind);
+  if (d)
+    for (const AttrSpec &a : d->attrs)
+      if (a.name == name && a.dflt) return *a.dflt;
+  fail("internal: ", op.describe(), " has no attribute '", name, "' and its definition gives no default");
+}
+
+}  // namespace
+
+double attrFloat(const Op &op, const std::string &name) {
+  const Attribute &a = attrOrDefault(op, name);
+  if (const double *f = std::get_if<double>(&a)) return *f;
+  if (const int64_t *i = std::get_if<int64_t>(&a)) return static_cast<double>(*i);
+  fail("internal: attribute '", name, "' of ", op.describe(), " is not a number");
+}
+
+int64_t attrInt(const Op &op, const std::string &name) {
+  const Attribute &a = attrOrDefault(op, name);
+  if (const int64_t *i = std::get_if<int64_t>(&a)) return *i;
+  fail("internal: attribute '", name, "' of ", op.describe(), " is not an integer");
+}
+
+double numel(const std::vector<int64_t> &shape) {
+  double n = 1;
+  for (int64_t d : shape) n *= static_cast<double>(d);
+  return n;
+}
+
+CostFn perResultElement(double flops) {
+  return [flops](const Op &, const CostShapes &s) { return OpCost{flops * numel(s.out.at(0)), 0}; };
+}
+
+CostFn perOperandElement(double flops) {
+  return [flops](const Op &, const CostShapes &s) { return OpCost{flops * numel(s.in.at(0)), 0}; };
+}
+
 std::vector<std::string> OpRegistry::names() const {
   std::vector<std::string> r;
   for (const auto &[n, d] : defs_) r.push_back(n);

@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <random>
 
+#include "etac/runtime/IlsaBudget.h"
+
 namespace etac::rt {
 
 namespace {
@@ -32,18 +34,8 @@ class Scratch {
   size_t used_ = 0;
 };
 
-// floor(a * n) with the reference's 1e-9 guard (0.29 * 100 -> 29).
-int64_t floorFrac(double a, int64_t n) {
-  return static_cast<int64_t>(std::floor(a * static_cast<double>(n) + 1e-9));
-}
-
-struct Budget {
-  int64_t kept, K, kRec;
-};
-Budget budget(const IlsaSelectParams &p) {
-  int64_t kept = p.visual - floorFrac(p.prune, p.visual);
-  int64_t kRec = p.strategy == IlsaStrategy::TopkOnly ? 0 : floorFrac(p.recycle, kept);
-  return {kept, kept - kRec, kRec};
+IlsaBudget budget(const IlsaSelectParams &p) {
+  return ilsaBudget(p.prune, p.recycle, p.visual, p.strategy != IlsaStrategy::TopkOnly);
 }
 
 // Softmax of x[n] in place.
@@ -316,7 +308,7 @@ bool ilsaSelect(const float *score, const float *h, const int64_t *positions, in
                   static_cast<long long>(n), static_cast<long long>(V));
     return false;
   }
-  Budget b = budget(p);
+  IlsaBudget b = budget(p);
   int64_t nChosen = 0;
   std::fill(taken, taken + V, 0);
   if (score)
@@ -352,25 +344,14 @@ bool ilsaSelect(const float *score, const float *h, const int64_t *positions, in
                                      static_cast<float>(count - 1);
     }
     if (p.strategy == IlsaStrategy::PerView) {
-      // Largest-remainder split of `kept` over the views present, then per view.
-      int64_t present = 0, given = 0;
-      for (int64_t v = 0; v < views; ++v)
-        if (perView[v] > 0) {
-          viewBudget[v] = b.kept * perView[v] / V;
-          given += viewBudget[v];
-          byRem[present++] = v;
-        }
-      std::sort(byRem, byRem + present, [&](int64_t a, int64_t c) {
-        int64_t ra = b.kept * perView[a] % V, rc = b.kept * perView[c] % V;
-        return ra > rc || (ra == rc && a < c);
-      });
-      for (int64_t i = 0; i < b.kept - given; ++i) ++viewBudget[byRem[i]];
+      // Largest-remainder split of `kept` over the views, then per view.
+      ilsaSplitBudget(b.kept, perView, views, viewBudget, byRem);
       for (int64_t v = 0; v < views; ++v) {
         if (perView[v] == 0) continue;
         int64_t m = 0;
         for (int64_t i = 0; i < V; ++i)
           if (visView[i] == v) members[m++] = i;
-        int64_t r = floorFrac(p.recycle, viewBudget[v]);
+        int64_t r = ilsaFloorFrac(p.recycle, viewBudget[v]);
         nChosen += scoreAndRecycle(s, d, members, m, viewBudget[v] - r, r, work, taken, chosen + nChosen);
       }
     } else {

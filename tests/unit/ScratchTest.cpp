@@ -96,6 +96,7 @@ TEST(Scratch, AttachSizesTheSlabsBeforeTheFirstUse) {
   std::vector<size_t> fallbacks(3, 1), capacity(3, 0);
   for (int t = 0; t < 3; ++t)
     ts.emplace_back([&, t] {
+      scratchFree(nullptr, scratchAlloc(nullptr, 1));  // takes the thread's slab (stats are per slab)
       size_t before = scratchStats().heapFallbacks;
       kernel({need / 2 - 4096, need / 4, need / 8}, true);
       fallbacks[t] = scratchStats().heapFallbacks - before;

@@ -8,6 +8,7 @@
 #include <map>
 
 #include "Kernels.h"
+#include "etac/ir/OpRegistry.h"
 
 namespace etac::codegen::kernels {
 
@@ -101,28 +102,24 @@ const std::map<std::string, Unary> &unaryOps() {
       {"Acosh", [](Expr x, const Op &) { return Halide::acosh(x); }},
       {"Atanh", [](Expr x, const Op &) { return Halide::atanh(x); }},
       {"LeakyRelu",
-       [](Expr x, const Op &op) {
-         return Halide::select(x < k(x, 0), k(x, op.getFloat("alpha", 0.01)) * x, x);
-       }},
+       [](Expr x, const Op &op) { return Halide::select(x < k(x, 0), k(x, attrFloat(op, "alpha")) * x, x); }},
       {"Elu",
        [](Expr x, const Op &op) {
-         return Halide::select(x < k(x, 0), k(x, op.getFloat("alpha", 1.0)) * (Halide::exp(x) - k(x, 1)), x);
+         return Halide::select(x < k(x, 0), k(x, attrFloat(op, "alpha")) * (Halide::exp(x) - k(x, 1)), x);
        }},
       {"Selu",
        [](Expr x, const Op &op) {
-         double alpha = op.getFloat("alpha", 1.67326319217681884765625);
-         double gamma = op.getFloat("gamma", 1.05070102214813232421875);
+         double alpha = attrFloat(op, "alpha");
+         double gamma = attrFloat(op, "gamma");
          return k(x, gamma) * Halide::select(x <= k(x, 0), k(x, alpha) * (Halide::exp(x) - k(x, 1)), x);
        }},
       {"Celu",
        [](Expr x, const Op &op) {
-         double alpha = op.getFloat("alpha", 1.0);
+         double alpha = attrFloat(op, "alpha");
          return Halide::select(x >= k(x, 0), x, k(x, alpha) * (Halide::exp(x / k(x, alpha)) - k(x, 1)));
        }},
       {"HardSigmoid",
-       [](Expr x, const Op &op) {
-         return hardSigmoid(x, op.getFloat("alpha", 0.2), op.getFloat("beta", 0.5));
-       }},
+       [](Expr x, const Op &op) { return hardSigmoid(x, attrFloat(op, "alpha"), attrFloat(op, "beta")); }},
       {"HardSwish", [](Expr x, const Op &) { return x * hardSigmoid(x, 1.0 / 6, 0.5); }},
       {"Softplus",
        [](Expr x, const Op &) {
@@ -131,7 +128,7 @@ const std::map<std::string, Unary> &unaryOps() {
        }},
       {"Softsign", [](Expr x, const Op &) { return x / (k(x, 1) + Halide::abs(x)); }},
       {"ThresholdedRelu",
-       [](Expr x, const Op &op) { return Halide::select(x > k(x, op.getFloat("alpha", 1.0)), x, k(x, 0)); }},
+       [](Expr x, const Op &op) { return Halide::select(x > k(x, attrFloat(op, "alpha")), x, k(x, 0)); }},
       {"Floor", [](Expr x, const Op &) { return Halide::floor(x); }},
       {"Ceil", [](Expr x, const Op &) { return Halide::ceil(x); }},
       {"Round", [](Expr x, const Op &) { return Halide::round(x); }},  // half to even
@@ -150,7 +147,7 @@ const std::map<std::string, Unary> &unaryOps() {
        }},
       {"Shrink",
        [](Expr x, const Op &op) {
-         double lambd = op.getFloat("lambd", 0.5), bias = op.getFloat("bias", 0.0);
+         double lambd = attrFloat(op, "lambd"), bias = attrFloat(op, "bias");
          return Halide::select(x<k(x, -lambd), x + k(x, bias), x> k(x, lambd), x - k(x, bias), k(x, 0));
        }},
   };

@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "Kernels.h"
+#include "etac/ir/OpRegistry.h"
 
 namespace etac::codegen {
 
@@ -19,8 +20,7 @@ TargetFamily targetFamily(const Halide::Target &t) {
 }
 
 bool isView(const Op &op) {
-  return op.kind == "Reshape" || op.kind == "Identity" || op.kind == "Squeeze" || op.kind == "Unsqueeze" ||
-         op.kind == "Flatten";
+  return opHas(op, kView);
 }
 
 namespace {

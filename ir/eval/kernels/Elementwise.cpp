@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "KernelUtil.h"
+#include "etac/ir/OpRegistry.h"
 
 namespace etac {
 namespace {
@@ -387,30 +388,29 @@ void registerUnary(KernelRegistry &r) {
   // Written so that NaN passes through.
   r.add("Relu", unary<Types::Signed>([](auto x) { return x < 0 ? decltype(x)(0) : x; }));
   r.add("LeakyRelu", unaryKernel<Types::Float>([](const Op &op) {
-          return [alpha = op.getFloat("alpha", 0.01)](auto x) { return x < 0 ? decltype(x)(alpha) * x : x; };
+          return [alpha = attrFloat(op, "alpha")](auto x) { return x < 0 ? decltype(x)(alpha) * x : x; };
         }));
   r.add("Elu", unaryKernel<Types::Float>([](const Op &op) {
-          return [alpha = op.getFloat("alpha", 1.0)](auto x) {
+          return [alpha = attrFloat(op, "alpha")](auto x) {
             return x < 0 ? decltype(x)(alpha) * std::expm1(x) : x;
           };
         }));
   // The defaults are the float32 values ONNX specifies.
   r.add("Selu", unaryKernel<Types::Float>([](const Op &op) {
-          return [alpha = op.getFloat("alpha", 1.67326319217681884765625),
-                  gamma = op.getFloat("gamma", 1.05070102214813232421875)](auto x) {
+          return [alpha = attrFloat(op, "alpha"), gamma = attrFloat(op, "gamma")](auto x) {
             using T = decltype(x);
             return T(gamma) * (x <= 0 ? T(alpha) * std::expm1(x) : x);
           };
         }));
   // max(0,x) + min(0, alpha*(e^(x/alpha)-1)): only one term is non-zero.
   r.add("Celu", unaryKernel<Types::Float>([](const Op &op) {
-          return [alpha = op.getFloat("alpha", 1.0)](auto x) {
+          return [alpha = attrFloat(op, "alpha")](auto x) {
             using T = decltype(x);
             return x >= 0 ? x : T(alpha) * std::expm1(x / T(alpha));
           };
         }));
   r.add("HardSigmoid", unaryKernel<Types::Float>([](const Op &op) {
-          return [alpha = op.getFloat("alpha", 0.2), beta = op.getFloat("beta", 0.5)](auto x) {
+          return [alpha = attrFloat(op, "alpha"), beta = attrFloat(op, "beta")](auto x) {
             using T = decltype(x);
             return hardSigmoid(x, T(alpha), T(beta));
           };
@@ -424,8 +424,14 @@ void registerUnary(KernelRegistry &r) {
           return x > 0 ? x + std::log1p(std::exp(-x)) : std::log1p(std::exp(x));
         }));
   r.add("Softsign", unary<Types::Float>([](auto x) { return x / (1 + std::abs(x)); }));
+  r.add("Shrink", unaryKernel<Types::Float>([](const Op &op) {
+          return [lambd = attrFloat(op, "lambd"), bias = attrFloat(op, "bias")](auto x) {
+            using T = decltype(x);
+            return x < T(-lambd) ? x + T(bias) : x > T(lambd) ? x - T(bias) : T(0);
+          };
+        }));
   r.add("ThresholdedRelu", unaryKernel<Types::Float>([](const Op &op) {
-          return [alpha = op.getFloat("alpha", 1.0)](auto x) {
+          return [alpha = attrFloat(op, "alpha")](auto x) {
             using T = decltype(x);
             return x > T(alpha) ? x : T(0);
           };
@@ -551,8 +557,7 @@ void registerConversions(KernelRegistry &r) {
   r.add("CastLike", [](const Op &, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
     return {in[0]->castTo(in[1]->dtype())};
   });
-  r.add("Identity",
-        [](const Op &, const std::vector<const Tensor *> &in) -> std::vector<Tensor> { return {*in[0]}; });
+  // Identity is a view: Tensor.cpp registers it with the other views.
   // Inference mode, or training with ratio 0: the output is the input and
   // the mask is all true.
   r.add("Dropout", [](const Op &op, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {

@@ -16,6 +16,7 @@
 
 #include "KernelUtil.h"
 #include "etac/eval/Evaluator.h"
+#include "etac/ir/OpRegistry.h"
 
 namespace etac {
 
@@ -235,9 +236,8 @@ Kernels selectKernel(const Op &op, const Args &in) {
   Index views = viewsOf(op, positions), vis = where(views, false), txt = where(views, true);
   int64_t V = op.getInt("visual"), n = static_cast<int64_t>(vis.size());
   std::string strategy = op.getString("strategy", "");
-  double recycle = op.getFloat("recycle", 0.1);
-  IlsaBudget b = ilsaBudget(op.getFloat("prune", 0.0), recycle, V);
-  if (strategy == "topk-only") b = {b.kept, b.kept, 0};
+  double recycle = attrFloat(op, "recycle");
+  IlsaBudget b = ilsaBudget(attrFloat(op, "prune"), recycle, V, strategy != "topk-only");
 
   // Visual token scores, indexed like `vis`.
   std::vector<float> s;

@@ -568,7 +568,7 @@ Kernels sizeKernel(const Op &op, const Args &in) {
   return {Tensor::scalar(DType::I64, static_cast<double>(in[0]->numel()))};
 }
 
-// Reshape, Flatten, Squeeze, Unsqueeze: the same elements, shared.
+// The views (Reshape, Flatten, Squeeze, Unsqueeze, Identity): the same elements, shared.
 Kernels reshapeLikeKernel(const Op &op, const Args &in) {
   return {in[0]->reshaped(resultShapes(op, in)[0])};
 }
@@ -579,7 +579,9 @@ Kernels reshapeLikeKernel(const Op &op, const Args &in) {
 void registerTensorKernels(KernelRegistry &r) {
   using namespace eval;
   r.add("Constant", [](const Op &op, const Args &) { return Kernels{op.getTensor("value")}; });
-  for (const char *op : {"Reshape", "Flatten", "Squeeze", "Unsqueeze"}) r.add(op, reshapeLikeKernel);
+  // The views (OpTrait kView: Reshape, Identity, ...): the same elements, reshaped.
+  for (const std::string &op : OpRegistry::get().names())
+    if (OpRegistry::get().find(op)->has(kView)) r.add(op, reshapeLikeKernel);
   r.add("Transpose", transposeKernel);
   r.add("Concat", concatKernel);
   r.add("Slice", sliceKernel);

@@ -191,8 +191,10 @@ void requireSingleElement(InferContext &c, size_t i, const char *what) {
       c.error(std::string(what) + " must be a scalar, got " + c.in(i).str());
 }
 
-AttrSpec floatAttr(const char *name) {
-  return {name, AttrKind::Float};
+// An optional float attribute with ONNX's default (the float32 value where
+// ONNX gives one).
+AttrSpec floatAttr(const char *name, double dflt) {
+  return {name, AttrKind::Float, false, Attribute(dflt)};
 }
 AttrSpec intAttr(const char *name) {
   return {name, AttrKind::Int};
@@ -246,18 +248,25 @@ void registerUnary(OpRegistry &r) {
       {"Acosh", Types::Float, {}, "inverse hyperbolic cosine"},
       {"Atanh", Types::Float, {}, "inverse hyperbolic tangent"},
       {"Relu", Types::Signed, {}, "max(x, 0)"},
-      {"LeakyRelu", Types::Float, {floatAttr("alpha")}, "x < 0 ? alpha*x : x"},
-      {"Elu", Types::Float, {floatAttr("alpha")}, "x < 0 ? alpha*(e^x-1) : x"},
+      {"LeakyRelu", Types::Float, {floatAttr("alpha", 0.01)}, "x < 0 ? alpha*x : x"},
+      {"Elu", Types::Float, {floatAttr("alpha", 1.0)}, "x < 0 ? alpha*(e^x-1) : x"},
       {"Selu",
        Types::Float,
-       {floatAttr("alpha"), floatAttr("gamma")},
+       {floatAttr("alpha", 1.67326319217681884765625), floatAttr("gamma", 1.05070102214813232421875)},
        "gamma * (x <= 0 ? alpha*(e^x-1) : x)"},
-      {"Celu", Types::Float, {floatAttr("alpha")}, "max(0,x) + min(0, alpha*(e^(x/alpha)-1))"},
-      {"HardSigmoid", Types::Float, {floatAttr("alpha"), floatAttr("beta")}, "clamp(alpha*x+beta, 0, 1)"},
+      {"Celu", Types::Float, {floatAttr("alpha", 1.0)}, "max(0,x) + min(0, alpha*(e^(x/alpha)-1))"},
+      {"HardSigmoid",
+       Types::Float,
+       {floatAttr("alpha", 0.2), floatAttr("beta", 0.5)},
+       "clamp(alpha*x+beta, 0, 1)"},
       {"HardSwish", Types::Float, {}, "x * clamp(x/6+1/2, 0, 1)"},
       {"Softplus", Types::Float, {}, "log(e^x + 1)"},
       {"Softsign", Types::Float, {}, "x/(1+|x|)"},
-      {"ThresholdedRelu", Types::Float, {floatAttr("alpha")}, "x > alpha ? x : 0"},
+      {"Shrink",
+       Types::Float,
+       {floatAttr("lambd", 0.5), floatAttr("bias", 0.0)},
+       "x < -lambd ? x + bias : x > lambd ? x - bias : 0"},
+      {"ThresholdedRelu", Types::Float, {floatAttr("alpha", 1.0)}, "x > alpha ? x : 0"},
       {"Floor", Types::Float, {}, "round down"},
       {"Ceil", Types::Float, {}, "round up"},
       {"Round", Types::Float, {}, "round half to even"},
@@ -480,10 +489,19 @@ void registerConversions(OpRegistry &r) {
 }  // namespace
 
 void registerElementwiseOps(OpRegistry &r) {
+  std::vector<std::string> before = r.names();
   registerUnary(r);
   registerBroadcasting(r);
   registerSelections(r);
   registerConversions(r);
+  // All element-wise, one FLOP per result element, but the ones that only
+  // move or convert data; Identity is a view.
+  for (const std::string &k : ops::addedSince(r, before)) r.describe(k, kElementwise, perResultElement(1));
+  for (const char *k : {"Identity", "Cast", "CastLike", "Dropout"}) {
+    r.at(k).cost = nullptr;
+    r.describe(k, kNoArithmetic);
+  }
+  r.describe("Identity", kView);
 }
 
 }  // namespace etac

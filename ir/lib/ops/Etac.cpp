@@ -20,6 +20,24 @@
 
 namespace etac {
 
+namespace ops {
+
+OpCost attentionCost(const Op &op, const CostShapes &s) {
+  const std::vector<int64_t> &q = s.in.at(0), &k = s.in.at(1), &v = s.in.at(2);
+  double b = static_cast<double>(q[0]), lq = static_cast<double>(q[1]), lk = static_cast<double>(k[1]);
+  double heads = static_cast<double>(op.getInt("heads"));
+  double dk = static_cast<double>(q[2]) / heads, dv = static_cast<double>(v[2]) / heads;
+  OpCost c = productCost(b * heads * lq, dk, lk);
+  OpCost pv = productCost(b * heads * lq, lk, dv);
+  c.flops += pv.flops + 5 * b * heads * lq * lk;
+  c.macs += pv.macs;
+  if (s.has(3)) c.flops += b * heads * lq * lk;        // additive mask
+  if (s.has(4)) c.flops += 3 * (numel(q) + numel(k));  // rotate and add
+  return c;
+}
+
+}  // namespace ops
+
 namespace {
 
 using namespace ops;
@@ -283,6 +301,29 @@ void registerEtacOps(OpRegistry &r) {
          {{"axis", AttrKind::Int, true}},
          inferPositions,
          "i64 0, 1, ..., x.dims[axis]-1"});
+
+  // Costs (etac/passes/CostModel.h).
+  r.describe("GELU", kElementwise, perResultElement(8));
+  r.describe("SiLU", kElementwise, perResultElement(4));
+  r.describe("RMSNorm", 0, perResultElement(4));
+  r.describe("RotaryEmbedding", 0, perResultElement(3));
+  r.describe("Positions", kNoArithmetic);
+  r.describe("Linear", 0, [](const Op &, const CostShapes &s) {
+    const std::vector<int64_t> &x = s.in.at(0), &w = s.in.at(1);
+    OpCost c = productCost(numel(x) / static_cast<double>(w[0]), static_cast<double>(w[0]),
+                           static_cast<double>(w[1]));
+    if (s.has(2)) c.flops += numel(s.out.at(0));
+    return c;
+  });
+  r.describe("SwiGLU", 0, [](const Op &, const CostShapes &s) {
+    const std::vector<int64_t> &x = s.in.at(0), &wg = s.in.at(1);
+    double m = numel(x) / static_cast<double>(wg[0]), d = static_cast<double>(wg[0]),
+           f = static_cast<double>(wg[1]);
+    OpCost c = productCost(m, d, 3 * f);  // gate, up and down: 3 * m*d*f multiply-adds
+    c.flops += 5 * m * f;                 // SiLU and the gating product
+    return c;
+  });
+  r.describe("Attention", 0, attentionCost);
 }
 
 }  // namespace etac

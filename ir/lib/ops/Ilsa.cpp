@@ -39,32 +39,13 @@
 
 namespace etac {
 
-int64_t ilsaFloorFrac(double frac, int64_t n) {
-  return static_cast<int64_t>(std::floor(frac * static_cast<double>(n) + 1e-9));
-}
-
-IlsaBudget ilsaBudget(double prune, double recycle, int64_t visual) {
-  int64_t kept = visual - ilsaFloorFrac(prune, visual);
-  int64_t kRec = ilsaFloorFrac(recycle, kept);
-  return {kept, kept - kRec, kRec};
-}
-
 std::vector<int64_t> ilsaSplitBudget(int64_t total, const std::vector<int64_t> &counts) {
   int64_t n = 0;
   for (int64_t c : counts) n += c;
   check(n > 0, "internal: ILSA budget split over no tokens");
-  std::vector<int64_t> base, order;
-  int64_t given = 0;
-  for (size_t v = 0; v < counts.size(); ++v) {
-    base.push_back(total * counts[v] / n);
-    given += base.back();
-    order.push_back(static_cast<int64_t>(v));
-  }
-  // Largest remainder first; stable, so equal remainders keep the lower view first.
-  std::stable_sort(order.begin(), order.end(),
-                   [&](int64_t a, int64_t b) { return total * counts[a] % n > total * counts[b] % n; });
-  for (int64_t i = 0; i < total - given; ++i) ++base[order[i]];
-  return base;
+  std::vector<int64_t> out(counts.size()), order(counts.size());
+  rt::ilsaSplitBudget(total, counts.data(), int64_t(counts.size()), out.data(), order.data());
+  return out;
 }
 
 const std::vector<std::string> &ilsaStrategies() {
@@ -305,7 +286,7 @@ void inferSelect(InferContext &c) {
   } else if (c.has(0)) {
     c.error("strategy \"random\" takes no score (pass _)");
   }
-  double prune = c.op.getFloat("prune", -1), recycle = c.op.getFloat("recycle", 0.1);
+  double prune = c.op.getFloat("prune", -1), recycle = attrFloat(c.op, "recycle");
   if (!(prune >= 0 && prune <= 1)) c.error("prune must be in [0, 1], got " + std::to_string(prune));
   if (!(recycle >= 0 && recycle <= 1)) c.error("recycle must be in [0, 1], got " + std::to_string(recycle));
   int64_t V = c.op.getInt("visual");
@@ -355,6 +336,64 @@ void inferIlsaAttention(InferContext &c) {
   attention["interleaved"] = c.op.getInt("interleaved", 0);
   c.results.push_back(typesAs(c, "Attention", {0, 1, 2, -1, 3, 4}, attention).at(0));
   c.results.push_back(typesAs(c, "ILSAScore", {0, 1, 5}, attrs).at(0));
+}
+
+// ---- costs (upper bounds where the work depends on the data) ----
+
+// Visual and text positions of an ILSA op over L positions: the visual
+// segments' capacity (what the layout holds; at a second ILSA layer fewer are
+// present, so this is an upper bound) and the rest.
+std::pair<double, double> visualAndText(const Op &op, double L) {
+  double v = 0;
+  std::vector<int64_t> segs = op.getInts("visual_segments");
+  for (size_t i = 1; i < segs.size(); i += 3) v += static_cast<double>(segs[i]);
+  if (op.hasAttr("visual")) v = static_cast<double>(op.getInt("visual"));  // the tokens present
+  v = std::min(v, L);
+  return {v, L - v};
+}
+
+// ILSAScore's anchor rows are data-dependent: counted as every text position
+// (an upper bound).
+OpCost scoreCost(const Op &op, const std::vector<int64_t> &q, double text) {
+  double L = static_cast<double>(q[1]), heads = static_cast<double>(op.getInt("heads"));
+  OpCost c = productCost(text, static_cast<double>(q[2]), L);  // anchors x keys, all heads
+  c.flops += 5 * heads * text * L;
+  return c;
+}
+
+OpCost anchorsCost(const Op &op, const CostShapes &s) {
+  const std::vector<int64_t> &h = s.in.at(0);
+  auto [v, text] = visualAndText(op, static_cast<double>(h[1]));
+  OpCost c = productCost(v, static_cast<double>(h[2]), text);
+  c.flops += 5 * v * text + v;
+  return c;
+}
+
+OpCost fusedAttentionCost(const Op &op, const CostShapes &s) {
+  CostShapes a{{s.in.at(0), s.in.at(1), s.in.at(2), {}, s.in.at(3), s.in.at(4)}, {s.out.at(0)}};
+  OpCost c = attentionCost(op, a);
+  // The anchors are text positions: ILSAAnchors' layout gives how many.
+  const Value *anchors = op.input(5);
+  double L = static_cast<double>(s.in.at(0)[1]), text = L;
+  if (anchors->producer && anchors->producer->kind == "ILSAAnchors")
+    text = visualAndText(*anchors->producer, L).second;
+  OpCost sc = scoreCost(op, s.in.at(0), text);
+  c.flops += sc.flops;
+  c.macs += sc.macs;
+  return c;
+}
+
+OpCost probeScoreCost(const Op &op, const CostShapes &s) {
+  const std::vector<int64_t> &q = s.in.at(0);
+  double L = static_cast<double>(q[1]), heads = static_cast<double>(op.getInt("heads"));
+  OpCost c = productCost(1, static_cast<double>(q[2]), L);
+  c.flops += 5 * heads * L + 6 * static_cast<double>(q[2]) * (L + 1);
+  return c;
+}
+
+// Diversity: normalise, per-view sums, dot products.
+OpCost selectCost(const Op &op, const CostShapes &s) {
+  return {4 * static_cast<double>(op.getInt("visual")) * static_cast<double>(s.in.at(1)[2]), 0};
 }
 
 }  // namespace
@@ -409,11 +448,19 @@ void registerIlsaOps(OpRegistry &r) {
          {{"visual_segments", AttrKind::Ints, true},
           {"visual", AttrKind::Int, true},
           {"prune", AttrKind::Float, true},
-          {"recycle", AttrKind::Float},
+          {"recycle", AttrKind::Float, false, Attribute(kIlsaDefaultRecycle)},
           {"strategy", AttrKind::String, true},
           {"seed", AttrKind::Int}},
          inferSelect,
          "ILSA selection: the kept positions (ascending) for a strategy and budget"});
+
+  r.describe("ILSAAnchors", 0, anchorsCost);
+  r.describe("ILSAScore", 0, [](const Op &op, const CostShapes &s) {
+    return scoreCost(op, s.in.at(0), static_cast<double>(s.in.at(0)[1]));
+  });
+  r.describe("ILSAAttention", 0, fusedAttentionCost);
+  r.describe("ILSAProbeScore", 0, probeScoreCost);
+  r.describe("ILSASelect", 0, selectCost);
 }
 
 }  // namespace etac

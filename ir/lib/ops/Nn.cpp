@@ -532,6 +532,31 @@ void registerNnOps(OpRegistry &r) {
          inferMeanVarianceNorm,
          "(X - mean) / std over the given axes"});
   r.add({"Einsum", 1, -1, 1, 1, {{"equation", AttrKind::String, true}}, inferEinsum, "Einstein summation"});
+
+  // Costs (etac/passes/CostModel.h): products by their multiply-adds, norms
+  // and softmax by fixed per-element counts.
+  r.describe("MatMul", 0, [](const Op &, const CostShapes &s) {
+    const std::vector<int64_t> &a = s.in.at(0), &out = s.out.at(0);
+    double k = static_cast<double>(a.back());
+    return productCost(numel(out) / static_cast<double>(out.back()), k, static_cast<double>(out.back()));
+  });
+  r.describe("Gemm", 0, [](const Op &op, const CostShapes &s) {
+    const std::vector<int64_t> &a = s.in.at(0), &out = s.out.at(0);
+    double k = static_cast<double>(op.getInt("transA", 0) ? a[0] : a[1]);
+    OpCost c = productCost(static_cast<double>(out[0]), k, static_cast<double>(out[1]));
+    if (s.has(2)) c.flops += numel(out);
+    return c;
+  });
+  r.describe("Conv", 0, [](const Op &, const CostShapes &s) {
+    const std::vector<int64_t> &w = s.in.at(1), &out = s.out.at(0);
+    double window = numel(w) / static_cast<double>(w[0]);  // Cin/group * kernel
+    OpCost c = productCost(numel(out), window, 1);
+    if (s.has(2)) c.flops += numel(out);
+    return c;
+  });
+  r.describe("Softmax", 0, perResultElement(5));
+  r.describe("LogSoftmax", 0, perResultElement(5));
+  r.describe("LayerNormalization", 0, perResultElement(8));
 }
 
 }  // namespace etac

@@ -1,5 +1,7 @@
 #include "OpUtil.h"
 
+#include <algorithm>
+
 namespace etac::ops {
 
 Dim broadcastDim(const Dim &a, const Dim &b, InferContext &c) {
@@ -118,6 +120,17 @@ std::optional<int64_t> lowerBound(const Dim &d) {
 bool provablyLE(const Dim &a, const Dim &b) {
   auto lb = lowerBound(b - a);
   return lb && *lb >= 0;
+}
+
+std::vector<std::string> addedSince(const OpRegistry &r, const std::vector<std::string> &before) {
+  std::vector<std::string> added;
+  for (const std::string &n : r.names())
+    if (!std::binary_search(before.begin(), before.end(), n)) added.push_back(n);
+  return added;
+}
+
+OpCost productCost(double m, double k, double n) {
+  return {2 * m * k * n, m * k * n};
 }
 
 }  // namespace etac::ops

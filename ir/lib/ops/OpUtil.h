@@ -51,6 +51,16 @@ void passShapeValue(InferContext &c, size_t from, size_t to = 0);
 std::optional<int64_t> lowerBound(const Dim &d);
 bool provablyLE(const Dim &a, const Dim &b);
 
+// Traits and costs (OpRegistry.h) given family-wide: the kinds registered
+// in `r` that are not in `before` (r.names() taken before the family's adds).
+std::vector<std::string> addedSince(const OpRegistry &r, const std::vector<std::string> &before);
+// A matrix product of m x k by k x n: 2mkn FLOPs, mkn multiply-adds.
+OpCost productCost(double m, double k, double n);
+// Attention(q, k, v, mask?, positions?, inv_freq?) (Etac.cpp): QK^T and PV
+// over the full score matrix, softmax, and RoPE on q and k when positions
+// are given; ILSAAttention costs it plus its scoring branch.
+OpCost attentionCost(const Op &op, const CostShapes &s);
+
 // Shape rules that the evaluator's kernels share with the type functions
 // (defined in Tensor.cpp and Nn.cpp of this folder).
 // Slice of `dim` by constant bounds: the effective start and the length, per

@@ -149,6 +149,10 @@ void registerReduceOps(OpRegistry &r) {
               {{"exclusive", AttrKind::Int}, {"reverse", AttrKind::Int}},
               inferCumSum,
               "running sum along the axis operand"});
+  // One FLOP per operand element (ArgMax/ArgMin and CumSum too).
+  for (const std::string &k : r.names())
+    if (k.rfind("Reduce", 0) == 0 || k == "ArgMax" || k == "ArgMin" || k == "CumSum")
+      r.describe(k, 0, perOperandElement(1));
 }
 
 }  // namespace etac

@@ -68,6 +68,7 @@ void registerStructureOps(OpRegistry &r) {
          {{"block", AttrKind::String, true}, {"index", AttrKind::Int, true}},
          inferBlock,
          "a composite building block (ViT block, LLM layer, ...): its body, isolated from above"});
+  r.describe("Block", kHasRegions);
 }
 
 }  // namespace etac

@@ -906,6 +906,7 @@ AttrSpec stringAttr(const char *n) {
 }  // namespace
 
 void registerTensorOps(OpRegistry &r) {
+  std::vector<std::string> before = r.names();
   r.add({"Constant",
          0,
          0,
@@ -1019,6 +1020,12 @@ void registerTensorOps(OpRegistry &r) {
          {{"blocksize", AttrKind::Int, true}},
          [](InferContext &c) { inferDepthSpace(c, false); },
          "moves spatial blocks into channels"});
+  // Data movement and making: no arithmetic, but TopK and NonZero (their
+  // comparisons have no count the cost model could defend).
+  for (const std::string &k : ops::addedSince(r, before))
+    if (k != "TopK" && k != "NonZero") r.describe(k, kNoArithmetic);
+  for (const char *k : {"Reshape", "Flatten", "Squeeze", "Unsqueeze"}) r.describe(k, kView);
+  for (const char *k : {"Shape", "Size"}) r.describe(k, kShapeOnly);
 }
 
 }  // namespace etac

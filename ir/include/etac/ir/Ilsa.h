@@ -8,22 +8,18 @@
 #include <string>
 #include <vector>
 
+#include "etac/runtime/IlsaBudget.h"
+
 namespace etac {
 
-// floor(frac * n) with a 1e-9 guard, so that e.g. 0.29 * 100 gives 29, not 28.
-int64_t ilsaFloorFrac(double frac, int64_t n);
+// The budget rules (etac/runtime/IlsaBudget.h, header-only, shared with the
+// generated library's runtime).
+using rt::ilsaBudget;
+using rt::IlsaBudget;
+using rt::ilsaFloorFrac;
+using rt::kIlsaDefaultRecycle;
 
-// The budget of one ILSA layer with `visual` visual tokens present: `kept`
-// visual tokens survive, `K` of them chosen by score and `kRec` recycled by
-// diversity (kept = K + kRec).
-struct IlsaBudget {
-  int64_t kept, K, kRec;
-};
-IlsaBudget ilsaBudget(double prune, double recycle, int64_t visual);
-
-// Largest-remainder split of `total` proportionally to `counts` (the per-view
-// strategy): floor(total * n_v / sum), the leftover one each to the largest
-// remainders, ties to the lower index.
+// rt::ilsaSplitBudget over a vector of per-view token counts (sum > 0).
 std::vector<int64_t> ilsaSplitBudget(int64_t total, const std::vector<int64_t> &counts);
 
 // The selection strategies, and whether one ranks by a score operand (all but

@@ -71,7 +71,46 @@ struct AttrSpec {
   std::string name;
   AttrKind kind;
   bool required = false;
+  // The value of an optional attribute that is not set (ONNX's default),
+  // read through attrFloat/attrInt below: written here once, not at each use.
+  std::optional<Attribute> dflt = std::nullopt;
 };
+
+// What an op is beyond its types, for the passes, the cost model and codegen
+// to ask instead of keeping lists of kinds (OpDef::traits).
+enum OpTrait : unsigned {
+  // Result element i depends on element i of each (broadcast) operand only.
+  kElementwise = 1u << 0,
+  // Result 0 is operand 0's elements unchanged in row-major order, under a
+  // new shape (Reshape, Squeeze, ...): codegen aliases it, no copy.
+  kView = 1u << 1,
+  // Moves, selects, converts or makes data, with no arithmetic to count:
+  // the cost model gives it 0 FLOPs (Transpose, Gather, Cast, Shape, ...).
+  kNoArithmetic = 1u << 2,
+  // Reads only its operands' shapes, never their elements (Shape, Size).
+  kShapeOnly = 1u << 3,
+  // Has nested graphs (regions) that passes must look into (Block).
+  kHasRegions = 1u << 4,
+};
+
+// The cost of one op at concrete shapes (`etac analyze`'s conventions are in
+// etac/passes/CostModel.h): FLOPs, with a multiply-add 2, and the
+// multiply-adds of matrix products alone.
+struct OpCost {
+  double flops = 0;
+  double macs = 0;
+};
+// The operand shapes (empty for absent operands) and result shapes a cost
+// function sees.
+struct CostShapes {
+  std::vector<std::vector<int64_t>> in, out;
+  bool has(size_t i) const { return i < in.size() && !in[i].empty(); }
+};
+using CostFn = std::function<OpCost(const Op &, const CostShapes &)>;
+// Common cost functions: `flops` per element of result 0, or of operand 0.
+CostFn perResultElement(double flops);
+CostFn perOperandElement(double flops);
+double numel(const std::vector<int64_t> &shape);
 
 struct OpDef {
   std::string name;
@@ -79,7 +118,11 @@ struct OpDef {
   int minOutputs = 1, maxOutputs = 1;  // maxOutputs -1: variadic
   std::vector<AttrSpec> attrs;
   TypeFn inferTypes;
-  std::string summary;  // one line, for `etac ops`
+  std::string summary;    // one line, for `etac ops`
+  unsigned traits = 0;    // OpTrait bits
+  CostFn cost = nullptr;  // empty: the cost model does not know it (never guessed)
+
+  bool has(OpTrait t) const { return (traits & t) != 0; }
 };
 
 class OpRegistry {
@@ -87,11 +130,24 @@ class OpRegistry {
   static OpRegistry &get();
   void add(OpDef def);
   const OpDef *find(const std::string &name) const;
+  // The definition of a kind that must exist: an unknown one is an internal
+  // error (a misspelt kind in a family file fails at the first use).
+  OpDef &at(const std::string &name);
   std::vector<std::string> names() const;
+  // A family gives its ops traits and costs next to their definitions.
+  void describe(const std::string &name, unsigned traits, CostFn cost = nullptr);
 
  private:
   std::map<std::string, OpDef> defs_;
 };
+
+// Whether op's kind has trait t (false for a kind with no definition).
+bool opHas(const Op &op, OpTrait t);
+
+// Attribute `name` of `op`, or the default its definition gives; one that is
+// neither set nor defaulted is an internal error (the spec is missing one).
+double attrFloat(const Op &op, const std::string &name);
+int64_t attrInt(const Op &op, const std::string &name);
 
 // What inferring an op gives: a type per result, and the shape values of
 // those results that carry one (nullopt for the others).

@@ -10,9 +10,9 @@
 //   costs for the fused ones (GELU 8, SiLU 4, RMSNorm 4, LayerNorm 8,
 //   softmax 5); data movement (Reshape, Transpose, Gather, ...) costs 0;
 // - ops the model does not know are listed as `uncounted`, never guessed.
-// Costs are kept here, in one table, rather than in the op definitions: they
-// are an analysis with its own conventions, and codegen keeps its own notion
-// of kernel cost.
+// The costs are part of each op's definition (OpDef::cost, OpTrait
+// kNoArithmetic for 0), beside its type function; this file walks the graph
+// and sums what the definitions say.
 #pragma once
 
 #include <map>
@@ -20,13 +20,9 @@
 #include <vector>
 
 #include "etac/ir/Graph.h"
+#include "etac/ir/OpRegistry.h"  // OpCost
 
 namespace etac {
-
-struct OpCost {
-  double flops = 0;
-  double macs = 0;  // multiply-adds of matrix products
-};
 
 // The cost of one op whose operand and result types are static under
 // `dims`; false if the cost model has no rule for the op's kind. Throws

@@ -15,9 +15,9 @@
 namespace etac {
 
 struct IlsaSpec {
-  int layer = 0;         // 1-based LLM decoder layer
-  double prune = 0;      // P: fraction of the present visual tokens to drop
-  double recycle = 0.1;  // R: fraction of the kept budget filled by diversity recycling
+  int layer = 0;                         // 1-based LLM decoder layer
+  double prune = 0;                      // P: fraction of the present visual tokens to drop
+  double recycle = kIlsaDefaultRecycle;  // R: fraction of the kept budget filled by diversity recycling
   std::string strategy = "ilsa";
   int64_t seed = 0;  // strategy=random only
 };
