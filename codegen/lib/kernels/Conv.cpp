@@ -1,10 +1,12 @@
-// Conv (2-D, group 1; the ViT patch embedding has kernel = stride and no
-// padding): per image, an accumulator over output positions with the output
-// channels innermost, so each step is a vector FMA of a broadcast input
-// pixel and a contiguous row of the transposed weights.
+// Conv (2-D, group 1; any pads, strides, dilations and auto_pad; the ViT
+// patch embedding has kernel = stride and no padding): per image, an
+// accumulator over output positions with the output channels innermost, so
+// each step is a vector FMA of a broadcast input pixel and a contiguous row of
+// the transposed weights.
 #include <algorithm>
 
 #include "Kernels.h"
+#include "etac/ir/Window.h"
 
 namespace etac::codegen::kernels {
 
@@ -12,16 +14,19 @@ Kernel convKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &wt = b.inType(1);
   if (xt.rank() != 4 || op.getInt("group", 1) != 1)
-    throw Error(op.describe() + ": the kernel handles 2-D convolutions with group 1");
-  std::string autoPad = op.getString("auto_pad", "NOTSET");
-  if (autoPad != "NOTSET" && autoPad != "VALID")
-    throw Error(op.describe() + ": auto_pad " + autoPad + " is not supported");
+    throw KernelUnsupported("the kernel handles 2-D convolutions with group 1");
   int64_t m = staticExtent(wt, 0), c = staticExtent(wt, 1), kh = staticExtent(wt, 2),
           kw = staticExtent(wt, 3);
-  if (m < 0 || c < 0 || kh < 0 || kw < 0) throw Error(op.describe() + ": the weight shape must be static");
+  if (m < 0 || c < 0 || kh < 0 || kw < 0) throw KernelUnsupported("the weight shape must be static");
+  std::string autoPad = op.getString("auto_pad", "NOTSET");
+  std::vector<Dim> in(xt.dims.begin() + 2, xt.dims.end());
+  if ((autoPad == "SAME_UPPER" || autoPad == "SAME_LOWER") && !(in[0].isConstant() && in[1].isConstant()))
+    throw KernelUnsupported("auto_pad " + autoPad + " needs static spatial dims");
+  // The pads applied (auto_pad SAME_* splits them by the input size), as the
+  // type function and the evaluator derive them.
+  std::vector<int64_t> p;
+  ops::windowOutputDims(op, in, {kh, kw}, &p);
   std::vector<int64_t> s = op.getInts("strides", {1, 1}), d = op.getInts("dilations", {1, 1});
-  std::vector<int64_t> p =
-      autoPad == "VALID" ? std::vector<int64_t>{0, 0, 0, 0} : op.getInts("pads", {0, 0, 0, 0});
   bool padded = std::any_of(p.begin(), p.end(), [](int64_t e) { return e != 0; });
 
   ImageParam xp = b.in(0), w = b.in(1);

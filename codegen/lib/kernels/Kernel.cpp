@@ -49,6 +49,7 @@ const KernelTable &table() {
     addReduceKernels(t);
     addBatchMatMulKernels(t);
     addMovementKernels(t);
+    addPoolKernels(t);
     t["Linear"] = {always<linearKernel>, true};
     t["SwiGLU"] = {always<swiGluKernel>, true};
     t["Attention"] = {always<attentionKernel>, true};

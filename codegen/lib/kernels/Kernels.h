@@ -36,11 +36,17 @@ void addElementwiseKernels(KernelTable &t);  // Elementwise.cpp: unary, binary, 
 void addReduceKernels(KernelTable &t);       // Reduce.cpp: Reduce*, ArgMax/Min, CumSum, Softmax family
 void addBatchMatMulKernels(KernelTable &t);  // BatchMatMul.cpp: MatMul, Gemm
 void addMovementKernels(KernelTable &t);     // Movement.cpp: Expand, Tile, Pad, Trilu, Range, Shape, ...
+void addPoolKernels(KernelTable &t);         // Pool.cpp: MaxPool (with Indices), AveragePool
 
 // The common schedule of an elementwise-shaped output: innermost dim
 // vectorised, the others fused and split into parallel chunks (knobs "vec":
 // lanes, "grain": elements per parallel task). Returns the one-line
 // description; schedules nothing when b is not manual.
 std::string scheduleElementwise(Builder &b, Func out, const std::vector<Var> &v, const TensorType &t);
+// A reduction `acc` feeding such an output `out` (of type o): computed per
+// output vector, a vector of outputs accumulated at once (pure and update
+// definitions vectorised over v[0]). Appends to b.schedule; nothing when b is
+// not manual.
+void scheduleAccumulator(Builder &b, Func acc, Func out, const std::vector<Var> &v, const TensorType &o);
 
 }  // namespace etac::codegen::kernels

@@ -69,18 +69,6 @@ std::vector<Expr> reducedIndex(int64_t rank, const std::vector<int64_t> &axes, b
   return idx;
 }
 
-// Accumulates a vector of outputs at once, per vector of the output.
-void scheduleAccumulator(Builder &b, Func acc, Func out, const std::vector<Var> &v, const TensorType &o) {
-  if (o.rank() == 0 || !b.manual()) return;
-  int64_t inner = staticExtent(o, o.rank() - 1);
-  int vw = inner >= 0 && inner < b.vec() ? static_cast<int>(std::max<int64_t>(inner, 1)) : b.vec();
-  acc.compute_at(out, v[0]);
-  acc.vectorize(v[0], vw, Halide::TailStrategy::GuardWithIf);
-  for (int u = 0; u < acc.num_update_definitions(); ++u)
-    acc.update(u).vectorize(v[0], vw, Halide::TailStrategy::GuardWithIf);
-  b.schedule += "; reduction per output vector";
-}
-
 std::optional<Kernel> reduceKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &o = b.outType();

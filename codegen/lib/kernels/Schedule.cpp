@@ -36,4 +36,15 @@ std::string scheduleElementwise(Builder &b, Func out, const std::vector<Var> &v,
   return s + ", outer dims fused, parallel chunks of " + std::to_string(chunk) + " rows";
 }
 
+void scheduleAccumulator(Builder &b, Func acc, Func out, const std::vector<Var> &v, const TensorType &o) {
+  if (o.rank() == 0 || !b.manual()) return;
+  int64_t inner = staticExtent(o, o.rank() - 1);
+  int vw = inner >= 0 && inner < b.vec() ? static_cast<int>(std::max<int64_t>(inner, 1)) : b.vec();
+  acc.compute_at(out, v[0]);
+  acc.vectorize(v[0], vw, Halide::TailStrategy::GuardWithIf);
+  for (int u = 0; u < acc.num_update_definitions(); ++u)
+    acc.update(u).vectorize(v[0], vw, Halide::TailStrategy::GuardWithIf);
+  b.schedule += "; reduction per output vector";
+}
+
 }  // namespace etac::codegen::kernels

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "etac/ir/OpRegistry.h"
+#include "etac/ir/Window.h"  // windowOutputDims
 
 namespace etac::ops {
 
@@ -63,9 +64,6 @@ std::pair<Dim, Dim> sliceBoundsSymbolic(const Dim &dim, const Dim &start, const 
 int64_t rangeLength(const Tensor &start, const Tensor &limit, const Tensor &delta);
 // The [start, end) dims that a Shape op returns for an input of `rank`.
 std::pair<int64_t, int64_t> shapeOpRange(const Op &op, int64_t rank);
-// Output spatial dims of a windowed op (Conv, pools); fills the effective pads.
-std::vector<Dim> windowOutputDims(const Op &op, const std::vector<Dim> &in,
-                                  const std::vector<int64_t> &kernel, std::vector<int64_t> *pads);
 // Einsum's equation as label indices per operand (last entry: the output).
 std::vector<std::vector<int>> parseEinsum(const Op &op, const std::vector<size_t> &ranks);
 
