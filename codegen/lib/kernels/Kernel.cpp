@@ -50,6 +50,7 @@ const KernelTable &table() {
     addBatchMatMulKernels(t);
     addMovementKernels(t);
     addPoolKernels(t);
+    addMomentKernels(t);
     t["Linear"] = {always<linearKernel>, true};
     t["SwiGLU"] = {always<swiGluKernel>, true};
     t["Attention"] = {always<attentionKernel>, true};

@@ -37,6 +37,7 @@ void addReduceKernels(KernelTable &t);       // Reduce.cpp: Reduce*, ArgMax/Min,
 void addBatchMatMulKernels(KernelTable &t);  // BatchMatMul.cpp: MatMul, Gemm
 void addMovementKernels(KernelTable &t);     // Movement.cpp: Expand, Tile, Pad, Trilu, Range, Shape, ...
 void addPoolKernels(KernelTable &t);         // Pool.cpp: MaxPool (with Indices), AveragePool
+void addMomentKernels(KernelTable &t);       // Moments.cpp: InstanceNormalization, MeanVarianceNormalization
 
 // The common schedule of an elementwise-shaped output: innermost dim
 // vectorised, the others fused and split into parallel chunks (knobs "vec":
