@@ -51,6 +51,8 @@ const KernelTable &table() {
     addMovementKernels(t);
     addPoolKernels(t);
     addMomentKernels(t);
+    addScatterKernels(t);
+    addTopKKernels(t);
     t["Linear"] = {always<linearKernel>, true};
     t["SwiGLU"] = {always<swiGluKernel>, true};
     t["Attention"] = {always<attentionKernel>, true};
@@ -62,6 +64,7 @@ const KernelTable &table() {
     t["Concat"] = {always<concatKernel>};
     t["Slice"] = {sliceKernel};
     t["Gather"] = {always<gatherKernel>};
+    t["GatherND"] = {gatherNdKernel};
     t["Positions"] = {always<positionsKernel>};
     return t;
   }();

@@ -56,6 +56,25 @@ const Tensor *constantOperand(const Op &op, size_t i) {
   return &v->producer->getTensor("value");
 }
 
+Expr checkedIndex(const Op &op, Expr raw, Expr n) {
+  Expr i = Halide::cast<int64_t>(raw), n64 = Halide::cast<int64_t>(n);
+  Expr ok = i >= -n64 && i < n64;
+  Expr wrapped = Halide::select(i < 0, i + n64, i);
+  std::string where = op.kind + " %" + op.output(0)->name + ": index";
+  Expr checked = Halide::require(ok, wrapped, where, i, "is out of range for a dim of", n64);
+  return Halide::cast<int>(Halide::clamp(checked, Halide::cast<int64_t>(0), n64 - 1));
+}
+
+void requireIndicesFit(const Op &op, size_t indices, int64_t axis) {
+  const TensorType &x = op.input(0)->type, &ix = op.input(indices)->type;
+  for (size_t a = 0; a < x.rank() && a < ix.rank(); ++a) {
+    if (static_cast<int64_t>(a) == axis || ix.dims[a] == x.dims[a]) continue;
+    if (!ix.dims[a].isConstant() || !x.dims[a].isConstant() || ix.dims[a].value() > x.dims[a].value())
+      throw KernelUnsupported("indices " + ix.str() + " do not provably fit data " + x.str() + " off axis " +
+                              std::to_string(axis));
+  }
+}
+
 void constrainDense(Halide::OutputImageParam p, const TensorType &t) {
   size_t r = t.rank();
   for (size_t a = 0; a < r; ++a) {

@@ -89,6 +89,17 @@ struct Builder {
 // The divisors of n among `values` (for unroll and split knobs that must divide).
 std::vector<int> dividing(int64_t n, const std::vector<int> &values);
 
+// An index read from the data (Gather*, Scatter*) into a dim of extent n:
+// negative ones count from the end, as ONNX says; one outside [-n, n) fails
+// the kernel (Halide::require: run() returns an error naming `op`) instead of
+// reading or writing out of bounds. The result is also clamped into [0, n),
+// so Halide bounds the access by the buffer.
+Expr checkedIndex(const Op &op, Expr raw, Expr n);
+// GatherElements / ScatterElements address data by the indices' own
+// coordinates off `axis`: throws KernelUnsupported unless every such dim of
+// operand `indices` provably fits the data's (operand 0).
+void requireIndicesFit(const Op &op, size_t indices, int64_t axis);
+
 // Dense row-major constraints on a buffer of IR type `t`: min 0, static
 // extents fixed, stride of dim 0 one and every other the product below it.
 void constrainDense(Halide::OutputImageParam p, const TensorType &t);

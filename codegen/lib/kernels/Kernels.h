@@ -11,17 +11,18 @@
 
 namespace etac::codegen::kernels {
 
-Kernel linearKernel(Builder &b);                // Linear.cpp
-Kernel swiGluKernel(Builder &b);                // SwiGLU.cpp
-Kernel attentionKernel(Builder &b);             // Attention.cpp
-Kernel rmsNormKernel(Builder &b);               // Norm.cpp
-Kernel layerNormKernel(Builder &b);             // Norm.cpp
-Kernel convKernel(Builder &b);                  // Conv.cpp
-Kernel transposeKernel(Builder &b);             // Layout.cpp
-Kernel concatKernel(Builder &b);                // Layout.cpp
-std::optional<Kernel> sliceKernel(Builder &b);  // Layout.cpp (constant bounds only)
-Kernel gatherKernel(Builder &b);                // Gather.cpp
-Kernel positionsKernel(Builder &b);             // Gather.cpp
+Kernel linearKernel(Builder &b);                   // Linear.cpp
+Kernel swiGluKernel(Builder &b);                   // SwiGLU.cpp
+Kernel attentionKernel(Builder &b);                // Attention.cpp
+Kernel rmsNormKernel(Builder &b);                  // Norm.cpp
+Kernel layerNormKernel(Builder &b);                // Norm.cpp
+Kernel convKernel(Builder &b);                     // Conv.cpp
+Kernel transposeKernel(Builder &b);                // Layout.cpp
+Kernel concatKernel(Builder &b);                   // Layout.cpp
+std::optional<Kernel> sliceKernel(Builder &b);     // Layout.cpp (constant bounds only)
+Kernel gatherKernel(Builder &b);                   // Gather.cpp
+std::optional<Kernel> gatherNdKernel(Builder &b);  // Gather.cpp
+Kernel positionsKernel(Builder &b);                // Gather.cpp
 
 // The lowering of each op kind that has a kernel: one table, filled by the
 // families below (Kernel.cpp adds the single-kernel files). A writer returns
@@ -38,6 +39,8 @@ void addBatchMatMulKernels(KernelTable &t);  // BatchMatMul.cpp: MatMul, Gemm
 void addMovementKernels(KernelTable &t);     // Movement.cpp: Expand, Tile, Pad, Trilu, Range, Shape, ...
 void addPoolKernels(KernelTable &t);         // Pool.cpp: MaxPool (with Indices), AveragePool
 void addMomentKernels(KernelTable &t);       // Moments.cpp: InstanceNormalization, MeanVarianceNormalization
+void addScatterKernels(KernelTable &t);      // Scatter.cpp: ScatterND, ScatterElements
+void addTopKKernels(KernelTable &t);         // TopK.cpp
 
 // The common schedule of an elementwise-shaped output: innermost dim
 // vectorised, the others fused and split into parallel chunks (knobs "vec":

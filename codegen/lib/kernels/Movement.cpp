@@ -109,12 +109,12 @@ std::optional<Kernel> gatherElementsKernel(Builder &b) {
   size_t r = b.outType().rank();
   int64_t axis = b.op.getInt("axis", 0);
   if (axis < 0) axis += int64_t(r);
+  requireIndicesFit(b.op, 1, axis);
   int h = hdim(r, axis);
   std::vector<Var> v = Builder::vars(r);
   Expr n = b.in(0).dim(h).extent();
-  Expr id = Halide::cast<int>(b.in(1)(Builder::exprs(v)));
   std::vector<Expr> idx = Builder::exprs(v);
-  idx[h] = Halide::clamp(Halide::select(id < 0, id + n, id), 0, n - 1);
+  idx[h] = checkedIndex(b.op, b.in(1)(Builder::exprs(v)), n);
   Func out("gather_elements");
   out(Builder::exprs(v)) = b.in(0)(idx);
   return finish(b, out, v);
