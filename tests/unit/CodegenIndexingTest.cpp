@@ -129,7 +129,9 @@ TEST(CodegenIndexing, MaxPoolIndices) {
   check("MaxPool", {in(randn({1, 2, 4, 5, 6}, 3))},
         {{"kernel_shape", Ints{2, 3, 2}}, {"dilations", Ints{1, 2, 2}}, {"ceil_mode", int64_t(1)}}, 2);
   check("AveragePool", {in(randn({1, 2, 7}, 4))},
-        {{"kernel_shape", Ints{3}}, {"auto_pad", std::string("SAME_LOWER")}, {"count_include_pad", int64_t(1)}});
+        {{"kernel_shape", Ints{3}},
+         {"auto_pad", std::string("SAME_LOWER")},
+         {"count_include_pad", int64_t(1)}});
 }
 
 TEST(CodegenIndexing, DuplicateAndNegativeIndices) {
@@ -142,7 +144,8 @@ TEST(CodegenIndexing, DuplicateAndNegativeIndices) {
   for (const char *r : {"none", "add", "mul"})
     check("ScatterElements", {in(data), in(el), in(randn({2, 3}, 7))},
           {{"reduction", std::string(r)}, {"axis", int64_t(0)}});
-  check("GatherND", {in(randn({2, 3, 4}, 8)), in(ints({2, 2, 1}, {-1, 0, 2, 1}))}, {{"batch_dims", int64_t(1)}});
+  check("GatherND", {in(randn({2, 3, 4}, 8)), in(ints({2, 2, 1}, {-1, 0, 2, 1}))},
+        {{"batch_dims", int64_t(1)}});
   check("GatherND", {in(randn({2, 3, 4}, 9)), in(ints({2, 3}, {1, -1, 3, 0, 0, -4}))}, {});
   check("GatherElements", {in(randn({3, 4}, 10)), in(ints({2, 4}, {-1, 0, 2, 1, 0, 0, -3, 2}))},
         {{"axis", int64_t(0)}});
@@ -178,13 +181,13 @@ TEST(CodegenIndexing, IndexOutOfRangeFailsTheKernel) {
 
 TEST(CodegenIndexing, UnsupportedInstancesAreRefusedWithTheReason) {
   // Indices wider than the data off the axis would address outside it.
-  EXPECT_TRUE(mentions(why("GatherElements", {in(randn({2, 3}, 1)), in(ints({2, 4}, Ints(8, 0)))},
-                           {{"axis", int64_t(0)}}),
-                       "do not provably fit"));
-  EXPECT_TRUE(mentions(why("ScatterElements",
-                           {in(randn({2, 3}, 1)), in(ints({3, 2}, Ints(6, 0))), in(randn({3, 2}, 2))},
-                           {{"axis", int64_t(1)}}),
-                       "do not provably fit"));
+  EXPECT_TRUE(mentions(
+      why("GatherElements", {in(randn({2, 3}, 1)), in(ints({2, 4}, Ints(8, 0)))}, {{"axis", int64_t(0)}}),
+      "do not provably fit"));
+  EXPECT_TRUE(mentions(
+      why("ScatterElements", {in(randn({2, 3}, 1)), in(ints({3, 2}, Ints(6, 0))), in(randn({3, 2}, 2))},
+          {{"axis", int64_t(1)}}),
+      "do not provably fit"));
   // auto_pad SAME_* splits the pads by the input size, unknown when symbolic.
   Graph g;
   Value *x = g.addInput("x", f32({1, 1, sym("h"), 8}));

@@ -2,7 +2,8 @@
 // with ONNX (numpy) broadcasting (operands align from the right and a unit
 // dim repeats), and the casts. Each op is one scalar function over Halide
 // Exprs in the operands' own element type (f32, f64, the integers; bool is
-// u8 0/1), written once here and registered by kind.
+// u8 0/1; f16 is read as f32 and the result rounded back, as numpy computes
+// half-precision ops), written once here and registered by kind.
 #include <functional>
 #include <limits>
 #include <map>
@@ -17,6 +18,14 @@ using Halide::Internal::make_const;
 using Halide::Internal::make_one;
 using Halide::Internal::make_zero;
 
+// f16 is storage only: computed as f32 (exact), rounded once at the end.
+Expr widened(Expr e) {
+  return e.type() == Halide::Float(16) ? Halide::cast<float>(e) : e;
+}
+Expr narrowed(Expr e, const Builder &b) {
+  return b.outType().dtype == DType::F16 ? Halide::cast(Halide::Float(16), e) : e;
+}
+
 // Operand i of the op read at the output's vars, broadcast.
 Expr broadcastRead(Builder &b, size_t i, const std::vector<Var> &v) {
   const TensorType &t = b.inType(i), &o = b.outType();
@@ -25,7 +34,7 @@ Expr broadcastRead(Builder &b, size_t i, const std::vector<Var> &v) {
     bool unit = staticExtent(t, hdim(t.rank(), h)) == 1 && staticExtent(o, hdim(o.rank(), h)) != 1;
     idx.push_back(unit ? Expr(0) : Expr(v[h]));
   }
-  return b.in(i)(idx);
+  return widened(b.in(i)(idx));
 }
 
 // A scalar constant of x's type.
@@ -229,7 +238,7 @@ std::optional<Kernel> finishElementwise(Builder &b, Func out, const std::vector<
 std::optional<Kernel> unaryKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out(b.op.kind == "GELU" ? "gelu" : "elementwise");
-  out(Builder::exprs(v)) = unaryOps().at(b.op.kind)(b.in(0)(Builder::exprs(v)), b.op);
+  out(Builder::exprs(v)) = narrowed(unaryOps().at(b.op.kind)(widened(b.in(0)(Builder::exprs(v))), b.op), b);
   return finishElementwise(b, out, v);
 }
 
@@ -242,7 +251,7 @@ std::optional<Kernel> binaryKernel(Builder &b) {
       acc = variadicOps().at(op.kind)(acc, broadcastRead(b, i, v));
     if (op.kind == "Mean") acc = acc / k(acc, double(op.inputs.size()));
     Func out("elementwise");
-    out(Builder::exprs(v)) = acc;
+    out(Builder::exprs(v)) = narrowed(acc, b);
     return finishElementwise(b, out, v);
   }
   std::vector<Var> v = Builder::vars(b.outType().rank());
@@ -251,31 +260,31 @@ std::optional<Kernel> binaryKernel(Builder &b) {
                ? binaryOps().at(op.kind)(broadcastRead(b, 0, v), broadcastRead(b, 1, v), op)
                : variadicOps().at(op.kind)(broadcastRead(b, 0, v), broadcastRead(b, 1, v));
   if (op.kind == "Mean") e = e / k(e, 2);
-  out(Builder::exprs(v)) = e;
+  out(Builder::exprs(v)) = narrowed(e, b);
   return finishElementwise(b, out, v);
 }
 
 std::optional<Kernel> whereKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out("where");
-  out(Builder::exprs(v)) =
-      Halide::select(truthy(broadcastRead(b, 0, v)), broadcastRead(b, 1, v), broadcastRead(b, 2, v));
+  out(Builder::exprs(v)) = narrowed(
+      Halide::select(truthy(broadcastRead(b, 0, v)), broadcastRead(b, 1, v), broadcastRead(b, 2, v)), b);
   return finishElementwise(b, out, v);
 }
 
 // Clip's bounds are scalars read at run time; absent ones do not clip.
 std::optional<Kernel> clipKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
-  Expr x = b.in(0)(Builder::exprs(v));
+  Expr x = widened(b.in(0)(Builder::exprs(v)));
   auto scalar = [&](size_t i) {
     std::vector<Expr> zero(b.inType(i).rank(), Expr(0));
-    return b.in(i)(zero);
+    return widened(b.in(i)(zero));
   };
   // min(max(x, lo), hi) written with selects so that NaN passes through.
   if (b.has(1)) x = Halide::select(x < scalar(1), scalar(1), x);
   if (b.has(2)) x = Halide::select(x > scalar(2), scalar(2), x);
   Func out("clip");
-  out(Builder::exprs(v)) = x;
+  out(Builder::exprs(v)) = narrowed(x, b);
   return finishElementwise(b, out, v);
 }
 
@@ -313,13 +322,16 @@ std::optional<Kernel> copyKernel(Builder &b) {
 }  // namespace
 
 void addElementwiseKernels(KernelTable &t) {
-  for (const auto &[kind, f] : unaryOps()) t[kind] = {unaryKernel, kind == "GELU" || kind == "SiLU"};
-  for (const auto &[kind, f] : binaryOps()) t[kind] = {binaryKernel};
-  for (const auto &[kind, f] : variadicOps()) t[kind] = {binaryKernel};
-  t["Where"] = {whereKernel};
-  t["Clip"] = {clipKernel};
-  t["Cast"] = {castKernel};
-  t["CastLike"] = {castKernel};
+  for (const auto &[kind, f] : unaryOps()) {
+    bool f32Only = kind == "GELU" || kind == "SiLU";
+    t[kind] = {unaryKernel, f32Only, !f32Only};
+  }
+  for (const auto &[kind, f] : binaryOps()) t[kind] = {binaryKernel, false, true};
+  for (const auto &[kind, f] : variadicOps()) t[kind] = {binaryKernel, false, true};
+  t["Where"] = {whereKernel, false, true};
+  t["Clip"] = {clipKernel, false, true};
+  t["Cast"] = {castKernel, false, true};
+  t["CastLike"] = {castKernel, false, true};
   t["Dropout"] = {dropoutKernel};
   (void)copyKernel;
 }

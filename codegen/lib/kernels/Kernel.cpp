@@ -72,14 +72,15 @@ const KernelTable &table() {
 }
 
 // The element types the kernels take: f32 everywhere, f64 and the integer
-// and bool types in the generic families; f16 and bf16 nowhere (Halide has
-// them, but the float math and the tests are written for f32/f64).
+// and bool types in the generic families; f16 in the elementwise ones that
+// say so (KernelEntry::half); bf16 nowhere (the generated glue passes
+// 16-bit floats to Halide as IEEE halves).
 std::string typeProblem(const Op &op, const KernelEntry &e) {
   auto bad = [&](const Value *v) -> std::string {
     if (!v) return "";
     if (!v->type.ranked) return "%" + v->name + " has no known rank";
     DType t = v->type.dtype;
-    if (t == DType::F16 || t == DType::BF16 || (e.f32Only && isFloat(t) && t != DType::F32))
+    if ((t == DType::F16 && !e.half) || t == DType::BF16 || (e.f32Only && isFloat(t) && t != DType::F32))
       return std::string("element type ") + dtypeName(t) + " is not supported";
     try {
       kernels::halideType(t);

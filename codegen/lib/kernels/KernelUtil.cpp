@@ -18,6 +18,8 @@ Halide::Type halideType(DType t) {
       return Halide::Float(32);
     case DType::F64:
       return Halide::Float(64);
+    case DType::F16:
+      return Halide::Float(16);
     case DType::I64:
       return Halide::Int(64);
     case DType::I32:

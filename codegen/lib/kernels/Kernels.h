@@ -31,6 +31,7 @@ Kernel positionsKernel(Builder &b);                // Gather.cpp
 struct KernelEntry {
   std::optional<Kernel> (*write)(Builder &) = nullptr;
   bool f32Only = false;  // the float math is written for f32 (other floats are refused)
+  bool half = false;     // takes f16 operands (computed as f32, results rounded to f16)
 };
 using KernelTable = std::map<std::string, KernelEntry>;
 void addElementwiseKernels(KernelTable &t);  // Elementwise.cpp: unary, binary, variadic, Where, Clip, Cast
