@@ -96,10 +96,11 @@ add_test(NAME onnx_conformance_compile
          COMMAND onnx_conformance --expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/expected_failures.txt
                  --compile --work ${CMAKE_BINARY_DIR}/conformance-compile
                  --compile-expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/compile_expected_failures.txt
-                 --min-in-scope 600 --min-percent 88)
-# The goal is 95 % (issue 12); 88 is what passes now (MaxPool, AveragePool,
-# f16, Scatter*, TopK and a few more are missing: see
-# conformance/compile_expected_failures.txt). Raise it as they land.
+                 --min-in-scope 600 --min-percent 96)
+# 656 of the 677 in-scope tests pass (96.9 %; issue 12 asks for 95): the
+# floor, so that any regression fails. What still fails is listed, by reason,
+# in conformance/compile_expected_failures.txt (with the evaluator's own
+# expected failures).
 set_tests_properties(onnx_conformance_compile PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 
 # An unfused attention graph (exported by PyTorch at test time) compiled
