@@ -290,6 +290,21 @@ TEST(CodegenKernels, Reductions) {
   check("ReduceMean", {input(dyn({1, 17, 8}, 1), randn({1, 17, 8}, 4))}, {{"axes", Ints{1}}});
 }
 
+TEST(CodegenKernels, RotaryEmbedding) {
+  for (int64_t interleaved : {0, 1}) {
+    check("RotaryEmbedding",
+          {input(randn({1, 2, 5, 8}, 1)), input(i64s({0, 1, 2, 3, 7})),
+           input(f32s({4}, {1, 0.3f, 0.01f, 1e-3f}))},
+          {{"interleaved", interleaved}}, interleaved == 0);
+    Tensor x = randn({1, 6, 16}, 2);
+    check("RotaryEmbedding",
+          {input(dyn(x.shape(), 1), x),
+           input(TensorType(DType::I64, {Dim::symbol("n")}), i64s({5, 4, 3, 2, 1, 0})),
+           input(f32s({1, 8}, {1, 0.5f, 0.25f, 0.1f, 0.05f, 0.01f, 0.005f, 1e-3f}))},
+          {{"interleaved", interleaved}});
+  }
+}
+
 TEST(CodegenKernels, Conv) {
   check("Conv", {input(randn({2, 3, 16, 16}, 1)), input(randn({8, 3, 8, 8}, 2)), input(randn({8}, 3))},
         {{"kernel_shape", Ints{8, 8}}, {"strides", Ints{8, 8}}, {"pads", Ints{0, 0, 0, 0}}}, true);

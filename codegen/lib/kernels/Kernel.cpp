@@ -53,6 +53,7 @@ const KernelTable &table() {
     addMomentKernels(t);
     addScatterKernels(t);
     addTopKKernels(t);
+    addRopeKernels(t);
     t["Linear"] = {always<linearKernel>, true};
     t["SwiGLU"] = {always<swiGluKernel>, true};
     t["Attention"] = {always<attentionKernel>, true};

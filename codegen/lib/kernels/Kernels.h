@@ -42,6 +42,7 @@ void addPoolKernels(KernelTable &t);         // Pool.cpp: MaxPool (with Indices)
 void addMomentKernels(KernelTable &t);       // Moments.cpp: InstanceNormalization, MeanVarianceNormalization
 void addScatterKernels(KernelTable &t);      // Scatter.cpp: ScatterND, ScatterElements
 void addTopKKernels(KernelTable &t);         // TopK.cpp
+void addRopeKernels(KernelTable &t);         // Rope.cpp: RotaryEmbedding outside an Attention
 
 // The common schedule of an elementwise-shaped output: innermost dim
 // vectorised, the others fused and split into parallel chunks (knobs "vec":
