@@ -23,6 +23,8 @@ std::optional<Kernel> sliceKernel(Builder &b);     // Layout.cpp (constant bound
 Kernel gatherKernel(Builder &b);                   // Gather.cpp
 std::optional<Kernel> gatherNdKernel(Builder &b);  // Gather.cpp
 Kernel positionsKernel(Builder &b);                // Gather.cpp
+std::optional<Kernel> batchNormTrainingKernel(
+    Builder &b);  // Moments.cpp (BatchNormalization, training_mode 1)
 
 // The lowering of each op kind that has a kernel: one table, filled by the
 // families below (Kernel.cpp adds the single-kernel files). A writer returns

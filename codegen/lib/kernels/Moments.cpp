@@ -1,6 +1,8 @@
 // Normalisations by the moments of groups of elements over several axes:
 // InstanceNormalization (per image and channel, over the spatial dims; then a
-// per-channel scale and bias) and MeanVarianceNormalization (over `axes`,
+// per-channel scale and bias), training-mode BatchNormalization (per channel,
+// over the batch and spatial dims; the running statistics updated by
+// momentum) and MeanVarianceNormalization (over `axes`,
 // by ONNX's definition (X - E[X]) / (sqrt(E[X^2] - E[X]^2) + 1e-9)). The
 // statistics are Funcs over the kept dims, computed at root before the
 // elementwise output.
@@ -80,6 +82,55 @@ std::optional<Kernel> instanceNormKernel(Builder &b) {
   b.output(out);
   return b.finish();
 }
+
+}  // namespace
+
+std::optional<Kernel> batchNormTrainingKernel(Builder &b) {
+  const Op &op = b.op;
+  const TensorType &xt = b.inType(0);
+  size_t r = xt.rank();
+  if (r < 2) throw KernelUnsupported("expects X as [N, C, ...], got " + xt.str());
+  std::vector<Var> v = Builder::vars(r);
+  std::vector<Expr> ve = Builder::exprs(v);
+  std::vector<int> reduced;
+  for (size_t h = 0; h < r; ++h)
+    if (h != r - 2) reduced.push_back(static_cast<int>(h));
+  Groups g = groupsOf(b, v, reduced);
+  std::vector<Expr> kept = Builder::exprs(g.kept);  // the channel
+  Halide::Type t = halideType(xt.dtype);
+  Expr n = Halide::cast(t, g.size), x = b.in(0)(g.member);
+  // The batch's mean and (population) variance in two passes, as the evaluator.
+  Func sum("bn_sum"), mean("bn_mean"), sq("bn_sqdev"), var("bn_var");
+  sum(kept) = make_zero(t);
+  sum(kept) += x;
+  mean(kept) = sum(kept) / n;
+  sq(kept) = make_zero(t);
+  sq(kept) += (x - mean(kept)) * (x - mean(kept));
+  var(kept) = sq(kept) / n;
+  Expr c = v[r - 2];
+  Expr eps = make_const(t, op.getFloat("epsilon", 1e-5));
+  Func out("batch_norm_training");
+  out(ve) = (b.in(0)(ve)-mean(c)) / Halide::sqrt(var(c) + eps) * b.in(1)(c) + b.in(2)(c);
+  b.schedule = scheduleElementwise(b, out, v, xt);
+  if (b.manual()) {
+    mean.compute_root();
+    var.compute_root();
+    b.schedule += "; statistics per channel at root";
+  }
+  b.output(out);
+  // running = input * momentum + batch * (1 - momentum), in the result's type.
+  double momentum = op.getFloat("momentum", 0.9);
+  for (size_t k = 1; k < op.outputs.size(); ++k) {
+    Halide::Type rt = halideType(b.outType(k).dtype);
+    Expr prev = Halide::cast(t, b.in(k == 1 ? 3 : 4)(v[0])), batch = k == 1 ? mean(v[0]) : var(v[0]);
+    Func running(k == 1 ? "running_mean" : "running_var");
+    running(v[0]) = Halide::cast(rt, prev * make_const(t, momentum) + batch * make_const(t, 1 - momentum));
+    b.output(running);
+  }
+  return b.finish();
+}
+
+namespace {
 
 std::optional<Kernel> meanVarianceNormKernel(Builder &b) {
   const TensorType &xt = b.inType(0);

@@ -296,11 +296,11 @@ std::optional<Kernel> softmaxKernel(Builder &b) {
 }
 
 // Inference-mode BatchNormalization: per channel (axis 1),
-// (x - mean) / sqrt(var + epsilon) * scale + B.
+// (x - mean) / sqrt(var + epsilon) * scale + B (training mode: Moments.cpp).
 std::optional<Kernel> batchNormKernel(Builder &b) {
   const Op &op = b.op;
-  if (op.outputs.size() != 1 || op.getInt("training_mode", 0) != 0)
-    throw KernelUnsupported("training mode (running statistics as results) is not supported");
+  if (op.getInt("training_mode", 0) != 0) return batchNormTrainingKernel(b);  // Moments.cpp
+  if (op.outputs.size() != 1) throw KernelUnsupported("running statistics are results only in training mode");
   const TensorType &xt = b.inType(0);
   size_t r = xt.rank();
   std::vector<Var> v = Builder::vars(r);
