@@ -96,8 +96,8 @@ add_test(NAME onnx_conformance_compile
          COMMAND onnx_conformance --expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/expected_failures.txt
                  --compile --work ${CMAKE_BINARY_DIR}/conformance-compile
                  --compile-expected-failures ${CMAKE_CURRENT_SOURCE_DIR}/conformance/compile_expected_failures.txt
-                 --min-in-scope 600 --min-percent 96)
-# 656 of the 677 in-scope tests pass (96.9 %; issue 12 asks for 95): the
+                 --min-in-scope 600 --min-percent 97)
+# 658 of the 677 in-scope tests pass (97.2 %; issue 12 asks for 95): the
 # floor, so that any regression fails. What still fails is listed, by reason,
 # in conformance/compile_expected_failures.txt (with the evaluator's own
 # expected failures).
