@@ -309,6 +309,15 @@ TEST(CodegenKernels, Conv) {
   check("Conv", {input(randn({2, 3, 16, 16}, 1)), input(randn({8, 3, 8, 8}, 2)), input(randn({8}, 3))},
         {{"kernel_shape", Ints{8, 8}}, {"strides", Ints{8, 8}}, {"pads", Ints{0, 0, 0, 0}}}, true);
   check("Conv", {input(randn({1, 2, 7, 7}, 4)), input(randn({5, 2, 3, 3}, 5))}, {{"pads", Ints{1, 1, 1, 1}}});
+  // The general kernel: 1-D, 3-D, grouped and depthwise.
+  check("Conv", {input(randn({2, 3, 11}, 6)), input(randn({4, 3, 3}, 7)), input(randn({4}, 8))},
+        {{"strides", Ints{2}}, {"pads", Ints{1, 2}}, {"dilations", Ints{2}}}, true);
+  check("Conv", {input(randn({1, 2, 5, 6, 7}, 9)), input(randn({3, 2, 2, 3, 2}, 10))},
+        {{"auto_pad", std::string("SAME_UPPER")}, {"strides", Ints{1, 2, 2}}});
+  check("Conv", {input(randn({2, 4, 7, 8}, 11)), input(randn({6, 2, 3, 3}, 12)), input(randn({6}, 13))},
+        {{"group", int64_t(2)}, {"pads", Ints{1, 0, 1, 2}}});
+  check("Conv", {input(randn({1, 8, 9, 9}, 14)), input(randn({8, 1, 3, 3}, 15))},
+        {{"group", int64_t(8)}, {"auto_pad", std::string("SAME_LOWER")}, {"strides", Ints{2, 2}}});
 }
 
 TEST(CodegenKernels, DataMovement) {

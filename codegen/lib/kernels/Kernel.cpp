@@ -42,6 +42,13 @@ std::optional<Kernel> layerNorm(Builder &b) {
   return generalLayerNorm(b);
 }
 
+// The 2-D group-1 kernel where it applies (Conv.cpp), the general one
+// (ConvGeneral.cpp: any rank, any group) otherwise.
+std::optional<Kernel> conv(Builder &b) {
+  if (b.inType(0).rank() == 4 && b.op.getInt("group", 1) == 1) return convKernel(b);
+  return convGeneralKernel(b);
+}
+
 const KernelTable &table() {
   static const KernelTable t = [] {
     KernelTable t;
@@ -60,7 +67,7 @@ const KernelTable &table() {
     t["RMSNorm"] = {always<rmsNormKernel>, true};
     generalLayerNorm = t.at("LayerNormalization").write;
     t["LayerNormalization"] = {layerNorm};
-    t["Conv"] = {always<convKernel>, true};
+    t["Conv"] = {conv, true};
     t["Transpose"] = {always<transposeKernel>};
     t["Concat"] = {always<concatKernel>};
     t["Slice"] = {sliceKernel};

@@ -11,18 +11,19 @@
 
 namespace etac::codegen::kernels {
 
-Kernel linearKernel(Builder &b);                   // Linear.cpp
-Kernel swiGluKernel(Builder &b);                   // SwiGLU.cpp
-Kernel attentionKernel(Builder &b);                // Attention.cpp
-Kernel rmsNormKernel(Builder &b);                  // Norm.cpp
-Kernel layerNormKernel(Builder &b);                // Norm.cpp
-Kernel convKernel(Builder &b);                     // Conv.cpp
-Kernel transposeKernel(Builder &b);                // Layout.cpp
-Kernel concatKernel(Builder &b);                   // Layout.cpp
-std::optional<Kernel> sliceKernel(Builder &b);     // Layout.cpp (constant bounds only)
-Kernel gatherKernel(Builder &b);                   // Gather.cpp
-std::optional<Kernel> gatherNdKernel(Builder &b);  // Gather.cpp
-Kernel positionsKernel(Builder &b);                // Gather.cpp
+Kernel linearKernel(Builder &b);                      // Linear.cpp
+Kernel swiGluKernel(Builder &b);                      // SwiGLU.cpp
+Kernel attentionKernel(Builder &b);                   // Attention.cpp
+Kernel rmsNormKernel(Builder &b);                     // Norm.cpp
+Kernel layerNormKernel(Builder &b);                   // Norm.cpp
+Kernel convKernel(Builder &b);                        // Conv.cpp (2-D, group 1)
+std::optional<Kernel> convGeneralKernel(Builder &b);  // ConvGeneral.cpp (any rank and group)
+Kernel transposeKernel(Builder &b);                   // Layout.cpp
+Kernel concatKernel(Builder &b);                      // Layout.cpp
+std::optional<Kernel> sliceKernel(Builder &b);        // Layout.cpp (constant bounds only)
+Kernel gatherKernel(Builder &b);                      // Gather.cpp
+std::optional<Kernel> gatherNdKernel(Builder &b);     // Gather.cpp
+Kernel positionsKernel(Builder &b);                   // Gather.cpp
 std::optional<Kernel> batchNormTrainingKernel(
     Builder &b);  // Moments.cpp (BatchNormalization, training_mode 1)
 
