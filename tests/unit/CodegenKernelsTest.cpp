@@ -290,10 +290,34 @@ TEST(CodegenKernels, Reductions) {
   check("ReduceMean", {input(dyn({1, 17, 8}, 1), randn({1, 17, 8}, 4))}, {{"axes", Ints{1}}});
 }
 
+TEST(CodegenKernels, RotaryEmbedding) {
+  for (int64_t interleaved : {0, 1}) {
+    check("RotaryEmbedding",
+          {input(randn({1, 2, 5, 8}, 1)), input(i64s({0, 1, 2, 3, 7})),
+           input(f32s({4}, {1, 0.3f, 0.01f, 1e-3f}))},
+          {{"interleaved", interleaved}}, interleaved == 0);
+    Tensor x = randn({1, 6, 16}, 2);
+    check("RotaryEmbedding",
+          {input(dyn(x.shape(), 1), x),
+           input(TensorType(DType::I64, {Dim::symbol("n")}), i64s({5, 4, 3, 2, 1, 0})),
+           input(f32s({1, 8}, {1, 0.5f, 0.25f, 0.1f, 0.05f, 0.01f, 0.005f, 1e-3f}))},
+          {{"interleaved", interleaved}});
+  }
+}
+
 TEST(CodegenKernels, Conv) {
   check("Conv", {input(randn({2, 3, 16, 16}, 1)), input(randn({8, 3, 8, 8}, 2)), input(randn({8}, 3))},
         {{"kernel_shape", Ints{8, 8}}, {"strides", Ints{8, 8}}, {"pads", Ints{0, 0, 0, 0}}}, true);
   check("Conv", {input(randn({1, 2, 7, 7}, 4)), input(randn({5, 2, 3, 3}, 5))}, {{"pads", Ints{1, 1, 1, 1}}});
+  // The general kernel: 1-D, 3-D, grouped and depthwise.
+  check("Conv", {input(randn({2, 3, 11}, 6)), input(randn({4, 3, 3}, 7)), input(randn({4}, 8))},
+        {{"strides", Ints{2}}, {"pads", Ints{1, 2}}, {"dilations", Ints{2}}}, true);
+  check("Conv", {input(randn({1, 2, 5, 6, 7}, 9)), input(randn({3, 2, 2, 3, 2}, 10))},
+        {{"auto_pad", std::string("SAME_UPPER")}, {"strides", Ints{1, 2, 2}}});
+  check("Conv", {input(randn({2, 4, 7, 8}, 11)), input(randn({6, 2, 3, 3}, 12)), input(randn({6}, 13))},
+        {{"group", int64_t(2)}, {"pads", Ints{1, 0, 1, 2}}});
+  check("Conv", {input(randn({1, 8, 9, 9}, 14)), input(randn({8, 1, 3, 3}, 15))},
+        {{"group", int64_t(8)}, {"auto_pad", std::string("SAME_LOWER")}, {"strides", Ints{2, 2}}});
 }
 
 TEST(CodegenKernels, DataMovement) {

@@ -42,6 +42,13 @@ std::optional<Kernel> layerNorm(Builder &b) {
   return generalLayerNorm(b);
 }
 
+// The 2-D group-1 kernel where it applies (Conv.cpp), the general one
+// (ConvGeneral.cpp: any rank, any group) otherwise.
+std::optional<Kernel> conv(Builder &b) {
+  if (b.inType(0).rank() == 4 && b.op.getInt("group", 1) == 1) return convKernel(b);
+  return convGeneralKernel(b);
+}
+
 const KernelTable &table() {
   static const KernelTable t = [] {
     KernelTable t;
@@ -49,17 +56,23 @@ const KernelTable &table() {
     addReduceKernels(t);
     addBatchMatMulKernels(t);
     addMovementKernels(t);
+    addPoolKernels(t);
+    addMomentKernels(t);
+    addScatterKernels(t);
+    addTopKKernels(t);
+    addRopeKernels(t);
     t["Linear"] = {always<linearKernel>, true};
     t["SwiGLU"] = {always<swiGluKernel>, true};
     t["Attention"] = {always<attentionKernel>, true};
     t["RMSNorm"] = {always<rmsNormKernel>, true};
     generalLayerNorm = t.at("LayerNormalization").write;
     t["LayerNormalization"] = {layerNorm};
-    t["Conv"] = {always<convKernel>, true};
+    t["Conv"] = {conv, true};
     t["Transpose"] = {always<transposeKernel>};
     t["Concat"] = {always<concatKernel>};
     t["Slice"] = {sliceKernel};
     t["Gather"] = {always<gatherKernel>};
+    t["GatherND"] = {gatherNdKernel};
     t["Positions"] = {always<positionsKernel>};
     return t;
   }();
@@ -67,14 +80,15 @@ const KernelTable &table() {
 }
 
 // The element types the kernels take: f32 everywhere, f64 and the integer
-// and bool types in the generic families; f16 and bf16 nowhere (Halide has
-// them, but the float math and the tests are written for f32/f64).
+// and bool types in the generic families; f16 in the elementwise ones that
+// say so (KernelEntry::half); bf16 nowhere (the generated glue passes
+// 16-bit floats to Halide as IEEE halves).
 std::string typeProblem(const Op &op, const KernelEntry &e) {
   auto bad = [&](const Value *v) -> std::string {
     if (!v) return "";
     if (!v->type.ranked) return "%" + v->name + " has no known rank";
     DType t = v->type.dtype;
-    if (t == DType::F16 || t == DType::BF16 || (e.f32Only && isFloat(t) && t != DType::F32))
+    if ((t == DType::F16 && !e.half) || t == DType::BF16 || (e.f32Only && isFloat(t) && t != DType::F32))
       return std::string("element type ") + dtypeName(t) + " is not supported";
     try {
       kernels::halideType(t);
