@@ -90,9 +90,11 @@ std::string describeOp(const Op &op) {
 }
 
 std::string halideTypeExpr(const Halide::Type &t) {
-  const char *code = t.is_float()  ? "halide_type_float"
-                     : t.is_uint() ? "halide_type_uint"
-                                   : "halide_type_int";
+  // bfloat before float: Halide's is_float() is true for both.
+  const char *code = t.is_bfloat()  ? "halide_type_bfloat"
+                     : t.is_float() ? "halide_type_float"
+                     : t.is_uint()  ? "halide_type_uint"
+                                    : "halide_type_int";
   return "halide_type_t(" + std::string(code) + ", " + std::to_string(t.bits()) + ")";
 }
 

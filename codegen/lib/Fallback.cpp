@@ -68,7 +68,8 @@ void gather(FallbackCall &c) {
   int64_t axis = normAxis(c.op.getInt("axis", 0), c.op.input(0)->type.rank());
   c.os << "    char err[160];\n"
        << "    if (!etac::rt::gather(" << c.rb(c.step.inputs[0]) << ", " << c.rb(c.step.inputs[1]) << ", "
-       << (it == DType::I64 ? "true" : "false") << ", " << c.rb(c.out) << ", " << axis << ", err, sizeof err))\n"
+       << (it == DType::I64 ? "true" : "false") << ", " << c.rb(c.out) << ", " << axis
+       << ", err, sizeof err))\n"
        << "      return Status::error(std::string(" << cppString(c.op.describe() + ": ") << ") + err);\n";
 }
 
@@ -90,8 +91,8 @@ std::string dim(int b, int axis) {
 void layout(FallbackCall &c) {
   std::vector<int64_t> segs = c.op.getInts("visual_segments");
   c.os << "    static const int64_t segs[] = {" << intList(segs) << "};\n"
-       << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << ", " << c.op.getInt("visual", -1)
-       << "};\n";
+       << "    const etac::rt::IlsaLayout layout{segs, " << segs.size() / 3 << ", "
+       << c.op.getInt("visual", -1) << "};\n";
 }
 
 void failIf(FallbackCall &c, const std::string &call, const std::string &what) {
@@ -104,7 +105,8 @@ void ilsaAnchors(FallbackCall &c) {
   layout(c);
   failIf(c,
          "etac::rt::ilsaAnchors(" + f32(c, h) + ", " + dim(h, 1) + ", " + dim(h, 2) + ", " +
-             i64(c, c.step.inputs[1]) + ", layout, " + c.scratch + ", static_cast<bool *>(" + c.ptr(c.out) + "))",
+             i64(c, c.step.inputs[1]) + ", layout, " + c.scratch + ", static_cast<bool *>(" + c.ptr(c.out) +
+             "))",
          "visual_segments do not fit the sequence, or its positions hold another number of visual tokens");
 }
 
@@ -124,8 +126,8 @@ void ilsaScore(FallbackCall &c) {
   int q = c.step.inputs[0], k = c.step.inputs[1];
   failIf(c,
          "etac::rt::ilsaScore(" + f32(c, q) + ", " + f32(c, k) + ", static_cast<const bool *>(" +
-             c.ptr(c.step.inputs[2]) + "), " + dim(q, 1) + ", " + std::to_string(h.heads) + ", " + h.hd + ", " +
-             h.scale + ", " + c.scratch + ", static_cast<float *>(" + c.ptr(c.out) + "))",
+             c.ptr(c.step.inputs[2]) + "), " + dim(q, 1) + ", " + std::to_string(h.heads) + ", " + h.hd +
+             ", " + h.scale + ", " + c.scratch + ", static_cast<float *>(" + c.ptr(c.out) + "))",
          "no anchor position");
 }
 
@@ -135,8 +137,8 @@ void ilsaProbeScore(FallbackCall &c) {
   layout(c);
   failIf(c,
          "etac::rt::ilsaProbeScore(" + f32(c, q) + ", " + f32(c, k) + ", " + i64(c, c.step.inputs[2]) + ", " +
-             f32(c, c.step.inputs[3]) + ", " + dim(q, 1) + ", " + std::to_string(h.heads) + ", " + h.hd + ", " +
-             h.scale + ", layout, " + c.scratch + ", static_cast<float *>(" + c.ptr(c.out) + "))",
+             f32(c, c.step.inputs[3]) + ", " + dim(q, 1) + ", " + std::to_string(h.heads) + ", " + h.hd +
+             ", " + h.scale + ", layout, " + c.scratch + ", static_cast<float *>(" + c.ptr(c.out) + "))",
          "no text position to probe, or visual_segments do not fit the sequence");
 }
 
@@ -156,8 +158,8 @@ void ilsaSelect(FallbackCall &c) {
        << ", etac::rt::IlsaStrategy::" << strategies.at(op.getString("strategy", "ilsa")) << ", "
        << op.getInt("seed", 0) << "};\n"
        << "    char err[200];\n"
-       << "    if (!etac::rt::ilsaSelect(" << (scored ? f32(c, score) : std::string("nullptr")) << ", " << f32(c, h)
-       << ", " << i64(c, pos) << ", " << dim(h, 1) << ", " << dim(h, 2) << ", prm, " << c.scratch
+       << "    if (!etac::rt::ilsaSelect(" << (scored ? f32(c, score) : std::string("nullptr")) << ", "
+       << f32(c, h) << ", " << i64(c, pos) << ", " << dim(h, 1) << ", " << dim(h, 2) << ", prm, " << c.scratch
        << ", static_cast<int64_t *>(" << c.ptr(c.out) << "), err, sizeof err))\n"
        << "      return Status::error(std::string(" << cppString(op.describe() + ": ") << ") + err);\n";
 }
@@ -190,22 +192,19 @@ const std::map<std::string, Fallback> &table() {
                       ilsaScore};
     t["ILSAProbeScore"] = {nullptr, false, SIZE_MAX,
                            [](const Op &op, const std::map<std::string, int64_t> &m) {
-                             return rt::ilsaProbeScoreScratchBytes(maxOf(op.input(0), 1, m),
-                                                                   maxOf(op.input(0), 2, m) / op.getInt("heads"));
+                             return rt::ilsaProbeScoreScratchBytes(
+                                 maxOf(op.input(0), 1, m), maxOf(op.input(0), 2, m) / op.getInt("heads"));
                            },
                            ilsaProbeScore};
-    t["ILSASelect"] = {nullptr, false, SIZE_MAX,
-                       [](const Op &op, const std::map<std::string, int64_t> &m) {
-                         std::vector<int64_t> segs = op.getInts("visual_segments");
-                         rt::IlsaSelectParams p{{segs.data(), int(segs.size() / 3)},
-                                                op.getInt("visual"),
-                                                0,
-                                                0,
-                                                rt::IlsaStrategy::Ilsa,
-                                                0};
-                         return rt::ilsaSelectScratchBytes(maxOf(op.input(1), 1, m), maxOf(op.input(1), 2, m), p);
-                       },
-                       ilsaSelect};
+    t["ILSASelect"] = {
+        nullptr, false, SIZE_MAX,
+        [](const Op &op, const std::map<std::string, int64_t> &m) {
+          std::vector<int64_t> segs = op.getInts("visual_segments");
+          rt::IlsaSelectParams p{
+              {segs.data(), int(segs.size() / 3)}, op.getInt("visual"), 0, 0, rt::IlsaStrategy::Ilsa, 0};
+          return rt::ilsaSelectScratchBytes(maxOf(op.input(1), 1, m), maxOf(op.input(1), 2, m), p);
+        },
+        ilsaSelect};
     // Every kind named here must be an op (a misspelt one fails at startup).
     for (const auto &[kind, f] : t) OpRegistry::get().at(kind);
     return t;

@@ -16,7 +16,8 @@ namespace {
 struct OneOp {
   Graph g;
   Op *op = nullptr;
-  OneOp(const std::string &kind, const std::vector<std::vector<Dim>> &shapes, Attrs attrs = {}, size_t results = 1) {
+  OneOp(const std::string &kind, const std::vector<std::vector<Dim>> &shapes, Attrs attrs = {},
+        size_t results = 1) {
     std::vector<Value *> ins;
     for (size_t i = 0; i < shapes.size(); ++i)
       ins.push_back(g.addInput("x" + std::to_string(i), TensorType(DType::F32, shapes[i])));
@@ -61,7 +62,7 @@ TEST(OpRegistry, CostsComeFromTheDefinitions) {
   EXPECT_EQ(costOf(*mm.op).macs, 2.0 * 3 * 4 * 5);
   OneOp t("Transpose", {{3, 4}});
   EXPECT_EQ(costOf(*t.op).flops, 0);  // kNoArithmetic: counted, as 0
-  OneOp top("NonZero", {{8}});  // no rule: uncounted, never guessed
+  OneOp top("NonZero", {{8}});        // no rule: uncounted, never guessed
   OpCost c;
   EXPECT_FALSE(opCost(*top.op, {}, c));
 }
@@ -76,7 +77,8 @@ TEST(OpRegistry, AttributeDefaultsAreWrittenOnce) {
   // The evaluator reads the same defaults: Shrink(x) with lambd 0.5, bias 0.
   Tensor x = f32s({5}, {-2.f, -0.5f, 0.f, 0.25f, 3.f});
   EXPECT_EQ(values(runOne("Shrink", {&x})), (Floats{-2.f, 0.f, 0.f, 0.f, 3.f}));
-  EXPECT_EQ(values(runOne("Shrink", {&x}, {{"lambd", 1.0}, {"bias", 0.5}})), (Floats{-1.5f, 0.f, 0.f, 0.f, 2.5f}));
+  EXPECT_EQ(values(runOne("Shrink", {&x}, {{"lambd", 1.0}, {"bias", 0.5}})),
+            (Floats{-1.5f, 0.f, 0.f, 0.f, 2.5f}));
 }
 
 TEST(OpRegistry, AnUnknownKindIsAnError) {

@@ -400,6 +400,8 @@ int runCompile() {
   if (CompileOut.empty() && !PlanOnly) fail("-o OUT is required: the folder to write the library into");
   auto g = loadModel(Model);
   auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
+  // The lowering preparation, as passes the debugging flags see.
+  for (const std::string &n : loweringPipeline()) pm->addPass(PassRegistry::get().create(n));
   pm->run(*g);
   codegen::CompileOptions o;
   o.name = LibName;

@@ -45,7 +45,8 @@ std::optional<Kernel> convGeneralKernel(Builder &b) {
   for (size_t h = 0; h < n; ++h) {
     size_t j = n - 1 - h;
     Expr ext = x.dim(static_cast<int>(h)).extent();
-    Expr at = v[h] * static_cast<int>(strides[j]) - static_cast<int>(pads[j]) + k[1 + h] * static_cast<int>(dil[j]);
+    Expr at =
+        v[h] * static_cast<int>(strides[j]) - static_cast<int>(pads[j]) + k[1 + h] * static_cast<int>(dil[j]);
     inside = inside && at >= 0 && at < ext;
     xi[h] = Halide::clamp(at, 0, ext - 1);
     wi[h] = k[1 + h];
@@ -59,7 +60,8 @@ std::optional<Kernel> convGeneralKernel(Builder &b) {
   acc(ve) = b.has(2) ? b.in(2)(oc) : make_zero(t);
   acc(ve) += Halide::select(inside, x(xi) * w(wi), make_zero(t));
   out(ve) = acc(ve);
-  b.schedule = scheduleElementwise(b, out, v, b.outType()) + "; direct sum over the group's channels and window";
+  b.schedule =
+      scheduleElementwise(b, out, v, b.outType()) + "; direct sum over the group's channels and window";
   scheduleAccumulator(b, acc, out, v, b.outType());
   b.output(out);
   return b.finish();

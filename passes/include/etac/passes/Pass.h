@@ -51,5 +51,8 @@ class PassRegistry {
 
 // The default pipeline, as pass names.
 std::vector<std::string> defaultPipeline();
+// What etac compile runs after the pipeline (and ILSA insertion) to prepare
+// lowering: inline-blocks, split-ilsa-attention (PrepareLowering.cpp).
+std::vector<std::string> loweringPipeline();
 
 }  // namespace etac
