@@ -118,12 +118,14 @@ def export_variant(args, module, specs) -> int:
     text_ids = torch.randint(0, info.vocab, (1, args.text_len), generator=g, dtype=torch.int64)
     n_params = sum(p.numel() for p in model.parameters())
     print(f"variant {info.name}: {n_params:,} parameters, V={info.visual_tokens}, "
-          f"L={args.text_len + info.visual_tokens} (text_len={args.text_len}), opset {info.opset}")
+          f"L={args.text_len + info.visual_tokens} (text_len={args.text_len}), opset {info.opset}"
+          f"{'' if info.constant_folding else ', no constant folding'}")
     with torch.enable_grad():
         t1 = time.time()
         torch.onnx.export(model, (images, text_ids), onnx_path, opset_version=info.opset,
                           input_names=["images", "text_ids"], output_names=["trajectory"],
-                          dynamic_axes={"text_ids": {1: "text_len"}}, do_constant_folding=True)
+                          dynamic_axes={"text_ids": {1: "text_len"}},
+                          do_constant_folding=info.constant_folding)
         t2 = time.time()
         dense = model(images, text_ids).detach()
         ref = {"trajectory": dense}

@@ -7,7 +7,7 @@ forward_ilsa(images, text_ids, specs) -> (trajectory, {layer: kept indices}).
 
 import importlib
 
-NAMES = ("hf_llama", "gptj", "qwen2")
+NAMES = ("hf_llama", "gptj", "qwen2", "neox")
 
 
 def load(name: str):

@@ -42,6 +42,9 @@ class VariantInfo:
     min_text_len: int
     default_text_len: int
     max_text_len: Optional[int] = None   # e.g. a RoPE cache bounds the sequence
+    # torch.onnx.export(do_constant_folding=...): False leaves the shape subgraphs, the
+    # weight transposes and the arithmetic on constants in the graph for etac to fold
+    constant_folding: bool = True
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)

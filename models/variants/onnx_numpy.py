@@ -124,7 +124,7 @@ OPS = {
     "Add": lambda a, x, y: x + y, "Sub": lambda a, x, y: x - y, "Mul": lambda a, x, y: x * y,
     "Div": lambda a, x, y: _div(x, y), "Pow": lambda a, x, y: np.power(x, y).astype(x.dtype),
     "MatMul": lambda a, x, y: np.matmul(x, y), "Sqrt": lambda a, x: np.sqrt(x),
-    "Neg": lambda a, x: -x, "Not": lambda a, x: ~x, "Tanh": lambda a, x: np.tanh(x),
+    "Neg": lambda a, x: -x, "Relu": lambda a, x: np.maximum(x, 0).astype(x.dtype), "Not": lambda a, x: ~x, "Tanh": lambda a, x: np.tanh(x),
     "Erf": lambda a, x: _erf(x).astype(x.dtype),
     "Sigmoid": lambda a, x: (1 / (1 + np.exp(-x))).astype(x.dtype),
     "Cos": lambda a, x: np.cos(x), "Sin": lambda a, x: np.sin(x),

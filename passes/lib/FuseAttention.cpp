@@ -594,7 +594,23 @@ struct ScoreMask {
   Value *value;      // the mask, or the Where's condition
   double after = 1;  // the scale applied to the scores after it
   double fill = 0;   // a Where's fill value
+  int64_t rank = 0;  // of the scores it applies to: 4 on [B, H, Lq, Lk] views of bmm scores
 };
+
+// A Reshape that regroups only the leading (batch, head) dims of [.., Lq, Lk]
+// scores, e.g. bmm's [B*H, Lq, Lk] viewed as [B, H, Lq, Lk]: row-major order
+// keeps each (batch-head, i, j) element in place, so the scale and masks
+// after it act on the same elements as before it.
+bool regroupsLeadingDims(const Op &o) {
+  const TensorType &a = o.input(0)->type, &b = o.output()->type;
+  if (!a.ranked || !b.ranked || a.rank() < 3 || b.rank() < 3 || a.dtype != b.dtype) return false;
+  if (a.dims[a.rank() - 1] != b.dims[b.rank() - 1] || a.dims[a.rank() - 2] != b.dims[b.rank() - 2])
+    return false;
+  Dim pa(1), pb(1);
+  for (size_t i = 0; i + 2 < a.rank(); ++i) pa = pa * a.dims[i];
+  for (size_t i = 0; i + 2 < b.rank(); ++i) pb = pb * b.dims[i];
+  return !pa.isUnknown() && pa == pb;
+}
 
 // The score modifiers between the product and the softmax.
 struct Scores {
@@ -610,7 +626,56 @@ struct Side {
   double scale = 1;
   const Op *rope = nullptr;  // a RotaryEmbedding on the way
   int ropeSeq = -1;          // the source axis that was its sequence axis
+  int64_t ropeWidth = 0;     // partial RoPE: the first ropeWidth features of each head (0: all)
 };
+
+// Partial RoPE (GPT-NeoX's rotary_pct, Phi): concat(RoPE(y[.., :r]), y[.., r:])
+// on the last axis rotates the first r features of each head and passes the
+// others through.
+struct PartialRope {
+  const Op *rope;
+  Value *y;
+  int64_t width;  // r
+};
+
+std::optional<PartialRope> partialRopeOf(const Op *o) {
+  if (!o || o->kind != "Concat" || o->inputs.size() != 2 || !concatOnLastAxis(*o)) return std::nullopt;
+  const Op *rope = producedBy(o->input(0), "RotaryEmbedding");
+  const Op *head = rope ? rope->input(0)->producer : nullptr;
+  const Op *rest = o->input(1)->producer;
+  if (!head || head->kind != "Slice" || head->outputs.size() != 1) return std::nullopt;
+  Value *y = head->input(0);
+  const TensorType &rt = head->output()->type;
+  if (!y->type.ranked || !rt.ranked || rt.rank() != y->type.rank()) return std::nullopt;
+  const Dim &d = y->type.dims.back(), &r = rt.dims.back();
+  if (!d.isConstant() || !r.isConstant() || r.value() <= 0 || r.value() >= d.value() || r.value() % 2)
+    return std::nullopt;
+  // head = y[.., 0:r] (its result is r wide), rest = y[.., r:d]
+  if (lastAxisSliceFrom(head, y, 1, r.value()) != 0 || lastAxisSliceFrom(rest, y, 1, d.value()) != r.value())
+    return std::nullopt;
+  return PartialRope{rope, y, r.value()};
+}
+
+// Partial RoPE as a full one, for Attention's RoPE over all d features: the
+// pairs past r get frequency 0 (cos 1, sin 0: unchanged, exactly), and for
+// rotate-half the features of each head are permuted so that its pairs
+// (i, i + d/2) are the partial rotation's (i, i + r/2) for i < r/2 and
+// pass-through pairs after. q k^T sums over the features, so permuting q's
+// and k's alike leaves the scores unchanged. Returns the permutation of one
+// head's features (new index -> old); interleaved pairs need none.
+std::vector<int64_t> partialRopePermutation(int64_t d, int64_t r, bool interleaved) {
+  std::vector<int64_t> perm;
+  if (interleaved) {
+    for (int64_t j = 0; j < d; ++j) perm.push_back(j);
+    return perm;
+  }
+  int64_t pass = (d - r) / 2;
+  for (int64_t j = 0; j < r / 2; ++j) perm.push_back(j);
+  for (int64_t j = 0; j < pass; ++j) perm.push_back(r + j);
+  for (int64_t j = 0; j < r / 2; ++j) perm.push_back(r / 2 + j);
+  for (int64_t j = 0; j < pass; ++j) perm.push_back(r + pass + j);
+  return perm;
+}
 
 // What a head layout proves.
 struct HeadSplit {
@@ -619,6 +684,8 @@ struct HeadSplit {
   int64_t repeat = 1;  // each read by this many consecutive heads (GQA)
   int64_t d = 0;       // head size
   int64_t offset = 0;  // the heads' start in E
+  int64_t stride = 0;  // from one head to the next in E: d, or more for heads packed with others
+                       // (GPT-NeoX's [H, 3*d] per-head q, k, v)
 };
 
 class AttentionFuser {
@@ -659,7 +726,7 @@ class AttentionFuser {
   bool traceSide(Value *head, Side &side);
   std::optional<HeadSplit> splitOf(const Side &s, bool transposed, const char *what);
   bool proveMask(const ScoreMask &m, const Value &scores, bool &causal, Value *&operand);
-  Value *operandOf(const Side &s, const HeadSplit &h, int64_t width, Op *before);
+  Value *operandOf(const Side &s, const HeadSplit &h, Op *before, const std::vector<int64_t> *perm = nullptr);
   Value *constant(const Tensor &t, const std::string &hint, Op *before) {
     return g_.addOp("Constant", {}, {{"value", t}}, {{hint, t.type()}}, before)->output();
   }
@@ -699,7 +766,7 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
   if (o->kind == "Add") {
     for (int side = 0; side < 2; ++side) {
       Scores t = s;
-      t.masks.push_back({ScoreMask::Additive, o->input(1 - side), after, 0});
+      t.masks.push_back({ScoreMask::Additive, o->input(1 - side), after, 0, rankOf(*v)});
       std::string saved = why_, savedExpected = expected_;
       if (walkScores(o->input(side), after, t)) {
         s = t;
@@ -711,15 +778,16 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
   }
   if (o->kind == "Where") {
     if (scalarConst(o->input(1), c)) {
-      s.masks.push_back({ScoreMask::FillWhere, o->input(0), after, c});
+      s.masks.push_back({ScoreMask::FillWhere, o->input(0), after, c, rankOf(*v)});
       return walkScores(o->input(2), after, s);
     }
     if (scalarConst(o->input(2), c)) {
-      s.masks.push_back({ScoreMask::KeepWhere, o->input(0), after, c});
+      s.masks.push_back({ScoreMask::KeepWhere, o->input(0), after, c, rankOf(*v)});
       return walkScores(o->input(1), after, s);
     }
     return fail("a Where on the scores without a scalar fill");
   }
+  if (o->kind == "Reshape" && regroupsLeadingDims(*o)) return walkScores(o->input(0), after, s);
   if (o->kind == "MatMul") {
     s.product = o;
     chain_.push_back(o);
@@ -738,6 +806,8 @@ bool AttentionFuser::traceSide(Value *head, Side &side) {
     Value *next = nullptr;
     if (layout::isMovement(*o) || isFloatCast(o) || o->kind == "RotaryEmbedding")
       next = o->input(0);
+    else if (auto pr = partialRopeOf(o))
+      next = pr->y;
     else if (o->kind == "Mul" && scalarConst(o->input(1), c))
       next = o->input(0);
     else if (o->kind == "Mul" && scalarConst(o->input(0), c))
@@ -756,13 +826,15 @@ bool AttentionFuser::traceSide(Value *head, Side &side) {
   side.layout = Layout::identity(t.dims);
   for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
     const Op *o = it->first;
-    if (o->kind == "RotaryEmbedding") {
+    auto partial = partialRopeOf(o);
+    if (o->kind == "RotaryEmbedding" || partial) {
       const Layout &l = side.layout;
       size_t r = l.axes.size();
       if (side.rope || r < 2 || l.axes[r - 1].size() != 1 || l.axes[r - 1][0].src != 2 ||
           l.axes[r - 2].size() != 1 || l.axes[r - 2][0].src == 2)
         return fail("a RotaryEmbedding not over [.., L, d] of one head (" + o->describe() + ")");
-      side.rope = o;
+      side.rope = partial ? partial->rope : o;
+      side.ropeWidth = partial ? partial->width : 0;
       side.ropeSeq = l.axes[r - 2][0].src;
       continue;
     }
@@ -811,13 +883,16 @@ std::optional<HeadSplit> AttentionFuser::splitOf(const Side &s, bool transposed,
       return no("the batch is not the leading axis");
     i = 1;
   }
-  if (i < lead.size() && lead[i].src == 2 && lead[i].stride == h.d && lead[i].size.isConstant())
+  h.stride = h.d;
+  if (i < lead.size() && lead[i].src == 2 && lead[i].stride >= h.d && lead[i].size.isConstant()) {
+    h.stride = lead[i].stride;
     h.heads = lead[i++].size.value();
+  }
   if (i < lead.size() && lead[i].src < 0 && lead[i].size.isConstant()) h.repeat = lead[i++].size.value();
   if (i != lead.size()) return no("the heads are not a run of the feature axis split by the head size");
   if (l.offset[0] || l.offset[1]) return no("a slice of the batch or the sequence");
   h.offset = l.offset[2];
-  if (!src[2].isConstant() || h.offset + h.heads * h.d > src[2].value())
+  if (!src[2].isConstant() || h.offset + (h.heads - 1) * h.stride + h.d > src[2].value())
     return no("a feature axis of unknown size");
   if (s.rope && s.ropeSeq != h.seq) return no("RoPE along another axis than the sequence");
   return h;
@@ -857,7 +932,7 @@ bool AttentionFuser::proveMask(const ScoreMask &m, const Value &scores, bool &ca
       mt.rank() <= 4) {
     // An explicit mask: Attention broadcasts it to [B, H, Lq, Lk]; bmm scores
     // [B*H, Lq, Lk] can take only one without a leading dim.
-    bool ok = sr == 4 || mt.rank() <= 2 || isUnit(mt.dims[mt.rank() - 3]);
+    bool ok = m.rank == 4 || mt.rank() <= 2 || isUnit(mt.dims[mt.rank() - 3]);
     for (size_t i = 0; ok && i + 3 < mt.rank(); ++i) ok = isUnit(mt.dims[i]);
     if (ok) {
       operand = m.value;
@@ -868,9 +943,11 @@ bool AttentionFuser::proveMask(const ScoreMask &m, const Value &scores, bool &ca
               ") and cannot be the additive mask operand");
 }
 
-// The [B, L, width] operand a head split reads: the source, batch-first, its
-// feature axis sliced to the heads.
-Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, int64_t width, Op *before) {
+// The [B, L, heads*d] operand a head split reads: the source, batch-first, its
+// feature axis sliced to the heads, or gathered when the heads are strided
+// or their features permuted (`perm`: new index -> old within a head).
+Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, Op *before, const std::vector<int64_t> *perm) {
+  int64_t width = h.heads * h.d;
   Value *x = s.source;
   if (h.seq == 0) {  // one batch-first copy per source (packed q/k/v share it)
     Value *&bf = batchFirst_[x];
@@ -882,6 +959,15 @@ Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, int64_t widt
                ->output();
     }
     x = bf;
+  }
+  if (h.stride != h.d || perm) {
+    std::vector<int64_t> idx;
+    for (int64_t i = 0; i < h.heads; ++i)
+      for (int64_t j = 0; j < h.d; ++j) idx.push_back(h.offset + i * h.stride + (perm ? (*perm)[j] : j));
+    TensorType t = x->type;
+    t.dims[2] = width;
+    Value *i = constant(Tensor::fromVector<int64_t>(DType::I64, {width}, idx), x->name + ".idx", before);
+    return g_.addOp("Gather", {x, i}, {{"axis", int64_t{2}}}, {{x->name + ".heads", t}}, before)->output();
   }
   if (h.offset != 0 || x->type.dims[2] != Dim(width)) {
     TensorType t = x->type;
@@ -998,6 +1084,16 @@ bool AttentionFuser::fuse(Op *softmax) {
   if (q.rope && (q.rope->input(1) != k.rope->input(1) || q.rope->input(2) != k.rope->input(2) ||
                  q.rope->getInt("interleaved", 0) != k.rope->getInt("interleaved", 0)))
     return fail("q and k rotated by different angles");
+  if (q.ropeWidth != k.ropeWidth)
+    return fail("q and k rotate different widths (" + std::to_string(q.ropeWidth) + " and " +
+                std::to_string(k.ropeWidth) + ")");
+  if (q.ropeWidth) {
+    const Tensor *f = constantOf(q.rope->input(2));
+    if (!f || f->numel() != q.ropeWidth / 2 || !isFloat(f->dtype()))
+      return fail("partial RoPE with frequencies %" + q.rope->input(2)->name + " that are not a constant [" +
+                      std::to_string(q.ropeWidth / 2) + "]",
+                  "constant frequencies for a partial RoPE");
+  }
 
   bool causal = false;
   Value *maskOperand = nullptr;
@@ -1069,19 +1165,32 @@ bool AttentionFuser::fuse(Op *softmax) {
   Value *qIn = nullptr;
   if (constQ)
     qIn = constant(mergedHeads(*constQ, heads), qHeads->name + ".merged", root);
-  else
-    qIn = operandOf(q, *qs, heads * qs->d, root);
-  Value *kIn = operandOf(k, *ks, kvHeads * ks->d, root);
-  Value *vIn = k.source == v.source && ks->offset == vs->offset && ks->seq == vs->seq
+  // Partial RoPE runs as a full one on permuted q and k features (partialRopePermutation).
+  std::vector<int64_t> perm;
+  if (q.rope && q.ropeWidth) perm = partialRopePermutation(qs->d, q.ropeWidth, q.rope->getInt("interleaved", 0));
+  const std::vector<int64_t> *qkPerm = perm.empty() ? nullptr : &perm;
+  if (!constQ) qIn = operandOf(q, *qs, root, qkPerm);
+  Value *kIn = operandOf(k, *ks, root, qkPerm);
+  Value *vIn = !qkPerm && k.source == v.source && ks->offset == vs->offset && ks->stride == vs->stride &&
+                       ks->seq == vs->seq
                    ? kIn
-                   : operandOf(v, *vs, kvHeads * dv, root);
+                   : operandOf(v, *vs, root);
+  Value *invFreq = q.rope ? q.rope->input(2) : nullptr;
+  if (q.rope && q.ropeWidth) {
+    int64_t d = qs->d, r = q.ropeWidth;
+    // The frequencies of the pass-through pairs are 0.
+    const Tensor *f = constantOf(invFreq);
+    Tensor padded(f->dtype(), {d / 2});
+    for (int64_t j = 0; j < d / 2; ++j) padded.setDouble(j, j < r / 2 ? f->getDouble(j) : 0.0);
+    invFreq = constant(padded, invFreq->name + ".padded", root);
+  }
   std::map<std::string, Attribute> attrs{{"heads", heads}, {"scale", scale}, {"causal", int64_t{causal}}};
   if (kvHeads != heads) attrs["kv_heads"] = kvHeads;
   std::vector<Value *> ins{qIn, kIn, vIn};
   if (maskOperand || q.rope) ins.push_back(maskOperand);
   if (q.rope) {
     ins.push_back(q.rope->input(1));
-    ins.push_back(q.rope->input(2));
+    ins.push_back(invFreq);
     if (q.rope->getInt("interleaved", 0)) attrs["interleaved"] = int64_t{1};
   }
   auto at = probeType("Attention", ins, attrs);
