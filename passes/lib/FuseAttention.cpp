@@ -764,16 +764,23 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
     return walkScores(o->input(0), after / c, s);
   }
   if (o->kind == "Add") {
+    // Either operand may be the scores. If neither walks, the reason given is
+    // the one of the operand of the sum's full type (a mask usually broadcasts).
+    std::string saved = why_, savedExpected = expected_, firstWhy, firstExpected;
     for (int side = 0; side < 2; ++side) {
       Scores t = s;
       t.masks.push_back({ScoreMask::Additive, o->input(1 - side), after, 0, rankOf(*v)});
-      std::string saved = why_, savedExpected = expected_;
       if (walkScores(o->input(side), after, t)) {
         s = t;
         return true;
       }
-      if (side == 0) why_ = saved, expected_ = savedExpected;
+      if (side == 0) {
+        firstWhy = why_, firstExpected = expected_;
+        why_ = saved, expected_ = savedExpected;
+      }
     }
+    if (o->input(0)->type == v->type || o->input(1)->type != v->type)
+      why_ = firstWhy, expected_ = firstExpected;
     return false;
   }
   if (o->kind == "Where") {
@@ -946,7 +953,8 @@ bool AttentionFuser::proveMask(const ScoreMask &m, const Value &scores, bool &ca
 // The [B, L, heads*d] operand a head split reads: the source, batch-first, its
 // feature axis sliced to the heads, or gathered when the heads are strided
 // or their features permuted (`perm`: new index -> old within a head).
-Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, Op *before, const std::vector<int64_t> *perm) {
+Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, Op *before,
+                                 const std::vector<int64_t> *perm) {
   int64_t width = h.heads * h.d;
   Value *x = s.source;
   if (h.seq == 0) {  // one batch-first copy per source (packed q/k/v share it)
@@ -1163,11 +1171,11 @@ bool AttentionFuser::fuse(Op *softmax) {
   // Build before `root` (the last op replaced) so every operand is defined.
   Op *root = end->producer;
   Value *qIn = nullptr;
-  if (constQ)
-    qIn = constant(mergedHeads(*constQ, heads), qHeads->name + ".merged", root);
+  if (constQ) qIn = constant(mergedHeads(*constQ, heads), qHeads->name + ".merged", root);
   // Partial RoPE runs as a full one on permuted q and k features (partialRopePermutation).
   std::vector<int64_t> perm;
-  if (q.rope && q.ropeWidth) perm = partialRopePermutation(qs->d, q.ropeWidth, q.rope->getInt("interleaved", 0));
+  if (q.rope && q.ropeWidth)
+    perm = partialRopePermutation(qs->d, q.ropeWidth, q.rope->getInt("interleaved", 0));
   const std::vector<int64_t> *qkPerm = perm.empty() ? nullptr : &perm;
   if (!constQ) qIn = operandOf(q, *qs, root, qkPerm);
   Value *kIn = operandOf(k, *ks, root, qkPerm);

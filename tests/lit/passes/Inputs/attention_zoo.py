@@ -262,6 +262,45 @@ class Mha(nn.Module):
         return self.m(x, x, x, attn_mask=mask, need_weights=False)[0]
 
 
+class NeoX(nn.Module):
+    """GPT-NeoX: one query_key_value Linear with bias packed per head
+    ([H, 3*d]: q_h, k_h, v_h, split by slicing), PARTIAL rotary (the first d/2
+    features of each head rotated, the rest passed through), scores by
+    baddbmm(zeros, q, k^T, alpha=1/sqrt(d)) over [B*H, L, d] viewed back as
+    [B, H, L, L], where(sliced bool tril buffer, scores, finfo.min) plus the
+    additive mask of an all-ones attention_mask. bad: the pass-through part
+    is the rotated slice again (x[..., :r] twice), not x[..., r:]."""
+
+    def __init__(self, bad=False):
+        super().__init__()
+        self.bad, self.r = bad, D // 2
+        self.query_key_value = nn.Linear(E, 3 * E)
+        self.dense = nn.Linear(E, E)
+        self.register_buffer("inv_freq", 1.0 / (10000 ** (torch.arange(0, self.r, 2).float() / self.r)))
+        self.register_buffer("bias", torch.tril(torch.ones(64, 64, dtype=torch.bool))[None, None])
+
+    def rope(self, x, cos, sin):
+        rot = x[..., : self.r]
+        rest = x[..., : self.r] if self.bad else x[..., self.r :]
+        return torch.cat((rot * cos + rotate_half(rot) * sin, rest), dim=-1)
+
+    def forward(self, x):
+        b, l, _ = x.shape
+        qkv = self.query_key_value(x).view(b, l, H, 3 * D)
+        q, k, v = (qkv[..., i * D : (i + 1) * D].permute(0, 2, 1, 3) for i in range(3))
+        f = torch.einsum("i,j->ij", torch.arange(l).float(), self.inv_freq)
+        e = torch.cat((f, f), dim=-1)
+        q, k = self.rope(q, e.cos(), e.sin()), self.rope(k, e.cos(), e.sin())
+        lq, lk = q.shape[-2], k.shape[-2]
+        zeros = torch.zeros(b * H, lq, lk, dtype=q.dtype)
+        s = torch.baddbmm(zeros, q.reshape(b * H, lq, D), k.reshape(b * H, lk, D).transpose(1, 2),
+                          beta=1.0, alpha=1.0 / math.sqrt(D)).view(b, H, lq, lk)
+        s = torch.where(self.bias[:, :, lk - lq : lk, :lk], s, torch.tensor(torch.finfo(s.dtype).min))
+        s = s + (1.0 - torch.ones(b, lk)[:, None, None, :]) * torch.finfo(s.dtype).min
+        o = torch.matmul(F.softmax(s, dim=-1), v).permute(0, 2, 1, 3).reshape(b, l, E)
+        return self.dense(o)
+
+
 MODELS = {
     "llama": lambda: Llama(),
     "llama-mha": lambda: Llama(kv=H),
@@ -285,6 +324,8 @@ MODELS = {
     "mha-causal": lambda: Mha(causal=True),
     "encoder-layer": lambda: Mha(layer=True),
     "encoder-layer-bf": lambda: Mha(batch_first=True, layer=True),
+    "neox": lambda: NeoX(),
+    "neox-bad-rest": lambda: NeoX(bad=True),
 }
 
 
@@ -294,7 +335,7 @@ def main():
     seq_first = name.startswith(("mha", "encoder-layer")) and not name.endswith("-bf")
     x = torch.randn((7, 1, E) if seq_first else (1, 7, E))
     axes = {0: "n"} if seq_first else {1: "n"}
-    opset = 17 if name.startswith(("qwen2", "timm", "llama-hf")) else 14
+    opset = 17 if name.startswith(("qwen2", "timm", "llama-hf")) else 13 if name.startswith("neox") else 14
     args, names, dyn = (x,), ["x"], {"x": axes, "y": axes}
     if getattr(m, "ids", False):  # position ids as a graph input [1, n], not in order
         ids = torch.tensor([[6, 0, 3, 1, 5, 2, 4]])
@@ -308,7 +349,9 @@ def main():
         with torch.no_grad():
             np.save(os.path.join(npy_dir, "ref", "y.npy"), m(*args).numpy())
     # Grad enabled: under no_grad torch 1.13's MHA takes a fused path with no export.
-    torch.onnx.export(m, args, out, input_names=names, output_names=["y"], dynamic_axes=dyn, opset_version=opset)
+    # GPT-NeoX is exported as models/variants/neox.py is: without constant folding.
+    torch.onnx.export(m, args, out, input_names=names, output_names=["y"], dynamic_axes=dyn, opset_version=opset,
+                      do_constant_folding=not name.startswith("neox"))
 
 
 if __name__ == "__main__":
