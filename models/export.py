@@ -3,7 +3,7 @@
 
   /usr/bin/python3 models/export.py --config tiny -o out/tiny [--text-len N] [--seed S]
       [--ilsa layer=L,prune=P[,recycle=R][,strategy=S][,seed=N] ...]
-  /usr/bin/python3 models/export.py --variant NAME -o DIR [same options]
+  /usr/bin/python3 models/export.py --variant NAME -o DIR [same options] [--no-constant-folding]
   /usr/bin/python3 models/export.py --list-variants
 
 Writes DIR/model.onnx (always the dense model; opset 17; text_ids axis 1 dynamic),
@@ -52,6 +52,10 @@ def parse_args(argv):
     ap.add_argument("--seed", type=int, default=0, help="weights and inputs seed (default 0)")
     ap.add_argument("--ilsa", action="append", default=[], metavar="SPEC",
                     help="layer=L,prune=P[,recycle=R][,strategy=S][,seed=N]; repeatable")
+    ap.add_argument("--no-constant-folding", action="store_true",
+                    help="--variant only: torch.onnx.export(do_constant_folding=False), leaving "
+                         "shape subgraphs, weight transposes and constant arithmetic in the graph "
+                         "(the neox variant always exports so)")
     args = ap.parse_args(argv)
     if args.list_variants:
         return args, None, []
@@ -59,6 +63,8 @@ def parse_args(argv):
         raise UsageError("-o/--output DIR is required")
     if args.variant is not None:
         return parse_variant_args(args)
+    if args.no_constant_folding:
+        raise UsageError("--no-constant-folding applies to --variant exports only")
     if args.config not in CONFIGS:
         raise UsageError(f"unknown config {args.config!r}; choose from {', '.join(CONFIGS)}")
     cfg = CONFIGS[args.config]
@@ -107,6 +113,7 @@ def export_variant(args, module, specs) -> int:
     the references computed in that same mode. No etac.* metadata: etac has to trace the
     token layout from the graph itself, as for any third-party export."""
     info = module.INFO
+    folding = info.constant_folding and not args.no_constant_folding
     out = args.output
     os.makedirs(out, exist_ok=True)
     onnx_path = os.path.join(out, "model.onnx")
@@ -119,13 +126,13 @@ def export_variant(args, module, specs) -> int:
     n_params = sum(p.numel() for p in model.parameters())
     print(f"variant {info.name}: {n_params:,} parameters, V={info.visual_tokens}, "
           f"L={args.text_len + info.visual_tokens} (text_len={args.text_len}), opset {info.opset}"
-          f"{'' if info.constant_folding else ', no constant folding'}")
+          f"{'' if folding else ', no constant folding'}")
     with torch.enable_grad():
         t1 = time.time()
         torch.onnx.export(model, (images, text_ids), onnx_path, opset_version=info.opset,
                           input_names=["images", "text_ids"], output_names=["trajectory"],
                           dynamic_axes={"text_ids": {1: "text_len"}},
-                          do_constant_folding=info.constant_folding)
+                          do_constant_folding=folding)
         t2 = time.time()
         dense = model(images, text_ids).detach()
         ref = {"trajectory": dense}
@@ -149,7 +156,7 @@ def export_variant(args, module, specs) -> int:
     with open(written[-1], "w") as f:
         json.dump({"argv": sys.argv, "variant": info.to_json(), "text_len": args.text_len,
                    "seed": args.seed, "ilsa": [s.to_json() for s in specs],
-                   "opset": info.opset}, f, indent=2)
+                   "opset": info.opset, "constant_folding": folding}, f, indent=2)
     onnx.checker.check_model(onnx_path, full_check=True)
     reloaded = onnx.load(onnx_path)
     assert [i.name for i in reloaded.graph.input] == ["images", "text_ids"]

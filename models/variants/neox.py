@@ -5,13 +5,14 @@ exported WITHOUT constant folding.
   Linear, no class token, learned position embedding added after the projection; pre-LN
   blocks with LayerScale (`x + gamma * f(norm(x))`); one fused `qkv` Linear split by
   `chunk(3, -1)`, heads kept in the [B, N, H, hd] layout and contracted by
-  `einsum("bnhd,bmhd->bhnm")` (the scale multiplied after), output by
-  `einsum("bhnm,bmhd->bnhd")`; GELU written out as `x * 0.5 * (1 + erf(x * 0.7071...))`.
+  `einsum("bnhd,bmhd->bhnm")` (the scale multiplied after), softmax written out as
+  `e = exp(s); e / e.sum(-1)`, output by `einsum("bhnm,bmhd->bnhd")`; GELU written out as `x * 0.5 * (1 + erf(x * 0.7071...))`.
 - TFM: one pre-LN block whose attention is written channels-first as in OpenAI's
   guided-diffusion QKVAttention: q, k, v as [B*H, hd, F], the scale split as d**-0.25 on
   both q and k, `einsum("bct,bcs->bts")` and `einsum("bts,bcs->bct")`; the time sum is
   softmax-weighted: `einsum("f,bfd->bd", softmax(logits), x)`.
-- Projector: LayerNorm, Linear, GELU (nn.GELU), Linear.
+- Projector: LayerNorm by `x.var(unbiased=False)` (`(x - mean) / sqrt(var + eps) * w + b`),
+  Linear, GELU (nn.GELU), Linear.
 - LLM, GPT-NeoX style: one fused `query_key_value` Linear WITH bias, packed per head
   ([H, 3*hd]: q_h, k_h, v_h) and split by slicing; PARTIAL rotary (rotary_ndims = hd/2,
   rotate_half on the first half, the rest passed through and concatenated back); cos/sin
@@ -21,11 +22,13 @@ exported WITHOUT constant folding.
   `torch.where(mask, scores, finfo.min)`; plus the HF additive padding mask
   `(1 - attention_mask) * finfo.min` of an all-ones attention_mask made in the forward (the
   model's inputs stay images and text_ids); RMSNorm as `x * rsqrt(sum(x^2) / d + eps) * w`
-  (ReduceSum, no mean); Phi-3 style fused `gate_up_proj` then `chunk(2)`, SiLU(gate) * up.
+  (ReduceSum, no mean); Phi-3 style fused `gate_up_proj` then `chunk(2)`, SiLU written
+  `gate / (1 + exp(-gate))`, times up.
 - Action decoder: a hand-written post-LN layer, self-attention over the queries FIRST, then
   cross-attention whose k/v come from one fused `kv` Linear of the LLM states (chunk(2)),
-  scores divided by `torch.sqrt(torch.tensor(hd))` (a Sqrt node: no constant folding);
-  ReLU MLP; Linear head.
+  scores divided by `torch.sqrt(torch.tensor(hd))` (a Sqrt node: no constant folding), the
+  max-shifted softmax written out (`e = exp(s - s.amax(-1)); e / e.sum(-1)`); ReLU MLP;
+  Linear head.
 
 Token layout: the two cameras around the text: [vis_0][text_ids][vis_1], no view tags.
 """
@@ -99,7 +102,8 @@ class EinsumSelfAttention(nn.Module):
         b, n, c = x.shape
         q, k, v = (t.reshape(b, n, self.heads, self.hd) for t in self.qkv(x).chunk(3, dim=-1))
         w = torch.einsum("bnhd,bmhd->bhnm", q, k) * (1.0 / math.sqrt(self.hd))
-        o = torch.einsum("bhnm,bmhd->bnhd", w.softmax(-1), v)
+        e = w.exp()                       # softmax written out, without the max shift
+        o = torch.einsum("bhnm,bmhd->bnhd", e / e.sum(-1, keepdim=True), v)
         return self.out(o.reshape(b, n, c))
 
 
@@ -241,6 +245,23 @@ class NeoXAttention(nn.Module):
         return self.dense(out.permute(0, 2, 1, 3).reshape(b, n, LLM_W))
 
 
+class VarLayerNorm(nn.Module):
+    """LayerNorm by x.var(unbiased=False): (x - mean) / sqrt(var + eps) * w + b."""
+
+    def __init__(self, d: int, eps: float = 1e-5):
+        super().__init__()
+        self.w, self.b, self.eps = nn.Parameter(torch.ones(d)), nn.Parameter(torch.zeros(d)), eps
+
+    def forward(self, x):
+        mu = x.mean(-1, keepdim=True)
+        var = x.var(-1, keepdim=True, unbiased=False)
+        return (x - mu) / torch.sqrt(var + self.eps) * self.w + self.b
+
+
+def swish(x):
+    return x / (1.0 + torch.exp(-x))
+
+
 class GateUpMLP(nn.Module):
     def __init__(self):
         super().__init__()
@@ -249,7 +270,7 @@ class GateUpMLP(nn.Module):
 
     def forward(self, x):
         gate, up = self.gate_up_proj(x).chunk(2, dim=-1)
-        return self.down_proj(F.silu(gate) * up)
+        return self.down_proj(swish(gate) * up)
 
 
 class NeoXLayer(nn.Module):
@@ -325,7 +346,8 @@ class PlainAttention(nn.Module):
         k = k.reshape(b, nk, self.heads, self.hd).transpose(1, 2)
         v = v.reshape(b, nk, self.heads, self.hd).transpose(1, 2)
         s = torch.matmul(q, k.transpose(-1, -2)) / torch.sqrt(torch.tensor(float(self.hd)))
-        o = torch.matmul(s.softmax(-1), v).transpose(1, 2).reshape(b, nq, c)
+        e = torch.exp(s - s.amax(-1, keepdim=True))      # the "safe" softmax written out
+        o = torch.matmul(e / e.sum(-1, keepdim=True), v).transpose(1, 2).reshape(b, nq, c)
         return self.o(o)
 
 
@@ -355,7 +377,7 @@ class NeoXEtaVla(nn.Module):
         super().__init__()
         self.vit = PatchifyViT()
         self.tfm = TemporalFusion()
-        self.projector = nn.Sequential(nn.LayerNorm(VIT_W), nn.Linear(VIT_W, LLM_W), nn.GELU(),
+        self.projector = nn.Sequential(VarLayerNorm(VIT_W), nn.Linear(VIT_W, LLM_W), nn.GELU(),
                                        nn.Linear(LLM_W, LLM_W))
         self.gpt_neox = NeoXModel()
         self.decoder = QueryDecoder()

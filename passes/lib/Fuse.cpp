@@ -9,10 +9,13 @@
 //                  into ONNX LayerNormalization (axis -1)
 //   fuse-gelu      0.5 x (1 + erf(x / sqrt 2)) and 0.5 x (1 + tanh(sqrt(2/pi) (x + 0.044715 x^3)))
 //   fuse-silu      x * sigmoid(a x) or x / (1 + exp(-a x)): SiLU {alpha = a} (QuickGELU: a = 1.702)
+//   fuse-softmax   exp(x - m) / sum(exp(x - m), a) (m constant along a, or absent): Softmax {axis = a}
 //   fuse-linear    MatMul(x, W[K,N] constant) (+ b[N] constant); Gemm (transB or not) likewise
-//   fuse-swiglu    Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd), after fuse-linear and fuse-silu
+//   fuse-swiglu    Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd), after fuse-linear and fuse-silu;
+//                  also with gate and up two column blocks of one Linear(x, W) (fused gate_up_proj)
 // A norm without a weight gets a weight of ones; a constant factor folds
 // into a constant weight.
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <set>
@@ -20,6 +23,7 @@
 
 #include "Algebra.h"
 #include "Pattern.h"
+#include "Values.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
 
@@ -416,14 +420,101 @@ std::vector<Rewrite> siluRewrites(Graph &g) {
   return {algebraic(g, "Mul", siluOf), algebraic(g, "Div", siluOf)};
 }
 
+// ---- fuse-softmax ----
+//
+// Softmax written out: e = exp(t), e / sum(e, axis a, keepdims), with t = x
+// or t = x - m for an m constant along a (its dim there is 1: amax(x, a),
+// any other per-row value, a scalar). exp(x_j - m) / sum_k exp(x_k - m) =
+// exp(x_j) / sum_k exp(x_k), so both are Softmax(x) {axis = a}, which
+// subtracts the row max itself (never less stable than the written form).
+// A shift that is not provably constant along a stays inside: Softmax(t).
+
+// The one axis a ReduceSum with keepdims reduces (its axes operand: the
+// importer gives older opsets' attribute as one), as a non-negative index.
+std::optional<int64_t> keptSumAxis(const Op &sum) {
+  const TensorType &in = sum.input(0)->type;
+  if (!in.ranked || sum.getInt("keepdims", 1) != 1 || sum.inputs.size() < 2) return std::nullopt;
+  std::optional<std::vector<int64_t>> axes = constInts(sum.input(1));
+  int64_t r = static_cast<int64_t>(in.rank());
+  if (!axes || axes->size() != 1 || (*axes)[0] < -r || (*axes)[0] >= r) return std::nullopt;
+  return (*axes)[0] < 0 ? (*axes)[0] + r : (*axes)[0];
+}
+
+std::optional<Replacement> softmaxOfExp(const Match &m) {
+  std::optional<int64_t> axis = keptSumAxis(*m.capturedOp("sum"));
+  Value *t = m.value("t");
+  if (!axis || !isFloat(t->type.dtype) || m.root->output()->type != t->type) return std::nullopt;
+  Value *x = t;
+  const Op *sub = t->producer;
+  if (sub && sub->kind == "Sub" && sub->input(0)->type == t->type) {
+    // m broadcasts against x (aligned from the right) with dim 1 on the axis.
+    const TensorType &mt = sub->input(1)->type;
+    int64_t r = static_cast<int64_t>(t->type.rank()), at = *axis - (r - static_cast<int64_t>(mt.rank()));
+    if (mt.ranked && (at < 0 || mt.dims[at] == Dim(1))) x = sub->input(0);
+  }
+  return Replacement{"Softmax", {x}, {{"axis", *axis}}};
+}
+
+std::vector<Rewrite> softmaxRewrites(Graph &) {
+  P e = op("Exp", {any("t")}, "e");
+  return {{op("Div", {e, op("ReduceSum", {e, any()}, "sum")}), softmaxOfExp}};
+}
+
 // ---- fuse-swiglu ----
 
-std::vector<Rewrite> swigluRewrites(Graph &) {
+// The columns [start, end) that `slice` keeps of the last axis (n wide) of
+// its operand, if it is a constant, unit-step Slice of that axis alone.
+std::optional<std::pair<int64_t, int64_t>> columnBlock(const Op &slice, int64_t n) {
+  auto st = constInts(slice.input(1)), en = constInts(slice.input(2)),
+       ax = slice.inputs.size() > 3 ? constInts(slice.input(3)) : std::nullopt;
+  int64_t rank = slice.input(0)->type.ranked ? static_cast<int64_t>(slice.input(0)->type.rank()) : -1;
+  if (!st || !en || !ax || st->size() != 1 || en->size() != 1 || ax->size() != 1 || rank < 1)
+    return std::nullopt;
+  if ((*ax)[0] != -1 && (*ax)[0] != rank - 1) return std::nullopt;
+  if (slice.inputs.size() > 4 && slice.input(4) && constInts(slice.input(4)) != std::vector<int64_t>{1})
+    return std::nullopt;
+  auto clamp = [n](int64_t i) { return std::min(std::max(i < 0 ? i + n : i, int64_t{0}), n); };
+  int64_t a = clamp((*st)[0]), b = clamp((*en)[0]);
+  if (a >= b) return std::nullopt;
+  return std::make_pair(a, b);
+}
+
+// SwiGLU whose gate and up are column blocks of one product (Phi-3's
+// gate_up_proj, then chunk(2)): Slice(x @ W)[.., a:b] = x @ W[:, a:b], so the
+// blocks of the constant W are the gate and up weights.
+std::optional<Replacement> swigluOfColumnBlocks(Graph &g, const Match &m) {
+  const Tensor &w = m.tensor("Wgu");
+  if (w.dtype() != DType::F32 || w.isPlaceholder()) return std::nullopt;
+  int64_t k = w.dim(0), n = w.dim(1);
+  Value *parts[2];
+  const char *names[2] = {"gate", "up"};
+  for (int i = 0; i < 2; ++i) {
+    auto cols = columnBlock(*m.capturedOp(names[i]), n);
+    if (!cols) return std::nullopt;
+    auto [a, b] = *cols;
+    Tensor t(DType::F32, {k, b - a});
+    for (int64_t r = 0; r < k; ++r)
+      for (int64_t c = a; c < b; ++c) t.data<float>()[r * (b - a) + c - a] = w.data<float>()[r * n + c];
+    parts[i] =
+        g.addOp("Constant", {}, {{"value", t}}, {{m.value("Wgu")->name + "." + names[i], t.type()}}, m.root)
+            ->output();
+  }
+  return Replacement{"SwiGLU", {m.value("x"), parts[0], parts[1], m.value("Wd")}, {}};
+}
+
+std::vector<Rewrite> swigluRewrites(Graph &g) {
   P x = any("x");
-  P silu = op("SiLU", {op("Linear", {x, any("Wg")})}, "",
-              [](const Op &o) { return o.getFloat("alpha", 1.0) == 1.0; });
+  auto unitSiLU = [](const Op &o) { return o.getFloat("alpha", 1.0) == 1.0; };
+  P silu = op("SiLU", {op("Linear", {x, any("Wg")})}, "", unitSiLU);
   P h = op("Mul", {silu, op("Linear", {x, any("Wu")})});
-  return {{op("Linear", {h, any("Wd")}), replaceBy("SwiGLU", {"x", "Wg", "Wu", "Wd"})}};
+  P gu = op("Linear", {x, constant("Wgu", [](const Tensor &t) { return t.rank() == 2; })}, "gu");
+  auto block = [&](const char *name) {
+    return oneOf(
+        {op("Slice", {gu, any(), any(), any()}, name), op("Slice", {gu, any(), any(), any(), any()}, name)});
+  };
+  P hBlocks = op("Mul", {op("SiLU", {block("gate")}, "", unitSiLU), block("up")});
+  return {{op("Linear", {h, any("Wd")}), replaceBy("SwiGLU", {"x", "Wg", "Wu", "Wd"})},
+          {op("Linear", {hBlocks, any("Wd")}), [&g](const Match &m) { return swigluOfColumnBlocks(g, m); }}};
 }
 
 }  // namespace
@@ -449,6 +540,11 @@ std::unique_ptr<Pass> createFuseGELUPass() {
 std::unique_ptr<Pass> createFuseSiLUPass() {
   return std::make_unique<FusePass>("fuse-silu", "Fuse x * Sigmoid(x) into SiLU", siluRewrites,
                                     std::vector<std::string>{}, std::vector<std::string>{"silu-fused"});
+}
+std::unique_ptr<Pass> createFuseSoftmaxPass() {
+  return std::make_unique<FusePass>("fuse-softmax",
+                                    "Fuse a written-out softmax, exp(x - m) / sum(exp(x - m)), into Softmax",
+                                    softmaxRewrites);
 }
 std::unique_ptr<Pass> createFuseSwiGLUPass() {
   return std::make_unique<FusePass>("fuse-swiglu",

@@ -47,8 +47,8 @@ std::vector<std::string> PassRegistry::names() const {
 }
 
 std::vector<std::string> defaultPipeline() {
-  return {"canonicalize", "fuse-rmsnorm", "fuse-layernorm", "fuse-gelu",    "fuse-silu",  "fuse-linear",
-          "fuse-swiglu",  "fuse-rope",    "fuse-attention", "canonicalize", "form-blocks"};
+  return {"canonicalize", "fuse-rmsnorm", "fuse-layernorm", "fuse-gelu",      "fuse-silu",    "fuse-softmax",
+          "fuse-linear",  "fuse-swiglu",  "fuse-rope",      "fuse-attention", "canonicalize", "form-blocks"};
 }
 
 PassManager::PassManager(PassManagerOptions opts) : opts_(std::move(opts)) {}
