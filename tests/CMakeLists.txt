@@ -44,7 +44,7 @@ set_tests_properties(tiny_ilsa PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 # exported at two text lengths (dense + two ILSA references) and evaluated by
 # `etac run --interpret` against PyTorch; plus the zoo's own self-checks
 # (export fidelity through a numpy ONNX interpreter, ILSA semantics).
-foreach(variant hf_llama gptj qwen2)
+foreach(variant hf_llama gptj qwen2 neox)
   add_test(NAME variant_export_${variant}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/variants_export.sh ${variant} $<TARGET_FILE:etac>
                    ${CMAKE_BINARY_DIR}/e2e/variants)

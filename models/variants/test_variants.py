@@ -65,6 +65,12 @@ EXPECT = {
                  lacks={"LayerNormalization", "If", "Einsum"}),
     "qwen2": dict(opset=17, has={"Where", "Expand", "Erf", "Conv", "Greater"},
                   lacks={"Trilu", "If"}),
+    # the ViT and decoder softmaxes are written out (Exp, ReduceMax, ReduceSum, Div); no
+    # constant folding: the weight transposes stay Transpose nodes of initializers
+    "neox": dict(opset=13, has={"Einsum", "Exp", "ReduceMax", "ReduceSum", "Where",
+                                "ConstantOfShape", "Erf", "Sqrt"},
+                 lacks={"LayerNormalization", "Trilu", "If", "Conv", "Sigmoid"}, softmax=5,
+                 unfolded=True),
 }
 
 
@@ -116,7 +122,12 @@ class VariantExports(unittest.TestCase):
                 self.assertEqual(proto.opset_import[0].version, exp["opset"])
                 self.assertFalse(exp["has"] - set(ops), f"missing ops in {name}")
                 self.assertFalse(exp.get("lacks", set()) & set(ops), f"unexpected ops in {name}")
-                self.assertEqual(ops["Softmax"], 8)   # 2 ViT + 1 TFM + 3 LLM + 2 decoder
+                # 2 ViT + 1 TFM + 3 LLM + 2 decoder, unless written out
+                self.assertEqual(ops["Softmax"], exp.get("softmax", 8))
+                inits = {t.name for t in proto.graph.initializer}
+                transposed = any(n.op_type == "Transpose" and n.input[0] in inits
+                                 for n in proto.graph.node)
+                self.assertEqual(transposed, exp.get("unfolded", False))
                 self.assertFalse([p.key for p in proto.metadata_props if p.key.startswith("etac.")])
                 dim = proto.graph.input[1].type.tensor_type.shape.dim[1]
                 self.assertEqual(dim.dim_param, "text_len")
@@ -227,7 +238,8 @@ class VariantSources(unittest.TestCase):
                          ["--variant", "hf_llama", "-o", out, "--text-len", "8"],
                          ["--variant", "qwen2", "-o", out, "--ilsa", "layer=4,prune=0.5"],
                          ["--variant", "gptj", "-o", out, "--ilsa", "layer=1,prune=0.5,strategy=fastv"],
-                         ["--variant", "gptj"]):
+                         ["--variant", "gptj"],
+                         ["--config", "tiny", "-o", out, "--no-constant-folding"]):
                 self.assertEqual(quiet_main(argv), 2, argv)
             self.assertFalse(os.path.exists(out))
             self.assertEqual(quiet_main(["--list-variants"]), 0)

@@ -221,6 +221,25 @@ struct Reporter {
                   "a Softmax between two MatMuls",
                   up + " -> Softmax -> " + down});
         }
+      } else if (o.kind == "Div" && producer(o.input(0)) && producer(o.input(0))->kind == "Exp" &&
+                 producer(o.input(1)) && producer(o.input(1))->kind == "ReduceSum") {
+        // A softmax written out that fuse-softmax left: e / sum(e).
+        const Op *e = producer(o.input(0)), *sum = producer(o.input(1));
+        std::string found;
+        if (sum->input(0) != e->output())
+          found = "the sum is of %" + sum->input(0)->name + ", not of the divided %" + e->output()->name;
+        else if (sum->getInt("keepdims", 1) != 1)
+          found = "ReduceSum without keepdims (the sums broadcast along another axis)";
+        else if (sum->inputs.size() < 2 || !isConstant(sum->input(1)))
+          found = "ReduceSum without constant axes";
+        else
+          found = "Div(Exp, ReduceSum) left unfused";
+        report(o, {e, sum, &o},
+               {"fuse-softmax",
+                {},
+                "softmax (exp(x - m) / sum(exp(x - m)))",
+                "the sum of the same exp over one axis, keepdims",
+                found});
       } else if (o.kind == "ReduceMean" && reachesRoot(o.output(), users)) {
         const Value *x = squared(o.input(0));
         const Op *sub = x ? producer(x) : nullptr;
