@@ -629,19 +629,35 @@ struct Side {
   int64_t ropeWidth = 0;     // partial RoPE: the first ropeWidth features of each head (0: all)
 };
 
-// Partial RoPE (GPT-NeoX's rotary_pct, Phi): concat(RoPE(y[.., :r]), y[.., r:])
-// on the last axis rotates the first r features of each head and passes the
-// others through.
+// Partial RoPE (GPT-NeoX's rotary_pct, Phi, GPT-J's rotary_dim):
+// concat(RoPE(y[.., :r]), y[.., r:]) on the last axis rotates the first r
+// features of each head and passes the others through. The RoPE may run in
+// another axis order, between a Transpose and its inverse that keep the last
+// axis (GPT-J rotates [B, L, H, d] as [B, H, L, d]).
 struct PartialRope {
   const Op *rope;
   Value *y;
-  int64_t width;  // r
+  int64_t width;   // r
+  size_t seqAxis;  // the axis of y that is the RoPE's sequence axis
 };
 
 std::optional<PartialRope> partialRopeOf(const Op *o) {
   if (!o || o->kind != "Concat" || o->inputs.size() != 2 || !concatOnLastAxis(*o)) return std::nullopt;
   const Op *rope = producedBy(o->input(0), "RotaryEmbedding");
-  const Op *head = rope ? rope->input(0)->producer : nullptr;
+  const Op *into = nullptr;  // the Transpose into the RoPE, if any
+  if (!rope) {
+    const Op *out = producedBy(o->input(0), "Transpose");
+    rope = out ? producedBy(out->input(0), "RotaryEmbedding") : nullptr;
+    into = rope ? producedBy(rope->input(0), "Transpose") : nullptr;
+    if (!into || !out->hasAttr("perm") || !into->hasAttr("perm")) return std::nullopt;
+    std::vector<int64_t> p = into->getInts("perm"), q = out->getInts("perm");
+    int64_t n = static_cast<int64_t>(p.size());
+    if (n < 2 || static_cast<int64_t>(q.size()) != n || p[n - 1] != n - 1) return std::nullopt;
+    for (int64_t i = 0; i < n; ++i)
+      if (p[i] < 0 || p[i] >= n || q[p[i]] != i) return std::nullopt;
+  }
+  if (!rope) return std::nullopt;
+  const Op *head = (into ? into : rope)->input(0)->producer;
   const Op *rest = o->input(1)->producer;
   if (!head || head->kind != "Slice" || head->outputs.size() != 1) return std::nullopt;
   Value *y = head->input(0);
@@ -653,7 +669,8 @@ std::optional<PartialRope> partialRopeOf(const Op *o) {
   // head = y[.., 0:r] (its result is r wide), rest = y[.., r:d]
   if (lastAxisSliceFrom(head, y, 1, r.value()) != 0 || lastAxisSliceFrom(rest, y, 1, d.value()) != r.value())
     return std::nullopt;
-  return PartialRope{rope, y, r.value()};
+  size_t n = rt.rank();
+  return PartialRope{rope, y, r.value(), into ? static_cast<size_t>(into->getInts("perm")[n - 2]) : n - 2};
 }
 
 // Partial RoPE as a full one, for Attention's RoPE over all d features: the
@@ -662,13 +679,10 @@ std::optional<PartialRope> partialRopeOf(const Op *o) {
 // (i, i + d/2) are the partial rotation's (i, i + r/2) for i < r/2 and
 // pass-through pairs after. q k^T sums over the features, so permuting q's
 // and k's alike leaves the scores unchanged. Returns the permutation of one
-// head's features (new index -> old); interleaved pairs need none.
-std::vector<int64_t> partialRopePermutation(int64_t d, int64_t r, bool interleaved) {
+// head's features (new index -> old) for rotate-half; interleaved pairs
+// (2i, 2i + 1) need none.
+std::vector<int64_t> partialRopePermutation(int64_t d, int64_t r) {
   std::vector<int64_t> perm;
-  if (interleaved) {
-    for (int64_t j = 0; j < d; ++j) perm.push_back(j);
-    return perm;
-  }
   int64_t pass = (d - r) / 2;
   for (int64_t j = 0; j < r / 2; ++j) perm.push_back(j);
   for (int64_t j = 0; j < pass; ++j) perm.push_back(r + j);
@@ -836,13 +850,13 @@ bool AttentionFuser::traceSide(Value *head, Side &side) {
     auto partial = partialRopeOf(o);
     if (o->kind == "RotaryEmbedding" || partial) {
       const Layout &l = side.layout;
-      size_t r = l.axes.size();
-      if (side.rope || r < 2 || l.axes[r - 1].size() != 1 || l.axes[r - 1][0].src != 2 ||
-          l.axes[r - 2].size() != 1 || l.axes[r - 2][0].src == 2)
+      size_t r = l.axes.size(), seq = partial ? partial->seqAxis : r - 2;
+      if (side.rope || r < 2 || seq + 1 >= r || l.axes[r - 1].size() != 1 || l.axes[r - 1][0].src != 2 ||
+          l.axes[seq].size() != 1 || l.axes[seq][0].src == 2)
         return fail("a RotaryEmbedding not over [.., L, d] of one head (" + o->describe() + ")");
       side.rope = partial ? partial->rope : o;
       side.ropeWidth = partial ? partial->width : 0;
-      side.ropeSeq = l.axes[r - 2][0].src;
+      side.ropeSeq = l.axes[seq][0].src;
       continue;
     }
     if (o->kind == "Mul" || o->kind == "Div") {
@@ -1174,8 +1188,8 @@ bool AttentionFuser::fuse(Op *softmax) {
   if (constQ) qIn = constant(mergedHeads(*constQ, heads), qHeads->name + ".merged", root);
   // Partial RoPE runs as a full one on permuted q and k features (partialRopePermutation).
   std::vector<int64_t> perm;
-  if (q.rope && q.ropeWidth)
-    perm = partialRopePermutation(qs->d, q.ropeWidth, q.rope->getInt("interleaved", 0));
+  if (q.rope && q.ropeWidth && !q.rope->getInt("interleaved", 0))
+    perm = partialRopePermutation(qs->d, q.ropeWidth);
   const std::vector<int64_t> *qkPerm = perm.empty() ? nullptr : &perm;
   if (!constQ) qIn = operandOf(q, *qs, root, qkPerm);
   Value *kIn = operandOf(k, *ks, root, qkPerm);

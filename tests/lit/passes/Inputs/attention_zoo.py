@@ -128,16 +128,19 @@ class LlamaHfCache(nn.Module):
 class GptJ(nn.Module):
     """GPT-J: interleaved RoPE (x[..., ::2], stack, flatten) on computed
     angles, bool tril mask through masked_fill, scores / sqrt(d) after the
-    masking. bad: the mask keeps the future (triu)."""
+    masking. bad: the mask keeps the future (triu). rotary_dim: HF GPT-J's partial
+    rotary (the first rotary_dim features of each head rotated, the rest passed
+    through, on [B, L, H, d] before the head transpose)."""
 
-    def __init__(self, bad=False):
+    def __init__(self, bad=False, rotary_dim=D):
         super().__init__()
-        self.bad = bad
+        self.bad, self.rd = bad, rotary_dim
         self.q_proj = nn.Linear(E, E, bias=False)
         self.k_proj = nn.Linear(E, E, bias=False)
         self.v_proj = nn.Linear(E, E, bias=False)
         self.out_proj = nn.Linear(E, E, bias=False)
-        self.register_buffer("inv_freq", 1.0 / (10000 ** (torch.arange(0, D, 2).float() / D)))
+        rd = rotary_dim
+        self.register_buffer("inv_freq", 1.0 / (10000 ** (torch.arange(0, rd, 2).float() / rd)))
         self.register_buffer("bias", torch.tril(torch.ones(64, 64, dtype=torch.bool))[None, None])
 
     def forward(self, x):
@@ -147,8 +150,13 @@ class GptJ(nn.Module):
         v = self.v_proj(x).view(b, l, H, D).permute(0, 2, 1, 3)
         f = torch.arange(l).float()[:, None] * self.inv_freq[None, :]
         e = torch.stack((f, f), dim=-1).flatten(-2)[None, :, None, :]
-        q = (q * e.cos() + rotate_every_two(q) * e.sin()).permute(0, 2, 1, 3)
-        k = (k * e.cos() + rotate_every_two(k) * e.sin()).permute(0, 2, 1, 3)
+
+        def rope(y):
+            r = y[..., : self.rd]
+            r = r * e.cos() + rotate_every_two(r) * e.sin()
+            return r if self.rd == D else torch.cat((r, y[..., self.rd :]), dim=-1)
+
+        q, k = rope(q).permute(0, 2, 1, 3), rope(k).permute(0, 2, 1, 3)
         s = torch.matmul(q, k.transpose(-1, -2))
         keep = self.bias[:, :, :l, :l]
         if self.bad:
@@ -313,6 +321,7 @@ MODELS = {
     "llama-hf-cache-bad-sin": lambda: LlamaHfCache(bad=True),
     "gptj": lambda: GptJ(),
     "gptj-bad-mask": lambda: GptJ(bad=True),
+    "gptj-partial": lambda: GptJ(rotary_dim=D // 2),
     "pairs": lambda: MetaPairs(),
     "pairs-bad-rot": lambda: MetaPairs(bad=True),
     "timm": lambda: Timm(),
