@@ -741,6 +741,7 @@ class AttentionFuser {
   std::optional<HeadSplit> splitOf(const Side &s, bool transposed, const char *what);
   bool proveMask(const ScoreMask &m, const Value &scores, bool &causal, Value *&operand);
   Value *operandOf(const Side &s, const HeadSplit &h, Op *before, const std::vector<int64_t> *perm = nullptr);
+  Value *gatheredLinear(Value *x, const std::vector<int64_t> &idx, const TensorType &t, Op *before);
   Value *constant(const Tensor &t, const std::string &hint, Op *before) {
     return g_.addOp("Constant", {}, {{"value", t}}, {{hint, t.type()}}, before)->output();
   }
@@ -988,6 +989,7 @@ Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, Op *before,
       for (int64_t j = 0; j < h.d; ++j) idx.push_back(h.offset + i * h.stride + (perm ? (*perm)[j] : j));
     TensorType t = x->type;
     t.dims[2] = width;
+    if (Value *lin = gatheredLinear(x, idx, t, before)) return lin;
     Value *i = constant(Tensor::fromVector<int64_t>(DType::I64, {width}, idx), x->name + ".idx", before);
     return g_.addOp("Gather", {x, i}, {{"axis", int64_t{2}}}, {{x->name + ".heads", t}}, before)->output();
   }
@@ -1002,6 +1004,36 @@ Value *AttentionFuser::operandOf(const Side &s, const HeadSplit &h, Op *before,
             ->output();
   }
   return x;
+}
+
+// Gather(Linear(x, W, b), idx, last axis) = Linear(x, W[:, idx], b[idx]): the
+// heads' columns of a constant-weight product whose only readers are data
+// movement and Shape (normally just the head splits fused here, so the product dies and
+// its columns are computed once). Null if the source is no such Linear.
+Value *AttentionFuser::gatheredLinear(Value *x, const std::vector<int64_t> &idx, const TensorType &t,
+                                      Op *before) {
+  const Op *lin = producedBy(x, "Linear");
+  if (!lin || lin->inputs.size() < 2 || x->type.rank() != 3) return nullptr;
+  const Tensor *w = constantOf(lin->input(1));
+  const Tensor *b = lin->inputs.size() > 2 && lin->input(2) ? constantOf(lin->input(2)) : nullptr;
+  if (!w || w->dtype() != DType::F32 || w->rank() != 2 || (lin->inputs.size() > 2 && lin->input(2) && !b))
+    return nullptr;
+  if (b && (b->dtype() != DType::F32 || b->rank() != 1)) return nullptr;
+  auto it = users_.find(x);
+  if (it == users_.end() || g_.isGraphOutput(x)) return nullptr;
+  for (const Op *u : it->second)  // a Shape reads only the type (the view's target shape)
+    if (!layout::isMovement(*u) && u->kind != "Shape") return nullptr;
+  int64_t k = w->dim(0), n = w->dim(1), m = static_cast<int64_t>(idx.size());
+  Tensor wg(DType::F32, {k, m});
+  for (int64_t r = 0; r < k; ++r)
+    for (int64_t c = 0; c < m; ++c) wg.data<float>()[r * m + c] = w->data<float>()[r * n + idx[c]];
+  std::vector<Value *> ins{lin->input(0), constant(wg, lin->input(1)->name + ".heads", before)};
+  if (b) {
+    Tensor bg(DType::F32, {m});
+    for (int64_t c = 0; c < m; ++c) bg.data<float>()[c] = b->data<float>()[idx[c]];
+    ins.push_back(constant(bg, lin->input(2)->name + ".heads", before));
+  }
+  return g_.addOp("Linear", ins, {}, {{x->name + ".heads", t}}, before)->output();
 }
 
 // Constant heads [B, H, L, d] (or [B*H, L, d]) as the [B, L, H*d] that
