@@ -1,6 +1,6 @@
 """Variant-independent pieces of the ETA-VLA variant zoo.
 
-Every variant (hf_llama.py, gptj.py, qwen2.py) has its own model code; what they share is
+Every variant (hf_llama.py, gptj.py, qwen2.py, neox.py) has its own model code; what they share is
 only what must be identical between them: the ILSA *selection* (the README's "ILSA
 reference" semantics, built from models/eta_vla.py's selection helpers) and a small
 description record the exporter reads. `ilsa_select` takes callables for the layer's own
