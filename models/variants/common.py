@@ -1,6 +1,6 @@
 """Variant-independent pieces of the ETA-VLA variant zoo.
 
-Every variant (hf_llama.py, gptj.py, qwen2.py) has its own model code; what they share is
+Every variant (hf_llama.py, gptj.py, qwen2.py, neox.py) has its own model code; what they share is
 only what must be identical between them: the ILSA *selection* (the README's "ILSA
 reference" semantics, built from models/eta_vla.py's selection helpers) and a small
 description record the exporter reads. `ilsa_select` takes callables for the layer's own
@@ -42,6 +42,9 @@ class VariantInfo:
     min_text_len: int
     default_text_len: int
     max_text_len: Optional[int] = None   # e.g. a RoPE cache bounds the sequence
+    # torch.onnx.export(do_constant_folding=...): False leaves the shape subgraphs, the
+    # weight transposes and the arithmetic on constants in the graph for etac to fold
+    constant_folding: bool = True
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
