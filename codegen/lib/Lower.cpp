@@ -8,6 +8,7 @@
 #include "Fallback.h"
 #include "etac/codegen/Codegen.h"
 #include "etac/ir/Error.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/runtime/Ilsa.h"
 #include "etac/runtime/Weights.h"
 
@@ -48,11 +49,6 @@ std::vector<std::pair<int64_t, int64_t>> shapeRange(const Program &p, int b) {
     range.push_back({std::max<int64_t>(0, std::min(a, z)), std::max<int64_t>({0, a, z})});
   }
   return range;
-}
-
-const Tensor *constantOf(const Value *v) {
-  if (!v || !v->producer || v->producer->kind != "Constant") return nullptr;
-  return &v->producer->getTensor("value");
 }
 
 bool hasFallback(const Op &op) {
@@ -163,7 +159,7 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     const Op &op = *opPtr;
     check(op.regions.empty(), "internal: ", op.describe(),
           " still has a body; inline blocks before lowering");
-    if (op.kind == "Constant") continue;  // a weight when something reads it
+    if (op.kind == kind::Constant) continue;  // a weight when something reads it
     if (isView(op)) {
       int src = rootOf(bufferFor(op.input(0)));
       int b = addBuffer(op.output(0), Storage::View);

@@ -93,10 +93,8 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
               const KernelProvider &kernels = makeKernel);
 
 // What compile does before lowering: inline Block ops, split ILSAAttention
-// into its Attention kernel and runtime scoring (Compile.cpp).
+// into its Attention kernel and runtime scoring: the lowering-preparation
+// passes (passes/lib/PrepareLowering.cpp).
 void prepareForLowering(Graph &g);
-
-// The constant tensor an operand comes from, or null.
-const Tensor *constantOf(const Value *v);
 
 }  // namespace etac::codegen

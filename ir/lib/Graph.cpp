@@ -294,4 +294,10 @@ size_t countOps(const Graph &g, bool nested, bool countConstants) {
   return n;
 }
 
+const Tensor *constantOf(const Value *v) {
+  return v && v->producer && v->producer->kind == "Constant" && v->resultIndex == 0
+             ? &v->producer->getTensor("value")
+             : nullptr;
+}
+
 }  // namespace etac

@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "etac/ir/OpKinds.h"
+
 namespace etac::algebra {
 
 namespace {
@@ -55,8 +57,8 @@ std::map<Value *, double> ProductForm::without(std::initializer_list<Value *> ba
 }
 
 std::optional<double> scalarConstant(const Value *v) {
-  if (!v || !v->producer || v->producer->kind != "Constant" || v->resultIndex != 0) return std::nullopt;
-  const Tensor &t = v->producer->getTensor("value");
+  if (!constantOf(v)) return std::nullopt;
+  const Tensor &t = *constantOf(v);
   if (t.numel() == 0 || t.isPlaceholder() || !isFloat(t.dtype())) return std::nullopt;
   // Every dim 1: it broadcasts away against any operand of at least its rank
   // (the rewrite drivers check that the fused op keeps the root's type).
@@ -70,7 +72,7 @@ bool near(double a, double b, double tol) {
 
 std::optional<std::pair<Value *, double>> plusConstant(Value *v) {
   Op *o = v ? v->producer : nullptr;
-  if (!o || o->kind != "Add" || o->inputs.size() != 2) return std::nullopt;
+  if (!o || o->kind != kind::Add || o->inputs.size() != 2) return std::nullopt;
   for (int side = 0; side < 2; ++side)
     if (auto c = scalarConstant(o->input(side)); c && !scalarConstant(o->input(1 - side)))
       return std::make_pair(o->input(1 - side), *c);

@@ -2,6 +2,7 @@
 #include "AttentionLayout.h"
 
 #include "Values.h"
+#include "etac/ir/OpKinds.h"
 
 namespace etac::layout {
 
@@ -137,8 +138,8 @@ std::optional<Layout> apply(const Layout &in, const Op &op, const Value &out, st
     }
   int64_t rank = static_cast<int64_t>(in.axes.size());
   Layout l = in;
-  if (op.kind == "Reshape") return reshape(in, t.dims, why);
-  if (op.kind == "Transpose") {
+  if (op.kind == kind::Reshape) return reshape(in, t.dims, why);
+  if (op.kind == kind::Transpose) {
     std::vector<int64_t> perm;
     if (op.hasAttr("perm"))
       perm = op.getInts("perm");
@@ -148,11 +149,11 @@ std::optional<Layout> apply(const Layout &in, const Op &op, const Value &out, st
     for (size_t i = 0; i < perm.size(); ++i) l.axes[i] = in.axes[normalize(perm[i], rank)];
     return l;
   }
-  if (op.kind == "Unsqueeze" || op.kind == "Squeeze") {
+  if (op.kind == kind::Unsqueeze || op.kind == kind::Squeeze) {
     // Both only add or remove size-1 axes: the atoms keep their order.
     return reshape(in, t.dims, why);
   }
-  if (op.kind == "Expand") {
+  if (op.kind == kind::Expand) {
     // Right-aligned broadcast: new leading axes and size-1 axes become broadcasts.
     size_t orank = t.rank();
     if (orank < in.axes.size()) return std::nullopt;
@@ -165,7 +166,7 @@ std::optional<Layout> apply(const Layout &in, const Op &op, const Value &out, st
     }
     return e;
   }
-  if (op.kind == "Slice") {
+  if (op.kind == kind::Slice) {
     auto st = constInts(op.input(1)), ax = op.input(3) ? constInts(op.input(3)) : std::nullopt;
     std::optional<std::vector<int64_t>> steps;
     if (op.input(4)) steps = constInts(op.input(4));
@@ -194,7 +195,7 @@ std::optional<Layout> apply(const Layout &in, const Op &op, const Value &out, st
     }
     return l;
   }
-  if (op.kind == "Split") {
+  if (op.kind == kind::Split) {
     size_t a = static_cast<size_t>(normalize(op.getInt("axis", 0), rank));
     int64_t start = 0;
     for (int r = 0; r < out.resultIndex; ++r) {
@@ -205,7 +206,7 @@ std::optional<Layout> apply(const Layout &in, const Op &op, const Value &out, st
     if (!sliceAxis(l, a, start, t.dims[a], why)) return std::nullopt;
     return l;
   }
-  if (op.kind == "Gather") {
+  if (op.kind == kind::Gather) {
     auto idx = constInts(op.input(1));
     if (!idx || idx->size() != 1 || op.input(1)->type.rank() != 0) {
       why = "a Gather by a non-constant or non-scalar index";

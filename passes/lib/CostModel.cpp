@@ -5,6 +5,7 @@
 #include <functional>
 
 #include "etac/ir/Error.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/OpRegistry.h"
 
 namespace etac {
@@ -55,8 +56,8 @@ void add(OpCost &to, const OpCost &c) {
 void walk(const Graph &g, const SymbolBindings &dims, const std::string &block, CostReport &r) {
   for (const auto &opPtr : g.ops()) {
     const Op &op = *opPtr;
-    if (op.kind == "Constant") continue;
-    if (op.kind == "Block") {  // its results are its body's values
+    if (op.kind == kind::Constant) continue;
+    if (op.kind == kind::Block) {  // its results are its body's values
       std::string name =
           block.empty() ? op.getString("block", "") + "[" + std::to_string(op.getInt("index")) + "]" : block;
       walk(*op.regions.at(0), dims, name, r);
@@ -96,7 +97,7 @@ CostReport analyzeCost(const Graph &g, const SymbolBindings &dims) {
 ParameterCount countParameters(const Graph &g) {
   ParameterCount p;
   walkOps(g, [&](const Op &op) {
-    if (op.kind != "Constant") return;
+    if (op.kind != kind::Constant) return;
     const Tensor &t = op.getTensor("value");
     if (!isFloat(t.dtype())) return;
     p.elements += static_cast<double>(t.numel());

@@ -9,6 +9,7 @@
 #include <optional>
 
 #include "etac/eval/Evaluator.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/Pass.h"
 
@@ -21,8 +22,7 @@ constexpr int64_t kAlwaysFoldElements = 4096;
 // Absent operands count as constant; placeholder weights (unknown contents,
 // graph-only import) do not.
 bool isConstant(const Value *v) {
-  return !v ||
-         (v->producer && v->producer->kind == "Constant" && !v->producer->getTensor("value").isPlaceholder());
+  return !v || (constantOf(v) && !constantOf(v)->isPlaceholder());
 }
 
 // The tensor of `v` if shape inference knows every element: an integer value
@@ -62,7 +62,7 @@ class FoldConstantsPass : public Pass {
     std::vector<Op *> ops;
     for (const auto &op : g.ops()) ops.push_back(op.get());
     for (Op *op : ops) {
-      if (op->kind == "Constant") continue;
+      if (op->kind == kind::Constant) continue;
       if (op->outputs.size() == 1 && !std::all_of(op->inputs.begin(), op->inputs.end(), isConstant)) {
         if (std::optional<Tensor> t = knownShapeValue(*op->output())) {
           Value *old = op->output();

@@ -41,6 +41,7 @@
 
 #include "Values.h"
 #include "etac/ir/Error.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
 #include "etac/passes/Remarks.h"
@@ -52,16 +53,16 @@ namespace {
 const char *kPass = "form-blocks";
 
 bool isAttention(const Op *o) {
-  return o && (o->kind == "Attention" || o->kind == "ILSAAttention");
+  return o && (o->kind == kind::Attention || o->kind == kind::ILSAAttention);
 }
 bool isNorm(const Op *o) {
-  return o && (o->kind == "RMSNorm" || o->kind == "LayerNormalization");
+  return o && (o->kind == kind::RMSNorm || o->kind == kind::LayerNormalization);
 }
 bool isConstant(const Value *v) {
-  return v && v->producer && v->producer->kind == "Constant";
+  return constantOf(v) != nullptr;
 }
 bool isBlock(const Op *o, const std::string &kind) {
-  return o && o->kind == "Block" && o->getString("block", "") == kind;
+  return o && o->kind == kind::Block && o->getString("block", "") == kind;
 }
 
 // What the graph's structure says, for one state of the top level.
@@ -92,7 +93,8 @@ class Structure {
     bool r = false;
     if (!p)
       r = false;
-    else if (p->kind == "Constant" || p->kind == "Shape" || p->kind == "Size" || p->kind == "Positions")
+    else if (p->kind == kind::Constant || p->kind == kind::Shape || p->kind == kind::Size ||
+             p->kind == kind::Positions)
       r = true;
     else {
       r = true;
@@ -121,7 +123,7 @@ Op *residualAfter(Structure &s, Value *v, std::string &why) {
     // not branch the dataflow.
     std::vector<Op *> readers;
     for (Op *u : s.users(v))
-      if (u->kind != "Shape" && u->kind != "Size") readers.push_back(u);
+      if (u->kind != kind::Shape && u->kind != kind::Size) readers.push_back(u);
     if (readers.size() != 1 || s.graph().isGraphOutput(v)) {
       why = "'" + v->name + "' read by " + std::to_string(readers.size()) + " ops" +
             (s.graph().isGraphOutput(v) ? " and a graph output" : "");
@@ -132,7 +134,7 @@ Op *residualAfter(Structure &s, Value *v, std::string &why) {
     for (Value *in : u->inputs) others += in && in != v && !isConstant(in) && !s.shapeOnly(in);
     // A constant of the full shape is a folded stream (a decoder layer after
     // learned queries), not a bias.
-    Value *other = u->kind == "Add" && u->inputs.size() == 2 ? otherOperand(u, v) : nullptr;
+    Value *other = u->kind == kind::Add && u->inputs.size() == 2 ? otherOperand(u, v) : nullptr;
     if (other && (others == 1 || (isConstant(other) && other->type == u->output()->type))) return u;
     if (others != 0 || u->outputs.size() != 1 || isAttention(u)) {
       why = u->kind + " '" + u->output()->name + "' reading another value";
@@ -224,14 +226,15 @@ struct Mlp {
 std::optional<Mlp> mlpAfter(Structure &s, Value *in, bool pre, std::string &why) {
   std::string found;
   for (Op *u : s.users(in)) {
-    if (u->kind != "Add" || u->inputs.size() != 2 || u->input(0) == u->input(1)) continue;
+    if (u->kind != kind::Add || u->inputs.size() != 2 || u->input(0) == u->input(1)) continue;
     Value *f = otherOperand(u, in);
     if (isConstant(f) || !dependsOn(f, in)) continue;
     std::vector<Op *> ops = opsBetween(s.graph(), {in}, {f});
     bool attention = false, projection = false;
     for (Op *o : ops) {
-      attention = attention || isAttention(o) || o->kind == "Softmax";
-      projection = projection || o->kind == "Linear" || o->kind == "MatMul" || o->kind == "SwiGLU";
+      attention = attention || isAttention(o) || o->kind == kind::Softmax;
+      projection =
+          projection || o->kind == kind::Linear || o->kind == kind::MatMul || o->kind == kind::SwiGLU;
     }
     if (attention) {
       found = "the next residual Add '" + u->output()->name + "' adds an attention";
@@ -253,10 +256,10 @@ std::optional<Mlp> mlpAfter(Structure &s, Value *in, bool pre, std::string &why)
 }
 
 bool hasRope(const Op *a) {
-  if (a->kind == "ILSAAttention") return true;
+  if (a->kind == kind::ILSAAttention) return true;
   if (a->input(4)) return true;
   const Op *q = a->input(0)->producer;
-  return q && q->kind == "RotaryEmbedding";
+  return q && q->kind == kind::RotaryEmbedding;
 }
 
 // A candidate block: its kind, boundary and the ops that must be inside.
@@ -315,8 +318,8 @@ std::optional<std::vector<Op *>> blockOps(Structure &s, const Candidate &c, std:
   std::set<Op *> in;
   std::set<const Value *> outsideIndex;
   for (Op *o : slice) {
-    bool index = o->kind != "Block";
-    if (o->kind == "Shape" || o->kind == "Size" || o->kind == "Positions") {
+    bool index = o->kind != kind::Block;
+    if (o->kind == kind::Shape || o->kind == kind::Size || o->kind == kind::Positions) {
       const Value *x = o->input(0);
       index = !x || !x->producer || !in.count(x->producer);
     } else {
@@ -411,14 +414,16 @@ std::vector<Op *> weightedSumAfter(const Structure &s, Value *y) {
     Op *u = s.users(v).front();
     // Once the frame axis is summed away, only the normalisation follows.
     auto now = numel(v), start = numel(y);
-    if (now && start && *now < *start && u->kind != "Div" && u->kind != "Mul" && u->kind != "Squeeze") break;
+    if (now && start && *now < *start && u->kind != kind::Div && u->kind != kind::Mul &&
+        u->kind != kind::Squeeze)
+      break;
     size_t others = 0;
     for (Value *in : u->inputs) others += in && in != v && !isConstant(in);
     if (!chainKinds.count(u->kind) || others || u->outputs.size() != 1) break;
     chain.push_back(u);
     if (arithmetic.count(u->kind)) lastArith = chain.size();
-    reduced = reduced || u->kind == "ReduceSum" || u->kind == "MatMul" || u->kind == "Linear" ||
-              u->kind == "Einsum";
+    reduced = reduced || u->kind == kind::ReduceSum || u->kind == kind::MatMul || u->kind == kind::Linear ||
+              u->kind == kind::Einsum;
     v = u->output();
   }
   chain.resize(lastArith);
@@ -444,7 +449,7 @@ bool outlineTfm(Graph &g) {
     }
     std::vector<Op *> ops;
     Op *add = v->producer;
-    if (add && add->kind == "Add" && s.uses(v) == 1 &&
+    if (add && add->kind == kind::Add && s.uses(v) == 1 &&
         (isConstant(add->input(0)) || isConstant(add->input(1))))
       ops.push_back(add);  // the time embedding
     for (Op *b : chain) b->attrs["block"] = std::string("tfm.block");
@@ -487,13 +492,13 @@ class FormBlocksPass : public Pass {
     // Encoder blocks outside the TFM are the ViT's; then number every kind.
     std::map<std::string, int64_t> count;
     for (const auto &o : g.ops()) {
-      if (o->kind != "Block") continue;
+      if (o->kind != kind::Block) continue;
       if (isBlock(o.get(), "prenorm.block")) o->attrs["block"] = std::string("vit.block");
       o->attrs["index"] = ++count[o->getString("block", "")];
       if (isBlock(o.get(), "tfm")) {
         int64_t inner = 0;
         for (const auto &b : o->regions.at(0)->ops())
-          if (b->kind == "Block") b->attrs["index"] = ++inner;
+          if (b->kind == kind::Block) b->attrs["index"] = ++inner;
       }
     }
     if (changed) g.eraseDeadOps();  // the outer copies of constants moved into bodies

@@ -24,6 +24,7 @@
 #include "Algebra.h"
 #include "Pattern.h"
 #include "Values.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
 
@@ -167,7 +168,7 @@ Value *meanOverLast(Value *m) {
   std::vector<int64_t> axes;
   if (sum.hasAttr("axes"))
     axes = sum.getInts("axes");
-  else if (const Value *a = sum.input(1); a && a->producer && a->producer->kind == "Constant")
+  else if (const Value *a = sum.input(1); a && a->producer && a->producer->kind == kind::Constant)
     axes = a->producer->getTensor("value").toInts();
   const Value *in = sum.input(0);
   if (!in->type.ranked || axes.size() != 1) return nullptr;
@@ -224,8 +225,7 @@ std::optional<Value *> normWeight(Graph &g, ProductForm rest, const Value &x, Op
   if (algebra::near(rest.coef, 1) && w) return w;
   // A constant scale (or no weight at all): a new weight constant.
   if (!d.isConstant() || x.type.dtype != DType::F32) return std::nullopt;
-  const Tensor *wt =
-      w && w->producer && w->producer->kind == "Constant" ? &w->producer->getTensor("value") : nullptr;
+  const Tensor *wt = constantOf(w);
   if (w && !wt) return std::nullopt;
   Tensor t(DType::F32, {d.value()});
   for (int64_t i = 0; i < d.value(); ++i)
@@ -300,7 +300,7 @@ std::vector<Rewrite> rmsNormRewrites(Graph &g) {
 std::vector<Rewrite> layerNormRewrites(Graph &g) {
   auto build = [&g](const Match &m) -> std::optional<Replacement> {
     Value *root = m.root->output(), *y = root, *bias = nullptr;
-    if (m.root->kind == "Add") {
+    if (m.root->kind == kind::Add) {
       for (int side = 0; side < 2 && !bias; ++side) {
         Value *b = m.root->input(side);
         if (b->type.ranked && b->type.rank() == 1 && !algebra::scalarConstant(b)) {
@@ -446,7 +446,7 @@ std::optional<Replacement> softmaxOfExp(const Match &m) {
   if (!axis || !isFloat(t->type.dtype) || m.root->output()->type != t->type) return std::nullopt;
   Value *x = t;
   const Op *sub = t->producer;
-  if (sub && sub->kind == "Sub" && sub->input(0)->type == t->type) {
+  if (sub && sub->kind == kind::Sub && sub->input(0)->type == t->type) {
     // m broadcasts against x (aligned from the right) with dim 1 on the axis.
     const TensorType &mt = sub->input(1)->type;
     int64_t r = static_cast<int64_t>(t->type.rank()), at = *axis - (r - static_cast<int64_t>(mt.rank()));

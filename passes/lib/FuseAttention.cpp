@@ -17,6 +17,7 @@
 #include "Pattern.h"
 #include "Values.h"
 #include "etac/ir/Error.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/OpRegistry.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/Pass.h"
@@ -71,7 +72,7 @@ bool concatOnLastAxis(const Op &o) {
 const Value *stripUnit(const Value *v) {
   for (;;) {
     const Op *o = v->producer;
-    if (!o || (o->kind != "Unsqueeze" && o->kind != "Reshape" && o->kind != "Squeeze")) return v;
+    if (!o || (o->kind != kind::Unsqueeze && o->kind != kind::Reshape && o->kind != kind::Squeeze)) return v;
     const TensorType &a = o->input(0)->type, &b = v->type;
     if (!a.ranked || !b.ranked) return v;
     std::vector<Dim> na, nb;
@@ -86,7 +87,7 @@ const Value *stripUnit(const Value *v) {
 
 // Slice(x, start, end>=d, last axis, step): its start, or nullopt.
 std::optional<int64_t> lastAxisSliceFrom(const Op *s, const Value *x, int64_t step, int64_t end) {
-  if (!s || s->kind != "Slice" || s->input(0) != x || s->inputs.size() < 4) return std::nullopt;
+  if (!s || s->kind != kind::Slice || s->input(0) != x || s->inputs.size() < 4) return std::nullopt;
   auto st = constInts(s->input(1)), en = constInts(s->input(2)), ax = constInts(s->input(3));
   if (!st || !en || !ax || st->size() != 1 || en->size() != 1 || ax->size() != 1) return std::nullopt;
   if (!isLastAxis((*ax)[0], rankOf(*x))) return std::nullopt;
@@ -104,11 +105,11 @@ std::optional<int64_t> lastAxisSliceFrom(const Op *s, const Value *x, int64_t st
 std::optional<std::pair<Value *, bool>> rotationOf(const Value *r) {
   const Op *o = r->producer;
   if (!o) return std::nullopt;
-  if (o->kind == "Concat" && o->inputs.size() == 2 && concatOnLastAxis(*o)) {
+  if (o->kind == kind::Concat && o->inputs.size() == 2 && concatOnLastAxis(*o)) {
     // rotate-half: concat(-x[d/2:], x[:d/2])
     const Op *neg = producedBy(o->input(0), "Neg");
     const Op *lo = o->input(1)->producer;
-    if (!neg || !lo || lo->kind != "Slice") return std::nullopt;
+    if (!neg || !lo || lo->kind != kind::Slice) return std::nullopt;
     Value *x = lo->input(0);
     const Dim &d = x->type.ranked && x->type.rank() ? x->type.dims.back() : Dim::unknown();
     if (!d.isConstant() || d.value() % 2) return std::nullopt;
@@ -119,7 +120,7 @@ std::optional<std::pair<Value *, bool>> rotationOf(const Value *r) {
     if (hiStart != half || loStart != 0 || !loEnd || (*loEnd)[0] != half) return std::nullopt;
     return std::make_pair(x, false);
   }
-  if (o->kind == "Reshape" || o->kind == "Flatten") {
+  if (o->kind == kind::Reshape || o->kind == kind::Flatten) {
     // interleaved: flatten(stack(-x[1::2], x[0::2]), -2)
     const Op *cat = producedBy(o->input(0), "Concat");
     if (!cat || cat->inputs.size() != 2 || !concatOnLastAxis(*cat)) return std::nullopt;
@@ -128,7 +129,7 @@ std::optional<std::pair<Value *, bool>> rotationOf(const Value *r) {
     if (!neg) return std::nullopt;
     const Value *odd = stripUnit(neg->input(0));
     const Op *evenS = b->producer;
-    if (!evenS || evenS->kind != "Slice") return std::nullopt;
+    if (!evenS || evenS->kind != kind::Slice) return std::nullopt;
     Value *x = evenS->input(0);
     const Dim &d = x->type.ranked && x->type.rank() ? x->type.dims.back() : Dim::unknown();
     if (!d.isConstant() || d.value() % 2 || r->type.dims != x->type.dims) return std::nullopt;
@@ -200,9 +201,9 @@ std::optional<Angles> outerAngles(const Value *f) {
     return Angles{pos, nullptr, flat};
   }
   const Op *mul = f->producer;
-  if (!mul || (mul->kind != "Mul" && mul->kind != "MatMul")) return std::nullopt;
+  if (!mul || (mul->kind != kind::Mul && mul->kind != kind::MatMul)) return std::nullopt;
   for (int side = 0; side < 2; ++side) {
-    if (mul->kind == "MatMul" && side == 1) break;  // positions [L, 1] @ inv_freq [1, d/2]
+    if (mul->kind == kind::MatMul && side == 1) break;  // positions [L, 1] @ inv_freq [1, d/2]
     const Value *col = mul->input(side);
     const Op *unsq = producedBy(col, "Unsqueeze");
     if (!unsq || !(constIntsAre(unsq->input(1), {1}) || constIntsAre(unsq->input(1), {-1}))) continue;
@@ -233,11 +234,12 @@ const Value *pairAngles(const Value *e, bool interleaved) {
   const Op *o = e->producer;
   if (!o) return nullptr;
   if (!interleaved) {
-    if (o->kind != "Concat" || o->inputs.size() != 2 || o->input(0) != o->input(1) || !concatOnLastAxis(*o))
+    if (o->kind != kind::Concat || o->inputs.size() != 2 || o->input(0) != o->input(1) ||
+        !concatOnLastAxis(*o))
       return nullptr;
     return stripUnit(o->input(0));
   }
-  if (o->kind != "Reshape" && o->kind != "Flatten") return nullptr;
+  if (o->kind != kind::Reshape && o->kind != kind::Flatten) return nullptr;
   const Op *cat = producedBy(o->input(0), "Concat");
   if (!cat || cat->inputs.size() != 2 || !concatOnLastAxis(*cat) || cat->output()->type.dims.back() != Dim(2))
     return nullptr;
@@ -320,13 +322,13 @@ std::optional<Angles> anglesOf(const Value *c, const Value *s, bool interleaved)
   const Value *cb = stripUnit(c), *sb = stripUnit(s);
   const Op *co = cb->producer, *so = sb->producer;
   if (!co || !so) return std::nullopt;
-  if (co->kind == "Cos" && so->kind == "Sin") {
+  if (co->kind == kind::Cos && so->kind == kind::Sin) {
     const Value *e = stripUnit(co->input(0));
     if (stripUnit(so->input(0)) != e) return std::nullopt;
     const Value *f = pairAngles(e, interleaved);
     return f ? outerAngles(f) : std::nullopt;
   }
-  if (co->kind == "Gather" && so->kind == "Gather" && co->input(1) == so->input(1) &&
+  if (co->kind == kind::Gather && so->kind == kind::Gather && co->input(1) == so->input(1) &&
       co->getInt("axis", 0) == 0 && so->getInt("axis", 0) == 0) {
     auto tc = cacheTable(co->input(0)), ts = cacheTable(so->input(0));
     Value *ids = co->input(1);
@@ -380,7 +382,7 @@ bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int s
     if (ang.shapeOf->type.dims[ang.axis] != len) return false;
     pos = nullptr;
     for (const auto &o : g.ops())  // one Positions per dim: q and k share it
-      if (o->kind == "Positions" && o->input(0) == ang.shapeOf && o->getInt("axis") == ang.axis)
+      if (o->kind == kind::Positions && o->input(0) == ang.shapeOf && o->getInt("axis") == ang.axis)
         pos = o->output();
     if (!pos)
       pos = g.addOp("Positions", {ang.shapeOf}, {{"axis", ang.axis}},
@@ -439,7 +441,7 @@ bool emitRope(Graph &g, Op *root, Value *x, const Angles &ang, bool inter, int s
 size_t fuseRope(Graph &g) {
   std::vector<Op *> adds;
   for (const auto &o : g.ops())
-    if (o->kind == "Add") adds.push_back(o.get());
+    if (o->kind == kind::Add) adds.push_back(o.get());
   size_t fused = 0;
   RopeShared shared;
   // The products and the rotation must have no other use (else they stay
@@ -447,18 +449,18 @@ size_t fuseRope(Graph &g) {
   std::map<const Value *, int> uses;
   // A Shape reads no elements (flatten's target shape often reads the stack's).
   for (const auto &o : g.ops())
-    if (o->kind != "Shape")
+    if (o->kind != kind::Shape)
       for (const Value *in : o->inputs) ++uses[in];
   for (const Value *out : g.outputs) uses[out] += 2;
   auto onlyUse = [&](const Value *v) { return uses[v] == 1; };
   auto rotationPrivate = [&](const Value *r) {
-    for (const Op *o = r->producer; o && o->kind != "Slice"; o = o->input(0)->producer) {
+    for (const Op *o = r->producer; o && o->kind != kind::Slice; o = o->input(0)->producer) {
       if (!onlyUse(o->output())) return false;
-      if (o->kind == "Concat")
+      if (o->kind == kind::Concat)
         for (const Value *in : o->inputs)
-          for (const Op *p = in->producer; p && p->kind != "Slice"; p = p->input(0)->producer)
+          for (const Op *p = in->producer; p && p->kind != kind::Slice; p = p->input(0)->producer)
             if (!onlyUse(p->output())) return false;
-      if (o->kind == "Concat") return true;
+      if (o->kind == kind::Concat) return true;
     }
     return true;
   };
@@ -492,7 +494,7 @@ size_t fuseRope(Graph &g) {
   // c, s = cos, sin of the pair angles f [L, d/2].
   std::vector<Op *> flats;
   for (const auto &o : g.ops())
-    if (o->kind == "Reshape" || o->kind == "Flatten") flats.push_back(o.get());
+    if (o->kind == kind::Reshape || o->kind == kind::Flatten) flats.push_back(o.get());
   for (Op *r : flats) {
     const Op *cat = producedBy(r->input(0), "Concat");
     if (!cat || cat->inputs.size() != 2 || !concatOnLastAxis(*cat) ||
@@ -514,12 +516,12 @@ size_t fuseRope(Graph &g) {
       for (int side = 0; side < 2; ++side) {
         const Op *sl = m->input(side)->producer;
         const Op *t = stripUnit(m->input(1 - side))->producer;
-        if (!sl || sl->kind != "Slice" || !t || (t->kind != "Cos" && t->kind != "Sin")) continue;
+        if (!sl || sl->kind != kind::Slice || !t || (t->kind != kind::Cos && t->kind != kind::Sin)) continue;
         Value *x = sl->input(0);
         if (!x->type.ranked || !x->type.dims.back().isConstant()) continue;
         auto st = lastAxisSliceFrom(sl, x, 2, x->type.dims.back().value());
         if (!st || (*st != 0 && *st != 1)) continue;
-        return Term{*st, x, t->kind == "Cos" ? "Cos" : "Sin", stripUnit(t->input(0))};
+        return Term{*st, x, t->kind == kind::Cos ? "Cos" : "Sin", stripUnit(t->input(0))};
       }
       return std::nullopt;
     };
@@ -541,7 +543,7 @@ size_t fuseRope(Graph &g) {
     half.type.dims.back() = Dim(x->type.dims.back().value() / 2);
     const Op *m = producedBy(sub->input(0), "Mul");
     const Value *trigOperand =
-        m->input(0)->producer && m->input(0)->producer->kind == "Slice" ? m->input(1) : m->input(0);
+        m->input(0)->producer && m->input(0)->producer->kind == kind::Slice ? m->input(1) : m->input(0);
     int seq = seqAxisOf(*trigOperand, half);
     (void)ht;
     if (!ang || !seq || !emitRope(g, r, x, *ang, true, seq, shared)) continue;
@@ -582,7 +584,7 @@ bool scalarConst(const Value *v, double &x) {
 }
 
 bool isFloatCast(const Op *o) {
-  return o && o->kind == "Cast" && isFloat(o->output()->type.dtype) && isFloat(o->input(0)->type.dtype);
+  return o && o->kind == kind::Cast && isFloat(o->output()->type.dtype) && isFloat(o->input(0)->type.dtype);
 }
 
 bool isUnit(const Dim &d) {
@@ -642,7 +644,7 @@ struct PartialRope {
 };
 
 std::optional<PartialRope> partialRopeOf(const Op *o) {
-  if (!o || o->kind != "Concat" || o->inputs.size() != 2 || !concatOnLastAxis(*o)) return std::nullopt;
+  if (!o || o->kind != kind::Concat || o->inputs.size() != 2 || !concatOnLastAxis(*o)) return std::nullopt;
   const Op *rope = producedBy(o->input(0), "RotaryEmbedding");
   const Op *into = nullptr;  // the Transpose into the RoPE, if any
   if (!rope) {
@@ -659,7 +661,7 @@ std::optional<PartialRope> partialRopeOf(const Op *o) {
   if (!rope) return std::nullopt;
   const Op *head = (into ? into : rope)->input(0)->producer;
   const Op *rest = o->input(1)->producer;
-  if (!head || head->kind != "Slice" || head->outputs.size() != 1) return std::nullopt;
+  if (!head || head->kind != kind::Slice || head->outputs.size() != 1) return std::nullopt;
   Value *y = head->input(0);
   const TensorType &rt = head->output()->type;
   if (!y->type.ranked || !rt.ranked || rt.rank() != y->type.rank()) return std::nullopt;
@@ -760,7 +762,7 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
   if (!singleUse(v)) return fail("score value %" + v->name + " has other uses");
   double c;
   if (isFloatCast(o)) return walkScores(o->input(0), after, s);
-  if (o->kind == "Mul") {
+  if (o->kind == kind::Mul) {
     for (int side = 0; side < 2; ++side)
       if (scalarConst(o->input(1 - side), c)) {
         s.scale *= c;
@@ -772,13 +774,13 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
                     "), not a constant scalar",
                 "a constant scale");
   }
-  if (o->kind == "Div") {
+  if (o->kind == kind::Div) {
     if (!scalarConst(o->input(1), c) || c == 0)
       return fail("Div by '" + o->input(1)->name + "', not a nonzero constant scalar", "a constant scale");
     s.scale /= c;
     return walkScores(o->input(0), after / c, s);
   }
-  if (o->kind == "Add") {
+  if (o->kind == kind::Add) {
     // Either operand may be the scores. If neither walks, the reason given is
     // the one of the operand of the sum's full type (a mask usually broadcasts).
     std::string saved = why_, savedExpected = expected_, firstWhy, firstExpected;
@@ -798,7 +800,7 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
       why_ = firstWhy, expected_ = firstExpected;
     return false;
   }
-  if (o->kind == "Where") {
+  if (o->kind == kind::Where) {
     if (scalarConst(o->input(1), c)) {
       s.masks.push_back({ScoreMask::FillWhere, o->input(0), after, c, rankOf(*v)});
       return walkScores(o->input(2), after, s);
@@ -809,8 +811,8 @@ bool AttentionFuser::walkScores(Value *v, double after, Scores &s) {
     }
     return fail("a Where on the scores without a scalar fill");
   }
-  if (o->kind == "Reshape" && regroupsLeadingDims(*o)) return walkScores(o->input(0), after, s);
-  if (o->kind == "MatMul") {
+  if (o->kind == kind::Reshape && regroupsLeadingDims(*o)) return walkScores(o->input(0), after, s);
+  if (o->kind == kind::MatMul) {
     s.product = o;
     chain_.push_back(o);
     return true;
@@ -826,15 +828,15 @@ bool AttentionFuser::traceSide(Value *head, Side &side) {
   while (v->producer) {
     const Op *o = v->producer;
     Value *next = nullptr;
-    if (layout::isMovement(*o) || isFloatCast(o) || o->kind == "RotaryEmbedding")
+    if (layout::isMovement(*o) || isFloatCast(o) || o->kind == kind::RotaryEmbedding)
       next = o->input(0);
     else if (auto pr = partialRopeOf(o))
       next = pr->y;
-    else if (o->kind == "Mul" && scalarConst(o->input(1), c))
+    else if (o->kind == kind::Mul && scalarConst(o->input(1), c))
       next = o->input(0);
-    else if (o->kind == "Mul" && scalarConst(o->input(0), c))
+    else if (o->kind == kind::Mul && scalarConst(o->input(0), c))
       next = o->input(1);
-    else if (o->kind == "Div" && scalarConst(o->input(1), c))
+    else if (o->kind == kind::Div && scalarConst(o->input(1), c))
       next = o->input(0);
     if (!next) break;
     chain.push_back({o, v});
@@ -849,7 +851,7 @@ bool AttentionFuser::traceSide(Value *head, Side &side) {
   for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
     const Op *o = it->first;
     auto partial = partialRopeOf(o);
-    if (o->kind == "RotaryEmbedding" || partial) {
+    if (o->kind == kind::RotaryEmbedding || partial) {
       const Layout &l = side.layout;
       size_t r = l.axes.size(), seq = partial ? partial->seqAxis : r - 2;
       if (side.rope || r < 2 || seq + 1 >= r || l.axes[r - 1].size() != 1 || l.axes[r - 1][0].src != 2 ||
@@ -860,12 +862,12 @@ bool AttentionFuser::traceSide(Value *head, Side &side) {
       side.ropeSeq = l.axes[seq][0].src;
       continue;
     }
-    if (o->kind == "Mul" || o->kind == "Div") {
-      scalarConst(o->input(o->kind == "Mul" && constantOf(o->input(0)) ? 0 : 1), c);
-      side.scale = o->kind == "Mul" ? side.scale * c : side.scale / c;
+    if (o->kind == kind::Mul || o->kind == kind::Div) {
+      scalarConst(o->input(o->kind == kind::Mul && constantOf(o->input(0)) ? 0 : 1), c);
+      side.scale = o->kind == kind::Mul ? side.scale * c : side.scale / c;
       continue;
     }
-    if (o->kind == "Cast") continue;
+    if (o->kind == kind::Cast) continue;
     std::string why;
     auto l = layout::apply(side.layout, *o, *it->second, why);
     if (!l) return fail("head tensor %" + head->name + ": " + why + " (" + o->describe() + ")");
@@ -1022,7 +1024,7 @@ Value *AttentionFuser::gatheredLinear(Value *x, const std::vector<int64_t> &idx,
   auto it = users_.find(x);
   if (it == users_.end() || g_.isGraphOutput(x)) return nullptr;
   for (const Op *u : it->second)  // a Shape reads only the type (the view's target shape)
-    if (!layout::isMovement(*u) && u->kind != "Shape") return nullptr;
+    if (!layout::isMovement(*u) && u->kind != kind::Shape) return nullptr;
   int64_t k = w->dim(0), n = w->dim(1), m = static_cast<int64_t>(idx.size());
   Tensor wg(DType::F32, {k, m});
   for (int64_t r = 0; r < k; ++r)
@@ -1089,7 +1091,7 @@ bool AttentionFuser::fuse(Op *softmax) {
   while (pv && isFloatCast(pv)) pv = soleUser(p = pv->output());
   stage_ = "the probabilities multiplied by v alone";
   if (pv) chain_.push_back(pv);
-  if (!pv || pv->kind != "MatMul" || pv->input(0) != p)
+  if (!pv || pv->kind != kind::MatMul || pv->input(0) != p)
     return fail("the probabilities are not only multiplied by v");
 
   Value *qHeads = qk->input(0);
@@ -1283,7 +1285,7 @@ class FuseAttentionPass : public Pass {
   bool run(Graph &g) override {
     std::vector<Op *> softmaxes;
     for (const auto &o : g.ops())
-      if (o->kind == "Softmax") softmaxes.push_back(o.get());
+      if (o->kind == kind::Softmax) softmaxes.push_back(o.get());
     size_t fused = 0;
     for (Op *s : softmaxes) {
       AttentionFuser f(g);  // fresh use lists: earlier fusions rewired values

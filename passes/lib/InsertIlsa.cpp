@@ -22,6 +22,7 @@
 
 #include "Values.h"
 #include "etac/ir/Error.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/IlsaSpec.h"
 #include "etac/passes/Pass.h"
@@ -55,7 +56,7 @@ LayerParts layerParts(Op &block, bool fused = true) {
     return "llm.layer " + std::to_string(block.getInt("index")) + ": " + what;
   };
   for (const auto &o : body.ops()) {
-    if (o->kind == "Attention" && (o->input(4) || o->getInt("causal", 0) == 1)) {
+    if (o->kind == kind::Attention && (o->input(4) || o->getInt("causal", 0) == 1)) {
       if (p.attention) fail("insert-ilsa: ", where("has two causal or RoPE attentions"));
       if (fused && o->getInt("causal", 0) != 1)
         fail("insert-ilsa: ", where("its attention '" + o->output()->name +
@@ -66,7 +67,7 @@ LayerParts layerParts(Op &block, bool fused = true) {
       if (!o->input(4)) fail("insert-ilsa: ", where("its attention '" + o->output()->name + "' has no RoPE"));
       p.attention = o.get();
       p.positions = o->input(4), p.invFreq = o->input(5);
-    } else if (o->kind == "ILSAAttention") {
+    } else if (o->kind == kind::ILSAAttention) {
       p.attention = o.get();
       p.positions = o->input(3), p.invFreq = o->input(4);
     }
@@ -156,7 +157,7 @@ class InsertIlsaPass : public Pass {
     if (specs_.empty()) fail("insert-ilsa: no --ilsa spec given");
     std::map<int64_t, Op *> layers;
     for (const auto &o : g.ops())
-      if (o->kind == "Block" && o->getString("block", "") == "llm.layer")
+      if (o->kind == kind::Block && o->getString("block", "") == "llm.layer")
         layers[o->getInt("index")] = o.get();
     if (layers.empty())
       fail(
@@ -216,7 +217,7 @@ class InsertIlsaPass : public Pass {
         Graph &body = *block->regions.at(0);
         Op *a = parts.attention;
         Value *hBody = body.inputs[parts.hInput];
-        if (a->kind != "Attention") fail("insert-ilsa: llm.layer ", spec.layer, " already has ILSA");
+        if (a->kind != kind::Attention) fail("insert-ilsa: llm.layer ", spec.layer, " already has ILSA");
         Op *anchors = body.addOp("ILSAAnchors", {hBody, parts.positions},
                                  {{"visual_segments", segs}, {"visual", visual}},
                                  {{"ilsa.anchors", TensorType::unranked(DType::Bool)}}, a);

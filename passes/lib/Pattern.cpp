@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "etac/ir/Error.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/OpRegistry.h"
 
 namespace etac::pattern {
@@ -94,8 +95,7 @@ bool matchValue(const Node &p, Value *v, Match &m, const Cont &k) {
     case Node::Kind::Any:
       return v && (!p.valuePred || p.valuePred(*v)) && attempt(bind(m, p.name, v));
     case Node::Kind::Constant:
-      return v && v->producer && v->producer->kind == "Constant" &&
-             (!p.constPred || p.constPred(v->producer->getTensor("value"))) && attempt(bind(m, p.name, v));
+      return constantOf(v) && (!p.constPred || p.constPred(*constantOf(v))) && attempt(bind(m, p.name, v));
     case Node::Kind::OneOf:
       for (const P &alt : p.operands)
         if (matchValue(*alt, v, m, k)) return true;

@@ -6,6 +6,7 @@
 //   split-ilsa-attention: ILSAAttention is lowered as its two parts over the
 //     same q/k/v buffers, the causal RoPE Attention kernel and the runtime's
 //     anchor-row scoring (ILSAScore), so q, k and v are still computed once.
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
 
@@ -47,7 +48,8 @@ Value *repeatKvHeads(Graph &g, Value *k, int64_t heads, int64_t kvHeads, const O
     t.dims[2] = d;
     int64_t start = h / group * d;
     parts.push_back(
-        g.addOp("Slice", {k, i64(start), i64(start + d), i64(2)}, {}, {{k->name + ".kv", t}}, before)->output());
+        g.addOp("Slice", {k, i64(start), i64(start + d), i64(2)}, {}, {{k->name + ".kv", t}}, before)
+            ->output());
   }
   TensorType t = k->type;
   t.dims[2] = heads * d;
@@ -63,7 +65,7 @@ class SplitIlsaAttentionPass : public Pass {
   bool run(Graph &g) override {
     std::vector<Op *> fused;
     for (const auto &op : g.ops())
-      if (op->kind == "ILSAAttention") fused.push_back(op.get());
+      if (op->kind == kind::ILSAAttention) fused.push_back(op.get());
     for (Op *op : fused) {
       int64_t heads = op->getInt("heads"), kvHeads = op->getInt("kv_heads", heads);
       std::map<std::string, Attribute> attrs{{"heads", heads}, {"scale", op->getFloat("scale", 0)}};
@@ -75,8 +77,9 @@ class SplitIlsaAttentionPass : public Pass {
       std::string outName = out->name, scoreName = score->name;
       g.rename(out, outName + ".fused");
       g.rename(score, scoreName + ".fused");
-      Op *a = g.addOp("Attention", {op->input(0), op->input(1), op->input(2), nullptr, op->input(3), op->input(4)},
-                      attn, {{outName, out->type}}, op);
+      Op *a = g.addOp("Attention",
+                      {op->input(0), op->input(1), op->input(2), nullptr, op->input(3), op->input(4)}, attn,
+                      {{outName, out->type}}, op);
       Value *k = kvHeads == heads ? op->input(1) : repeatKvHeads(g, op->input(1), heads, kvHeads, op);
       Op *s = g.addOp("ILSAScore", {op->input(0), k, op->input(5)}, attrs, {{scoreName, score->type}}, op);
       g.replaceAllUsesWith(out, a->output());

@@ -11,6 +11,8 @@
 #include <set>
 #include <sstream>
 
+#include "etac/ir/OpKinds.h"
+
 namespace etac {
 
 namespace {
@@ -22,7 +24,7 @@ const Op *producer(const Value *v) {
 }
 
 bool isConstant(const Value *v) {
-  return v && v->producer && v->producer->kind == "Constant";
+  return constantOf(v) != nullptr;
 }
 
 std::string kindsOf(const std::vector<const Op *> &ops) {
@@ -57,7 +59,7 @@ Users usersOf(const Graph &g) {
 const Op *scoreMatMul(const Value *v, std::vector<const Op *> &chain, int depth = 0) {
   const Op *p = producer(v);
   if (!p || depth > 4) return nullptr;
-  if (p->kind == "MatMul") {
+  if (p->kind == kind::MatMul) {
     chain.push_back(p);
     return p;
   }
@@ -82,11 +84,11 @@ const Op *valueMatMul(const Value *v, const Users &users, std::vector<const Op *
     if (it == users.end()) return nullptr;
     const Op *cast = nullptr;
     for (const Op *u : it->second) {
-      if (u->kind == "MatMul" && u->input(0) == v) {
+      if (u->kind == kind::MatMul && u->input(0) == v) {
         chain.push_back(u);
         return u;
       }
-      if (u->kind == "Cast") cast = u;
+      if (u->kind == kind::Cast) cast = u;
     }
     if (!cast) return nullptr;
     chain.push_back(cast);
@@ -111,7 +113,7 @@ std::pair<std::string, std::string> attentionDiagnosis(const Op &softmax,
           return {"scores of static or symbolic shape (shape inference)",
                   "'" + out->name + "' " + out->type.str()};
   for (const Op *o : before) {
-    if (o->kind != "Mul" && o->kind != "Div") continue;
+    if (o->kind != kind::Mul && o->kind != kind::Div) continue;
     for (size_t i = 0; i < o->inputs.size(); ++i) {
       const Value *in = o->input(i);
       bool fromScores = false;
@@ -139,8 +141,8 @@ std::optional<std::vector<int64_t>> reduceAxes(const Op &r) {
 const Value *squared(const Value *v) {
   const Op *p = producer(v);
   if (!p) return nullptr;
-  if (p->kind == "Mul" && p->input(0) == p->input(1)) return p->input(0);
-  if (p->kind == "Pow" && isConstant(p->input(1))) {
+  if (p->kind == kind::Mul && p->input(0) == p->input(1)) return p->input(0);
+  if (p->kind == kind::Pow && isConstant(p->input(1))) {
     const Tensor &t = p->input(1)->producer->getTensor("value");
     if (t.numel() == 1 && t.getDouble(0) == 2) return p->input(0);
   }
@@ -152,8 +154,9 @@ bool reachesRoot(const Value *v, const Users &users, int depth = 0) {
   auto it = users.find(v);
   if (it == users.end() || depth > 3) return false;
   for (const Op *u : it->second) {
-    if (u->kind == "Sqrt" || u->kind == "Rsqrt" || u->kind == "Reciprocal" || u->kind == "Div") return true;
-    if ((u->kind == "Add" || u->kind == "Cast") && reachesRoot(u->output(), users, depth + 1)) return true;
+    if (u->kind == kind::Sqrt || u->kind == kind::Reciprocal || u->kind == kind::Div) return true;
+    if ((u->kind == kind::Add || u->kind == kind::Cast) && reachesRoot(u->output(), users, depth + 1))
+      return true;
   }
   return false;
 }
@@ -195,7 +198,7 @@ struct Reporter {
     Users users = usersOf(g);
     for (const auto &op : g.ops()) {
       const Op &o = *op;
-      if (o.kind == "Softmax") {
+      if (o.kind == kind::Softmax) {
         std::vector<const Op *> before, after;
         const Op *qk = scoreMatMul(o.input(0), before);
         const Op *av = valueMatMul(o.output(), users, after);
@@ -221,8 +224,8 @@ struct Reporter {
                   "a Softmax between two MatMuls",
                   up + " -> Softmax -> " + down});
         }
-      } else if (o.kind == "Div" && producer(o.input(0)) && producer(o.input(0))->kind == "Exp" &&
-                 producer(o.input(1)) && producer(o.input(1))->kind == "ReduceSum") {
+      } else if (o.kind == kind::Div && producer(o.input(0)) && producer(o.input(0))->kind == kind::Exp &&
+                 producer(o.input(1)) && producer(o.input(1))->kind == kind::ReduceSum) {
         // A softmax written out that fuse-softmax left: e / sum(e).
         const Op *e = producer(o.input(0)), *sum = producer(o.input(1));
         std::string found;
@@ -240,10 +243,10 @@ struct Reporter {
                 "softmax (exp(x - m) / sum(exp(x - m)))",
                 "the sum of the same exp over one axis, keepdims",
                 found});
-      } else if (o.kind == "ReduceMean" && reachesRoot(o.output(), users)) {
+      } else if (o.kind == kind::ReduceMean && reachesRoot(o.output(), users)) {
         const Value *x = squared(o.input(0));
         const Op *sub = x ? producer(x) : nullptr;
-        bool layerNorm = sub && sub->kind == "Sub";
+        bool layerNorm = sub && sub->kind == kind::Sub;
         if (!x) continue;  // not a mean of squares: not norm-like
         std::string pattern = layerNorm ? "layernorm (mean of (x - mean(x))^2, then a root)"
                                         : "rmsnorm (mean of x*x, then a root)";
@@ -316,11 +319,12 @@ std::vector<Remark> missedFusionReport(const Graph &g, const RemarkSink &recorde
   bool attention = false;
   std::map<std::string, int> blocks;
   walkOps(g, [&](const Op &o) {
-    attention = attention || o.kind == "Attention" || o.kind == "ILSAAttention" || o.kind == "Softmax";
-    if (o.kind == "Block") ++blocks[o.getString("block", "")];
+    attention =
+        attention || o.kind == kind::Attention || o.kind == kind::ILSAAttention || o.kind == kind::Softmax;
+    if (o.kind == kind::Block) ++blocks[o.getString("block", "")];
   });
   for (const auto &op : g.ops())
-    if (op->kind == "Attention" || op->kind == "ILSAAttention")
+    if (op->kind == kind::Attention || op->kind == kind::ILSAAttention)
       r.report(*op, {op.get()},
                {"form-blocks",
                 {},

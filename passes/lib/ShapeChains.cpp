@@ -4,6 +4,7 @@
 // (the mask and RoPE recognisers of fuse-attention) see one op.
 #include "Pattern.h"
 #include "Simplify.h"
+#include "etac/ir/OpKinds.h"
 
 namespace etac {
 
@@ -24,14 +25,14 @@ P intScalar(std::string name, std::function<bool(int64_t)> pred = {}) {
 // too, and they die once nothing does.
 std::optional<std::pair<Value *, int64_t>> dimOf(const Value *n) {
   const Op *gather = n->producer;
-  if (!gather || gather->kind != "Gather" || gather->getInt("axis", 0) != 0 || !n->type.ranked ||
+  if (!gather || gather->kind != kind::Gather || gather->getInt("axis", 0) != 0 || !n->type.ranked ||
       n->type.rank())
     return std::nullopt;
   const Op *shape = gather->input(0)->producer;
   const Op *index = gather->input(1)->producer;
-  if (!shape || shape->kind != "Shape" || shape->hasAttr("start") || shape->hasAttr("end"))
+  if (!shape || shape->kind != kind::Shape || shape->hasAttr("start") || shape->hasAttr("end"))
     return std::nullopt;
-  if (!index || index->kind != "Constant" || index->getTensor("value").numel() != 1) return std::nullopt;
+  if (!index || index->kind != kind::Constant || index->getTensor("value").numel() != 1) return std::nullopt;
   Value *x = shape->input(0);
   if (!x->type.ranked) return std::nullopt;
   int64_t rank = static_cast<int64_t>(x->type.rank()), i = index->getTensor("value").getInt(0);

@@ -5,13 +5,15 @@
 
 #include <functional>
 
+#include "etac/ir/OpKinds.h"
+
 namespace etac {
 
 namespace {
 
 bool isConstantScalarEqualTo(const Value *v, double x) {
-  if (!v || !v->producer || v->producer->kind != "Constant") return false;
-  const Tensor &t = v->producer->getTensor("value");
+  if (!constantOf(v)) return false;
+  const Tensor &t = *constantOf(v);
   if (t.isPlaceholder()) return false;  // unknown contents
   for (int64_t i = 0; i < t.numel(); ++i)
     if (t.getDouble(i) != x) return false;

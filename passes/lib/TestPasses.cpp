@@ -2,6 +2,7 @@
 //
 // test-flip-sign deliberately breaks numerics (the first Add becomes a Sub) so
 // that tests can check that --check-numerics names the pass that did it.
+#include "etac/ir/OpKinds.h"
 #include "etac/passes/Pass.h"
 
 namespace etac {
@@ -13,7 +14,7 @@ class TestFlipSignPass : public Pass {
   std::string description() const override { return "(test) turn the first Add into a Sub"; }
   bool run(Graph &g) override {
     for (const auto &op : g.ops())
-      if (op->kind == "Add") {
+      if (op->kind == kind::Add) {
         op->kind = "Sub";
         return true;
       }

@@ -9,6 +9,7 @@
 #include <set>
 
 #include "etac/ir/Error.h"
+#include "etac/ir/OpKinds.h"
 
 namespace etac {
 
@@ -116,7 +117,7 @@ int64_t product(const std::vector<int64_t> &s, size_t from, size_t to) {
 }
 
 bool isConst(const Value *v) {
-  return v && v->producer && v->producer->kind == "Constant";
+  return constantOf(v) != nullptr;
 }
 
 std::optional<std::vector<int64_t>> constInts(const Value *v) {
@@ -161,7 +162,7 @@ class CameraTrace {
         return stop("the input '" + f.v->name + "' " + f.v->type.str() + " at axis " +
                     std::to_string(f.axis) + ", which is not the images' camera axis");
       }
-      if (p->kind == "Block") {  // into the body
+      if (p->kind == kind::Block) {  // into the body
         blocks.push_back(p);
         f.v = p->regions.at(0)->outputs.at(f.v->resultIndex);
         continue;
@@ -346,8 +347,8 @@ void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fr
   }
   const Op *p = v.producer;
   // Reshape [1, C, S, D] -> [1, C*S, D] of a Concat along axis 2: per camera.
-  if (seqAxis == 1 && p && p->kind == "Reshape" && p->input(0)->producer &&
-      p->input(0)->producer->kind == "Concat") {
+  if (seqAxis == 1 && p && p->kind == kind::Reshape && p->input(0)->producer &&
+      p->input(0)->producer->kind == kind::Concat) {
     const Op &cat = *p->input(0)->producer;
     int64_t cams;
     if (cat.output()->type.rank() == 4 && concatAxis(cat) == 2 && staticDim(*cat.output(), 1, cams) &&
@@ -375,7 +376,7 @@ void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fr
       return;
     }
     // Gather(X, c) of one index along X's camera axis: camera c's tokens.
-    if (p && p->kind == "Gather" && p->input(1)->type.rank() == 0) {
+    if (p && p->kind == kind::Gather && p->input(1)->type.rank() == 0) {
       auto index = constInts(p->input(1));
       const Value *x = p->input(0);
       int64_t axis = normAxis(p->getInt("axis", 0), x->type.rank()), size;
@@ -386,7 +387,7 @@ void partsOf(const Graph &g, const Value &v, size_t seqAxis, ImageDependence &fr
       }
     }
     // A Slice of such a value along the sequence: one camera's tokens.
-    if (seqAxis == 1 && p && p->kind == "Slice" && p->inputs.size() >= 4) {
+    if (seqAxis == 1 && p && p->kind == kind::Slice && p->inputs.size() >= 4) {
       auto st = constInts(p->input(1)), en = constInts(p->input(2)), ax = constInts(p->input(3));
       int64_t total;
       const Value *x = p->input(0);
@@ -412,27 +413,27 @@ TokenLayout traceLayout(const Graph &g, const Value &llmInput) {
   // The assembling Concat, maybe behind ops that keep the shape (a Cast, a
   // scale or bias by a constant).
   const Value *seq = &llmInput;
-  while (seq->producer && seq->producer->kind != "Concat") {
+  while (seq->producer && seq->producer->kind != kind::Concat) {
     const Op *p = seq->producer;
     const Value *data = nullptr;
     int n = 0;
     for (const Value *in : p->inputs)
       if (in && !isConst(in)) data = in, ++n;
     if (n != 1 || p->outputs.size() != 1 || data->type != TensorType(data->type.dtype, seq->type.dims) ||
-        (p->kind != "Cast" && p->kind != "Mul" && p->kind != "Add" && p->kind != "Identity" &&
-         p->kind != "Dropout"))
+        (p->kind != kind::Cast && p->kind != kind::Mul && p->kind != kind::Add && p->kind != kind::Identity &&
+         p->kind != kind::Dropout))
       break;
     seq = data;
   }
   // [L, D] unsqueezed to [1, L, D]: the sequence is axis 0 of the Concat.
   size_t seqAxis = 1;
-  if (seq->producer && seq->producer->kind == "Unsqueeze" && seq->type.rank() == 3 &&
+  if (seq->producer && seq->producer->kind == kind::Unsqueeze && seq->type.rank() == 3 &&
       constInts(seq->producer->input(1)) == std::vector<int64_t>{0}) {
     seq = seq->producer->input(0);
     seqAxis = 0;
   }
   const Op *cat = seq->producer;
-  if (!cat || cat->kind != "Concat" || seq->type.rank() != seqAxis + 2 ||
+  if (!cat || cat->kind != kind::Concat || seq->type.rank() != seqAxis + 2 ||
       concatAxis(*cat) != static_cast<int64_t>(seqAxis))
     fail("token layout: the graph has no metadata etac.token_layout and the LLM input '", llmInput.name,
          "' is not a Concat along the sequence axis, so the visual tokens cannot be located");

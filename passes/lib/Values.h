@@ -8,15 +8,11 @@
 #include <vector>
 
 #include "etac/ir/Graph.h"
+#include "etac/ir/OpKinds.h"
 
 namespace etac {
 
-// The tensor of v if a Constant op produces it, else null.
-inline const Tensor *constantOf(const Value *v) {
-  return v && v->producer && v->producer->kind == "Constant" && v->resultIndex == 0
-             ? &v->producer->getTensor("value")
-             : nullptr;
-}
+// constantOf(v), the tensor behind a Constant's result, is etac/ir/Graph.h's.
 
 // The integer elements of a constant, or of a shape computation whose
 // elements are all known (e.g. Gather(Shape(x), -1) of a static dim).

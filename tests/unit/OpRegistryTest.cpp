@@ -3,7 +3,10 @@
 // kinds; the worked example of docs/adding-an-op.md (Shrink) included.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "OpTestUtil.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/passes/CostModel.h"
 
 using namespace etac;
@@ -84,4 +87,16 @@ TEST(OpRegistry, AttributeDefaultsAreWrittenOnce) {
 TEST(OpRegistry, AnUnknownKindIsAnError) {
   EXPECT_THROW(OpRegistry::get().at("Sofmtax"), Error);
   EXPECT_THROW(OpRegistry::get().describe("Sofmtax", kElementwise), Error);
+}
+
+// etac/ir/OpKinds.def and the registry agree both ways, so kind::X exists
+// exactly for the kinds an op definition registers.
+TEST(OpRegistry, CheckedKindNamesMatchTheDefinitions) {
+  std::vector<std::string> listed;
+#define ETAC_OP_KIND(K) listed.push_back(#K);
+#include "etac/ir/OpKinds.def"
+#undef ETAC_OP_KIND
+  std::sort(listed.begin(), listed.end());
+  EXPECT_EQ(listed, OpRegistry::get().names());
+  EXPECT_EQ(kind::Softmax, "Softmax");
 }

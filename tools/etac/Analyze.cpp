@@ -9,6 +9,8 @@
 #include <ostream>
 #include <set>
 
+#include "etac/ir/OpKinds.h"
+
 namespace etac {
 
 namespace {
@@ -81,11 +83,11 @@ std::vector<std::string> keysInOrder(const std::vector<AnalyzedConfig> &configs,
 std::vector<int64_t> llmSequenceLengths(const Graph &g, const SymbolBindings &dims) {
   std::vector<int64_t> out;
   for (const auto &op : g.ops()) {
-    if (op->kind != "Block" || op->getString("block", "") != "llm.layer") continue;
+    if (op->kind != kind::Block || op->getString("block", "") != "llm.layer") continue;
     const Value *h = op->output(0);
     for (const auto &user : g.ops())  // the ILSA gather of the layer's output, if any
-      if (user->kind == "Gather" && user->input(0) == h && user->input(1)->producer &&
-          user->input(1)->producer->kind == "ILSASelect")
+      if (user->kind == kind::Gather && user->input(0) == h && user->input(1)->producer &&
+          user->input(1)->producer->kind == kind::ILSASelect)
         h = user->output();
     std::optional<int64_t> n = h->type.rank() == 3 ? h->type.dims[1].evaluate(dims) : std::nullopt;
     out.push_back(n.value_or(-1));

@@ -22,15 +22,7 @@ std::optional<Kernel> convGeneralKernel(Builder &b) {
   for (int64_t e : kernel)
     if (e < 1) throw KernelUnsupported("the weight shape must be static");
   if (m < 1 || cg < 1 || m % group) throw KernelUnsupported("the weight shape must be static");
-  std::vector<Dim> in(xt.dims.begin() + 2, xt.dims.end());
-  std::string autoPad = op.getString("auto_pad", "NOTSET");
-  if (autoPad == "SAME_UPPER" || autoPad == "SAME_LOWER")
-    for (const Dim &d : in)
-      if (!d.isConstant()) throw KernelUnsupported("auto_pad " + autoPad + " needs static spatial dims");
-  std::vector<int64_t> pads;
-  ops::windowOutputDims(op, in, kernel, &pads);
-  std::vector<int64_t> strides = op.getInts("strides", std::vector<int64_t>(n, 1)),
-                       dil = op.getInts("dilations", std::vector<int64_t>(n, 1));
+  auto [pads, strides, dil] = windowGeometry(op, xt, kernel);
 
   ImageParam x = b.in(0), w = b.in(1);
   std::vector<Var> v = Builder::vars(r);

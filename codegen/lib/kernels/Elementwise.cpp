@@ -9,6 +9,7 @@
 #include <map>
 
 #include "Kernels.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/OpRegistry.h"
 
 namespace etac::codegen::kernels {
@@ -234,7 +235,7 @@ std::optional<Kernel> finishElementwise(Builder &b, Func out, const std::vector<
 
 std::optional<Kernel> unaryKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
-  Func out(b.op.kind == "GELU" ? "gelu" : "elementwise");
+  Func out(b.op.kind == kind::GELU ? "gelu" : "elementwise");
   out(Builder::exprs(v)) = narrowed(unaryOps().at(b.op.kind)(widened(b.in(0)(Builder::exprs(v))), b.op), b);
   return finishElementwise(b, out, v);
 }
@@ -246,7 +247,7 @@ std::optional<Kernel> binaryKernel(Builder &b) {
     Expr acc = broadcastRead(b, 0, v);
     for (size_t i = 1; i < op.inputs.size(); ++i)
       acc = variadicOps().at(op.kind)(acc, broadcastRead(b, i, v));
-    if (op.kind == "Mean") acc = acc / k(acc, double(op.inputs.size()));
+    if (op.kind == kind::Mean) acc = acc / k(acc, double(op.inputs.size()));
     Func out("elementwise");
     out(Builder::exprs(v)) = narrowed(acc, b);
     return finishElementwise(b, out, v);
@@ -256,7 +257,7 @@ std::optional<Kernel> binaryKernel(Builder &b) {
   Expr e = binaryOps().count(op.kind)
                ? binaryOps().at(op.kind)(broadcastRead(b, 0, v), broadcastRead(b, 1, v), op)
                : variadicOps().at(op.kind)(broadcastRead(b, 0, v), broadcastRead(b, 1, v));
-  if (op.kind == "Mean") e = e / k(e, 2);
+  if (op.kind == kind::Mean) e = e / k(e, 2);
   out(Builder::exprs(v)) = narrowed(e, b);
   return finishElementwise(b, out, v);
 }
@@ -320,7 +321,7 @@ std::optional<Kernel> copyKernel(Builder &b) {
 
 void addElementwiseKernels(KernelTable &t) {
   for (const auto &[kind, f] : unaryOps()) {
-    bool f32Only = kind == "GELU" || kind == "SiLU";
+    bool f32Only = kind == kind::GELU || kind == kind::SiLU;
     t[kind] = {unaryKernel, f32Only, !f32Only};
   }
   for (const auto &[kind, f] : binaryOps()) t[kind] = {binaryKernel, false, true};

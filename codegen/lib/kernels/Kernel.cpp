@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "Kernels.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/OpRegistry.h"
 
 namespace etac::codegen {
@@ -74,6 +75,9 @@ const KernelTable &table() {
     t["Gather"] = {always<gatherKernel>};
     t["GatherND"] = {gatherNdKernel};
     t["Positions"] = {always<positionsKernel>};
+    // Every kind here must be an op (a kernel for a misspelt or undefined
+    // kind fails at startup instead of never being called).
+    for (const auto &entry : t) OpRegistry::get().at(entry.first);
     return t;
   }();
   return t;
@@ -105,7 +109,7 @@ std::string typeProblem(const Op &op, const KernelEntry &e) {
 }
 
 std::optional<Kernel> buildKernel(const Op &op, const KernelOptions &opts) {
-  if (isView(op) || op.kind == "Constant") return std::nullopt;
+  if (isView(op) || op.kind == kind::Constant) return std::nullopt;
   auto it = table().find(op.kind);
   if (it == table().end() || !typeProblem(op, it->second).empty()) return std::nullopt;
   Builder b(op, opts);

@@ -8,7 +8,9 @@
 #include <thread>
 
 #include "etac/ir/Error.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/Printer.h"
+#include "etac/ir/Window.h"
 
 namespace etac::codegen::kernels {
 
@@ -47,15 +49,27 @@ int vectorWidth(const Halide::Target &t) {
   return std::max(1, t.natural_vector_size(Halide::Float(32)));
 }
 
+WindowGeometry windowGeometry(const Op &op, const TensorType &x, const std::vector<int64_t> &kernel) {
+  size_t n = x.rank() - 2;
+  std::vector<Dim> in(x.dims.begin() + 2, x.dims.end());
+  std::string autoPad = op.getString("auto_pad", "NOTSET");
+  if (autoPad == "SAME_UPPER" || autoPad == "SAME_LOWER")
+    for (const Dim &d : in)
+      if (!d.isConstant()) throw KernelUnsupported("auto_pad " + autoPad + " needs static spatial dims");
+  WindowGeometry g;
+  ops::windowOutputDims(op, in, kernel, &g.pads);
+  g.strides = op.getInts("strides", std::vector<int64_t>(n, 1));
+  g.dilations = op.getInts("dilations", std::vector<int64_t>(n, 1));
+  return g;
+}
+
 int64_t staticExtent(const TensorType &t, int64_t axis) {
   const Dim &d = t.dims.at(axis);
   return d.isConstant() ? d.value() : -1;
 }
 
 const Tensor *constantOperand(const Op &op, size_t i) {
-  const Value *v = op.input(i);
-  if (!v || !v->producer || v->producer->kind != "Constant") return nullptr;
-  return &v->producer->getTensor("value");
+  return constantOf(op.input(i));
 }
 
 Expr checkedIndex(const Op &op, Expr raw, Expr n) {

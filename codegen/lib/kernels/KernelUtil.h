@@ -8,6 +8,7 @@
 
 #include <Halide.h>
 
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -25,6 +26,23 @@ using Halide::Var;
 inline int hdim(size_t rank, int64_t axis) {
   return static_cast<int>(rank) - 1 - static_cast<int>(axis);
 }
+
+// The identity of max (lowest) and of min (highest) in type t: -inf/+inf for
+// floats, the type's bounds otherwise.
+inline Expr lowest(Halide::Type t) {
+  return t.is_float() ? Halide::Internal::make_const(t, -std::numeric_limits<double>::infinity()) : t.min();
+}
+inline Expr highest(Halide::Type t) {
+  return t.is_float() ? Halide::Internal::make_const(t, std::numeric_limits<double>::infinity()) : t.max();
+}
+
+// A sliding window's geometry (Conv, MaxPool, AveragePool) over the spatial
+// dims of x [N, C, spatial...]: explicit pads (auto_pad resolved, which
+// needs static spatial dims), strides and dilations, one per spatial dim.
+struct WindowGeometry {
+  std::vector<int64_t> pads, strides, dilations;
+};
+WindowGeometry windowGeometry(const Op &op, const TensorType &x, const std::vector<int64_t> &kernel);
 
 // The Halide element type of an IR dtype (throws for the ones kernels do not take).
 Halide::Type halideType(DType t);

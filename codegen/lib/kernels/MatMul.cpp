@@ -1,6 +1,8 @@
 // The register-blocked matrix product shared by Linear and SwiGLU; see MatMul.h.
 #include "MatMul.h"
 
+#include "etac/ir/OpKinds.h"
+
 namespace etac::codegen::kernels {
 
 int64_t staticRows(const TensorType &type) {
@@ -67,7 +69,7 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
   int64_t blocks = (n + t.nr - 1) / t.nr;
   int budgetKib = static_cast<int>(l2 / 2 / 1024);
   // Panels are used by packed Linear weights and by SwiGLU's products.
-  if (b.isConstant(1) || b.op.kind == "SwiGLU")
+  if (b.isConstant(1) || b.op.kind == kind::SwiGLU)
     budgetKib = b.knob(prefix + "panel_kib", budgetKib, {0, 256, 512, 1024, 2048, 4096});
   if (budgetKib == 0) {
     t.panel = 0;

@@ -7,6 +7,7 @@
 #include <algorithm>
 
 #include "Kernels.h"
+#include "etac/ir/OpKinds.h"
 
 namespace etac::codegen::kernels {
 
@@ -123,7 +124,7 @@ std::optional<Kernel> gatherElementsKernel(Builder &b) {
 std::optional<Kernel> depthSpaceKernel(Builder &b) {
   const Op &op = b.op;
   int bs = static_cast<int>(op.getInt("blocksize"));
-  bool toSpace = op.kind == "DepthToSpace";
+  bool toSpace = op.kind == kind::DepthToSpace;
   bool dcr = op.getString("mode", "DCR") == "DCR";
   std::vector<Var> v = Builder::vars(4);  // w, h, c, n
   Expr w = v[0], hh = v[1], c = v[2], n = v[3];
@@ -177,8 +178,8 @@ std::optional<Kernel> shapeKernel(Builder &b) {
   const Op &op = b.op;
   int64_t r = static_cast<int64_t>(b.inType(0).rank());
   Var i("x0");
-  Func out(op.kind == "Shape" ? "shape" : "size");
-  if (op.kind == "Size") {
+  Func out(op.kind == kind::Shape ? "shape" : "size");
+  if (op.kind == kind::Size) {
     Expr n = Halide::cast<int64_t>(1);
     for (int h = 0; h < r; ++h) n = n * Halide::cast<int64_t>(b.in(0).dim(h).extent());
     out() = n;

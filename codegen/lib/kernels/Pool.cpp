@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "Kernels.h"
+#include "etac/ir/OpKinds.h"
 #include "etac/ir/Window.h"
 
 namespace etac::codegen::kernels {
@@ -15,10 +16,6 @@ namespace {
 using Halide::Internal::make_const;
 using Halide::Internal::make_zero;
 
-Expr lowest(Halide::Type t) {
-  return t.is_float() ? make_const(t, -std::numeric_limits<double>::infinity()) : t.min();
-}
-
 std::optional<Kernel> poolKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &o = b.outType();
@@ -26,16 +23,8 @@ std::optional<Kernel> poolKernel(Builder &b) {
   if (r < 3) throw KernelUnsupported("expects X as [N, C, spatial...], got " + xt.str());
   size_t n = r - 2;
   std::vector<int64_t> kernel = op.getInts("kernel_shape");
-  std::vector<Dim> in(xt.dims.begin() + 2, xt.dims.end());
-  std::string autoPad = op.getString("auto_pad", "NOTSET");
-  if (autoPad == "SAME_UPPER" || autoPad == "SAME_LOWER")
-    for (const Dim &d : in)
-      if (!d.isConstant()) throw KernelUnsupported("auto_pad " + autoPad + " needs static spatial dims");
-  std::vector<int64_t> pads;
-  ops::windowOutputDims(op, in, kernel, &pads);
-  std::vector<int64_t> strides = op.getInts("strides", std::vector<int64_t>(n, 1)),
-                       dil = op.getInts("dilations", std::vector<int64_t>(n, 1));
-  bool isMax = op.kind == "MaxPool", includePad = op.getInt("count_include_pad", 0) != 0;
+  auto [pads, strides, dil] = windowGeometry(op, xt, kernel);
+  bool isMax = op.kind == kind::MaxPool, includePad = op.getInt("count_include_pad", 0) != 0;
   bool columnMajor = op.getInt("storage_order", 0) != 0, wantIndices = op.outputs.size() > 1;
 
   ImageParam x = b.in(0);

@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "Kernels.h"
+#include "etac/ir/OpKinds.h"
 
 namespace etac::codegen::kernels {
 
@@ -14,13 +15,6 @@ namespace {
 
 using Halide::Internal::make_const;
 using Halide::Internal::make_zero;
-
-Expr lowest(Halide::Type t) {
-  return t.is_float() ? make_const(t, -std::numeric_limits<double>::infinity()) : t.min();
-}
-Expr highest(Halide::Type t) {
-  return t.is_float() ? make_const(t, std::numeric_limits<double>::infinity()) : t.max();
-}
 
 // The reduced axes of a Reduce* op (normalised, sorted), or nullopt when
 // they are computed at run time. `noop` is set when empty axes mean identity.
@@ -33,7 +27,7 @@ std::optional<std::vector<int64_t>> reducedAxes(const Builder &b, bool &noop) {
     for (int64_t a = 2; a < rank; ++a) axes.push_back(a);
     return axes;
   }
-  if (op.kind == "ReduceSum" || (op.inputs.size() > 1 && op.inputs[1])) {
+  if (op.kind == kind::ReduceSum || (op.inputs.size() > 1 && op.inputs[1])) {
     if (b.has(1)) {
       const Tensor *c = constantOperand(op, 1);
       if (!c) return std::nullopt;
@@ -80,19 +74,19 @@ std::optional<Kernel> reduceKernel(Builder &b) {
   bool keep = op.getInt("keepdims", 1) != 0;
   std::vector<Var> v = Builder::vars(o.rank());
   std::vector<Expr> ve = Builder::exprs(v);
-  const std::string kind = op.kind == "GlobalAveragePool" ? "ReduceMean"
-                           : op.kind == "GlobalMaxPool"   ? "ReduceMax"
-                                                          : op.kind;
+  const std::string kind = op.kind == kind::GlobalAveragePool ? "ReduceMean"
+                           : op.kind == kind::GlobalMaxPool   ? "ReduceMax"
+                                                              : op.kind;
   if (noop || axes.empty()) {  // nothing reduced: the elementwise part alone
     Expr x = b.in(0)(ve);
     Func out("reduced");
-    if (kind == "ReduceL1")
+    if (kind == kind::ReduceL1)
       x = Halide::select(x < make_zero(x.type()), -x, x);
-    else if (kind == "ReduceSumSquare")
+    else if (kind == kind::ReduceSumSquare)
       x = x * x;
-    else if (kind == "ReduceL2")
+    else if (kind == kind::ReduceL2)
       x = Halide::sqrt(x * x);
-    else if (kind == "ReduceLogSum")
+    else if (kind == kind::ReduceLogSum)
       x = Halide::log(x);
     out(ve) = x;
     b.schedule = scheduleElementwise(b, out, v, o);
@@ -115,41 +109,41 @@ std::optional<Kernel> reduceKernel(Builder &b) {
   Halide::Type t = x.type();
   Func acc("reduce");
   Func mx;
-  if (kind == "ReduceLogSumExp") {
+  if (kind == kind::ReduceLogSumExp) {
     // Shifted by the maximum against overflow, as the evaluator is not, but
     // equal wherever neither overflows.
     mx = Func("reduce_max");
     mx(ve) = lowest(t);
     mx(ve) = Halide::max(mx(ve), x);
   }
-  if (kind == "ReduceMax") {
+  if (kind == kind::ReduceMax) {
     acc(ve) = lowest(t);
     acc(ve) = Halide::max(acc(ve), x);
-  } else if (kind == "ReduceMin") {
+  } else if (kind == kind::ReduceMin) {
     acc(ve) = highest(t);
     acc(ve) = Halide::min(acc(ve), x);
-  } else if (kind == "ReduceProd") {
+  } else if (kind == kind::ReduceProd) {
     acc(ve) = make_const(t, 1);
     acc(ve) = acc(ve) * x;
   } else {
     Expr term = x;
-    if (kind == "ReduceL1")
+    if (kind == kind::ReduceL1)
       term = Halide::select(x < make_zero(t), -x, x);
-    else if (kind == "ReduceL2" || kind == "ReduceSumSquare")
+    else if (kind == kind::ReduceL2 || kind == kind::ReduceSumSquare)
       term = x * x;
-    else if (kind == "ReduceLogSumExp")
+    else if (kind == kind::ReduceLogSumExp)
       term = Halide::exp(x - mx(ve));
     acc(ve) = make_zero(t);
     acc(ve) += term;
   }
   Expr res = acc(ve);
-  if (kind == "ReduceMean")
+  if (kind == kind::ReduceMean)
     res = t.is_float() ? res / Halide::cast(t, count) : res / Halide::cast(t, count);
-  else if (kind == "ReduceL2")
+  else if (kind == kind::ReduceL2)
     res = t.is_float() ? Halide::sqrt(res) : Halide::cast(t, Halide::sqrt(Halide::cast<double>(res)));
-  else if (kind == "ReduceLogSum")
+  else if (kind == kind::ReduceLogSum)
     res = Halide::log(res);
-  else if (kind == "ReduceLogSumExp")
+  else if (kind == kind::ReduceLogSumExp)
     res = Halide::log(res) + mx(ve);
   Func out("reduced");
   out(ve) = res;
@@ -169,7 +163,7 @@ std::optional<Kernel> argReduceKernel(Builder &b) {
   int64_t axis = op.getInt("axis", 0);
   if (axis < 0) axis += rank;
   bool keep = op.getInt("keepdims", 1) != 0, last = op.getInt("select_last_index", 0) != 0;
-  bool isMax = op.kind == "ArgMax";
+  bool isMax = op.kind == kind::ArgMax;
   std::vector<Var> v = Builder::vars(o.rank());
   std::vector<Expr> ve = Builder::exprs(v);
   RDom r(0, b.in(0).dim(hdim(rank, axis)).extent(), "r");
@@ -261,8 +255,8 @@ std::optional<Kernel> softmaxKernel(Builder &b) {
     return idx;
   };
   Halide::Type t = halideType(xt.dtype);
-  Func mx("row_max"), sum("row_sum"), out(op.kind == "Softmax" ? "softmax" : "axiswise");
-  if (op.kind == "Hardmax") {
+  Func mx("row_max"), sum("row_sum"), out(op.kind == kind::Softmax ? "softmax" : "axiswise");
+  if (op.kind == kind::Hardmax) {
     // The first position of the maximum.
     Func arg("row_arg");
     arg(row) = Halide::Tuple(0, lowest(t));
@@ -281,7 +275,7 @@ std::optional<Kernel> softmaxKernel(Builder &b) {
   sum(row) = make_zero(t);
   sum(row) += Halide::exp(b.in(0)(along(r.x)) - mx(row));
   Expr x = b.in(0)(ve);
-  if (op.kind == "Softmax")
+  if (op.kind == kind::Softmax)
     out(ve) = Halide::exp(x - mx(row)) / sum(row);
   else
     out(ve) = x - mx(row) - Halide::log(sum(row));

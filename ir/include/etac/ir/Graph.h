@@ -138,6 +138,10 @@ void walkOpsMutable(Graph &g, const std::function<void(Op &)> &f);
 // Constants are left out when `countConstants` is false.
 size_t countOps(const Graph &g, bool nested, bool countConstants = true);
 
+// The tensor of v if a Constant op produces it, else null (also for null v):
+// "the constant behind this value", for passes, codegen and tools alike.
+const Tensor *constantOf(const Value *v);
+
 // "x.1" style uniquifying of a name against a set.
 std::string uniqueName(const std::string &hint, const std::map<std::string, Value *> &taken);
 
