@@ -165,8 +165,13 @@ std::optional<int64_t> listLength(InferContext &c, size_t i, const char *what) {
   return t.dims[0].value();
 }
 
-// A result whose dims a non-constant operand decides: only its rank may be known.
-TensorType rankOnly(DType dt, std::optional<int64_t> rank) {
+// A result whose dims a non-constant operand decides: only its rank may be
+// known. That rank comes from an operand's length, which a hostile model can
+// make anything: above kMaxRank it is an error, not a billion unknown dims.
+constexpr int64_t kMaxRank = 64;
+TensorType rankOnly(InferContext &c, DType dt, std::optional<int64_t> rank) {
+  if (rank && (*rank < 0 || *rank > kMaxRank))
+    c.error("the result would have rank " + str(*rank) + "; etac supports ranks up to " + str(kMaxRank));
   return rank ? TensorType(dt, unknownDims(*rank)) : TensorType::unranked(dt);
 }
 
@@ -313,7 +318,7 @@ void inferReshape(InferContext &c) {
   const TensorType &x = c.in(0);
   auto len = listLength(c, 1, "shape");
   auto shape = c.shapeValue(1);
-  result(c, shape ? TensorType(x.dtype, reshapeDims(c, x, *shape)) : rankOnly(x.dtype, len));
+  result(c, shape ? TensorType(x.dtype, reshapeDims(c, x, *shape)) : rankOnly(c, x.dtype, len));
   passShapeValue(c, 0);
 }
 
@@ -532,7 +537,7 @@ void unsqueezeType(InferContext &c) {
   auto axes = constInts(c, 1);
   if (!x.ranked) return result(c, x);
   if (!axes)
-    return result(c, rankOnly(x.dtype, len ? std::optional<int64_t>(x.rank() + *len) : std::nullopt));
+    return result(c, rankOnly(c, x.dtype, len ? std::optional<int64_t>(x.rank() + *len) : std::nullopt));
   int64_t r = x.rank() + axes->size();
   std::vector<bool> isNew(r);
   for (int64_t a : normAxes(c, *axes, r)) isNew[a] = true;
@@ -557,7 +562,7 @@ void squeezeType(InferContext &c) {
   int64_t r = x.rank();
   if (!axes) {
     if (len && *len > r) c.error("cannot squeeze " + str(*len) + " axes of " + x.str());
-    return result(c, rankOnly(x.dtype, len ? std::optional<int64_t>(r - *len) : std::nullopt));
+    return result(c, rankOnly(c, x.dtype, len ? std::optional<int64_t>(r - *len) : std::nullopt));
   }
   std::vector<bool> drop(r);
   for (int64_t a : normAxes(c, *axes, r)) {
@@ -640,7 +645,7 @@ void inferConstantOfShape(InferContext &c) {
     dt = v.dtype();
   }
   auto shape = c.shapeValue(0);
-  if (!shape) return result(c, rankOnly(dt, len));
+  if (!shape) return result(c, rankOnly(c, dt, len));
   result(c, TensorType(dt, shapeDims(c, *shape)));
   if (!c.op.hasAttr("value")) return;  // f32 zeros
   if (auto v = shapeValueOf(c.op.getTensor("value"))) broadcastShapeValue(c, *v);
@@ -749,7 +754,7 @@ void inferFlatten(InferContext &c) {
 void inferTile(InferContext &c) {
   const TensorType &x = c.in(0);
   auto len = listLength(c, 1, "repeats");
-  if (!x.ranked) return result(c, rankOnly(x.dtype, len));
+  if (!x.ranked) return result(c, rankOnly(c, x.dtype, len));
   if (len && *len != static_cast<int64_t>(x.rank()))
     c.error("repeats has " + str(*len) + " entries for " + x.str());
   auto reps = c.shapeValue(1);

@@ -305,6 +305,11 @@ save(model([helper.make_node("Einsum", ["x"], ["y"], name="ein0", equation="ij->
      "einsum_output_index.onnx")
 save(model([helper.make_node("Einsum", ["x", "x"], ["y"], name="ein0", equation="ijk,jk")], [X], [Y]),
      "einsum_rank.onnx")
+# Found by fuzzing (a 20 s timeout): a Reshape whose shape operand is a
+# 1-D input of a billion elements typed its result with a billion unknown
+# dims; a rank above 64 is an error now.
+save(model([helper.make_node("Reshape", ["x", "s"], ["y"], name="reshape0")],
+           [X, helper.make_tensor_value_info("s", TensorProto.INT64, [1000000000])], [Y]), "reshape_huge_rank.onnx")
 # Found by fuzzing: a raw bool byte other than 0 or 1 (here '-', 45) was
 # read as a C++ bool (undefined); raw bools are normalised to 0/1 (non-zero
 # is true), so this If takes its then branch.
