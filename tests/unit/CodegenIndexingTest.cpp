@@ -9,6 +9,7 @@
 #include <cmath>
 #include <limits>
 
+#include "HalideView.h"
 #include "OpTestUtil.h"
 #include "etac/codegen/Kernel.h"
 
@@ -42,19 +43,6 @@ std::unique_ptr<Built> build(const std::string &kind, const std::vector<Operand1
   std::vector<TensorType> types = inferOpTypes(*b->op);
   for (size_t i = 0; i < results; ++i) b->op->output(i)->type = types.at(i);
   return b;
-}
-
-Halide::Buffer<> view(Tensor &t) {
-  std::vector<halide_dimension_t> dims;
-  int stride = 1;
-  for (size_t a = t.rank(); a-- > 0;) {
-    dims.push_back({0, static_cast<int32_t>(t.dim(a)), stride, 0});
-    stride *= static_cast<int>(t.dim(a));
-  }
-  Halide::Type ty = t.dtype() == DType::F32   ? Halide::Float(32)
-                    : t.dtype() == DType::I64 ? Halide::Int(64)
-                                              : Halide::UInt(8);
-  return Halide::Buffer<>(ty, t.raw(), static_cast<int>(dims.size()), dims.data());
 }
 
 // Runs the kernel of the op on its operands; every result.

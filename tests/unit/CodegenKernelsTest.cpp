@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <random>
 
+#include "HalideView.h"
 #include "OpTestUtil.h"
 #include "etac/codegen/Kernel.h"
 
@@ -42,20 +43,6 @@ In absent() {
 
 Tensor ints(Ints shape, const Ints &v) {
   return tensor<int64_t>(DType::I64, std::move(shape), v);
-}
-
-// A Halide view of a dense row-major tensor (dim 0 = innermost axis).
-Halide::Buffer<> view(Tensor &t) {
-  std::vector<halide_dimension_t> dims;
-  int stride = 1;
-  for (size_t a = t.rank(); a-- > 0;) {
-    dims.push_back({0, static_cast<int32_t>(t.dim(a)), stride, 0});
-    stride *= static_cast<int>(t.dim(a));
-  }
-  Halide::Type ty = t.dtype() == DType::F32   ? Halide::Float(32)
-                    : t.dtype() == DType::I64 ? Halide::Int(64)
-                                              : Halide::UInt(8);
-  return Halide::Buffer<>(ty, t.raw(), static_cast<int>(dims.size()), dims.data());
 }
 
 struct OneOp {
