@@ -4,8 +4,8 @@ find_package(Halide REQUIRED)
 file(GLOB ETAC_CODEGEN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/lib/kernels/*.cpp)
 
-# What every generated library gets under OUT/src: the runtime and Halide's
-# runtime header (EmbeddedFiles.h).
+# What every generated library gets under OUT/src: the runtime, Halide's
+# runtime header and the library's model-independent code (EmbeddedFiles.h).
 get_target_property(_halide_includes Halide::Halide INTERFACE_INCLUDE_DIRECTORIES)
 find_file(ETAC_HALIDE_RUNTIME_H HalideRuntime.h HINTS ${_halide_includes} REQUIRED NO_DEFAULT_PATH)
 set(_rt ${PROJECT_SOURCE_DIR}/runtime)
@@ -21,7 +21,14 @@ set(ETAC_EMBEDDED
     "etac_rt/include/etac/runtime/Weights.h=${_rt}/include/etac/runtime/Weights.h"
     "etac_rt/include/etac/runtime/Scratch.h=${_rt}/include/etac/runtime/Scratch.h"
     "etac_rt/Scratch.cpp=${_rt}/src/Scratch.cpp"
-    "HalideRuntime.h=${ETAC_HALIDE_RUNTIME_H}")
+    "HalideRuntime.h=${ETAC_HALIDE_RUNTIME_H}"
+    # The generated library's model-independent code (codegen/library/).
+    "etac_lib/Support.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/Support.inc"
+    "etac_lib/Model.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/Model.inc"
+    "etac_lib/Profile.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/Profile.inc"
+    "etac_lib/Runner.cpp=${CMAKE_CURRENT_SOURCE_DIR}/library/Runner.cpp"
+    # Pasted into the generated header, not written as a file (paste/).
+    "paste/Types.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/Types.inc")
 set(_embedded_sources "")
 foreach(pair IN LISTS ETAC_EMBEDDED)
   string(REGEX REPLACE "^[^=]*=" "" src "${pair}")

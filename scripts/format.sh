@@ -4,7 +4,7 @@
 #   scripts/format.sh --check   list what deviates and fail (CI)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-mapfile -t files < <(git ls-files '*.cpp' '*.h' '*.cc' '*.hpp')
+mapfile -t files < <(git ls-files '*.cpp' '*.h' '*.cc' '*.hpp' '*.inc')
 if [ "${1:-}" = --check ]; then
   clang-format-14 --dry-run -Werror "${files[@]}"
   echo "format: ${#files[@]} C++ files formatted"

@@ -1,10 +1,12 @@
 // Files etac writes into every generated library, embedded into etac at
 // build time (codegen/EmbedFiles.cmake): the runtime's sources and Halide's
-// HalideRuntime.h, so neither the source tree nor Halide's headers are needed
-// where the generated library is built.
+// HalideRuntime.h and the library's model-independent code (codegen/library/),
+// so neither the source tree nor Halide's headers are needed where the
+// generated library is built.
 #pragma once
 
 #include <cstddef>
+#include <string>
 
 namespace etac::codegen {
 
@@ -15,5 +17,9 @@ struct EmbeddedFile {
 
 extern const EmbeddedFile kEmbeddedFiles[];
 extern const size_t kNumEmbeddedFiles;
+
+// The text of the embedded file at `path` (EmitPackage.cpp). Paths under
+// paste/ are pasted into generated files rather than written beside them.
+const char *embeddedText(const std::string &path);
 
 }  // namespace etac::codegen

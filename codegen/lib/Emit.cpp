@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "EmbeddedFiles.h"
 #include "Fallback.h"
 #include "Profile.h"
 #include "etac/ir/Error.h"
@@ -332,19 +333,7 @@ std::string header(const EmitInput &in) {
      << "// Model objects may run concurrently from different threads.\n"
      << "#pragma once\n\n#include <cstddef>\n#include <cstdint>\n#include <string>\n\n"
      << "namespace " << n << " {\n\n"
-     << "enum class DType : int { f32, f64, f16, bf16, i8, i16, i32, i64, u8, u16, u32, u64, boolean };\n"
-     << "const char *dtype_name(DType t);\n\n"
-     << "// A dense row-major tensor the caller owns. bytes: the size of the memory\n"
-     << "// at data; 0 = unknown (then the shape is trusted).\n"
-     << "struct Tensor {\n  const void *data = nullptr;\n  DType dtype = DType::f32;\n  int rank = 0;\n"
-     << "  int64_t shape[8] = {};\n  size_t bytes = 0;\n};\n\n"
-     << "// Memory of the caller's an output is copied into.\n"
-     << "struct OutputBuffer {\n  void *data = nullptr;\n  size_t bytes = 0;\n};\n\n"
-     << "struct Status {\n  bool ok = true;\n  std::string message;  // what is wrong, when !ok\n"
-     << "  explicit operator bool() const { return ok; }\n"
-     << "  static Status error(std::string m) { return {false, std::move(m)}; }\n};\n\n"
-     << "// An input or output: name, dtype, rank, shape with symbolic dims (\"[1,text_len+96,128]\").\n"
-     << "struct TensorInfo {\n  const char *name;\n  DType dtype;\n  int rank;\n  const char *shape;\n};\n\n"
+     << embeddedText("paste/Types.inc") << "\n"
      << "constexpr int kNumInputs = " << g.inputs.size() << ", kNumOutputs = " << g.outputs.size() << ";\n";
   os << "// Input and output positions, by name.\nenum : int {";
   for (size_t i = 0; i < g.inputs.size(); ++i)
@@ -376,7 +365,8 @@ std::string header(const EmitInput &in) {
      << "  static size_t output_max_bytes(int j);\n"
      << "  static int input_index(const char *name);   // -1 if unknown\n"
      << "  static int output_index(const char *name);\n"
-     << "  // The dynamic dims, the smallest value the model allows and the maximum it was compiled for.\n"
+     << "  // The dynamic dims, the smallest value the model allows and the maximum it\n"
+     << "  // was compiled for (i out of range: nullptr and -1).\n"
      << "  static int num_dynamic_dims();\n  static const char *dynamic_dim_name(int i);\n"
      << "  static int64_t dynamic_dim_min(int i);\n  static int64_t dynamic_dim_max(int i);\n\n"
      << memoryMap(in) << "  size_t arena_bytes() const { return kArenaBytes; }\n"
@@ -476,221 +466,18 @@ std::string source(const EmitInput &in) {
   for (const std::string &s : p.symbols) os << p.maxDims.at(s) << ", ";
   os << "0};\nconst int64_t kDimMin[] = {";
   for (const std::string &s : p.symbols) os << p.minDims.at(s) << ", ";
-  os << "0};\n\n";
+  os << "0};\nconstexpr int kNumDims = " << p.symbols.size() << ";\n"
+     << "const void *const kEmbeddedWeights = "
+     << (in.opts.embedWeights ? n + "_embedded_weights" : "nullptr") << ";\n\n";
+  // What is the same for every model is in codegen/library/, included here.
   if (in.opts.profile) {
     std::vector<std::string> described;
     for (const Step &s : p.steps) described.push_back(describeOp(*s.op));
-    os << profileTables(p, described) << "\n";
+    os << profileTables(p, described) << "\n#include \"etac_lib/Profile.inc\"\n\n";
   }
-  os << R"GEN(// Halide's view of a dense row-major buffer: dim 0 is the innermost axis.
-[[maybe_unused]] halide_buffer_t hbuf(void *data, halide_type_t type, int rank, const int64_t *shape, halide_dimension_t *dims) {
-  int64_t stride = 1;
-  for (int i = 0; i < rank; ++i) {
-    int64_t extent = shape[rank - 1 - i];
-    dims[i] = halide_dimension_t(0, int32_t(extent), int32_t(stride));
-    stride *= extent;
-  }
-  halide_buffer_t b{};
-  b.host = static_cast<uint8_t *>(data);
-  b.type = type;
-  b.dimensions = rank;
-  b.dim = dims;
-  return b;
-}
-
-[[maybe_unused]] etac::rt::Buf rb(void *data, int rank, const int64_t *shape, size_t elemSize) {
-  etac::rt::Buf b;
-  b.data = data;
-  b.rank = rank;
-  for (int i = 0; i < rank; ++i) b.shape[i] = shape[i];
-  b.elemSize = elemSize;
-  return b;
-}
-
-[[maybe_unused]] Tensor tensor(const void *data, DType dtype, int rank, const int64_t *shape, size_t bytes) {
-  Tensor t;
-  t.data = data;
-  t.dtype = dtype;
-  t.rank = rank;
-  for (int i = 0; i < rank; ++i) t.shape[i] = shape[i];
-  t.bytes = bytes;
-  return t;
-}
-
-// A tensor of zero elements may come without data.
-[[maybe_unused]] bool empty_shape(const Tensor &t) {
-  for (int i = 0; i < t.rank && i < 8; ++i)
-    if (t.shape[i] == 0) return true;
-  return false;
-}
-
-[[maybe_unused]] Status bytes_error(const char *what, const char *name, size_t got, size_t need) {
-  return Status::error(std::string(what) + " '" + name + "' has " + std::to_string(got) + " bytes, its shape needs " +
-                       std::to_string(need));
-}
-
-[[maybe_unused]] Status dim_error(const char *input, int axis, int64_t got, const char *expected, int64_t want) {
-  return Status::error(std::string("input '") + input + "' has dim " + std::to_string(axis) + " = " +
-                       std::to_string(got) + ", expected " + expected + " = " + std::to_string(want));
-}
-
-// Halide's own message for a failing kernel (its default handler would
-// abort the process): kept here and reported as the run's Status.
-std::mutex g_halide_error_mu;
-char g_halide_error[512];
-
-extern "C" void etac_halide_error(void *, const char *msg) {
-  std::lock_guard<std::mutex> lock(g_halide_error_mu);
-  std::snprintf(g_halide_error, sizeof g_halide_error, "%s", msg ? msg : "");
-}
-
-[[maybe_unused]] Status kernel_error(const char *op, int code) {
-  std::string why;
-  {
-    std::lock_guard<std::mutex> lock(g_halide_error_mu);
-    why = g_halide_error;
-    g_halide_error[0] = 0;
-  }
-  while (!why.empty() && (why.back() == '\n' || why.back() == ' ')) why.pop_back();
-  return Status::error(std::string("kernel for ") + op + " failed with Halide error " + std::to_string(code) +
-                       (why.empty() ? "" : ": " + why));
-}
-
-}  // namespace
-
-const char *dtype_name(DType t) {
-  static const char *const names[] = {"f32", "f64", "f16", "bf16", "i8", "i16", "i32", "i64", "u8", "u16", "u32", "u64", "bool"};
-  return names[static_cast<int>(t)];
-}
-
-struct Model::Impl {
-  // The kernels' temporaries come from per-thread slabs, not the heap
-  // (runtime/include/etac/runtime/Scratch.h); process-wide, idempotent.
-  // The slabs are sized here, for the largest legal input; the kernels'
-  // thread pool is started here too (a thread's creation allocates).
-  Impl() {
-    halide_set_custom_malloc(etac::rt::scratchAlloc);
-    halide_set_custom_free(etac::rt::scratchFree);
-    halide_set_error_handler(etac_halide_error);
-    etac::rt::scratchAttach(kScratchBytesPerThread, etac::rt::defaultKernelThreads());
-    startThreadPool();
-  }
-  ~Impl() { etac::rt::scratchDetach(); }
-  static void startThreadPool() {
-    static std::once_flag once;
-    std::call_once(once, [] {
-      halide_do_par_for(nullptr, [](void *, int, uint8_t *) { return 0; }, 0, 4 * etac::rt::defaultKernelThreads(), nullptr);
-    });
-  }
-
-  Status status;
-  char *arena = nullptr;
-  const char *weights = nullptr;
-  void *map = nullptr;  // the mapped weights file, if any
-  size_t mapBytes = 0;
-)GEN" << (in.opts.profile ? "  ProfileData prof;  // --profile: time per step\n" : "")
-     << R"GEN(
-
-  // The header, then every byte of the payload (runtime/.../Weights.h), read
-  // once here so run() never sees bad weights.
-  bool checkWeights(const char *w, uint64_t size) {
-    std::string why = etac::rt::checkWeightsFile(reinterpret_cast<const unsigned char *>(w), size, kWeightsFileBytes,
-                                                 kWeightsFingerprint);
-    if (!why.empty()) return fail(why);
-    weights = w;
-    return true;
-  }
-  bool fail(const std::string &what) {
-    status = Status::error("the weights file " + what);
-    return false;
-  }
-  bool allocateArena() {
-    void *p = nullptr;
-    if (posix_memalign(&p, 64, kArenaBytes ? kArenaBytes : 64) != 0) {
-      status = Status::error("cannot allocate the arena (" + std::to_string(kArenaBytes) + " bytes)");
-      return false;
-    }
-    arena = static_cast<char *>(p);
-    return true;
-  }
-};
-
-Model::Model(const std::string &weights_path) : impl_(new Impl) {
-  int fd = open(weights_path.c_str(), O_RDONLY);
-  struct stat st;
-  if (fd < 0 || fstat(fd, &st) != 0) {
-    impl_->status = Status::error(weights_path + ": cannot open the weights file");
-    if (fd >= 0) close(fd);
-    return;
-  }
-  size_t size = static_cast<size_t>(st.st_size);
-  if (size < 64) {  // shorter than the header (mmap of an empty file fails)
-    close(fd);
-    impl_->checkWeights("", size);
-    impl_->status.message = weights_path + ": " + impl_->status.message;
-    return;
-  }
-  void *m = mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
-  close(fd);
-  if (m == MAP_FAILED) {
-    impl_->status = Status::error(weights_path + ": cannot map the weights file");
-    return;
-  }
-  impl_->map = m;
-  impl_->mapBytes = size;
-  if (!impl_->checkWeights(static_cast<const char *>(m), size)) {
-    impl_->status.message = weights_path + ": " + impl_->status.message;
-    return;
-  }
-  impl_->allocateArena();
-}
-
-Model::Model() : impl_(new Impl) {
-)GEN";
-  if (in.opts.embedWeights)
-    os << "  if (impl_->checkWeights(reinterpret_cast<const char *>(" << n
-       << "_embedded_weights), kWeightsFileBytes)) impl_->allocateArena();\n";
-  else
-    os << "  impl_->status = Status::error(\"this library has no embedded weights (compile with "
-          "--embed-weights); "
-          "construct the model from weights.bin\");\n";
-  os << R"GEN(}
-
-Model::~Model() {
-  if (impl_->map) munmap(impl_->map, impl_->mapBytes);
-  std::free(impl_->arena);
-  delete impl_;
-}
-
-const Status &Model::status() const { return impl_->status; }
-
-const TensorInfo kNoTensor = {"", DType::f32, -1, ""};
-const TensorInfo &Model::input_info(int i) { return i >= 0 && i < kNumInputs ? kInputs[i] : kNoTensor; }
-const TensorInfo &Model::output_info(int i) { return i >= 0 && i < kNumOutputs ? kOutputs[i] : kNoTensor; }
-size_t Model::output_max_bytes(int j) { return j >= 0 && j < kNumOutputs ? kOutputMaxBytes[j] : 0; }
-int Model::input_index(const char *name) {
-  for (int i = 0; i < kNumInputs; ++i)
-    if (std::strcmp(kInputs[i].name, name) == 0) return i;
-  return -1;
-}
-int Model::output_index(const char *name) {
-  for (int i = 0; i < kNumOutputs; ++i)
-    if (std::strcmp(kOutputs[i].name, name) == 0) return i;
-  return -1;
-}
-)GEN";
-  os << "int Model::num_dynamic_dims() { return " << p.symbols.size() << "; }\n"
-     << "const char *Model::dynamic_dim_name(int i) { return kDimNames[i]; }\n"
-     << "int64_t Model::dynamic_dim_max(int i) { return kDimMax[i]; }\n"
-     << "int64_t Model::dynamic_dim_min(int i) { return kDimMin[i]; }\n"
-     << "void Model::set_num_threads(int n) {\n"
-     << "  halide_set_num_threads(n);\n"
-     << "  etac::rt::scratchThreads(n > 0 ? n : etac::rt::defaultKernelThreads());\n"
-     << "}\n\n"
-     << (in.opts.profile ? profileMethods()
-                         : "std::string Model::profile_report(int) const { return \"\"; }\n"
-                           "void Model::reset_profile() {}\n")
-     << "\n"
+  os << "#include \"etac_lib/Support.inc\"\n\n}  // namespace\n\n"
+     << "#define ETAC_PROFILED " << (in.opts.profile ? 1 : 0) << "\n"
+     << "#include \"etac_lib/Model.inc\"\n\n"
      << "Status Model::run(const Inputs &in, Outputs &out) {\n"
      << "  if (!impl_->status) return impl_->status;\n";
   RunWriter(in, os).write();
@@ -769,142 +556,13 @@ int Model::output_index(const char *name) {
   return os.str();
 }
 
-std::string runner(const EmitInput &in) {
-  std::string n = in.opts.name;
-  std::string text = R"GEN(// NAME_run: runs the generated model on .npy inputs.
-//   NAME_run --input NAME=FILE.npy ... --output-dir DIR [--repeat N] [--threads K] [--weights FILE] [--profile-top N]
-// writes DIR/<output name>.npy and prints `median_ms: <value>` over the runs;
-// a library compiled with --profile then prints its profile (the N top
-// kernels and steps, --profile-top N, default 10).
-#include <algorithm>
-#include <chrono>
-#include <cstdio>
-#include <cstdlib>
-#include <cstring>
-#include <filesystem>
-#include <string>
-#include <vector>
-
-#include "NAME.h"
-#include "etac/runtime/Npy.h"
-
-namespace {
-
-struct Descr {
-  const char *npy;
-  NAME::DType dtype;
-};
-const Descr kDescrs[] = {
-    {"<f4", NAME::DType::f32}, {"<f8", NAME::DType::f64}, {"<f2", NAME::DType::f16}, {"|i1", NAME::DType::i8},
-    {"<i2", NAME::DType::i16}, {"<i4", NAME::DType::i32}, {"<i8", NAME::DType::i64}, {"|u1", NAME::DType::u8},
-    {"<u2", NAME::DType::u16}, {"<u4", NAME::DType::u32}, {"<u8", NAME::DType::u64}, {"|b1", NAME::DType::boolean},
-};
-
-int die(const std::string &msg) {
-  std::fprintf(stderr, "NAME_run: error: %s\n", msg.c_str());
-  return 1;
-}
-
-}  // namespace
-
-int main(int argc, char **argv) {
-  std::vector<etac::rt::NpyArray> arrays(NAME::kNumInputs);
-  std::vector<bool> given(NAME::kNumInputs, false);
-  std::string outDir, weights = NAME_WEIGHTS_FILE;
-  int repeat = 1, threads = 0, profileTop = 10;
-  for (int i = 1; i < argc; ++i) {
-    std::string a = argv[i];
-    auto value = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
-    if (a == "--input") {
-      std::string spec = value();
-      size_t eq = spec.find('=');
-      if (eq == std::string::npos) return die("--input '" + spec + "' must have the form NAME=FILE.npy");
-      int k = NAME::Model::input_index(spec.substr(0, eq).c_str());
-      if (k < 0) return die("the model has no input '" + spec.substr(0, eq) + "'");
-      std::string err = etac::rt::readNpy(spec.substr(eq + 1), arrays[k]);
-      if (!err.empty()) return die(err);
-      given[k] = true;
-    } else if (a == "--output-dir") {
-      outDir = value();
-    } else if (a == "--repeat") {
-      repeat = std::max(1, std::atoi(value().c_str()));
-    } else if (a == "--threads") {
-      threads = std::atoi(value().c_str());
-    } else if (a == "--weights") {
-      weights = value();
-    } else if (a == "--profile-top") {
-      profileTop = std::max(1, std::atoi(value().c_str()));
-    } else {
-      return die("unknown argument '" + a + "' (usage: NAME_run --input NAME=FILE.npy ... --output-dir DIR "
-                 "[--repeat N] [--threads K] [--weights FILE] [--profile-top N])");
-    }
-  }
-  NAME::Inputs in;
-  for (int k = 0; k < NAME::kNumInputs; ++k) {
-    const NAME::TensorInfo &info = NAME::Model::input_info(k);
-    if (!given[k]) return die(std::string("input '") + info.name + "' " + info.shape + " is not given");
-    const etac::rt::NpyArray &a = arrays[k];
-    const Descr *d = nullptr;
-    for (const Descr &x : kDescrs)
-      if (a.descr == x.npy) d = &x;
-    if (!d) return die(std::string("input '") + info.name + "': unsupported dtype " + a.descr);
-    if (a.shape.size() > 8) return die(std::string("input '") + info.name + "': rank above 8");
-    in.t[k].data = a.data.data();
-    in.t[k].dtype = d->dtype;
-    in.t[k].rank = int(a.shape.size());
-    in.t[k].bytes = a.data.size();
-    for (size_t i = 0; i < a.shape.size(); ++i) in.t[k].shape[i] = a.shape[i];
-  }
-  EMBEDDED_OR_FILE
-  if (!m.status()) return die(m.status().message);
-  if (threads > 0) m.set_num_threads(threads);
-  NAME::Outputs out;
-  std::vector<double> ms;
-  for (int r = 0; r < repeat; ++r) {
-    auto t0 = std::chrono::steady_clock::now();
-    NAME::Status s = m.run(in, out);
-    auto t1 = std::chrono::steady_clock::now();
-    if (!s) return die(s.message);
-    ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
-    // --profile: the first run (page faults, cold caches) is left out when there are more.
-    if (r == 0 && repeat > 1) m.reset_profile();
-  }
-  if (!outDir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(outDir, ec);
-    if (ec) return die(outDir + ": cannot create the folder");
-    for (int j = 0; j < NAME::kNumOutputs; ++j) {
-      const NAME::Tensor &t = out.t[j];
-      etac::rt::NpyArray a;
-      for (const Descr &x : kDescrs)
-        if (x.dtype == t.dtype) a.descr = x.npy;
-      size_t n = etac::rt::npyElementSize(a.descr);
-      for (int i = 0; i < t.rank; ++i) {
-        a.shape.push_back(t.shape[i]);
-        n *= size_t(t.shape[i]);
-      }
-      const unsigned char *p = static_cast<const unsigned char *>(t.data);
-      a.data.assign(p, p + n);
-      std::string path = outDir + "/" + NAME::Model::output_info(j).name + ".npy";
-      std::string err = etac::rt::writeNpy(path, a);
-      if (!err.empty()) return die(err);
-    }
-  }
-  std::sort(ms.begin(), ms.end());
-  std::printf("median_ms: %.3f\n", ms[ms.size() / 2]);
-  if (NAME::Model::kProfiled) std::printf("%s", m.profile_report(profileTop).c_str());
-  return 0;
-}
-)GEN";
-  std::string ctor = in.opts.embedWeights ? "NAME::Model m;  // embedded weights\n  (void)weights;"
-                                          : "NAME::Model m(weights);";
-  text.replace(text.find("EMBEDDED_OR_FILE"), std::strlen("EMBEDDED_OR_FILE"), ctor);
-  std::string upper = n;
-  for (char &c : upper) c = char(std::toupper(static_cast<unsigned char>(c)));
-  for (size_t at; (at = text.find("NAME_WEIGHTS_FILE")) != std::string::npos;)
-    text.replace(at, std::strlen("NAME_WEIGHTS_FILE"), upper + "_WEIGHTS_FILE");
-  for (size_t at; (at = text.find("NAME")) != std::string::npos;) text.replace(at, 4, n);
-  return text;
+// Names the model for the runner (codegen/library/Runner.cpp), which is the
+// same file for every model.
+std::string runnerModel(const EmitInput &in) {
+  const std::string &n = in.opts.name;
+  return "// Names the model for etac_lib/Runner.cpp (generated by etac).\n#pragma once\n#include \"" + n +
+         ".h\"\nnamespace etac_model = " + n + ";\n#define ETAC_MODEL_NAME \"" + n +
+         "\"\n#define ETAC_MODEL_EMBEDDED_WEIGHTS " + (in.opts.embedWeights ? "1" : "0") + "\n";
 }
 
 }  // namespace
@@ -953,7 +611,7 @@ void emitSources(const std::string &dir, const EmitInput &in) {
   writeFile(dir + "/include/" + n + ".h", header(in));
   writeFile(dir + "/include/" + n + "_c.h", cHeader(in));
   writeFile(dir + "/src/" + n + ".cpp", source(in));
-  writeFile(dir + "/src/" + n + "_run.cpp", runner(in));
+  writeFile(dir + "/src/etac_model.h", runnerModel(in));
 }
 
 void emitWeights(const std::string &dir, const EmitInput &in) {

@@ -17,10 +17,8 @@ std::string stepFlopsExpr(const Step &s, const Program &p);
 
 // The tables of a profiled library, for its anonymous namespace: per step
 // its op (`stepDescriptions`), kernel and schedule, and the accumulated
-// times (ProfileData, held by Model::Impl as `prof`).
+// times (ProfileData of codegen/library/Profile.inc, held by Model::Impl as
+// `prof`).
 std::string profileTables(const Program &p, const std::vector<std::string> &stepDescriptions);
-
-// Model::profile_report and Model::reset_profile of a profiled library.
-std::string profileMethods();
 
 }  // namespace etac::codegen

@@ -1,0 +1,178 @@
+// The model-independent members of a generated library's Model: construction
+// (weights, arena, scratch), the tables of inputs and outputs, and threads.
+// Included by the generated NAME.cpp inside `namespace NAME {`, after the
+// model's constants, which it reads:
+//   kWeightsFileBytes, kWeightsFingerprint, kEmbeddedWeights (nullptr without
+//   --embed-weights), kInputs, kOutputs, kOutputMaxBytes, kNumDims, kDimNames,
+//   kDimMin, kDimMax; and ETAC_PROFILED (1 with --profile, then Profile.inc
+//   is included first).
+// run() is the model's own and is generated after it.
+
+const char *dtype_name(DType t) {
+  static const char *const names[] = {"f32", "f64", "f16", "bf16", "i8",  "i16", "i32",
+                                      "i64", "u8",  "u16", "u32",  "u64", "bool"};
+  int i = static_cast<int>(t);
+  return i >= 0 && i < int(sizeof names / sizeof names[0]) ? names[i] : "?";
+}
+
+struct Model::Impl {
+  // The kernels' temporaries come from per-thread slabs, not the heap
+  // (runtime/include/etac/runtime/Scratch.h); process-wide, idempotent.
+  // The slabs are sized here, for the largest legal input; the kernels'
+  // thread pool is started here too (a thread's creation allocates).
+  Impl() {
+    halide_set_custom_malloc(etac::rt::scratchAlloc);
+    halide_set_custom_free(etac::rt::scratchFree);
+    halide_set_error_handler(etac_halide_error);
+    etac::rt::scratchAttach(kScratchBytesPerThread, etac::rt::defaultKernelThreads());
+    startThreadPool();
+  }
+  ~Impl() { etac::rt::scratchDetach(); }
+  static void startThreadPool() {
+    static std::once_flag once;
+    std::call_once(once, [] {
+      halide_do_par_for(
+          nullptr, [](void *, int, uint8_t *) { return 0; }, 0, 4 * etac::rt::defaultKernelThreads(),
+          nullptr);
+    });
+  }
+
+  Status status;
+  char *arena = nullptr;
+  const char *weights = nullptr;
+  void *map = nullptr;  // the mapped weights file, if any
+  size_t mapBytes = 0;
+#if ETAC_PROFILED
+  ProfileData prof;  // --profile: time per step
+#endif
+
+  // The header, then every byte of the payload (runtime/.../Weights.h), read
+  // once here so run() never sees bad weights.
+  bool checkWeights(const char *w, uint64_t size) {
+    std::string why = etac::rt::checkWeightsFile(reinterpret_cast<const unsigned char *>(w), size,
+                                                 kWeightsFileBytes, kWeightsFingerprint);
+    if (!why.empty()) return fail(why);
+    weights = w;
+    return true;
+  }
+  bool fail(const std::string &what) {
+    status = Status::error("the weights file " + what);
+    return false;
+  }
+  bool allocateArena() {
+    void *p = nullptr;
+    if (posix_memalign(&p, 64, kArenaBytes ? kArenaBytes : 64) != 0) {
+      status = Status::error("cannot allocate the arena (" + std::to_string(kArenaBytes) + " bytes)");
+      return false;
+    }
+    arena = static_cast<char *>(p);
+    return true;
+  }
+};
+
+Model::Model(const std::string &weights_path) : impl_(new Impl) {
+  int fd = open(weights_path.c_str(), O_RDONLY);
+  struct stat st;
+  if (fd < 0 || fstat(fd, &st) != 0) {
+    impl_->status = Status::error(weights_path + ": cannot open the weights file");
+    if (fd >= 0) close(fd);
+    return;
+  }
+  size_t size = static_cast<size_t>(st.st_size);
+  if (size < 64) {  // shorter than the header (mmap of an empty file fails)
+    close(fd);
+    impl_->checkWeights("", size);
+    impl_->status.message = weights_path + ": " + impl_->status.message;
+    return;
+  }
+  void *m = mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
+  close(fd);
+  if (m == MAP_FAILED) {
+    impl_->status = Status::error(weights_path + ": cannot map the weights file");
+    return;
+  }
+  impl_->map = m;
+  impl_->mapBytes = size;
+  if (!impl_->checkWeights(static_cast<const char *>(m), size)) {
+    impl_->status.message = weights_path + ": " + impl_->status.message;
+    return;
+  }
+  impl_->allocateArena();
+}
+
+Model::Model() : impl_(new Impl) {
+  if (!kEmbeddedWeights) {
+    impl_->status = Status::error(
+        "this library has no embedded weights (compile with --embed-weights); construct the model from "
+        "weights.bin");
+    return;
+  }
+  if (impl_->checkWeights(static_cast<const char *>(kEmbeddedWeights), kWeightsFileBytes))
+    impl_->allocateArena();
+}
+
+Model::~Model() {
+  if (impl_->map) munmap(impl_->map, impl_->mapBytes);
+  std::free(impl_->arena);
+  delete impl_;
+}
+
+const Status &Model::status() const {
+  return impl_->status;
+}
+
+namespace {
+const TensorInfo kNoTensor = {"", DType::f32, -1, ""};
+}  // namespace
+
+const TensorInfo &Model::input_info(int i) {
+  return i >= 0 && i < kNumInputs ? kInputs[i] : kNoTensor;
+}
+const TensorInfo &Model::output_info(int i) {
+  return i >= 0 && i < kNumOutputs ? kOutputs[i] : kNoTensor;
+}
+size_t Model::output_max_bytes(int j) {
+  return j >= 0 && j < kNumOutputs ? kOutputMaxBytes[j] : 0;
+}
+int Model::input_index(const char *name) {
+  for (int i = 0; name && i < kNumInputs; ++i)
+    if (std::strcmp(kInputs[i].name, name) == 0) return i;
+  return -1;
+}
+int Model::output_index(const char *name) {
+  for (int i = 0; name && i < kNumOutputs; ++i)
+    if (std::strcmp(kOutputs[i].name, name) == 0) return i;
+  return -1;
+}
+
+int Model::num_dynamic_dims() {
+  return kNumDims;
+}
+const char *Model::dynamic_dim_name(int i) {
+  return i >= 0 && i < kNumDims ? kDimNames[i] : nullptr;
+}
+int64_t Model::dynamic_dim_max(int i) {
+  return i >= 0 && i < kNumDims ? kDimMax[i] : -1;
+}
+int64_t Model::dynamic_dim_min(int i) {
+  return i >= 0 && i < kNumDims ? kDimMin[i] : -1;
+}
+
+void Model::set_num_threads(int n) {
+  halide_set_num_threads(n);
+  etac::rt::scratchThreads(n > 0 ? n : etac::rt::defaultKernelThreads());
+}
+
+#if ETAC_PROFILED
+std::string Model::profile_report(int top) const {
+  return profileReport(impl_->prof, top);
+}
+void Model::reset_profile() {
+  impl_->prof = ProfileData();
+}
+#else
+std::string Model::profile_report(int) const {
+  return "";
+}
+void Model::reset_profile() {}
+#endif
