@@ -21,7 +21,7 @@ target_include_directories(etac_ir PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include ${
 file(GLOB ETAC_KERNELS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/eval/kernels/*.cpp)
 add_library(etac_eval STATIC
   eval/Evaluator.cpp
-  eval/KernelUtil.cpp
+  eval/EvalUtil.cpp
   ${ETAC_KERNELS})
 target_link_libraries(etac_eval PUBLIC etac_ir PRIVATE Eigen3::Eigen)
 target_include_directories(etac_eval PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/eval ${CMAKE_CURRENT_SOURCE_DIR}/lib/ops)

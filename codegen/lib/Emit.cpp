@@ -19,14 +19,14 @@ namespace fs = std::filesystem;
 
 namespace etac::codegen {
 
-namespace {
-
 void writeFile(const std::string &path, const std::string &text) {
   fs::create_directories(fs::path(path).parent_path());
   std::ofstream f(path, std::ios::binary);
   f << text;
   check(bool(f), path, ": write failed");
 }
+
+namespace {
 
 const char *dtypeEnum(DType t) {
   switch (t) {

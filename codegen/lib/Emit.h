@@ -23,8 +23,11 @@ struct EmitInput {
 // The contents of weights.bin for `p`, and their fingerprint.
 void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &fingerprint);
 
-// include/<name>.h, include/<name>_c.h, src/<name>.cpp, src/<name>_run.cpp.
+// include/<name>.h, include/<name>_c.h, src/<name>.cpp, src/etac_model.h (the
+// runner's name for the model; the runner is codegen/library/Runner.cpp).
 void emitSources(const std::string &dir, const EmitInput &in);
+// Writes `text` to `path`, creating its folder; throws etac::Error on failure.
+void writeFile(const std::string &path, const std::string &text);
 // weights.bin, or src/<name>_weights.cpp with --embed-weights.
 void emitWeights(const std::string &dir, const EmitInput &in);
 // CMakeLists.txt and cmake/<name>Config.cmake.

@@ -1,8 +1,6 @@
 // The files around the generated code: the CMake project (a static library
 // and the runner, usable by add_subdirectory or installed as a package), the
 // manifest, and the runtime sources the library compiles.
-#include <filesystem>
-#include <fstream>
 #include <sstream>
 #include <stdexcept>
 
@@ -10,18 +8,9 @@
 #include "Emit.h"
 #include "etac/ir/Error.h"
 
-namespace fs = std::filesystem;
-
 namespace etac::codegen {
 
 namespace {
-
-void writeText(const std::string &path, const std::string &text) {
-  fs::create_directories(fs::path(path).parent_path());
-  std::ofstream f(path, std::ios::binary);
-  f << text;
-  check(bool(f), path, ": write failed");
-}
 
 std::string json(const std::string &s) {
   std::string r = "\"";
@@ -72,7 +61,7 @@ void emitToolchain(const std::string &dir, const std::string &n, const TargetArc
      << "set(CMAKE_FIND_ROOT_PATH_MODE_INCLUDE ONLY)\n"
      << "set(CMAKE_FIND_ROOT_PATH_MODE_PACKAGE ONLY)\n"
      << "set(CMAKE_CROSSCOMPILING_EMULATOR " << arch.qemu << " -L /usr/" << t << ")\n";
-  writeText(dir + "/cmake/" + t + ".cmake", os.str());
+  writeFile(dir + "/cmake/" + t + ".cmake", os.str());
 }
 
 }  // namespace
@@ -80,7 +69,7 @@ void emitToolchain(const std::string &dir, const std::string &n, const TargetArc
 void emitRuntimeFiles(const std::string &dir) {
   for (size_t i = 0; i < kNumEmbeddedFiles; ++i)
     if (std::string(kEmbeddedFiles[i].path).rfind("paste/", 0) != 0)
-      writeText(dir + "/src/" + kEmbeddedFiles[i].path, kEmbeddedFiles[i].text);
+      writeFile(dir + "/src/" + kEmbeddedFiles[i].path, kEmbeddedFiles[i].text);
 }
 
 const char *embeddedText(const std::string &path) {
@@ -148,7 +137,7 @@ void emitCMake(const std::string &dir, const EmitInput &in) {
      << n << ")\n"
      << "install(FILES cmake/" << n << "Config.cmake DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/" << n
      << ")\n";
-  writeText(dir + "/CMakeLists.txt", os.str());
+  writeFile(dir + "/CMakeLists.txt", os.str());
   if (!arch.gnuTriple.empty()) emitToolchain(dir, n, arch);
 
   std::ostringstream cfg;
@@ -159,7 +148,7 @@ void emitCMake(const std::string &dir, const EmitInput &in) {
     cfg << "# The weights file to construct " << n << "::Model from.\n"
         << "get_filename_component(" << n << "_WEIGHTS \"${CMAKE_CURRENT_LIST_DIR}/../../../share/" << n
         << "/weights.bin\" ABSOLUTE)\n";
-  writeText(dir + "/cmake/" + n + "Config.cmake", cfg.str());
+  writeFile(dir + "/cmake/" + n + "Config.cmake", cfg.str());
 }
 
 void emitManifest(const std::string &dir, const EmitInput &in) {
@@ -223,7 +212,7 @@ void emitManifest(const std::string &dir, const EmitInput &in) {
   os << "\n    ]\n  },\n  \"weights\": {\"file\": " << (in.opts.embedWeights ? "null" : "\"weights.bin\"")
      << ", \"embedded\": " << (in.opts.embedWeights ? "true" : "false")
      << ", \"bytes\": " << in.weights.size() << ", \"fingerprint\": " << in.fingerprint << "}\n}\n";
-  writeText(dir + "/manifest.json", os.str());
+  writeFile(dir + "/manifest.json", os.str());
 }
 
 }  // namespace etac::codegen

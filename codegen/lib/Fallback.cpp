@@ -126,8 +126,9 @@ void ilsaScore(FallbackCall &c) {
   int q = c.step.inputs[0], k = c.step.inputs[1];
   failIf(c,
          "etac::rt::ilsaScore(" + f32(c, q) + ", " + f32(c, k) + ", static_cast<const bool *>(" +
-             c.ptr(c.step.inputs[2]) + "), " + dim(q, 1) + ", " + std::to_string(h.heads) + ", " + h.hd +
-             ", " + h.scale + ", " + c.scratch + ", static_cast<float *>(" + c.ptr(c.out) + "))",
+             c.ptr(c.step.inputs[2]) + "), " + dim(q, 1) + ", " + std::to_string(h.heads) + ", " +
+             std::to_string(c.op.getInt("kv_heads", h.heads)) + ", " + h.hd + ", " + h.scale + ", " +
+             c.scratch + ", static_cast<float *>(" + c.ptr(c.out) + "))",
          "no anchor position");
 }
 

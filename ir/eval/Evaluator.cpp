@@ -6,12 +6,13 @@
 #include <unordered_map>
 
 #include "etac/ir/Error.h"
+#include "etac/ir/OpRegistry.h"
 
 namespace etac {
 
-KernelRegistry &KernelRegistry::get() {
-  static KernelRegistry *registry = [] {
-    auto *r = new KernelRegistry();
+EvalKernelRegistry &EvalKernelRegistry::get() {
+  static EvalKernelRegistry *registry = [] {
+    auto *r = new EvalKernelRegistry();
 #define ETAC_OP_FAMILY(F) register##F##Kernels(*r);
 #include "etac/ir/Families.def"
 #undef ETAC_OP_FAMILY
@@ -20,12 +21,12 @@ KernelRegistry &KernelRegistry::get() {
   return *registry;
 }
 
-void KernelRegistry::add(const std::string &op, Kernel k) {
+void EvalKernelRegistry::add(const std::string &op, EvalKernel k) {
   check(!kernels_.count(op), "internal: kernel for '", op, "' registered twice");
   kernels_[op] = std::move(k);
 }
 
-const Kernel *KernelRegistry::find(const std::string &op) const {
+const EvalKernel *EvalKernelRegistry::find(const std::string &op) const {
   auto it = kernels_.find(op);
   return it == kernels_.end() ? nullptr : &it->second;
 }
@@ -39,7 +40,7 @@ bool isHalf(DType t) {
 // Kernels compute f16/bf16 in f32: widen the operands, narrow the results the
 // op declares as half. Cast and CastLike convert between types themselves;
 // an op with regions passes its operands to a body typed as they are.
-std::vector<Tensor> runKernel(const Kernel &k, const Op &op, const std::vector<const Tensor *> &in) {
+std::vector<Tensor> runKernel(const EvalKernel &k, const Op &op, const std::vector<const Tensor *> &in) {
   bool anyHalf = false;
   for (const Tensor *t : in) anyHalf |= t && isHalf(t->dtype());
   for (const Value *v : op.outputs) anyHalf |= isHalf(v->type.dtype);
@@ -84,9 +85,31 @@ void checkAgainstType(const Value &v, const Tensor &t, SymbolBindings &syms, con
 
 }  // namespace
 
+// A fused op without a kernel of its own: its parts (OpDef::decompose), each
+// on the fused op's operands.
+static std::vector<Tensor> evaluateDecomposed(const Op &op, const std::vector<OpPart> &parts,
+                                              const std::vector<const Tensor *> &in) {
+  std::vector<Tensor> out;
+  for (size_t i = 0; i < parts.size(); ++i) {
+    Value result = *op.output(i);
+    Op part;
+    part.kind = parts[i].kind;
+    part.attrs = parts[i].attrs;
+    part.outputs = {&result};
+    std::vector<const Tensor *> args;
+    for (int k : parts[i].operands) args.push_back(k < 0 ? nullptr : in.at(static_cast<size_t>(k)));
+    out.push_back(evaluateOp(part, args).at(0));
+  }
+  return out;
+}
+
 std::vector<Tensor> evaluateOp(const Op &op, const std::vector<const Tensor *> &in) {
-  const Kernel *k = KernelRegistry::get().find(op.kind);
-  if (!k) fail("the reference evaluator has no kernel for op '", op.kind, "'");
+  const EvalKernel *k = EvalKernelRegistry::get().find(op.kind);
+  if (!k) {
+    std::vector<OpPart> parts = decompositionOf(op);
+    if (!parts.empty()) return evaluateDecomposed(op, parts, in);
+    fail("the reference evaluator has no kernel for op '", op.kind, "'");
+  }
   std::vector<Tensor> out;
   try {
     out = runKernel(*k, op, in);

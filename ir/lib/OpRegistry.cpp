@@ -256,3 +256,58 @@ InferredOp inferRegion(const Graph &body, const std::vector<TensorType> &inputTy
 }
 
 }  // namespace etac
+
+namespace etac {
+
+std::vector<OpPart> decompositionOf(const Op &op) {
+  const OpDef *def = OpRegistry::get().find(op.kind);
+  return def && def->decompose ? def->decompose(op) : std::vector<OpPart>{};
+}
+
+void inferDecomposed(InferContext &c) {
+  std::vector<OpPart> parts = decompositionOf(c.op);
+  check(parts.size() == c.op.outputs.size(), "internal: ", c.op.kind, " decomposes into ", parts.size(),
+        " parts for ", c.op.outputs.size(), " results");
+  for (const OpPart &part : parts) {
+    std::vector<Value> values(part.operands.size());
+    Op probe;
+    probe.kind = part.kind;
+    probe.attrs = part.attrs;
+    for (size_t i = 0; i < part.operands.size(); ++i) {
+      if (part.operands[i] < 0) {
+        probe.inputs.push_back(nullptr);
+        continue;
+      }
+      values[i].name = "operand" + std::to_string(part.operands[i]);
+      values[i].type = c.in(static_cast<size_t>(part.operands[i]));
+      probe.inputs.push_back(&values[i]);
+    }
+    Value out;
+    out.name = "result";
+    probe.outputs = {&out};
+    try {
+      c.results.push_back(inferOpTypes(probe).at(0));
+    } catch (const Error &e) {
+      fail(c.op.describe(), ": as ", part.kind, ": ", e.what());
+    }
+  }
+}
+
+void decomposeOp(Graph &g, Op *op) {
+  std::vector<OpPart> parts = decompositionOf(*op);
+  check(!parts.empty() && parts.size() == op->outputs.size(), "internal: ", op->describe(),
+        " has no decomposition into one part per result");
+  std::vector<Value *> fusedResults = op->outputs;
+  for (size_t i = 0; i < parts.size(); ++i) {
+    Value *fused = fusedResults[i];
+    std::string name = fused->name;
+    g.rename(fused, name + ".fused");
+    std::vector<Value *> operands;
+    for (int k : parts[i].operands) operands.push_back(k < 0 ? nullptr : op->input(static_cast<size_t>(k)));
+    Op *part = g.addOp(parts[i].kind, operands, parts[i].attrs, {{name, fused->type}}, op);
+    g.replaceAllUsesWith(fused, part->output());
+  }
+  g.eraseOps({op});
+}
+
+}  // namespace etac

@@ -3,10 +3,12 @@
 // --check-numerics see them like any other pass):
 //   inline-blocks: Blocks are for structure; code is generated for the ops
 //     they are made of.
-//   split-ilsa-attention: ILSAAttention is lowered as its two parts over the
-//     same q/k/v buffers, the causal RoPE Attention kernel and the runtime's
-//     anchor-row scoring (ILSAScore), so q, k and v are still computed once.
-#include "etac/ir/OpKinds.h"
+//   decompose-fused: a fused op with a decomposition (OpDef::decompose) and no
+//     kernel of its own is lowered as its parts over the same operand
+//     buffers: ILSAAttention as the causal RoPE Attention kernel and the
+//     runtime's anchor-row scoring (ILSAScore), so q, k and v are still
+//     computed once.
+#include "etac/ir/OpRegistry.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
 
@@ -33,59 +35,17 @@ class InlineBlocksPass : public Pass {
   }
 };
 
-// k [1, L, G*d] with each of its G heads repeated H/G times: [1, L, H*d],
-// as Slices and a Concat (the runtime's anchor scoring reads one k head per
-// query head).
-Value *repeatKvHeads(Graph &g, Value *k, int64_t heads, int64_t kvHeads, const Op *before) {
-  int64_t d = k->type.dims[2].value() / kvHeads, group = heads / kvHeads;
-  auto i64 = [&](int64_t v) {
-    Tensor t = Tensor::fromVector<int64_t>(DType::I64, {1}, {v});
-    return g.addOp("Constant", {}, {{"value", t}}, {{k->name + ".b", t.type()}}, before)->output();
-  };
-  std::vector<Value *> parts;
-  for (int64_t h = 0; h < heads; ++h) {
-    TensorType t = k->type;
-    t.dims[2] = d;
-    int64_t start = h / group * d;
-    parts.push_back(
-        g.addOp("Slice", {k, i64(start), i64(start + d), i64(2)}, {}, {{k->name + ".kv", t}}, before)
-            ->output());
-  }
-  TensorType t = k->type;
-  t.dims[2] = heads * d;
-  return g.addOp("Concat", parts, {{"axis", int64_t(2)}}, {{k->name + ".repeated", t}}, before)->output();
-}
-
-class SplitIlsaAttentionPass : public Pass {
+class DecomposeFusedPass : public Pass {
  public:
-  std::string name() const override { return "split-ilsa-attention"; }
+  std::string name() const override { return "decompose-fused"; }
   std::string description() const override {
-    return "Lower ILSAAttention as Attention (causal RoPE) and ILSAScore on the same q/k/v";
+    return "Lower each fused op that has a decomposition (ILSAAttention) as its parts on the same operands";
   }
   bool run(Graph &g) override {
     std::vector<Op *> fused;
     for (const auto &op : g.ops())
-      if (op->kind == kind::ILSAAttention) fused.push_back(op.get());
-    for (Op *op : fused) {
-      int64_t heads = op->getInt("heads"), kvHeads = op->getInt("kv_heads", heads);
-      std::map<std::string, Attribute> attrs{{"heads", heads}, {"scale", op->getFloat("scale", 0)}};
-      std::map<std::string, Attribute> attn = attrs;
-      attn["causal"] = int64_t(1);
-      attn["kv_heads"] = kvHeads;
-      attn["interleaved"] = op->getInt("interleaved", 0);
-      Value *out = op->output(0), *score = op->output(1);
-      std::string outName = out->name, scoreName = score->name;
-      g.rename(out, outName + ".fused");
-      g.rename(score, scoreName + ".fused");
-      Op *a = g.addOp("Attention",
-                      {op->input(0), op->input(1), op->input(2), nullptr, op->input(3), op->input(4)}, attn,
-                      {{outName, out->type}}, op);
-      Value *k = kvHeads == heads ? op->input(1) : repeatKvHeads(g, op->input(1), heads, kvHeads, op);
-      Op *s = g.addOp("ILSAScore", {op->input(0), k, op->input(5)}, attrs, {{scoreName, score->type}}, op);
-      g.replaceAllUsesWith(out, a->output());
-      g.replaceAllUsesWith(score, s->output());
-    }
-    if (!fused.empty()) g.eraseDeadOps();
+      if (!decompositionOf(*op).empty()) fused.push_back(op.get());
+    for (Op *op : fused) decomposeOp(g, op);
     return !fused.empty();
   }
 };
@@ -96,12 +56,12 @@ std::unique_ptr<Pass> createInlineBlocksPass() {
   return std::make_unique<InlineBlocksPass>();
 }
 
-std::unique_ptr<Pass> createSplitIlsaAttentionPass() {
-  return std::make_unique<SplitIlsaAttentionPass>();
+std::unique_ptr<Pass> createDecomposeFusedPass() {
+  return std::make_unique<DecomposeFusedPass>();
 }
 
 std::vector<std::string> loweringPipeline() {
-  return {"inline-blocks", "split-ilsa-attention"};
+  return {"inline-blocks", "decompose-fused"};
 }
 
 }  // namespace etac

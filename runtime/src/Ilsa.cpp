@@ -184,18 +184,18 @@ size_t ilsaScoreScratchBytes(int64_t L) {
   return Scratch::bytes<float>(t, L);
 }
 
-bool ilsaScore(const float *q, const float *k, const bool *anchors, int64_t L, int64_t heads, int64_t headDim,
-               float scale, void *scratch, float *score) {
+bool ilsaScore(const float *q, const float *k, const bool *anchors, int64_t L, int64_t heads, int64_t kvHeads,
+               int64_t headDim, float scale, void *scratch, float *score) {
   Scratch mem(scratch);
   float *row = mem.take<float>(L);
-  int64_t E = heads * headDim, A = 0;
+  int64_t E = heads * headDim, Ek = kvHeads * headDim, group = heads / kvHeads, A = 0;
   std::fill(score, score + L, 0.0f);
   for (int64_t a = 0; a < L; ++a) {
     if (!anchors[a]) continue;  // only the anchor rows are computed
     ++A;
     for (int64_t hd = 0; hd < heads; ++hd) {
       for (int64_t j = 0; j < L; ++j)
-        row[j] = scale * dot(q + a * E + hd * headDim, k + j * E + hd * headDim, headDim);
+        row[j] = scale * dot(q + a * E + hd * headDim, k + j * Ek + hd / group * headDim, headDim);
       softmax(row, L);
       for (int64_t j = 0; j < L; ++j) score[j] += row[j];
     }

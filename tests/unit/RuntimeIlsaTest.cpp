@@ -54,8 +54,17 @@ TEST(RuntimeIlsa, MatchesTheReferenceEvaluator) {
   float scale = 1 / std::sqrt(float(hd));
   Tensor scoreRef = run("ILSAScore", {&q, &k, &anchorsRef}, {{"heads", heads}, {"scale", double(scale)}})[0];
   std::vector<float> score(L), probe(L);
-  ASSERT_TRUE(rt::ilsaScore(q.data<float>(), k.data<float>(), anchorsRef.data<bool>(), L, heads, hd, scale,
-                            scratch.data(), score.data()));
+  ASSERT_TRUE(rt::ilsaScore(q.data<float>(), k.data<float>(), anchorsRef.data<bool>(), L, heads, heads, hd,
+                            scale, scratch.data(), score.data()));
+  // Grouped k: q as 4 heads of 4, k with 2 kv heads (query head h reads kv
+  // head h / 2), as the evaluator reads kv_heads.
+  Tensor k2 = randn({1, L, 8}, 4);
+  Tensor groupedRef = run("ILSAScore", {&q, &k2, &anchorsRef},
+                          {{"heads", int64_t(4)}, {"kv_heads", int64_t(2)}, {"scale", 0.5}})[0];
+  std::vector<float> grouped(L);
+  ASSERT_TRUE(rt::ilsaScore(q.data<float>(), k2.data<float>(), anchorsRef.data<bool>(), L, 4, 2, 4, 0.5f,
+                            scratch.data(), grouped.data()));
+  for (int64_t i = 0; i < L; ++i) EXPECT_NEAR(grouped[i], groupedRef.data<float>()[i], 1e-6f) << i;
   Tensor probeRef = run("ILSAProbeScore", {&q, &k, &pos, &invFreq},
                         {{"heads", heads}, {"scale", double(scale)}, {"visual_segments", segs}})[0];
   ASSERT_TRUE(rt::ilsaProbeScore(q.data<float>(), k.data<float>(), pos.data<int64_t>(), invFreq.data<float>(),

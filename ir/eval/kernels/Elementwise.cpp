@@ -10,7 +10,7 @@
 #include <type_traits>
 #include <utility>
 
-#include "KernelUtil.h"
+#include "EvalUtil.h"
 #include "etac/ir/OpRegistry.h"
 
 namespace etac {
@@ -225,7 +225,7 @@ void requireSameDType(const std::vector<const Tensor *> &in, size_t first = 0) {
 // A unary kernel for the types of class C; makeFn(op) returns the scalar
 // function (generic over the element type), reading the op's attributes.
 template <Types C, typename MakeFn>
-Kernel unaryKernel(MakeFn makeFn) {
+EvalKernel unaryKernel(MakeFn makeFn) {
   return [makeFn](const Op &op, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
     auto fn = makeFn(op);
     const Tensor &x = *in[0];
@@ -238,13 +238,13 @@ Kernel unaryKernel(MakeFn makeFn) {
 
 // Same, for a function without attributes.
 template <Types C, typename Fn>
-Kernel unary(Fn fn) {
+EvalKernel unary(Fn fn) {
   return unaryKernel<C>([fn](const Op &) { return fn; });
 }
 
 // A broadcasting binary kernel on two operands of one type of class C.
 template <Types C, typename MakeFn>
-Kernel binaryKernel(MakeFn makeFn) {
+EvalKernel binaryKernel(MakeFn makeFn) {
   return [makeFn](const Op &op, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
     requireSameDType(in);
     auto fn = makeFn(op);
@@ -257,14 +257,14 @@ Kernel binaryKernel(MakeFn makeFn) {
 }
 
 template <Types C, typename Fn>
-Kernel binary(Fn fn) {
+EvalKernel binary(Fn fn) {
   return binaryKernel<C>([fn](const Op &) { return fn; });
 }
 
 // A variadic broadcasting kernel folding the operands with fn; `finish`
 // post-processes the fold given the operand count (Mean divides).
 template <Types C, typename Fn, typename Finish>
-Kernel variadic(Fn fn, Finish finish) {
+EvalKernel variadic(Fn fn, Finish finish) {
   return [fn, finish](const Op &, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
     requireSameDType(in);
     return {dispatchIn<C>(in[0]->dtype(), [&](auto tag) {
@@ -355,7 +355,7 @@ T power(T x, E e) {
 
 // ---- registration ----
 
-void registerUnary(KernelRegistry &r) {
+void registerUnary(EvalKernelRegistry &r) {
   r.add("Abs", unary<Types::Numeric>([](auto x) {
           using T = decltype(x);
           if constexpr (std::is_unsigned_v<T>)
@@ -456,7 +456,7 @@ void registerUnary(KernelRegistry &r) {
         }));
 }
 
-void registerBinary(KernelRegistry &r) {
+void registerBinary(EvalKernelRegistry &r) {
   r.add("Add", binary<Types::Numeric>([](auto a, auto b) { return wrapping(a, b, std::plus<>{}); }));
   r.add("Sub", binary<Types::Numeric>([](auto a, auto b) { return wrapping(a, b, std::minus<>{}); }));
   r.add("Mul", binary<Types::Numeric>([](auto a, auto b) { return wrapping(a, b, std::multiplies<>{}); }));
@@ -506,7 +506,7 @@ void registerBinary(KernelRegistry &r) {
   });
 }
 
-void registerSelections(KernelRegistry &r) {
+void registerSelections(EvalKernelRegistry &r) {
   // The slope broadcasts to the input, never the other way.
   r.add("PRelu", [prelu = binary<Types::Numeric>([](auto x, auto slope) {
                     return x < 0 ? wrapping(slope, x, std::multiplies<>{}) : x;
@@ -550,7 +550,7 @@ void registerSelections(KernelRegistry &r) {
   });
 }
 
-void registerConversions(KernelRegistry &r) {
+void registerConversions(EvalKernelRegistry &r) {
   r.add("Cast", [](const Op &op, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
     return {in[0]->castTo(op.getType("to"))};
   });
@@ -578,7 +578,7 @@ void registerConversions(KernelRegistry &r) {
 
 }  // namespace
 
-void registerElementwiseKernels(KernelRegistry &r) {
+void registerElementwiseKernels(EvalKernelRegistry &r) {
   registerUnary(r);
   registerBinary(r);
   registerSelections(r);

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <limits>
 
-#include "KernelUtil.h"
+#include "EvalUtil.h"
 
 namespace etac {
 
@@ -26,7 +26,7 @@ RowMatrix<T> linear(const T *x, int64_t rows, const Tensor &w, const Tensor *b) 
   return y;
 }
 
-Kernels linearKernel(const Op &op, const Args &in) {
+EvalResults linearKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &w = *in[1];
   const Tensor *b = in.size() > 2 ? in[2] : nullptr;
   Tensor out(x.dtype(), resultShapes(op, in)[0]);
@@ -38,7 +38,7 @@ Kernels linearKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels rmsNormKernel(const Op &op, const Args &in) {
+EvalResults rmsNormKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &w = *in[1];
   double eps = op.getFloat("epsilon", 0.0);
   resultShapes(op, in);  // checks the operands
@@ -72,7 +72,7 @@ T silu(T x) {
   return x / (T(1) + std::exp(-x));
 }
 
-Kernels geluKernel(const Op &op, const Args &in) {
+EvalResults geluKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);
   bool tanhForm = op.getString("approximate", "none") == "tanh";
@@ -84,7 +84,7 @@ Kernels geluKernel(const Op &op, const Args &in) {
   return {y};
 }
 
-Kernels siluKernel(const Op &op, const Args &in) {
+EvalResults siluKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);
   Tensor y(x.dtype(), x.shape());
@@ -99,7 +99,7 @@ Kernels siluKernel(const Op &op, const Args &in) {
   return {y};
 }
 
-Kernels swiGluKernel(const Op &op, const Args &in) {
+EvalResults swiGluKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &wg = *in[1], &wu = *in[2], &wd = *in[3];
   Tensor out(x.dtype(), resultShapes(op, in)[0]);
   dispatchFloat(x.dtype(), [&](auto tag) {
@@ -155,7 +155,7 @@ void rotate(const T *src, int64_t stride, T *dst, int64_t l, const RopeTables &t
   }
 }
 
-Kernels rotaryEmbeddingKernel(const Op &op, const Args &in) {
+EvalResults rotaryEmbeddingKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);
   int64_t d = x.shape().back(), len = x.dim(x.rank() - 2);
@@ -171,7 +171,7 @@ Kernels rotaryEmbeddingKernel(const Op &op, const Args &in) {
 
 // Per batch and (query) head: softmax_j(scale q_i . k_j + mask) v_j, q and k rotated
 // first when positions are given; a causal op never looks at keys j > i.
-Kernels attentionKernel(const Op &op, const Args &in) {
+EvalResults attentionKernel(const Op &op, const Args &in) {
   const Tensor &q = *in[0], &k = *in[1], &v = *in[2];
   const Tensor *mask = in.size() > 3 ? in[3] : nullptr;
   bool rope = in.size() > 4 && in[4];
@@ -236,7 +236,7 @@ Kernels attentionKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels positionsKernel(const Op &op, const Args &in) {
+EvalResults positionsKernel(const Op &op, const Args &in) {
   Tensor out(DType::I64, resultShapes(op, in)[0]);
   for (int64_t i = 0; i < out.numel(); ++i) out.data<int64_t>()[i] = i;
   return {out};
@@ -246,7 +246,7 @@ Kernels positionsKernel(const Op &op, const Args &in) {
 
 }  // namespace eval
 
-void registerEtacKernels(KernelRegistry &r) {
+void registerEtacKernels(EvalKernelRegistry &r) {
   using namespace eval;
   r.add("Linear", linearKernel);
   r.add("RMSNorm", rmsNormKernel);

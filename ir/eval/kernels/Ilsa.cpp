@@ -14,7 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "KernelUtil.h"
+#include "EvalUtil.h"
 #include "etac/eval/Evaluator.h"
 #include "etac/ir/OpRegistry.h"
 
@@ -74,7 +74,7 @@ void softmaxRows(RowMatrix &s) {
   }
 }
 
-Kernels anchorsKernel(const Op &op, const Args &in) {
+EvalResults anchorsKernel(const Op &op, const Args &in) {
   const Tensor &h = *in[0];
   resultShapes(op, in);
   int64_t D = h.dim(2);
@@ -101,7 +101,7 @@ Kernels anchorsKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels scoreKernel(const Op &op, const Args &in) {
+EvalResults scoreKernel(const Op &op, const Args &in) {
   const Tensor &q = *in[0], &k = *in[1], &anchors = *in[2];
   resultShapes(op, in);
   int64_t L = q.dim(1), E = q.dim(2), H = op.getInt("heads"), d = E / H;
@@ -140,7 +140,7 @@ void rope(const float *x, int64_t d, int64_t pos, const float *invFreq, float *y
   }
 }
 
-Kernels probeScoreKernel(const Op &op, const Args &in) {
+EvalResults probeScoreKernel(const Op &op, const Args &in) {
   const Tensor &q = *in[0], &k = *in[1], &positions = *in[2], &invFreq = *in[3];
   resultShapes(op, in);
   int64_t L = q.dim(1), E = q.dim(2), H = op.getInt("heads"), d = E / H;
@@ -229,7 +229,7 @@ Index randperm(int64_t n, int64_t seed) {
   return r;
 }
 
-Kernels selectKernel(const Op &op, const Args &in) {
+EvalResults selectKernel(const Op &op, const Args &in) {
   const Tensor *score = in[0];
   const Tensor &h = *in[1], &positions = *in[2];
   int64_t outLen = resultShapes(op, in)[0][0];
@@ -298,31 +298,11 @@ namespace eval {
 namespace {
 
 // The fused op's reference is the composition of the two ops it fuses.
-Kernels ilsaAttentionKernel(const Op &op, const Args &in) {
-  auto run = [&](const std::string &kind, std::vector<const Tensor *> args,
-                 std::map<std::string, Attribute> attrs, const Value *like) {
-    Value result = *like;
-    Op probe;
-    probe.kind = kind;
-    probe.outputs = {&result};
-    probe.attrs = std::move(attrs);
-    probe.attrs["heads"] = op.getInt("heads");
-    probe.attrs["scale"] = op.getFloat("scale", 0);
-    if (op.hasAttr("kv_heads")) probe.attrs["kv_heads"] = op.getInt("kv_heads");
-    return evaluateOp(probe, args).at(0);
-  };
-  Tensor out = run("Attention", {in[0], in[1], in[2], nullptr, in[3], in[4]},
-                   {{"causal", int64_t(1)}, {"interleaved", op.getInt("interleaved", 0)}}, op.output(0));
-  Tensor score = run("ILSAScore", {in[0], in[1], in[5]}, {}, op.output(1));
-  return {out, score};
-}
-
 }  // namespace
 }  // namespace eval
 
-void registerIlsaKernels(KernelRegistry &r) {
+void registerIlsaKernels(EvalKernelRegistry &r) {
   using namespace eval;
-  r.add("ILSAAttention", ilsaAttentionKernel);
   r.add("ILSAAnchors", anchorsKernel);
   r.add("ILSAScore", scoreKernel);
   r.add("ILSAProbeScore", probeScoreKernel);

@@ -8,7 +8,7 @@
 #include <numeric>
 #include <type_traits>
 
-#include "KernelUtil.h"
+#include "EvalUtil.h"
 #include "OpUtil.h"
 
 namespace etac {
@@ -47,7 +47,7 @@ Tensor as(const Tensor &t, const Tensor &like) {
 
 // ---- matrix products ----
 
-Kernels matMulKernel(const Op &op, const Args &in) {
+EvalResults matMulKernel(const Op &op, const Args &in) {
   const Tensor &a = *in[0], &b = *in[1];
   Tensor out(a.dtype(), resultShapes(op, in)[0]);
   // 1-D operands are a row (left) or a column (right) vector.
@@ -71,7 +71,7 @@ Kernels matMulKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels gemmKernel(const Op &op, const Args &in) {
+EvalResults gemmKernel(const Op &op, const Args &in) {
   const Tensor &a = *in[0], &b = *in[1];
   const Tensor *c = in.size() > 2 ? in[2] : nullptr;
   Shape shape = resultShapes(op, in)[0];
@@ -160,7 +160,7 @@ Shape kernelShapeOf(const Op &op, const Tensor &weights) {
   return Shape(weights.shape().begin() + 2, weights.shape().end());
 }
 
-Kernels convKernel(const Op &op, const Args &in) {
+EvalResults convKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &w = *in[1];
   const Tensor *bias = in.size() > 2 ? in[2] : nullptr;
   Shape shape = resultShapes(op, in)[0];
@@ -190,7 +190,7 @@ Kernels convKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels poolKernel(const Op &op, const Args &in) {
+EvalResults poolKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   std::vector<Shape> shapes = resultShapes(op, in);
   Windows win = windowsOf(op, x, shapes[0], op.getInts("kernel_shape"));
@@ -239,7 +239,7 @@ Kernels poolKernel(const Op &op, const Args &in) {
 }
 
 // GlobalAveragePool / GlobalMaxPool: one value per [N, C] plane.
-Kernels globalPoolKernel(const Op &op, const Args &in) {
+EvalResults globalPoolKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Tensor y(x.dtype(), resultShapes(op, in)[0]);
   int64_t plane = product(x.shape(), 2, x.rank());
@@ -258,7 +258,7 @@ Kernels globalPoolKernel(const Op &op, const Args &in) {
 // ---- per-axis ops ----
 
 // Softmax, LogSoftmax, Hardmax: each lane along the axis independently.
-Kernels axiswiseKernel(const Op &op, const Args &in) {
+EvalResults axiswiseKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   int64_t axis = normAxis(op.getInt("axis", -1), x.rank(), op);
   int64_t outer = product(x.shape(), 0, axis), n = x.dim(axis),
@@ -309,7 +309,7 @@ std::pair<T, T> moments(const T *x, int64_t blocks, int64_t len, int64_t step) {
   return {mean, sq / count};
 }
 
-Kernels layerNormKernel(const Op &op, const Args &in) {
+EvalResults layerNormKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   std::vector<Shape> shapes = resultShapes(op, in);
   int64_t axis = normAxis(op.getInt("axis", -1), x.rank(), op);
@@ -334,12 +334,12 @@ Kernels layerNormKernel(const Op &op, const Args &in) {
       invStd.data<T>()[o] = inv;
     }
   });
-  Kernels out = {y, mean.castTo(DType::F32), invStd.castTo(DType::F32)};
+  EvalResults out = {y, mean.castTo(DType::F32), invStd.castTo(DType::F32)};
   out.resize(op.outputs.size());
   return out;
 }
 
-Kernels batchNormKernel(const Op &op, const Args &in) {
+EvalResults batchNormKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);  // checks
   Tensor scale = as(*in[1], x), bias = as(*in[2], x), mean = as(*in[3], x), var = as(*in[4], x);
@@ -365,12 +365,12 @@ Kernels batchNormKernel(const Op &op, const Args &in) {
       }
     }
   });
-  Kernels out = {y, runMean.castTo(in[3]->dtype()), runVar.castTo(in[4]->dtype())};
+  EvalResults out = {y, runMean.castTo(in[3]->dtype()), runVar.castTo(in[4]->dtype())};
   out.resize(op.outputs.size());
   return out;
 }
 
-Kernels instanceNormKernel(const Op &op, const Args &in) {
+EvalResults instanceNormKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);  // checks
   double eps = op.getFloat("epsilon", 1e-5);
@@ -390,7 +390,7 @@ Kernels instanceNormKernel(const Op &op, const Args &in) {
   return {y};
 }
 
-Kernels meanVarianceNormKernel(const Op &op, const Args &in) {
+EvalResults meanVarianceNormKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);  // checks
   // Each element's group: its index in x's shape with the reduced axes set to 1.
@@ -423,7 +423,7 @@ Kernels meanVarianceNormKernel(const Op &op, const Args &in) {
 // operand (the sum of its dims' strides, so that a repeated label walks a
 // diagonal; 0 where the operand broadcasts) and one in the output (0 for
 // summed labels).
-Kernels einsumKernel(const Op &op, const Args &in) {
+EvalResults einsumKernel(const Op &op, const Args &in) {
   Shape outShape = resultShapes(op, in)[0];
   std::vector<size_t> ranks;
   for (const Tensor *t : in) ranks.push_back(t->rank());
@@ -482,7 +482,7 @@ Kernels einsumKernel(const Op &op, const Args &in) {
 }  // namespace
 }  // namespace eval
 
-void registerNnKernels(KernelRegistry &r) {
+void registerNnKernels(EvalKernelRegistry &r) {
   using namespace eval;
   r.add("MatMul", matMulKernel);
   r.add("Gemm", gemmKernel);

@@ -6,7 +6,7 @@
 #include <type_traits>
 #include <vector>
 
-#include "KernelUtil.h"
+#include "EvalUtil.h"
 
 namespace etac {
 namespace {
@@ -189,7 +189,7 @@ std::vector<bool> reducedDims(const std::vector<int64_t> &axes, size_t rank, con
 // to T).
 // Axes come from the `axes` attribute or, for ReduceSum, the second operand.
 template <typename F>
-Kernel reduction(F reduceGroup, bool axesOperand) {
+EvalKernel reduction(F reduceGroup, bool axesOperand) {
   return
       [reduceGroup, axesOperand](const Op &op, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
         const Tensor &x = *in[0];
@@ -230,7 +230,7 @@ void forEachLine(const Tensor &x, int64_t axis, F f) {
   for (size_t l = 0; l < bases.size(); ++l) f(l, bases[l], stride, len);
 }
 
-Kernel argReduction(bool max) {
+EvalKernel argReduction(bool max) {
   return [max](const Op &op, const std::vector<const Tensor *> &in) -> std::vector<Tensor> {
     const Tensor &x = *in[0];
     int64_t axis = eval::normAxis(op.getInt("axis", 0), static_cast<int64_t>(x.rank()), op);
@@ -284,7 +284,7 @@ Tensor cumSum(const Op &op, const Tensor &x, int64_t axisArg) {
 
 }  // namespace
 
-void registerReduceKernels(KernelRegistry &r) {
+void registerReduceKernels(EvalKernelRegistry &r) {
   auto withAttrAxes = [&](const char *name, auto reduceGroup) { r.add(name, reduction(reduceGroup, false)); };
   withAttrAxes("ReduceMean", [](const auto &g) { return mean(g); });
   withAttrAxes("ReduceMax", [](const auto &g) { return extremum<true>(g); });

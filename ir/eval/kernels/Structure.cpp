@@ -1,5 +1,5 @@
 // Evaluator kernels of the structural ops (ir/lib/ops/Structure.cpp).
-#include "KernelUtil.h"
+#include "EvalUtil.h"
 
 namespace etac {
 
@@ -9,7 +9,7 @@ namespace {
 
 // A Block runs its body on its operands: body input i gets operand i, result
 // j is body output j. The body checks its own types as any graph does.
-Kernels block(const Op &op, const Args &in) {
+EvalResults block(const Op &op, const Args &in) {
   check(op.regions.size() == 1, op.describe(), ": expects 1 region (the body), got ", op.regions.size());
   const Graph &body = *op.regions[0];
   check(body.inputs.size() == in.size(), op.describe(), ": has ", in.size(), " operands but its body has ",
@@ -20,7 +20,7 @@ Kernels block(const Op &op, const Args &in) {
     inputs[body.inputs[i]->name] = *in[i];
   }
   std::map<std::string, Tensor> outputs = evaluateGraph(body, inputs);
-  Kernels results;
+  EvalResults results;
   for (const Value *v : body.outputs) results.push_back(outputs.at(v->name));
   return results;
 }
@@ -29,7 +29,7 @@ Kernels block(const Op &op, const Args &in) {
 
 }  // namespace eval
 
-void registerStructureKernels(KernelRegistry &r) {
+void registerStructureKernels(EvalKernelRegistry &r) {
   r.add("Block", eval::block);
 }
 

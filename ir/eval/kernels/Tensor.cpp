@@ -9,7 +9,7 @@
 #include <numeric>
 #include <type_traits>
 
-#include "KernelUtil.h"
+#include "EvalUtil.h"
 #include "OpUtil.h"
 #include "etac/ir/OpRegistry.h"
 
@@ -125,7 +125,7 @@ Tensor gatherByTables(const Tensor &src, const Shape &shape, const OffsetTables 
   return out;
 }
 
-Kernels transposeKernel(const Op &op, const Args &in) {
+EvalResults transposeKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   Shape perm(x.rank());
@@ -137,7 +137,7 @@ Kernels transposeKernel(const Op &op, const Args &in) {
   return {gatherByTables(x, shape, t)};
 }
 
-Kernels sliceKernel(const Op &op, const Args &in) {
+EvalResults sliceKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   Shape starts = in[1]->toInts(), ends = in[2]->toInts();
@@ -156,7 +156,7 @@ Kernels sliceKernel(const Op &op, const Args &in) {
   return {gatherByTables(x, shape, t)};
 }
 
-Kernels expandKernel(const Op &op, const Args &in) {
+EvalResults expandKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   Shape strides = stridesOf(x.shape());
@@ -169,7 +169,7 @@ Kernels expandKernel(const Op &op, const Args &in) {
   return {gatherByTables(x, shape, t)};
 }
 
-Kernels tileKernel(const Op &op, const Args &in) {
+EvalResults tileKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   Shape strides = stridesOf(x.shape());
@@ -190,7 +190,7 @@ int64_t padSource(const std::string &mode, int64_t j, int64_t n) {
   return m < n ? m : period - m;
 }
 
-Kernels padKernel(const Op &op, const Args &in) {
+EvalResults padKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   Shape pads = in[1]->toInts();
@@ -208,7 +208,7 @@ Kernels padKernel(const Op &op, const Args &in) {
 
 // DepthToSpace and SpaceToDepth: result coordinates split into (coarse,
 // block) parts that map separably onto source channel and space offsets.
-Kernels depthToSpaceKernel(const Op &op, const Args &in) {
+EvalResults depthToSpaceKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   int64_t b = op.getInt("blocksize"), c = shape[1];
@@ -224,7 +224,7 @@ Kernels depthToSpaceKernel(const Op &op, const Args &in) {
   return {gatherByTables(x, shape, t)};
 }
 
-Kernels spaceToDepthKernel(const Op &op, const Args &in) {
+EvalResults spaceToDepthKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   int64_t b = op.getInt("blocksize"), c = x.dim(1);
@@ -242,7 +242,7 @@ Kernels spaceToDepthKernel(const Op &op, const Args &in) {
 
 // Concat and Split move rows: around an axis, each part is `outer` rows of
 // dim(axis) * inner contiguous elements.
-Kernels concatKernel(const Op &op, const Args &in) {
+EvalResults concatKernel(const Op &op, const Args &in) {
   Shape shape = resultShapes(op, in)[0];
   int64_t axis = normAxis(op.getInt("axis"), shape.size(), op);
   Tensor out(in[0]->dtype(), shape);
@@ -257,10 +257,10 @@ Kernels concatKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels splitKernel(const Op &op, const Args &in) {
+EvalResults splitKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   int64_t axis = normAxis(op.getInt("axis", 0), x.rank(), op);
-  Kernels outs;
+  EvalResults outs;
   for (const Shape &s : resultShapes(op, in)) outs.emplace_back(x.dtype(), s);
   int64_t outer = product(x.shape(), 0, axis);
   auto *src = static_cast<const char *>(x.raw());
@@ -275,7 +275,7 @@ Kernels splitKernel(const Op &op, const Args &in) {
 
 // ---- gathers and scatters by index ----
 
-Kernels gatherKernel(const Op &op, const Args &in) {
+EvalResults gatherKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   int64_t axis = normAxis(op.getInt("axis", 0), x.rank(), op);
@@ -302,7 +302,7 @@ void checkIndicesFit(const Tensor &indices, const Tensor &x, int64_t axis) {
           " exceed data ", x.type().str(), " off axis ", axis);
 }
 
-Kernels gatherElementsKernel(const Op &op, const Args &in) {
+EvalResults gatherElementsKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &indices = *in[1];
   resultShapes(op, in);  // checks
   int64_t axis = normAxis(op.getInt("axis", 0), x.rank(), op);
@@ -322,7 +322,7 @@ Kernels gatherElementsKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels gatherNDKernel(const Op &op, const Args &in) {
+EvalResults gatherNDKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &indices = *in[1];
   Shape shape = resultShapes(op, in)[0];
   int64_t b = op.getInt("batch_dims", 0), q = indices.rank(), k = indices.dim(q - 1);
@@ -378,7 +378,7 @@ void combine(T &dst, T v, Reduction r) {
   }
 }
 
-Kernels scatterNDKernel(const Op &op, const Args &in) {
+EvalResults scatterNDKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &indices = *in[1], &updates = *in[2];
   resultShapes(op, in);  // checks
   Reduction red = reductionOf(op);
@@ -401,7 +401,7 @@ Kernels scatterNDKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels scatterElementsKernel(const Op &op, const Args &in) {
+EvalResults scatterElementsKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &indices = *in[1], &updates = *in[2];
   resultShapes(op, in);  // checks
   check(indices.shape() == updates.shape(), "indices and updates must have the same shape");
@@ -425,7 +425,7 @@ Kernels scatterElementsKernel(const Op &op, const Args &in) {
 
 // ---- value-dependent ops ----
 
-Kernels topKKernel(const Op &op, const Args &in) {
+EvalResults topKKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape shape = resultShapes(op, in)[0];
   int64_t axis = normAxis(op.getInt("axis", -1), x.rank(), op);
@@ -467,7 +467,7 @@ Kernels topKKernel(const Op &op, const Args &in) {
   return {values, indices};
 }
 
-Kernels nonZeroKernel(const Op &op, const Args &in) {
+EvalResults nonZeroKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   Shape coords;  // coordinates of the non-zero elements, one after another
   dispatch(x.dtype(), [&](auto tag) {
@@ -484,7 +484,7 @@ Kernels nonZeroKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels rangeKernel(const Op &op, const Args &in) {
+EvalResults rangeKernel(const Op &op, const Args &in) {
   int64_t n = ops::rangeLength(*in[0], *in[1], *in[2]);
   Tensor out(in[0]->dtype(), {n});
   dispatch(out.dtype(), [&](auto tag) {
@@ -497,7 +497,7 @@ Kernels rangeKernel(const Op &op, const Args &in) {
 
 // ---- constructors and metadata ----
 
-Kernels constantOfShapeKernel(const Op &op, const Args &in) {
+EvalResults constantOfShapeKernel(const Op &op, const Args &in) {
   Tensor value = op.hasAttr("value") ? op.getTensor("value") : Tensor::scalar(DType::F32, 0);
   Tensor out(value.dtype(), resultShapes(op, in)[0]);
   bySize(value.dtype(), [&](auto tag) {
@@ -507,7 +507,7 @@ Kernels constantOfShapeKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels eyeLikeKernel(const Op &op, const Args &in) {
+EvalResults eyeLikeKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);  // checks
   Tensor out(op.hasAttr("dtype") ? op.getType("dtype") : x.dtype(), x.shape());
@@ -517,7 +517,7 @@ Kernels eyeLikeKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels oneHotKernel(const Op &op, const Args &in) {
+EvalResults oneHotKernel(const Op &op, const Args &in) {
   const Tensor &indices = *in[0], &values = *in[2];
   Shape shape = resultShapes(op, in)[0];
   int64_t axis = normAxis(op.getInt("axis", -1), shape.size(), op), depth = shape[axis];
@@ -539,7 +539,7 @@ Kernels oneHotKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels triluKernel(const Op &op, const Args &in) {
+EvalResults triluKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0];
   resultShapes(op, in);  // checks
   bool upper = op.getInt("upper", 1) != 0;
@@ -558,27 +558,27 @@ Kernels triluKernel(const Op &op, const Args &in) {
   return {out};
 }
 
-Kernels shapeKernel(const Op &op, const Args &in) {
+EvalResults shapeKernel(const Op &op, const Args &in) {
   auto [start, end] = ops::shapeOpRange(op, in[0]->rank());
   Shape dims(in[0]->shape().begin() + start, in[0]->shape().begin() + end);
   return {Tensor::fromVector(DType::I64, {static_cast<int64_t>(dims.size())}, dims)};
 }
 
-Kernels sizeKernel(const Op &op, const Args &in) {
+EvalResults sizeKernel(const Op &op, const Args &in) {
   return {Tensor::scalar(DType::I64, static_cast<double>(in[0]->numel()))};
 }
 
 // The views (Reshape, Flatten, Squeeze, Unsqueeze, Identity): the same elements, shared.
-Kernels reshapeLikeKernel(const Op &op, const Args &in) {
+EvalResults reshapeLikeKernel(const Op &op, const Args &in) {
   return {in[0]->reshaped(resultShapes(op, in)[0])};
 }
 
 }  // namespace
 }  // namespace eval
 
-void registerTensorKernels(KernelRegistry &r) {
+void registerTensorKernels(EvalKernelRegistry &r) {
   using namespace eval;
-  r.add("Constant", [](const Op &op, const Args &) { return Kernels{op.getTensor("value")}; });
+  r.add("Constant", [](const Op &op, const Args &) { return EvalResults{op.getTensor("value")}; });
   // The views (OpTrait kView: Reshape, Identity, ...): the same elements, reshaped.
   for (const std::string &op : OpRegistry::get().names())
     if (OpRegistry::get().find(op)->has(kView)) r.add(op, reshapeLikeKernel);

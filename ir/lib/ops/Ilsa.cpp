@@ -299,43 +299,15 @@ void inferSelect(InferContext &c) {
   result(c, TensorType(DType::I64, {L.isUnknown() ? L : L - Dim(V - b.kept)}));
 }
 
-// The result types an op of `kind` would infer from these operand types: the
-// fused op is defined as the two ops it fuses, so it types as they do.
-std::vector<TensorType> typesAs(const InferContext &c, const std::string &kind,
-                                const std::vector<int> &operands, std::map<std::string, Attribute> attrs) {
-  std::vector<Value> values(operands.size());
-  Op probe;
-  probe.kind = kind;
-  probe.attrs = std::move(attrs);
-  for (size_t i = 0; i < operands.size(); ++i) {
-    if (operands[i] < 0) {
-      probe.inputs.push_back(nullptr);
-      continue;
-    }
-    values[i].name = "operand" + str(operands[i]);
-    values[i].type = c.in(static_cast<size_t>(operands[i]));
-    probe.inputs.push_back(&values[i]);
-  }
-  Value out;
-  out.name = "result";
-  probe.outputs = {&out};
-  try {
-    return inferOpTypes(probe);
-  } catch (const Error &e) {
-    c.error(std::string("as ") + kind + ": " + e.what());
-  }
-}
-
-void inferIlsaAttention(InferContext &c) {
-  if (c.numInputs() != 6) c.error("expects 6 operands (q, k, v, positions, inv_freq, anchors)");
-  std::map<std::string, Attribute> attrs{{"heads", c.op.getInt("heads")},
-                                         {"scale", c.op.getFloat("scale", 0)}};
-  if (c.op.hasAttr("kv_heads")) attrs["kv_heads"] = c.op.getInt("kv_heads");
+// ILSAAttention is the causal RoPE attention of the ILSA layer and its
+// RoPE-free anchor scoring over the same q and k: (output, score).
+std::vector<OpPart> decomposeIlsaAttention(const Op &op) {
+  std::map<std::string, Attribute> attrs{{"heads", op.getInt("heads")}, {"scale", op.getFloat("scale", 0)}};
+  if (op.hasAttr("kv_heads")) attrs["kv_heads"] = op.getInt("kv_heads");
   std::map<std::string, Attribute> attention = attrs;
   attention["causal"] = int64_t(1);
-  attention["interleaved"] = c.op.getInt("interleaved", 0);
-  c.results.push_back(typesAs(c, "Attention", {0, 1, 2, -1, 3, 4}, attention).at(0));
-  c.results.push_back(typesAs(c, "ILSAScore", {0, 1, 5}, attrs).at(0));
+  attention["interleaved"] = op.getInt("interleaved", 0);
+  return {{"Attention", {0, 1, 2, -1, 3, 4}, attention}, {"ILSAScore", {0, 1, 5}, attrs}};
 }
 
 // ---- costs (upper bounds where the work depends on the data) ----
@@ -436,8 +408,9 @@ void registerIlsaOps(OpRegistry &r) {
           {"scale", AttrKind::Float, true},
           {"kv_heads", AttrKind::Int},
           {"interleaved", AttrKind::Int}},
-         inferIlsaAttention,
+         inferDecomposed,
          "the ILSA layer's causal RoPE attention fused with its RoPE-free anchor scoring: (output, score)"});
+  r.at("ILSAAttention").decompose = decomposeIlsaAttention;
   // Score is the optional first operand ("random" has none); its count is
   // checked by the type function, as the registry's minimum would require it.
   r.add({"ILSASelect",

@@ -14,21 +14,21 @@
 namespace etac {
 
 // Computes an op's outputs from its inputs (null = absent optional input).
-using Kernel = std::function<std::vector<Tensor>(const Op &op, const std::vector<const Tensor *> &in)>;
+using EvalKernel = std::function<std::vector<Tensor>(const Op &op, const std::vector<const Tensor *> &in)>;
 
-class KernelRegistry {
+class EvalKernelRegistry {
  public:
-  static KernelRegistry &get();
-  void add(const std::string &op, Kernel k);
-  const Kernel *find(const std::string &op) const;
+  static EvalKernelRegistry &get();
+  void add(const std::string &op, EvalKernel k);
+  const EvalKernel *find(const std::string &op) const;
 
  private:
-  std::map<std::string, Kernel> kernels_;
+  std::map<std::string, EvalKernel> kernels_;
 };
 
 // Each eval/kernels/<Family>.cpp defines register<Family>Kernels(); the
 // families are those of the op definitions (etac/ir/Families.def).
-#define ETAC_OP_FAMILY(F) void register##F##Kernels(KernelRegistry &r);
+#define ETAC_OP_FAMILY(F) void register##F##Kernels(EvalKernelRegistry &r);
 #include "etac/ir/Families.def"
 #undef ETAC_OP_FAMILY
 

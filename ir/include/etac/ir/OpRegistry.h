@@ -1,8 +1,10 @@
-// Op definitions. Each op kind is defined once: its operand and result counts,
-// its attributes (kind, required or default), and a type function that both
-// verifies the op and computes its result types from the operand types (with
-// dims symbolic). Verification and shape inference share the function so they
-// can never disagree.
+// Op definitions. Each op kind is defined once (OpDef): its operand and result
+// counts, its attributes (kind, required or default), a type function that
+// both verifies the op and computes its result types from the operand types
+// (with dims symbolic), its traits, its cost, and, for a fused op, the ops it
+// is made of. Verification and shape inference share the function so they
+// can never disagree; passes, the evaluator and codegen ask the definition
+// rather than keeping lists of kinds.
 #pragma once
 
 #include <functional>
@@ -112,15 +114,28 @@ CostFn perResultElement(double flops);
 CostFn perOperandElement(double flops);
 double numel(const std::vector<int64_t> &shape);
 
+// A fused op defined as the ops it fuses, each over the fused op's own
+// operands: result i of the fused op is the result of part i. The type
+// function (inferDecomposed), the evaluator (when no kernel of its own is
+// registered) and lowering (the decompose-fused pass) all read it, so the
+// fused op's meaning is written once.
+struct OpPart {
+  std::string kind;
+  std::vector<int> operands;  // indices into the fused op's operands; -1: absent
+  std::map<std::string, Attribute> attrs;
+};
+using DecomposeFn = std::function<std::vector<OpPart>(const Op &)>;
+
 struct OpDef {
   std::string name;
   int minInputs = 0, maxInputs = 0;    // maxInputs -1: variadic
   int minOutputs = 1, maxOutputs = 1;  // maxOutputs -1: variadic
   std::vector<AttrSpec> attrs;
   TypeFn inferTypes;
-  std::string summary;    // one line, for `etac ops`
-  unsigned traits = 0;    // OpTrait bits
-  CostFn cost = nullptr;  // empty: the cost model does not know it (never guessed)
+  std::string summary;              // one line, for `etac ops`
+  unsigned traits = 0;              // OpTrait bits
+  CostFn cost = nullptr;            // empty: the cost model does not know it (never guessed)
+  DecomposeFn decompose = nullptr;  // a fused op: the ops it is made of (OpPart)
 
   bool has(OpTrait t) const { return (traits & t) != 0; }
 };
@@ -175,6 +190,16 @@ InferredOp inferRegion(const Graph &body, const std::vector<TensorType> &inputTy
                        const std::vector<const ShapeValue *> &inputValues = {});
 // Just the types of inferOp(op).
 std::vector<TensorType> inferOpTypes(const Op &op);
+
+// The type function of a fused op with a decomposition: each part's result
+// type, as the part's own type function infers it from the fused op's
+// operands (errors say which part failed).
+void inferDecomposed(InferContext &c);
+// The parts of `op` (OpDef::decompose), or empty if its kind has none.
+std::vector<OpPart> decompositionOf(const Op &op);
+// Replaces `op`, which has a decomposition, by its parts in `g` (inserted
+// where op was, each result keeping the name of op's result it replaces).
+void decomposeOp(Graph &g, Op *op);
 
 // Op families: each lib/ops/<Family>.cpp defines register<Family>Ops(), and
 // lib/ops/Families.def lists the families. OpRegistry::get() registers them

@@ -31,8 +31,8 @@ class Pass {
   virtual bool run(Graph &g) = 0;
 };
 
-// Every pass: lib/Passes.def lists them as ETAC_PASS(name, factory), each
-// factory defined in the pass's own file.
+// Every pass: etac/passes/Passes.def lists them as ETAC_PASS(name, factory),
+// each factory defined in the pass's own file.
 #define ETAC_PASS(NAME, FACTORY) std::unique_ptr<Pass> FACTORY();
 #include "etac/passes/Passes.def"
 #undef ETAC_PASS
@@ -52,7 +52,7 @@ class PassRegistry {
 // The default pipeline, as pass names.
 std::vector<std::string> defaultPipeline();
 // What etac compile runs after the pipeline (and ILSA insertion) to prepare
-// lowering: inline-blocks, split-ilsa-attention (PrepareLowering.cpp).
+// lowering: inline-blocks, decompose-fused (PrepareLowering.cpp).
 std::vector<std::string> loweringPipeline();
 
 }  // namespace etac

@@ -44,10 +44,12 @@ bool ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions,
                  void *scratch, bool *anchors);
 
 // Stage 1: score[j] = mean over heads and anchor rows a of
-// softmax_j(scale q_a . k_j), no RoPE, no mask. False if there is no anchor.
+// softmax_j(scale q_a . k_j), no RoPE, no mask. q has `heads` heads, k has
+// kvHeads (heads a multiple of it; query head h reads k head h / (heads /
+// kvHeads)). False if there is no anchor.
 size_t ilsaScoreScratchBytes(int64_t L);
-bool ilsaScore(const float *q, const float *k, const bool *anchors, int64_t L, int64_t heads, int64_t headDim,
-               float scale, void *scratch, float *score);
+bool ilsaScore(const float *q, const float *k, const bool *anchors, int64_t L, int64_t heads, int64_t kvHeads,
+               int64_t headDim, float scale, void *scratch, float *score);
 
 // fastv: the head-mean causal RoPE'd attention row of the last text position.
 // False if there is no text position or the layout does not fit.

@@ -12,7 +12,7 @@
 namespace etac::eval {
 
 // The shapes of a kernel's signature.
-using Kernels = std::vector<Tensor>;       // results
+using EvalResults = std::vector<Tensor>;   // results
 using Args = std::vector<const Tensor *>;  // operands (null: absent)
 using Shape = std::vector<int64_t>;
 

@@ -1,4 +1,4 @@
-#include "KernelUtil.h"
+#include "EvalUtil.h"
 
 #include "etac/ir/OpRegistry.h"
 
