@@ -1,11 +1,13 @@
 #!/usr/bin/python3
 """Turns bench/run.sh's measurements into results.md and latency_vs_prune.png.
 
-usage: report.py RESULTS.tsv --out DIR --layer L --title TEXT [--versions NAME=V ...]
+usage: report.py RESULTS.tsv --out DIR --title TEXT [--bounds BOUNDS.tsv] [--baselines BASE.tsv]
+                 [--checks CHECKS.txt] [--versions NAME=V ...]
 
-RESULTS.tsv: one line per measurement, "runtime<TAB>prune<TAB>median_ms<TAB>peak_rss_mib";
-prune 0 is the dense model. Ratios are speedups: other / etac (or ONNX Runtime
-dense / this), so > 1 means the first named is faster. Prints results.md.
+RESULTS.tsv: one line per measurement, "runtime<TAB>config<TAB>median_ms<TAB>peak_rss_mib",
+config "dense" or an ILSA spec "layer=L,prune=P". BOUNDS.tsv: "config<TAB>FLOPs bound on the
+speedup over dense". BASE.tsv: "runtime<TAB>idle peak RSS MiB". Ratios are speedups: other /
+this, so > 1 means the row is faster. Prints results.md.
 """
 import argparse
 import os
@@ -14,71 +16,121 @@ import sys
 ORT, TORCH, ETAC = "ONNX Runtime", "PyTorch eager", "etac"
 
 
-def config_name(prune, layer):
-    return "dense" if prune == 0 else f"--ilsa layer={layer},prune={prune:g}"
+def spec(config):
+    """(layer, prune) of an ILSA config; (0, 0.0) for dense."""
+    if config == "dense":
+        return 0, 0.0
+    kv = dict(part.split("=", 1) for part in config.split(","))
+    return int(kv["layer"]), float(kv["prune"])
+
+
+def read_tsv(path, columns):
+    rows = []
+    if path and os.path.exists(path):
+        with open(path) as f:
+            for line in f:
+                if line.strip():
+                    fields = line.rstrip("\n").split("\t")
+                    if len(fields) != columns:
+                        sys.exit(f"report.py: {path}: expected {columns} fields, got {line!r}")
+                    rows.append(fields)
+    return rows
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("tsv")
     ap.add_argument("--out", required=True)
-    ap.add_argument("--layer", type=int, required=True)
     ap.add_argument("--title", required=True)
+    ap.add_argument("--bounds")
+    ap.add_argument("--baselines")
+    ap.add_argument("--checks", help="bench/run.sh's checks.txt: every row's output against its reference")
     ap.add_argument("--versions", nargs="*", default=[])
     a = ap.parse_args()
     versions = dict(v.split("=", 1) for v in a.versions)
 
-    ms, rss = {}, {}  # (runtime, prune) -> value
-    with open(a.tsv) as f:
-        for line in f:
-            runtime, prune, median, mem = line.rstrip("\n").split("\t")
-            key = (runtime, float(prune))
-            ms[key], rss[key] = float(median), int(mem)
-    if (ORT, 0.0) not in ms:
+    ms, rss = {}, {}  # (runtime, config) -> value
+    for runtime, config, median, mem in read_tsv(a.tsv, 4):
+        ms[(runtime, config)], rss[(runtime, config)] = float(median), int(mem)
+    bounds = {c: float(b) for c, b in read_tsv(a.bounds, 2)}
+    idle = {r: int(m) for r, m in read_tsv(a.baselines, 2)}
+    if (ORT, "dense") not in ms:
         sys.exit("report.py: no ONNX Runtime measurement in " + a.tsv)
-    ort = ms[(ORT, 0.0)]
-    prunes = sorted({p for (_, p) in ms})
+    ort = ms[(ORT, "dense")]
+    configs = sorted({c for (_, c) in ms}, key=spec)
 
     def label(runtime):
         v = versions.get(runtime, "")
         return f"{runtime} {v}" if v else runtime
 
-    md = [a.title + ":", "", "| runtime | configuration | median ms | ONNX Runtime dense / this | peak RSS MiB |",
-          "|---|---|---:|---:|---:|"]
+    def memory(runtime, config):
+        base = idle.get(runtime)
+        m = rss[(runtime, config)]
+        return f"{m} | {base} | {m - base}" if base is not None else f"{m} | - | -"
+
+    md = [a.title + ":", "",
+          "| runtime | configuration | median ms | ONNX Runtime dense / this | peak RSS MiB | idle MiB | net MiB |",
+          "|---|---|---:|---:|---:|---:|---:|"]
     for runtime in (ORT, TORCH, ETAC):
-        for p in prunes:
-            if (runtime, p) in ms:
-                t = ms[(runtime, p)]
-                md.append(f"| {label(runtime)} | {config_name(p, a.layer)} | {t:.1f} | {ort / t:.2f}x "
-                          f"| {rss[(runtime, p)]} |")
-    md += ["", "Pair by pair (speedup of etac: the other's median / etac's; peak RSS of etac / the other's):", "",
-           "| etac | vs | speedup | RSS ratio |", "|---|---|---:|---:|"]
-    for p in prunes:
-        if (ETAC, p) not in ms:
+        for c in configs:
+            if (runtime, c) in ms:
+                t = ms[(runtime, c)]
+                md.append(f"| {label(runtime)} | {c} | {t:.1f} | {ort / t:.2f}x | {memory(runtime, c)} |")
+    md += ["", "idle: the runtime's process with its library loaded and no model; net = peak - idle.", ""]
+
+    if (ETAC, "dense") in ms and any(c != "dense" for c in configs):
+        dense = ms[(ETAC, "dense")]
+        md += ["ILSA against its FLOPs bound (`etac analyze`: dense FLOPs / the configuration's):", "",
+               "| etac configuration | speedup over etac dense | FLOPs bound | measured / bound | vs ONNX Runtime dense |",
+               "|---|---:|---:|---:|---:|"]
+        for c in configs:
+            if c == "dense" or (ETAC, c) not in ms:
+                continue
+            s = dense / ms[(ETAC, c)]
+            b = bounds.get(c)
+            bound = f"{b:.2f}x | {100 * s / b:.0f} %" if b else "- | -"
+            md.append(f"| {c} | {s:.2f}x | {bound} | {ort / ms[(ETAC, c)]:.2f}x |")
+        md.append("")
+
+    md += ["Pair by pair (speedup of etac: the other's median / etac's; peak RSS of etac / the other's):", "",
+           "| etac | vs | speedup | RSS ratio | net RSS ratio |", "|---|---|---:|---:|---:|"]
+    for c in configs:
+        if (ETAC, c) not in ms:
             continue
-        mine = config_name(p, a.layer)
-        pairs = [(ORT, 0.0)] + ([(TORCH, p)] if (TORCH, p) in ms else [])
-        for other in pairs:
-            md.append(f"| {mine} | {other[0]} {config_name(other[1], a.layer)} | {ms[other] / ms[(ETAC, p)]:.2f}x "
-                      f"| {rss[(ETAC, p)] / rss[other]:.2f} |")
+        for other in [(ORT, "dense")] + ([(TORCH, c)] if (TORCH, c) in ms else []):
+            net = "-"
+            if ETAC in idle and other[0] in idle:
+                net = f"{(rss[(ETAC, c)] - idle[ETAC]) / max(1, rss[other] - idle[other[0]]):.2f}"
+            md.append(f"| {c} | {other[0]} {other[1]} | {ms[other] / ms[(ETAC, c)]:.2f}x "
+                      f"| {rss[(ETAC, c)] / rss[other]:.2f} | {net} |")
+    if a.checks:
+        with open(a.checks) as f:
+            checks = f.read().rstrip("\n")
+        md += ["", "Outputs checked in this run (max |got - ref| / max |ref|; kept sets must be identical):", "",
+               "```", checks, "```"]
     text = "\n".join(md) + "\n"
     with open(os.path.join(a.out, "results.md"), "w") as f:
         f.write(text)
     print(text, end="")
 
-    if len(prunes) < 2:
+    ilsa = [c for c in configs if c != "dense"]
+    if not ilsa:
         return  # nothing to plot against the prune rate (the smoke run)
     import matplotlib
     matplotlib.use("Agg")  # no display: write the file only
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    layers = sorted({spec(c)[0] for c in ilsa})
     for runtime, style in ((ETAC, "o-"), (TORCH, "s--")):
-        xs = [p for p in prunes if (runtime, p) in ms]
-        if xs:
-            ax.plot(xs, [ms[(runtime, p)] for p in xs], style, label=label(runtime))
+        for layer in layers:
+            cs = ["dense"] + [c for c in ilsa if spec(c)[0] == layer]
+            cs = [c for c in cs if (runtime, c) in ms]
+            if cs:
+                ax.plot([spec(c)[1] for c in cs], [ms[(runtime, c)] for c in cs], style,
+                        label=f"{label(runtime)}, ILSA at layer {layer}")
     ax.axhline(ort, color="gray", linestyle=":", label=f"{label(ORT)} (dense)")
-    ax.set_xlabel(f"ILSA prune rate at LLM layer {a.layer} (0 = dense)")
+    ax.set_xlabel("ILSA prune rate (0 = dense)")
     ax.set_ylabel("median latency (ms)")
     values = list(ms.values())
     if max(values) > 10 * min(values):
@@ -87,7 +139,7 @@ def main():
         ax.set_ylim(bottom=0)
     ax.set_title(a.title, fontsize=8)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(os.path.join(a.out, "latency_vs_prune.png"), dpi=120)
 

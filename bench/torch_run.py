@@ -5,8 +5,10 @@ usage: torch_run.py --config bench --inputs DIR/inputs [--seed 0] [--threads K] 
                     [--warmup W] [--ilsa SPEC ...] [--output-dir DIR]
 
 Builds the model with the export's weights (same config and seed as models/export.py),
-runs it on the exported inputs under torch.inference_mode() with K intra-op threads, and
-prints `median_ms`, `min_ms` and `peak_rss_mb`. Install libopenblas0-pthread first (Debian's
+runs it on the exported inputs under torch.inference_mode() with K intra-op threads (W
+untimed warm-ups, then N timed runs), and prints `median_ms` (np.median: the mean of the two
+middle values for an even N), `min_ms` and `peak_rss_mb`. --output-dir DIR: the trajectory,
+and with --ilsa each layer's kept indices (ilsa_kept_layer<L>.npy), as etac names them. Install libopenblas0-pthread first (Debian's
 torch otherwise uses the reference BLAS).
 """
 import argparse
@@ -41,20 +43,22 @@ def main():
 
     def run():
         if specs:
-            return model.forward_ilsa(images, text_ids, specs)[0]
-        return model(images, text_ids)
+            return model.forward_ilsa(images, text_ids, specs)
+        return model(images, text_ids), {}
 
     with torch.inference_mode():
         for _ in range(a.warmup):
-            out = run()
+            out, kept = run()
         times = []
         for _ in range(a.repeat):
             t0 = time.perf_counter()
-            out = run()
+            out, kept = run()
             times.append((time.perf_counter() - t0) * 1e3)
     if a.output_dir:
         os.makedirs(a.output_dir, exist_ok=True)
         np.save(os.path.join(a.output_dir, "trajectory.npy"), out.numpy())
+        for layer, idx in sorted(kept.items()):
+            np.save(os.path.join(a.output_dir, f"ilsa_kept_layer{layer}.npy"), np.asarray(idx))
     print(f"torch_version: {torch.__version__}")
     print(f"threads: {a.threads}")
     print(f"median_ms: {float(np.median(times)):.3f}")

@@ -3,7 +3,7 @@
 // op whose weight is a Constant, so it is packed as in a compiled model),
 // JIT-compiled for the host, and timed like sgemm on the same data (row
 // major, C = A B, no bias), the two alternating. Prints ms and GFLOP/s of
-// both and their ratio, medians of --repeat runs after one warm-up (in
+// both and their ratio, medians of --repeat runs after two warm-ups (in
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
 //   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N|swiglu:M,K,F ...
@@ -13,6 +13,7 @@
 // (DIR/linear_MxKxN.s, .stmt) to see the inner loop.
 #include <cblas.h>
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -20,6 +21,7 @@
 #include <cstdlib>
 #include <random>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -38,17 +40,37 @@ struct Shape {
   bool swiglu = false;  // SwiGLU(x[m,k], Wg, Wu [k,n], Wd [n,k]): the fused kernel vs three sgemm
 };
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
+// gate = SiLU(gate) * up, vectorised (Eigen's packet exp) and split over the
+// threads, so the baseline's element-wise step is not a scalar serial loop.
+void siluTimes(std::vector<float> &gate, const std::vector<float> &up, int threads) {
+  auto part = [&](size_t lo, size_t hi) {
+    Eigen::Map<Eigen::ArrayXf> g(gate.data() + lo, Eigen::Index(hi - lo));
+    Eigen::Map<const Eigen::ArrayXf> u(up.data() + lo, Eigen::Index(hi - lo));
+    g = g / (1.f + (-g).exp()) * u;
+  };
+  size_t n = gate.size(), parts = size_t(std::max(1, threads)), chunk = (n + parts - 1) / parts;
+  std::vector<std::thread> pool;
+  for (size_t t = 1; t < parts; ++t)
+    pool.emplace_back(part, std::min(n, t * chunk), std::min(n, (t + 1) * chunk));
+  part(0, std::min(n, chunk));
+  for (std::thread &t : pool) t.join();
 }
 
-// Times f and g alternately (one warm-up each), so both see the same
+// As every runtime of bench/run.sh: the mean of the two middle values for an even count.
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  size_t h = v.size() / 2;
+  return v.size() % 2 ? v[h] : (v[h - 1] + v[h]) / 2;
+}
+
+// Times f and g alternately (two warm-ups each, as bench/run.sh gives every runtime), so both see the same
 // machine load; returns their times in ms, sorted.
 template <typename F, typename G>
 std::pair<std::vector<double>, std::vector<double>> timeBoth(F &&f, G &&g, int repeat) {
-  f();  // warm-up: JIT, caches, thread pools
-  g();
+  for (int w = 0; w < 2; ++w) {  // warm-up: JIT, caches, thread pools
+    f();
+    g();
+  }
   std::vector<double> a, b;
   auto ms = [](auto &&fn) {
     auto t0 = std::chrono::steady_clock::now();
@@ -74,6 +96,7 @@ Halide::Buffer<float> view(float *data, std::vector<int64_t> shape) {
   return Halide::Buffer<float>(data, static_cast<int>(dims.size()), dims.data());
 }
 
+int gThreads = 1;  // --threads, for the baseline's SiLU
 std::string dumpDir;
 
 int run(const Shape &s, int repeat) {
@@ -139,12 +162,12 @@ int run(const Shape &s, int repeat) {
                     a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, gate.data(), int(s.n));
         cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
                     a.data<float>(), int(s.k), wu.data<float>(), int(s.n), 0.f, up.data(), int(s.n));
-        for (size_t i = 0; i < gate.size(); ++i) gate[i] = gate[i] / (1.f + std::exp(-gate[i])) * up[i];
+        siluTimes(gate, up, gThreads);
         cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.k), int(s.n), 1.f, gate.data(),
                     int(s.n), wd.data<float>(), int(s.k), 0.f, cb.data(), int(s.k));
       },
       repeat);
-  double etacMs = te[te.size() / 2], blasMs = tb[tb.size() / 2];
+  double etacMs = median(te), blasMs = median(tb);
   double err = 0, ref = 0;
   for (size_t i = 0; i < ce.size(); ++i)
     err = std::max<double>(err, std::abs(ce[i] - cb[i])), ref = std::max<double>(ref, std::abs(cb[i]));
@@ -195,6 +218,7 @@ int main(int argc, char **argv) {
     std::fprintf(stderr, "usage: etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N ...\n");
     return 2;
   }
+  gThreads = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
   if (threads > 0) {
     // Halide's JIT thread pool reads HL_NUM_THREADS when it starts.
     setenv("HL_NUM_THREADS", std::to_string(threads).c_str(), 1);
