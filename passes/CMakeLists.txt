@@ -16,6 +16,7 @@ add_library(etac_passes STATIC
   lib/FormBlocks.cpp
   lib/Remarks.cpp
   lib/CostModel.cpp
+  lib/FrameSeparable.cpp
   lib/TokenLayout.cpp
   lib/IlsaSpec.cpp
   lib/InsertIlsa.cpp

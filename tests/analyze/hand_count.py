@@ -10,7 +10,10 @@ LayerNorm 8, softmax 5, RoPE 3, other element-wise ops and reductions 1, data mo
 The first decoder layer's self-attention sublayer and its cross-attention query projection
 read only the learned queries, so etac folds them at compile time and they are not counted. With --ilsa (strategy ilsa), the layers after an ILSA
 layer run on text + kept tokens, and the ILSA layer adds its scoring: anchors, anchor-row
-attention (every text position counted as an anchor, an upper bound) and diversity. Fails (exit 1) if etac's total FLOPs or MACs differ by more than 1 %.
+attention (every text position counted as an anchor, an upper bound) and diversity. Fails (exit 1) if etac's total FLOPs or MACs differ by more than 1e-5 relative.
+With --stream, also checks `etac analyze --stream`: the frame-separable prefix is the ViT
+(patch Conv, position embedding, blocks, final LN) of one frame's C images, and a
+streaming tick costs the full run minus (F - 1) frames of it.
 """
 import argparse
 import json
@@ -70,6 +73,7 @@ def count(cfg, text_len, specs):
     for _ in range(cfg.vit_layers):
         pre_ln_block(c, n_img, t0, w, cfg.vit_heads, cfg.vit_mlp)
     c.elementwise(n_img * t0 * w, 8)               # final LN
+    vision = c.flops                               # per image: the frame-separable prefix
     # TFM: C*T0 sequences of length F
     s, f = cfg.cameras * t0, cfg.frames
     c.elementwise(s * f * w)                       # + time embedding
@@ -141,6 +145,7 @@ def count(cfg, text_len, specs):
         c.elementwise(tr * dd)
         c.elementwise(tr * dd, 8)
     c.linear(tr, dd, 3)                            # head
+    c.vision = vision
     return c, seq_after
 
 
@@ -150,6 +155,7 @@ def main():
     ap.add_argument("--config", required=True)
     ap.add_argument("--text-len", type=int, required=True)
     ap.add_argument("--ilsa", action="append", default=[])
+    ap.add_argument("--stream", action="store_true")
     a = ap.parse_args()
     cfg = CONFIGS[a.config]
     specs = [IlsaSpec.parse(s) for s in a.ilsa]
@@ -165,6 +171,16 @@ def main():
         # docs/passes.md claims the counts agree to 0.000 %: hold that (1e-5 leaves
         # room only for float formatting of very large counts).
         ok &= rel <= 1e-5
+    if a.stream:
+        frame = hand.vision / cfg.frames
+        tick = hand.flops - (cfg.frames - 1) * frame
+        st = got["stream"] or {}
+        for what, h, e in (("prefix FLOPs of one frame", frame, st.get("prefix_flops_one_frame", 0)),
+                           ("tick FLOPs", tick, st.get("tick_flops", 0)),
+                           ("tick / full run", tick / hand.flops, st.get("tick_ratio", 0))):
+            rel = abs(e - h) / h
+            print(f"{got['name']}: {what}: hand count {h:.6g}, etac {e:.6g}, difference {100 * rel:.3f} %")
+            ok &= rel <= 1e-5
     if got.get("seq_len_after_layer") and got["seq_len_after_layer"] != seq_after:
         print(f"sequence lengths differ: hand {seq_after}, etac {got['seq_len_after_layer']}")
         ok = False

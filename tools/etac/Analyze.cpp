@@ -9,6 +9,7 @@
 #include <ostream>
 #include <set>
 
+#include "etac/ir/Error.h"
 #include "etac/ir/OpKinds.h"
 
 namespace etac {
@@ -95,6 +96,25 @@ std::vector<int64_t> llmSequenceLengths(const Graph &g, const SymbolBindings &di
   return out;
 }
 
+StreamCost streamCost(const Graph &g, const SymbolBindings &dims) {
+  FramePrefix p = findFramePrefix(g);
+  StreamCost s;
+  s.images = "%" + p.images->name + " " + p.images->type.str();
+  s.frameAxis = p.imageAxis;
+  s.frames = p.frames;
+  s.ops = p.ops.size();
+  for (const Op *op : p.ops) s.blocks += op->kind == kind::Block;
+  s.prefixFlops = framePrefixFlops(p, dims);
+  s.endOp = p.endOp;
+  s.reason = p.reason;
+  if (s.prefixFlops <= 0) {
+    if (p.endOp.empty()) fail("no frame-separable prefix: nothing is computed from the frames of ", s.images);
+    fail("no frame-separable prefix: ", p.endOp,
+         p.endMixes ? " mixes frames first: " : " is not per frame: ", p.reason);
+  }
+  return s;
+}
+
 void printAnalysisTable(std::ostream &os, const Analysis &a) {
   const std::vector<AnalyzedConfig> &configs = a.configs;
   const AnalyzedConfig &dense = configs.front();
@@ -153,6 +173,29 @@ void printAnalysisTable(std::ostream &os, const Analysis &a) {
     }
     s.print(os);
   }
+  if (dense.stream) {
+    const StreamCost &st = *dense.stream;
+    os << "\nstreaming (frame-separable prefix of " << st.images << ", frame axis " << st.frameAxis
+       << ", F = " << st.frames << ")\n";
+    os << "prefix: " << st.ops << " ops (" << st.blocks << " blocks), per frame; ends at " << st.endOp << ": "
+       << st.reason << "\n";
+    Table s(header("", configs));
+    auto add = [&](const std::string &label, auto f) {
+      std::vector<std::string> r{label};
+      for (const auto &c : configs) r.push_back(c.stream ? f(c) : "-");
+      s.row(r);
+    };
+    add("prefix GFLOPs, one frame", [](const AnalyzedConfig &c) { return giga(c.stream->frameFlops()); });
+    add("prefix GFLOPs, all frames", [](const AnalyzedConfig &c) { return giga(c.stream->prefixFlops); });
+    add("full run GFLOPs", [](const AnalyzedConfig &c) { return giga(c.cost.flops); });
+    add("one tick GFLOPs", [](const AnalyzedConfig &c) { return giga(c.stream->tickFlops(c.cost.flops)); });
+    add("tick / full run",
+        [](const AnalyzedConfig &c) { return fixed(c.stream->tickFlops(c.cost.flops) / c.cost.flops, 3); });
+    add("tick / dense full run", [&](const AnalyzedConfig &c) {
+      return fixed(c.stream->tickFlops(c.cost.flops) / dense.cost.flops, 3);
+    });
+    s.print(os);
+  }
   for (const auto &c : configs)
     for (const auto &[kind, n] : c.cost.uncounted)
       os << "note: " << c.name << ": " << n << " " << kind
@@ -170,7 +213,21 @@ void printAnalysisJson(std::ostream &os, const Analysis &a) {
     for (const auto &[k, v] : c.cost.uncounted) uncounted[k] = static_cast<int64_t>(v);
     json::Array seq;
     for (int64_t n : c.seqLenAfterLayer) seq.push_back(n);
+    json::Value stream = nullptr;
+    if (c.stream)
+      stream = json::Object{{"images", c.stream->images},
+                            {"frame_axis", c.stream->frameAxis},
+                            {"frames", c.stream->frames},
+                            {"prefix_ops", static_cast<int64_t>(c.stream->ops)},
+                            {"prefix_blocks", static_cast<int64_t>(c.stream->blocks)},
+                            {"prefix_flops", c.stream->prefixFlops},
+                            {"prefix_flops_one_frame", c.stream->frameFlops()},
+                            {"tick_flops", c.stream->tickFlops(c.cost.flops)},
+                            {"tick_ratio", c.stream->tickFlops(c.cost.flops) / c.cost.flops},
+                            {"ends_at", c.stream->endOp},
+                            {"ends_because", c.stream->reason}};
     cfgs.push_back(json::Object{{"name", c.name},
+                                {"stream", std::move(stream)},
                                 {"flops", c.cost.flops},
                                 {"macs", c.cost.macs},
                                 {"constants_after_folding", c.cost.parameters},

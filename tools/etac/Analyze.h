@@ -3,18 +3,36 @@
 #pragma once
 
 #include <iosfwd>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "etac/passes/CostModel.h"
+#include "etac/passes/FrameSeparable.h"
 
 namespace etac {
+
+// `--stream`: the frame-separable prefix (etac/passes/FrameSeparable.h) and
+// what a streaming tick costs: the prefix of the one new frame plus the rest.
+struct StreamCost {
+  std::string images;  // "%images f32[1,3,6,3,32,32]"
+  int64_t frameAxis = -1, frames = 0;
+  size_t ops = 0, blocks = 0;  // top-level prefix ops, of which Blocks
+  double prefixFlops = 0;      // all F frames
+  std::string endOp, reason;   // where the prefix ends
+  double frameFlops() const { return prefixFlops / static_cast<double>(frames); }
+  double tickFlops(double full) const { return full - prefixFlops + frameFlops(); }
+};
+// The stream report of `g` after the pipeline; throws etac::Error if no op
+// with arithmetic is computed per frame (naming where the prefix ends).
+StreamCost streamCost(const Graph &g, const SymbolBindings &dims);
 
 struct AnalyzedConfig {
   std::string name;  // "dense", "layer=4,prune=0.35", ...
   CostReport cost;
   // Sequence length after each LLM decoder layer (1-based by position).
   std::vector<int64_t> seqLenAfterLayer;
+  std::optional<StreamCost> stream;  // with --stream
 };
 
 struct Analysis {

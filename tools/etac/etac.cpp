@@ -76,6 +76,10 @@ cl::opt<bool> IlsaKeptOutputs("ilsa-kept-outputs",
 cl::list<std::string> Sweep(
     "sweep", cl::desc("Also analyze this ILSA configuration (specs separated by ';'); repeatable"),
     cl::value_desc("SPEC[;SPEC...]"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
+cl::opt<bool> Stream("stream",
+                     cl::desc("Also report the frame-separable prefix (the per-frame vision encoder) and "
+                              "the FLOPs of one streaming tick against a full run"),
+                     cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> Json("json", cl::desc("Print the report as JSON"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> NoExternalData("no-external-data",
                              cl::desc("Do not map external weight files (graph-only analysis)"),
@@ -314,7 +318,14 @@ int runAnalyze() {
            "=N");
     if (a.configs.empty()) a.parameters = countParameters(*g);
     makePassManager(ilsa)->run(*g);
-    a.configs.push_back({name, analyzeCost(*g, a.dims), llmSequenceLengths(*g, a.dims)});
+    a.configs.push_back({name, analyzeCost(*g, a.dims), llmSequenceLengths(*g, a.dims), std::nullopt});
+    if (Stream) {
+      try {
+        a.configs.back().stream = streamCost(*g, a.dims);
+      } catch (const Error &e) {
+        fail(Model, ": --stream: ", e.what());
+      }
+    }
   };
   analyze("dense", {});
   auto join = [](const std::vector<std::string> &parts) {
