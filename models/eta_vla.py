@@ -63,6 +63,12 @@ class Config:
     rms_eps: float = 1e-6
     ln_eps: float = 1e-5
     graph_only: bool = False  # too big to materialise: export the graph with sparse weights
+    # trajectory scorer (paper §III-D; 0 = none): K candidate trajectories besides the
+    # decoder's, a one-layer cross-attention scorer of this width, heads and MLP
+    scorer_vocab: int = 0
+    scorer_width: int = 64
+    scorer_heads: int = 4
+    scorer_mlp: int = 128
 
     @property
     def grid(self) -> int:
@@ -108,6 +114,7 @@ class Config:
                              (self.llm_width, self.llm_heads), (self.dec_width, self.dec_heads)):
             assert width % heads == 0
         assert (self.llm_width // self.llm_heads) % 2 == 0, "RoPE needs an even head_dim"
+        assert self.scorer_vocab >= 0 and self.scorer_width % self.scorer_heads == 0
 
 
 CONFIGS: Dict[str, Config] = {c.name: c for c in (
@@ -511,6 +518,71 @@ class ActionDecoder(nn.Module):
         return self.head(x)
 
 
+# --------------------------------------------------------------------------- trajectory scorer
+
+def candidate_vocabulary(k: int, traj_len: int, dt: float = 0.5) -> torch.Tensor:
+    """K fixed candidate trajectories [K, T_r, 3] of (x, y, heading): constant-speed,
+    constant-yaw-rate arcs from the ego pose, a grid of speeds (2..14 m/s) by yaw rates
+    (-0.4..0.4 rad/s), integrated exactly. Deterministic (no seed): the vocabulary is part
+    of the model, like a scorer's trajectory vocabulary clustered from driving logs."""
+    n_speed = max(1, int(math.sqrt(k)))
+    out = []
+    for i in range(k):
+        v = 2.0 + 12.0 * ((i % n_speed) + 0.5) / n_speed
+        w = -0.4 + 0.8 * ((i // n_speed) + 0.5) / math.ceil(k / n_speed)
+        t = torch.arange(1, traj_len + 1, dtype=torch.float64) * dt
+        yaw = w * t
+        x = v * torch.sin(yaw) / w if abs(w) > 1e-9 else v * t
+        y = v * (1 - torch.cos(yaw)) / w if abs(w) > 1e-9 else torch.zeros_like(t)
+        out.append(torch.stack((x, y, yaw), dim=-1))
+    return torch.stack(out).to(torch.float32)
+
+
+class TrajectoryScorer(nn.Module):
+    """The paper's §III-D refinement, after the scorers of GTRS / Hydra-MDP: the decoder's
+    trajectory (candidate 0) and a fixed vocabulary of K candidates (1..K) are embedded by
+    an MLP, attend to the LLM's final hidden states (one cross-attention + MLP layer,
+    post-LN), and a head predicts nine EPDMS sub-scores in (0, 1) per candidate (NC, DAC,
+    DDC, TLC multiplicative; EP, TTC, LK, HC, EC weighted 5, 5, 2, 2, 2). The score is
+    EPDMS's combination: prod(multiplicative) * weighted mean(the rest). The refined
+    trajectory is the best-scoring candidate (ArgMax, first on ties, as torch.argmax):
+    a score-weighted blend would be a trajectory the scorer never scored (blending a left
+    and a right swerve around an obstacle drives into it)."""
+
+    SUB_SCORES = ("NC", "DAC", "DDC", "TLC", "EP", "TTC", "LK", "HC", "EC")
+    MULTIPLICATIVE = 4
+    WEIGHTS = (5.0, 5.0, 2.0, 2.0, 2.0)
+
+    def __init__(self, cfg: Config):
+        super().__init__()
+        d, t = cfg.scorer_width, cfg.traj_len
+        self.n = cfg.scorer_vocab + 1
+        self.register_buffer("vocab", candidate_vocabulary(cfg.scorer_vocab, t))
+        self.register_buffer("weights", torch.tensor(self.WEIGHTS) / sum(self.WEIGHTS))
+        self.embed = Mlp(3 * t, cfg.scorer_mlp, d)
+        self.mem_proj = Linear(cfg.llm_width, d)
+        self.cross = Attention(d, cfg.scorer_heads, batch=1)
+        self.ln1, self.ln2 = LayerNorm(d, cfg.ln_eps), LayerNorm(d, cfg.ln_eps)
+        self.mlp = Mlp(d, cfg.scorer_mlp)
+        self.head = Linear(d, len(self.SUB_SCORES))
+
+    def forward(self, traj, h):
+        """traj [1, T_r, 3] (the decoder's), h [1, L, D] -> refined [1, T_r, 3],
+        scores [1, K+1], chosen index int64 [1], sub-scores [1, K+1, 9]."""
+        cands = torch.cat((traj, self.vocab), dim=0)                   # [K+1, T_r, 3]
+        # coordinates in units of 10 m (headings in 0.1 rad) for the embedding MLP
+        x = self.embed(cands.reshape(1, self.n, -1) * 0.1)              # [1, K+1, d]
+        x = self.ln1(x + self.cross(x, self.mem_proj(h)))
+        x = self.ln2(x + self.mlp(x))
+        sub = torch.sigmoid(self.head(x))                               # [1, K+1, 9]
+        m = self.MULTIPLICATIVE
+        penalty = sub[..., 0] * sub[..., 1] * sub[..., 2] * sub[..., 3]
+        quality = (sub[..., m:] * self.weights).sum(-1)
+        scores = penalty * quality                                      # [1, K+1]
+        chosen = torch.argmax(scores, dim=1)                            # [1]
+        return cands[chosen], scores, chosen, sub
+
+
 # --------------------------------------------------------------------------- full model
 
 class EtaVla(nn.Module):
@@ -523,6 +595,21 @@ class EtaVla(nn.Module):
         self.adapter = Adapter(cfg.llm_width, cfg.adapter_bottleneck)
         self.llm = LLM(cfg)
         self.decoder = ActionDecoder(cfg)
+        # created last: without it, every other weight is as before (init order)
+        self.scorer = TrajectoryScorer(cfg) if cfg.scorer_vocab else None
+
+    # Names of forward's outputs, in order.
+    def output_names(self) -> List[str]:
+        if self.scorer is None:
+            return ["trajectory"]
+        return ["trajectory", "trajectory_decoder", "scores", "chosen", "sub_scores"]
+
+    def _head(self, h):
+        traj = self.decoder(h)
+        if self.scorer is None:
+            return traj
+        refined, scores, chosen, sub = self.scorer(traj, h)
+        return refined, traj, scores, chosen, sub
 
     def visual_tokens(self, images):  # [1, F, C, 3, H, W] -> [1, C*T, D] (camera-major)
         c = self.cfg
@@ -548,16 +635,19 @@ class EtaVla(nn.Module):
         return self.assemble(F.embedding(text_ids, self.llm.embed), self.visual_tokens(images))
 
     def forward(self, images, text_ids):
-        """Dense model (the exported graph): -> trajectory [1, T_r, 3]."""
-        return self.decoder(self.llm(self._sequence(images, text_ids)))
+        """Dense model (the exported graph): -> trajectory [1, T_r, 3]; with the scorer
+        (cfg.scorer_vocab > 0) -> (refined trajectory, decoder trajectory, scores [1, K+1],
+        chosen index int64 [1], sub-scores [1, K+1, 9]), see output_names()."""
+        return self._head(self.llm(self._sequence(images, text_ids)))
 
     def forward_ilsa(self, images, text_ids, ilsa: Sequence["IlsaSpec"]):
         """ILSA reference (eager): -> (trajectory, {layer: kept indices into that layer's
-        input sequence, int64, ascending})."""
+        input sequence, int64, ascending}); with the scorer, forward's tuple in place of
+        the trajectory."""
         check_ilsa_specs(self.cfg, ilsa)
         view_ids = view_ids_for(self.cfg, text_ids.shape[1])
         h, kept = self.llm(self._sequence(images, text_ids), view_ids, ilsa)
-        return self.decoder(h), kept
+        return self._head(h), kept
 
 
 def init_weights(model: nn.Module, seed: int):

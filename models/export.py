@@ -2,7 +2,7 @@
 """Export an ETA-VLA config to ONNX with sample inputs and PyTorch reference outputs.
 
   /usr/bin/python3 models/export.py --config tiny -o out/tiny [--text-len N] [--seed S]
-      [--ilsa layer=L,prune=P[,recycle=R][,strategy=S][,seed=N] ...]
+      [--ilsa layer=L,prune=P[,recycle=R][,strategy=S][,seed=N] ...] [--scorer [K]]
   /usr/bin/python3 models/export.py --variant NAME -o DIR [same options] [--no-constant-folding]
   /usr/bin/python3 models/export.py --list-variants
 
@@ -10,12 +10,15 @@ Writes DIR/model.onnx (always the dense model; opset 17; text_ids axis 1 dynamic
 DIR/inputs/{images,text_ids}.npy, DIR/reference/trajectory.npy (the ILSA forward when
 --ilsa is given, plus trajectory_dense.npy and ilsa_kept_layer{L}.npy), DIR/export.json.
 Graph-only configs (llava7b) get external-data initializers in a sparse DIR/weights.bin
-and no reference outputs. --variant exports an independently written variant from
+and no reference outputs. --scorer adds the trajectory scorer (paper §III-D) over K candidate
+trajectories (default 64): outputs trajectory (refined), trajectory_decoder, scores, chosen,
+sub_scores, each with its reference. --variant exports an independently written variant from
 models/variants/ (its own opset, no etac.* metadata). See models/README.md.
 """
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import sys
@@ -52,6 +55,9 @@ def parse_args(argv):
     ap.add_argument("--seed", type=int, default=0, help="weights and inputs seed (default 0)")
     ap.add_argument("--ilsa", action="append", default=[], metavar="SPEC",
                     help="layer=L,prune=P[,recycle=R][,strategy=S][,seed=N]; repeatable")
+    ap.add_argument("--scorer", type=int, nargs="?", const=64, default=0, metavar="K",
+                    help="--config only: add the trajectory scorer over K candidate trajectories "
+                         "(default 64) plus the decoder's")
     ap.add_argument("--no-constant-folding", action="store_true",
                     help="--variant only: torch.onnx.export(do_constant_folding=False), leaving "
                          "shape subgraphs, weight transposes and constant arithmetic in the graph "
@@ -67,7 +73,9 @@ def parse_args(argv):
         raise UsageError("--no-constant-folding applies to --variant exports only")
     if args.config not in CONFIGS:
         raise UsageError(f"unknown config {args.config!r}; choose from {', '.join(CONFIGS)}")
-    cfg = CONFIGS[args.config]
+    if args.scorer < 0:
+        raise UsageError(f"--scorer K must be >= 1, got {args.scorer}")
+    cfg = dataclasses.replace(CONFIGS[args.config], scorer_vocab=args.scorer)
     if args.text_len is None:
         args.text_len = cfg.default_text_len
     if args.text_len < cfg.min_text_len:
@@ -103,6 +111,8 @@ def parse_variant_args(args):
         variants.common.check_specs(info, specs)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if args.scorer:
+        raise UsageError("--scorer applies to --config exports only")
     return args, module, specs
 
 
@@ -205,7 +215,7 @@ def torch_export(model: EtaVla, images, text_ids, path: str, graph_only: bool):
     for p in model.parameters():
         p.requires_grad_(False)
     kwargs = dict(opset_version=OPSET, input_names=["images", "text_ids"],
-                  output_names=["trajectory"], dynamic_axes={"text_ids": {1: "text_len"}},
+                  output_names=model.output_names(), dynamic_axes={"text_ids": {1: "text_len"}},
                   do_constant_folding=True)
     if not graph_only:
         torch.onnx.export(model, (images, text_ids), path, export_params=True, **kwargs)
@@ -314,11 +324,17 @@ def main(argv=None):
         print(f"note: {cfg.name} is graph-only (weights are a sparse {WEIGHTS_FILE} of "
               f"{weights_bytes / 2**30:.2f} GiB apparent size); no reference outputs written")
     else:
+        names = model.output_names()
+
+        def named(outs):
+            return dict(zip(names, outs if isinstance(outs, tuple) else (outs,)))
+
         with torch.no_grad():
-            dense = model(images, text_ids)
+            dense = named(model(images, text_ids))
             if specs:
-                traj, kept = model.forward_ilsa(images, text_ids, specs)
-                save_npy(os.path.join(ref_dir, "trajectory_dense.npy"), dense)
+                ilsa, kept = model.forward_ilsa(images, text_ids, specs)
+                ref = named(ilsa)
+                save_npy(os.path.join(ref_dir, "trajectory_dense.npy"), dense["trajectory"])
                 written.append(os.path.join(ref_dir, "trajectory_dense.npy"))
                 for layer, idx in sorted(kept.items()):
                     p = os.path.join(ref_dir, f"ilsa_kept_layer{layer}.npy")
@@ -327,12 +343,17 @@ def main(argv=None):
                     print(f"ILSA layer {layer}: kept {len(idx)} positions "
                           f"({len(idx) - args.text_len} visual) of its input sequence")
             else:
-                traj = dense
-        if not torch.isfinite(traj).all():
+                ref = dense
+        if not torch.isfinite(ref["trajectory"]).all():
             print("export.py: error: reference trajectory is not finite", file=sys.stderr)
             return 1
-        save_npy(os.path.join(ref_dir, "trajectory.npy"), traj)
-        written.append(os.path.join(ref_dir, "trajectory.npy"))
+        if "scores" in ref:
+            top2 = torch.topk(ref["scores"][0], 2).values
+            print(f"scorer: {len(ref['scores'][0])} candidates, chosen {int(ref['chosen'][0])}, "
+                  f"score {float(top2[0]):.6f} (runner-up {float(top2[1]):.6f})")
+        for name, t in ref.items():
+            save_npy(os.path.join(ref_dir, f"{name}.npy"), t)
+            written.append(os.path.join(ref_dir, f"{name}.npy"))
 
     with open(os.path.join(out, "export.json"), "w") as f:
         json.dump({"argv": sys.argv if argv is None else ["export.py", *argv],
@@ -346,7 +367,7 @@ def main(argv=None):
     onnx.checker.check_model(onnx_path, full_check=True)
     reloaded = onnx.load(onnx_path, load_external_data=False)
     assert [i.name for i in reloaded.graph.input] == ["images", "text_ids"]
-    assert [o.name for o in reloaded.graph.output] == ["trajectory"]
+    assert [o.name for o in reloaded.graph.output] == model.output_names()
     print(f"onnx.checker OK; {len(reloaded.graph.node)} nodes, "
           f"{len(reloaded.graph.initializer)} initializers")
     print(f"build {t1 - t0:.1f}s, torch.onnx.export {t2 - t1:.1f}s, total {time.time() - t0:.1f}s")

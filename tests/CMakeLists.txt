@@ -74,6 +74,11 @@ set_tests_properties(compile_movement PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 add_test(NAME compile_tiny
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_tiny.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-tiny)
 set_tests_properties(compile_tiny PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
+# The trajectory scorer (paper §III-D) exported with tiny, compiled: every
+# output within 1e-4 of PyTorch, the chosen candidate identical (dense, ILSA).
+add_test(NAME compile_scorer
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_scorer.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-scorer)
+set_tests_properties(compile_scorer PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 # Cross-compilation: tiny for arm-64-linux, built with aarch64-linux-gnu-g++
 # and run under qemu-aarch64, against the host build and PyTorch.
 add_test(NAME compile_cross
