@@ -17,6 +17,7 @@ add_library(etac_passes STATIC
   lib/Remarks.cpp
   lib/CostModel.cpp
   lib/FrameSeparable.cpp
+  lib/FrameSplit.cpp
   lib/TokenLayout.cpp
   lib/IlsaSpec.cpp
   lib/InsertIlsa.cpp

@@ -74,6 +74,12 @@ set_tests_properties(compile_movement PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 add_test(NAME compile_tiny
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_tiny.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-tiny)
 set_tests_properties(compile_tiny PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
+# Streaming (issue 15): the per-frame prefix into a ring, the rest on the
+# window, run by the reference evaluator over 12 ticks: each step equals run()
+# on its window (1e-6) and PyTorch (1e-4); tiny dense and ILSA, hf_llama.
+add_test(NAME stream_interpret
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_interpret.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/stream-interpret)
+set_tests_properties(stream_interpret PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 # The trajectory scorer (paper §III-D) exported with tiny, compiled: every
 # output within 1e-4 of PyTorch, the chosen candidate identical (dense, ILSA).
 add_test(NAME compile_scorer

@@ -160,9 +160,11 @@ class Tracker {
   Verdict sameForEveryFrame(const Value *c, size_t rank, const FrameFactor &f) {
     if (!c) return {};
     if (!constantDerived(c))
-      return fromImages(c) ? mixing("reads " + name(c) + ", which depends on more than one frame")
-                           : notPerFrame("reads " + name(c) + ", which is not computed from the images alone");
-    if (!c->type.ranked) return notPerFrame("cannot tell whether " + name(c) + " is the same for every frame");
+      return fromImages(c)
+                 ? mixing("reads " + name(c) + ", which depends on more than one frame")
+                 : notPerFrame("reads " + name(c) + ", which is not computed from the images alone");
+    if (!c->type.ranked)
+      return notPerFrame("cannot tell whether " + name(c) + " is the same for every frame");
     int64_t b = f.axis - static_cast<int64_t>(rank - c->type.rank());
     if (b < 0 || (c->type.dims[b].isConstant() && c->type.dims[b].value() == 1)) return {};
     const Tensor *t = constantOf(c);
@@ -244,7 +246,8 @@ Verdict Tracker::block(const Op &op) {
   }
   Tracker inner(body, frames_, seed, constants, images);
   inner.run();
-  std::string where = " in Block " + op.getString("block", "") + "[" + std::to_string(op.getInt("index")) + "]";
+  std::string where =
+      " in Block " + op.getString("block", "") + "[" + std::to_string(op.getInt("index")) + "]";
   if (!inner.endOp.empty()) {
     nestedEnd_ = inner.endOp + where;
     return {{}, inner.reason, inner.endMixes};
@@ -252,7 +255,8 @@ Verdict Tracker::block(const Op &op) {
   Verdict d;
   for (const Value *out : body.outputs) {
     auto it = inner.factors.find(out);
-    if (it == inner.factors.end()) return notPerFrame("returns " + name(out) + ", which does not carry the frame index");
+    if (it == inner.factors.end())
+      return notPerFrame("returns " + name(out) + ", which does not carry the frame index");
     d.results.push_back(it->second);
   }
   // A body op that reads no per-frame value must be computed from constants
@@ -269,7 +273,8 @@ Verdict Tracker::block(const Op &op) {
 
 Verdict Tracker::matmul(const Op &op) {
   auto a = staticShape(op.input(0)), b = staticShape(op.input(1)), y = staticShape(op.output());
-  if (!a || !b || !y || a->size() < 2 || b->size() < 2) return mixing("no per-frame rule for a vector MatMul");
+  if (!a || !b || !y || a->size() < 2 || b->size() < 2)
+    return mixing("no per-frame rule for a vector MatMul");
   size_t R = y->size();
   std::optional<FrameFactor> f;
   auto map = [&](size_t i, size_t rank) -> std::optional<std::string> {

@@ -12,6 +12,7 @@
 #include <set>
 
 #include "Analyze.h"
+#include "Stream.h"
 #include "TensorIO.h"
 #include "etac/codegen/Codegen.h"
 #include "etac/codegen/Tune.h"
@@ -89,6 +90,16 @@ cl::opt<bool> Interpret("interpret", cl::desc("Run with the reference evaluator"
                         cl::cat(kCategory));
 cl::list<std::string> Inputs("input", cl::desc("Bind graph input NAME to the array in FILE.npy"),
                              cl::value_desc("NAME=FILE.npy"), cl::sub(RunCmd), cl::cat(kCategory));
+cl::opt<std::string> StreamFrames(
+    "stream-frames",
+    cl::desc(
+        "With --interpret: run the streaming form (per-frame prefix into a ring of F slots, the rest "
+        "on the window) on the images of one tick per DIR/*.npy; outputs per tick in OUTPUT_DIR/tick_NNN"),
+    cl::value_desc("DIR"), cl::sub(RunCmd), cl::cat(kCategory));
+cl::opt<bool> StreamCheck("stream-check",
+                          cl::desc("With --stream-frames: also run the whole model on each tick's window "
+                                   "and fail if a step differs by more than 1e-6"),
+                          cl::sub(RunCmd), cl::cat(kCategory));
 cl::opt<std::string> OutputDir("output-dir", cl::desc("Write each output to DIR/<output name>.npy"),
                                cl::value_desc("DIR"), cl::sub(RunCmd), cl::cat(kCategory));
 
@@ -363,8 +374,14 @@ int runRun() {
   if (OutputDir.empty()) fail("--output-dir is required");
   auto g = loadModel(Model);
   // With ILSA the graph is optimised first (ILSA is inserted on the optimised
-  // graph); the kept indices are written beside the outputs.
-  if (!IlsaSpecs.empty()) makePassManager(parseIlsaSpecs(IlsaSpecs), /*keptOutputs=*/true)->run(*g);
+  // graph); the kept indices are written beside the outputs. The streaming
+  // form is cut from the optimised graph, its blocks inlined.
+  if (!IlsaSpecs.empty() || !StreamFrames.empty()) {
+    auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), /*keptOutputs=*/!IlsaSpecs.empty());
+    if (!StreamFrames.empty()) pm->addPass(PassRegistry::get().create("inline-blocks"));
+    pm->run(*g);
+  }
+  if (StreamCheck && StreamFrames.empty()) fail("--stream-check needs --stream-frames");
 
   std::map<std::string, Tensor> feeds;
   for (const std::string &spec : Inputs) {
@@ -391,6 +408,18 @@ int runRun() {
       fits = !want.dims[i].isConstant() || want.dims[i].value() == t.shape()[i];
     if (!fits) fail(file, ": the array is ", t.type().str(), " but input '", name, "' is ", want.str());
     feeds[name] = t;
+  }
+  if (!StreamFrames.empty()) {
+    StreamRunOptions so;
+    so.framesDir = StreamFrames;
+    so.outputDir = OutputDir;
+    so.feeds = feeds;
+    so.check = StreamCheck;
+    try {
+      return runStreamInterpreted(*g, so);
+    } catch (const Error &e) {
+      fail(Model, ": ", e.what());
+    }
   }
   for (const Value *v : g->inputs)
     if (!feeds.count(v->name))

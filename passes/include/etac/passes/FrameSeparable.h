@@ -21,6 +21,7 @@
 #pragma once
 
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -68,5 +69,41 @@ FramePrefix findFramePrefix(const Graph &g);
 // FLOPs of the prefix's ops (block bodies included; all F frames) at `dims`,
 // by the cost model's conventions (etac/passes/CostModel.h).
 double framePrefixFlops(const FramePrefix &p, const SymbolBindings &dims);
+
+}  // namespace etac
+
+namespace etac {
+
+// A block-free graph cut at its frame-separable prefix, for streaming: a
+// per-frame graph that encodes the images of one tick, and the rest of the
+// model, which reads a window of F such encodings in place of the images.
+struct FrameSplit {
+  // Input: the images input with its frame axis of size 1 (same name).
+  // Outputs: one per cut value of the prefix, for that one frame.
+  std::unique_ptr<Graph> frame;
+  // Inputs: the model's other inputs, then one window per cut value (named
+  // `<cut>.window`, the cut value of all F frames, oldest first); outputs:
+  // the model's.
+  std::unique_ptr<Graph> rest;
+  struct Window {
+    std::string frameOutput, restInput;
+    FrameFactor factor;  // where the window stacks the frames
+    // The window's elements as [pre][F][post]: frame f of it is one frame
+    // output's [pre][post] (row-major).
+    int64_t pre = 1, post = 1;
+  };
+  std::vector<Window> windows;
+  int64_t frames = 0;
+};
+
+// Splits `g` (after inline-blocks) at findFramePrefix(g). Throws
+// etac::Error if it has Blocks, no per-frame arithmetic, or a prefix op
+// whose one-frame form does not type (naming it).
+FrameSplit splitFramePrefix(const Graph &g);
+
+// Copies one frame's encoding (`pre * post` elements of `elemSize` bytes)
+// into slot `slot` of a window of `frames` slots (`pre * frames * post`).
+void copyFrameIntoWindow(const void *frame, void *window, int64_t slot, int64_t frames, int64_t pre,
+                         int64_t post, size_t elemSize);
 
 }  // namespace etac
