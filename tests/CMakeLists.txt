@@ -80,6 +80,11 @@ set_tests_properties(compile_tiny PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
 add_test(NAME stream_interpret
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_interpret.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/stream-interpret)
 set_tests_properties(stream_interpret PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
+# ... and compiled as two libraries (etac compile --stream-part frame|rest)
+# driven tick by tick: each step within 1e-6 of the full library's run().
+add_test(NAME stream_compiled
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_compiled.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/stream-compiled)
+set_tests_properties(stream_compiled PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
 # The trajectory scorer (paper §III-D) exported with tiny, compiled: every
 # output within 1e-4 of PyTorch, the chosen candidate identical (dense, ILSA).
 add_test(NAME compile_scorer

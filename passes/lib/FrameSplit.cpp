@@ -60,14 +60,15 @@ Tensor firstFrame(const Tensor &t, int64_t b, const FrameFactor &f, int64_t fram
   Tensor r(t.dtype(), shape);
   size_t run = static_cast<size_t>(post) * dtypeSize(t.dtype());
   for (int64_t p = 0; p < pre; ++p)
-    std::memcpy(static_cast<char *>(r.raw()) + p * run, static_cast<const char *>(t.raw()) + p * frames * run, run);
+    std::memcpy(static_cast<char *>(r.raw()) + p * run, static_cast<const char *>(t.raw()) + p * frames * run,
+                run);
   return r;
 }
 
 }  // namespace
 
-void copyFrameIntoWindow(const void *frame, void *window, int64_t slot, int64_t frames, int64_t pre, int64_t post,
-                         size_t elemSize) {
+void copyFrameIntoWindow(const void *frame, void *window, int64_t slot, int64_t frames, int64_t pre,
+                         int64_t post, size_t elemSize) {
   const char *src = static_cast<const char *>(frame);
   char *dst = static_cast<char *>(window);
   size_t run = static_cast<size_t>(post) * elemSize;
@@ -90,7 +91,8 @@ FrameSplit splitFramePrefix(const Graph &g) {
   s.frame = std::make_unique<Graph>();
   s.frame->name = g.name + ".frame";
   ValueMap map;
-  map[p.images] = s.frame->addInput(p.images->name, oneFrame(p.images->type, p.factors.at(p.images), p.frames));
+  map[p.images] =
+      s.frame->addInput(p.images->name, oneFrame(p.images->type, p.factors.at(p.images), p.frames));
   std::map<const Value *, TensorType> expected;
   for (const Op *op : p.ops) {
     for (const Value *in : op->inputs) materialize(*s.frame, in, map);
@@ -105,10 +107,12 @@ FrameSplit splitFramePrefix(const Graph &g) {
         int64_t b = out.axis - static_cast<int64_t>(op->output()->type.rank() - v->type.rank());
         if (b < 0 || v->type.dims[b] == Dim(1)) continue;
         const Tensor *t = constantOf(v);
-        if (!t) fail("frame split: ", op->describe(), ": ", v->name, " spans the frames and is not a constant");
+        if (!t)
+          fail("frame split: ", op->describe(), ": ", v->name, " spans the frames and is not a constant");
         Tensor one = firstFrame(*t, b, out, p.frames);
-        c->inputs[i] = s.frame->addOp(kind::Constant, {}, {{"value", one}}, {{v->name + ".frame", one.type()}}, c)
-                           ->output();
+        c->inputs[i] =
+            s.frame->addOp(kind::Constant, {}, {{"value", one}}, {{v->name + ".frame", one.type()}}, c)
+                ->output();
       }
     // Shapes spelt out as operands name the F frames: one frame's instead.
     if (op->kind == kind::Reshape || op->kind == kind::Expand) {
@@ -130,7 +134,8 @@ FrameSplit splitFramePrefix(const Graph &g) {
   }
   for (const auto &[v, t] : expected)
     if (v->type != t)
-      fail("frame split: ", v->producer->describe(), " is ", v->type.str(), " for one frame, expected ", t.str());
+      fail("frame split: ", v->producer->describe(), " is ", v->type.str(), " for one frame, expected ",
+           t.str());
   verifyOrThrow(*s.frame);
 
   // The rest: the model with the cut values as inputs.
@@ -150,7 +155,8 @@ FrameSplit splitFramePrefix(const Graph &g) {
   Value *images = s.rest->findValue(p.images->name);
   for (const auto &op : s.rest->ops())
     for (const Value *v : op->inputs)
-      if (v == images) fail("frame split: ", op->describe(), " reads the images outside the per-frame prefix");
+      if (v == images)
+        fail("frame split: ", op->describe(), " reads the images outside the per-frame prefix");
   if (s.rest->isGraphOutput(images)) fail("frame split: the images input is a graph output");
   s.rest->inputs.erase(std::find(s.rest->inputs.begin(), s.rest->inputs.end(), images));
   verifyOrThrow(*s.rest);

@@ -49,7 +49,8 @@ int runStreamInterpreted(const Graph &g, const StreamRunOptions &o) {
   if (ticks.empty()) fail("--stream-frames: ", o.framesDir, ": no .npy files");
   for (const Value *v : s.rest->inputs)
     if (v->name.size() < 7 || v->name.compare(v->name.size() - 7, 7, ".window") != 0)
-      if (!o.feeds.count(v->name)) fail("input '", v->name, "' is not given; pass --input ", v->name, "=FILE.npy");
+      if (!o.feeds.count(v->name))
+        fail("input '", v->name, "' is not given; pass --input ", v->name, "=FILE.npy");
 
   // The full images window, for --stream-check: the images input stacks
   // frames at its frame axis.
@@ -63,15 +64,16 @@ int runStreamInterpreted(const Graph &g, const StreamRunOptions &o) {
   for (int64_t i = 0; i < static_cast<int64_t>(images->type.rank()); ++i)
     (i < axis ? imgPre : imgPost) *= i == axis ? 1 : images->type.dims[i].value();
 
-  std::vector<std::vector<Tensor>> ring(s.frames);      // slot -> per-cut encodings
-  std::vector<Tensor> imageRing(s.frames);              // for the check
+  std::vector<std::vector<Tensor>> ring(s.frames);  // slot -> per-cut encodings
+  std::vector<Tensor> imageRing(s.frames);          // for the check
   std::vector<double> tickMs, fullMs;
   double worst = 0;
   int64_t pushed = 0;
   for (const fs::path &tick : ticks) {
     Tensor img = readNpyTensor(tick.string());
     if (img.type() != images->type)
-      fail(tick.string(), ": the array is ", img.type().str(), " but one tick's images are ", images->type.str());
+      fail(tick.string(), ": the array is ", img.type().str(), " but one tick's images are ",
+           images->type.str());
     auto t0 = std::chrono::steady_clock::now();
     // push_frame: encode the newest frame into its slot.
     std::map<std::string, Tensor> enc = evaluateGraph(*s.frame, {{images->name, img}});
@@ -101,6 +103,14 @@ int runStreamInterpreted(const Graph &g, const StreamRunOptions &o) {
     fs::path dir = fs::path(o.outputDir) / name;
     fs::create_directories(dir);
     for (const auto &[k, v] : outs) writeNpyTensor((dir / (k + ".npy")).string(), v);
+    if (o.dump) {
+      fs::create_directories(dir / "window");
+      fs::create_directories(dir / "frame");
+      for (const auto &w : s.windows) {
+        writeNpyTensor((dir / "window" / (w.restInput + ".npy")).string(), feeds.at(w.restInput));
+        writeNpyTensor((dir / "frame" / (w.frameOutput + ".npy")).string(), enc.at(w.frameOutput));
+      }
+    }
 
     if (o.check) {
       std::vector<int64_t> shape;

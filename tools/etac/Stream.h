@@ -16,12 +16,16 @@
 namespace etac {
 
 struct StreamRunOptions {
-  std::string framesDir, outputDir;      // outputs: OUTPUT_DIR/tick_NNN/<name>.npy
-  std::map<std::string, Tensor> feeds;   // the other inputs (the same at every tick)
+  std::string framesDir, outputDir;     // outputs: OUTPUT_DIR/tick_NNN/<name>.npy
+  std::map<std::string, Tensor> feeds;  // the other inputs (the same at every tick)
   // Also run the whole graph on each tick's window of images and fail if
   // any output differs by more than `tolerance` (relative to its scale).
   bool check = false;
   double tolerance = 1e-6;
+  // Also write each tick's window inputs of the rest and the new frame's
+  // encodings (OUTPUT_DIR/tick_NNN/{window,frame}/<name>.npy), to feed the
+  // compiled parts (etac compile --stream-part).
+  bool dump = false;
 };
 
 // `g`: optimised, blocks inlined. Returns the exit status; throws etac::Error.

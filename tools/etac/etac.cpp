@@ -23,6 +23,7 @@
 #include "etac/ir/Parser.h"
 #include "etac/ir/Printer.h"
 #include "etac/ir/Verifier.h"
+#include "etac/passes/FrameSeparable.h"
 #include "etac/passes/IlsaSpec.h"
 #include "etac/passes/PassManager.h"
 #include "etac/passes/Remarks.h"
@@ -100,6 +101,10 @@ cl::opt<bool> StreamCheck("stream-check",
                           cl::desc("With --stream-frames: also run the whole model on each tick's window "
                                    "and fail if a step differs by more than 1e-6"),
                           cl::sub(RunCmd), cl::cat(kCategory));
+cl::opt<bool> StreamDump("stream-dump",
+                         cl::desc("With --stream-frames: also write each tick's windows and the new frame's "
+                                  "encodings (OUTPUT_DIR/tick_NNN/{window,frame}/)"),
+                         cl::sub(RunCmd), cl::cat(kCategory));
 cl::opt<std::string> OutputDir("output-dir", cl::desc("Write each output to DIR/<output name>.npy"),
                                cl::value_desc("DIR"), cl::sub(RunCmd), cl::cat(kCategory));
 
@@ -135,6 +140,11 @@ cl::opt<bool> Profile(
     "profile",
     cl::desc("Time every step of run(); the runner prints the top kernels and steps (ms, %, GFLOP/s)"),
     cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> StreamPart(
+    "stream-part",
+    cl::desc("Compile one part of the model's streaming form (etac/passes/FrameSeparable.h): 'frame' (the "
+             "per-frame prefix, for one tick's images) or 'rest' (the rest, on windows of F encodings)"),
+    cl::value_desc("frame|rest"), cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<bool> PlanOnly(
     "plan-only",
     cl::desc("Lower and plan memory only: print the arena and what lacks a kernel; write nothing"),
@@ -415,6 +425,7 @@ int runRun() {
     so.outputDir = OutputDir;
     so.feeds = feeds;
     so.check = StreamCheck;
+    so.dump = StreamDump;
     try {
       return runStreamInterpreted(*g, so);
     } catch (const Error &e) {
@@ -443,6 +454,21 @@ int runCompile() {
   // The lowering preparation, as passes the debugging flags see.
   for (const std::string &n : loweringPipeline()) pm->addPass(PassRegistry::get().create(n));
   pm->run(*g);
+  if (!StreamPart.empty()) {
+    if (StreamPart != "frame" && StreamPart != "rest")
+      fail("--stream-part '", StreamPart.getValue(), "' is not frame or rest");
+    FrameSplit split;
+    try {
+      split = splitFramePrefix(*g);
+    } catch (const Error &e) {
+      fail(Model, ": --stream-part: ", e.what());
+    }
+    g = std::move(StreamPart == "frame" ? split.frame : split.rest);
+    for (const Value *v : g->inputs)
+      std::cerr << "etac compile: stream part input " << v->name << ": " << v->type.str() << "\n";
+    for (const Value *v : g->outputs)
+      std::cerr << "etac compile: stream part output " << v->name << ": " << v->type.str() << "\n";
+  }
   codegen::CompileOptions o;
   o.name = LibName;
   o.target = Target;
