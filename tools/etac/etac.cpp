@@ -449,6 +449,8 @@ int runRun() {
 
 int runCompile() {
   if (CompileOut.empty() && !PlanOnly) fail("-o OUT is required: the folder to write the library into");
+  if (!StreamPart.empty() && StreamPart != "frame" && StreamPart != "rest")
+    fail("--stream-part '", StreamPart.getValue(), "' is not frame or rest");
   auto g = loadModel(Model);
   auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
   // The lowering preparation, as passes the debugging flags see.
