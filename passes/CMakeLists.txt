@@ -16,6 +16,8 @@ add_library(etac_passes STATIC
   lib/FormBlocks.cpp
   lib/Remarks.cpp
   lib/CostModel.cpp
+  lib/FrameSeparable.cpp
+  lib/FrameSplit.cpp
   lib/TokenLayout.cpp
   lib/IlsaSpec.cpp
   lib/InsertIlsa.cpp

@@ -74,6 +74,22 @@ set_tests_properties(compile_movement PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 add_test(NAME compile_tiny
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_tiny.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-tiny)
 set_tests_properties(compile_tiny PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
+# Streaming (issue 15): the per-frame prefix into a ring, the rest on the
+# window, run by the reference evaluator over 12 ticks: each step equals run()
+# on its window (1e-6) and PyTorch (1e-4); tiny dense and ILSA, hf_llama.
+add_test(NAME stream_interpret
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_interpret.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/stream-interpret)
+set_tests_properties(stream_interpret PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
+# ... and compiled as two libraries (etac compile --stream-part frame|rest)
+# driven tick by tick: each step within 1e-6 of the full library's run().
+add_test(NAME stream_compiled
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_compiled.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/stream-compiled)
+set_tests_properties(stream_compiled PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
+# The trajectory scorer (paper §III-D) exported with tiny, compiled: every
+# output within 1e-4 of PyTorch, the chosen candidate identical (dense, ILSA).
+add_test(NAME compile_scorer
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_scorer.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-scorer)
+set_tests_properties(compile_scorer PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 # Cross-compilation: tiny for arm-64-linux, built with aarch64-linux-gnu-g++
 # and run under qemu-aarch64, against the host build and PyTorch.
 add_test(NAME compile_cross

@@ -12,6 +12,7 @@
 #include <set>
 
 #include "Analyze.h"
+#include "Stream.h"
 #include "TensorIO.h"
 #include "etac/codegen/Codegen.h"
 #include "etac/codegen/Tune.h"
@@ -22,6 +23,7 @@
 #include "etac/ir/Parser.h"
 #include "etac/ir/Printer.h"
 #include "etac/ir/Verifier.h"
+#include "etac/passes/FrameSeparable.h"
 #include "etac/passes/IlsaSpec.h"
 #include "etac/passes/PassManager.h"
 #include "etac/passes/Remarks.h"
@@ -76,6 +78,10 @@ cl::opt<bool> IlsaKeptOutputs("ilsa-kept-outputs",
 cl::list<std::string> Sweep(
     "sweep", cl::desc("Also analyze this ILSA configuration (specs separated by ';'); repeatable"),
     cl::value_desc("SPEC[;SPEC...]"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
+cl::opt<bool> Stream("stream",
+                     cl::desc("Also report the frame-separable prefix (the per-frame vision encoder) and "
+                              "the FLOPs of one streaming tick against a full run"),
+                     cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> Json("json", cl::desc("Print the report as JSON"), cl::sub(AnalyzeCmd), cl::cat(kCategory));
 cl::opt<bool> NoExternalData("no-external-data",
                              cl::desc("Do not map external weight files (graph-only analysis)"),
@@ -85,6 +91,20 @@ cl::opt<bool> Interpret("interpret", cl::desc("Run with the reference evaluator"
                         cl::cat(kCategory));
 cl::list<std::string> Inputs("input", cl::desc("Bind graph input NAME to the array in FILE.npy"),
                              cl::value_desc("NAME=FILE.npy"), cl::sub(RunCmd), cl::cat(kCategory));
+cl::opt<std::string> StreamFrames(
+    "stream-frames",
+    cl::desc(
+        "With --interpret: run the streaming form (per-frame prefix into a ring of F slots, the rest "
+        "on the window) on the images of one tick per DIR/*.npy; outputs per tick in OUTPUT_DIR/tick_NNN"),
+    cl::value_desc("DIR"), cl::sub(RunCmd), cl::cat(kCategory));
+cl::opt<bool> StreamCheck("stream-check",
+                          cl::desc("With --stream-frames: also run the whole model on each tick's window "
+                                   "and fail if a step differs by more than 1e-6"),
+                          cl::sub(RunCmd), cl::cat(kCategory));
+cl::opt<bool> StreamDump("stream-dump",
+                         cl::desc("With --stream-frames: also write each tick's windows and the new frame's "
+                                  "encodings (OUTPUT_DIR/tick_NNN/{window,frame}/)"),
+                         cl::sub(RunCmd), cl::cat(kCategory));
 cl::opt<std::string> OutputDir("output-dir", cl::desc("Write each output to DIR/<output name>.npy"),
                                cl::value_desc("DIR"), cl::sub(RunCmd), cl::cat(kCategory));
 
@@ -120,6 +140,11 @@ cl::opt<bool> Profile(
     "profile",
     cl::desc("Time every step of run(); the runner prints the top kernels and steps (ms, %, GFLOP/s)"),
     cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> StreamPart(
+    "stream-part",
+    cl::desc("Compile one part of the model's streaming form (etac/passes/FrameSeparable.h): 'frame' (the "
+             "per-frame prefix, for one tick's images) or 'rest' (the rest, on windows of F encodings)"),
+    cl::value_desc("frame|rest"), cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<bool> PlanOnly(
     "plan-only",
     cl::desc("Lower and plan memory only: print the arena and what lacks a kernel; write nothing"),
@@ -314,7 +339,14 @@ int runAnalyze() {
            "=N");
     if (a.configs.empty()) a.parameters = countParameters(*g);
     makePassManager(ilsa)->run(*g);
-    a.configs.push_back({name, analyzeCost(*g, a.dims), llmSequenceLengths(*g, a.dims)});
+    a.configs.push_back({name, analyzeCost(*g, a.dims), llmSequenceLengths(*g, a.dims), std::nullopt});
+    if (Stream) {
+      try {
+        a.configs.back().stream = streamCost(*g, a.dims);
+      } catch (const Error &e) {
+        fail(Model, ": --stream: ", e.what());
+      }
+    }
   };
   analyze("dense", {});
   auto join = [](const std::vector<std::string> &parts) {
@@ -352,8 +384,14 @@ int runRun() {
   if (OutputDir.empty()) fail("--output-dir is required");
   auto g = loadModel(Model);
   // With ILSA the graph is optimised first (ILSA is inserted on the optimised
-  // graph); the kept indices are written beside the outputs.
-  if (!IlsaSpecs.empty()) makePassManager(parseIlsaSpecs(IlsaSpecs), /*keptOutputs=*/true)->run(*g);
+  // graph); the kept indices are written beside the outputs. The streaming
+  // form is cut from the optimised graph, its blocks inlined.
+  if (!IlsaSpecs.empty() || !StreamFrames.empty()) {
+    auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), /*keptOutputs=*/!IlsaSpecs.empty());
+    if (!StreamFrames.empty()) pm->addPass(PassRegistry::get().create("inline-blocks"));
+    pm->run(*g);
+  }
+  if (StreamCheck && StreamFrames.empty()) fail("--stream-check needs --stream-frames");
 
   std::map<std::string, Tensor> feeds;
   for (const std::string &spec : Inputs) {
@@ -381,6 +419,19 @@ int runRun() {
     if (!fits) fail(file, ": the array is ", t.type().str(), " but input '", name, "' is ", want.str());
     feeds[name] = t;
   }
+  if (!StreamFrames.empty()) {
+    StreamRunOptions so;
+    so.framesDir = StreamFrames;
+    so.outputDir = OutputDir;
+    so.feeds = feeds;
+    so.check = StreamCheck;
+    so.dump = StreamDump;
+    try {
+      return runStreamInterpreted(*g, so);
+    } catch (const Error &e) {
+      fail(Model, ": ", e.what());
+    }
+  }
   for (const Value *v : g->inputs)
     if (!feeds.count(v->name))
       fail("input '", v->name, "' (", v->type.str(), ") is not given; pass --input ", v->name, "=FILE.npy");
@@ -398,11 +449,28 @@ int runRun() {
 
 int runCompile() {
   if (CompileOut.empty() && !PlanOnly) fail("-o OUT is required: the folder to write the library into");
+  if (!StreamPart.empty() && StreamPart != "frame" && StreamPart != "rest")
+    fail("--stream-part '", StreamPart.getValue(), "' is not frame or rest");
   auto g = loadModel(Model);
   auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
   // The lowering preparation, as passes the debugging flags see.
   for (const std::string &n : loweringPipeline()) pm->addPass(PassRegistry::get().create(n));
   pm->run(*g);
+  if (!StreamPart.empty()) {
+    if (StreamPart != "frame" && StreamPart != "rest")
+      fail("--stream-part '", StreamPart.getValue(), "' is not frame or rest");
+    FrameSplit split;
+    try {
+      split = splitFramePrefix(*g);
+    } catch (const Error &e) {
+      fail(Model, ": --stream-part: ", e.what());
+    }
+    g = std::move(StreamPart == "frame" ? split.frame : split.rest);
+    for (const Value *v : g->inputs)
+      std::cerr << "etac compile: stream part input " << v->name << ": " << v->type.str() << "\n";
+    for (const Value *v : g->outputs)
+      std::cerr << "etac compile: stream part output " << v->name << ": " << v->type.str() << "\n";
+  }
   codegen::CompileOptions o;
   o.name = LibName;
   o.target = Target;
