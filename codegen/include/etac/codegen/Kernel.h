@@ -47,7 +47,8 @@ struct TunedSchedule {
   double defaultMs = -1, tunedMs = -1;  // what tuning measured, for the record
 };
 
-// Kernel key -> tuned schedule, for one target (Schedules.h reads the file).
+// Kernel key -> tuned schedule, for one target (readScheduleDatabase in
+// etac/codegen/Tune.h reads the file).
 struct ScheduleDatabase {
   std::string path;    // the file, for error messages
   std::string target;  // the Halide target string it was tuned on
