@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "Emit.h"
+#include "KernelObject.h"
 #include "ScratchBound.h"
 #include "etac/codegen/Codegen.h"
 #include "etac/codegen/Tune.h"
@@ -127,7 +128,7 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       captureLoweredBody(k.kernel.pipeline, &body);
       Halide::Module m = k.kernel.pipeline.compile_to_module(inputArguments(k.kernel), k.fn, kt);
       k.kernel.pipeline.clear_custom_lowering_passes();
-      m.compile({{Halide::OutputFileType::object, (dir / "kernels" / (k.fn + ".o")).string()}});
+      writeKernelObject(m, kt, (dir / "kernels" / (k.fn + ".o")).string());
       std::vector<std::string> names;
       for (const Halide::Internal::LoweredFunc &f : m.functions())
         if (f.name == k.fn)
@@ -172,7 +173,7 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
     }
   }
   if (progress) std::cerr << "etac compile: [" << total << "/" << total << "] Halide runtime\n";
-  Halide::compile_standalone_runtime((dir / "kernels" / "halide_runtime.o").string(), target);
+  Halide::compile_standalone_runtime((dir / "kernels" / "halide_runtime.o").string(), runtimeTarget(target));
 }
 
 // Moves the finished `tmp` to `out`, replacing what was there.
@@ -191,30 +192,45 @@ void moveIntoPlace(const fs::path &tmp, const fs::path &out) {
 
 namespace {
 
-// Halide 14 reports Sapphire Rapids for any CPU with AVX512-BF16, and LLVM's
-// sapphirerapids CPU has AVX512-FP16, which such a CPU may lack (then a
-// kernel moving 16-bit or byte lanes dies of SIGILL on vmovsh). The feature
-// stays only where CPUID says AVX512-FP16 is there.
+// The host's features as CPUID states them. avx512_sapphirerapids, which
+// Halide 14 reports for any CPU with AVX512-BF16, stays only where CPUID says
+// AVX512-BF16 (leaf 7 subleaf 1, EAX bit 5) is there: etac uses it for
+// vdpbf16ps and compiles it for a CPU without AVX512-FP16 and AMX
+// (KernelObject.h), so it runs on Sapphire Rapids and Zen 4/5 alike.
 Halide::Target hostTarget() {
   Halide::Target t = Halide::get_host_target();
 #if defined(__x86_64__) || defined(__i386__)
   unsigned a = 0, b = 0, c = 0, d = 0;
-  bool fp16 = __get_cpuid_count(7, 0, &a, &b, &c, &d) && (d & (1u << 23));
-  if (!fp16 && t.has_feature(Halide::Target::AVX512_SapphireRapids))
+  bool bf16 = __get_cpuid_count(7, 1, &a, &b, &c, &d) && (a & (1u << 5));
+  if (!bf16 && t.has_feature(Halide::Target::AVX512_SapphireRapids))
     t = t.without_feature(Halide::Target::AVX512_SapphireRapids);
 #endif
+  return t;
+}
+
+// Halide links its vdpbf16ps wrappers into a kernel only when the target has
+// the avx512 feature too.
+Halide::Target completed(Halide::Target t) {
+  if (t.arch == Halide::Target::X86 && t.has_feature(Halide::Target::AVX512_SapphireRapids))
+    t = t.with_feature(Halide::Target::AVX512);
   return t;
 }
 
 }  // namespace
 
 Halide::Target parseTargetSpec(const std::string &s) {
-  if (s == "host") return hostTarget();
+  if (s == "host") return completed(hostTarget());
   check(
       Halide::Target::validate_target_string(s), "--target '", s,
       "' is not a target (host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux, or any Halide "
       "target string)");
-  return Halide::Target(s);
+  return completed(Halide::Target(s));
+}
+
+Precision parsePrecision(const std::string &s) {
+  if (s == "fp32") return Precision::FP32;
+  if (s == "bf16") return Precision::BF16;
+  fail("--precision '", s, "' is not a precision (fp32, bf16)");
 }
 
 // The lowering-preparation passes (PrepareLowering.cpp); etac compile runs
@@ -230,6 +246,7 @@ KernelOptions kernelOptions(const CompileOptions &opts, const Halide::Target &ta
                             std::optional<ScheduleDatabase> &db) {
   KernelOptions k;
   k.target = target;
+  k.precision = opts.precision;
   if (!opts.schedules.empty()) {
     db = readScheduleDatabase(opts.schedules);
     // Knob values are only known to be good on the target they were timed on.

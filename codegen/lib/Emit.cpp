@@ -379,6 +379,9 @@ std::string header(const EmitInput &in) {
      << "  static constexpr bool kProfiled = " << (in.opts.profile ? "true" : "false") << ";\n"
      << "  std::string profile_report(int top = 10) const;\n"
      << "  void reset_profile();\n\n"
+     << "  // etac compile --precision: \"bf16\" when the products with constant\n"
+     << "  // weights use bf16 weights and activations (fp32 accumulation).\n"
+     << "  static constexpr const char *kPrecision = \"" << precisionName(in.opts.precision) << "\";\n\n"
      << " private:\n  struct Impl;\n  Impl *impl_;\n};\n\n}  // namespace " << n << "\n";
   return os.str();
 }

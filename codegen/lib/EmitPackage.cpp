@@ -176,6 +176,7 @@ void emitManifest(const std::string &dir, const EmitInput &in) {
   os << "{\n  \"generator\": \"etac\",\n  \"format\": 1,\n"
      << "  \"name\": " << json(in.opts.name) << ",\n  \"source\": " << json(in.opts.source) << ",\n"
      << "  \"target\": " << json(in.halideTarget)
+     << ",\n  \"precision\": " << json(precisionName(in.opts.precision))
      << ",\n  \"profile\": " << (in.opts.profile ? "true" : "false") << ",\n  \"passes\": [";
   for (size_t i = 0; i < in.opts.passes.size(); ++i) os << (i ? ", " : "") << json(in.opts.passes[i]);
   os << "],\n  \"schedules\": " << (in.opts.schedules.empty() ? "null" : json(in.opts.schedules))

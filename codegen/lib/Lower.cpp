@@ -140,7 +140,7 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     Buffer &buf = p.buffers[b];
     buf.packedShape = pk.shape;
     buf.pack = pk.pack;
-    uint64_t bytes = 4;
+    uint64_t bytes = dtypeSize(pk.dtype);  // f32, or bf16 for --precision bf16
     for (int64_t e : pk.shape) bytes *= uint64_t(e);
     buf.maxBytes = bytes;
     buf.offset = kWeightsHeader + alignUp(p.weightBytes);

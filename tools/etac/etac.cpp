@@ -96,6 +96,11 @@ cl::opt<std::string> LibName(
 cl::opt<std::string> Target(
     "target", cl::desc("host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux (default: host)"),
     cl::init("host"), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
+cl::opt<std::string> PrecisionOpt(
+    "precision",
+    cl::desc("fp32 or bf16: the products with constant weights (Linear, SwiGLU) in bf16 with fp32 "
+             "accumulation, everything else fp32 (default fp32)"),
+    cl::init("fp32"), cl::value_desc("P"), cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<std::string> Schedules(
     "schedules",
     cl::desc("Use the tuned schedules of FILE (written by etac tune); kernels it does not "
@@ -398,6 +403,7 @@ int runRun() {
 
 int runCompile() {
   if (CompileOut.empty() && !PlanOnly) fail("-o OUT is required: the folder to write the library into");
+  codegen::Precision precision = codegen::parsePrecision(PrecisionOpt);
   auto g = loadModel(Model);
   auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
   // The lowering preparation, as passes the debugging flags see.
@@ -406,6 +412,7 @@ int runCompile() {
   codegen::CompileOptions o;
   o.name = LibName;
   o.target = Target;
+  o.precision = precision;
   o.maxDims = parseDims(MaxDims, "--max-dim");
   o.embedWeights = EmbedWeights;
   o.profile = Profile;

@@ -20,6 +20,14 @@ TargetFamily targetFamily(const Halide::Target &t) {
   return TargetFamily::Generic;
 }
 
+const char *precisionName(Precision p) {
+  return p == Precision::BF16 ? "bf16" : "fp32";
+}
+
+bool hasBf16DotProduct(const Halide::Target &t) {
+  return t.arch == Halide::Target::X86 && t.has_feature(Halide::Target::AVX512_SapphireRapids);
+}
+
 bool isView(const Op &op) {
   return opHas(op, kView);
 }

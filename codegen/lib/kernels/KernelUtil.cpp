@@ -7,6 +7,7 @@
 #include <set>
 #include <thread>
 
+#include "MatMul.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/OpKinds.h"
 #include "etac/ir/Printer.h"
@@ -271,6 +272,7 @@ Kernel Builder::finish() {
   for (ImageParam &p : params)
     if (p.defined()) k.params.push_back(p), k.arguments.push_back(p);
   k.pipeline = Halide::Pipeline(outputs);
+  if (bf16DotProducts) k.pipeline.add_custom_lowering_pass(makeBf16BroadcastPass());
   k.packed = packed;
   k.knobs = knobs;
   if (tuned && autoscheduler.empty()) {

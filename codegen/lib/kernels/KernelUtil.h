@@ -76,6 +76,7 @@ struct Builder {
   std::vector<Knob> knobs;               // read so far
   const TunedSchedule *tuned = nullptr;  // the database entry for `key`, if any
   std::string autoscheduler;             // non-empty: no hand-written schedule
+  bool bf16DotProducts = false;          // products to lower to vdpbf16ps (MatMul.h: makeBf16BroadcastPass)
 
   Builder(const Op &op, const KernelOptions &opts);
   // The value of schedule knob `name`: the database's if it lists this

@@ -14,9 +14,11 @@ Kernel linearKernel(Builder &b) {
   int64_t rows = staticRows(xt);
   Tiles t = matmulTiles(b, "", n, rows, k, k);
   t.packed = b.isConstant(1);
+  useBf16(b, t, k);
 
   std::vector<Var> v = Builder::vars(xt.rank());
   Func x = clampedRows(b.in(0), xt, "x_rows");
+  Func a = t.bf16 ? bf16Rows(x, "x_bf16") : x;
   Var kk("k"), nn("n");
   Func bias;
   if (b.has(2)) {
@@ -28,13 +30,13 @@ Kernel linearKernel(Builder &b) {
   Func out("linear");
   std::string how;
   if (t.packed) {
-    ImageParam wp = packedPanels(b, 1, t.nr);
-    Func w("w");
-    Var j("j"), q("p");
-    w(j, kk, q) = wp(j, kk, q);
-    Func acc = packedBlock("acc", x, w, static_cast<int>(k), bias, t, tile);
+    ImageParam wp = packedPanels(b, 1, t);
+    Func acc = packedBlock("acc", a, wp, static_cast<int>(k), bias, t, tile);
     out(Builder::exprs(v)) = acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt));
-    how = "weights packed [N/" + std::to_string(t.nr) + "][K][" + std::to_string(t.nr) + "], " +
+    std::string nr = std::to_string(t.nr);
+    how = (t.pairs  ? "bf16 weights packed in k-pairs [N/" + nr + "][K/2][" + nr + "][2] (vdpbf16ps), "
+           : t.bf16 ? "bf16 weights packed [N/" + nr + "][K][" + nr + "] (widened to f32), "
+                    : "weights packed [N/" + nr + "][K][" + nr + "], ") +
           (t.panel ? "L2 panels of " + std::to_string(t.panel * t.nr) + " columns outside the row tiles, "
                    : std::string("one panel, "));
   } else {
@@ -44,7 +46,12 @@ Kernel linearKernel(Builder &b) {
     out(Builder::exprs(v)) = acc(v[0], flatRow(v, b.in(0), xt));
     how = "weights in place, ";
   }
-  if (b.manual()) tile.set(scheduleRowsOut(out, v, xt, t, b.in(0)).block);
+  if (b.manual()) {
+    RowLoops loops = scheduleRowsOut(out, v, xt, t, b.in(0));
+    tile.set(loops.block);
+    // The activations rounded once per task, not per block.
+    if (t.bf16) a.compute_at(loops.tile).vectorize(a.args()[0], t.v, Halide::TailStrategy::GuardWithIf);
+  }
   b.output(out);
   b.schedule = how + "register block " + std::to_string(t.nr) + "x" + std::to_string(t.mr) +
                " (cols x rows), vector " + std::to_string(t.v) + ", K=" + std::to_string(k) +

@@ -83,32 +83,80 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
   return t;
 }
 
-ImageParam packedPanels(Builder &b, size_t i, int nr) {
+void useBf16(Builder &b, Tiles &t, int64_t k) {
+  t.bf16 = t.packed && b.opts.precision == Precision::BF16;
+  t.pairs = t.bf16 && hasBf16DotProduct(b.opts.target) && k % 2 == 0;
+}
+
+ImageParam packedPanels(Builder &b, size_t i, const Tiles &t) {
   const TensorType &wt = b.inType(i);
+  int nr = t.nr;
   int64_t k = staticExtent(wt, 0), n = staticExtent(wt, 1), panels = (n + nr - 1) / nr;
-  ImageParam p(Halide::Float(32), 3, "in" + std::to_string(i));
-  p.dim(0).set_bounds(0, nr).set_stride(1);
-  p.dim(1).set_bounds(0, static_cast<int>(k)).set_stride(nr);
-  p.dim(2).set_bounds(0, static_cast<int>(panels)).set_stride(static_cast<int>(k * nr));
+  bool bf16 = t.bf16, pairs = t.pairs;
+  ImageParam p(bf16 ? Halide::BFloat(16) : Halide::Float(32), pairs ? 4 : 3, "in" + std::to_string(i));
+  int d = 0;
+  if (pairs) p.dim(d++).set_bounds(0, 2).set_stride(1);
+  p.dim(d++).set_bounds(0, nr).set_stride(pairs ? 2 : 1);
+  p.dim(d++).set_bounds(0, static_cast<int>(pairs ? k / 2 : k)).set_stride(pairs ? 2 * nr : nr);
+  p.dim(d++).set_bounds(0, static_cast<int>(panels)).set_stride(static_cast<int>(k * nr));
   b.params.at(i) = p;
   PackedOperand pk;
   pk.operand = i;
-  pk.shape = {panels, k, nr};
-  pk.layout = "panels" + std::to_string(nr);
-  pk.pack = [k, n, nr, panels](const Tensor &w) {
-    Tensor out(DType::F32, {panels, k, nr});
+  pk.shape = pairs ? std::vector<int64_t>{panels, k / 2, nr, 2} : std::vector<int64_t>{panels, k, nr};
+  pk.layout = (pairs ? "pairs" : "panels") + std::to_string(nr) + (bf16 ? "_bf16" : "");
+  pk.dtype = bf16 ? DType::BF16 : DType::F32;
+  // Element (column c, row r) goes where the kernel reads it; the same
+  // offset in both layouts up to the pair interleave, zero past column N.
+  pk.pack = [k, n, nr, panels, bf16, pairs](const Tensor &w) {
+    Tensor out(bf16 ? DType::BF16 : DType::F32,
+               pairs ? std::vector<int64_t>{panels, k / 2, nr, 2} : std::vector<int64_t>{panels, k, nr});
     const float *src = static_cast<const float *>(w.raw());
-    float *dst = out.data<float>();
     for (int64_t q = 0; q < panels; ++q)
       for (int64_t r = 0; r < k; ++r)
         for (int64_t j = 0; j < nr; ++j) {
           int64_t c = q * nr + j;
-          dst[(q * k + r) * nr + j] = c < n ? src[r * n + c] : 0.f;
+          float v = c < n ? src[r * n + c] : 0.f;
+          int64_t at = pairs ? ((q * (k / 2) + r / 2) * nr + j) * 2 + r % 2 : (q * k + r) * nr + j;
+          if (bf16)
+            out.data<uint16_t>()[at] = floatToBf16(v);
+          else
+            out.data<float>()[at] = v;
         }
     return out;
   };
   b.packed.push_back(pk);
+  if (pairs) b.bf16DotProducts = true;
   return p;
+}
+
+Func bf16Rows(const Func &a, const std::string &name) {
+  Var k("k"), m("m");
+  Func f(name);
+  f(k, m) = Halide::cast(Halide::BFloat(16), a(k, m));
+  return f;
+}
+
+namespace {
+
+using Halide::Internal::Cast;
+using Halide::Internal::Shuffle;
+
+struct HoistBf16Widening : Halide::Internal::IRMutator {
+  using IRMutator::visit;
+  // broadcast(f32(x_bf16), n) -> f32(broadcast(x_bf16, n))
+  Expr visit(const Shuffle *s) override {
+    if (s->is_broadcast() && s->vectors.size() == 1)
+      if (const Cast *c = s->vectors[0].as<Cast>())
+        if (c->type.is_float() && c->value.type().is_bfloat())
+          return Cast::make(s->type, Shuffle::make_broadcast(mutate(c->value), s->broadcast_factor()));
+    return IRMutator::visit(s);
+  }
+};
+
+}  // namespace
+
+Halide::Internal::IRMutator *makeBf16BroadcastPass() {
+  return new HoistBf16Widening;
 }
 
 Func panelView(const ImageParam &w, int64_t n, int nr, const std::string &name) {
@@ -121,10 +169,16 @@ Func panelView(const ImageParam &w, int64_t n, int nr, const std::string &name) 
 Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, const Func &bias,
                  const Tiles &t, const Halide::LoopLevel &at) {
   Var j("j"), q("p"), m("m"), jo("jo"), ji("ji"), mo("mo"), mi("mi");
-  RDom r(0, k, name + "_k");
+  auto f32 = [](Expr e) { return Halide::cast(Halide::Float(32), e); };
+  // pairs: r.x the pair (k = 2*r.y + r.x), innermost, so that vectorised
+  // with the columns it forms the 2-way dot products of vdpbf16ps.
+  RDom r = t.pairs ? RDom(0, 2, 0, k / 2, name + "_k") : RDom(0, k, name + "_k");
   Func acc(name);
   acc(j, q, m) = bias.defined() ? bias(q * t.nr + j) : Expr(0.f);
-  acc(j, q, m) += a(r, m) * wp(j, r, q);
+  if (t.pairs)
+    acc(j, q, m) += f32(a(2 * r.y + r.x, m)) * f32(wp(r.x, j, r.y, q));
+  else
+    acc(j, q, m) += f32(a(r, m)) * f32(wp(j, r, q));
   if (!t.scheduled) return acc;
   // k outermost inside the block, the mr x nr accumulators unrolled into
   // registers: per k, nr/v vector loads of the panel and mr broadcasts.
@@ -137,12 +191,23 @@ Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, 
       .unroll(mi);
   Halide::Stage u = acc.update();
   u.split(m, mo, mi, t.mr).split(j, jo, ji, t.v);
-  if (t.ku > 1 && k % t.ku == 0) {
+  Halide::RVar kr = t.pairs ? r.y : r.x;
+  int steps = t.pairs ? k / 2 : k;
+  std::vector<Halide::VarOrRVar> order;
+  if (t.pairs) order.push_back(r.x);
+  for (Halide::VarOrRVar x : {ji, jo, mi}) order.push_back(x);
+  if (t.ku > 1 && steps % t.ku == 0) {
     Halide::RVar ko("ko"), ki("ki");
-    u.split(r.x, ko, ki, t.ku).reorder(ji, jo, mi, ki, ko, q, mo).unroll(ki);
+    u.split(kr, ko, ki, t.ku);
+    for (Halide::VarOrRVar x : {Halide::VarOrRVar(ki), Halide::VarOrRVar(ko)}) order.push_back(x);
+    for (Halide::VarOrRVar x : {q, mo}) order.push_back(x);
+    u.reorder(order).unroll(ki);
   } else {
-    u.reorder(ji, jo, mi, r.x, q, mo);
+    for (Halide::VarOrRVar x : {Halide::VarOrRVar(kr), Halide::VarOrRVar(q), Halide::VarOrRVar(mo)})
+      order.push_back(x);
+    u.reorder(order);
   }
+  if (t.pairs) u.atomic(true).vectorize(r.x);
   u.vectorize(ji).unroll(jo).unroll(mi);
   return acc;
 }
@@ -249,6 +314,7 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
   Var pn("pn"), nIn("n_in");
   bool panels = t.packed && t.panel > 0;
   auto colTail = n % t.nr == 0 ? Halide::TailStrategy::ShiftInwards : Halide::TailStrategy::GuardWithIf;
+  Halide::LoopLevel task = Halide::LoopLevel::root();
   auto tile = [&](Halide::Stage s, Halide::TailStrategy rowTail) {
     if (panels)
       s.split(v[0], pn, nIn, t.panel * t.nr, colTail).split(nIn, no, ni, t.nr, colTail);
@@ -269,8 +335,10 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
         // cores have (row tiles x panels) tasks to balance, not row tiles only.
         Var tp("tiles_panels");
         s.reorder(ni, mi, no, tiles, pn).fuse(tiles, pn, tp).parallel(tp);
+        task = Halide::LoopLevel(out, tp);
       } else {
         s.reorder(ni, mi, no, tiles).parallel(tiles);
+        task = Halide::LoopLevel(out, tiles);
       }
     } else if (panels) {
       s.reorder(ni, no, pn);
@@ -286,6 +354,7 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
   }
   RowLoops loops;
   loops.block = Halide::LoopLevel(out, no);
+  loops.tile = task;
   return loops;
 }
 

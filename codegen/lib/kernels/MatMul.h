@@ -20,7 +20,14 @@ struct Tiles {
   // sweep one panel of panel*nr columns (its K x panel*nr weights sized to
   // stay in L2) before the next; 0 = one panel of all columns.
   int panel = 0;
-  bool packed = false;    // the blocks read packed panels (set by the kernel writer)
+  bool packed = false;  // the blocks read packed panels (set by the kernel writer)
+  // bf16 products (Precision::BF16, packed weights only; useBf16 sets them):
+  // bf16 weights and activations, f32 accumulators. `pairs`: the weights
+  // interleaved in k-pairs [N/nr][K/2][nr][2] and the block a sum over
+  // (pair, K/2) that Halide lowers to vdpbf16ps (AVX512-BF16, K even);
+  // otherwise the bf16 panels [N/nr][K][nr] are widened to f32 as they load.
+  bool bf16 = false;
+  bool pairs = false;
   int ku = 1;             // the K loop unrolled by ku (divides K)
   bool scheduled = true;  // false: leave the Funcs unscheduled for an autoscheduler
 };
@@ -39,10 +46,29 @@ int64_t staticRows(const TensorType &type);
 // "ku" (K unroll) and "panel_kib" (the panel's weight budget; 0: one panel).
 Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows, int64_t k, int64_t panelK);
 
+// Sets t.bf16 / t.pairs for a product over K with packed weights: bf16
+// where the kernel's precision says so, pairs where the target has bf16 dot
+// products and K is even.
+void useBf16(Builder &b, Tiles &t, int64_t k);
+
 // Replaces operand i of `b` (a constant [K, N] matrix) by its column panels:
 // a parameter of Halide dims (j: nr, k: K, p: ceil(N/nr)), zero past column
-// N, registered as a PackedOperand that packs the constant.
-ImageParam packedPanels(Builder &b, size_t i, int nr);
+// N, registered as a PackedOperand that packs the constant. With t.bf16 the
+// panels hold bf16 (rounded to nearest even); with t.pairs they are
+// (i: 2, j: nr, k/2, p): the weights of k = 2*(k/2) + i side by side.
+ImageParam packedPanels(Builder &b, size_t i, const Tiles &t);
+
+// The activations a(k, m) of a bf16 product: rounded to bf16 (to nearest
+// even), as the products read them.
+Func bf16Rows(const Func &a, const std::string &name);
+
+// A lowering pass the kernels with t.pairs need (added by useBf16 to the
+// kernel's pipeline): Halide 14 matches vdpbf16ps only when the activation
+// pair broadcast across the block's lanes is a widening cast of a bf16
+// broadcast, but vectorisation leaves the cast inside the broadcast (its
+// lossless_cast does not see through a broadcast of a vector). The pass
+// moves such casts out of broadcasts; the values are the same.
+Halide::Internal::IRMutator *makeBf16BroadcastPass();
 
 // The panel view of an unpacked [K, N] operand, for weights that are not
 // constants: wp(j, k, p) = w(p*nr + j, k), columns past N clamped.
@@ -51,6 +77,8 @@ Func panelView(const ImageParam &w, int64_t n, int nr, const std::string &name);
 // acc(j, p, m) = bias(p*nr + j) (or 0) + sum_k a(k, m) * wp(j, k, p): the
 // register block over packed panels, evaluated once per output block at `at`
 // (one panel p, mr rows). `bias` must accept columns up to a multiple of nr.
+// a and wp may be bf16 (widened to f32 in the product); with t.pairs, wp is
+// the pair layout of packedPanels and the sum runs over (pair, k/2).
 Func packedBlock(const std::string &name, const Func &a, const Func &wp, int k, const Func &bias,
                  const Tiles &t, const Halide::LoopLevel &at);
 
@@ -77,6 +105,7 @@ Expr flatRow(const std::vector<Var> &v, const ImageParam &x, const TensorType &t
 // parallel loop.
 struct RowLoops {
   Halide::LoopLevel block;  // one nr x mr output block
+  Halide::LoopLevel tile;   // one parallel task: a row tile (of a panel); root without rows
 };
 RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,
                          const ImageParam &x);

@@ -20,26 +20,30 @@ Kernel swiGluKernel(Builder &b) {
   Tiles tn = matmulTiles(b, "", n, rows, f, f), th = matmulTiles(b, "h_", f, rows, k, 2 * k);
   bool packed = b.isConstant(1) && b.isConstant(2) && b.isConstant(3);
   tn.packed = th.packed = packed;
+  useBf16(b, th, k);
+  useBf16(b, tn, f);
 
   Var kk("k"), nn("n"), m("m"), j("j"), q("p");
   Func x = clampedRows(b.in(0), xt, "x_rows");
+  Func a = th.bf16 ? bf16Rows(x, "x_bf16") : x;
   Func wg("wg"), wu("wu"), wd("wd");
   if (packed) {
-    ImageParam pg = packedPanels(b, 1, th.nr), pu = packedPanels(b, 2, th.nr), pd = packedPanels(b, 3, tn.nr);
-    wg(j, kk, q) = pg(j, kk, q);
-    wu(j, kk, q) = pu(j, kk, q);
-    wd(j, kk, q) = pd(j, kk, q);
+    wg = packedPanels(b, 1, th);
+    wu = packedPanels(b, 2, th);
+    wd = packedPanels(b, 3, tn);
   } else {
     wg = panelView(b.in(1), f, th.nr, "wg");
     wu = panelView(b.in(2), f, th.nr, "wu");
     wd = panelView(b.in(3), n, tn.nr, "wd");
   }
   Halide::LoopLevel hTile, outTile;  // bound once the loops exist
-  Func gate = packedBlock("gate", x, wg, static_cast<int>(k), Func(), th, hTile);
-  Func up = packedBlock("up", x, wu, static_cast<int>(k), Func(), th, hTile);
+  Func gate = packedBlock("gate", a, wg, static_cast<int>(k), Func(), th, hTile);
+  Func up = packedBlock("up", a, wu, static_cast<int>(k), Func(), th, hTile);
   Func h("hidden");
   Expr g = gate(nn % th.nr, nn / th.nr, m);
-  h(nn, m) = g / (1.f + Halide::exp(-g)) * up(nn % th.nr, nn / th.nr, m);
+  Expr hv = g / (1.f + Halide::exp(-g)) * up(nn % th.nr, nn / th.nr, m);
+  // bf16: h is the down product's activation, rounded as it is stored.
+  h(nn, m) = tn.bf16 ? Halide::cast(Halide::BFloat(16), hv) : hv;
   Func down = packedBlock("down", h, wd, static_cast<int>(f), Func(), tn, outTile);
 
   std::vector<Var> v = Builder::vars(xt.rank());
@@ -67,18 +71,27 @@ Kernel swiGluKernel(Builder &b) {
   if (th.panel) {
     Var tp("tiles_panels");
     h.reorder(fi, mi, fo, mo, pn).fuse(mo, pn, tp).parallel(tp);
+    if (th.bf16) a.compute_at(h, tp);
   } else {
     h.reorder(fi, mi, fo, mo).parallel(mo);
+    if (th.bf16) a.compute_at(h, mo);
   }
+  if (th.bf16) a.vectorize(a.args()[0], th.v, Halide::TailStrategy::GuardWithIf);
   hTile.set(Halide::LoopLevel(h, fo));
   b.output(out);
   auto blocks = [](const Tiles &t) { return std::to_string(t.nr) + "x" + std::to_string(t.mr); };
   auto panelText = [](const Tiles &t) {
     return t.panel ? ", L2 panels of " + std::to_string(t.panel * t.nr) + " columns" : std::string();
   };
+  auto precision = [](const Tiles &t) {
+    return t.pairs  ? std::string(" (bf16 k-pairs, vdpbf16ps)")
+           : t.bf16 ? std::string(" (bf16, widened)")
+                    : "";
+  };
   b.schedule = std::string(packed ? "weights packed in column panels; " : "weights in place; ") +
-               "h = SiLU(x Wg) * (x Wu) [rows, " + std::to_string(f) + "] with gate/up register blocks " +
-               blocks(th) + panelText(th) + ", then h Wd with register blocks " + blocks(tn) + panelText(tn) +
+               "h = SiLU(x Wg) * (x Wu) [rows, " + std::to_string(f) + "]" + (tn.bf16 ? " bf16" : "") +
+               " with gate/up register blocks " + blocks(th) + panelText(th) + precision(th) +
+               ", then h Wd with register blocks " + blocks(tn) + panelText(tn) + precision(tn) +
                "; row tiles parallel";
   return b.finish();
 }

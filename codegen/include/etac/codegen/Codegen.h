@@ -22,6 +22,7 @@ constexpr int64_t kDefaultMaxDim = 256;
 struct CompileOptions {
   std::string name = "model";              // C++ namespace, library and file names
   std::string target = "host";             // host, or a Halide target string (x86-64-linux-avx2, ...)
+  Precision precision = Precision::FP32;   // of the products with constant weights (Kernel.h)
   std::map<std::string, int64_t> maxDims;  // per symbolic dim; absent: kDefaultMaxDim
   bool embedWeights = false;               // weights compiled into the library instead of weights.bin
   bool profile = false;                    // run() times every step; Model::profile_report() (Profile.h)
@@ -55,6 +56,9 @@ struct CompileSummary {
   size_t autoscheduledKernels = 0;     // kernels an autoscheduler scheduled (failures not counted)
   size_t autoscheduleFailures = 0;     // autoscheduled kernels Halide did not compile (default schedule used)
 };
+
+// "fp32" or "bf16"; anything else is an error naming the flag.
+Precision parsePrecision(const std::string &s);
 
 // Writes the library for `g` (inlining its Block ops first) into `outDir`,
 // through `outDir.tmp-XXXXXX` renamed into place. Throws etac::Error - before

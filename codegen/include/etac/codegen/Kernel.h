@@ -54,8 +54,19 @@ struct ScheduleDatabase {
   std::map<std::string, TunedSchedule> kernels;
 };
 
+// The precision of the matrix products with constant weights (Linear,
+// SwiGLU): fp32, or bf16 weights and activations (rounded to nearest even)
+// with fp32 accumulation. Everything else is fp32 either way (docs/precision.md).
+enum class Precision { FP32, BF16 };
+const char *precisionName(Precision p);  // "fp32", "bf16"
+
+// Whether kernels for `t` may use AVX512-BF16 dot products (vdpbf16ps): the
+// target has Halide's avx512_sapphirerapids feature (see kernelObjectTarget).
+bool hasBf16DotProduct(const Halide::Target &t);
+
 struct KernelOptions {
   Halide::Target target = Halide::get_host_target();
+  Precision precision = Precision::FP32;
   // Tuned schedules by kernel key (null or absent key: the defaults).
   const ScheduleDatabase *schedules = nullptr;
   // Schedule every kernel with this Halide autoscheduler instead of by hand
@@ -79,6 +90,7 @@ struct PackedOperand {
   size_t operand = 0;          // the op's operand index
   std::vector<int64_t> shape;  // of the packed tensor, IR order (outermost first)
   std::string layout;          // names the layout: a constant packed the same way is stored once
+  DType dtype = DType::F32;    // of the packed tensor (bf16 weights: BF16)
   std::function<Tensor(const Tensor &)> pack;
 };
 
