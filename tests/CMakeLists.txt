@@ -74,6 +74,11 @@ set_tests_properties(compile_movement PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 add_test(NAME compile_tiny
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_tiny.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-tiny)
 set_tests_properties(compile_tiny PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
+# --precision bf16 on tiny (dense, ILSA, the widening avx2 kernels) against
+# fp32 PyTorch (tol 2e-2), weights.bin about half, vdpbf16ps in the objects.
+add_test(NAME compile_bf16
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_bf16.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-bf16)
+set_tests_properties(compile_bf16 PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 # Cross-compilation: tiny for arm-64-linux, built with aarch64-linux-gnu-g++
 # and run under qemu-aarch64, against the host build and PyTorch.
 add_test(NAME compile_cross

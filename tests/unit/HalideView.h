@@ -18,9 +18,10 @@ inline Halide::Buffer<> view(Tensor &t) {
     dims.push_back({0, static_cast<int32_t>(t.dim(a)), stride, 0});
     stride *= static_cast<int>(t.dim(a));
   }
-  Halide::Type ty = t.dtype() == DType::F32   ? Halide::Float(32)
-                    : t.dtype() == DType::I64 ? Halide::Int(64)
-                                              : Halide::UInt(8);
+  Halide::Type ty = t.dtype() == DType::F32    ? Halide::Float(32)
+                    : t.dtype() == DType::I64  ? Halide::Int(64)
+                    : t.dtype() == DType::BF16 ? Halide::BFloat(16)
+                                               : Halide::UInt(8);
   return Halide::Buffer<>(ty, t.raw(), static_cast<int>(dims.size()), dims.data());
 }
 

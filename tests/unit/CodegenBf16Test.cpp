@@ -1,0 +1,138 @@
+// The bf16 products (KernelOptions::precision = BF16, docs/precision.md):
+// Linear with constant weights JIT-compiled for the host must equal, up to
+// f32 summation order (1e-5), the reference evaluator on x and W rounded to
+// bf16 (to nearest even) - so the kernel rounds both, and rounds as
+// floatToBf16 does. Both kernel forms are run: the k-pair layout that lowers
+// to vdpbf16ps (targets with avx512_sapphirerapids, where the host has
+// AVX512-BF16) and the widening one (AVX-512 / AVX2 without it). SwiGLU also
+// rounds its hidden activations, so it is checked against the fp32 evaluator
+// within bf16's error (2e-2). The packed weights must be bf16.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "HalideView.h"
+#include "OpTestUtil.h"
+#include "etac/codegen/Kernel.h"
+
+namespace etac::test {
+namespace {
+
+Tensor roundedToBf16(const Tensor &t) {
+  Tensor r(DType::F32, t.shape());
+  for (int64_t i = 0; i < t.numel(); ++i) r.data<float>()[i] = bf16ToFloat(floatToBf16(t.data<float>()[i]));
+  return r;
+}
+
+// Host features from CPUID (avx512_sapphirerapids only with AVX512-BF16),
+// as etac compile's --target host takes them.
+bool hostHasBf16() {
+  Halide::Target h = Halide::get_host_target();
+  return h.has_feature(Halide::Target::AVX512_SapphireRapids) && __builtin_cpu_supports("avx512bf16");
+}
+
+// The op `kind` over x (an input) and the constant weights, its kernel at
+// bf16 for `target`, run on x; returns the result and the kernel.
+Tensor runBf16(const std::string &kind, const Tensor &x, const std::vector<Tensor> &weights,
+               const Halide::Target &target, const Ints &outShape, codegen::Kernel *kernel) {
+  Graph g;
+  std::vector<Value *> vs = {g.addInput("x", x.type())};
+  for (const Tensor &w : weights)
+    vs.push_back(g.addOp("Constant", {}, {{"value", w}}, {{"c", w.type()}})->output());
+  Op *op = g.addOp(kind, vs, {}, {{"r", TensorType::unranked(DType::F32)}});
+  op->output()->type = inferOpTypes(*op).at(0);
+  codegen::KernelOptions opts;
+  opts.target = target;
+  opts.precision = codegen::Precision::BF16;
+  std::optional<codegen::Kernel> k = codegen::makeKernel(*op, opts);
+  EXPECT_TRUE(k);
+  std::vector<Tensor> bound = {x};
+  for (size_t i = 0; i < weights.size(); ++i) {
+    bound.push_back(weights[i]);
+    for (const codegen::PackedOperand &pk : k->packed)
+      if (pk.operand == i + 1) {
+        EXPECT_EQ(pk.dtype, DType::BF16) << pk.layout;
+        bound.back() = pk.pack(weights[i]);
+        EXPECT_EQ(bound.back().shape(), pk.shape);
+      }
+  }
+  EXPECT_EQ(k->params.size(), bound.size());
+  for (size_t i = 0; i < bound.size(); ++i) k->params.at(i).set(view(bound[i]));
+  Tensor out(DType::F32, outShape);
+  std::vector<Halide::Buffer<>> obs = {view(out)};
+  Halide::Realization rz(obs);
+  k->pipeline.realize(rz, target);
+  *kernel = *k;
+  return out;
+}
+
+Tensor reference(const std::string &kind, const Tensor &x, const std::vector<Tensor> &weights) {
+  Graph g;
+  std::vector<Value *> vs = {g.addInput("x", x.type())};
+  for (const Tensor &w : weights) vs.push_back(g.addInput("w" + std::to_string(vs.size()), w.type()));
+  Op *op = g.addOp(kind, vs, {}, {{"r", TensorType::unranked(DType::F32)}});
+  op->output()->type = inferOpTypes(*op).at(0);
+  std::vector<const Tensor *> args = {&x};
+  for (const Tensor &w : weights) args.push_back(&w);
+  return evaluateOp(*op, args).at(0);
+}
+
+std::vector<Halide::Target> bf16Targets() {
+  std::vector<Halide::Target> ts;
+  Halide::Target host = Halide::get_host_target();
+  if (hostHasBf16()) ts.push_back(host.with_feature(Halide::Target::AVX512));  // vdpbf16ps
+  if (host.has_feature(Halide::Target::AVX512_Skylake))
+    ts.push_back(Halide::Target("x86-64-linux-avx-avx2-avx512-avx512_skylake-f16c-fma-sse41"));  // widened
+  if (host.has_feature(Halide::Target::AVX2))
+    ts.push_back(Halide::Target("x86-64-linux-avx-avx2-f16c-fma-sse41"));  // widened
+  return ts;
+}
+
+TEST(CodegenBf16, LinearEqualsRoundedOperands) {
+  std::vector<Halide::Target> targets = bf16Targets();
+  if (targets.empty()) GTEST_SKIP() << "no x86 AVX2 host";
+  struct Case {
+    Ints x, w;
+    bool bias;
+  };
+  for (const Case &c : {Case{{1, 37, 64}, {64, 96}, true}, Case{{2, 5, 34}, {34, 40}, false},
+                        Case{{7, 33}, {33, 13}, true}, Case{{1, 120, 128}, {128, 344}, true}}) {
+    Tensor x = randn(c.x, 1), w = randn(c.w, 2), b = randn({c.w[1]}, 3);
+    std::vector<Tensor> ws = {w};
+    if (c.bias) ws.push_back(b);
+    Tensor ref =
+        reference("Linear", roundedToBf16(x),
+                  c.bias ? std::vector<Tensor>{roundedToBf16(w), b} : std::vector<Tensor>{roundedToBf16(w)});
+    Tensor fp32 = reference("Linear", x, ws);
+    for (const Halide::Target &t : targets) {
+      codegen::Kernel k;
+      Tensor got = runBf16("Linear", x, ws, t, ref.shape(), &k);
+      double err = relativeError(got, ref), vsFp32 = relativeError(got, fp32);
+      std::printf("  Linear %-14s %-34s vs bf16-rounded %.3g, vs fp32 %.3g  [%s]\n", ref.type().str().c_str(),
+                  t.to_string().substr(0, 34).c_str(), err, vsFp32, k.schedule.substr(0, 60).c_str());
+      EXPECT_LE(err, 1e-5) << k.key << " on " << t.to_string();
+      EXPECT_LE(vsFp32, 2e-2) << k.key;
+      bool pairs = k.key.find("pairs") != std::string::npos;
+      EXPECT_EQ(pairs, codegen::hasBf16DotProduct(t) && c.w[0] % 2 == 0) << k.key;
+    }
+  }
+}
+
+TEST(CodegenBf16, SwiGLUWithinBf16Error) {
+  std::vector<Halide::Target> targets = bf16Targets();
+  if (targets.empty()) GTEST_SKIP() << "no x86 AVX2 host";
+  Tensor x = randn({1, 29, 64}, 4), wg = randn({64, 96}, 5), wu = randn({64, 96}, 6), wd = randn({96, 64}, 7);
+  Tensor ref = reference("SwiGLU", x, {wg, wu, wd});
+  for (const Halide::Target &t : targets) {
+    codegen::Kernel k;
+    Tensor got = runBf16("SwiGLU", x, {wg, wu, wd}, t, ref.shape(), &k);
+    double err = relativeError(got, ref);
+    std::printf("  SwiGLU %s vs fp32 %.3g  [%s]\n", t.to_string().substr(0, 34).c_str(), err,
+                k.schedule.c_str());
+    EXPECT_LE(err, 2e-2) << k.key;
+    EXPECT_GT(err, 1e-6) << "bf16 gave fp32's numbers: nothing was rounded";
+  }
+}
+
+}  // namespace
+}  // namespace etac::test
