@@ -173,7 +173,7 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
     }
   }
   if (progress) std::cerr << "etac compile: [" << total << "/" << total << "] Halide runtime\n";
-  Halide::compile_standalone_runtime((dir / "kernels" / "halide_runtime.o").string(), runtimeTarget(target));
+  Halide::compile_standalone_runtime((dir / "kernels" / "halide_runtime.o").string(), jitTarget(target));
 }
 
 // Moves the finished `tmp` to `out`, replacing what was there.

@@ -41,7 +41,7 @@ void writeKernelObject(const Halide::Module &m, const Halide::Target &t, const s
   check(!os.has_error(), path, ": write failed");
 }
 
-Halide::Target runtimeTarget(const Halide::Target &t) {
+Halide::Target jitTarget(const Halide::Target &t) {
   return t.without_feature(Halide::Target::AVX512_SapphireRapids);
 }
 

@@ -17,8 +17,10 @@ namespace etac::codegen {
 // targets are compiled as Halide compiles them.
 void writeKernelObject(const Halide::Module &m, const Halide::Target &t, const std::string &path);
 
-// The target Halide's own runtime (halide_runtime.o) is compiled for: `t`
-// without avx512_sapphirerapids, which the runtime does not need.
-Halide::Target runtimeTarget(const Halide::Target &t);
+// The target Halide's own runtime (halide_runtime.o) is compiled for, and
+// kernels are JIT-compiled for (etac tune), where Halide chooses LLVM's CPU
+// itself: `t` without avx512_sapphirerapids, which neither the runtime nor
+// an fp32 schedule needs.
+Halide::Target jitTarget(const Halide::Target &t);
 
 }  // namespace etac::codegen

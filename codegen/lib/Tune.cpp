@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "Fallback.h"
+#include "KernelObject.h"
 #include "Lower.h"
 #include "etac/ir/Error.h"
 #include "etac/passes/CostModel.h"
@@ -171,6 +172,10 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
 
   KernelOptions base;
   base.target = target;
+  // The kernels are timed JIT-compiled, where Halide picks LLVM's CPU itself
+  // (sapphirerapids for avx512_sapphirerapids, with AVX512-FP16): time them
+  // without that feature, which no fp32 schedule needs (KernelObject.h).
+  const Halide::Target jit = jitTarget(target);
   base.estimateDims = r.dims;
   // The distinct kernels as lowering makes them (Gather with a fallback goes
   // to the runtime), with their calls and FLOPs at the dims.
@@ -248,7 +253,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
       o.autoscheduler = autosched;
       try {
         std::optional<Kernel> k = makeKernel(*gr.op, o);
-        if (k) k->pipeline.compile_jit(target);
+        if (k) k->pipeline.compile_jit(jit);
         return k;
       } catch (const std::exception &e) {
         // Halide rejecting a schedule (or a setting the kernel refuses):
@@ -264,7 +269,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     for (const Knob &k : gr.def.knobs) best[k.name] = k.defaultValue;
     std::optional<Kernel> defKernel = build(best, "");
     if (!defKernel) fail("the default schedule of kernel ", gr.def.key, " does not compile");
-    double defMs = timeRuns(*defKernel, bufs, target, perTrial), bestMs = defMs;
+    double defMs = timeRuns(*defKernel, bufs, jit, perTrial), bestMs = defMs;
     std::optional<Kernel> bestKernel;
     std::set<std::map<std::string, int>> tried = {best};
     tk.trials = 1;
@@ -281,7 +286,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
           std::optional<Kernel> k = build(trial, "");
           ++tk.trials;
           if (!k) continue;
-          double t = timeRuns(*k, bufs, target, perTrial);
+          double t = timeRuns(*k, bufs, jit, perTrial);
           if (t < bestMs * kMargin) {
             best = trial, bestMs = t, bestKernel = std::move(k);
             improved = true;
@@ -291,8 +296,8 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     // Time the winner and the default again, side by side: a win measured
     // while the machine was briefly quieter must hold up.
     if (bestKernel) {
-      double again = timeRuns(*bestKernel, bufs, target, perTrial),
-             defAgain = timeRuns(*defKernel, bufs, target, perTrial);
+      double again = timeRuns(*bestKernel, bufs, jit, perTrial),
+             defAgain = timeRuns(*defKernel, bufs, jit, perTrial);
       defMs = std::min(defMs, defAgain);
       bestMs = std::max(bestMs, again);
       if (bestMs >= defMs * kMargin) {
@@ -310,7 +315,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
       if (a && a->autoscheduler.empty())
         tk.autoError = "failed (see the warning above); default schedule used";
       if (a && !a->autoscheduler.empty()) {
-        tk.autoMs = timeRuns(*a, bufs, target, perTrial);
+        tk.autoMs = timeRuns(*a, bufs, jit, perTrial);
         if (tk.autoMs < tk.tunedMs * kMargin) {
           tk.autoscheduler = opts.autoscheduler;
           tk.tunedMs = tk.autoMs;
