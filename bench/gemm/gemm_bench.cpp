@@ -125,7 +125,7 @@ int run(const Shape &s, int repeat) {
   op->output()->type = inferOpTypes(*op).at(0);
   codegen::KernelOptions opts;
   opts.target = Halide::get_jit_target_from_environment();
-  std::optional<codegen::Kernel> k = codegen::makeKernel(*op, opts);
+  std::optional<codegen::HalideKernel> k = codegen::makeKernel(*op, opts);
   if (!k) {
     std::fprintf(stderr, "etac_gemm_bench: no Linear kernel\n");
     return 1;

@@ -49,7 +49,7 @@ void checkOutDir(const fs::path &out, bool force) {
 // Which operand each input argument of a kernel is: the kernel library names
 // them in<i> (operand i), so a kernel may leave out an operand it bakes in;
 // otherwise they are the present operands in order (Kernel.h).
-std::vector<size_t> argumentOperands(const Kernel &k, const Op &op) {
+std::vector<size_t> argumentOperands(const HalideKernel &k, const Op &op) {
   std::vector<size_t> present, named;
   for (size_t i = 0; i < op.inputs.size(); ++i)
     if (op.inputs[i]) present.push_back(i);
@@ -65,7 +65,8 @@ std::vector<size_t> argumentOperands(const Kernel &k, const Op &op) {
 
 // The Halide types of a kernel's call arguments: its input arguments, then
 // its pipeline's outputs.
-std::vector<Halide::Type> argumentTypes(const Kernel &k, const Op &op, const std::vector<size_t> &operands) {
+std::vector<Halide::Type> argumentTypes(const HalideKernel &k, const Op &op,
+                                        const std::vector<size_t> &operands) {
   std::vector<Halide::Type> types;
   for (const Halide::Argument &a : k.arguments)
     if (a.kind != Halide::Argument::OutputBuffer) types.push_back(a.type);
@@ -78,7 +79,7 @@ std::vector<Halide::Type> argumentTypes(const Kernel &k, const Op &op, const std
   return types;
 }
 
-std::vector<Halide::Argument> inputArguments(const Kernel &k) {
+std::vector<Halide::Argument> inputArguments(const HalideKernel &k) {
   std::vector<Halide::Argument> r;
   for (const Halide::Argument &a : k.arguments)
     if (a.kind != Halide::Argument::OutputBuffer) r.push_back(a);
@@ -284,14 +285,14 @@ CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::str
   std::optional<ScheduleDatabase> db;
   KernelOptions kopts = kernelOptions(opts, parseTarget(opts.target), db);
   KernelProvider real = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
-  auto provider = [&](const Op &op, const KernelOptions &ko) -> std::optional<Kernel> {
+  auto provider = [&](const Op &op, const KernelOptions &ko) -> std::optional<HalideKernel> {
     try {
       if (auto k = real(op, ko)) return k;
     } catch (const KernelUnsupported &) {
     }
     if (hasFallback(op)) return std::nullopt;
     if (missing) ++(*missing)[op.kind];
-    Kernel k;  // a stand-in, never compiled
+    HalideKernel k;  // a stand-in, never compiled
     k.key = "missing:" + op.kind;
     k.opKind = op.kind;
     return k;

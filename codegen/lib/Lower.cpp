@@ -171,7 +171,7 @@ Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::st
     s.op = &op;
     // A preferred fallback wins over a kernel (Fallback.h).
     const Fallback *fb = fallbackFor(op);
-    std::optional<Kernel> k;
+    std::optional<HalideKernel> k;
     std::string why;
     try {
       if (!(fb && fb->preferred)) k = kernels(op, kopts);

@@ -2,7 +2,7 @@
 // steps over buffers. Each IR value that holds data is a buffer living in the
 // caller's input, the weights, the arena, or aliasing another buffer (a view:
 // Reshape and friends move no data). Each op that computes is a step: a call
-// of a Halide kernel (deduplicated by Kernel::key) or of a runtime fallback.
+// of a Halide kernel (deduplicated by HalideKernel::key) or of a runtime fallback.
 #pragma once
 
 #include <functional>
@@ -48,7 +48,7 @@ struct Step {
 };
 
 struct CompiledKernel {
-  Kernel kernel;
+  HalideKernel kernel;
   std::string fn;                      // C symbol of the compiled pipeline
   std::vector<Halide::Type> argTypes;  // per call argument: inputs, then outputs
   std::vector<size_t> operands;        // the op's operand passed as each input argument
@@ -88,7 +88,7 @@ bool hasFallback(const Op &op);
 // Lowers `g` (no Block ops). Throws etac::Error listing every op kind that has
 // neither a kernel nor a fallback, or naming a value whose shape is not
 // static or symbolic over the inputs' dims.
-using KernelProvider = std::function<std::optional<Kernel>(const Op &, const KernelOptions &)>;
+using KernelProvider = std::function<std::optional<HalideKernel>(const Op &, const KernelOptions &)>;
 Program lower(const Graph &g, const KernelOptions &kopts, const std::map<std::string, int64_t> &maxDims,
               const KernelProvider &kernels = makeKernel);
 

@@ -75,7 +75,7 @@ Buffers makeBuffers(const Op &op, const SymbolBindings &dims, std::mt19937 &rng)
 // Binds the kernel's params (named in<i>: operand i) to the buffers; a
 // packed operand (its layout follows the knobs) gets a random buffer of its
 // packed shape, made once per layout.
-void bind(Kernel &k, Buffers &b) {
+void bind(HalideKernel &k, Buffers &b) {
   for (Halide::ImageParam &p : k.params) {
     size_t i = std::strtoul(p.name().c_str() + 2, nullptr, 10);
     const PackedOperand *pk = nullptr;
@@ -98,7 +98,7 @@ void bind(Kernel &k, Buffers &b) {
 
 // The fastest of several runs of a compiled kernel, in ms (the minimum is
 // the least disturbed by other work on the machine), after a warm-up.
-double timeRuns(Kernel &k, Buffers &b, const Halide::Target &t, double maxSeconds) {
+double timeRuns(HalideKernel &k, Buffers &b, const Halide::Target &t, double maxSeconds) {
   bind(k, b);
   Halide::Realization rz(b.outputs);
   k.pipeline.realize(rz, t);  // warm-up (and the JIT compile, if not done)
@@ -125,7 +125,7 @@ std::string shortKey(const std::string &key) {
 
 struct Group {
   const Op *op = nullptr;
-  Kernel def;
+  HalideKernel def;
   int calls = 0;
   double flops = 0, cost = 0;
 };
@@ -183,7 +183,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
   std::map<std::string, size_t> byKey;
   for (const auto &op : g.ops()) {
     if (const Fallback *fb = fallbackFor(*op); fb && fb->preferred) continue;
-    std::optional<Kernel> k = makeKernel(*op, base);
+    std::optional<HalideKernel> k = makeKernel(*op, base);
     if (!k) continue;
     OpCost c;
     double flops = opCost(*op, dims, c) ? c.flops : 0;
@@ -244,7 +244,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     // Builds and times the kernel with `knobs` (and an autoscheduler);
     // nullopt if Halide rejects it.
     auto build = [&](const std::map<std::string, int> &knobs,
-                     const std::string &autosched) -> std::optional<Kernel> {
+                     const std::string &autosched) -> std::optional<HalideKernel> {
       ScheduleDatabase db;
       db.path = "(etac tune)";
       db.kernels[gr.def.scheduleKey].knobs = knobs;
@@ -252,7 +252,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
       o.schedules = &db;
       o.autoscheduler = autosched;
       try {
-        std::optional<Kernel> k = makeKernel(*gr.op, o);
+        std::optional<HalideKernel> k = makeKernel(*gr.op, o);
         if (k) k->pipeline.compile_jit(jit);
         return k;
       } catch (const std::exception &e) {
@@ -267,10 +267,10 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     };
     std::map<std::string, int> best;
     for (const Knob &k : gr.def.knobs) best[k.name] = k.defaultValue;
-    std::optional<Kernel> defKernel = build(best, "");
+    std::optional<HalideKernel> defKernel = build(best, "");
     if (!defKernel) fail("the default schedule of kernel ", gr.def.key, " does not compile");
     double defMs = timeRuns(*defKernel, bufs, jit, perTrial), bestMs = defMs;
-    std::optional<Kernel> bestKernel;
+    std::optional<HalideKernel> bestKernel;
     std::set<std::map<std::string, int>> tried = {best};
     tk.trials = 1;
     // Coordinate descent: one knob at a time over its candidates, the others
@@ -283,7 +283,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
           std::map<std::string, int> trial = best;
           trial[knob.name] = c;
           if (!tried.insert(trial).second) continue;
-          std::optional<Kernel> k = build(trial, "");
+          std::optional<HalideKernel> k = build(trial, "");
           ++tk.trials;
           if (!k) continue;
           double t = timeRuns(*k, bufs, jit, perTrial);
@@ -311,7 +311,7 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
     tk.knobs = bestKernel ? bestKernel->knobs : defKernel->knobs;
     tk.schedule = bestKernel ? bestKernel->schedule : defKernel->schedule;
     if (!opts.autoscheduler.empty() && since(start) < opts.budgetSeconds) {
-      std::optional<Kernel> a = build(best, opts.autoscheduler);
+      std::optional<HalideKernel> a = build(best, opts.autoscheduler);
       if (a && a->autoscheduler.empty())
         tk.autoError = "failed (see the warning above); default schedule used";
       if (a && !a->autoscheduler.empty()) {

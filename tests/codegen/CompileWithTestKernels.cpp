@@ -17,7 +17,7 @@ using namespace etac;
 
 namespace {
 
-std::optional<codegen::Kernel> testKernel(const Op &op, const codegen::KernelOptions &) {
+std::optional<codegen::HalideKernel> testKernel(const Op &op, const codegen::KernelOptions &) {
   if (op.kind != "Add" || op.input(0)->type != op.input(1)->type || op.input(0)->type.dtype != DType::F32)
     return std::nullopt;
   int rank = int(op.input(0)->type.rank());
@@ -26,7 +26,7 @@ std::optional<codegen::Kernel> testKernel(const Op &op, const codegen::KernelOpt
   std::vector<Halide::Expr> at(vars.begin(), vars.end());
   Halide::Func f("add");
   f(at) = a(at) + b(at);
-  codegen::Kernel k;
+  codegen::HalideKernel k;
   k.key = "test.Add.f32.rank" + std::to_string(rank);
   k.opKind = "Add";
   k.pipeline = Halide::Pipeline(f);

@@ -34,7 +34,7 @@ bool hostHasBf16() {
 // The op `kind` over x (an input) and the constant weights, its kernel at
 // bf16 for `target`, run on x; returns the result and the kernel.
 Tensor runBf16(const std::string &kind, const Tensor &x, const std::vector<Tensor> &weights,
-               const Halide::Target &target, const Ints &outShape, codegen::Kernel *kernel) {
+               const Halide::Target &target, const Ints &outShape, codegen::HalideKernel *kernel) {
   Graph g;
   std::vector<Value *> vs = {g.addInput("x", x.type())};
   for (const Tensor &w : weights)
@@ -44,7 +44,7 @@ Tensor runBf16(const std::string &kind, const Tensor &x, const std::vector<Tenso
   codegen::KernelOptions opts;
   opts.target = target;
   opts.precision = codegen::Precision::BF16;
-  std::optional<codegen::Kernel> k = codegen::makeKernel(*op, opts);
+  std::optional<codegen::HalideKernel> k = codegen::makeKernel(*op, opts);
   EXPECT_TRUE(k);
   std::vector<Tensor> bound = {x};
   for (size_t i = 0; i < weights.size(); ++i) {
@@ -105,7 +105,7 @@ TEST(CodegenBf16, LinearEqualsRoundedOperands) {
                   c.bias ? std::vector<Tensor>{roundedToBf16(w), b} : std::vector<Tensor>{roundedToBf16(w)});
     Tensor fp32 = reference("Linear", x, ws);
     for (const Halide::Target &t : targets) {
-      codegen::Kernel k;
+      codegen::HalideKernel k;
       Tensor got = runBf16("Linear", x, ws, t, ref.shape(), &k);
       double err = relativeError(got, ref), vsFp32 = relativeError(got, fp32);
       std::printf("  Linear %-14s %-34s vs bf16-rounded %.3g, vs fp32 %.3g  [%s]\n", ref.type().str().c_str(),
@@ -124,7 +124,7 @@ TEST(CodegenBf16, SwiGLUWithinBf16Error) {
   Tensor x = randn({1, 29, 64}, 4), wg = randn({64, 96}, 5), wu = randn({64, 96}, 6), wd = randn({96, 64}, 7);
   Tensor ref = reference("SwiGLU", x, {wg, wu, wd});
   for (const Halide::Target &t : targets) {
-    codegen::Kernel k;
+    codegen::HalideKernel k;
     Tensor got = runBf16("SwiGLU", x, {wg, wu, wd}, t, ref.shape(), &k);
     double err = relativeError(got, ref);
     std::printf("  SwiGLU %s vs fp32 %.3g  [%s]\n", t.to_string().substr(0, 34).c_str(), err,

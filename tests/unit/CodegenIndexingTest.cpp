@@ -49,7 +49,7 @@ std::unique_ptr<Built> build(const std::string &kind, const std::vector<Operand1
 std::vector<Tensor> runKernel(Built &b, const std::vector<Tensor> &shapes) {
   codegen::KernelOptions opts;
   opts.target = Halide::get_jit_target_from_environment();
-  std::optional<codegen::Kernel> k = codegen::makeKernel(*b.op, opts);
+  std::optional<codegen::HalideKernel> k = codegen::makeKernel(*b.op, opts);
   if (!k) throw Error("no kernel for " + b.op->kind);
   size_t p = 0;
   for (const Tensor *t : b.args) k->params.at(p++).set(view(const_cast<Tensor &>(*t)));

@@ -17,7 +17,7 @@
 namespace etac::test {
 namespace {
 
-using codegen::Kernel;
+using codegen::HalideKernel;
 using codegen::KernelOptions;
 
 // An operand: its IR type (may be symbolic), its value, and whether it is a
@@ -86,7 +86,7 @@ void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool 
       GTEST_SKIP() << "the host lacks AVX2, which target " << jit << " needs";
     opts.target = t;
   }
-  std::optional<Kernel> k = codegen::makeKernel(*o->op, opts);
+  std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
   ASSERT_TRUE(k) << "no kernel for " << kind;
   // Packed operands (weights in the kernel's layout) are bound packed, as
   // the compiler stores them in weights.bin.
@@ -123,7 +123,7 @@ void check(const std::string &kind, std::vector<In> ins, Attrs attrs = {}, bool 
   for (const char *t : {"x86-64-linux-avx512_skylake", "arm-64-linux"}) {
     KernelOptions xo;
     xo.target = Halide::Target(t).with_feature(Halide::Target::NoRuntime);
-    std::optional<Kernel> xk = codegen::makeKernel(*o->op, xo);
+    std::optional<HalideKernel> xk = codegen::makeKernel(*o->op, xo);
     ASSERT_TRUE(xk);
     std::string file = (dir / (kind + "-" + t + ".o")).string();
     xk->pipeline.compile_to_object(file, xk->arguments, "k_" + kind, xo.target);
@@ -335,7 +335,7 @@ TEST(CodegenKernels, Gather) {
 
 // Runs `k` on the operand values into a fresh tensor shaped like `ref`,
 // packed operands packed as the compiler stores them.
-Tensor run(Kernel &k, OneOp &, std::vector<In> &ins, const Tensor &ref, const Halide::Target &t) {
+Tensor run(HalideKernel &k, OneOp &, std::vector<In> &ins, const Tensor &ref, const Halide::Target &t) {
   size_t p = 0;
   std::vector<Tensor> packed;
   packed.reserve(ins.size());
@@ -362,7 +362,7 @@ void checkKnobs(const std::string &kind, std::vector<In> ins, Attrs attrs = {}) 
   Tensor ref = evaluateOp(*o->op, o->args).at(0);
   KernelOptions opts;
   opts.target = Halide::get_jit_target_from_environment();
-  std::optional<Kernel> def = codegen::makeKernel(*o->op, opts);
+  std::optional<HalideKernel> def = codegen::makeKernel(*o->op, opts);
   ASSERT_TRUE(def);
   ASSERT_FALSE(def->knobs.empty()) << def->key << " has no knobs";
   Tensor base = run(*def, *o, ins, ref, opts.target);
@@ -377,7 +377,7 @@ void checkKnobs(const std::string &kind, std::vector<In> ins, Attrs attrs = {}) 
     }
     KernelOptions ko = opts;
     ko.schedules = &db;
-    std::optional<Kernel> k = codegen::makeKernel(*o->op, ko);
+    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, ko);
     ASSERT_TRUE(k && k->tuned);
     Tensor got = run(*k, *o, ins, ref, opts.target);
     EXPECT_LE(relativeError(got, ref), 1e-5) << def->key << setting;
@@ -411,7 +411,7 @@ TEST(CodegenKnobs, BadDatabaseEntriesAreErrors) {
   std::vector<In> ins = {input(randn({7, 33}, 1)), input(randn({33, 16}, 2))};
   std::unique_ptr<OneOp> o = build("Linear", ins, {});
   KernelOptions opts;
-  std::optional<Kernel> def = codegen::makeKernel(*o->op, opts);
+  std::optional<HalideKernel> def = codegen::makeKernel(*o->op, opts);
   ASSERT_TRUE(def);
   codegen::ScheduleDatabase db;
   db.path = "bad.json";
@@ -445,7 +445,7 @@ TEST(CodegenKnobs, Autoschedulers) {
     opts.target = Halide::get_jit_target_from_environment();
     opts.autoscheduler = a;
     opts.estimateDims = {{"n", 17}};
-    std::optional<Kernel> k = codegen::makeKernel(*o->op, opts);
+    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
     ASSERT_TRUE(k);
     EXPECT_EQ(k->autoscheduler, a) << "fell back to the default schedule";
     Tensor got = run(*k, *o, ins, ref, opts.target);

@@ -39,7 +39,7 @@ Expr clampRow(Expr i, Expr n) {
 
 }  // namespace
 
-Kernel attentionKernel(Builder &b) {
+HalideKernel attentionKernel(Builder &b) {
   const Op &op = b.op;
   int heads = static_cast<int>(op.getInt("heads"));
   // Grouped-query attention: query head h reads k/v head h / group.

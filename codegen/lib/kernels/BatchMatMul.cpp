@@ -25,7 +25,7 @@ void batchIndex(std::vector<Expr> &idx, const TensorType &t, size_t mat, const T
   }
 }
 
-Kernel finishProduct(Builder &b, Func acc, Func out, const std::vector<Var> &v) {
+HalideKernel finishProduct(Builder &b, Func acc, Func out, const std::vector<Var> &v) {
   const TensorType &o = b.outType();
   b.schedule = scheduleElementwise(b, out, v, o);
   if (o.rank() > 0 && b.manual()) {
@@ -40,7 +40,7 @@ Kernel finishProduct(Builder &b, Func acc, Func out, const std::vector<Var> &v) 
   return b.finish();
 }
 
-std::optional<Kernel> matMulKernel(Builder &b) {
+std::optional<HalideKernel> matMulKernel(Builder &b) {
   const TensorType &at = b.inType(0), &bt = b.inType(1), &o = b.outType();
   size_t ra = at.rank(), rb = bt.rank();
   std::vector<Var> v = Builder::vars(o.rank());
@@ -72,7 +72,7 @@ std::optional<Kernel> matMulKernel(Builder &b) {
 
 // Y = alpha * A' B' + beta * C, A' and B' optionally transposed, C
 // broadcast to [M, N].
-std::optional<Kernel> gemmKernel(Builder &b) {
+std::optional<HalideKernel> gemmKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &o = b.outType();
   bool ta = op.getInt("transA", 0) != 0, tb = op.getInt("transB", 0) != 0;

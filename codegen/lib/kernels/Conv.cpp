@@ -10,7 +10,7 @@
 
 namespace etac::codegen::kernels {
 
-Kernel convKernel(Builder &b) {
+HalideKernel convKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &wt = b.inType(1);
   if (xt.rank() != 4 || op.getInt("group", 1) != 1)

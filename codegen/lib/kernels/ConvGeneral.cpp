@@ -10,7 +10,7 @@ namespace etac::codegen::kernels {
 
 using Halide::Internal::make_zero;
 
-std::optional<Kernel> convGeneralKernel(Builder &b) {
+std::optional<HalideKernel> convGeneralKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &wt = b.inType(1);
   size_t r = xt.rank();

@@ -227,20 +227,20 @@ Expr castTo(Expr x, DType to) {
   return Halide::cast(halideType(to), x);
 }
 
-std::optional<Kernel> finishElementwise(Builder &b, Func out, const std::vector<Var> &v) {
+std::optional<HalideKernel> finishElementwise(Builder &b, Func out, const std::vector<Var> &v) {
   b.schedule = scheduleElementwise(b, out, v, b.outType());
   b.output(out);
   return b.finish();
 }
 
-std::optional<Kernel> unaryKernel(Builder &b) {
+std::optional<HalideKernel> unaryKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out(b.op.kind == kind::GELU ? "gelu" : "elementwise");
   out(Builder::exprs(v)) = narrowed(unaryOps().at(b.op.kind)(widened(b.in(0)(Builder::exprs(v))), b.op), b);
   return finishElementwise(b, out, v);
 }
 
-std::optional<Kernel> binaryKernel(Builder &b) {
+std::optional<HalideKernel> binaryKernel(Builder &b) {
   const Op &op = b.op;
   if (variadicOps().count(op.kind) && op.inputs.size() != 2) {
     std::vector<Var> v = Builder::vars(b.outType().rank());
@@ -262,7 +262,7 @@ std::optional<Kernel> binaryKernel(Builder &b) {
   return finishElementwise(b, out, v);
 }
 
-std::optional<Kernel> whereKernel(Builder &b) {
+std::optional<HalideKernel> whereKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out("where");
   out(Builder::exprs(v)) = narrowed(
@@ -271,7 +271,7 @@ std::optional<Kernel> whereKernel(Builder &b) {
 }
 
 // Clip's bounds are scalars read at run time; absent ones do not clip.
-std::optional<Kernel> clipKernel(Builder &b) {
+std::optional<HalideKernel> clipKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Expr x = widened(b.in(0)(Builder::exprs(v)));
   auto scalar = [&](size_t i) {
@@ -286,7 +286,7 @@ std::optional<Kernel> clipKernel(Builder &b) {
   return finishElementwise(b, out, v);
 }
 
-std::optional<Kernel> castKernel(Builder &b) {
+std::optional<HalideKernel> castKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out("cast");
   out(Builder::exprs(v)) = castTo(b.in(0)(Builder::exprs(v)), b.outType().dtype);
@@ -294,7 +294,7 @@ std::optional<Kernel> castKernel(Builder &b) {
 }
 
 // Inference-mode Dropout: the input, and an all-true mask if asked for.
-std::optional<Kernel> dropoutKernel(Builder &b) {
+std::optional<HalideKernel> dropoutKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out("dropout");
   out(Builder::exprs(v)) = b.in(0)(Builder::exprs(v));
@@ -310,7 +310,7 @@ std::optional<Kernel> dropoutKernel(Builder &b) {
 
 // Identity or a copy: the generated code aliases views, but an Identity
 // between a graph input and output must still move the bytes.
-std::optional<Kernel> copyKernel(Builder &b) {
+std::optional<HalideKernel> copyKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(b.outType().rank());
   Func out("copy");
   out(Builder::exprs(v)) = b.in(0)(Builder::exprs(v));

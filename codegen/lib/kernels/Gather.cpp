@@ -6,7 +6,7 @@
 
 namespace etac::codegen::kernels {
 
-Kernel gatherKernel(Builder &b) {
+HalideKernel gatherKernel(Builder &b) {
   const TensorType &dt = b.inType(0), &it = b.inType(1), &o = b.outType();
   int64_t rd = static_cast<int64_t>(dt.rank()), q = static_cast<int64_t>(it.rank());
   int64_t axis = b.op.getInt("axis", 0);
@@ -33,7 +33,7 @@ Kernel gatherKernel(Builder &b) {
 // out[i..., j...] = data[batch..., indices[i..., :], j...]: the output's
 // Halide dims are data's trailing (copied) dims, then the indices' dims but
 // the tuple dim; the first batch_dims of those are data's batch dims too.
-std::optional<Kernel> gatherNdKernel(Builder &b) {
+std::optional<HalideKernel> gatherNdKernel(Builder &b) {
   const TensorType &dt = b.inType(0), &it = b.inType(1), &o = b.outType();
   int64_t r = static_cast<int64_t>(dt.rank()), q = static_cast<int64_t>(it.rank());
   int64_t bd = b.op.getInt("batch_dims", 0), m = staticExtent(it, q - 1);
@@ -57,7 +57,7 @@ std::optional<Kernel> gatherNdKernel(Builder &b) {
   return b.finish();
 }
 
-Kernel positionsKernel(Builder &b) {
+HalideKernel positionsKernel(Builder &b) {
   Var i("x0");
   Func out("positions");
   out(i) = Halide::cast<int64_t>(i);

@@ -36,15 +36,15 @@ namespace {
 
 using namespace kernels;
 
-template <Kernel (*F)(Builder &)>
-std::optional<Kernel> always(Builder &b) {
+template <HalideKernel (*F)(Builder &)>
+std::optional<HalideKernel> always(Builder &b) {
   return F(b);
 }
 
 // The fast kernel for the last axis with one f32 result; the general one
 // (Reduce.cpp, registered first under the same kind) otherwise.
-std::optional<Kernel> (*generalLayerNorm)(Builder &) = nullptr;
-std::optional<Kernel> layerNorm(Builder &b) {
+std::optional<HalideKernel> (*generalLayerNorm)(Builder &) = nullptr;
+std::optional<HalideKernel> layerNorm(Builder &b) {
   int64_t axis = b.op.getInt("axis", -1), r = static_cast<int64_t>(b.inType(0).rank());
   bool last = axis == -1 || axis == r - 1;
   if (b.op.outputs.size() == 1 && last && b.inType(0).dtype == DType::F32) return layerNormKernel(b);
@@ -53,7 +53,7 @@ std::optional<Kernel> layerNorm(Builder &b) {
 
 // The 2-D group-1 kernel where it applies (Conv.cpp), the general one
 // (ConvGeneral.cpp: any rank, any group) otherwise.
-std::optional<Kernel> conv(Builder &b) {
+std::optional<HalideKernel> conv(Builder &b) {
   if (b.inType(0).rank() == 4 && b.op.getInt("group", 1) == 1) return convKernel(b);
   return convGeneralKernel(b);
 }
@@ -116,7 +116,7 @@ std::string typeProblem(const Op &op, const KernelEntry &e) {
   return "";
 }
 
-std::optional<Kernel> buildKernel(const Op &op, const KernelOptions &opts) {
+std::optional<HalideKernel> buildKernel(const Op &op, const KernelOptions &opts) {
   if (isView(op) || op.kind == kind::Constant) return std::nullopt;
   auto it = table().find(op.kind);
   if (it == table().end() || !typeProblem(op, it->second).empty()) return std::nullopt;
@@ -144,19 +144,19 @@ std::string whyNoKernel(const Op &op, const KernelOptions &opts) {
   return "";
 }
 
-std::optional<Kernel> makeManualKernel(const Op &op, const KernelOptions &opts) {
+std::optional<HalideKernel> makeManualKernel(const Op &op, const KernelOptions &opts) {
   KernelOptions manual = opts;
   manual.manual = true;
   return buildKernel(op, manual);
 }
 
-std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts) {
+std::optional<HalideKernel> makeKernel(const Op &op, const KernelOptions &opts) {
   try {
     return buildKernel(op, opts);
   } catch (const kernels::AutoscheduleError &e) {
     // Only the autoscheduler's failures fall back; a kernel writer's own
     // Halide errors are bugs and stay errors.
-    std::optional<Kernel> k = makeManualKernel(op, opts);
+    std::optional<HalideKernel> k = makeManualKernel(op, opts);
     std::string msg = e.what();
     if (size_t nl = msg.find('\n'); nl != std::string::npos) msg = msg.substr(0, nl);
     std::cerr << "etac: warning: the autoscheduler failed on kernel " << (k ? k->key : op.kind) << " (" << msg

@@ -259,11 +259,11 @@ Halide::Region estimates(const TensorType &t, const KernelOptions &opts) {
 
 }  // namespace
 
-Kernel Builder::finish() {
+HalideKernel Builder::finish() {
   if (outputs.size() != op.outputs.size())
     throw Error(op.describe() + ": kernel defines " + std::to_string(outputs.size()) + " of " +
                 std::to_string(op.outputs.size()) + " results");
-  Kernel k;
+  HalideKernel k;
   k.opKind = op.kind;
   k.schedule = schedule;
   k.scheduleKey = key;

@@ -71,9 +71,9 @@ struct Builder {
   std::vector<ImageParam> params;  // one per operand, null ImageParam for absent ones
   std::vector<Func> outputs;
   std::string schedule;
-  std::vector<PackedOperand> packed;     // operands whose parameter reads a packed layout
-  std::string key;                       // Kernel::scheduleKey, known before building (the database lookup)
-  std::vector<Knob> knobs;               // read so far
+  std::vector<PackedOperand> packed;  // operands whose parameter reads a packed layout
+  std::string key;          // HalideKernel::scheduleKey, known before building (the database lookup)
+  std::vector<Knob> knobs;  // read so far
   const TunedSchedule *tuned = nullptr;  // the database entry for `key`, if any
   std::string autoscheduler;             // non-empty: no hand-written schedule
   bool bf16DotProducts = false;          // products to lower to vdpbf16ps (MatMul.h: makeBf16BroadcastPass)
@@ -102,7 +102,7 @@ struct Builder {
   // Registers `f` as result i: constrains its output buffer to the result type.
   void output(Func f);
   // The finished kernel: constraints checked, key and arguments filled in.
-  Kernel finish();
+  HalideKernel finish();
 };
 
 // The divisors of n among `values` (for unroll and split knobs that must divide).

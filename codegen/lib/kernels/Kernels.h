@@ -11,20 +11,20 @@
 
 namespace etac::codegen::kernels {
 
-Kernel linearKernel(Builder &b);                      // Linear.cpp
-Kernel swiGluKernel(Builder &b);                      // SwiGLU.cpp
-Kernel attentionKernel(Builder &b);                   // Attention.cpp
-Kernel rmsNormKernel(Builder &b);                     // Norm.cpp
-Kernel layerNormKernel(Builder &b);                   // Norm.cpp
-Kernel convKernel(Builder &b);                        // Conv.cpp (2-D, group 1)
-std::optional<Kernel> convGeneralKernel(Builder &b);  // ConvGeneral.cpp (any rank and group)
-Kernel transposeKernel(Builder &b);                   // Layout.cpp
-Kernel concatKernel(Builder &b);                      // Layout.cpp
-std::optional<Kernel> sliceKernel(Builder &b);        // Layout.cpp (constant bounds only)
-Kernel gatherKernel(Builder &b);                      // Gather.cpp
-std::optional<Kernel> gatherNdKernel(Builder &b);     // Gather.cpp
-Kernel positionsKernel(Builder &b);                   // Gather.cpp
-std::optional<Kernel> batchNormTrainingKernel(
+HalideKernel linearKernel(Builder &b);                      // Linear.cpp
+HalideKernel swiGluKernel(Builder &b);                      // SwiGLU.cpp
+HalideKernel attentionKernel(Builder &b);                   // Attention.cpp
+HalideKernel rmsNormKernel(Builder &b);                     // Norm.cpp
+HalideKernel layerNormKernel(Builder &b);                   // Norm.cpp
+HalideKernel convKernel(Builder &b);                        // Conv.cpp (2-D, group 1)
+std::optional<HalideKernel> convGeneralKernel(Builder &b);  // ConvGeneral.cpp (any rank and group)
+HalideKernel transposeKernel(Builder &b);                   // Layout.cpp
+HalideKernel concatKernel(Builder &b);                      // Layout.cpp
+std::optional<HalideKernel> sliceKernel(Builder &b);        // Layout.cpp (constant bounds only)
+HalideKernel gatherKernel(Builder &b);                      // Gather.cpp
+std::optional<HalideKernel> gatherNdKernel(Builder &b);     // Gather.cpp
+HalideKernel positionsKernel(Builder &b);                   // Gather.cpp
+std::optional<HalideKernel> batchNormTrainingKernel(
     Builder &b);  // Moments.cpp (BatchNormalization, training_mode 1)
 
 // The lowering of each op kind that has a kernel: one table, filled by the
@@ -32,7 +32,7 @@ std::optional<Kernel> batchNormTrainingKernel(
 // nullopt when this instance has no kernel, or throws KernelUnsupported
 // saying why.
 struct KernelEntry {
-  std::optional<Kernel> (*write)(Builder &) = nullptr;
+  std::optional<HalideKernel> (*write)(Builder &) = nullptr;
   bool f32Only = false;  // the float math is written for f32 (other floats are refused)
   bool half = false;     // takes f16 operands (computed as f32, results rounded to f16)
 };

@@ -7,7 +7,7 @@
 
 namespace etac::codegen::kernels {
 
-Kernel transposeKernel(Builder &b) {
+HalideKernel transposeKernel(Builder &b) {
   const TensorType &t = b.inType(0);
   size_t r = t.rank();
   std::vector<int64_t> perm(r);
@@ -24,7 +24,7 @@ Kernel transposeKernel(Builder &b) {
   return b.finish();
 }
 
-Kernel concatKernel(Builder &b) {
+HalideKernel concatKernel(Builder &b) {
   const TensorType &o = b.outType();
   size_t r = o.rank();
   int64_t axis = b.op.getInt("axis");
@@ -54,7 +54,7 @@ Kernel concatKernel(Builder &b) {
   return b.finish();
 }
 
-std::optional<Kernel> sliceKernel(Builder &b) {
+std::optional<HalideKernel> sliceKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &t = b.inType(0);
   int64_t r = static_cast<int64_t>(t.rank());

@@ -7,7 +7,7 @@
 
 namespace etac::codegen::kernels {
 
-Kernel linearKernel(Builder &b) {
+HalideKernel linearKernel(Builder &b) {
   const TensorType &xt = b.inType(0), &wt = b.inType(1);
   int64_t k = staticExtent(wt, 0), n = staticExtent(wt, 1);
   if (k < 0 || n < 0) throw Error(b.op.describe() + ": the weight shape must be static, got " + wt.str());

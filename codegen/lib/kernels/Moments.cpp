@@ -50,7 +50,7 @@ Groups groupsOf(Builder &b, const std::vector<Var> &v, const std::vector<int> &r
   return g;
 }
 
-std::optional<Kernel> instanceNormKernel(Builder &b) {
+std::optional<HalideKernel> instanceNormKernel(Builder &b) {
   const TensorType &xt = b.inType(0);
   size_t r = xt.rank();
   if (r < 3) throw KernelUnsupported("expects X as [N, C, spatial...], got " + xt.str());
@@ -85,7 +85,7 @@ std::optional<Kernel> instanceNormKernel(Builder &b) {
 
 }  // namespace
 
-std::optional<Kernel> batchNormTrainingKernel(Builder &b) {
+std::optional<HalideKernel> batchNormTrainingKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0);
   size_t r = xt.rank();
@@ -132,7 +132,7 @@ std::optional<Kernel> batchNormTrainingKernel(Builder &b) {
 
 namespace {
 
-std::optional<Kernel> meanVarianceNormKernel(Builder &b) {
+std::optional<HalideKernel> meanVarianceNormKernel(Builder &b) {
   const TensorType &xt = b.inType(0);
   int64_t r = static_cast<int64_t>(xt.rank());
   std::vector<int> reduced;

@@ -22,14 +22,14 @@ Expr scalarOf(Builder &b, size_t i) {
   return b.in(i)(zero);
 }
 
-std::optional<Kernel> finish(Builder &b, Func out, const std::vector<Var> &v) {
+std::optional<HalideKernel> finish(Builder &b, Func out, const std::vector<Var> &v) {
   b.schedule = scheduleElementwise(b, out, v, b.outType());
   b.output(out);
   return b.finish();
 }
 
 // Expand: broadcast to the result shape (input dims align from the right).
-std::optional<Kernel> expandKernel(Builder &b) {
+std::optional<HalideKernel> expandKernel(Builder &b) {
   const TensorType &t = b.inType(0), &o = b.outType();
   std::vector<Var> v = Builder::vars(o.rank());
   std::vector<Expr> idx;
@@ -45,7 +45,7 @@ std::optional<Kernel> expandKernel(Builder &b) {
   return finish(b, out, v);
 }
 
-std::optional<Kernel> tileKernel(Builder &b) {
+std::optional<HalideKernel> tileKernel(Builder &b) {
   size_t r = b.outType().rank();
   std::vector<Var> v = Builder::vars(r);
   std::vector<Expr> idx;
@@ -55,7 +55,7 @@ std::optional<Kernel> tileKernel(Builder &b) {
   return finish(b, out, v);
 }
 
-std::optional<Kernel> padKernel(Builder &b) {
+std::optional<HalideKernel> padKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &t = b.inType(0);
   size_t r = t.rank();
@@ -94,7 +94,7 @@ std::optional<Kernel> padKernel(Builder &b) {
 
 // Trilu: keeps the upper (j - i >= k) or lower (j - i <= k) triangle of
 // every matrix of the last two dims.
-std::optional<Kernel> triluKernel(Builder &b) {
+std::optional<HalideKernel> triluKernel(Builder &b) {
   size_t r = b.outType().rank();
   std::vector<Var> v = Builder::vars(r);
   Expr k = b.has(1) ? Halide::cast<int>(Halide::clamp(scalarOf(b, 1), -(1 << 30), 1 << 30)) : Expr(0);
@@ -106,7 +106,7 @@ std::optional<Kernel> triluKernel(Builder &b) {
   return finish(b, out, v);
 }
 
-std::optional<Kernel> gatherElementsKernel(Builder &b) {
+std::optional<HalideKernel> gatherElementsKernel(Builder &b) {
   size_t r = b.outType().rank();
   int64_t axis = b.op.getInt("axis", 0);
   if (axis < 0) axis += int64_t(r);
@@ -121,7 +121,7 @@ std::optional<Kernel> gatherElementsKernel(Builder &b) {
   return finish(b, out, v);
 }
 
-std::optional<Kernel> depthSpaceKernel(Builder &b) {
+std::optional<HalideKernel> depthSpaceKernel(Builder &b) {
   const Op &op = b.op;
   int bs = static_cast<int>(op.getInt("blocksize"));
   bool toSpace = op.kind == kind::DepthToSpace;
@@ -145,7 +145,7 @@ std::optional<Kernel> depthSpaceKernel(Builder &b) {
 }
 
 // Range: start + i * delta in the operands' type.
-std::optional<Kernel> rangeKernel(Builder &b) {
+std::optional<HalideKernel> rangeKernel(Builder &b) {
   Var i("x0");
   Expr start = scalarOf(b, 0), delta = scalarOf(b, 2);
   Func out("range");
@@ -153,7 +153,7 @@ std::optional<Kernel> rangeKernel(Builder &b) {
   return finish(b, out, {i});
 }
 
-std::optional<Kernel> constantOfShapeKernel(Builder &b) {
+std::optional<HalideKernel> constantOfShapeKernel(Builder &b) {
   const Op &op = b.op;
   Tensor value = op.hasAttr("value") ? op.getTensor("value") : Tensor::scalar(DType::F32, 0);
   std::vector<Var> v = Builder::vars(b.outType().rank());
@@ -164,7 +164,7 @@ std::optional<Kernel> constantOfShapeKernel(Builder &b) {
   return finish(b, out, v);
 }
 
-std::optional<Kernel> eyeLikeKernel(Builder &b) {
+std::optional<HalideKernel> eyeLikeKernel(Builder &b) {
   std::vector<Var> v = Builder::vars(2);
   int k = static_cast<int>(b.op.getInt("k", 0));
   Halide::Type t = halideType(b.outType().dtype);
@@ -174,7 +174,7 @@ std::optional<Kernel> eyeLikeKernel(Builder &b) {
 }
 
 // Shape and Size read the input buffer's extents (dynamic dims included).
-std::optional<Kernel> shapeKernel(Builder &b) {
+std::optional<HalideKernel> shapeKernel(Builder &b) {
   const Op &op = b.op;
   int64_t r = static_cast<int64_t>(b.inType(0).rank());
   Var i("x0");
@@ -200,7 +200,7 @@ std::optional<Kernel> shapeKernel(Builder &b) {
   return b.finish();
 }
 
-std::optional<Kernel> oneHotKernel(Builder &b) {
+std::optional<HalideKernel> oneHotKernel(Builder &b) {
   const TensorType &o = b.outType();
   size_t r = o.rank();
   int64_t axis = b.op.getInt("axis", -1);

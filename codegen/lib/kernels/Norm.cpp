@@ -65,7 +65,7 @@ std::vector<Expr> withFirst(Expr e, const std::vector<Expr> &rest) {
 
 }  // namespace
 
-Kernel rmsNormKernel(Builder &b) {
+HalideKernel rmsNormKernel(Builder &b) {
   int d = lastDim(b), vec = b.manual() ? b.vec() : 0;
   size_t rank = b.inType(0).rank();
   float eps = static_cast<float>(b.op.getFloat("epsilon", 0.0));
@@ -90,7 +90,7 @@ Kernel rmsNormKernel(Builder &b) {
   return b.finish();
 }
 
-Kernel layerNormKernel(Builder &b) {
+HalideKernel layerNormKernel(Builder &b) {
   const TensorType &xt = b.inType(0);
   size_t rank = xt.rank();
   int64_t axis = b.op.getInt("axis", -1);

@@ -16,7 +16,7 @@ namespace {
 using Halide::Internal::make_const;
 using Halide::Internal::make_zero;
 
-std::optional<Kernel> poolKernel(Builder &b) {
+std::optional<HalideKernel> poolKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &o = b.outType();
   size_t r = xt.rank();

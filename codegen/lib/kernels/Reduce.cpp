@@ -63,7 +63,7 @@ std::vector<Expr> reducedIndex(int64_t rank, const std::vector<int64_t> &axes, b
   return idx;
 }
 
-std::optional<Kernel> reduceKernel(Builder &b) {
+std::optional<HalideKernel> reduceKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &o = b.outType();
   int64_t rank = static_cast<int64_t>(xt.rank());
@@ -156,7 +156,7 @@ std::optional<Kernel> reduceKernel(Builder &b) {
 
 // ArgMax / ArgMin along one axis: the first (or, select_last_index, the
 // last) position of the extreme value.
-std::optional<Kernel> argReduceKernel(Builder &b) {
+std::optional<HalideKernel> argReduceKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &o = b.outType();
   int64_t rank = static_cast<int64_t>(xt.rank());
@@ -186,7 +186,7 @@ std::optional<Kernel> argReduceKernel(Builder &b) {
 
 // CumSum along a constant axis: a scan in the reversed order when
 // `reverse`, shifted by one when `exclusive`.
-std::optional<Kernel> cumSumKernel(Builder &b) {
+std::optional<HalideKernel> cumSumKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0);
   int64_t rank = static_cast<int64_t>(xt.rank());
@@ -234,7 +234,7 @@ std::optional<Kernel> cumSumKernel(Builder &b) {
 }
 
 // Softmax / LogSoftmax / Hardmax along one axis (shifted by the maximum).
-std::optional<Kernel> softmaxKernel(Builder &b) {
+std::optional<HalideKernel> softmaxKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0);
   int64_t rank = static_cast<int64_t>(xt.rank());
@@ -291,7 +291,7 @@ std::optional<Kernel> softmaxKernel(Builder &b) {
 
 // Inference-mode BatchNormalization: per channel (axis 1),
 // (x - mean) / sqrt(var + epsilon) * scale + B (training mode: Moments.cpp).
-std::optional<Kernel> batchNormKernel(Builder &b) {
+std::optional<HalideKernel> batchNormKernel(Builder &b) {
   const Op &op = b.op;
   if (op.getInt("training_mode", 0) != 0) return batchNormTrainingKernel(b);  // Moments.cpp
   if (op.outputs.size() != 1) throw KernelUnsupported("running statistics are results only in training mode");
@@ -313,7 +313,7 @@ std::optional<Kernel> batchNormKernel(Builder &b) {
 // LayerNormalization over the dims from `axis` on, with the optional mean
 // and inverse-std results (Norm.cpp has the fast kernel for the common
 // case: the last axis, one result, f32).
-std::optional<Kernel> layerNormAnyAxisKernel(Builder &b) {
+std::optional<HalideKernel> layerNormAnyAxisKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0);
   int64_t r = static_cast<int64_t>(xt.rank());

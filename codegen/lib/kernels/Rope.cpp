@@ -10,7 +10,7 @@ namespace etac::codegen::kernels {
 
 namespace {
 
-std::optional<Kernel> rotaryEmbeddingKernel(Builder &b) {
+std::optional<HalideKernel> rotaryEmbeddingKernel(Builder &b) {
   const TensorType &xt = b.inType(0);
   size_t r = xt.rank();
   int64_t d = staticExtent(xt, r - 1);

@@ -36,7 +36,7 @@ std::vector<Expr> varsOf(const RDom &r) {
 }
 
 // out[indices[t..., :], j...] (op)= updates[t..., j...], indices [..., m].
-std::optional<Kernel> scatterNdKernel(Builder &b) {
+std::optional<HalideKernel> scatterNdKernel(Builder &b) {
   const TensorType &dt = b.inType(0), &it = b.inType(1);
   int64_t r = static_cast<int64_t>(dt.rank()), q = static_cast<int64_t>(it.rank());
   int64_t m = staticExtent(it, q - 1);
@@ -66,7 +66,7 @@ std::optional<Kernel> scatterNdKernel(Builder &b) {
 
 // out[.., indices[i], ..] (op)= updates[i], the index replacing the axis
 // coordinate of each element i of indices (and updates, of the same shape).
-std::optional<Kernel> scatterElementsKernel(Builder &b) {
+std::optional<HalideKernel> scatterElementsKernel(Builder &b) {
   const TensorType &dt = b.inType(0);
   int64_t r = static_cast<int64_t>(dt.rank());
   if (!(b.inType(1).dims == b.inType(2).dims))

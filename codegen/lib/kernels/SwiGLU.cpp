@@ -10,7 +10,7 @@
 
 namespace etac::codegen::kernels {
 
-Kernel swiGluKernel(Builder &b) {
+HalideKernel swiGluKernel(Builder &b) {
   const TensorType &xt = b.inType(0);
   int64_t k = staticExtent(b.inType(1), 0), f = staticExtent(b.inType(1), 1),
           n = staticExtent(b.inType(3), 1);

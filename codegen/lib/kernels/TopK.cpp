@@ -11,7 +11,7 @@ namespace etac::codegen::kernels {
 
 namespace {
 
-std::optional<Kernel> topKKernel(Builder &b) {
+std::optional<HalideKernel> topKKernel(Builder &b) {
   const Op &op = b.op;
   const TensorType &xt = b.inType(0), &o = b.outType();
   int64_t r = static_cast<int64_t>(xt.rank());

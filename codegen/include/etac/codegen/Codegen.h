@@ -39,7 +39,7 @@ struct CompileOptions {
   std::string autoscheduler;
   std::map<std::string, int64_t> estimateDims;
   // Where kernels come from: makeKernel unless set (tests plug in their own).
-  std::function<std::optional<Kernel>(const Op &, const KernelOptions &)> kernels;
+  std::function<std::optional<HalideKernel>(const Op &, const KernelOptions &)> kernels;
 };
 
 struct CompileSummary {

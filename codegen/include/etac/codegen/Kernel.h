@@ -97,7 +97,10 @@ struct PackedOperand {
 
 constexpr int64_t kEstimateDim = 64;
 
-struct Kernel {
+// One op as a Halide pipeline, ready to compile ahead of time (or JIT in
+// tests and `etac tune`): what codegen emits a kernel call for. (The
+// reference evaluator's per-op functions are EvalKernel, etac/eval/Evaluator.h.)
+struct HalideKernel {
   std::string key;  // dedupe key: op kind, static shapes, attributes, packed layouts, target family
   // What a schedule database lists the kernel by: the key without the packed
   // layouts, which follow from knob values (the panel width is nr).
@@ -137,11 +140,11 @@ std::vector<std::string> kernelKinds();
 // or it is not supported yet (then lowering reports it by name). With an
 // autoscheduler, a kernel it fails on gets its default schedule and a
 // warning on stderr.
-std::optional<Kernel> makeKernel(const Op &op, const KernelOptions &opts);
+std::optional<HalideKernel> makeKernel(const Op &op, const KernelOptions &opts);
 
 // The same kernel with its hand-written schedule (for a kernel whose
 // autoscheduled pipeline fails to compile).
-std::optional<Kernel> makeManualKernel(const Op &op, const KernelOptions &opts);
+std::optional<HalideKernel> makeManualKernel(const Op &op, const KernelOptions &opts);
 
 // Whether the op is a pure view of its first operand (no data moves).
 bool isView(const Op &op);
