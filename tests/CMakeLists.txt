@@ -85,6 +85,10 @@ set_tests_properties(stream_interpret PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 add_test(NAME stream_compiled
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_compiled.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/stream-compiled)
 set_tests_properties(stream_compiled PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
+# ... and as one library with the streaming API (etac compile --stream)
+add_test(NAME stream_library
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_library.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/stream-library)
+set_tests_properties(stream_library PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
 # The trajectory scorer (paper §III-D) exported with tiny, compiled: every
 # output within 1e-4 of PyTorch, the chosen candidate identical (dense, ILSA).
 add_test(NAME compile_scorer

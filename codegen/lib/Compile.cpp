@@ -18,6 +18,7 @@
 #include "etac/codegen/Tune.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/Outline.h"
+#include "etac/passes/FrameSeparable.h"
 #include "etac/passes/Pass.h"
 
 namespace fs = std::filesystem;
@@ -171,8 +172,6 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       }
     }
   }
-  if (progress) std::cerr << "etac compile: [" << total << "/" << total << "] Halide runtime\n";
-  Halide::compile_standalone_runtime((dir / "kernels" / "halide_runtime.o").string(), target);
 }
 
 // Moves the finished `tmp` to `out`, replacing what was there.
@@ -293,7 +292,33 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   KernelOptions kopts = kernelOptions(opts, target, db);
 
   prepareForLowering(g);
-  Program p = lower(g, kopts, opts.maxDims, opts.kernels ? opts.kernels : KernelProvider(makeKernel));
+  KernelProvider provider = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
+  Program p = lower(g, kopts, opts.maxDims, provider);
+  // --stream: the model's streaming form (etac/passes/FrameSeparable.h)
+  // lowered beside it, its two parts' kernels named apart so that all three
+  // programs link into one library, their weights after the full model's.
+  std::optional<StreamParts> stream;
+  if (opts.stream) {
+    stream.emplace();
+    try {
+      stream->split = splitFramePrefix(g);
+    } catch (const Error &e) {
+      fail("--stream: ", e.what());
+    }
+    // As --stream-part compiles each part (a no-op on a prepared graph's parts).
+    prepareForLowering(*stream->split.frame);
+    prepareForLowering(*stream->split.rest);
+    stream->frame = lower(*stream->split.frame, kopts, opts.maxDims, provider);
+    stream->rest = lower(*stream->split.rest, kopts, opts.maxDims, provider);
+    uint64_t weightBytes = p.weightBytes;
+    for (auto [part, prefix] :
+         {std::pair{&stream->frame, "etac_frame_"}, std::pair{&stream->rest, "etac_rest_"}}) {
+      for (CompiledKernel &k : part->kernels) k.fn = prefix + k.fn.substr(std::string("etac_").size());
+      for (Buffer &b : part->buffers)
+        if (b.storage == Storage::Weight) b.offset += alignUp(weightBytes);
+      weightBytes = alignUp(weightBytes) + part->weightBytes;
+    }
+  }
 
   fs::create_directories(out.parent_path());
   std::string pattern = out.string() + ".tmp-XXXXXX";
@@ -302,8 +327,20 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   size_t autoFailures = 0;
   try {
     compileKernels(p, target, tmp, opts.progress, kopts, autoFailures);
-    EmitInput in{g, p, opts, target.to_string(), {}, 0};
-    buildWeights(p, in.weights, in.fingerprint);
+    if (stream) {
+      compileKernels(stream->frame, target, tmp, opts.progress, kopts, autoFailures);
+      compileKernels(stream->rest, target, tmp, opts.progress, kopts, autoFailures);
+    }
+    if (opts.progress) {
+      size_t total =
+          p.kernels.size() + (stream ? stream->frame.kernels.size() + stream->rest.kernels.size() : 0);
+      std::cerr << "etac compile: [" << total + 1 << "/" << total + 1 << "] Halide runtime\n";
+    }
+    Halide::compile_standalone_runtime((tmp / "kernels" / "halide_runtime.o").string(), target);
+    EmitInput in{g, p, opts, target.to_string(), {}, 0, stream ? &*stream : nullptr};
+    std::vector<const Program *> programs = {&p};
+    if (stream) programs.insert(programs.end(), {&stream->frame, &stream->rest});
+    buildWeights(programs, in.weights, in.fingerprint);
     emitSources(tmp.string(), in);
     emitWeights(tmp.string(), in);
     emitCMake(tmp.string(), in);
@@ -317,6 +354,12 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   }
 
   CompileSummary sum = summarize(p);
+  if (stream) {  // the parts' kernels and weights too (their arenas share the full model's)
+    sum.kernels += stream->frame.kernels.size() + stream->rest.kernels.size();
+    sum.weightBytes += alignUp(p.weightBytes) - p.weightBytes + alignUp(stream->frame.weightBytes) +
+                       stream->rest.weightBytes;
+    sum.arenaBytes = std::max({sum.arenaBytes, stream->frame.plan.arenaBytes, stream->rest.plan.arenaBytes});
+  }
   sum.autoscheduleFailures = autoFailures;
   return sum;
 }

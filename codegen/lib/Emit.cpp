@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <tuple>
 
 #include "EmbeddedFiles.h"
 #include "Fallback.h"
@@ -291,6 +292,67 @@ std::string ioTable(const std::vector<Value *> &vs) {
   return os.str();
 }
 
+// Where the streaming API keeps each per-frame encoding (--stream): a ring
+// of F slots per encoding, then the window of F the rest reads, in the
+// library's ring memory.
+struct StreamLayout {
+  struct Encoding {
+    int frameOutput = 0, restInput = 0;  // its output of the frame part, input of the rest
+    uint64_t bytes = 0;                  // one frame's
+    uint64_t ringOffset = 0, windowOffset = 0;
+    int64_t pre = 1, post = 1;  // the window as [pre][F][post] (FrameSplit::Window)
+  };
+  std::vector<Encoding> encodings;
+  int64_t frames = 0;
+  uint64_t ringBytes = 0;
+  int imagesInput = -1;  // of the full model
+
+  explicit StreamLayout(const EmitInput &in) {
+    const FrameSplit &sp = in.stream->split;
+    const Graph &frame = *sp.frame, &rest = *sp.rest;
+    frames = sp.frames;
+    check(frame.inputs.size() == 1, "--stream: the per-frame part reads ", frame.inputs.size(),
+          " inputs; only the images input is supported");
+    for (size_t i = 0; i < in.graph.inputs.size(); ++i)
+      if (in.graph.inputs[i]->name == frame.inputs[0]->name) imagesInput = int(i);
+    check(imagesInput >= 0, "internal: --stream: no model input ", frame.inputs[0]->name);
+    check(rest.outputs.size() == in.graph.outputs.size(), "internal: --stream: the rest has ",
+          rest.outputs.size(), " outputs, the model ", in.graph.outputs.size());
+    for (size_t j = 0; j < rest.outputs.size(); ++j)
+      check(rest.outputs[j]->name == in.graph.outputs[j]->name, "internal: --stream: output ", j,
+            " of the rest is ", rest.outputs[j]->name, ", of the model ", in.graph.outputs[j]->name);
+    for (const FrameSplit::Window &w : sp.windows) {
+      Encoding e;
+      e.frameOutput = e.restInput = -1;
+      for (size_t j = 0; j < frame.outputs.size(); ++j)
+        if (frame.outputs[j]->name == w.frameOutput) e.frameOutput = int(j);
+      for (size_t i = 0; i < rest.inputs.size(); ++i)
+        if (rest.inputs[i]->name == w.restInput) e.restInput = int(i);
+      check(e.frameOutput >= 0 && e.restInput >= 0, "internal: --stream: window ", w.restInput, " not found");
+      const TensorType &t = frame.outputs[e.frameOutput]->type;
+      e.bytes = dtypeSize(t.dtype);
+      for (const Dim &d : t.dims) {
+        check(d.isConstant(), "--stream: the per-frame encoding %", w.frameOutput, " (", t.str(),
+              ") has a dynamic dim; only static encodings are supported");
+        e.bytes *= uint64_t(d.value());
+      }
+      e.pre = w.pre;
+      e.post = w.post;
+      encodings.push_back(e);
+    }
+    check(encodings.size() == frame.outputs.size(), "internal: --stream: ", frame.outputs.size(),
+          " frame outputs, ", encodings.size(), " windows");
+    for (Encoding &e : encodings) {
+      e.ringOffset = ringBytes;
+      ringBytes += uint64_t(frames) * alignUp(e.bytes);
+    }
+    for (Encoding &e : encodings) {
+      e.windowOffset = ringBytes;
+      ringBytes += alignUp(uint64_t(frames) * e.bytes);
+    }
+  }
+};
+
 // The memory the library takes, stated up front (as Glow's bundles do):
 // everything is allocated at construction, none of it by run().
 std::string memoryMap(const EmitInput &in) {
@@ -303,12 +365,150 @@ std::string memoryMap(const EmitInput &in) {
      << "  //   scratch: the kernels' temporaries, one slab per kernel thread and one\n"
      << "  //     per live Model, shared by the process's models;\n"
      << "  //   output_max_bytes(j): what out.into[j] needs at most.\n"
-     << "  static constexpr size_t kWeightsBytes = " << in.weights.size() << ";\n"
-     << "  static constexpr size_t kArenaBytes = " << p.plan.arenaBytes << ";\n"
-     << "  static constexpr size_t kScratchBytesPerThread = " << p.threadScratchBytes << ";\n";
-  if (!p.unboundedScratch.empty())
-    os << "  // (a lower bound: the scratch of " << p.unboundedScratch.size()
+     << "  static constexpr size_t kWeightsBytes = " << in.weights.size() << ";\n";
+  uint64_t arena = p.plan.arenaBytes, scratch = p.threadScratchBytes;
+  size_t unbounded = p.unboundedScratch.size();
+  if (in.stream)  // the parts run one at a time, in the same arena and slabs
+    for (const Program *q : {&in.stream->frame, &in.stream->rest}) {
+      arena = std::max(arena, q->plan.arenaBytes);
+      scratch = std::max(scratch, q->threadScratchBytes);
+      unbounded += q->unboundedScratch.size();
+    }
+  os << "  static constexpr size_t kArenaBytes = " << arena << ";\n"
+     << "  static constexpr size_t kScratchBytesPerThread = " << scratch << ";\n";
+  if (in.stream)
+    os << "  //   ring: the encodings of the last kStreamFrames frames (push_frame),\n"
+       << "  //     and the window step() assembles from them, oldest first.\n"
+       << "  static constexpr size_t kRingBytes = " << StreamLayout(in).ringBytes << ";\n";
+  if (unbounded)
+    os << "  // (a lower bound: the scratch of " << unbounded
        << " kernel(s) has no static bound, so a first run may allocate)\n";
+  return os.str();
+}
+
+// The streaming API's declarations in the Model class (--stream), or "".
+std::string streamDeclarations(const EmitInput &in) {
+  if (!in.stream) return "";
+  StreamLayout l(in);
+  const std::string images = in.graph.inputs[l.imagesInput]->name;
+  std::ostringstream os;
+  os << "  // Streaming (etac compile --stream). A camera stream runs the model on the\n"
+     << "  // window of the last kStreamFrames frames, oldest first, at every tick; the\n"
+     << "  // per-frame part of the model (its frame-separable prefix: the vision\n"
+     << "  // encoder) runs once per frame instead of kStreamFrames times:\n"
+     << "  //   push_frame(images): encodes one tick's camera images, input '" << images << "'\n"
+     << "  //     with a frame axis of 1 (" << shapeText(in.stream->split.frame->inputs[0]->type)
+     << "), into the ring (kRingBytes), replacing the oldest frame;\n"
+     << "  //   step(in, out): the rest of the model on the window of the pushed frames,\n"
+     << "  //     oldest first, and in's other inputs (in.t[kInput_" << identifier(images)
+     << "] is not read); out as for run(), the outputs equal run() on that window;\n"
+     << "  //   reset(): forgets the pushed frames.\n"
+     << "  // Before kStreamFrames frames were pushed, the oldest pushed frame stands in\n"
+     << "  // for the missing ones: step() equals run() on a window that repeats the\n"
+     << "  // first frame. step() before any push_frame() returns an error status. Both\n"
+     << "  // check their arguments like run(), allocate nothing and share run()'s\n"
+     << "  // arena: outputs are valid until the next run(), push_frame() or step().\n"
+     << "  // A push_frame() that fails leaves the ring as it was.\n"
+     << "  static constexpr int kStreamFrames = " << l.frames << ", kStreamImagesInput = " << l.imagesInput
+     << ";\n"
+     << "  Status push_frame(const Tensor &images);\n"
+     << "  Status step(const Inputs &in, Outputs &out);\n"
+     << "  void reset();\n\n";
+  return os.str();
+}
+
+// The streaming API's definitions (--stream): the two parts' run bodies,
+// then push_frame, step and reset over the ring.
+std::string streamDefinitions(const EmitInput &in) {
+  if (!in.stream) return "";
+  StreamLayout l(in);
+  const StreamParts &sp = *in.stream;
+  CompileOptions opts = in.opts;
+  opts.profile = false;  // the profile counts run()'s steps
+  std::ostringstream os;
+  for (auto [name, graph, program] : {std::tuple{"frame", sp.split.frame.get(), &sp.frame},
+                                      std::tuple{"rest", sp.split.rest.get(), &sp.rest}}) {
+    EmitInput part{*graph, *program, opts, in.halideTarget, {}, 0, nullptr};
+    os << "// The " << name << " part of the streaming form (run() of its own graph).\n"
+       << "Status Model::run_" << name
+       << "_part(const Tensor *in_t, Tensor *out_t, OutputBuffer *out_into) {\n"
+       << "  if (!impl_->status) return impl_->status;\n"
+       << "  const struct {\n    const Tensor *t;\n  } in{in_t};\n"
+       << "  struct {\n    Tensor *t;\n    OutputBuffer *into;\n  } out{out_t, out_into};\n";
+    RunWriter(part, os).write();
+    os << "}\n\n";
+  }
+  const size_t ne = l.encodings.size();
+  os << "// Each encoding: its bytes, its ring of kStreamFrames slots and its window\n"
+     << "// ([pre][F][post] elements of elem bytes) in the ring memory.\n"
+     << "namespace {\nstruct StreamEncoding {\n  int frame_output, rest_input;\n"
+     << "  size_t bytes, ring_offset, window_offset;\n  int64_t pre, post;\n  size_t elem;\n};\n"
+     << "const StreamEncoding kEncodings[] = {\n";
+  for (const StreamLayout::Encoding &e : l.encodings)
+    os << "    {" << e.frameOutput << ", " << e.restInput << ", " << e.bytes << "u, " << e.ringOffset << "u, "
+       << e.windowOffset << "u, " << e.pre << "LL, " << e.post << "LL, "
+       << dtypeSize(sp.split.frame->outputs[e.frameOutput]->type.dtype) << "u},\n";
+  os << "};\nconstexpr int kNumEncodings = " << ne << ";\n"
+     << "// The rest's inputs: the model input each is (-1: a window).\n"
+     << "const int kRestInputOf[] = {";
+  const Graph &rest = *sp.split.rest;
+  for (const Value *v : rest.inputs) {
+    int k = -1;
+    for (size_t i = 0; i < in.graph.inputs.size(); ++i)
+      if (in.graph.inputs[i]->name == v->name) k = int(i);
+    os << k << ", ";
+  }
+  os << "};\nconst TensorInfo kRestInputs[] = {\n"
+     << ioTable(rest.inputs) << "};\n"
+     << "const int64_t kRestInputShapes[][8] = {\n";
+  for (const Value *v : rest.inputs) {
+    os << "    {";
+    for (const Dim &d : v->type.dims) os << (d.isConstant() ? d.value() : 0) << "LL, ";
+    os << "},\n";
+  }
+  os << "};\n}  // namespace\n\n"
+     << "Status Model::push_frame(const Tensor &images) {\n"
+     << "  if (!impl_->status) return impl_->status;\n"
+     << "  // The frame's slot: the oldest's once the ring is full.\n"
+     << "  const int64_t slot = impl_->pushed % kStreamFrames;\n"
+     << "  Tensor out_t[kNumEncodings];\n  OutputBuffer into[kNumEncodings];\n"
+     << "  for (int k = 0; k < kNumEncodings; ++k) {\n"
+     << "    const StreamEncoding &e = kEncodings[k];\n"
+     << "    into[e.frame_output] = {impl_->ring + e.ring_offset + size_t(slot) * e.bytes, e.bytes};\n  }\n"
+     << "  // The outputs are copied into the slot only once the part succeeded.\n"
+     << "  Status s = run_frame_part(&images, out_t, into);\n"
+     << "  if (!s) return Status::error(\"push_frame: \" + s.message);\n"
+     << "  ++impl_->pushed;\n  return Status();\n}\n\n"
+     << "Status Model::step(const Inputs &in, Outputs &out) {\n"
+     << "  if (!impl_->status) return impl_->status;\n"
+     << "  if (impl_->pushed == 0) return Status::error(\"step() before any push_frame(): no frame to run "
+        "on\");\n"
+     << "  // The window, oldest first: frames pushed-F .. pushed-1, frame 0 standing\n"
+     << "  // in for those before it; frame i sits in slot i % F.\n"
+     << "  for (int64_t j = 0; j < kStreamFrames; ++j) {\n"
+     << "    int64_t frame = impl_->pushed - kStreamFrames + j;\n    if (frame < 0) frame = 0;\n"
+     << "    const int64_t slot = frame % kStreamFrames;\n"
+     << "    for (int k = 0; k < kNumEncodings; ++k) {\n"
+     << "      const StreamEncoding &e = kEncodings[k];\n"
+     << "      const char *src = impl_->ring + e.ring_offset + size_t(slot) * e.bytes;\n"
+     << "      char *dst = impl_->ring + e.window_offset;\n"
+     << "      const size_t run = size_t(e.post) * e.elem;\n"
+     << "      for (int64_t a = 0; a < e.pre; ++a)\n"
+     << "        std::memcpy(dst + (size_t(a) * kStreamFrames + size_t(j)) * run, src + size_t(a) * run, "
+        "run);\n"
+     << "    }\n  }\n"
+     << "  Tensor rin[" << rest.inputs.size() << "];\n"
+     << "  for (int i = 0; i < " << rest.inputs.size() << "; ++i)\n"
+     << "    if (kRestInputOf[i] >= 0) rin[i] = in.t[kRestInputOf[i]];\n"
+     << "  for (int k = 0; k < kNumEncodings; ++k) {\n"
+     << "    const StreamEncoding &e = kEncodings[k];\n"
+     << "    const TensorInfo &info = kRestInputs[e.rest_input];\n"
+     << "    rin[e.rest_input] = tensor(impl_->ring + e.window_offset, info.dtype, info.rank,\n"
+     << "                               kRestInputShapes[e.rest_input], size_t(kStreamFrames) * e.bytes);\n  "
+        "}\n"
+     << "  Status s = run_rest_part(rin, out.t, out.into);\n"
+     << "  if (!s) return Status::error(\"step: \" + s.message);\n  return s;\n}\n\n"
+     << "void Model::reset() {\n  impl_->pushed = 0;\n}\n\n";
   return os.str();
 }
 
@@ -358,7 +558,7 @@ std::string header(const EmitInput &in) {
      << "  // within their range, bytes when given) and the output buffers, then\n"
      << "  // runs the model.\n"
      << "  Status run(const Inputs &in, Outputs &out);\n\n"
-     << "  // i out of range: a TensorInfo with name \"\" and rank -1.\n"
+     << streamDeclarations(in) << "  // i out of range: a TensorInfo with name \"\" and rank -1.\n"
      << "  static const TensorInfo &input_info(int i);\n  static const TensorInfo &output_info(int i);\n"
      << "  // The bytes output j takes at the compiled maxima of the dynamic dims\n"
      << "  // (enough for out.into[j] whatever the inputs); 0 if j is out of range.\n"
@@ -379,7 +579,12 @@ std::string header(const EmitInput &in) {
      << "  static constexpr bool kProfiled = " << (in.opts.profile ? "true" : "false") << ";\n"
      << "  std::string profile_report(int top = 10) const;\n"
      << "  void reset_profile();\n\n"
-     << " private:\n  struct Impl;\n  Impl *impl_;\n};\n\n}  // namespace " << n << "\n";
+     << " private:\n  struct Impl;\n  Impl *impl_;\n"
+     << (in.stream ? "  // The streaming form's two parts, over the caller's or the ring's tensors.\n"
+                     "  Status run_frame_part(const Tensor *in_t, Tensor *out_t, OutputBuffer *out_into);\n"
+                     "  Status run_rest_part(const Tensor *in_t, Tensor *out_t, OutputBuffer *out_into);\n"
+                   : "")
+     << "};\n\n}  // namespace " << n << "\n";
   return os.str();
 }
 
@@ -417,7 +622,20 @@ std::string cHeader(const EmitInput &in) {
      << "const char *" << n << "_input_name(int i);\nconst char *" << n << "_output_name(int i);\n"
      << "size_t " << n << "_output_max_bytes(int j);\n"
      << "size_t " << n << "_arena_bytes(void);\n"
-     << "void " << n << "_set_num_threads(int n);\n\n#ifdef __cplusplus\n}\n#endif\n";
+     << "void " << n << "_set_num_threads(int n);\n";
+  if (in.stream)
+    os << "\n/* Streaming (compiled with --stream; see Model::push_frame in " << n << ".h).\n"
+       << "   push_frame: one tick's camera images (input '"
+       << in.graph.inputs[StreamLayout(in).imagesInput]->name
+       << "' with a frame axis of 1), shape of its rank.\n"
+       << "   step: as " << n << "_run, on the window of the pushed frames; the images input\n"
+       << "   is not read (its entries may be NULL). Before any push_frame: non-zero. */\n"
+       << "int " << n << "_push_frame(" << n << "_model *m, const void *images, const int64_t *shape);\n"
+       << "int " << n << "_step(" << n
+       << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
+       << "         const void **outputs, int64_t (*output_shapes)[8]);\n"
+       << "void " << n << "_reset(" << n << "_model *m);\n";
+  os << "\n#ifdef __cplusplus\n}\n#endif\n";
   return os.str();
 }
 
@@ -436,11 +654,14 @@ std::string source(const EmitInput &in) {
         "\"etac/runtime/Fallbacks.h\"\n"
      << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Scratch.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
-  for (const CompiledKernel &k : p.kernels) {
-    os << "int " << k.fn << "(";
-    for (size_t i = 0; i < k.argTypes.size(); ++i) os << (i ? ", " : "") << "halide_buffer_t *";
-    os << ");  // " << k.kernel.key << "\n";
-  }
+  std::vector<const Program *> programs = {&p};
+  if (in.stream) programs.insert(programs.end(), {&in.stream->frame, &in.stream->rest});
+  for (const Program *q : programs)
+    for (const CompiledKernel &k : q->kernels) {
+      os << "int " << k.fn << "(";
+      for (size_t i = 0; i < k.argTypes.size(); ++i) os << (i ? ", " : "") << "halide_buffer_t *";
+      os << ");  // " << k.kernel.key << "\n";
+    }
   if (in.opts.embedWeights)
     os << "extern const uint64_t " << n << "_embedded_weights[];  // src/" << n << "_weights.cpp\n";
   os << "}\n\nnamespace " << n << " {\n\nnamespace {\n\n"
@@ -477,11 +698,11 @@ std::string source(const EmitInput &in) {
   }
   os << "#include \"etac_lib/Support.inc\"\n\n}  // namespace\n\n"
      << "#define ETAC_PROFILED " << (in.opts.profile ? 1 : 0) << "\n"
-     << "#include \"etac_lib/Model.inc\"\n\n"
+     << (in.stream ? "#define ETAC_STREAM 1\n" : "") << "#include \"etac_lib/Model.inc\"\n\n"
      << "Status Model::run(const Inputs &in, Outputs &out) {\n"
      << "  if (!impl_->status) return impl_->status;\n";
   RunWriter(in, os).write();
-  os << "}\n\n}  // namespace " << n << "\n\n";
+  os << "}\n\n" << streamDefinitions(in) << "}  // namespace " << n << "\n\n";
   // The C API over the class (Model is not movable: held by pointer). Every
   // pointer argument is checked: C callers get an error code, not a crash.
   os << "struct " << n << "_model {\n  " << n << "::Model *model;\n  std::string error;\n};\n\n"
@@ -551,8 +772,48 @@ std::string source(const EmitInput &in) {
      << "void " << n << "_set_num_threads(int n) {\n"
      << "  halide_set_num_threads(n);\n"
      << "  etac::rt::scratchThreads(n > 0 ? n : etac::rt::defaultKernelThreads());\n"
-     << "}\n"
      << "}\n";
+  if (in.stream) {
+    const std::string M = n + "::Model";
+    os << "int " << n << "_push_frame(" << n << "_model *m, const void *images, const int64_t *shape) {\n"
+       << "  if (!m) return 1;\n"
+       << "  if (!shape) {\n    m->error = \"" << n
+       << "_push_frame: shape must not be NULL\";\n    return 1;\n  }\n"
+       << "  const " << n << "::TensorInfo &info = " << M << "::input_info(" << M
+       << "::kStreamImagesInput);\n"
+       << "  " << n << "::Tensor t;\n  t.data = images;\n  t.dtype = info.dtype;\n  t.rank = info.rank;\n"
+       << "  for (int a = 0; a < info.rank; ++a) t.shape[a] = shape[a];\n"
+       << "  " << n << "::Status s = m->model->push_frame(t);\n"
+       << "  m->error = s ? std::string() : s.message;\n  return s ? 0 : 1;\n}\n"
+       << "int " << n << "_step(" << n
+       << "_model *m, const void *const *inputs, const int64_t *const *input_shapes,\n"
+       << "         const void **outputs, int64_t (*output_shapes)[8]) {\n"
+       << "  if (!m) return 1;\n"
+       << "  if (!inputs || !input_shapes || !outputs || !output_shapes) {\n"
+       << "    m->error = \"" << n
+       << "_step: inputs, input_shapes, outputs and output_shapes must not be NULL\";\n"
+       << "    return 1;\n  }\n"
+       << "  " << n << "::Inputs in;\n"
+       << "  for (int i = 0; i < " << n << "::kNumInputs; ++i) {\n"
+       << "    if (i == " << M << "::kStreamImagesInput) continue;\n"
+       << "    const " << n << "::TensorInfo &info = " << M << "::input_info(i);\n"
+       << "    if (!input_shapes[i]) {\n"
+       << "      m->error = std::string(\"" << n
+       << "_step: the shape of input '\") + info.name + \"' is NULL\";\n"
+       << "      return 1;\n    }\n"
+       << "    in.t[i].data = inputs[i];\n    in.t[i].dtype = info.dtype;\n    in.t[i].rank = info.rank;\n"
+       << "    for (int a = 0; a < info.rank; ++a) in.t[i].shape[a] = input_shapes[i][a];\n  }\n"
+       << "  " << n << "::Outputs out;\n"
+       << "  " << n << "::Status s = m->model->step(in, out);\n"
+       << "  if (!s) {\n    m->error = s.message;\n    return 1;\n  }\n"
+       << "  m->error.clear();\n"
+       << "  for (int j = 0; j < " << n << "::kNumOutputs; ++j) {\n"
+       << "    outputs[j] = out.t[j].data;\n"
+       << "    for (int a = 0; a < out.t[j].rank; ++a) output_shapes[j][a] = out.t[j].shape[a];\n  }\n"
+       << "  return 0;\n}\n"
+       << "void " << n << "_reset(" << n << "_model *m) {\n  if (m) m->model->reset();\n}\n";
+  }
+  os << "}\n";
   return os.str();
 }
 
@@ -562,7 +823,8 @@ std::string runnerModel(const EmitInput &in) {
   const std::string &n = in.opts.name;
   return "// Names the model for etac_lib/Runner.cpp (generated by etac).\n#pragma once\n#include \"" + n +
          ".h\"\nnamespace etac_model = " + n + ";\n#define ETAC_MODEL_NAME \"" + n +
-         "\"\n#define ETAC_MODEL_EMBEDDED_WEIGHTS " + (in.opts.embedWeights ? "1" : "0") + "\n";
+         "\"\n#define ETAC_MODEL_EMBEDDED_WEIGHTS " + (in.opts.embedWeights ? "1" : "0") + "\n" +
+         "#define ETAC_MODEL_STREAM " + (in.stream ? "1" : "0") + "\n";
 }
 
 }  // namespace
@@ -594,14 +856,22 @@ std::string identifier(const std::string &name) {
 }
 
 void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &fingerprint) {
-  file.assign(rt::kWeightsHeaderBytes + alignUp(p.weightBytes), 0);
-  for (const Buffer &b : p.buffers)
-    if (b.storage == Storage::Weight) {
-      const Tensor *t = constantOf(b.value);
-      Tensor packed = b.pack ? b.pack(*t) : Tensor();
-      if (b.pack) t = &packed;
-      if (t->nbytes()) std::memcpy(file.data() + b.offset, t->raw(), t->nbytes());
-    }
+  buildWeights(std::vector<const Program *>{&p}, file, fingerprint);
+}
+
+void buildWeights(const std::vector<const Program *> &ps, std::vector<unsigned char> &file,
+                  uint64_t &fingerprint) {
+  uint64_t bytes = 0;  // each program's weights after the previous one's (Compile.cpp)
+  for (const Program *p : ps) bytes = alignUp(bytes) + p->weightBytes;
+  file.assign(rt::kWeightsHeaderBytes + alignUp(bytes), 0);
+  for (const Program *p : ps)
+    for (const Buffer &b : p->buffers)
+      if (b.storage == Storage::Weight) {
+        const Tensor *t = constantOf(b.value);
+        Tensor packed = b.pack ? b.pack(*t) : Tensor();
+        if (b.pack) t = &packed;
+        if (t->nbytes()) std::memcpy(file.data() + b.offset, t->raw(), t->nbytes());
+      }
   fingerprint = rt::checksum(file.data() + rt::kWeightsHeaderBytes, file.size() - rt::kWeightsHeaderBytes);
   rt::writeWeightsHeader(file.data(), file.size(), fingerprint);
 }

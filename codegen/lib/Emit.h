@@ -8,20 +8,33 @@
 
 #include "Lower.h"
 #include "etac/codegen/Codegen.h"
+#include "etac/passes/FrameSeparable.h"
 
 namespace etac::codegen {
+
+// etac compile --stream: the model's streaming form, its per-frame part and
+// the rest lowered beside the full model (kernels etac_frame_* / etac_rest_*,
+// weights after the full model's in the same weights.bin).
+struct StreamParts {
+  FrameSplit split;
+  Program frame, rest;
+};
 
 struct EmitInput {
   const Graph &graph;
   const Program &program;
   const CompileOptions &opts;
-  std::string halideTarget;            // the Halide target string kernels were compiled for
-  std::vector<unsigned char> weights;  // weights.bin: header, then the constants
-  uint64_t fingerprint = 0;            // of the payload, checked when loading
+  std::string halideTarget;             // the Halide target string kernels were compiled for
+  std::vector<unsigned char> weights;   // weights.bin: header, then the constants
+  uint64_t fingerprint = 0;             // of the payload, checked when loading
+  const StreamParts *stream = nullptr;  // with --stream
 };
 
 // The contents of weights.bin for `p`, and their fingerprint.
 void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &fingerprint);
+// The same for programs whose weights share one file (their offsets apart).
+void buildWeights(const std::vector<const Program *> &ps, std::vector<unsigned char> &file,
+                  uint64_t &fingerprint);
 
 // include/<name>.h, include/<name>_c.h, src/<name>.cpp, src/etac_model.h (the
 // runner's name for the model; the runner is codegen/library/Runner.cpp).

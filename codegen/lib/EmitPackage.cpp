@@ -104,6 +104,10 @@ void emitCMake(const std::string &dir, const EmitInput &in) {
   os << "set(" << n << "_objects\n";
   for (const CompiledKernel &k : in.program.kernels)
     os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/" << k.fn << ".o\n";
+  if (in.stream)  // the streaming form's two parts (etac_frame_*, etac_rest_*)
+    for (const Program *q : {&in.stream->frame, &in.stream->rest})
+      for (const CompiledKernel &k : q->kernels)
+        os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/" << k.fn << ".o\n";
   os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/halide_runtime.o)\n"
      << "set_source_files_properties(${" << n << "_objects} PROPERTIES EXTERNAL_OBJECT TRUE)\n"
      << "add_library(" << n << " STATIC\n    src/" << n
@@ -197,6 +201,14 @@ void emitManifest(const std::string &dir, const EmitInput &in) {
   bool first = true;
   for (const auto &[k, c] : fallbacks) os << (first ? "" : ", ") << json(k) << ": " << c, first = false;
   os << "},\n  \"views\": " << p.views << ",\n";
+  if (in.stream) {  // --stream: the two parts' kernels, beside run()'s above
+    os << "  \"stream\": {\"frames\": " << in.stream->split.frames << ", \"kernels\": [";
+    bool firstKernel = true;
+    for (const Program *q : {&in.stream->frame, &in.stream->rest})
+      for (const CompiledKernel &k : q->kernels)
+        os << (firstKernel ? "" : ", ") << json(k.fn), firstKernel = false;
+    os << "]},\n";
+  }
   os << "  \"memory_plan\": {\n    \"arena_bytes\": " << p.plan.arenaBytes
      << ",\n    \"sum_of_intermediates_bytes\": " << p.plan.sumBytes
      << ",\n    \"scratch_bytes_per_thread\": " << p.threadScratchBytes

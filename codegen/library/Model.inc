@@ -5,7 +5,7 @@
 //   kWeightsFileBytes, kWeightsFingerprint, kEmbeddedWeights (nullptr without
 //   --embed-weights), kInputs, kOutputs, kOutputMaxBytes, kNumDims, kDimNames,
 //   kDimMin, kDimMax; and ETAC_PROFILED (1 with --profile, then Profile.inc
-//   is included first).
+//   is included first); ETAC_STREAM defined with --stream (Model::kRingBytes).
 // run() is the model's own and is generated after it.
 
 const char *dtype_name(DType t) {
@@ -45,6 +45,10 @@ struct Model::Impl {
 #if ETAC_PROFILED
   ProfileData prof;  // --profile: time per step
 #endif
+#ifdef ETAC_STREAM
+  char *ring = nullptr;  // --stream: the frames' encodings and the window (kRingBytes)
+  int64_t pushed = 0;    // frames pushed since construction or reset()
+#endif
 
   // The header, then every byte of the payload (runtime/.../Weights.h), read
   // once here so run() never sees bad weights.
@@ -66,6 +70,13 @@ struct Model::Impl {
       return false;
     }
     arena = static_cast<char *>(p);
+#ifdef ETAC_STREAM
+    if (posix_memalign(&p, 64, kRingBytes ? kRingBytes : 64) != 0) {
+      status = Status::error("cannot allocate the frame ring (" + std::to_string(kRingBytes) + " bytes)");
+      return false;
+    }
+    ring = static_cast<char *>(p);
+#endif
     return true;
   }
 };
@@ -114,6 +125,9 @@ Model::Model() : impl_(new Impl) {
 Model::~Model() {
   if (impl_->map) munmap(impl_->map, impl_->mapBytes);
   std::free(impl_->arena);
+#ifdef ETAC_STREAM
+  std::free(impl_->ring);
+#endif
   delete impl_;
 }
 

@@ -7,6 +7,12 @@
 // a library compiled with --profile then prints its profile (the N top
 // kernels and steps, --profile-top N, default 10).
 //
+// A library compiled with --stream also takes --stream-frames DIR: the
+// images input is then not given; each DIR/*.npy (in name order) is one
+// tick's images, pushed with push_frame() before a step() on the other
+// inputs; outputs go to OUTPUT_DIR/tick_NNN/, and `median_tick_ms:` is the
+// median push_frame + step over the ticks.
+//
 // The same file for every model: etac writes it into OUT/src/etac_lib/ beside
 // etac_model.h, which names the model (namespace etac_model, ETAC_MODEL_NAME,
 // ETAC_MODEL_EMBEDDED_WEIGHTS); the library's CMakeLists defines the default
@@ -59,15 +65,15 @@ int main(int argc, char **argv) {
   using etac_model::Model;
   std::vector<etac::rt::NpyArray> arrays(etac_model::kNumInputs);
   std::vector<bool> given(etac_model::kNumInputs, false);
-  std::string outDir, weights = ETAC_DEFAULT_WEIGHTS;
+  std::string outDir, weights = ETAC_DEFAULT_WEIGHTS, framesDir;
   int repeat = 1, warmup = 0, threads = 0, profileTop = 10;
   const std::string usage = std::string("usage: ") + ETAC_MODEL_NAME +
                             "_run --input NAME=FILE.npy ... --output-dir DIR [--repeat N] [--warmup W] "
-                            "[--threads K] [--weights FILE] [--profile-top N]";
+                            "[--threads K] [--weights FILE] [--profile-top N] [--stream-frames DIR]";
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     if (a != "--input" && a != "--output-dir" && a != "--repeat" && a != "--warmup" && a != "--threads" &&
-        a != "--weights" && a != "--profile-top")
+        a != "--weights" && a != "--profile-top" && a != "--stream-frames")
       return die("unknown argument '" + a + "' (" + usage + ")");
     if (i + 1 >= argc) return die(a + " needs a value (" + usage + ")");
     std::string v = argv[++i];
@@ -81,6 +87,8 @@ int main(int argc, char **argv) {
       given[k] = true;
     } else if (a == "--output-dir") {
       outDir = v;
+    } else if (a == "--stream-frames") {
+      framesDir = v;
     } else if (a == "--weights") {
       weights = v;
     } else if (a == "--warmup") {
@@ -95,6 +103,9 @@ int main(int argc, char **argv) {
   etac_model::Inputs in;
   for (int k = 0; k < etac_model::kNumInputs; ++k) {
     const etac_model::TensorInfo &info = Model::input_info(k);
+#if ETAC_MODEL_STREAM
+    if (!framesDir.empty() && k == Model::kStreamImagesInput) continue;
+#endif
     if (!given[k]) return die(std::string("input '") + info.name + "' " + info.shape + " is not given");
     const etac::rt::NpyArray &a = arrays[k];
     const Descr *d = nullptr;
@@ -117,6 +128,72 @@ int main(int argc, char **argv) {
   if (!m.status()) return die(m.status().message);
   if (threads > 0) m.set_num_threads(threads);
   etac_model::Outputs out;
+  // Writes every output of `out` into `dir`.
+  auto writeOutputs = [&](const std::string &dir) -> std::string {
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec) return dir + ": cannot create the folder";
+    for (int j = 0; j < etac_model::kNumOutputs; ++j) {
+      const etac_model::Tensor &t = out.t[j];
+      etac::rt::NpyArray a;
+      for (const Descr &x : kDescrs)
+        if (x.dtype == t.dtype) a.descr = x.npy;
+      size_t n = etac::rt::npyElementSize(a.descr);
+      for (int i = 0; i < t.rank; ++i) {
+        a.shape.push_back(t.shape[i]);
+        n *= size_t(t.shape[i]);
+      }
+      const unsigned char *p = static_cast<const unsigned char *>(t.data);
+      a.data.assign(p, p + n);
+      std::string err = etac::rt::writeNpy(dir + "/" + Model::output_info(j).name + ".npy", a);
+      if (!err.empty()) return err;
+    }
+    return "";
+  };
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    size_t h = v.size() / 2;
+    return v.empty() ? 0.0 : v.size() % 2 ? v[h] : (v[h - 1] + v[h]) / 2;
+  };
+  if (!framesDir.empty()) {
+#if ETAC_MODEL_STREAM
+    std::vector<std::string> ticks;
+    std::error_code ec;
+    for (const auto &e : std::filesystem::directory_iterator(framesDir, ec))
+      if (e.path().extension() == ".npy") ticks.push_back(e.path().string());
+    if (ec) return die(framesDir + ": cannot read the folder");
+    if (ticks.empty()) return die(framesDir + ": no .npy files");
+    std::sort(ticks.begin(), ticks.end());
+    std::vector<double> tickMs;
+    for (size_t t = 0; t < ticks.size(); ++t) {
+      etac::rt::NpyArray a;
+      std::string err = etac::rt::readNpy(ticks[t], a);
+      if (!err.empty()) return die(err);
+      if (a.descr != "<f4" || a.shape.size() > 8)
+        return die(ticks[t] + ": images must be float32 of rank <= 8");
+      etac_model::Tensor images;
+      images.data = a.data.data();
+      images.dtype = DType::f32;
+      images.rank = int(a.shape.size());
+      images.bytes = a.data.size();
+      for (size_t i = 0; i < a.shape.size(); ++i) images.shape[i] = a.shape[i];
+      auto t0 = std::chrono::steady_clock::now();
+      etac_model::Status s = m.push_frame(images);
+      if (s) s = m.step(in, out);
+      auto t1 = std::chrono::steady_clock::now();
+      if (!s) return die(ticks[t] + ": " + s.message);
+      tickMs.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+      char name[32];
+      std::snprintf(name, sizeof name, "/tick_%03zu", t);
+      if (!outDir.empty())
+        if (std::string e = writeOutputs(outDir + name); !e.empty()) return die(e);
+    }
+    std::printf("ticks: %zu\nmedian_tick_ms: %.3f\n", ticks.size(), median(tickMs));
+    return 0;
+#else
+    return die("--stream-frames: this library was compiled without --stream");
+#endif
+  }
   for (int r = 0; r < warmup; ++r) {
     etac_model::Status s = m.run(in, out);
     if (!s) return die(s.message);
@@ -133,30 +210,9 @@ int main(int argc, char **argv) {
     // left out of the profile when there are more.
     if (r == 0 && repeat > 1 && warmup == 0) m.reset_profile();
   }
-  if (!outDir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(outDir, ec);
-    if (ec) return die(outDir + ": cannot create the folder");
-    for (int j = 0; j < etac_model::kNumOutputs; ++j) {
-      const etac_model::Tensor &t = out.t[j];
-      etac::rt::NpyArray a;
-      for (const Descr &x : kDescrs)
-        if (x.dtype == t.dtype) a.descr = x.npy;
-      size_t n = etac::rt::npyElementSize(a.descr);
-      for (int i = 0; i < t.rank; ++i) {
-        a.shape.push_back(t.shape[i]);
-        n *= size_t(t.shape[i]);
-      }
-      const unsigned char *p = static_cast<const unsigned char *>(t.data);
-      a.data.assign(p, p + n);
-      std::string path = outDir + "/" + Model::output_info(j).name + ".npy";
-      std::string err = etac::rt::writeNpy(path, a);
-      if (!err.empty()) return die(err);
-    }
-  }
-  std::sort(ms.begin(), ms.end());
-  size_t h = ms.size() / 2;
-  std::printf("median_ms: %.3f\n", ms.size() % 2 ? ms[h] : (ms[h - 1] + ms[h]) / 2);
+  if (!outDir.empty())
+    if (std::string e = writeOutputs(outDir); !e.empty()) return die(e);
+  std::printf("median_ms: %.3f\n", median(ms));
   if (Model::kProfiled) std::printf("%s", m.profile_report(profileTop).c_str());
   return 0;
 }

@@ -140,6 +140,11 @@ cl::opt<bool> Profile(
     "profile",
     cl::desc("Time every step of run(); the runner prints the top kernels and steps (ms, %, GFLOP/s)"),
     cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<bool> CompileStream(
+    "stream",
+    cl::desc("Also generate the streaming API (push_frame/step/reset): the model's frame-separable prefix "
+             "encodes each new frame once into a ring of F slots, the rest runs on the window"),
+    cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<std::string> StreamPart(
     "stream-part",
     cl::desc("Compile one part of the model's streaming form (etac/passes/FrameSeparable.h): 'frame' (the "
@@ -451,6 +456,7 @@ int runCompile() {
   if (CompileOut.empty() && !PlanOnly) fail("-o OUT is required: the folder to write the library into");
   if (!StreamPart.empty() && StreamPart != "frame" && StreamPart != "rest")
     fail("--stream-part '", StreamPart.getValue(), "' is not frame or rest");
+  if (CompileStream && !StreamPart.empty()) fail("--stream and --stream-part exclude each other");
   auto g = loadModel(Model);
   auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
   // The lowering preparation, as passes the debugging flags see.
@@ -478,6 +484,7 @@ int runCompile() {
   o.embedWeights = EmbedWeights;
   o.profile = Profile;
   o.force = Force;
+  o.stream = CompileStream;
   o.source = Model;
   o.passes = pm->passNames();
   o.schedules = Schedules;

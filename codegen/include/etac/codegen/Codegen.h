@@ -26,9 +26,12 @@ struct CompileOptions {
   bool embedWeights = false;               // weights compiled into the library instead of weights.bin
   bool profile = false;                    // run() times every step; Model::profile_report() (Profile.h)
   bool force = false;                      // replace an existing OUT not written by etac
-  std::string source;                      // the model file, for the manifest
-  std::vector<std::string> passes;         // the pipeline that produced the graph, for the manifest
-  bool progress = true;                    // "[N/M] kernel ..." on stderr
+  // Also a streaming API (push_frame/step/reset) over the model's
+  // frame-separable prefix (etac/passes/FrameSeparable.h).
+  bool stream = false;
+  std::string source;               // the model file, for the manifest
+  std::vector<std::string> passes;  // the pipeline that produced the graph, for the manifest
+  bool progress = true;             // "[N/M] kernel ..." on stderr
   // A schedule database (schedules.json from `etac tune`): kernels it lists
   // get its knob values, the others their defaults. Must be for `target`.
   std::string schedules;

@@ -1,0 +1,245 @@
+// The streaming API of a library compiled with etac compile --stream (tiny,
+// --name tiny): over a sequence of ticks of distinct frames, every step()
+// after push_frame() equals run() of the same library on that tick's window
+// of images (the last F frames, oldest first, the first frame repeated before
+// F were pushed): bitwise for integer outputs, within TOL (relative to the
+// output's scale) for float ones. Also: step() before any push_frame() and
+// after reset() is an error status; a push_frame() of a bad shape is refused
+// and leaves the ring as it was; push_frame and step make no heap call; the C
+// API (tiny_push_frame / tiny_step / tiny_reset) gives the same outputs.
+//   stream_api_test WEIGHTS TICKS_DIR TEXT_IDS.npy TOL
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "etac/runtime/Npy.h"
+#include "tiny.h"
+#include "tiny_c.h"
+
+// Counting the heap (as tests/e2e/contract does): this program's malloc
+// family replaces libc's for the whole process.
+static std::atomic<bool> g_counting{false};
+static std::atomic<long> g_allocations{0};
+extern "C" {
+void *__libc_malloc(size_t);
+void *__libc_calloc(size_t, size_t);
+void *__libc_realloc(void *, size_t);
+void *__libc_memalign(size_t, size_t);
+static void note() {
+  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
+}
+void *malloc(size_t n) {
+  note();
+  return __libc_malloc(n);
+}
+void *calloc(size_t n, size_t m) {
+  note();
+  return __libc_calloc(n, m);
+}
+void *realloc(void *p, size_t n) {
+  note();
+  return __libc_realloc(p, n);
+}
+void *memalign(size_t a, size_t n) {
+  note();
+  return __libc_memalign(a, n);
+}
+void *aligned_alloc(size_t a, size_t n) {
+  note();
+  return __libc_memalign(a, n);
+}
+int posix_memalign(void **p, size_t a, size_t n) {
+  note();
+  *p = __libc_memalign(a, n);
+  return *p ? 0 : 12;  // ENOMEM
+}
+}
+
+namespace {
+
+int g_failures = 0;
+
+void expect(bool ok, const std::string &what) {
+  if (!ok) {
+    std::fprintf(stderr, "FAIL: %s\n", what.c_str());
+    ++g_failures;
+  }
+}
+
+tiny::Tensor view(const etac::rt::NpyArray &a, tiny::DType t) {
+  tiny::Tensor r;
+  r.data = a.data.data();
+  r.dtype = t;
+  r.rank = int(a.shape.size());
+  r.bytes = a.data.size();
+  for (size_t i = 0; i < a.shape.size(); ++i) r.shape[i] = a.shape[i];
+  return r;
+}
+
+size_t elemBytes(tiny::DType t) {
+  switch (t) {
+    case tiny::DType::f64:
+    case tiny::DType::i64:
+    case tiny::DType::u64:
+      return 8;
+    case tiny::DType::f16:
+    case tiny::DType::bf16:
+    case tiny::DType::i16:
+    case tiny::DType::u16:
+      return 2;
+    case tiny::DType::i8:
+    case tiny::DType::u8:
+    case tiny::DType::boolean:
+      return 1;
+    default:
+      return 4;
+  }
+}
+
+std::vector<unsigned char> bytesOf(const tiny::Tensor &t) {
+  size_t n = elemBytes(t.dtype);
+  for (int i = 0; i < t.rank; ++i) n *= size_t(t.shape[i]);
+  const unsigned char *p = static_cast<const unsigned char *>(t.data);
+  return std::vector<unsigned char>(p, p + n);
+}
+
+// The largest difference of `got` from `want` relative to want's scale
+// (float32 outputs), or 0/inf for equal/different integer outputs.
+double difference(tiny::DType t, const std::vector<unsigned char> &got,
+                  const std::vector<unsigned char> &want) {
+  if (got.size() != want.size()) return INFINITY;
+  if (t != tiny::DType::f32) return got == want ? 0.0 : INFINITY;
+  const float *g = reinterpret_cast<const float *>(got.data());
+  const float *w = reinterpret_cast<const float *>(want.data());
+  double scale = 1e-30, err = 0;
+  for (size_t i = 0; i < got.size() / 4; ++i) scale = std::max(scale, double(std::fabs(w[i])));
+  for (size_t i = 0; i < got.size() / 4; ++i) err = std::max(err, double(std::fabs(g[i] - w[i])));
+  return std::isnan(err) ? INFINITY : err / scale;
+}
+
+}  // namespace
+
+int main(int argc, char **argv) {
+  if (argc != 5) {
+    std::fprintf(stderr, "usage: stream_api_test WEIGHTS TICKS_DIR TEXT_IDS.npy TOL\n");
+    return 2;
+  }
+  const double tol = std::atof(argv[4]);
+  std::vector<std::string> paths;
+  for (const auto &e : std::filesystem::directory_iterator(argv[2]))
+    if (e.path().extension() == ".npy") paths.push_back(e.path().string());
+  std::sort(paths.begin(), paths.end());
+  std::vector<etac::rt::NpyArray> frames(paths.size());
+  for (size_t t = 0; t < paths.size(); ++t) {
+    std::string err = etac::rt::readNpy(paths[t], frames[t]);
+    if (!err.empty()) return std::fprintf(stderr, "%s\n", err.c_str()), 2;
+  }
+  etac::rt::NpyArray ids;
+  if (std::string err = etac::rt::readNpy(argv[3], ids); !err.empty())
+    return std::fprintf(stderr, "%s\n", err.c_str()), 2;
+  const int F = tiny::Model::kStreamFrames, img = tiny::Model::kStreamImagesInput;
+  const int text = tiny::Model::input_index("text_ids");
+  expect(text >= 0 && img >= 0, "inputs images and text_ids");
+
+  tiny::Model m(argv[1]);
+  if (!m.status()) return std::fprintf(stderr, "%s\n", m.status().message.c_str()), 2;
+  tiny::Inputs in;
+  in.t[text] = view(ids, ids.descr == "<i4" ? tiny::DType::i32 : tiny::DType::i64);
+  tiny::Outputs out;
+
+  // step() before any push_frame(): an error status, nothing run.
+  tiny::Status s = m.step(in, out);
+  expect(!s && s.message.find("push_frame") != std::string::npos,
+         "step() before push_frame() is an error naming push_frame (got: " + s.message + ")");
+
+  // One frame's bytes; a window of F frames is F of them side by side (the
+  // frame axis is axis 1 after a batch of 1).
+  const size_t frameBytes = frames[0].data.size();
+  std::vector<unsigned char> window(F * frameBytes);
+  tiny::Tensor win = view(frames[0], tiny::DType::f32);
+  win.shape[1] = F;
+  win.data = window.data();
+  win.bytes = window.size();
+
+  double worst = 0;
+  long heap = 0;
+  std::vector<std::vector<unsigned char>> lastStep(tiny::kNumOutputs);
+  for (size_t t = 0; t < frames.size(); ++t) {
+    tiny::Tensor frame = view(frames[t], tiny::DType::f32);
+    if (t == 3) {  // a bad push: refused, and the ring as it was
+      tiny::Tensor bad = frame;
+      bad.shape[1] = 2;
+      expect(!m.push_frame(bad), "push_frame of a frame axis of 2 is refused");
+    }
+    g_allocations = 0;
+    g_counting = true;
+    s = m.push_frame(frame);
+    if (s) s = m.step(in, out);
+    g_counting = false;
+    heap += g_allocations;
+    expect(bool(s), "tick " + std::to_string(t) + ": " + s.message);
+    if (!s) break;
+    std::vector<std::vector<unsigned char>> got(tiny::kNumOutputs);
+    for (int j = 0; j < tiny::kNumOutputs; ++j) got[j] = bytesOf(out.t[j]);
+    lastStep = got;
+    // The window of this tick, oldest first, frame 0 standing in.
+    for (int j = 0; j < F; ++j) {
+      long f = std::max(0L, long(t) - (F - 1) + j);
+      std::memcpy(window.data() + j * frameBytes, frames[f].data.data(), frameBytes);
+    }
+    tiny::Inputs full = in;
+    full.t[img] = win;
+    s = m.run(full, out);
+    expect(bool(s), "run() tick " + std::to_string(t) + ": " + s.message);
+    for (int j = 0; s && j < tiny::kNumOutputs; ++j) {
+      double d = difference(out.t[j].dtype, got[j], bytesOf(out.t[j]));
+      worst = std::max(worst, d);
+      expect(d <= tol, "tick " + std::to_string(t) + ": output " + tiny::Model::output_info(j).name +
+                           ": step() differs from run() on its window by " + std::to_string(d));
+    }
+  }
+  expect(heap == 0, "push_frame + step made " + std::to_string(heap) + " heap calls");
+
+  // The C API, on a fresh model: the same last tick.
+  tiny_model *c = tiny_create(argv[1]);
+  std::vector<const void *> inputs(tiny::kNumInputs, nullptr);
+  std::vector<const int64_t *> shapes(tiny::kNumInputs, nullptr);
+  inputs[text] = ids.data.data();
+  shapes[text] = ids.shape.data();
+  std::vector<const void *> outs(tiny::kNumOutputs);
+  std::vector<int64_t[8]> outShapes(tiny::kNumOutputs);
+  expect(tiny_step(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) != 0,
+         "tiny_step before tiny_push_frame fails");
+  for (size_t t = 0; t < frames.size(); ++t)
+    expect(tiny_push_frame(c, frames[t].data.data(), frames[t].shape.data()) == 0,
+           std::string("tiny_push_frame: ") + tiny_error(c));
+  expect(tiny_step(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) == 0,
+         std::string("tiny_step: ") + tiny_error(c));
+  for (int j = 0; j < tiny::kNumOutputs; ++j) {
+    tiny::Tensor t;
+    t.data = outs[j];
+    t.dtype = tiny::Model::output_info(j).dtype;
+    t.rank = tiny::Model::output_info(j).rank;
+    for (int a = 0; a < t.rank; ++a) t.shape[a] = outShapes[j][a];
+    expect(bytesOf(t) == lastStep[j],
+           std::string("C API output ") + tiny::Model::output_info(j).name + " equals the C++ step()'s");
+  }
+  tiny_reset(c);
+  expect(tiny_step(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) != 0,
+         "tiny_step after tiny_reset fails");
+  tiny_destroy(c);
+
+  m.reset();
+  expect(!m.step(in, out), "step() after reset() is an error");
+  if (g_failures) return 1;
+  std::printf(
+      "%zu ticks (F = %d): every step() within %.3e of run() on its window; no heap call; C API same\n",
+      frames.size(), F, worst);
+  return 0;
+}
