@@ -7,6 +7,7 @@
 #endif
 
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -20,6 +21,7 @@
 #include "etac/ir/Outline.h"
 #include "etac/passes/FrameSeparable.h"
 #include "etac/passes/Pass.h"
+#include "etac/runtime/Weights.h"
 
 namespace fs = std::filesystem;
 
@@ -281,6 +283,52 @@ CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::str
   return summarize(lower(g, kopts, opts.maxDims, provider));
 }
 
+namespace {
+
+// The bytes a weight buffer takes in weights.bin (packed or as it is).
+Tensor weightTensor(const Buffer &b) {
+  const Tensor *t = constantOf(b.value);
+  return b.pack ? b.pack(*t) : *t;
+}
+
+// Lays out the weights of `parts` after `full`'s in one weights.bin: a
+// weight that `full` holds too (the same constant, in the same bytes once
+// packed) is read from full's copy; the others follow, in order. Returns the
+// payload's bytes after the header.
+uint64_t shareWeights(const Program &full, const std::vector<Program *> &parts) {
+  std::map<const void *, std::vector<const Buffer *>> byData;  // full's weights, by their constant's data
+  for (const Buffer &b : full.buffers)
+    if (b.storage == Storage::Weight) byData[constantOf(b.value)->raw()].push_back(&b);
+  uint64_t cursor = full.weightBytes;
+  for (Program *part : parts)
+    for (Buffer &b : part->buffers) {
+      if (b.storage != Storage::Weight) continue;
+      const Buffer *same = nullptr;
+      auto it = byData.find(constantOf(b.value)->raw());
+      if (it != byData.end()) {
+        Tensor mine = weightTensor(b);
+        for (const Buffer *c : it->second) {
+          if (bool(c->pack) != bool(b.pack) || c->packedShape != b.packedShape) continue;
+          Tensor theirs = weightTensor(*c);
+          if (theirs.nbytes() == mine.nbytes() &&
+              (mine.nbytes() == 0 || std::memcmp(theirs.raw(), mine.raw(), mine.nbytes()) == 0)) {
+            same = c;
+            break;
+          }
+        }
+      }
+      if (same) {
+        b.offset = same->offset;
+        continue;
+      }
+      b.offset = rt::kWeightsHeaderBytes + alignUp(cursor);
+      cursor = alignUp(cursor) + b.maxBytes;
+    }
+  return cursor;
+}
+
+}  // namespace
+
 CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOptions &opts) {
   check(!opts.name.empty() && identifier(opts.name) == opts.name && opts.name[0] != '_', "--name '",
         opts.name, "' must be a C identifier (letters, digits, _; not starting with a digit or _)");
@@ -303,21 +351,17 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
     try {
       stream->split = splitFramePrefix(g);
     } catch (const Error &e) {
-      fail("--stream: ", e.what());
+      fail(opts.source.empty() ? std::string() : opts.source + ": ", "--stream: ", e.what());
     }
     // As --stream-part compiles each part (a no-op on a prepared graph's parts).
     prepareForLowering(*stream->split.frame);
     prepareForLowering(*stream->split.rest);
     stream->frame = lower(*stream->split.frame, kopts, opts.maxDims, provider);
     stream->rest = lower(*stream->split.rest, kopts, opts.maxDims, provider);
-    uint64_t weightBytes = p.weightBytes;
     for (auto [part, prefix] :
-         {std::pair{&stream->frame, "etac_frame_"}, std::pair{&stream->rest, "etac_rest_"}}) {
+         {std::pair{&stream->frame, "etac_frame_"}, std::pair{&stream->rest, "etac_rest_"}})
       for (CompiledKernel &k : part->kernels) k.fn = prefix + k.fn.substr(std::string("etac_").size());
-      for (Buffer &b : part->buffers)
-        if (b.storage == Storage::Weight) b.offset += alignUp(weightBytes);
-      weightBytes = alignUp(weightBytes) + part->weightBytes;
-    }
+    stream->weightBytes = shareWeights(p, {&stream->frame, &stream->rest});
   }
 
   fs::create_directories(out.parent_path());
@@ -338,9 +382,10 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
     }
     Halide::compile_standalone_runtime((tmp / "kernels" / "halide_runtime.o").string(), target);
     EmitInput in{g, p, opts, target.to_string(), {}, 0, stream ? &*stream : nullptr};
-    std::vector<const Program *> programs = {&p};
-    if (stream) programs.insert(programs.end(), {&stream->frame, &stream->rest});
-    buildWeights(programs, in.weights, in.fingerprint);
+    if (stream)
+      buildWeights({&p, &stream->frame, &stream->rest}, stream->weightBytes, in.weights, in.fingerprint);
+    else
+      buildWeights(p, in.weights, in.fingerprint);
     emitSources(tmp.string(), in);
     emitWeights(tmp.string(), in);
     emitCMake(tmp.string(), in);
@@ -356,8 +401,7 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   CompileSummary sum = summarize(p);
   if (stream) {  // the parts' kernels and weights too (their arenas share the full model's)
     sum.kernels += stream->frame.kernels.size() + stream->rest.kernels.size();
-    sum.weightBytes += alignUp(p.weightBytes) - p.weightBytes + alignUp(stream->frame.weightBytes) +
-                       stream->rest.weightBytes;
+    sum.weightBytes = stream->weightBytes;
     sum.arenaBytes = std::max({sum.arenaBytes, stream->frame.plan.arenaBytes, stream->rest.plan.arenaBytes});
   }
   sum.autoscheduleFailures = autoFailures;

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <tuple>
 
@@ -396,12 +397,12 @@ std::string streamDeclarations(const EmitInput &in) {
      << "  // window of the last kStreamFrames frames, oldest first, at every tick; the\n"
      << "  // per-frame part of the model (its frame-separable prefix: the vision\n"
      << "  // encoder) runs once per frame instead of kStreamFrames times:\n"
-     << "  //   push_frame(images): encodes one tick's camera images, input '" << images << "'\n"
-     << "  //     with a frame axis of 1 (" << shapeText(in.stream->split.frame->inputs[0]->type)
-     << "), into the ring (kRingBytes), replacing the oldest frame;\n"
+     << "  //   push_frame(images): encodes one tick's camera images (input '" << images << "'\n"
+     << "  //     with a frame axis of 1: " << shapeText(in.stream->split.frame->inputs[0]->type) << ")\n"
+     << "  //     into the ring (kRingBytes), in place of the oldest frame once it is full;\n"
      << "  //   step(in, out): the rest of the model on the window of the pushed frames,\n"
-     << "  //     oldest first, and in's other inputs (in.t[kInput_" << identifier(images)
-     << "] is not read); out as for run(), the outputs equal run() on that window;\n"
+     << "  //     oldest first, and in's other inputs (in.t[kInput_" << identifier(images) << "] is not\n"
+     << "  //     read); out as for run(): the outputs equal run() on that window;\n"
      << "  //   reset(): forgets the pushed frames.\n"
      << "  // Before kStreamFrames frames were pushed, the oldest pushed frame stands in\n"
      << "  // for the missing ones: step() equals run() on a window that repeats the\n"
@@ -856,20 +857,21 @@ std::string identifier(const std::string &name) {
 }
 
 void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &fingerprint) {
-  buildWeights(std::vector<const Program *>{&p}, file, fingerprint);
+  buildWeights(std::vector<const Program *>{&p}, p.weightBytes, file, fingerprint);
 }
 
-void buildWeights(const std::vector<const Program *> &ps, std::vector<unsigned char> &file,
-                  uint64_t &fingerprint) {
-  uint64_t bytes = 0;  // each program's weights after the previous one's (Compile.cpp)
-  for (const Program *p : ps) bytes = alignUp(bytes) + p->weightBytes;
-  file.assign(rt::kWeightsHeaderBytes + alignUp(bytes), 0);
+void buildWeights(const std::vector<const Program *> &ps, uint64_t payloadBytes,
+                  std::vector<unsigned char> &file, uint64_t &fingerprint) {
+  file.assign(rt::kWeightsHeaderBytes + alignUp(payloadBytes), 0);
+  std::set<std::pair<uint64_t, uint64_t>> written;  // offset, bytes: a shared weight is written once
   for (const Program *p : ps)
     for (const Buffer &b : p->buffers)
-      if (b.storage == Storage::Weight) {
+      if (b.storage == Storage::Weight && written.insert({b.offset, b.maxBytes}).second) {
         const Tensor *t = constantOf(b.value);
         Tensor packed = b.pack ? b.pack(*t) : Tensor();
         if (b.pack) t = &packed;
+        check(b.offset + t->nbytes() <= file.size(), "internal: weight %", b.value->name,
+              " past weights.bin's end");
         if (t->nbytes()) std::memcpy(file.data() + b.offset, t->raw(), t->nbytes());
       }
   fingerprint = rt::checksum(file.data() + rt::kWeightsHeaderBytes, file.size() - rt::kWeightsHeaderBytes);

@@ -18,6 +18,7 @@ namespace etac::codegen {
 struct StreamParts {
   FrameSplit split;
   Program frame, rest;
+  uint64_t weightBytes = 0;  // all three programs' weights.bin payload (the parts share run()'s copies)
 };
 
 struct EmitInput {
@@ -32,9 +33,10 @@ struct EmitInput {
 
 // The contents of weights.bin for `p`, and their fingerprint.
 void buildWeights(const Program &p, std::vector<unsigned char> &file, uint64_t &fingerprint);
-// The same for programs whose weights share one file (their offsets apart).
-void buildWeights(const std::vector<const Program *> &ps, std::vector<unsigned char> &file,
-                  uint64_t &fingerprint);
+// The same for programs whose weights share one file of `payloadBytes`
+// after its header (weights at the same offset are one copy).
+void buildWeights(const std::vector<const Program *> &ps, uint64_t payloadBytes,
+                  std::vector<unsigned char> &file, uint64_t &fingerprint);
 
 // include/<name>.h, include/<name>_c.h, src/<name>.cpp, src/etac_model.h (the
 // runner's name for the model; the runner is codegen/library/Runner.cpp).
