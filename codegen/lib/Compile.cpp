@@ -7,6 +7,7 @@
 #endif
 
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -19,7 +20,9 @@
 #include "etac/codegen/Tune.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/Outline.h"
+#include "etac/passes/FrameSeparable.h"
 #include "etac/passes/Pass.h"
+#include "etac/runtime/Weights.h"
 
 namespace fs = std::filesystem;
 
@@ -173,8 +176,6 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
       }
     }
   }
-  if (progress) std::cerr << "etac compile: [" << total << "/" << total << "] Halide runtime\n";
-  Halide::compile_standalone_runtime((dir / "kernels" / "halide_runtime.o").string(), jitTarget(target));
 }
 
 // Moves the finished `tmp` to `out`, replacing what was there.
@@ -300,6 +301,52 @@ CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::str
   return summarize(lower(g, kopts, opts.maxDims, provider));
 }
 
+namespace {
+
+// The bytes a weight buffer takes in weights.bin (packed or as it is).
+Tensor weightTensor(const Buffer &b) {
+  const Tensor *t = constantOf(b.value);
+  return b.pack ? b.pack(*t) : *t;
+}
+
+// Lays out the weights of `parts` after `full`'s in one weights.bin: a
+// weight that `full` holds too (the same constant, in the same bytes once
+// packed) is read from full's copy; the others follow, in order. Returns the
+// payload's bytes after the header.
+uint64_t shareWeights(const Program &full, const std::vector<Program *> &parts) {
+  std::map<const void *, std::vector<const Buffer *>> byData;  // full's weights, by their constant's data
+  for (const Buffer &b : full.buffers)
+    if (b.storage == Storage::Weight) byData[constantOf(b.value)->raw()].push_back(&b);
+  uint64_t cursor = full.weightBytes;
+  for (Program *part : parts)
+    for (Buffer &b : part->buffers) {
+      if (b.storage != Storage::Weight) continue;
+      const Buffer *same = nullptr;
+      auto it = byData.find(constantOf(b.value)->raw());
+      if (it != byData.end()) {
+        Tensor mine = weightTensor(b);
+        for (const Buffer *c : it->second) {
+          if (bool(c->pack) != bool(b.pack) || c->packedShape != b.packedShape) continue;
+          Tensor theirs = weightTensor(*c);
+          if (theirs.nbytes() == mine.nbytes() &&
+              (mine.nbytes() == 0 || std::memcmp(theirs.raw(), mine.raw(), mine.nbytes()) == 0)) {
+            same = c;
+            break;
+          }
+        }
+      }
+      if (same) {
+        b.offset = same->offset;
+        continue;
+      }
+      b.offset = rt::kWeightsHeaderBytes + alignUp(cursor);
+      cursor = alignUp(cursor) + b.maxBytes;
+    }
+  return cursor;
+}
+
+}  // namespace
+
 CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOptions &opts) {
   check(!opts.name.empty() && identifier(opts.name) == opts.name && opts.name[0] != '_', "--name '",
         opts.name, "' must be a C identifier (letters, digits, _; not starting with a digit or _)");
@@ -311,7 +358,29 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   KernelOptions kopts = kernelOptions(opts, target, db);
 
   prepareForLowering(g);
-  Program p = lower(g, kopts, opts.maxDims, opts.kernels ? opts.kernels : KernelProvider(makeKernel));
+  KernelProvider provider = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
+  Program p = lower(g, kopts, opts.maxDims, provider);
+  // --stream: the model's streaming form (etac/passes/FrameSeparable.h)
+  // lowered beside it, its two parts' kernels named apart so that all three
+  // programs link into one library, their weights after the full model's.
+  std::optional<StreamParts> stream;
+  if (opts.stream) {
+    stream.emplace();
+    try {
+      stream->split = splitFramePrefix(g);
+    } catch (const Error &e) {
+      fail(opts.source.empty() ? std::string() : opts.source + ": ", "--stream: ", e.what());
+    }
+    // As --stream-part compiles each part (a no-op on a prepared graph's parts).
+    prepareForLowering(*stream->split.frame);
+    prepareForLowering(*stream->split.rest);
+    stream->frame = lower(*stream->split.frame, kopts, opts.maxDims, provider);
+    stream->rest = lower(*stream->split.rest, kopts, opts.maxDims, provider);
+    for (auto [part, prefix] :
+         {std::pair{&stream->frame, "etac_frame_"}, std::pair{&stream->rest, "etac_rest_"}})
+      for (CompiledKernel &k : part->kernels) k.fn = prefix + k.fn.substr(std::string("etac_").size());
+    stream->weightBytes = shareWeights(p, {&stream->frame, &stream->rest});
+  }
 
   fs::create_directories(out.parent_path());
   std::string pattern = out.string() + ".tmp-XXXXXX";
@@ -320,8 +389,21 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   size_t autoFailures = 0;
   try {
     compileKernels(p, target, tmp, opts.progress, kopts, autoFailures);
-    EmitInput in{g, p, opts, target.to_string(), {}, 0};
-    buildWeights(p, in.weights, in.fingerprint);
+    if (stream) {
+      compileKernels(stream->frame, target, tmp, opts.progress, kopts, autoFailures);
+      compileKernels(stream->rest, target, tmp, opts.progress, kopts, autoFailures);
+    }
+    if (opts.progress) {
+      size_t total =
+          p.kernels.size() + (stream ? stream->frame.kernels.size() + stream->rest.kernels.size() : 0);
+      std::cerr << "etac compile: [" << total + 1 << "/" << total + 1 << "] Halide runtime\n";
+    }
+    Halide::compile_standalone_runtime((tmp / "kernels" / "halide_runtime.o").string(), jitTarget(target));
+    EmitInput in{g, p, opts, target.to_string(), {}, 0, stream ? &*stream : nullptr};
+    if (stream)
+      buildWeights({&p, &stream->frame, &stream->rest}, stream->weightBytes, in.weights, in.fingerprint);
+    else
+      buildWeights(p, in.weights, in.fingerprint);
     emitSources(tmp.string(), in);
     emitWeights(tmp.string(), in);
     emitCMake(tmp.string(), in);
@@ -335,6 +417,11 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   }
 
   CompileSummary sum = summarize(p);
+  if (stream) {  // the parts' kernels and weights too (their arenas share the full model's)
+    sum.kernels += stream->frame.kernels.size() + stream->rest.kernels.size();
+    sum.weightBytes = stream->weightBytes;
+    sum.arenaBytes = std::max({sum.arenaBytes, stream->frame.plan.arenaBytes, stream->rest.plan.arenaBytes});
+  }
   sum.autoscheduleFailures = autoFailures;
   return sum;
 }
