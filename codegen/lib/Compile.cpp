@@ -89,8 +89,10 @@ std::vector<Halide::Argument> inputArguments(const HalideKernel &k) {
   return r;
 }
 
-void compileKernels(Program &p, const Halide::Target &target, const fs::path &dir, bool progress,
-                    const KernelOptions &kopts, size_t &autoFailures) {
+// Progress lines count [done + i / total] over all the programs of one
+// compile (one, or three with --stream), the Halide runtime last.
+void compileKernels(Program &p, const Halide::Target &target, const fs::path &dir, bool progress, size_t done,
+                    size_t total, const KernelOptions &kopts, size_t &autoFailures) {
   fs::create_directories(dir / "kernels");
   // Halide buffers index with int32: every kernel operand must fit.
   for (const Step &s : p.steps) {
@@ -121,11 +123,10 @@ void compileKernels(Program &p, const Halide::Target &target, const fs::path &di
     for (size_t i : k.operands) s.inputs.push_back(s.operandBuffer.at(i));
   }
   Halide::Target kt = target.with_feature(Halide::Target::NoRuntime);
-  size_t total = p.kernels.size() + 1;
   for (size_t i = 0; i < p.kernels.size(); ++i) {
     CompiledKernel &k = p.kernels[i];
     if (progress)
-      std::cerr << "etac compile: [" << i + 1 << "/" << total << "] kernel " << k.fn << " (" << k.uses
+      std::cerr << "etac compile: [" << done + i + 1 << "/" << total << "] kernel " << k.fn << " (" << k.uses
                 << " call" << (k.uses == 1 ? "" : "s") << ")\n";
     auto compile = [&] {
       Halide::Internal::Stmt body;
@@ -388,16 +389,17 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   fs::path tmp = pattern;
   size_t autoFailures = 0;
   try {
-    compileKernels(p, target, tmp, opts.progress, kopts, autoFailures);
+    size_t kernels =
+        p.kernels.size() + (stream ? stream->frame.kernels.size() + stream->rest.kernels.size() : 0);
+    compileKernels(p, target, tmp, opts.progress, 0, kernels + 1, kopts, autoFailures);
     if (stream) {
-      compileKernels(stream->frame, target, tmp, opts.progress, kopts, autoFailures);
-      compileKernels(stream->rest, target, tmp, opts.progress, kopts, autoFailures);
+      compileKernels(stream->frame, target, tmp, opts.progress, p.kernels.size(), kernels + 1, kopts,
+                     autoFailures);
+      compileKernels(stream->rest, target, tmp, opts.progress,
+                     p.kernels.size() + stream->frame.kernels.size(), kernels + 1, kopts, autoFailures);
     }
-    if (opts.progress) {
-      size_t total =
-          p.kernels.size() + (stream ? stream->frame.kernels.size() + stream->rest.kernels.size() : 0);
-      std::cerr << "etac compile: [" << total + 1 << "/" << total + 1 << "] Halide runtime\n";
-    }
+    if (opts.progress)
+      std::cerr << "etac compile: [" << kernels + 1 << "/" << kernels + 1 << "] Halide runtime\n";
     Halide::compile_standalone_runtime((tmp / "kernels" / "halide_runtime.o").string(), jitTarget(target));
     EmitInput in{g, p, opts, target.to_string(), {}, 0, stream ? &*stream : nullptr};
     if (stream)
