@@ -21,6 +21,8 @@ set(ETAC_EMBEDDED
     "etac_rt/include/etac/runtime/Weights.h=${_rt}/include/etac/runtime/Weights.h"
     "etac_rt/include/etac/runtime/Scratch.h=${_rt}/include/etac/runtime/Scratch.h"
     "etac_rt/Scratch.cpp=${_rt}/src/Scratch.cpp"
+    "etac_rt/include/etac/runtime/Parallel.h=${_rt}/include/etac/runtime/Parallel.h"
+    "etac_rt/Parallel.cpp=${_rt}/src/Parallel.cpp"
     "HalideRuntime.h=${ETAC_HALIDE_RUNTIME_H}"
     # The generated library's model-independent code (codegen/library/).
     "etac_lib/Support.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/Support.inc"

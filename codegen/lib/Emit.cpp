@@ -656,7 +656,8 @@ std::string source(const EmitInput &in) {
      << (in.opts.profile ? "#include <algorithm>\n#include <chrono>\n#include <vector>\n" : "") << "\n"
      << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Weights.h\"\n#include "
         "\"etac/runtime/Fallbacks.h\"\n"
-     << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Scratch.h\"\n\n";
+     << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Parallel.h\"\n#include "
+        "\"etac/runtime/Scratch.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
   std::vector<const Program *> programs = {&p};
   if (in.stream) programs.insert(programs.end(), {&in.stream->frame, &in.stream->rest});

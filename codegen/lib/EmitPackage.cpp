@@ -110,9 +110,12 @@ void emitCMake(const std::string &dir, const EmitInput &in) {
         os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/" << k.fn << ".o\n";
   os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/halide_runtime.o)\n"
      << "set_source_files_properties(${" << n << "_objects} PROPERTIES EXTERNAL_OBJECT TRUE)\n"
-     << "add_library(" << n << " STATIC\n    src/" << n
-     << ".cpp\n    src/etac_rt/Npy.cpp\n    src/etac_rt/Fallbacks.cpp\n    src/etac_rt/Ilsa.cpp\n    "
-        "src/etac_rt/Scratch.cpp\n";
+     << "add_library(" << n << " STATIC\n    src/" << n << ".cpp\n";
+  for (size_t i = 0; i < kNumEmbeddedFiles; ++i) {  // the runtime's sources
+    std::string path = kEmbeddedFiles[i].path;
+    if (path.rfind("etac_rt/", 0) == 0 && path.size() > 4 && path.compare(path.size() - 4, 4, ".cpp") == 0)
+      os << "    src/" << path << "\n";
+  }
   if (in.opts.embedWeights) os << "    src/" << n << "_weights.cpp\n";
   os << "    ${" << n << "_objects})\n"
      << "add_library(" << n << "::" << n << " ALIAS " << n << ")\n"

@@ -188,7 +188,7 @@ const std::map<std::string, Fallback> &table() {
                         ilsaAnchors};
     t["ILSAScore"] = {nullptr, false, SIZE_MAX,
                       [](const Op &op, const std::map<std::string, int64_t> &m) {
-                        return rt::ilsaScoreScratchBytes(maxOf(op.input(0), 1, m));
+                        return rt::ilsaScoreScratchBytes(maxOf(op.input(0), 1, m), op.getInt("heads"));
                       },
                       ilsaScore};
     t["ILSAProbeScore"] = {nullptr, false, SIZE_MAX,

@@ -25,7 +25,23 @@ struct Model::Impl {
     halide_set_custom_free(etac::rt::scratchFree);
     halide_set_error_handler(etac_halide_error);
     etac::rt::scratchAttach(kScratchBytesPerThread, etac::rt::defaultKernelThreads());
+    etac::rt::setParallelFor(parallelFor);
     startThreadPool();
+  }
+  // The runtime's steps (ILSA scoring) run their tasks on the kernels' pool.
+  static void parallelFor(int tasks, etac::rt::ParallelTask task, void *closure) {
+    struct Call {
+      etac::rt::ParallelTask task;
+      void *closure;
+    } call{task, closure};
+    halide_do_par_for(
+        nullptr,
+        [](void *, int i, uint8_t *c) {
+          const Call *call = reinterpret_cast<const Call *>(c);
+          call->task(call->closure, i);
+          return 0;
+        },
+        0, tasks, reinterpret_cast<uint8_t *>(&call));
   }
   ~Impl() { etac::rt::scratchDetach(); }
   static void startThreadPool() {

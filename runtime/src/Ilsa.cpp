@@ -6,6 +6,7 @@
 #include <random>
 
 #include "etac/runtime/IlsaBudget.h"
+#include "etac/runtime/Parallel.h"
 
 namespace etac::rt {
 
@@ -46,11 +47,24 @@ void softmax(float *x, int64_t n) {
   for (int64_t i = 0; i < n; ++i) x[i] /= sum;
 }
 
+// Sixteen independent partial sums, which the compiler keeps in vector
+// registers without reassociating anything itself; then summed in a fixed
+// order, so the result does not depend on the target.
 float dot(const float *a, const float *b, int64_t n) {
+  constexpr int kLanes = 16;
+  float acc[kLanes] = {};
+  int64_t i = 0;
+  for (; i + kLanes <= n; i += kLanes)
+    for (int l = 0; l < kLanes; ++l) acc[l] += a[i + l] * b[i + l];
   float s = 0;
-  for (int64_t i = 0; i < n; ++i) s += a[i] * b[i];
+  for (; i < n; ++i) s += a[i] * b[i];
+  for (int l = 0; l < kLanes; ++l) s += acc[l];
   return s;
 }
+
+// The tasks ILSA's scoring steps split their rows into: fixed, so that the
+// partial sums, combined in task order, do not depend on the thread count.
+constexpr int kTasks = 16;
 
 // Sorts idx[0..n) by value descending, ties to the lower index first (the
 // reference's stable sort of -value), and returns min(k, n).
@@ -143,8 +157,8 @@ bool resolved(const IlsaLayout &layout, int64_t L, const int64_t *positions, Ils
 
 size_t ilsaAnchorsScratchBytes(int64_t L) {
   size_t t = 0;
-  Scratch::bytes<float>(t, L);
-  Scratch::bytes<float>(t, L);
+  Scratch::bytes<float>(t, kTasks * L);  // one softmax row per task
+  Scratch::bytes<float>(t, kTasks * L);  // one partial sum over rows per task
   return Scratch::bytes<int64_t>(t, L);
 }
 
@@ -153,7 +167,7 @@ bool ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions,
   IlsaLayout layout;
   if (!resolved(given, L, positions, layout, nullptr, 0)) return false;
   Scratch mem(scratch);
-  float *row = mem.take<float>(L), *m = mem.take<float>(L);
+  float *rows = mem.take<float>(kTasks * L), *partial = mem.take<float>(kTasks * L);
   int64_t *text = mem.take<int64_t>(L), T = 0, V = 0;
   for (int64_t i = 0; i < L; ++i) {
     anchors[i] = false;
@@ -162,14 +176,22 @@ bool ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions,
     else
       ++V;
   }
-  std::fill(m, m + T, 0.0f);
-  for (int64_t v = 0; v < L && T > 0; ++v) {  // S = softmax(H_V H_T^T) over the text axis, summed over rows
-    if (layout.viewOf(positions[v]) < 0) continue;
-    for (int64_t t = 0; t < T; ++t) row[t] = dot(h + v * D, h + text[t] * D, D);
-    softmax(row, T);
-    for (int64_t t = 0; t < T; ++t) m[t] += row[t];
-  }
-  float tau = 0;
+  // S = softmax(H_V H_T^T) over the text axis, summed over the visual rows:
+  // task i takes rows i, i + kTasks, ...
+  auto task = [&](int i) {
+    float *row = rows + i * L, *m = partial + i * L;
+    std::fill(m, m + T, 0.0f);
+    for (int64_t v = i; v < L && T > 0; v += kTasks) {
+      if (layout.viewOf(positions[v]) < 0) continue;
+      for (int64_t t = 0; t < T; ++t) row[t] = dot(h + v * D, h + text[t] * D, D);
+      softmax(row, T);
+      for (int64_t t = 0; t < T; ++t) m[t] += row[t];
+    }
+  };
+  parallelFor(kTasks, task);
+  float *m = partial, tau = 0;
+  for (int i = 1; i < kTasks; ++i)
+    for (int64_t t = 0; t < T; ++t) m[t] += partial[i * L + t];
   for (int64_t t = 0; t < T; ++t) tau += (m[t] /= static_cast<float>(std::max<int64_t>(V, 1)));
   tau /= static_cast<float>(std::max<int64_t>(T, 1));
   bool any = false;
@@ -179,28 +201,35 @@ bool ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions,
   return true;
 }
 
-size_t ilsaScoreScratchBytes(int64_t L) {
+size_t ilsaScoreScratchBytes(int64_t L, int64_t heads) {
   size_t t = 0;
-  return Scratch::bytes<float>(t, L);
+  Scratch::bytes<float>(t, heads * L);         // one softmax row per head
+  return Scratch::bytes<float>(t, heads * L);  // one partial score per head
 }
 
 bool ilsaScore(const float *q, const float *k, const bool *anchors, int64_t L, int64_t heads, int64_t kvHeads,
                int64_t headDim, float scale, void *scratch, float *score) {
   Scratch mem(scratch);
-  float *row = mem.take<float>(L);
+  float *rows = mem.take<float>(heads * L), *partial = mem.take<float>(heads * L);
   int64_t E = heads * headDim, Ek = kvHeads * headDim, group = heads / kvHeads, A = 0;
-  std::fill(score, score + L, 0.0f);
-  for (int64_t a = 0; a < L; ++a) {
-    if (!anchors[a]) continue;  // only the anchor rows are computed
-    ++A;
-    for (int64_t hd = 0; hd < heads; ++hd) {
+  for (int64_t a = 0; a < L; ++a) A += anchors[a];
+  if (A == 0) return false;
+  // One task per head, over the anchor rows (only those are computed).
+  auto task = [&](int hd) {
+    float *row = rows + hd * L, *s = partial + hd * L;
+    std::fill(s, s + L, 0.0f);
+    for (int64_t a = 0; a < L; ++a) {
+      if (!anchors[a]) continue;
       for (int64_t j = 0; j < L; ++j)
         row[j] = scale * dot(q + a * E + hd * headDim, k + j * Ek + hd / group * headDim, headDim);
       softmax(row, L);
-      for (int64_t j = 0; j < L; ++j) score[j] += row[j];
+      for (int64_t j = 0; j < L; ++j) s[j] += row[j];
     }
-  }
-  if (A == 0) return false;
+  };
+  parallelFor(static_cast<int>(heads), task);
+  std::fill(score, score + L, 0.0f);
+  for (int64_t hd = 0; hd < heads; ++hd)
+    for (int64_t j = 0; j < L; ++j) score[j] += partial[hd * L + j];
   for (int64_t j = 0; j < L; ++j) score[j] /= static_cast<float>(heads * A);
   return true;
 }

@@ -3,10 +3,14 @@
 // implementations of models/README.md's rules, on random data.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <thread>
 
 #include "OpTestUtil.h"
 #include "etac/runtime/Ilsa.h"
+#include "etac/runtime/Parallel.h"
 
 namespace etac {
 namespace {
@@ -90,6 +94,58 @@ TEST(RuntimeIlsa, MatchesTheReferenceEvaluator) {
                                  p, scratch.data(), kept.data(), err, sizeof err));
       EXPECT_EQ(kept, values<int64_t>(want)) << strategy << " prune=" << prune;
     }
+}
+
+// A parallelFor that runs every task on a thread of its own, started in
+// reverse order: the scoring steps must give the serial loop's numbers, and
+// stay inside the scratch their *ScratchBytes functions size.
+void threadPerTask(int tasks, rt::ParallelTask task, void *closure) {
+  std::vector<std::thread> threads;
+  for (int i = tasks - 1; i >= 0; --i) threads.emplace_back([=] { task(closure, i); });
+  for (std::thread &t : threads) t.join();
+}
+
+TEST(RuntimeIlsa, ParallelScoringMatchesSerialInItsScratch) {
+  const int64_t L = 120, D = 16, heads = 4, kvHeads = 2, hd = 4;
+  std::vector<int64_t> segs = tinySegments();
+  rt::IlsaLayout layout{segs.data(), static_cast<int>(segs.size() / 3)};
+  Tensor h = randn({1, L, D}, 7), q = randn({1, L, heads * hd}, 8), k = randn({1, L, kvHeads * hd}, 9);
+  std::vector<int64_t> pos = iota(L);
+  constexpr size_t kGuard = 4096;
+  struct Result {
+    std::vector<char> anchors;
+    std::vector<float> score;
+  };
+  auto score = [&]() {
+    Result r{std::vector<char>(L), std::vector<float>(L)};
+    size_t anchorBytes = rt::ilsaAnchorsScratchBytes(L), scoreBytes = rt::ilsaScoreScratchBytes(L, heads);
+    std::vector<unsigned char> anchorScratch(anchorBytes + kGuard, 0xab),
+        scoreScratch(scoreBytes + kGuard, 0xab);
+    EXPECT_TRUE(rt::ilsaAnchors(h.data<float>(), L, D, pos.data(), layout, anchorScratch.data(),
+                                reinterpret_cast<bool *>(r.anchors.data())));
+    EXPECT_TRUE(rt::ilsaScore(q.data<float>(), k.data<float>(),
+                              reinterpret_cast<const bool *>(r.anchors.data()), L, heads, kvHeads, hd, 0.5f,
+                              scoreScratch.data(), r.score.data()));
+    for (size_t i = anchorBytes; i < anchorScratch.size(); ++i)
+      EXPECT_EQ(anchorScratch[i], 0xab) << "ilsaAnchors overran its scratch at " << i;
+    for (size_t i = scoreBytes; i < scoreScratch.size(); ++i)
+      EXPECT_EQ(scoreScratch[i], 0xab) << "ilsaScore overran its scratch at " << i;
+    return r;
+  };
+  Result serial = score();
+  rt::setParallelFor(threadPerTask);
+  Result parallel = score();
+  rt::setParallelFor(nullptr);
+  EXPECT_EQ(parallel.anchors, serial.anchors);
+  EXPECT_EQ(0, std::memcmp(parallel.score.data(), serial.score.data(), L * sizeof(float)));
+
+  // And both are the reference evaluator's.
+  Tensor hT = h, posT = i64s(pos);
+  Tensor anchorsRef = run("ILSAAnchors", {&hT, &posT}, {{"visual_segments", segs}})[0];
+  for (int64_t i = 0; i < L; ++i) EXPECT_EQ(serial.anchors[i] != 0, anchorsRef.data<bool>()[i]) << i;
+  Tensor scoreRef =
+      run("ILSAScore", {&q, &k, &anchorsRef}, {{"heads", heads}, {"kv_heads", kvHeads}, {"scale", 0.5}})[0];
+  for (int64_t i = 0; i < L; ++i) EXPECT_NEAR(serial.score[i], scoreRef.data<float>()[i], 1e-6f) << i;
 }
 
 TEST(RuntimeIlsa, RejectsPositionsWithAnotherVisualCount) {

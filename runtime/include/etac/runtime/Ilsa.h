@@ -38,7 +38,8 @@ struct IlsaLayout {
 // Stage 0: anchors[t] for the text positions whose mean (over the visual
 // rows) softmax(H_V H_T^T) share exceeds the mean of those means; every text
 // position when none does or there is no visual row. False if the layout
-// does not fit (IlsaLayout).
+// does not fit (IlsaLayout). Runs on parallelFor (Parallel.h), as does
+// ilsaScore.
 size_t ilsaAnchorsScratchBytes(int64_t L);
 bool ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions, const IlsaLayout &layout,
                  void *scratch, bool *anchors);
@@ -47,7 +48,7 @@ bool ilsaAnchors(const float *h, int64_t L, int64_t D, const int64_t *positions,
 // softmax_j(scale q_a . k_j), no RoPE, no mask. q has `heads` heads, k has
 // kvHeads (heads a multiple of it; query head h reads k head h / (heads /
 // kvHeads)). False if there is no anchor.
-size_t ilsaScoreScratchBytes(int64_t L);
+size_t ilsaScoreScratchBytes(int64_t L, int64_t heads);
 bool ilsaScore(const float *q, const float *k, const bool *anchors, int64_t L, int64_t heads, int64_t kvHeads,
                int64_t headDim, float scale, void *scratch, float *score);
 
