@@ -15,9 +15,12 @@ threads=$(nproc) repeat=10 model="" model_ms="" dims=()
 # MLP up, MLP down; the TFM over 1536 x 3 frames has the same shapes), the
 # adapter over 384 visual tokens, the LLM over 448 tokens (q/k/v/o; SwiGLU's
 # gate and up, and down, are the same products inside one kernel; the last
-# shape times that whole kernel against three sgemm and the SiLU product).
+# shape times that whole kernel against three sgemm and the SiLU product);
+# then the attention of the ViT (18 images x 256 patches, 4 heads of 64) and
+# of the LLM (448 tokens, 16 heads of 64, causal; without RoPE here) against
+# per-head sgemm + softmax + sgemm.
 shapes="4608,256,256 4608,256,1024 4608,1024,256 384,1024,1024 448,1024,1024 448,1024,2816 448,2816,1024
-        swiglu:448,1024,2816"
+        swiglu:448,1024,2816 attn:18,256,4,64 attn:1,448,16,64,causal"
 while [ $# -gt 0 ]; do
   case $1 in
     --threads) threads=$2; shift 2 ;;

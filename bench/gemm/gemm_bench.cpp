@@ -6,7 +6,7 @@
 // both and their ratio, medians of --repeat runs after two warm-ups (in
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
-//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N|swiglu:M,K,F ...
+//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...
 // swiglu:M,K,F times the SwiGLU kernel (x[M,K], gate and up [K,F], down
 // [F,K]; 6 M K F FLOPs) against two sgemm, SiLU(gate) * up, and one sgemm.
 // --dump DIR also writes each kernel's assembly and lowered statement
@@ -38,6 +38,15 @@ using namespace etac;
 struct Shape {
   int64_t m, k, n;
   bool swiglu = false;  // SwiGLU(x[m,k], Wg, Wu [k,n], Wd [n,k]): the fused kernel vs three sgemm
+};
+
+// attn:B,L,H,D[,causal]: the Attention kernel over q, k, v [B, L, H*D]
+// (scale 1/sqrt(D), no mask, no RoPE) against, per batch and head, sgemm for
+// the scores, a vectorised softmax (causal: the keys past the query are
+// excluded) and sgemm for the product with v.
+struct AttentionShape {
+  int64_t b, l, h, d;
+  bool causal = false;
 };
 
 // gate = SiLU(gate) * up, vectorised (Eigen's packet exp) and split over the
@@ -187,11 +196,100 @@ int run(const Shape &s, int repeat) {
   return 0;
 }
 
+// The Attention kernel's row: as run() for a Linear, with FLOPs counted as
+// the products need them (4 L^2 D per head, causal: the keys up to each query).
+int runAttention(const AttentionShape &s, int repeat) {
+  std::mt19937 rng(7);
+  std::normal_distribution<float> nd(0.f, 1.f);
+  int64_t e = s.h * s.d;
+  std::vector<Tensor> qkv(3, Tensor(DType::F32, {s.b, s.l, e}));
+  for (Tensor &t : qkv)
+    for (int64_t i = 0; i < t.numel(); ++i) t.data<float>()[i] = nd(rng);
+  Graph g;
+  std::vector<Value *> operands;
+  for (const char *n : {"q", "k", "v"}) operands.push_back(g.addInput(n, qkv[0].type()));
+  double scale = 1.0 / std::sqrt(double(s.d));
+  Op *op = g.addOp("Attention", operands,
+                   {{"heads", s.h}, {"scale", scale}, {"causal", int64_t(s.causal ? 1 : 0)}},
+                   {{"y", TensorType::unranked(DType::F32)}});
+  op->output()->type = inferOpTypes(*op).at(0);
+  codegen::KernelOptions opts;
+  opts.target = Halide::get_jit_target_from_environment();
+  std::optional<codegen::HalideKernel> k = codegen::makeKernel(*op, opts);
+  if (!k) {
+    std::fprintf(stderr, "etac_gemm_bench: no Attention kernel\n");
+    return 1;
+  }
+  for (size_t i = 0; i < 3; ++i) k->params.at(i).set(view(qkv[i].data<float>(), qkv[i].shape()));
+  std::vector<float> ce(s.b * s.l * e), cb(s.b * s.l * e);
+  Halide::Buffer<float> out = view(ce.data(), {s.b, s.l, e});
+  if (!dumpDir.empty()) {
+    std::string base = dumpDir + "/attention_" + std::to_string(s.b) + "x" + std::to_string(s.l) + "x" +
+                       std::to_string(s.h) + "x" + std::to_string(s.d) + (s.causal ? "_causal" : "");
+    k->pipeline.compile_to_assembly(base + ".s", k->arguments, "attention", opts.target);
+    k->pipeline.compile_to_lowered_stmt(base + ".stmt", k->arguments, Halide::Text, opts.target);
+  }
+  k->pipeline.compile_jit(opts.target);
+  // The baseline's per-(batch, head) work, split over the threads; each
+  // thread has its own score matrix. Operands are read in place (lda = H*D).
+  std::vector<std::vector<float>> scores(size_t(gThreads), std::vector<float>(s.l * s.l));
+  auto blasHead = [&](int64_t bh, std::vector<float> &p) {
+    int64_t b = bh / s.h, h = bh % s.h, at = b * s.l * e + h * s.d;
+    const float *q = qkv[0].data<float>() + at, *kk = qkv[1].data<float>() + at,
+                *v = qkv[2].data<float>() + at;
+    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, int(s.l), int(s.l), int(s.d), float(scale), q,
+                int(e), kk, int(e), 0.f, p.data(), int(s.l));
+    for (int64_t i = 0; i < s.l; ++i) {
+      int64_t n = s.causal ? i + 1 : s.l;
+      Eigen::Map<Eigen::ArrayXf> row(p.data() + i * s.l, Eigen::Index(n));
+      row = (row - row.maxCoeff()).exp();
+      row /= row.sum();
+      std::fill(p.data() + i * s.l + n, p.data() + (i + 1) * s.l, 0.f);
+    }
+    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.l), int(s.d), int(s.l), 1.f, p.data(),
+                int(s.l), v, int(e), 0.f, cb.data() + at, int(e));
+  };
+  auto [te, tb] = timeBoth([&] { k->pipeline.realize(Halide::Realization({out}), opts.target); },
+                           [&] {
+                             openblas_set_num_threads(1);  // the threads split the heads instead
+                             std::vector<std::thread> pool;
+                             for (int t = 0; t < gThreads; ++t)
+                               pool.emplace_back([&, t] {
+                                 for (int64_t bh = t; bh < s.b * s.h; bh += gThreads) blasHead(bh, scores[t]);
+                               });
+                             for (std::thread &t : pool) t.join();
+                             openblas_set_num_threads(gThreads);
+                           },
+                           repeat);
+  double etacMs = median(te), blasMs = median(tb);
+  double err = 0, ref = 0;
+  for (size_t i = 0; i < ce.size(); ++i)
+    err = std::max<double>(err, std::abs(ce[i] - cb[i])), ref = std::max<double>(ref, std::abs(cb[i]));
+  double keys = s.causal ? double(s.l + 1) / 2 : double(s.l);
+  double gflop = 4.0 * double(s.b * s.h) * double(s.l) * keys * double(s.d) / 1e9;
+  std::printf(
+      "| Attention%s B=%lld H=%lld | L=%lld | D=%lld | %.2f | %.1f (%.1f) | %.2f | %.1f (%.1f) | %.2f (%.2f) "
+      "| "
+      "%.1e |\n",
+      s.causal ? " causal" : "", (long long)s.b, (long long)s.h, (long long)s.l, (long long)s.d, etacMs,
+      gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs, gflop / blasMs * 1e3, gflop / tb[0] * 1e3,
+      blasMs / etacMs, tb[0] / te[0], err / std::max(ref, 1e-30));
+  std::fflush(stdout);
+  if (err > 1e-4 * std::max(ref, 1.0)) {
+    std::fprintf(stderr,
+                 "etac_gemm_bench: attention: etac and the OpenBLAS baseline differ (max |diff| %g)\n", err);
+    return 1;
+  }
+  std::fprintf(stderr, "  attention schedule: %s\n", k->schedule.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char **argv) {
   int threads = 0, repeat = 10;
   std::vector<Shape> shapes;
+  std::vector<AttentionShape> attention;
   for (int i = 1; i < argc; ++i) {
     std::string arg = argv[i];
     if (arg == "--dump" && i + 1 < argc) {
@@ -200,6 +298,18 @@ int main(int argc, char **argv) {
     }
     if ((arg == "--threads" || arg == "--repeat") && i + 1 < argc) {
       (arg == "--threads" ? threads : repeat) = std::max(1, std::atoi(argv[++i]));
+      continue;
+    }
+    if (arg.rfind("attn:", 0) == 0) {
+      AttentionShape a{};
+      char causal[16] = "";
+      int got = std::sscanf(arg.c_str() + 5, "%ld,%ld,%ld,%ld,%15s", &a.b, &a.l, &a.h, &a.d, causal);
+      a.causal = std::string(causal) == "causal";
+      if (got < 4 || a.b < 1 || a.l < 1 || a.h < 1 || a.d < 1 || (got == 5 && !a.causal)) {
+        std::fprintf(stderr, "etac_gemm_bench: '%s' is not attn:B,L,H,D[,causal]\n", arg.c_str());
+        return 2;
+      }
+      attention.push_back(a);
       continue;
     }
     Shape s{};
@@ -214,7 +324,7 @@ int main(int argc, char **argv) {
     }
     shapes.push_back(s);
   }
-  if (shapes.empty()) {
+  if (shapes.empty() && attention.empty()) {
     std::fprintf(stderr, "usage: etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N ...\n");
     return 2;
   }
@@ -229,5 +339,7 @@ int main(int argc, char **argv) {
       "(best) | max rel diff |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const Shape &s : shapes)
     if (int rc = run(s, repeat)) return rc;
+  for (const AttentionShape &a : attention)
+    if (int rc = runAttention(a, repeat)) return rc;
   return 0;
 }

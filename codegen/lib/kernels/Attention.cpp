@@ -128,13 +128,46 @@ HalideKernel attentionKernel(Builder &b) {
   tiles.pvVectors = b.knob("pv", tiles.pvVectors, {1, 2, 4});
   RDom ro(0, lk, "ro");
   if (causal) ro.where(ro <= (i / tq) * tq + (tq - 1));
+  // The lanes of the row max and row sum's partials (a vector of keys): the
+  // native width, so that their count, which sets the summation order, does
+  // not depend on a knob.
+  const int lanes = slk >= 1 && slk < b.vec() ? static_cast<int>(slk) : b.vec();
+  const Expr minusInf = Expr(-std::numeric_limits<float>::infinity());
   Func mx("row_max"), p("probs"), sum("row_sum"), o("pv");
-  mx(i, h, bb) = Expr(-std::numeric_limits<float>::infinity());
-  mx(i, h, bb) = Halide::max(mx(i, h, bb), s(rm, i, h, bb));
+  Func mxLanes("row_max_lanes"), sumLanes("row_sum_lanes");
+  Var u("u");
+  if (causal) {
+    // Lane u of the partials reduces keys g*lanes + u over the key vectors g
+    // that start at or before query i; keys past i are masked (-inf, p = 0).
+    // The bound on g is a whole vector, so bounds inference keeps the score
+    // strip at the tile's last query, and the lanes vectorise.
+    RDom g(0, (lk + lanes - 1) / lanes, "g");
+    g.where(g * lanes <= i);
+    Expr key = g * lanes + u;
+    mxLanes(u, i, h, bb) = minusInf;
+    mxLanes(u, i, h, bb) =
+        Halide::max(mxLanes(u, i, h, bb), Halide::select(key <= i, s(key, i, h, bb), minusInf));
+    RDom ru(0, lanes, "ru");
+    mx(i, h, bb) = minusInf;
+    mx(i, h, bb) = Halide::max(mx(i, h, bb), mxLanes(ru, i, h, bb));
+  } else {
+    mx(i, h, bb) = minusInf;
+    mx(i, h, bb) = Halide::max(mx(i, h, bb), s(rm, i, h, bb));
+  }
   Expr prob = Halide::exp(s(j, i, h, bb) - mx(i, h, bb));
   p(j, i, h, bb) = causal ? Halide::select(j <= i, prob, 0.f) : prob;
-  sum(i, h, bb) = 0.f;
-  sum(i, h, bb) += p(rl, i, h, bb);
+  if (causal) {
+    RDom g(0, (lk + lanes - 1) / lanes, "g");
+    g.where(g * lanes <= i);
+    sumLanes(u, i, h, bb) = 0.f;
+    sumLanes(u, i, h, bb) += p(g * lanes + u, i, h, bb);
+    RDom ru(0, lanes, "ru");
+    sum(i, h, bb) = 0.f;
+    sum(i, h, bb) += sumLanes(ru, i, h, bb);
+  } else {
+    sum(i, h, bb) = 0.f;
+    sum(i, h, bb) += p(rl, i, h, bb);
+  }
   o(e, i, h, bb) = 0.f;
   o(e, i, h, bb) += p(ro, i, h, bb) * v(h / group * dv + e, ro, bb);
   Func out("attention");
@@ -159,19 +192,24 @@ HalideKernel attentionKernel(Builder &b) {
   out.split(c, hh, ev, dv).split(i, io, ii, tq, Halide::TailStrategy::GuardWithIf);
   out.reorder(ev, ii, hh, io, bb).fuse(io, bb, t).parallel(t).vectorize(ev, ve);
   qr.compute_at(out, hh);
-  // Row max and row sum as lane-wise partials over vectors of keys. Not
-  // when causal: split keys hide the bound j <= i from bounds inference, and
-  // the score strip would then run over all keys instead of stopping at the
-  // tile's last query (twice the work of the strip).
+  // Row max and row sum as lane-wise partials over vectors of keys. When
+  // causal the algorithm has them already (mxLanes, sumLanes): rfactor of
+  // split keys would hide the bound j <= i from bounds inference, and the
+  // score strip would run over all keys instead of stopping at the tile's
+  // last query (twice the work of the strip).
   for (auto [f, rk] : {std::pair{mx, rm}, std::pair{sum, rl}}) {
     f.compute_at(out, hh);
     if (causal) continue;
     Halide::RVar ko("ko"), ki("ki");
-    Var u("u");
-    Func partial = f.update().split(rk.x, ko, ki, vec).rfactor(ki, u);
+    Func partial = f.update().split(rk.x, ko, ki, lanes).rfactor(ki, u);
     partial.compute_at(out, hh).reorder_storage(u, i, h, bb).vectorize(u);
     partial.update().vectorize(u);
   }
+  if (causal)
+    for (Func f : {mxLanes, sumLanes}) {
+      f.compute_at(out, hh).vectorize(u);
+      f.update().vectorize(u);
+    }
   p.compute_at(out, hh).vectorize(j, kv);
   o.compute_at(out, hh).vectorize(e, ve);
   // The PV block: per key one or two vectors of v times the tile's queries
