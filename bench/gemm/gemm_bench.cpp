@@ -6,7 +6,9 @@
 // both and their ratio, medians of --repeat runs after two warm-ups (in
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
-//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...
+//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...]
+//                   M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...
+// --knob sets a schedule knob (as etac tune would) in every kernel that has it.
 // swiglu:M,K,F times the SwiGLU kernel (x[M,K], gate and up [K,F], down
 // [F,K]; 6 M K F FLOPs) against two sgemm, SiLU(gate) * up, and one sgemm.
 // --dump DIR also writes each kernel's assembly and lowered statement
@@ -19,6 +21,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <map>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
@@ -107,6 +111,22 @@ Halide::Buffer<float> view(float *data, std::vector<int64_t> shape) {
 
 int gThreads = 1;  // --threads, for the baseline's SiLU
 std::string dumpDir;
+std::map<std::string, int> gKnobs;  // --knob NAME=V: schedule knobs set for every kernel that has them
+
+// The op's kernel, with the --knob values it has (the rest at their defaults).
+std::optional<codegen::HalideKernel> kernelFor(const Op &op, const codegen::KernelOptions &opts) {
+  std::optional<codegen::HalideKernel> k = codegen::makeKernel(op, opts);
+  if (!k || gKnobs.empty()) return k;
+  codegen::TunedSchedule tuned;
+  for (const codegen::Knob &knob : k->knobs)
+    if (gKnobs.count(knob.name)) tuned.knobs[knob.name] = gKnobs.at(knob.name);
+  if (tuned.knobs.empty()) return k;
+  static codegen::ScheduleDatabase db;
+  db.kernels[k->scheduleKey] = tuned;
+  codegen::KernelOptions withKnobs = opts;
+  withKnobs.schedules = &db;
+  return codegen::makeKernel(op, withKnobs);
+}
 
 int run(const Shape &s, int repeat) {
   std::mt19937 rng(42);
@@ -134,7 +154,7 @@ int run(const Shape &s, int repeat) {
   op->output()->type = inferOpTypes(*op).at(0);
   codegen::KernelOptions opts;
   opts.target = Halide::get_jit_target_from_environment();
-  std::optional<codegen::HalideKernel> k = codegen::makeKernel(*op, opts);
+  std::optional<codegen::HalideKernel> k = kernelFor(*op, opts);
   if (!k) {
     std::fprintf(stderr, "etac_gemm_bench: no Linear kernel\n");
     return 1;
@@ -215,7 +235,7 @@ int runAttention(const AttentionShape &s, int repeat) {
   op->output()->type = inferOpTypes(*op).at(0);
   codegen::KernelOptions opts;
   opts.target = Halide::get_jit_target_from_environment();
-  std::optional<codegen::HalideKernel> k = codegen::makeKernel(*op, opts);
+  std::optional<codegen::HalideKernel> k = kernelFor(*op, opts);
   if (!k) {
     std::fprintf(stderr, "etac_gemm_bench: no Attention kernel\n");
     return 1;
@@ -294,6 +314,16 @@ int main(int argc, char **argv) {
     std::string arg = argv[i];
     if (arg == "--dump" && i + 1 < argc) {
       dumpDir = argv[++i];
+      continue;
+    }
+    if (arg == "--knob" && i + 1 < argc) {
+      std::string kv = argv[++i];
+      size_t eq = kv.find('=');
+      if (eq == std::string::npos || eq == 0) {
+        std::fprintf(stderr, "etac_gemm_bench: --knob '%s' is not NAME=VALUE\n", kv.c_str());
+        return 2;
+      }
+      gKnobs[kv.substr(0, eq)] = std::atoi(kv.c_str() + eq + 1);
       continue;
     }
     if ((arg == "--threads" || arg == "--repeat") && i + 1 < argc) {
