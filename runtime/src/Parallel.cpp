@@ -11,8 +11,12 @@ void serial(int tasks, ParallelTask task, void *closure) {
 std::atomic<ParallelFor> current{serial};
 }  // namespace
 
-void setParallelFor(ParallelFor impl) { current.store(impl ? impl : serial); }
+void setParallelFor(ParallelFor impl) {
+  current.store(impl ? impl : serial);
+}
 
-void parallelFor(int tasks, ParallelTask task, void *closure) { current.load()(tasks, task, closure); }
+void parallelFor(int tasks, ParallelTask task, void *closure) {
+  current.load()(tasks, task, closure);
+}
 
 }  // namespace etac::rt
