@@ -21,13 +21,16 @@
 #
 # usage: bench/run.sh [--threads K] [--repeat N] [--config bench] [--model DIR]
 #                     [--layers "2 4"] [--prunes "0.35 0.6 0.85"] [--no-torch]
-#                     [--results DIR] [--smoke]
+#                     [--results DIR] [--smoke] [--prepare]
 #   --model DIR  an existing export of --config (models/export.py) instead of exporting one
+#   --prepare    export and compile everything a run needs, then stop (nothing is timed):
+#                compiling can share the machine, the timed run that follows cannot
 #   --no-torch   PyTorch is not timed (it still gives the ILSA rows' reference outputs)
 #   --smoke      a few seconds once compiled: tiny, ONNX Runtime + etac dense, 1 run each
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 threads=$(nproc) repeat=10 warmup=2 config=bench model="" layers="2 4" prunes="0.35 0.6 0.85" torch=1 smoke=0
+prepare=0
 default_sweep="$layers|$prunes"
 results=${ETAC_BENCH_RESULTS:-$repo/bench/results}
 while [ $# -gt 0 ]; do
@@ -42,6 +45,7 @@ while [ $# -gt 0 ]; do
     --no-torch) torch=0; shift ;;
     --results) results=$2; shift 2 ;;
     --smoke) smoke=1; shift ;;
+    --prepare) prepare=1; shift ;;
     *) echo "bench/run.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -128,6 +132,12 @@ build_etac() {  # config
   fi
   etac_run=("$out-build/${name}_run")
 }
+
+if [ $prepare = 1 ]; then
+  for cfg in "${configs[@]}"; do build_etac "$cfg"; done
+  echo "bench: prepared ${#configs[@]} etac configurations in $work; now run the same command without --prepare" >&2
+  exit 0
+fi
 
 ort_version=$(node -p "require('$repo/bench/node_modules/onnxruntime-node/package.json').version")
 export NODE_PATH="$repo/bench/node_modules"
