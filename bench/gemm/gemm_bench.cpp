@@ -6,9 +6,10 @@
 // both and their ratio, medians of --repeat runs after two warm-ups (in
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
-//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...]
+//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time]
 //                   M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...
 // --knob sets a schedule knob (as etac tune would) in every kernel that has it.
+// --cpu-time times CPU time instead of the wall clock (see gCpuTime).
 // swiglu:M,K,F times the SwiGLU kernel (x[M,K], gate and up [K,F], down
 // [F,K]; 6 M K F FLOPs) against two sgemm, SiLU(gate) * up, and one sgemm.
 // --dump DIR also writes each kernel's assembly and lowered statement
@@ -21,6 +22,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <map>
 #include <optional>
 #include <random>
@@ -69,6 +71,12 @@ void siluTimes(std::vector<float> &gate, const std::vector<float> &up, int threa
   for (std::thread &t : pool) t.join();
 }
 
+// --cpu-time: time the process's CPU time instead of the wall clock. On a
+// busy machine it is steadier (time slices given to other jobs are not
+// counted); with several threads it adds up their CPU time, spinning
+// included, so it compares schedules, not runtimes.
+bool gCpuTime = false;
+
 // As every runtime of bench/run.sh: the mean of the two middle values for an even count.
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
@@ -86,6 +94,13 @@ std::pair<std::vector<double>, std::vector<double>> timeBoth(F &&f, G &&g, int r
   }
   std::vector<double> a, b;
   auto ms = [](auto &&fn) {
+    if (gCpuTime) {  // the process's CPU time: what other jobs on the machine take is not counted
+      timespec t0{}, t1{};
+      clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t0);
+      fn();
+      clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t1);
+      return (t1.tv_sec - t0.tv_sec) * 1e3 + (t1.tv_nsec - t0.tv_nsec) / 1e6;
+    }
     auto t0 = std::chrono::steady_clock::now();
     fn();
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -314,6 +329,10 @@ int main(int argc, char **argv) {
     std::string arg = argv[i];
     if (arg == "--dump" && i + 1 < argc) {
       dumpDir = argv[++i];
+      continue;
+    }
+    if (arg == "--cpu-time") {
+      gCpuTime = true;
       continue;
     }
     if (arg == "--knob" && i + 1 < argc) {

@@ -29,9 +29,11 @@ HalideKernel linearKernel(Builder &b) {
   Halide::LoopLevel tile;  // one output block, bound once out is scheduled
   Func out("linear");
   std::string how;
+  ActivationRows rowsA;
   if (t.packed) {
+    rowsA = activationRows(b, "", a, k, t.bf16 ? 2 : 4, t.mr);
     ImageParam wp = packedPanels(b, 1, t);
-    Func acc = packedBlock("acc", a, wp, static_cast<int>(k), bias, t, tile);
+    Func acc = packedBlock("acc", rowsA.rows, wp, static_cast<int>(k), bias, t, tile);
     out(Builder::exprs(v)) = acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt));
     std::string nr = std::to_string(t.nr);
     how = (t.pairs  ? "bf16 weights packed in k-pairs [N/" + nr + "][K/2][" + nr + "][2] (vdpbf16ps), "
@@ -49,12 +51,17 @@ HalideKernel linearKernel(Builder &b) {
   if (b.manual()) {
     RowLoops loops = scheduleRowsOut(out, v, xt, t, b.in(0));
     tile.set(loops.block);
-    // The activations rounded once per task, not per block.
-    if (t.bf16) a.compute_at(loops.tile).vectorize(a.args()[0], t.v, Halide::TailStrategy::GuardWithIf);
+    // The activations rounded (and padded) once per task, not per block.
+    if (rowsA.copy.defined())
+      rowsA.schedule(loops.tile, t.v);
+    else if (t.bf16)
+      a.compute_at(loops.tile).vectorize(a.args()[0], t.v, Halide::TailStrategy::GuardWithIf);
   }
   b.output(out);
   b.schedule = how + "register block " + std::to_string(t.nr) + "x" + std::to_string(t.mr) +
-               " (cols x rows), vector " + std::to_string(t.v) + ", K=" + std::to_string(k) +
+               " (cols x rows)" +
+               (rowsA.copy.defined() ? ", rows copied per task one cache line apart" : "") + ", vector " +
+               std::to_string(t.v) + ", K=" + std::to_string(k) +
                (t.ku > 1 ? " unrolled by " + std::to_string(t.ku) : "") + ", row tiles parallel";
   return b.finish();
 }

@@ -136,6 +136,32 @@ Func bf16Rows(const Func &a, const std::string &name) {
   return f;
 }
 
+ActivationRows activationRows(Builder &b, const std::string &prefix, const Func &a, int64_t k, int elemBytes,
+                              int mr) {
+  constexpr int64_t kLine = 64, kSets = 64;
+  std::vector<int> perSet(kSets, 0);
+  int most = 0;
+  for (int i = 0; i < mr; ++i) most = std::max(most, ++perSet[(i * k * elemBytes / kLine) % kSets]);
+  ActivationRows r;
+  r.rows = a;
+  r.k = k;
+  if (!b.knob(prefix + "pad_a", most > 4 ? 1 : 0, {0, 1})) return r;
+  Var kk("k"), m("m");
+  r.copy = Func(a.name() + "_padded");
+  // Columns past K are never read by the blocks; they only widen the rows.
+  r.copy(kk, m) = a(Halide::min(kk, static_cast<int>(k) - 1), m);
+  r.pad = static_cast<int>(kLine / elemBytes);
+  r.rows = r.copy;
+  return r;
+}
+
+void ActivationRows::schedule(const Halide::LoopLevel &task, int v) const {
+  if (!copy.defined()) return;
+  Func f = copy;  // a handle: scheduling changes the Func itself
+  Var kk = f.args()[0];
+  f.compute_at(task).bound(kk, 0, static_cast<int>(k) + pad).vectorize(kk, v);
+}
+
 namespace {
 
 using Halide::Internal::Cast;

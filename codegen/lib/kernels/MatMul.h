@@ -62,6 +62,25 @@ ImageParam packedPanels(Builder &b, size_t i, const Tiles &t);
 // even), as the products read them.
 Func bf16Rows(const Func &a, const std::string &name);
 
+// A register block reads its mr activation rows side by side. At a row
+// stride of a multiple of 4 KiB (K = 1024 floats) all of them fall into one
+// set of the L1 data cache (64-byte lines, 64 sets on every x86 and ARM core
+// we target), which has 8-12 ways: the rows evict each other and the
+// weights. The knob prefix + "pad_a" (default: on where more than 4 of the
+// mr rows would share a set) copies each task's rows once into a buffer whose
+// rows are one cache line longer (`ActivationRows`), so that consecutive rows
+// fall into consecutive sets.
+struct ActivationRows {
+  Func rows;      // what the blocks read: a(k, m), or its padded copy
+  Func copy;      // the copy to schedule (undefined: none)
+  int pad = 0;    // elements of padding per row of the copy
+  int64_t k = 0;  // the row length
+  // Computes the copy (if any) once per `task`, vectorised by v.
+  void schedule(const Halide::LoopLevel &task, int v) const;
+};
+ActivationRows activationRows(Builder &b, const std::string &prefix, const Func &a, int64_t k, int elemBytes,
+                              int mr);
+
 // A lowering pass the kernels with t.pairs need (added by useBf16 to the
 // kernel's pipeline): Halide 14 matches vdpbf16ps only when the activation
 // pair broadcast across the block's lanes is a widening cast of a bf16

@@ -37,8 +37,9 @@ HalideKernel swiGluKernel(Builder &b) {
     wd = panelView(b.in(3), n, tn.nr, "wd");
   }
   Halide::LoopLevel hTile, outTile;  // bound once the loops exist
-  Func gate = packedBlock("gate", a, wg, static_cast<int>(k), Func(), th, hTile);
-  Func up = packedBlock("up", a, wu, static_cast<int>(k), Func(), th, hTile);
+  ActivationRows rowsA = activationRows(b, "h_", a, k, th.bf16 ? 2 : 4, th.mr);
+  Func gate = packedBlock("gate", rowsA.rows, wg, static_cast<int>(k), Func(), th, hTile);
+  Func up = packedBlock("up", rowsA.rows, wu, static_cast<int>(k), Func(), th, hTile);
   Func h("hidden");
   Expr g = gate(nn % th.nr, nn / th.nr, m);
   Expr hv = g / (1.f + Halide::exp(-g)) * up(nn % th.nr, nn / th.nr, m);
@@ -68,15 +69,20 @@ HalideKernel swiGluKernel(Builder &b) {
     h.split(nn, fo, fi, th.nr, up_);
   h.split(m, mo, mi, th.mr, Halide::TailStrategy::RoundUp);
   h.vectorize(fi, th.v);
+  Halide::LoopLevel hTask;
   if (th.panel) {
     Var tp("tiles_panels");
     h.reorder(fi, mi, fo, mo, pn).fuse(mo, pn, tp).parallel(tp);
-    if (th.bf16) a.compute_at(h, tp);
+    hTask = Halide::LoopLevel(h, tp);
   } else {
     h.reorder(fi, mi, fo, mo).parallel(mo);
-    if (th.bf16) a.compute_at(h, mo);
+    hTask = Halide::LoopLevel(h, mo);
   }
-  if (th.bf16) a.vectorize(a.args()[0], th.v, Halide::TailStrategy::GuardWithIf);
+  // The activations rounded (and padded) once per task, not per block.
+  if (rowsA.copy.defined())
+    rowsA.schedule(hTask, th.v);
+  else if (th.bf16)
+    a.compute_at(hTask).vectorize(a.args()[0], th.v, Halide::TailStrategy::GuardWithIf);
   hTile.set(Halide::LoopLevel(h, fo));
   b.output(out);
   auto blocks = [](const Tiles &t) { return std::to_string(t.nr) + "x" + std::to_string(t.mr); };
@@ -91,6 +97,7 @@ HalideKernel swiGluKernel(Builder &b) {
   b.schedule = std::string(packed ? "weights packed in column panels; " : "weights in place; ") +
                "h = SiLU(x Wg) * (x Wu) [rows, " + std::to_string(f) + "]" + (tn.bf16 ? " bf16" : "") +
                " with gate/up register blocks " + blocks(th) + panelText(th) + precision(th) +
+               (rowsA.copy.defined() ? " (x rows copied per task one cache line apart)" : "") +
                ", then h Wd with register blocks " + blocks(tn) + panelText(tn) + precision(tn) +
                "; row tiles parallel";
   return b.finish();
