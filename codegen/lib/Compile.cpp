@@ -375,8 +375,17 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
     // As --stream-part compiles each part (a no-op on a prepared graph's parts).
     prepareForLowering(*stream->split.frame);
     prepareForLowering(*stream->split.rest);
-    stream->frame = lower(*stream->split.frame, kopts, opts.maxDims, provider);
-    stream->rest = lower(*stream->split.rest, kopts, opts.maxDims, provider);
+    // lower(g) above checked --max-dim against the model's dims; each part
+    // takes those of its own (the frame part has none of the text's).
+    auto maxDimsOf = [&](const Graph &part) {
+      std::map<std::string, int64_t> r;
+      for (const Value *v : part.inputs)
+        for (const Dim &d : v->type.dims)
+          if (auto s = d.asSymbol(); s && opts.maxDims.count(*s)) r[*s] = opts.maxDims.at(*s);
+      return r;
+    };
+    stream->frame = lower(*stream->split.frame, kopts, maxDimsOf(*stream->split.frame), provider);
+    stream->rest = lower(*stream->split.rest, kopts, maxDimsOf(*stream->split.rest), provider);
     for (auto [part, prefix] :
          {std::pair{&stream->frame, "etac_frame_"}, std::pair{&stream->rest, "etac_rest_"}})
       for (CompiledKernel &k : part->kernels) k.fn = prefix + k.fn.substr(std::string("etac_").size());
