@@ -3,7 +3,8 @@
 # is missing, build etac, export ETA-VLA `tiny` from PyTorch, import it into
 # etac's IR, run the pass pipeline, evaluate with the reference evaluator and
 # compare with PyTorch's trajectory, the same with ILSA token pruning, the
-# FLOPs analysis, then compile tiny to a C++ library and run the example app.
+# FLOPs analysis, then compile tiny to a C++ library and run the example apps
+# (vla_demo; driving_loop, the streaming API tick by tick).
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 build=${ETAC_BUILD_DIR:-$repo/build}
@@ -49,3 +50,8 @@ echo "== the example application (examples/vla_demo): compiles tiny as a build s
 cmake -S "$repo/examples/vla_demo" -B "$out/vla_demo" -G Ninja -DETAC="$etac" >/dev/null
 cmake --build "$out/vla_demo"
 "$out/vla_demo/vla_demo"
+
+echo "== the driving loop (examples/driving_loop): tiny with the scorer, etac compile --stream, a camera stream tick by tick"
+cmake -S "$repo/examples/driving_loop" -B "$out/driving_loop" -G Ninja -DETAC="$etac" >/dev/null
+cmake --build "$out/driving_loop"
+"$out/driving_loop/driving_loop"
