@@ -89,6 +89,12 @@ set_tests_properties(stream_compiled PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
 add_test(NAME stream_library
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_library.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/stream-library)
 set_tests_properties(stream_library PROPERTIES TIMEOUT ${ETAC_TIMEOUT_1200})
+# ... and the same on the smallest variant with a frame-separable prefix
+# (neox: 2 cameras, per-frame token runs; dense and ILSA).
+add_test(NAME stream_library_neox
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/stream_library.sh $<TARGET_FILE:etac>
+                 ${CMAKE_BINARY_DIR}/e2e/stream-library-neox neox)
+set_tests_properties(stream_library_neox PROPERTIES TIMEOUT ${ETAC_TIMEOUT_600})
 # The trajectory scorer (paper §III-D) exported with tiny, compiled: every
 # output within 1e-4 of PyTorch, the chosen candidate identical (dense, ILSA).
 add_test(NAME compile_scorer

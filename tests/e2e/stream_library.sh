@@ -1,15 +1,19 @@
 #!/usr/bin/env bash
-# One library with the streaming API (etac compile --stream), tiny, dense and
-# with ILSA (layer=2,prune=0.35): tests/e2e/stream_api/stream_api_test.cpp
-# pushes 12 ticks of distinct random frames and checks every step() against
-# the same library's run() on that tick's window (float outputs within 1e-6
-# of their scale, integer ones bitwise), step() before push_frame() and after
-# reset(), a refused push, no heap call, and the C API; then the runner's
-# --stream-frames mode runs the same ticks.
-# usage: stream_library.sh ETAC_BINARY WORK_DIR
+# One library with the streaming API (etac compile --stream), dense and with
+# ILSA (layer=2,prune=0.35), of tiny or of an independently written variant
+# (models/variants): tests/e2e/stream_api/stream_api_test.cpp pushes 12 ticks
+# of distinct random frames (shaped like one tick of the export's images) and
+# checks every step() against the same library's run() on that tick's window
+# (float outputs within 1e-6 of their scale, integer ones bitwise), step()
+# before push_frame() and after reset(), a refused push, no heap call, and the
+# C API; then the runner's --stream-frames mode runs the same ticks. The dense
+# library is compiled with --max-dim text_len=64 (each part takes the dims it
+# has).
+# usage: stream_library.sh ETAC_BINARY WORK_DIR [VARIANT]
 set -euo pipefail
 etac=$1
 work=$2
+variant=${3:-}
 here=$(cd "$(dirname "$0")" && pwd)
 repo=$(cd "$here/../.." && pwd)
 py=/usr/bin/python3
@@ -17,28 +21,33 @@ rm -rf "$work"
 mkdir -p "$work"
 cd "$work"
 
-"$py" "$repo/models/export.py" --config tiny -o tiny >/dev/null
-"$py" - <<'PY'
-import os
+name=${variant:-tiny}
+which=(--config tiny)
+[ -n "$variant" ] && which=(--variant "$variant")
+"$py" "$repo/models/export.py" "${which[@]}" -o "$name" >export.log 2>&1 || { cat export.log; exit 1; }
+"$py" - "$name" <<'PY'
+import os, sys
 import numpy as np
+shape = np.load(os.path.join(sys.argv[1], "inputs", "images.npy")).shape
 os.makedirs("ticks")
 rng = np.random.default_rng(5)
 for t in range(12):
-    np.save(f"ticks/tick_{t:03d}.npy", rng.standard_normal((1, 1, 6, 3, 32, 32)).astype(np.float32))
+    np.save(f"ticks/tick_{t:03d}.npy", rng.standard_normal((1, 1) + shape[2:]).astype(np.float32))
 PY
 
 for mode in dense ilsa; do
-  flags=()
+  flags=(--max-dim text_len=64)
   [ "$mode" = ilsa ] && flags=(--ilsa layer=2,prune=0.35)
-  "$etac" compile tiny/model.onnx -o "lib-$mode" --name tiny --stream "${flags[@]}" 2>/dev/null
-  grep -q "kRingBytes" "lib-$mode/include/tiny.h"
-  cmake -S "$here/stream_api" -B "build-$mode" -G Ninja -DCMAKE_BUILD_TYPE=Release -DETAC_LIB="$work/lib-$mode" >/dev/null
+  "$etac" compile "$name/model.onnx" -o "lib-$mode" --name "$name" --stream "${flags[@]}" 2>/dev/null
+  grep -q "kRingBytes" "lib-$mode/include/$name.h"
+  cmake -S "$here/stream_api" -B "build-$mode" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+    -DETAC_LIB="$work/lib-$mode" -DETAC_NAME="$name" >/dev/null
   ninja -C "build-$mode" >/dev/null
-  echo "tiny $mode:"
-  "build-$mode/stream_api_test" "lib-$mode/weights.bin" ticks tiny/inputs/text_ids.npy 1e-6
-  "build-$mode/tiny/tiny_run" --weights "lib-$mode/weights.bin" --stream-frames ticks \
-    --input text_ids=tiny/inputs/text_ids.npy --output-dir "ticks-$mode" | tee "runner-$mode.txt"
+  echo "$name $mode:"
+  "build-$mode/stream_api_test" "lib-$mode/weights.bin" ticks "$name/inputs/text_ids.npy" 1e-6
+  "build-$mode/$name/${name}_run" --weights "lib-$mode/weights.bin" --stream-frames ticks \
+    --input text_ids="$name/inputs/text_ids.npy" --output-dir "ticks-$mode" | tee "runner-$mode.txt"
   grep -q "^ticks: 12$" "runner-$mode.txt"
   [ -f "ticks-$mode/tick_011/trajectory.npy" ]
 done
-echo "stream_library: all ok"
+echo "stream_library $name: all ok"

@@ -1,12 +1,13 @@
-// The streaming API of a library compiled with etac compile --stream (tiny,
-// --name tiny): over a sequence of ticks of distinct frames, every step()
+// The streaming API of a library compiled with etac compile --stream (--name
+// ETAC_NAME, tiny unless the build says otherwise: tests/e2e/stream_api/
+// CMakeLists.txt): over a sequence of ticks of distinct frames, every step()
 // after push_frame() equals run() of the same library on that tick's window
 // of images (the last F frames, oldest first, the first frame repeated before
 // F were pushed): bitwise for integer outputs, within TOL (relative to the
 // output's scale) for float ones. Also: step() before any push_frame() and
 // after reset() is an error status; a push_frame() of a bad shape is refused
 // and leaves the ring as it was; push_frame and step make no heap call; the C
-// API (tiny_push_frame / tiny_step / tiny_reset) gives the same outputs.
+// API (NAME_push_frame / NAME_step / NAME_reset) gives the same outputs.
 //   stream_api_test WEIGHTS TICKS_DIR TEXT_IDS.npy TOL
 #include <algorithm>
 #include <atomic>
@@ -18,9 +19,15 @@
 #include <string>
 #include <vector>
 
+#include ETAC_HEADER
+#include ETAC_C_HEADER
 #include "etac/runtime/Npy.h"
-#include "tiny.h"
-#include "tiny_c.h"
+
+// The library's namespace and its C API's prefix (NAME_create, NAME_step, ...).
+namespace lib = ETAC_NAME;
+#define ETAC_C_JOIN2(a, b) a##_##b
+#define ETAC_C_JOIN(a, b) ETAC_C_JOIN2(a, b)
+#define C_API(f) ETAC_C_JOIN(ETAC_NAME, f)
 
 // Counting the heap (as tests/e2e/contract does): this program's malloc
 // family replaces libc's for the whole process.
@@ -72,8 +79,8 @@ void expect(bool ok, const std::string &what) {
   }
 }
 
-tiny::Tensor view(const etac::rt::NpyArray &a, tiny::DType t) {
-  tiny::Tensor r;
+lib::Tensor view(const etac::rt::NpyArray &a, lib::DType t) {
+  lib::Tensor r;
   r.data = a.data.data();
   r.dtype = t;
   r.rank = int(a.shape.size());
@@ -82,27 +89,27 @@ tiny::Tensor view(const etac::rt::NpyArray &a, tiny::DType t) {
   return r;
 }
 
-size_t elemBytes(tiny::DType t) {
+size_t elemBytes(lib::DType t) {
   switch (t) {
-    case tiny::DType::f64:
-    case tiny::DType::i64:
-    case tiny::DType::u64:
+    case lib::DType::f64:
+    case lib::DType::i64:
+    case lib::DType::u64:
       return 8;
-    case tiny::DType::f16:
-    case tiny::DType::bf16:
-    case tiny::DType::i16:
-    case tiny::DType::u16:
+    case lib::DType::f16:
+    case lib::DType::bf16:
+    case lib::DType::i16:
+    case lib::DType::u16:
       return 2;
-    case tiny::DType::i8:
-    case tiny::DType::u8:
-    case tiny::DType::boolean:
+    case lib::DType::i8:
+    case lib::DType::u8:
+    case lib::DType::boolean:
       return 1;
     default:
       return 4;
   }
 }
 
-std::vector<unsigned char> bytesOf(const tiny::Tensor &t) {
+std::vector<unsigned char> bytesOf(const lib::Tensor &t) {
   size_t n = elemBytes(t.dtype);
   for (int i = 0; i < t.rank; ++i) n *= size_t(t.shape[i]);
   const unsigned char *p = static_cast<const unsigned char *>(t.data);
@@ -111,10 +118,10 @@ std::vector<unsigned char> bytesOf(const tiny::Tensor &t) {
 
 // The largest difference of `got` from `want` relative to want's scale
 // (float32 outputs), or 0/inf for equal/different integer outputs.
-double difference(tiny::DType t, const std::vector<unsigned char> &got,
+double difference(lib::DType t, const std::vector<unsigned char> &got,
                   const std::vector<unsigned char> &want) {
   if (got.size() != want.size()) return INFINITY;
-  if (t != tiny::DType::f32) return got == want ? 0.0 : INFINITY;
+  if (t != lib::DType::f32) return got == want ? 0.0 : INFINITY;
   const float *g = reinterpret_cast<const float *>(got.data());
   const float *w = reinterpret_cast<const float *>(want.data());
   double scale = 1e-30, err = 0;
@@ -143,18 +150,18 @@ int main(int argc, char **argv) {
   etac::rt::NpyArray ids;
   if (std::string err = etac::rt::readNpy(argv[3], ids); !err.empty())
     return std::fprintf(stderr, "%s\n", err.c_str()), 2;
-  const int F = tiny::Model::kStreamFrames, img = tiny::Model::kStreamImagesInput;
-  const int text = tiny::Model::input_index("text_ids");
+  const int F = lib::Model::kStreamFrames, img = lib::Model::kStreamImagesInput;
+  const int text = lib::Model::input_index("text_ids");
   expect(text >= 0 && img >= 0, "inputs images and text_ids");
 
-  tiny::Model m(argv[1]);
+  lib::Model m(argv[1]);
   if (!m.status()) return std::fprintf(stderr, "%s\n", m.status().message.c_str()), 2;
-  tiny::Inputs in;
-  in.t[text] = view(ids, ids.descr == "<i4" ? tiny::DType::i32 : tiny::DType::i64);
-  tiny::Outputs out;
+  lib::Inputs in;
+  in.t[text] = view(ids, ids.descr == "<i4" ? lib::DType::i32 : lib::DType::i64);
+  lib::Outputs out;
 
   // step() before any push_frame(): an error status, nothing run.
-  tiny::Status s = m.step(in, out);
+  lib::Status s = m.step(in, out);
   expect(!s && s.message.find("push_frame") != std::string::npos,
          "step() before push_frame() is an error naming push_frame (got: " + s.message + ")");
 
@@ -162,18 +169,18 @@ int main(int argc, char **argv) {
   // frame axis is axis 1 after a batch of 1).
   const size_t frameBytes = frames[0].data.size();
   std::vector<unsigned char> window(F * frameBytes);
-  tiny::Tensor win = view(frames[0], tiny::DType::f32);
+  lib::Tensor win = view(frames[0], lib::DType::f32);
   win.shape[1] = F;
   win.data = window.data();
   win.bytes = window.size();
 
   double worst = 0;
   long heap = 0;
-  std::vector<std::vector<unsigned char>> lastStep(tiny::kNumOutputs);
+  std::vector<std::vector<unsigned char>> lastStep(lib::kNumOutputs);
   for (size_t t = 0; t < frames.size(); ++t) {
-    tiny::Tensor frame = view(frames[t], tiny::DType::f32);
+    lib::Tensor frame = view(frames[t], lib::DType::f32);
     if (t == 3) {  // a bad push: refused, and the ring as it was
-      tiny::Tensor bad = frame;
+      lib::Tensor bad = frame;
       bad.shape[1] = 2;
       expect(!m.push_frame(bad), "push_frame of a frame axis of 2 is refused");
     }
@@ -185,55 +192,55 @@ int main(int argc, char **argv) {
     heap += g_allocations;
     expect(bool(s), "tick " + std::to_string(t) + ": " + s.message);
     if (!s) break;
-    std::vector<std::vector<unsigned char>> got(tiny::kNumOutputs);
-    for (int j = 0; j < tiny::kNumOutputs; ++j) got[j] = bytesOf(out.t[j]);
+    std::vector<std::vector<unsigned char>> got(lib::kNumOutputs);
+    for (int j = 0; j < lib::kNumOutputs; ++j) got[j] = bytesOf(out.t[j]);
     lastStep = got;
     // The window of this tick, oldest first, frame 0 standing in.
     for (int j = 0; j < F; ++j) {
       long f = std::max(0L, long(t) - (F - 1) + j);
       std::memcpy(window.data() + j * frameBytes, frames[f].data.data(), frameBytes);
     }
-    tiny::Inputs full = in;
+    lib::Inputs full = in;
     full.t[img] = win;
     s = m.run(full, out);
     expect(bool(s), "run() tick " + std::to_string(t) + ": " + s.message);
-    for (int j = 0; s && j < tiny::kNumOutputs; ++j) {
+    for (int j = 0; s && j < lib::kNumOutputs; ++j) {
       double d = difference(out.t[j].dtype, got[j], bytesOf(out.t[j]));
       worst = std::max(worst, d);
-      expect(d <= tol, "tick " + std::to_string(t) + ": output " + tiny::Model::output_info(j).name +
+      expect(d <= tol, "tick " + std::to_string(t) + ": output " + lib::Model::output_info(j).name +
                            ": step() differs from run() on its window by " + std::to_string(d));
     }
   }
   expect(heap == 0, "push_frame + step made " + std::to_string(heap) + " heap calls");
 
   // The C API, on a fresh model: the same last tick.
-  tiny_model *c = tiny_create(argv[1]);
-  std::vector<const void *> inputs(tiny::kNumInputs, nullptr);
-  std::vector<const int64_t *> shapes(tiny::kNumInputs, nullptr);
+  C_API(model) *c = C_API(create)(argv[1]);
+  std::vector<const void *> inputs(lib::kNumInputs, nullptr);
+  std::vector<const int64_t *> shapes(lib::kNumInputs, nullptr);
   inputs[text] = ids.data.data();
   shapes[text] = ids.shape.data();
-  std::vector<const void *> outs(tiny::kNumOutputs);
-  std::vector<int64_t[8]> outShapes(tiny::kNumOutputs);
-  expect(tiny_step(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) != 0,
-         "tiny_step before tiny_push_frame fails");
+  std::vector<const void *> outs(lib::kNumOutputs);
+  std::vector<int64_t[8]> outShapes(lib::kNumOutputs);
+  expect(C_API(step)(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) != 0,
+         "C step before C push_frame fails");
   for (size_t t = 0; t < frames.size(); ++t)
-    expect(tiny_push_frame(c, frames[t].data.data(), frames[t].shape.data()) == 0,
-           std::string("tiny_push_frame: ") + tiny_error(c));
-  expect(tiny_step(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) == 0,
-         std::string("tiny_step: ") + tiny_error(c));
-  for (int j = 0; j < tiny::kNumOutputs; ++j) {
-    tiny::Tensor t;
+    expect(C_API(push_frame)(c, frames[t].data.data(), frames[t].shape.data()) == 0,
+           std::string("C push_frame: ") + C_API(error)(c));
+  expect(C_API(step)(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) == 0,
+         std::string("C step: ") + C_API(error)(c));
+  for (int j = 0; j < lib::kNumOutputs; ++j) {
+    lib::Tensor t;
     t.data = outs[j];
-    t.dtype = tiny::Model::output_info(j).dtype;
-    t.rank = tiny::Model::output_info(j).rank;
+    t.dtype = lib::Model::output_info(j).dtype;
+    t.rank = lib::Model::output_info(j).rank;
     for (int a = 0; a < t.rank; ++a) t.shape[a] = outShapes[j][a];
     expect(bytesOf(t) == lastStep[j],
-           std::string("C API output ") + tiny::Model::output_info(j).name + " equals the C++ step()'s");
+           std::string("C API output ") + lib::Model::output_info(j).name + " equals the C++ step()'s");
   }
-  tiny_reset(c);
-  expect(tiny_step(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) != 0,
-         "tiny_step after tiny_reset fails");
-  tiny_destroy(c);
+  C_API(reset)(c);
+  expect(C_API(step)(c, inputs.data(), shapes.data(), outs.data(), outShapes.data()) != 0,
+         "C step after C reset fails");
+  C_API(destroy)(c);
 
   m.reset();
   expect(!m.step(in, out), "step() after reset() is an error");
