@@ -11,6 +11,7 @@ add_subdirectory(${ETAC_LIB} tiny)
 find_package(Threads REQUIRED)
 add_executable(contract_test contract_test.cpp)
 target_compile_features(contract_test PRIVATE cxx_std_17)
-# The .npy reader comes with the generated library's copy of the runtime.
-target_include_directories(contract_test PRIVATE ${ETAC_LIB}/src/etac_rt/include)
+# The .npy reader comes with the generated library's copy of the runtime;
+# CountingMalloc.h is in tests/e2e.
+target_include_directories(contract_test PRIVATE ${ETAC_LIB}/src/etac_rt/include ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(contract_test PRIVATE tiny Threads::Threads)

@@ -23,57 +23,8 @@
 #include "tiny.h"
 #include "tiny_c.h"
 
-// Counting the heap: this program's malloc family replaces libc's for the
-// whole process (the library, libstdc++ and the Halide runtime included).
-// AddressSanitizer owns malloc itself, so under it the count is skipped.
-#if defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define ETAC_UNDER_ASAN 1
-#endif
-#endif
-#if defined(__SANITIZE_ADDRESS__)
-#define ETAC_UNDER_ASAN 1
-#endif
-
-static std::atomic<bool> g_counting{false};
-static std::atomic<long> g_allocations{0};
-
-#ifndef ETAC_UNDER_ASAN
-extern "C" {
-void *__libc_malloc(size_t);
-void *__libc_calloc(size_t, size_t);
-void *__libc_realloc(void *, size_t);
-void *__libc_memalign(size_t, size_t);
-static void note() {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-}
-void *malloc(size_t n) {
-  note();
-  return __libc_malloc(n);
-}
-void *calloc(size_t n, size_t m) {
-  note();
-  return __libc_calloc(n, m);
-}
-void *realloc(void *p, size_t n) {
-  note();
-  return __libc_realloc(p, n);
-}
-void *memalign(size_t a, size_t n) {
-  note();
-  return __libc_memalign(a, n);
-}
-void *aligned_alloc(size_t a, size_t n) {
-  note();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void **p, size_t a, size_t n) {
-  note();
-  *p = __libc_memalign(a, n);
-  return *p ? 0 : 12;  // ENOMEM
-}
-}
-#endif
+// The malloc family, counted (g_counting, g_allocations): one TU only.
+#include "CountingMalloc.h"
 
 namespace {
 
@@ -337,15 +288,8 @@ int main(int argc, char **argv) {
   std::printf("skip no-heap check (AddressSanitizer owns malloc)\n");
 #else
   // Positive control: the counter sees a deliberate allocation.
-  g_allocations = 0;
-  g_counting = true;
-  {
-    std::vector<char> v(4096, 1);
-    asm volatile("" : : "r"(v.data()) : "memory");
-  }
-  g_counting = false;
-  expect(g_allocations > 0, "the allocation counter sees a deliberate allocation (" +
-                                std::to_string(g_allocations.load()) + ")");
+  long seen = countedDeliberateAllocation();
+  expect(seen > 0, "the allocation counter sees a deliberate allocation (" + std::to_string(seen) + ")");
   // A new model: its scratch is sized at construction for the compiled
   // maxima, so its very first run, at the largest legal input, and every
   // run after it allocate nothing.

@@ -14,6 +14,7 @@ add_executable(stream_api_test stream_api_test.cpp)
 target_compile_features(stream_api_test PRIVATE cxx_std_17)
 target_compile_definitions(stream_api_test PRIVATE ETAC_NAME=${ETAC_NAME} ETAC_HEADER="${ETAC_NAME}.h"
                                                    ETAC_C_HEADER="${ETAC_NAME}_c.h")
-# The .npy reader comes with the generated library's copy of the runtime.
-target_include_directories(stream_api_test PRIVATE ${ETAC_LIB}/src/etac_rt/include)
+# The .npy reader comes with the generated library's copy of the runtime;
+# CountingMalloc.h is in tests/e2e.
+target_include_directories(stream_api_test PRIVATE ${ETAC_LIB}/src/etac_rt/include ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(stream_api_test PRIVATE ${ETAC_NAME} Threads::Threads)

@@ -29,44 +29,8 @@ namespace lib = ETAC_NAME;
 #define ETAC_C_JOIN(a, b) ETAC_C_JOIN2(a, b)
 #define C_API(f) ETAC_C_JOIN(ETAC_NAME, f)
 
-// Counting the heap (as tests/e2e/contract does): this program's malloc
-// family replaces libc's for the whole process.
-static std::atomic<bool> g_counting{false};
-static std::atomic<long> g_allocations{0};
-extern "C" {
-void *__libc_malloc(size_t);
-void *__libc_calloc(size_t, size_t);
-void *__libc_realloc(void *, size_t);
-void *__libc_memalign(size_t, size_t);
-static void note() {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-}
-void *malloc(size_t n) {
-  note();
-  return __libc_malloc(n);
-}
-void *calloc(size_t n, size_t m) {
-  note();
-  return __libc_calloc(n, m);
-}
-void *realloc(void *p, size_t n) {
-  note();
-  return __libc_realloc(p, n);
-}
-void *memalign(size_t a, size_t n) {
-  note();
-  return __libc_memalign(a, n);
-}
-void *aligned_alloc(size_t a, size_t n) {
-  note();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void **p, size_t a, size_t n) {
-  note();
-  *p = __libc_memalign(a, n);
-  return *p ? 0 : 12;  // ENOMEM
-}
-}
+// The malloc family, counted (g_counting, g_allocations): one TU only.
+#include "CountingMalloc.h"
 
 namespace {
 
@@ -211,7 +175,13 @@ int main(int argc, char **argv) {
                            ": step() differs from run() on its window by " + std::to_string(d));
     }
   }
+#ifdef ETAC_UNDER_ASAN
+  std::printf("skip no-heap check (AddressSanitizer owns malloc)\n");
+#else
+  long seen = countedDeliberateAllocation();
+  expect(seen > 0, "the allocation counter sees a deliberate allocation (" + std::to_string(seen) + ")");
   expect(heap == 0, "push_frame + step made " + std::to_string(heap) + " heap calls");
+#endif
 
   // The C API, on a fresh model: the same last tick.
   C_API(model) *c = C_API(create)(argv[1]);
