@@ -17,18 +17,14 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
+source "$(dirname "$0")/lib.sh"
 tol=2e-2
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+fresh_work "$work"
 
 for t in 24 41; do
-  "$py" "$repo/models/export.py" --config tiny --text-len "$t" -o "tiny-t$t" >/dev/null
+  export_model "tiny-t$t" --config tiny --text-len "$t"
 done
-"$py" "$repo/models/export.py" --config tiny --text-len 24 -o ilsa --ilsa layer=2,prune=0.35 >/dev/null
+export_model ilsa --config tiny --text-len 24 --ilsa layer=2,prune=0.35
 
 # A precision that is not one: one line, exit 1, nothing written.
 if "$etac" compile tiny-t24/model.onnx -o bad --precision fp16 2>err.txt; then

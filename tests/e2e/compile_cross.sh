@@ -11,19 +11,15 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
+source "$(dirname "$0")/lib.sh"
 sysroot=/usr/aarch64-linux-gnu
 for tool in aarch64-linux-gnu-g++ qemu-aarch64; do
   command -v "$tool" >/dev/null || { echo "FAIL: $tool not found (scripts/install-deps.sh installs it)"; exit 1; }
 done
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+fresh_work "$work"
 
-"$py" "$repo/models/export.py" --config tiny --text-len 24 -o tiny >/dev/null
-"$py" "$repo/models/export.py" --config tiny --text-len 24 -o tiny-ilsa --ilsa layer=2,prune=0.35 >/dev/null
+export_model tiny --config tiny --text-len 24
+export_model tiny-ilsa --config tiny --text-len 24 --ilsa layer=2,prune=0.35
 inputs=()
 for f in tiny/inputs/*.npy; do inputs+=(--input "$(basename "$f" .npy)=$f"); done
 

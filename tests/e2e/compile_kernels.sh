@@ -8,12 +8,9 @@ set -euo pipefail
 compiler=$1
 etac=$2
 work=$3
-here=$(cd "$(dirname "$0")" && pwd)
-py=/usr/bin/python3
+source "$(dirname "$0")/lib.sh"
 model=$here/kernel_add.etair
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+fresh_work "$work"
 "$compiler" "$model" out kadd 2>&1 | tee compile.log
 grep -q "1 kernels, 3 kernel calls, 2 fallback calls" compile.log
 cmake -S out -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null

@@ -10,12 +10,9 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-py=/usr/bin/python3
+source "$(dirname "$0")/lib.sh"
 model=$here/movement.etair
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+fresh_work "$work"
 
 "$etac" compile "$model" -o out --name movement --max-dim text_len=64
 test -f out/manifest.json -a -f out/weights.bin -a -f out/include/movement.h -a -f out/include/movement_c.h

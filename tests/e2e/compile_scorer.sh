@@ -12,16 +12,12 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
 
 for t in 24 41; do
-  "$py" "$repo/models/export.py" --config tiny --scorer --text-len "$t" -o "sc-t$t" >/dev/null
-  "$py" "$repo/models/export.py" --config tiny --scorer --text-len "$t" -o "ilsa-t$t" --ilsa layer=2,prune=0.35 >/dev/null
+  export_model "sc-t$t" --config tiny --scorer --text-len "$t"
+  export_model "ilsa-t$t" --config tiny --scorer --text-len "$t" --ilsa layer=2,prune=0.35
 done
 for d in sc-t24 sc-t41 ilsa-t24 ilsa-t41; do
   "$py" - "$d/reference" <<'PY'

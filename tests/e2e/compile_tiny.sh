@@ -11,16 +11,12 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
 
 for t in 24 41; do
-  "$py" "$repo/models/export.py" --config tiny --text-len "$t" -o "tiny-t$t" >/dev/null
-  "$py" "$repo/models/export.py" --config tiny --text-len "$t" -o "ilsa-t$t" --ilsa layer=2,prune=0.35 >/dev/null
+  export_model "tiny-t$t" --config tiny --text-len "$t"
+  export_model "ilsa-t$t" --config tiny --text-len "$t" --ilsa layer=2,prune=0.35
 done
 
 "$etac" compile tiny-t24/model.onnx -o out --name tiny

@@ -11,11 +11,8 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
 
 "$py" - <<'PY'
 import math, numpy as np, torch

@@ -9,22 +9,11 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
 
-"$py" "$repo/models/export.py" --config tiny -o tiny >/dev/null
-"$py" - <<'PY'
-import os
-import numpy as np
-os.makedirs("ticks")
-rng = np.random.default_rng(3)
-for t in range(10):
-    np.save(f"ticks/tick_{t:03d}.npy", rng.standard_normal((1, 1, 6, 3, 32, 32)).astype(np.float32))
-PY
+export_model tiny --config tiny
+make_ticks tiny ticks 10 3
 
 lib() {  # lib NAME ARGS...: compile tiny into NAME and build it
   local name=$1

@@ -11,30 +11,13 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
 
-ticks() {  # ticks EXPORT DIR N SEED: N distinct random frames shaped like one tick of EXPORT
-  "$py" - "$1" "$2" "$3" "$4" <<'PY'
-import os, sys
-import numpy as np
-exp, out, n, seed = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-shape = np.load(os.path.join(exp, "inputs", "images.npy")).shape
-os.makedirs(out)
-rng = np.random.default_rng(seed)
-for t in range(n):
-    np.save(os.path.join(out, f"tick_{t:03d}.npy"), rng.standard_normal((1, 1) + shape[2:]).astype(np.float32))
-PY
-}
-
-"$py" "$repo/models/export.py" --config tiny -o tiny >/dev/null
-"$py" "$repo/models/export.py" --variant hf_llama -o hf_llama >/dev/null
-ticks tiny ticks-tiny 12 1
-ticks hf_llama ticks-hf 12 2
+export_model tiny --config tiny
+export_model hf_llama --variant hf_llama
+make_ticks tiny ticks-tiny 12 1
+make_ticks hf_llama ticks-hf 12 2
 
 echo "tiny, dense:"
 "$etac" run tiny/model.onnx --interpret --stream-frames ticks-tiny --stream-check \

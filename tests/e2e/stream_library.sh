@@ -14,26 +14,14 @@ set -euo pipefail
 etac=$1
 work=$2
 variant=${3:-}
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
 
 name=${variant:-tiny}
 which=(--config tiny)
 [ -n "$variant" ] && which=(--variant "$variant")
-"$py" "$repo/models/export.py" "${which[@]}" -o "$name" >export.log 2>&1 || { cat export.log; exit 1; }
-"$py" - "$name" <<'PY'
-import os, sys
-import numpy as np
-shape = np.load(os.path.join(sys.argv[1], "inputs", "images.npy")).shape
-os.makedirs("ticks")
-rng = np.random.default_rng(5)
-for t in range(12):
-    np.save(f"ticks/tick_{t:03d}.npy", rng.standard_normal((1, 1) + shape[2:]).astype(np.float32))
-PY
+export_model "$name" "${which[@]}"
+make_ticks "$name" ticks 12 5
 
 for mode in dense ilsa; do
   flags=(--max-dim text_len=64)

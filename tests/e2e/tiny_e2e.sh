@@ -7,14 +7,12 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
+source "$(dirname "$0")/lib.sh"
 
 for text_len in 24 41; do
   dir=$work/tiny-t$text_len
   rm -rf "$dir"
-  "$py" "$repo/models/export.py" --config tiny --text-len "$text_len" -o "$dir" >/dev/null
+  export_model "$dir" --config tiny --text-len "$text_len"
   inputs=()
   for f in "$dir"/inputs/*.npy; do
     inputs+=(--input "$(basename "$f" .npy)=$f")

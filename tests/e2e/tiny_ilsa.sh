@@ -7,9 +7,7 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
+source "$(dirname "$0")/lib.sh"
 
 # text_len|spec[ spec...]
 configs=(
@@ -40,7 +38,7 @@ for c in "${configs[@]}"; do
     layer=${s#layer=}; layer=${layer%%,*}
     kept+=("ilsa_kept_layer$layer")
   done
-  "$py" "$repo/models/export.py" --config tiny --text-len "$text_len" -o "$dir" "${export_args[@]}" >/dev/null
+  export_model "$dir" --config tiny --text-len "$text_len" "${export_args[@]}"
   "$etac" run "$dir/model.onnx" --interpret --input images="$dir/inputs/images.npy" \
     --input text_ids="$dir/inputs/text_ids.npy" --output-dir "$dir/etac" "${run_args[@]}" >/dev/null
   echo "tiny, text_len=$text_len, ${specs[*]}:"

@@ -13,16 +13,12 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
+source "$(dirname "$0")/lib.sh"
 expect_error="$py $repo/tests/lit/Inputs/expect_error.py"
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+fresh_work "$work"
 
 for t in 24 41; do
-  "$py" "$repo/models/export.py" --config tiny --text-len "$t" -o "tiny-t$t" >/dev/null
+  export_model "tiny-t$t" --config tiny --text-len "$t"
 done
 
 "$etac" tune tiny-t24/model.onnx -o schedules.json --budget-seconds 15 --dim text_len=24 --autoschedule mullapudi2016

@@ -15,21 +15,13 @@ set -euo pipefail
 variant=$1
 etac=$2
 work=$3/$variant-compile
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
 
 export_variant() {  # DIR TEXT_LEN [--ilsa SPEC]
   local dir=$1 text_len=$2
   shift 2
-  if ! "$py" "$repo/models/export.py" --variant "$variant" --text-len "$text_len" -o "$dir" "$@" >"$dir.log" 2>&1; then
-    cat "$dir.log"
-    echo "FAIL: export of $variant (text_len=$text_len $*)"
-    exit 1
-  fi
+  export_model "$dir" --variant "$variant" --text-len "$text_len" "$@"
 }
 
 run_inputs() {  # DIR -> --input NAME=FILE ...

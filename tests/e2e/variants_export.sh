@@ -11,20 +11,13 @@ set -euo pipefail
 variant=$1
 etac=$2
 work=$3/$variant
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
+source "$(dirname "$0")/lib.sh"
 
 export_variant() {  # DIR TEXT_LEN [--ilsa SPEC]
   local dir=$1 text_len=$2
   shift 2
   rm -rf "$dir"
-  if ! "$py" "$repo/models/export.py" --variant "$variant" --text-len "$text_len" -o "$dir" "$@" \
-      >"$dir.log" 2>&1; then
-    cat "$dir.log"
-    echo "export of $variant (text_len=$text_len $*) failed"
-    exit 1
-  fi
+  export_model "$dir" --variant "$variant" --text-len "$text_len" "$@"
 }
 
 mkdir -p "$work"
