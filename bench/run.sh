@@ -78,7 +78,7 @@ slug() { [ "$1" = dense ] && echo dense || echo "$1" | tr -d '.' | sed 's/layer=
 # own (-o): mixed into the command's output it could be confused with it.
 # Appends "runtime<TAB>config<TAB>median_ms<TAB>peak_rss_mib" to results.tsv.
 tsv=$results/results.tsv
-: >"$tsv"
+[ $prepare = 1 ] || : >"$tsv"  # --prepare keeps the last run's results
 measure() {  # runtime-label, config, command...
   local label=$1 cfg=$2
   shift 2
@@ -102,7 +102,7 @@ measure() {  # runtime-label, config, command...
 # A runtime's idle baseline: the peak RSS of CMD, a process of that runtime
 # with its library loaded and no model (its exit status does not matter).
 baselines=$results/baselines.tsv
-: >"$baselines"
+[ $prepare = 1 ] || : >"$baselines"
 baseline() {  # runtime-label, command...
   local label=$1 rssfile
   shift

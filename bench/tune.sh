@@ -5,7 +5,7 @@
 # generated runners in alternating rounds, so both see the same machine
 # load: each round gives each runner 2 warm-ups and the median of --repeat
 # runs. The tuned library's outputs are checked against the default one's
-# (every output, 1e-3) before anything is reported. Prints a Markdown table
+# (every output, 1e-6) before anything is reported. Prints a Markdown table
 # and writes it to RESULTS/tune.md. Not a test: run it on a quiet machine.
 # usage: bench/tune.sh [--model DIR] [--config bench] [--budget-seconds N] [--threads K]
 #                      [--repeat N] [--rounds R] [--results DIR]
@@ -56,7 +56,9 @@ median_of() {  # runner, output dir
     sed -n 's/^median_ms: //p'
 }
 
-table=$results/tune.md
+# The table is written beside its final place and moved there only once the
+# outputs are checked: a failed check reports nothing.
+table=$results/tune.md.partial
 cpu=$(lscpu | sed -n 's/^Model name: *//p')
 tried=$("$py" -c 'import json, sys; d = json.load(open(sys.argv[1])); print(len(d["kernels"]), d["kernels_in_model"])' "$db")
 {
@@ -68,15 +70,22 @@ tried=$("$py" -c 'import json, sys; d = json.load(open(sys.argv[1])); print(len(
 } >"$table"
 gains=()
 for r in $(seq 1 "$rounds"); do
-  d=$(median_of "$default" "$work/got-$config-tdefault")
-  t=$(median_of "$tuned" "$work/got-$config-ttuned")
+  if [ $((r % 2)) = 1 ]; then  # the order alternates too: neither always runs first
+    d=$(median_of "$default" "$work/got-$config-tdefault")
+    t=$(median_of "$tuned" "$work/got-$config-ttuned")
+  else
+    t=$(median_of "$tuned" "$work/got-$config-ttuned")
+    d=$(median_of "$default" "$work/got-$config-tdefault")
+  fi
   g=$(awk -v d="$d" -v t="$t" 'BEGIN { printf "%.3f", d / t }')
   gains+=("$g")
   echo "| $r | $d | $t | ${g}x |" >>"$table"
 done
-if ! "$py" "$repo/tests/e2e/compare_npy.py" "$work/got-$config-tdefault" "$work/got-$config-ttuned" --tol 1e-3 \
+# Knobs change loop structure only, never the arithmetic: 1e-6.
+if ! "$py" "$repo/tests/e2e/compare_npy.py" "$work/got-$config-tdefault" "$work/got-$config-ttuned" --tol 1e-6 \
   --every-output >"$work/tune-check.txt" 2>&1; then
   cat "$work/tune-check.txt" >&2
+  rm -f "$table"
   echo "bench/tune.sh: the tuned library's outputs differ from the default one's; nothing is reported" >&2
   exit 1
 fi
@@ -84,10 +93,11 @@ median=$(printf '%s\n' "${gains[@]}" | sort -n |
   awk '{ v[NR] = $1 } END { printf "%.3f", NR % 2 ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2 }')
 {
   echo
-  echo "Median gain of the tuned schedules over the defaults: ${median}x. Outputs checked (tuned vs default, 1e-3):"
+  echo "Median gain of the tuned schedules over the defaults: ${median}x. Outputs checked (tuned vs default, 1e-6):"
   echo
   echo '```'
   cat "$work/tune-check.txt"
   echo '```'
 } >>"$table"
-cat "$table"
+mv "$table" "$results/tune.md"
+cat "$results/tune.md"

@@ -26,6 +26,7 @@
 #include <map>
 #include <optional>
 #include <random>
+#include <set>
 #include <string>
 #include <thread>
 #include <utility>
@@ -105,9 +106,17 @@ std::pair<std::vector<double>, std::vector<double>> timeBoth(F &&f, G &&g, int r
     fn();
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   };
-  for (int r = 0; r < repeat; ++r) {
-    a.push_back(ms(f));
-    b.push_back(ms(g));
+  if (gCpuTime) {
+    // One side after the other: OpenBLAS's workers spin for a while after a
+    // call, and that CPU time must not land in etac's samples.
+    for (int r = 0; r < repeat; ++r) a.push_back(ms(f));
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    for (int r = 0; r < repeat; ++r) b.push_back(ms(g));
+  } else {
+    for (int r = 0; r < repeat; ++r) {
+      a.push_back(ms(f));
+      b.push_back(ms(g));
+    }
   }
   std::sort(a.begin(), a.end());
   std::sort(b.begin(), b.end());
@@ -127,11 +136,16 @@ Halide::Buffer<float> view(float *data, std::vector<int64_t> shape) {
 int gThreads = 1;  // --threads, for the baseline's SiLU
 std::string dumpDir;
 std::map<std::string, int> gKnobs;  // --knob NAME=V: schedule knobs set for every kernel that has them
+std::set<std::string> gKnobsUsed, gKnobsSeen;  // --knob names some kernel had; all knobs the kernels had
 
 // The op's kernel, with the --knob values it has (the rest at their defaults).
 std::optional<codegen::HalideKernel> kernelFor(const Op &op, const codegen::KernelOptions &opts) {
   std::optional<codegen::HalideKernel> k = codegen::makeKernel(op, opts);
   if (!k || gKnobs.empty()) return k;
+  for (const codegen::Knob &knob : k->knobs) {
+    gKnobsSeen.insert(knob.name);
+    if (gKnobs.count(knob.name)) gKnobsUsed.insert(knob.name);
+  }
   codegen::TunedSchedule tuned;
   for (const codegen::Knob &knob : k->knobs)
     if (gKnobs.count(knob.name)) tuned.knobs[knob.name] = gKnobs.at(knob.name);
@@ -265,37 +279,46 @@ int runAttention(const AttentionShape &s, int repeat) {
     k->pipeline.compile_to_lowered_stmt(base + ".stmt", k->arguments, Halide::Text, opts.target);
   }
   k->pipeline.compile_jit(opts.target);
+  openblas_set_num_threads(1);  // the baseline's threads split the heads instead
   // The baseline's per-(batch, head) work, split over the threads; each
   // thread has its own score matrix. Operands are read in place (lda = H*D).
   std::vector<std::vector<float>> scores(size_t(gThreads), std::vector<float>(s.l * s.l));
+  // Causal: per block of 64 queries only the keys up to the block's last
+  // query (sgemm over [0, block end)), so the baseline does about the work
+  // its FLOPs are counted with, as etac's tiles do.
+  const int64_t qBlock = s.causal ? 64 : s.l;
   auto blasHead = [&](int64_t bh, std::vector<float> &p) {
     int64_t b = bh / s.h, h = bh % s.h, at = b * s.l * e + h * s.d;
     const float *q = qkv[0].data<float>() + at, *kk = qkv[1].data<float>() + at,
                 *v = qkv[2].data<float>() + at;
-    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, int(s.l), int(s.l), int(s.d), float(scale), q,
-                int(e), kk, int(e), 0.f, p.data(), int(s.l));
-    for (int64_t i = 0; i < s.l; ++i) {
-      int64_t n = s.causal ? i + 1 : s.l;
-      Eigen::Map<Eigen::ArrayXf> row(p.data() + i * s.l, Eigen::Index(n));
-      row = (row - row.maxCoeff()).exp();
-      row /= row.sum();
-      std::fill(p.data() + i * s.l + n, p.data() + (i + 1) * s.l, 0.f);
+    for (int64_t q0 = 0; q0 < s.l; q0 += qBlock) {
+      int64_t rows = std::min(qBlock, s.l - q0), keys = s.causal ? q0 + rows : s.l;
+      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, int(rows), int(keys), int(s.d), float(scale),
+                  q + q0 * e, int(e), kk, int(e), 0.f, p.data(), int(keys));
+      for (int64_t i = 0; i < rows; ++i) {
+        int64_t n = s.causal ? q0 + i + 1 : keys;
+        Eigen::Map<Eigen::ArrayXf> row(p.data() + i * keys, Eigen::Index(n));
+        row = (row - row.maxCoeff()).exp();
+        row /= row.sum();
+        std::fill(p.data() + i * keys + n, p.data() + (i + 1) * keys, 0.f);
+      }
+      cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(rows), int(s.d), int(keys), 1.f, p.data(),
+                  int(keys), v, int(e), 0.f, cb.data() + at + q0 * e, int(e));
     }
-    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.l), int(s.d), int(s.l), 1.f, p.data(),
-                int(s.l), v, int(e), 0.f, cb.data() + at, int(e));
   };
+  // The baseline's threads are started per run (about 0.1 ms, next to runs
+  // of several ms); OpenBLAS itself runs single-threaded inside them.
   auto [te, tb] = timeBoth([&] { k->pipeline.realize(Halide::Realization({out}), opts.target); },
                            [&] {
-                             openblas_set_num_threads(1);  // the threads split the heads instead
                              std::vector<std::thread> pool;
                              for (int t = 0; t < gThreads; ++t)
                                pool.emplace_back([&, t] {
                                  for (int64_t bh = t; bh < s.b * s.h; bh += gThreads) blasHead(bh, scores[t]);
                                });
                              for (std::thread &t : pool) t.join();
-                             openblas_set_num_threads(gThreads);
                            },
                            repeat);
+  openblas_set_num_threads(gThreads);
   double etacMs = median(te), blasMs = median(tb);
   double err = 0, ref = 0;
   for (size_t i = 0; i < ce.size(); ++i)
@@ -374,7 +397,10 @@ int main(int argc, char **argv) {
     shapes.push_back(s);
   }
   if (shapes.empty() && attention.empty()) {
-    std::fprintf(stderr, "usage: etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] M,K,N ...\n");
+    std::fprintf(
+        stderr,
+        "usage: etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time] "
+        "M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...\n");
     return 2;
   }
   gThreads = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
@@ -390,5 +416,13 @@ int main(int argc, char **argv) {
     if (int rc = run(s, repeat)) return rc;
   for (const AttentionShape &a : attention)
     if (int rc = runAttention(a, repeat)) return rc;
+  for (const auto &[name, value] : gKnobs)
+    if (!gKnobsUsed.count(name)) {  // a misspelt knob would otherwise pass for the default's numbers
+      std::string seen;
+      for (const std::string &n : gKnobsSeen) seen += (seen.empty() ? "" : ", ") + n;
+      std::fprintf(stderr, "etac_gemm_bench: no kernel has the knob '%s' (their knobs: %s)\n", name.c_str(),
+                   seen.c_str());
+      return 2;
+    }
   return 0;
 }

@@ -31,7 +31,7 @@ HalideKernel linearKernel(Builder &b) {
   std::string how;
   ActivationRows rowsA;
   if (t.packed) {
-    rowsA = activationRows(b, "", a, k, t.bf16 ? 2 : 4, t.mr);
+    rowsA = activationRows(b, "", a, k, t.bf16 ? 2 : 4);
     ImageParam wp = packedPanels(b, 1, t);
     Func acc = packedBlock("acc", rowsA.rows, wp, static_cast<int>(k), bias, t, tile);
     out(Builder::exprs(v)) = acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt));

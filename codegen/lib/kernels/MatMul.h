@@ -64,12 +64,16 @@ Func bf16Rows(const Func &a, const std::string &name);
 
 // A register block reads its mr activation rows side by side. At a row
 // stride of a multiple of 4 KiB (K = 1024 floats) all of them fall into one
-// set of the L1 data cache (64-byte lines, 64 sets on every x86 and ARM core
-// we target), which has 8-12 ways: the rows evict each other and the
-// weights. The knob prefix + "pad_a" (default: on where more than 4 of the
-// mr rows would share a set) copies each task's rows once into a buffer whose
-// rows are one cache line longer (`ActivationRows`), so that consecutive rows
-// fall into consecutive sets.
+// set of an L1 data cache of 64-byte lines and 64 sets (the x86 cores we
+// target; not every ARM core), which has 8-12 ways, and evict each other.
+// The most of `rows` rows at that stride that share one such set:
+int rowsPerL1Set(int64_t rowBytes, int rows);
+// matmulTiles avoids that with 48 x 8 blocks on AVX-512 where the columns
+// allow it. The knob prefix + "pad_a" (default off) instead copies each
+// task's rows once into a buffer whose rows are one cache line longer
+// (`ActivationRows`), so that consecutive rows fall into consecutive sets; on
+// the Zen 5 host it measured within the noise of not copying, so it is left
+// to `etac tune`.
 struct ActivationRows {
   Func rows;      // what the blocks read: a(k, m), or its padded copy
   Func copy;      // the copy to schedule (undefined: none)
@@ -78,8 +82,7 @@ struct ActivationRows {
   // Computes the copy (if any) once per `task`, vectorised by v.
   void schedule(const Halide::LoopLevel &task, int v) const;
 };
-ActivationRows activationRows(Builder &b, const std::string &prefix, const Func &a, int64_t k, int elemBytes,
-                              int mr);
+ActivationRows activationRows(Builder &b, const std::string &prefix, const Func &a, int64_t k, int elemBytes);
 
 // A lowering pass the kernels with t.pairs need (added by useBf16 to the
 // kernel's pipeline): Halide 14 matches vdpbf16ps only when the activation

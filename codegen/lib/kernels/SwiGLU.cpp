@@ -37,7 +37,7 @@ HalideKernel swiGluKernel(Builder &b) {
     wd = panelView(b.in(3), n, tn.nr, "wd");
   }
   Halide::LoopLevel hTile, outTile;  // bound once the loops exist
-  ActivationRows rowsA = activationRows(b, "h_", a, k, th.bf16 ? 2 : 4, th.mr);
+  ActivationRows rowsA = activationRows(b, "h_", a, k, th.bf16 ? 2 : 4);
   Func gate = packedBlock("gate", rowsA.rows, wg, static_cast<int>(k), Func(), th, hTile);
   Func up = packedBlock("up", rowsA.rows, wu, static_cast<int>(k), Func(), th, hTile);
   Func h("hidden");
