@@ -5,7 +5,7 @@
 // the rest of the model on the window (step). For comparison it also calls
 // run() on the same window of images, built here from the last F frames: the
 // per-tick saving is the vision encoder's work on the F - 1 older frames.
-// Every step() must equal run() on its window; exit 1 otherwise.
+// Every step() must match run() on its window (within 1e-6 of max |run()|); exit 1 otherwise.
 //   driving_loop [TICKS] [INSTRUCTION]
 #include <algorithm>
 #include <chrono>
@@ -26,9 +26,11 @@ double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
+// The mean of the two middle values for an even count, as every benchmark here.
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
+  size_t h = v.size() / 2;
+  return v.size() % 2 ? v[h] : (v[h - 1] + v[h]) / 2;
 }
 
 int fail(const char *what, const tiny::Status &s) {
@@ -52,7 +54,8 @@ double difference(const tiny::Tensor &got, const tiny::Tensor &want) {
   const float *g = static_cast<const float *>(got.data), *w = static_cast<const float *>(want.data);
   double err = 0, scale = 1e-30;
   for (size_t i = 0; i < bytes / 4; ++i) {
-    err = std::max(err, double(std::fabs(g[i] - w[i])));
+    double d = std::fabs(double(g[i]) - double(w[i]));
+    if (!(d <= err)) err = d;  // a NaN difference is kept (std::max would drop it)
     scale = std::max(scale, double(std::fabs(w[i])));
   }
   return std::isnan(err) ? 1 : err / scale;
@@ -150,6 +153,6 @@ int main(int argc, char **argv) {
     std::fprintf(stderr, "driving_loop: step() differs from run() on its window by %.3g (> 1e-6)\n", worst);
     return 1;
   }
-  std::printf("every step() equals run() on its window (largest difference %.3g of max |run()|)\n", worst);
+  std::printf("every step() matches run() on its window (largest difference %.3g of max |run()|)\n", worst);
   return 0;
 }

@@ -49,7 +49,8 @@ void softmax(float *x, int64_t n) {
 
 // Sixteen independent partial sums, which the compiler keeps in vector
 // registers without reassociating anything itself; then summed in a fixed
-// order, so the result does not depend on the target.
+// order. (Where the compiler contracts a*b+c into an FMA, as -march with
+// GCC's default -ffp-contract=fast does, the products round differently.)
 float dot(const float *a, const float *b, int64_t n) {
   constexpr int kLanes = 16;
   float acc[kLanes] = {};

@@ -6,9 +6,8 @@
 # checks every step() against the same library's run() on that tick's window
 # (float outputs within 1e-6 of their scale, integer ones bitwise), step()
 # before push_frame() and after reset(), a refused push, no heap call, and the
-# C API; then the runner's --stream-frames mode runs the same ticks. The dense
-# library is compiled with --max-dim text_len=64 (each part takes the dims it
-# has).
+# C API; then the runner's --stream-frames mode runs the same ticks. Both are
+# compiled with --max-dim text_len=64 (each part takes the dims it has).
 # usage: stream_library.sh ETAC_BINARY WORK_DIR [VARIANT]
 set -euo pipefail
 etac=$1
@@ -25,7 +24,7 @@ make_ticks "$name" ticks 12 5
 
 for mode in dense ilsa; do
   flags=(--max-dim text_len=64)
-  [ "$mode" = ilsa ] && flags=(--ilsa layer=2,prune=0.35)
+  [ "$mode" = ilsa ] && flags+=(--ilsa layer=2,prune=0.35)
   "$etac" compile "$name/model.onnx" -o "lib-$mode" --name "$name" --stream "${flags[@]}" 2>/dev/null
   grep -q "kRingBytes" "lib-$mode/include/$name.h"
   cmake -S "$here/stream_api" -B "build-$mode" -G Ninja -DCMAKE_BUILD_TYPE=Release \

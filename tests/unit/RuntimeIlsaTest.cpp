@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <thread>
@@ -97,16 +98,24 @@ TEST(RuntimeIlsa, MatchesTheReferenceEvaluator) {
 }
 
 // A parallelFor that runs every task on a thread of its own, started in
-// reverse order: the scoring steps must give the serial loop's numbers, and
-// stay inside the scratch their *ScratchBytes functions size.
+// reverse order and released together (each waits until all have started,
+// so that tasks sharing memory would really overlap): the scoring steps must
+// give the serial loop's numbers, and stay inside the scratch their
+// *ScratchBytes functions size.
 void threadPerTask(int tasks, rt::ParallelTask task, void *closure) {
+  std::atomic<int> started{0};
   std::vector<std::thread> threads;
-  for (int i = tasks - 1; i >= 0; --i) threads.emplace_back([=] { task(closure, i); });
+  for (int i = tasks - 1; i >= 0; --i)
+    threads.emplace_back([&, i] {
+      started.fetch_add(1);
+      while (started.load() < tasks) std::this_thread::yield();
+      task(closure, i);
+    });
   for (std::thread &t : threads) t.join();
 }
 
 TEST(RuntimeIlsa, ParallelScoringMatchesSerialInItsScratch) {
-  const int64_t L = 120, D = 16, heads = 4, kvHeads = 2, hd = 4;
+  const int64_t L = 120, D = 16, heads = 2, kvHeads = 1, hd = 256;  // long tasks: a race overlaps
   std::vector<int64_t> segs = tinySegments();
   rt::IlsaLayout layout{segs.data(), static_cast<int>(segs.size() / 3)};
   Tensor h = randn({1, L, D}, 7), q = randn({1, L, heads * hd}, 8), k = randn({1, L, kvHeads * hd}, 9);
@@ -134,10 +143,13 @@ TEST(RuntimeIlsa, ParallelScoringMatchesSerialInItsScratch) {
   };
   Result serial = score();
   rt::setParallelFor(threadPerTask);
-  Result parallel = score();
+  for (int round = 0; round < 20; ++round) {  // a race shows in some rounds only
+    Result parallel = score();
+    EXPECT_EQ(parallel.anchors, serial.anchors) << "round " << round;
+    EXPECT_EQ(0, std::memcmp(parallel.score.data(), serial.score.data(), L * sizeof(float)))
+        << "round " << round;
+  }
   rt::setParallelFor(nullptr);
-  EXPECT_EQ(parallel.anchors, serial.anchors);
-  EXPECT_EQ(0, std::memcmp(parallel.score.data(), serial.score.data(), L * sizeof(float)));
 
   // And both are the reference evaluator's.
   Tensor hT = h, posT = i64s(pos);

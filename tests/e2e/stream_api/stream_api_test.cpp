@@ -90,7 +90,10 @@ double difference(lib::DType t, const std::vector<unsigned char> &got,
   const float *w = reinterpret_cast<const float *>(want.data());
   double scale = 1e-30, err = 0;
   for (size_t i = 0; i < got.size() / 4; ++i) scale = std::max(scale, double(std::fabs(w[i])));
-  for (size_t i = 0; i < got.size() / 4; ++i) err = std::max(err, double(std::fabs(g[i] - w[i])));
+  for (size_t i = 0; i < got.size() / 4; ++i) {
+    double d = std::fabs(double(g[i]) - double(w[i]));
+    if (!(d <= err)) err = d;  // a NaN difference is kept (std::max would drop it)
+  }
   return std::isnan(err) ? INFINITY : err / scale;
 }
 
