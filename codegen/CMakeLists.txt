@@ -25,6 +25,7 @@ set(ETAC_EMBEDDED
     # The generated library's model-independent code (codegen/library/).
     "etac_lib/Support.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/Support.inc"
     "etac_lib/Model.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/Model.inc"
+    "etac_lib/CpuFeatures.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/CpuFeatures.inc"
     "etac_lib/Profile.inc=${CMAKE_CURRENT_SOURCE_DIR}/library/Profile.inc"
     "etac_lib/Runner.cpp=${CMAKE_CURRENT_SOURCE_DIR}/library/Runner.cpp"
     # Pasted into the generated header, not written as a file (paste/).

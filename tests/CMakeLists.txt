@@ -99,6 +99,11 @@ set_tests_properties(compile_scorer PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 add_test(NAME compile_bf16
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_bf16.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-bf16)
 set_tests_properties(compile_bf16 PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
+# --target A,B: one library, kernels per target, run-time dispatch on the CPU;
+# each forced variant (ETAC_VARIANT) the host runs against PyTorch, refusals.
+add_test(NAME compile_variants
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_variants.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-variants)
+set_tests_properties(compile_variants PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 # Cross-compilation: tiny for arm-64-linux, built with aarch64-linux-gnu-g++
 # and run under qemu-aarch64, against the host build and PyTorch.
 add_test(NAME compile_cross

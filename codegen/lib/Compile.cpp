@@ -16,6 +16,7 @@
 #include "Emit.h"
 #include "KernelObject.h"
 #include "ScratchBound.h"
+#include "Variants.h"
 #include "etac/codegen/Codegen.h"
 #include "etac/codegen/Tune.h"
 #include "etac/ir/Error.h"
@@ -29,10 +30,6 @@ namespace fs = std::filesystem;
 namespace etac::codegen {
 
 namespace {
-
-Halide::Target parseTarget(const std::string &s) {
-  return parseTargetSpec(s);
-}
 
 bool writtenByEtac(const fs::path &dir) {
   std::ifstream f(dir / "manifest.json");
@@ -245,18 +242,20 @@ void prepareForLowering(Graph &g) {
 namespace {
 
 // The options every kernel is made with: target, tuned schedules, autoscheduler.
+// With several variants (`anyVariant`), the schedule database applies to the
+// variant of its target only.
 KernelOptions kernelOptions(const CompileOptions &opts, const Halide::Target &target,
-                            std::optional<ScheduleDatabase> &db) {
+                            std::optional<ScheduleDatabase> &db, bool anyVariant = false) {
   KernelOptions k;
   k.target = target;
   k.precision = opts.precision;
   if (!opts.schedules.empty()) {
-    db = readScheduleDatabase(opts.schedules);
+    if (!db) db = readScheduleDatabase(opts.schedules);
     // Knob values are only known to be good on the target they were timed on.
     Halide::Target tuned(db->target);
-    check(tuned == target, opts.schedules, ": tuned for target ", db->target, ", but compiling for ",
-          target.to_string(), "; tune for this target or leave out --schedules");
-    k.schedules = &*db;
+    check(anyVariant || tuned == target, opts.schedules, ": tuned for target ", db->target,
+          ", but compiling for ", target.to_string(), "; tune for this target or leave out --schedules");
+    if (tuned == target) k.schedules = &*db;
   }
   k.autoscheduler = opts.autoscheduler;
   k.estimateDims = opts.estimateDims;
@@ -285,7 +284,8 @@ CompileSummary summarize(const Program &p) {
 CompileSummary planModel(Graph &g, const CompileOptions &opts, std::map<std::string, int> *missing) {
   prepareForLowering(g);
   std::optional<ScheduleDatabase> db;
-  KernelOptions kopts = kernelOptions(opts, parseTarget(opts.target), db);
+  // Several variants plan alike: the first's plan.
+  KernelOptions kopts = kernelOptions(opts, parseVariants(opts.target).at(0).target, db, true);
   KernelProvider real = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
   auto provider = [&](const Op &op, const KernelOptions &ko) -> std::optional<HalideKernel> {
     try {
@@ -351,16 +351,44 @@ uint64_t shareWeights(const Program &full, const std::vector<Program *> &parts) 
 CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOptions &opts) {
   check(!opts.name.empty() && identifier(opts.name) == opts.name && opts.name[0] != '_', "--name '",
         opts.name, "' must be a C identifier (letters, digits, _; not starting with a digit or _)");
-  Halide::Target target = parseTarget(opts.target);
+  // --target T1,T2,...: the graph lowered once per target, each program's
+  // kernels suffixed with its variant's name, the library choosing one at
+  // construction (Variants.h, codegen/library/CpuFeatures.inc).
+  std::vector<Variant> variants = parseVariants(opts.target);
+  const bool multi = variants.size() > 1;
+  check(!(multi && opts.stream), "--stream with several --target variants is not supported yet");
+  check(!(multi && opts.profile), "--profile with several --target variants is not supported yet");
+  Halide::Target target = variants[0].target;
   fs::path out = fs::absolute(outDir).lexically_normal();
   if (out.filename().empty()) out = out.parent_path();
   checkOutDir(out, opts.force);
   std::optional<ScheduleDatabase> db;
-  KernelOptions kopts = kernelOptions(opts, target, db);
+  std::vector<KernelOptions> vopts;
+  for (const Variant &v : variants) vopts.push_back(kernelOptions(opts, v.target, db, multi));
+  if (multi && db) {
+    bool matched = false;
+    for (const KernelOptions &k : vopts) matched |= k.schedules != nullptr;
+    check(matched, opts.schedules, ": tuned for target ", db->target, ", which is none of --target ",
+          opts.target, "; tune for one of them or leave out --schedules");
+  }
+  KernelOptions kopts = vopts[0];
 
   prepareForLowering(g);
   KernelProvider provider = opts.kernels ? opts.kernels : KernelProvider(makeKernel);
-  Program p = lower(g, kopts, opts.maxDims, provider);
+  std::vector<Program> programs;
+  programs.reserve(variants.size());
+  for (size_t v = 0; v < variants.size(); ++v) {
+    programs.push_back(lower(g, vopts[v], opts.maxDims, provider));
+    if (multi)
+      for (CompiledKernel &k : programs.back().kernels) k.fn += "_" + identifier(variants[v].name);
+  }
+  Program &p = programs[0];
+  uint64_t variantWeightBytes = 0;  // all variants' weights.bin payload (identical weights shared)
+  if (multi) {
+    std::vector<Program *> others;
+    for (size_t v = 1; v < programs.size(); ++v) others.push_back(&programs[v]);
+    variantWeightBytes = shareWeights(p, others);
+  }
   // --stream: the model's streaming form (etac/passes/FrameSeparable.h)
   // lowered beside it, its two parts' kernels named apart so that all three
   // programs link into one library, their weights after the full model's.
@@ -391,7 +419,11 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   try {
     size_t kernels =
         p.kernels.size() + (stream ? stream->frame.kernels.size() + stream->rest.kernels.size() : 0);
+    for (size_t v = 1; v < programs.size(); ++v) kernels += programs[v].kernels.size();
     compileKernels(p, target, tmp, opts.progress, 0, kernels + 1, kopts, autoFailures);
+    for (size_t v = 1, done = p.kernels.size(); v < programs.size(); done += programs[v++].kernels.size())
+      compileKernels(programs[v], variants[v].target, tmp, opts.progress, done, kernels + 1, vopts[v],
+                     autoFailures);
     if (stream) {
       compileKernels(stream->frame, target, tmp, opts.progress, p.kernels.size(), kernels + 1, kopts,
                      autoFailures);
@@ -400,12 +432,24 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
     }
     if (opts.progress)
       std::cerr << "etac compile: [" << kernels + 1 << "/" << kernels + 1 << "] Halide runtime\n";
-    Halide::compile_standalone_runtime((tmp / "kernels" / "halide_runtime.o").string(), jitTarget(target));
-    EmitInput in{g, p, opts, target.to_string(), {}, 0, stream ? &*stream : nullptr};
-    if (stream)
+    // One runtime for all variants: compiled for what every variant's target has.
+    Halide::compile_standalone_runtime((tmp / "kernels" / "halide_runtime.o").string(),
+                                       runtimeTarget(variants));
+    std::string targets;
+    for (const Variant &v : variants) targets += (targets.empty() ? "" : ",") + v.target.to_string();
+    EmitInput in{g, p, opts, targets, {}, 0, stream ? &*stream : nullptr, {}};
+    for (size_t v = 0; v < variants.size(); ++v)
+      in.variants.push_back(
+          {variants[v].name, variants[v].needs, variants[v].target.to_string(), &programs[v]});
+    if (stream) {
       buildWeights({&p, &stream->frame, &stream->rest}, stream->weightBytes, in.weights, in.fingerprint);
-    else
+    } else if (multi) {
+      std::vector<const Program *> all;
+      for (const Program &q : programs) all.push_back(&q);
+      buildWeights(all, variantWeightBytes, in.weights, in.fingerprint);
+    } else {
       buildWeights(p, in.weights, in.fingerprint);
+    }
     emitSources(tmp.string(), in);
     emitWeights(tmp.string(), in);
     emitCMake(tmp.string(), in);
@@ -419,6 +463,12 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
   }
 
   CompileSummary sum = summarize(p);
+  for (size_t v = 1; v < programs.size(); ++v) {  // the other variants' kernels, scratch and weights
+    sum.kernels += programs[v].kernels.size();
+    sum.scratchBytesPerThread = std::max(sum.scratchBytesPerThread, programs[v].threadScratchBytes);
+    sum.arenaBytes = std::max(sum.arenaBytes, programs[v].plan.arenaBytes);
+  }
+  if (multi) sum.weightBytes = variantWeightBytes;
   if (stream) {  // the parts' kernels and weights too (their arenas share the full model's)
     sum.kernels += stream->frame.kernels.size() + stream->rest.kernels.size();
     sum.weightBytes = stream->weightBytes;

@@ -21,6 +21,15 @@ struct StreamParts {
   uint64_t weightBytes = 0;  // all three programs' weights.bin payload (the parts share run()'s copies)
 };
 
+// A kernel variant (Variants.h) of the library and its program: the same
+// graph lowered for the variant's target, its kernels suffixed _<name>.
+struct EmittedVariant {
+  std::string name;
+  std::vector<std::string> needs;  // CPU features, as CpuFeatures.inc names them
+  std::string halideTarget;
+  const Program *program = nullptr;
+};
+
 struct EmitInput {
   const Graph &graph;
   const Program &program;
@@ -29,6 +38,8 @@ struct EmitInput {
   std::vector<unsigned char> weights;   // weights.bin: header, then the constants
   uint64_t fingerprint = 0;             // of the payload, checked when loading
   const StreamParts *stream = nullptr;  // with --stream
+  // Best first; variants[0].program is `program`. One unless --target listed several.
+  std::vector<EmittedVariant> variants;
 };
 
 // The contents of weights.bin for `p`, and their fingerprint.

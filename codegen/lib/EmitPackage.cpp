@@ -104,6 +104,9 @@ void emitCMake(const std::string &dir, const EmitInput &in) {
   os << "set(" << n << "_objects\n";
   for (const CompiledKernel &k : in.program.kernels)
     os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/" << k.fn << ".o\n";
+  for (size_t v = 1; v < in.variants.size(); ++v)  // the other kernel variants (--target A,B,...)
+    for (const CompiledKernel &k : in.variants[v].program->kernels)
+      os << "    ${CMAKE_CURRENT_SOURCE_DIR}/kernels/" << k.fn << ".o\n";
   if (in.stream)  // the streaming form's two parts (etac_frame_*, etac_rest_*)
     for (const Program *q : {&in.stream->frame, &in.stream->rest})
       for (const CompiledKernel &k : q->kernels)
@@ -181,6 +184,17 @@ void emitManifest(const std::string &dir, const EmitInput &in) {
   os << "},\n  \"inputs\": [\n"
      << tensors(g.inputs) << "\n  ],\n  \"outputs\": [\n"
      << tensors(g.outputs) << "\n  ],\n";
+  // The kernel variants, best first (the library runs the first the CPU can:
+  // codegen/library/CpuFeatures.inc); "kernels" below are the first's.
+  os << "  \"variants\": [";
+  for (size_t v = 0; v < in.variants.size(); ++v) {
+    const EmittedVariant &ev = in.variants[v];
+    os << (v ? "," : "") << "\n    {\"name\": " << json(ev.name) << ", \"target\": " << json(ev.halideTarget)
+       << ", \"needs\": [";
+    for (size_t i = 0; i < ev.needs.size(); ++i) os << (i ? ", " : "") << json(ev.needs[i]);
+    os << "], \"kernels\": " << ev.program->kernels.size() << "}";
+  }
+  os << "\n  ],\n";
   os << "  \"kernels\": [";
   for (size_t i = 0; i < p.kernels.size(); ++i) {
     const CompiledKernel &k = p.kernels[i];

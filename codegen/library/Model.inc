@@ -4,8 +4,9 @@
 // model's constants, which it reads:
 //   kWeightsFileBytes, kWeightsFingerprint, kEmbeddedWeights (nullptr without
 //   --embed-weights), kInputs, kOutputs, kOutputMaxBytes, kNumDims, kDimNames,
-//   kDimMin, kDimMax; and ETAC_PROFILED (1 with --profile, then Profile.inc
-//   is included first); ETAC_STREAM defined with --stream (Model::kRingBytes).
+//   kDimMin, kDimMax, kNumVariants, kVariantNames (CpuFeatures.inc, included
+//   first); and ETAC_PROFILED (1 with --profile, then Profile.inc is included
+//   first); ETAC_STREAM defined with --stream (Model::kRingBytes).
 // run() is the model's own and is generated after it.
 
 const char *dtype_name(DType t) {
@@ -19,15 +20,25 @@ struct Model::Impl {
   // The kernels' temporaries come from per-thread slabs, not the heap
   // (runtime/include/etac/runtime/Scratch.h); process-wide, idempotent.
   // The slabs are sized here, for the largest legal input; the kernels'
-  // thread pool is started here too (a thread's creation allocates).
+  // thread pool is started here too (a thread's creation allocates). First
+  // of all, the kernel variant this CPU runs (CpuFeatures.inc): without one,
+  // no Halide code runs at all and status() says what the CPU lacks.
   Impl() {
+    std::string why;
+    variant = choose_variant(why);
+    if (variant < 0) {
+      status = Status::error(why);
+      return;
+    }
     halide_set_custom_malloc(etac::rt::scratchAlloc);
     halide_set_custom_free(etac::rt::scratchFree);
     halide_set_error_handler(etac_halide_error);
     etac::rt::scratchAttach(kScratchBytesPerThread, etac::rt::defaultKernelThreads());
     startThreadPool();
   }
-  ~Impl() { etac::rt::scratchDetach(); }
+  ~Impl() {
+    if (variant >= 0) etac::rt::scratchDetach();
+  }
   static void startThreadPool() {
     static std::once_flag once;
     std::call_once(once, [] {
@@ -38,6 +49,7 @@ struct Model::Impl {
   }
 
   Status status;
+  int variant = -1;  // into kVariantNames: whose kernels run() calls
   char *arena = nullptr;
   const char *weights = nullptr;
   void *map = nullptr;  // the mapped weights file, if any
@@ -82,6 +94,7 @@ struct Model::Impl {
 };
 
 Model::Model(const std::string &weights_path) : impl_(new Impl) {
+  if (!impl_->status) return;
   int fd = open(weights_path.c_str(), O_RDONLY);
   struct stat st;
   if (fd < 0 || fstat(fd, &st) != 0) {
@@ -112,6 +125,7 @@ Model::Model(const std::string &weights_path) : impl_(new Impl) {
 }
 
 Model::Model() : impl_(new Impl) {
+  if (!impl_->status) return;
   if (!kEmbeddedWeights) {
     impl_->status = Status::error(
         "this library has no embedded weights (compile with --embed-weights); construct the model from "
@@ -170,6 +184,13 @@ int64_t Model::dynamic_dim_max(int i) {
 }
 int64_t Model::dynamic_dim_min(int i) {
   return i >= 0 && i < kNumDims ? kDimMin[i] : -1;
+}
+
+const char *Model::variant() const {
+  return impl_->variant >= 0 ? kVariantNames[impl_->variant] : "";
+}
+const char *Model::variant_name(int i) {
+  return i >= 0 && i < kNumVariants ? kVariantNames[i] : nullptr;
 }
 
 void Model::set_num_threads(int n) {

@@ -13,6 +13,9 @@
 // inputs; outputs go to OUTPUT_DIR/tick_NNN/, and `median_tick_ms:` is the
 // median push_frame + step over the ticks.
 //
+// A library compiled for several targets prints `variant: NAME` first: the
+// kernels the CPU runs (ETAC_VARIANT=NAME forces one; see CpuFeatures.inc).
+//
 // The same file for every model: etac writes it into OUT/src/etac_lib/ beside
 // etac_model.h, which names the model (namespace etac_model, ETAC_MODEL_NAME,
 // ETAC_MODEL_EMBEDDED_WEIGHTS); the library's CMakeLists defines the default
@@ -126,6 +129,8 @@ int main(int argc, char **argv) {
   Model m(weights);
 #endif
   if (!m.status()) return die(m.status().message);
+  // Which kernels run, when the library has several (etac compile --target A,B).
+  if (Model::kNumVariants > 1) std::printf("variant: %s\n", m.variant());
   if (threads > 0) m.set_num_threads(threads);
   etac_model::Outputs out;
   // Writes every output of `out` into `dir`.
