@@ -104,6 +104,11 @@ set_tests_properties(compile_bf16 PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 add_test(NAME compile_variants
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_variants.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-variants)
 set_tests_properties(compile_variants PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
+# etac compile --precision bf16 --check-accuracy: the printed figures against
+# the same library's outputs measured against PyTorch; bad inputs.
+add_test(NAME check_accuracy
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/check_accuracy.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/check-accuracy)
+set_tests_properties(check_accuracy PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 # Cross-compilation: tiny for arm-64-linux, built with aarch64-linux-gnu-g++
 # and run under qemu-aarch64, against the host build and PyTorch.
 add_test(NAME compile_cross

@@ -1,5 +1,5 @@
 # The driver: a thin layer of command-line handling over the libraries.
-add_executable(etac etac.cpp Analyze.cpp Stream.cpp TensorIO.cpp)
+add_executable(etac etac.cpp Analyze.cpp CheckAccuracy.cpp Stream.cpp TensorIO.cpp)
 target_include_directories(etac PRIVATE ${LLVM_INCLUDE_DIRS})
 target_compile_definitions(etac PRIVATE ${LLVM_DEFINITIONS})
 # LLVM as the shared library: Halide (etac_codegen) links it, and a second,

@@ -12,6 +12,7 @@
 #include <set>
 
 #include "Analyze.h"
+#include "CheckAccuracy.h"
 #include "Stream.h"
 #include "TensorIO.h"
 #include "etac/codegen/Codegen.h"
@@ -114,13 +115,22 @@ cl::opt<std::string> LibName(
     "name", cl::desc("Library, namespace and file name of the generated code (default: model)"),
     cl::init("model"), cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<std::string> Target(
-    "target", cl::desc("host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux (default: host)"),
+    "target",
+    cl::desc("host, x86-64-linux-avx2, x86-64-linux-avx512_skylake, arm-64-linux (default: host); compile: "
+             "T1,T2,... compiles every kernel for each target, and the library runs the best the CPU has "
+             "(ETAC_VARIANT=NAME forces one)"),
     cl::init("host"), cl::sub(CompileCmd), cl::sub(TuneCmd), cl::cat(kCategory));
 cl::opt<std::string> PrecisionOpt(
     "precision",
     cl::desc("fp32 or bf16: the products with constant weights (Linear, SwiGLU) in bf16 with fp32 "
              "accumulation, everything else fp32 (default fp32)"),
     cl::init("fp32"), cl::value_desc("P"), cl::sub(CompileCmd), cl::cat(kCategory));
+cl::opt<std::string> CheckAccuracyDir(
+    "check-accuracy",
+    cl::desc("After compiling, build the library, run it on DIR/<input>.npy (an export's inputs/) and print "
+             "each output's max relative error against the fp32 reference evaluator (ILSA: the kept-set "
+             "Jaccard index, with --ilsa-kept-outputs)"),
+    cl::value_desc("INPUTS_DIR"), cl::sub(CompileCmd), cl::cat(kCategory));
 cl::opt<std::string> Schedules(
     "schedules",
     cl::desc("Use the tuned schedules of FILE (written by etac tune); kernels it does not "
@@ -463,6 +473,11 @@ int runCompile() {
     fail("--stream-part '", StreamPart.getValue(), "' is not frame or rest");
   if (CompileStream && !StreamPart.empty()) fail("--stream and --stream-part exclude each other");
   codegen::Precision precision = codegen::parsePrecision(PrecisionOpt);
+  const bool checking = !CheckAccuracyDir.empty();
+  if (checking && (PlanOnly || !StreamPart.empty()))
+    fail("--check-accuracy runs the whole compiled model: not with --plan-only or --stream-part");
+  if (checking && !IlsaSpecs.empty() && !IlsaKeptOutputs)
+    fail("--check-accuracy with --ilsa needs --ilsa-kept-outputs: the kept sets are compared");
   auto g = loadModel(Model);
   auto pm = makePassManager(parseIlsaSpecs(IlsaSpecs), IlsaKeptOutputs);
   // The lowering preparation, as passes the debugging flags see.
@@ -482,6 +497,13 @@ int runCompile() {
       std::cerr << "etac compile: stream part input " << v->name << ": " << v->type.str() << "\n";
     for (const Value *v : g->outputs)
       std::cerr << "etac compile: stream part output " << v->name << ": " << v->type.str() << "\n";
+  }
+  // --check-accuracy: the fp32 reference first, so that bad inputs stop the
+  // compile before anything is written.
+  std::map<std::string, Tensor> reference;
+  if (checking) {
+    std::map<std::string, Tensor> feeds = readInputsDir(*g, CheckAccuracyDir);
+    reference = evaluateGraph(*g, feeds);
   }
   codegen::CompileOptions o;
   o.name = LibName;
@@ -528,6 +550,7 @@ int runCompile() {
     for (const auto &[kind, n] : missing) std::cerr << " " << kind << " (" << n << ")";
     std::cerr << "\n";
   }
+  if (checking) checkAccuracy(CompileOut, LibName, PrecisionOpt, CheckAccuracyDir, *g, reference);
   return 0;
 }
 
