@@ -19,7 +19,10 @@
 #   avx512 objects do); the sapphirerapids objects have vdpbf16ps, the
 #   skylake ones none;
 # - manifest.json and the header list the variants; bad lists are one error
-#   line each, nothing written.
+#   line each, nothing written;
+# - where a cross compiler and qemu-user exist: arm64 + arm_dot_prod (HWCAP),
+#   each forced under qemu's default CPU, and a cortex-a53 (no dot product)
+#   choosing arm64 and refusing a forced arm_dot_prod.
 # usage: compile_variants.sh ETAC_BINARY WORK_DIR
 set -euo pipefail
 etac=$1
@@ -151,5 +154,38 @@ check_variants bf16 tiny 2e-2 avx512_sapphirerapids avx512_skylake
 if can_run avx512_skylake; then
   ETAC_CPU_LACKS=avx512_bf16 bf16-build/tiny_run "${inputs[@]}" --output-dir got-bf16-masked >out.txt
   grep -qx "variant: avx512_skylake" out.txt || { echo "FAIL: without avx512_bf16: $(cat out.txt)"; exit 1; }
+fi
+# 64-bit ARM (HWCAP): arm64 + arm_dot_prod, cross-built and run under
+# qemu-user, whose default CPU has the dot product and whose cortex-a53 has not.
+if command -v aarch64-linux-gnu-g++ >/dev/null && command -v qemu-aarch64 >/dev/null; then
+  "$etac" compile tiny/model.onnx -o arm --name tiny --target arm-64-linux,arm-64-linux-arm_dot_prod 2>/dev/null
+  cmake -S arm -B arm-build -G Ninja -DCMAKE_BUILD_TYPE=Release \
+    -DCMAKE_TOOLCHAIN_FILE="$PWD/arm/cmake/aarch64-linux-gnu.cmake" >/dev/null
+  ninja -C arm-build >/dev/null
+  qrun() {  # qrun [-cpu CPU] RUNNER_ARGS...: the arm runner under qemu-user
+    local cpu=()
+    if [ "$1" = -cpu ]; then
+      cpu=(-cpu "$2")
+      shift 2
+    fi
+    qemu-aarch64 "${cpu[@]}" -L /usr/aarch64-linux-gnu arm-build/tiny_run "${inputs[@]}" "$@"
+  }
+  for v in arm_dot_prod arm64; do
+    ETAC_VARIANT=$v qrun --output-dir "got-arm-$v" >out.txt
+    grep -qx "variant: $v" out.txt || { echo "FAIL: arm ETAC_VARIANT=$v ran: $(cat out.txt)"; exit 1; }
+    echo "arm (qemu), ETAC_VARIANT=$v, against PyTorch:"
+    "$py" "$here/compare_npy.py" tiny/reference "got-arm-$v" --tol 1e-4 --every-output
+  done
+  qrun --output-dir got-arm >out.txt
+  grep -qx "variant: arm_dot_prod" out.txt || { echo "FAIL: qemu's default CPU ran $(cat out.txt)"; exit 1; }
+  qrun -cpu cortex-a53 --output-dir got-arm-a53 >out.txt
+  grep -qx "variant: arm64" out.txt || { echo "FAIL: a cortex-a53 ran $(cat out.txt)"; exit 1; }
+  "$py" "$here/compare_npy.py" tiny/reference got-arm-a53 --tol 1e-4 --every-output
+  fails "tiny_run: error: ETAC_VARIANT=arm_dot_prod: the CPU lacks asimddp, which variant arm_dot_prod needs (variants: arm_dot_prod, arm64)" \
+    env ETAC_VARIANT=arm_dot_prod qemu-aarch64 -cpu cortex-a53 -L /usr/aarch64-linux-gnu arm-build/tiny_run \
+    "${inputs[@]}" --output-dir x
+  echo "arm: a cortex-a53 (no dot product) runs arm64 and refuses arm_dot_prod"
+else
+  echo "arm: skipped (no aarch64-linux-gnu-g++ or qemu-aarch64)"
 fi
 echo "compile_variants: all ok"
