@@ -2,8 +2,11 @@
 file(GLOB ETAC_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
 add_executable(etac_unit_tests ${ETAC_UNIT_TESTS})
 target_link_libraries(etac_unit_tests PRIVATE etac_frontend etac_passes etac_codegen etac_eval etac_runtime GTest::gtest_main)
-# GeneratedLibraryTest.cpp compiles the generated library's model-independent code.
-target_include_directories(etac_unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/codegen/library)
+# GeneratedLibraryTest.cpp and CpuDispatchTest.cpp compile the generated
+# library's model-independent code; CpuDispatchTest.cpp also reads codegen's
+# internal Variants.h and EmbeddedFiles.h.
+target_include_directories(etac_unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/codegen/library
+                                                   ${PROJECT_SOURCE_DIR}/codegen/lib)
 include(GoogleTest)
 gtest_discover_tests(etac_unit_tests DISCOVERY_TIMEOUT 60)
 
