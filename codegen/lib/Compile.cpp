@@ -469,6 +469,7 @@ CompileSummary compileModel(Graph &g, const std::string &outDir, const CompileOp
     sum.arenaBytes = std::max(sum.arenaBytes, programs[v].plan.arenaBytes);
   }
   if (multi) sum.weightBytes = variantWeightBytes;
+  for (const Variant &v : variants) sum.variants.push_back(v.name);
   if (stream) {  // the parts' kernels and weights too (their arenas share the full model's)
     sum.kernels += stream->frame.kernels.size() + stream->rest.kernels.size();
     sum.weightBytes = stream->weightBytes;

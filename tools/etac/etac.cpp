@@ -532,6 +532,11 @@ int runCompile() {
             << (PlanOnly ? std::string() : "scratch " + mib(s.scratchBytesPerThread) + " per thread; ")
             << "weights " << mib(s.weightBytes) << "; " << std::fixed << std::setprecision(1) << secs
             << " s\n";
+  if (s.variants.size() > 1) {
+    std::cerr << "etac compile: " << s.variants.size() << " kernel variants, best first:";
+    for (const std::string &v : s.variants) std::cerr << " " << v;
+    std::cerr << " (the library runs the first the CPU has; ETAC_VARIANT=NAME forces one)\n";
+  }
   if (s.unboundedScratchKernels)
     std::cerr
         << "etac compile: warning: the scratch of " << s.unboundedScratchKernels

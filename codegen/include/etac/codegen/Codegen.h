@@ -58,6 +58,7 @@ struct CompileSummary {
   size_t tunedKernels = 0;             // kernels whose schedule came from the database
   size_t autoscheduledKernels = 0;     // kernels an autoscheduler scheduled (failures not counted)
   size_t autoscheduleFailures = 0;     // autoscheduled kernels Halide did not compile (default schedule used)
+  std::vector<std::string> variants;   // the kernel variants (--target A,B,...), best first
 };
 
 // "fp32" or "bf16"; anything else is an error naming the flag.
