@@ -2,8 +2,11 @@
 file(GLOB ETAC_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
 add_executable(etac_unit_tests ${ETAC_UNIT_TESTS})
 target_link_libraries(etac_unit_tests PRIVATE etac_frontend etac_passes etac_codegen etac_eval etac_runtime GTest::gtest_main)
-# GeneratedLibraryTest.cpp compiles the generated library's model-independent code.
-target_include_directories(etac_unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/codegen/library)
+# GeneratedLibraryTest.cpp and CpuDispatchTest.cpp compile the generated
+# library's model-independent code; CpuDispatchTest.cpp also reads codegen's
+# internal Variants.h and EmbeddedFiles.h.
+target_include_directories(etac_unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/codegen/library
+                                                   ${PROJECT_SOURCE_DIR}/codegen/lib)
 include(GoogleTest)
 gtest_discover_tests(etac_unit_tests DISCOVERY_TIMEOUT 60)
 
@@ -105,6 +108,16 @@ set_tests_properties(compile_scorer PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 add_test(NAME compile_bf16
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_bf16.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-bf16)
 set_tests_properties(compile_bf16 PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
+# --target A,B: one library, kernels per target, run-time dispatch on the CPU;
+# each forced variant (ETAC_VARIANT) the host runs against PyTorch, refusals.
+add_test(NAME compile_variants
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/compile_variants.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/compile-variants)
+set_tests_properties(compile_variants PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
+# etac compile --precision bf16 --check-accuracy: the printed figures against
+# the same library's outputs measured against PyTorch; bad inputs.
+add_test(NAME check_accuracy
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/e2e/check_accuracy.sh $<TARGET_FILE:etac> ${CMAKE_BINARY_DIR}/e2e/check-accuracy)
+set_tests_properties(check_accuracy PROPERTIES TIMEOUT ${ETAC_TIMEOUT_900})
 # Cross-compilation: tiny for arm-64-linux, built with aarch64-linux-gnu-g++
 # and run under qemu-aarch64, against the host build and PyTorch.
 add_test(NAME compile_cross
