@@ -121,8 +121,10 @@ ScheduleDatabase readScheduleDatabase(const std::string &path) {
     TunedSchedule t;
     for (const auto &[name, value] : *knobs) {
       llvm::Optional<int64_t> v = value.getAsInteger();
-      if (!v || *v < 1 || *v > 1 << 20)
-        fail(path, ": kernels[", i, "] knob '", name.str(), "' must be a positive integer");
+      // 0 is a value some knobs take (panel_kib: one panel; pad_a: off); the
+      // kernel checks each value against its knob's candidates.
+      if (!v || *v < 0 || *v > 1 << 20)
+        fail(path, ": kernels[", i, "] knob '", name.str(), "' must be an integer from 0 to 1048576");
       t.knobs[name.str()] = static_cast<int>(*v);
     }
     if (const llvm::json::Value *a = e->get("autoscheduler")) {

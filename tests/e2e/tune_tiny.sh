@@ -106,6 +106,7 @@ db = json.load(open('schedules.json')); db['kernels'][0]['knobs']['mr'] = 1000; 
 db = json.load(open('schedules.json')); db['kernels'][0]['knobs']['warp'] = 4; json.dump(db, open('unknown.json', 'w'))
 db = json.load(open('schedules.json')); db['kernels'].append(db['kernels'][0]); json.dump(db, open('twice.json', 'w'))
 db = json.load(open('schedules.json')); del db['kernels'][0]['knobs']; json.dump(db, open('noknobs.json', 'w'))
+db = json.load(open('schedules.json')); db['kernels'][0]['knobs']['mr'] = -1; json.dump(db, open('negative.json', 'w'))
 "
 fails 'format.json: "format" must be 1' compile tiny-t24/model.onnx -o bad-out --schedules format.json
 fails "target.json: tuned for target arm-64-linux" compile tiny-t24/model.onnx -o bad-out --schedules target.json
@@ -113,6 +114,8 @@ fails "value.json: kernel '" compile tiny-t24/model.onnx -o bad-out --schedules 
 fails "unknown.json: kernel '" compile tiny-t24/model.onnx -o bad-out --schedules unknown.json
 fails "is listed twice" compile tiny-t24/model.onnx -o bad-out --schedules twice.json
 fails 'has no "knobs" object' compile tiny-t24/model.onnx -o bad-out --schedules noknobs.json
+fails "negative.json: kernels[0] knob 'mr' must be an integer from 0 to 1048576" compile tiny-t24/model.onnx \
+  -o bad-out --schedules negative.json
 fails "cannot run on this machine" tune tiny-t24/model.onnx -o bad-out --target arm-64-linux
 fails "is not an autoscheduler" compile tiny-t24/model.onnx -o bad-out --autoschedule adams2020
 echo "tune_tiny: all ok"
