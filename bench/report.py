@@ -14,6 +14,7 @@ import os
 import sys
 
 ORT, TORCH, ETAC = "ONNX Runtime", "PyTorch eager", "etac"
+ETAC_BF16 = "etac bf16"  # etac compile --precision bf16, dense
 
 
 def spec(config):
@@ -71,7 +72,7 @@ def main():
     md = [a.title + ":", "",
           "| runtime | configuration | median ms | ONNX Runtime dense / this | peak RSS MiB | idle MiB | net MiB |",
           "|---|---|---:|---:|---:|---:|---:|"]
-    for runtime in (ORT, TORCH, ETAC):
+    for runtime in (ORT, TORCH, ETAC, ETAC_BF16):
         for c in configs:
             if (runtime, c) in ms:
                 t = ms[(runtime, c)]
@@ -103,6 +104,13 @@ def main():
                 net = f"{(rss[(ETAC, c)] - idle[ETAC]) / max(1, rss[other] - idle[other[0]]):.2f}"
             md.append(f"| {c} | {other[0]} {other[1]} | {ms[other] / ms[(ETAC, c)]:.2f}x "
                       f"| {rss[(ETAC, c)] / rss[other]:.2f} | {net} |")
+    if (ETAC_BF16, "dense") in ms:
+        mine = (ETAC_BF16, "dense")
+        net = "-"
+        if ETAC_BF16 in idle and ORT in idle:
+            net = f"{(rss[mine] - idle[ETAC_BF16]) / max(1, rss[(ORT, 'dense')] - idle[ORT]):.2f}"
+        md.append(f"| bf16 dense | {ORT} dense (fp32) | {ort / ms[mine]:.2f}x | {rss[mine] / rss[(ORT, 'dense')]:.2f} "
+                  f"| {net} |")
     if a.checks:
         with open(a.checks) as f:
             checks = f.read().rstrip("\n")

@@ -117,10 +117,14 @@ baseline() {  # runtime-label, command...
 # again when the model, the flags or the etac binary differ from last time
 # (the stamp file), then run the generated runner.
 etac_run=()
-build_etac() {  # config
+build_etac() {  # config [bf16]
   local cfg=$1 name flags=()
   name=$(slug "$cfg")
   [ "$cfg" = dense ] || flags=(--ilsa "$cfg" --ilsa-kept-outputs)
+  if [ "${2:-}" = bf16 ]; then
+    name=${name}_bf16
+    flags+=(--precision bf16)
+  fi
   local out=$work/$config-etac-$name stamp
   stamp="$(realpath "$model/model.onnx") $(stat -c %Y "$model/model.onnx" "$etac" | tr '\n' ' ')${flags[*]}"
   if [ ! -x "$out-build/${name}_run" ] || [ "$(cat "$out-build/etac-stamp" 2>/dev/null)" != "$stamp" ]; then
@@ -135,7 +139,8 @@ build_etac() {  # config
 
 if [ $prepare = 1 ]; then
   for cfg in "${configs[@]}"; do build_etac "$cfg"; done
-  echo "bench: prepared ${#configs[@]} etac configurations in $work; now run the same command without --prepare" >&2
+  [ $smoke = 1 ] || build_etac dense bf16
+  echo "bench: prepared ${#configs[@]} etac configurations (and dense bf16) in $work; now run the same command without --prepare" >&2
   exit 0
 fi
 
@@ -164,6 +169,13 @@ for cfg in "${configs[@]}"; do
 done
 build_etac dense
 baseline etac "${etac_run[@]}"  # the library linked, no input: exits before constructing a model
+# etac with bf16 products (--precision bf16), dense, against the same fp32 runtimes.
+if [ $smoke = 0 ]; then
+  build_etac dense bf16
+  measure "etac bf16" dense "${etac_run[@]}" "${inputs[@]}" --output-dir "$work/got-$config-etac-dense_bf16" \
+    --warmup "$warmup" --repeat "$repeat" --threads "$threads"
+  baseline "etac bf16" "${etac_run[@]}"
+fi
 
 # Every row's output, checked in this run (max |got - ref| / max |ref|):
 # etac dense against ONNX Runtime (every output), PyTorch dense against ONNX
@@ -182,6 +194,9 @@ check() {  # what, compare_npy arguments...
   { echo "$what:"; sed 's/^/  /' "$checks.tmp"; } >>"$checks"
 }
 check "etac dense vs ONNX Runtime" "$work/got-$config-ort" "$work/got-$config-etac-dense" --tol 1e-3 --every-output
+# bf16 against fp32: the trajectory within issue 16's 2e-2 (docs/precision.md).
+[ $smoke = 1 ] || check "etac bf16 dense vs ONNX Runtime (fp32)" "$work/got-$config-ort" \
+  "$work/got-$config-etac-dense_bf16" --tol 2e-2 --only trajectory
 if [ $torch = 1 ]; then
   check "PyTorch dense vs ONNX Runtime" "$work/got-$config-ort" "$work/got-$config-torch-dense" \
     --tol 1e-3 --only trajectory

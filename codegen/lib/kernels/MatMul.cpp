@@ -15,14 +15,6 @@ int64_t staticRows(const TensorType &type) {
   return rows;
 }
 
-int rowsPerL1Set(int64_t rowBytes, int rows) {
-  constexpr int64_t kLine = 64, kSets = 64;
-  std::vector<int> perSet(kSets, 0);
-  int most = 0;
-  for (int i = 0; i < rows; ++i) most = std::max(most, ++perSet[(i * rowBytes / kLine) % kSets]);
-  return most;
-}
-
 Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows, int64_t k, int64_t panelK) {
   Tiles t;
   t.scheduled = b.manual();
@@ -37,14 +29,6 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
       break;
     case TargetFamily::X86Avx512:
       nvec = 2, mr = 12, l2 = 2 << 20;
-      // 48 x 8 blocks where 32 x 12's rows would crowd one L1 set (fp32 K a
-      // multiple of 512) and 48 columns waste at most 5 % of N: on bench's
-      // LLM products (K = 1024) 5-15 % faster on the Zen 5 host
-      // (etac_gemm_bench --knob), equal at K = 2816, slower at K = 256 and
-      // where N = 256 leaves a 12.5 % tail.
-      if (b.opts.precision == Precision::FP32 && n >= 48 && rowsPerL1Set(k * 4, 12) > 4 &&
-          (n + 47) / 48 * 48 * 20 <= n * 21)
-        nvec = 3, mr = 8;
       break;
     case TargetFamily::Arm64Neon:
       nvec = 4, mr = 6, l2 = 1 << 20;

@@ -66,14 +66,12 @@ Func bf16Rows(const Func &a, const std::string &name);
 // stride of a multiple of 4 KiB (K = 1024 floats) all of them fall into one
 // set of an L1 data cache of 64-byte lines and 64 sets (the x86 cores we
 // target; not every ARM core), which has 8-12 ways, and evict each other.
-// The most of `rows` rows at that stride that share one such set:
-int rowsPerL1Set(int64_t rowBytes, int rows);
-// matmulTiles avoids that with 48 x 8 blocks on AVX-512 where the columns
-// allow it. The knob prefix + "pad_a" (default off) instead copies each
-// task's rows once into a buffer whose rows are one cache line longer
-// (`ActivationRows`), so that consecutive rows fall into consecutive sets; on
-// the Zen 5 host it measured within the noise of not copying, so it is left
-// to `etac tune`.
+// The knob prefix + "pad_a" (default off) copies each task's rows once into
+// a buffer whose rows are one cache line longer (`ActivationRows`), so that
+// consecutive rows fall into consecutive sets. On the Zen 5 host it measured
+// within the noise of not copying, and 48 x 8 blocks (8 rows, knobs mr=8
+// nvec=3), faster in etac_gemm_bench at K = 1024, made bench's dense run()
+// about 20 % slower; both are left to `etac tune`.
 struct ActivationRows {
   Func rows;      // what the blocks read: a(k, m), or its padded copy
   Func copy;      // the copy to schedule (undefined: none)
