@@ -11,14 +11,10 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
-"$py" "$repo/models/export.py" --config tiny --text-len 24 -o tiny >/dev/null
-"$py" "$repo/models/export.py" --config tiny --text-len 24 -o ilsa --ilsa layer=2,prune=0.35 >/dev/null
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
+export_model tiny --config tiny --text-len 24
+export_model ilsa --config tiny --text-len 24 --ilsa layer=2,prune=0.35
 
 fails() {  # fails EXPECTED_LINE CMD...: exit 1, one stderr line equal to EXPECTED_LINE, nothing written
   local want=$1

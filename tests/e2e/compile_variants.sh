@@ -27,13 +27,9 @@
 set -euo pipefail
 etac=$1
 work=$2
-here=$(cd "$(dirname "$0")" && pwd)
-repo=$(cd "$here/../.." && pwd)
-py=/usr/bin/python3
-rm -rf "$work"
-mkdir -p "$work"
-cd "$work"
-"$py" "$repo/models/export.py" --config tiny -o tiny >/dev/null
+source "$(dirname "$0")/lib.sh"
+fresh_work "$work"
+export_model tiny --config tiny
 inputs=()
 for f in tiny/inputs/*.npy; do inputs+=(--input "$(basename "$f" .npy)=$f"); done
 
