@@ -7,6 +7,7 @@
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
 //   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time]
+//                   [--precision fp32|bf16]
 //                   M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...
 // --knob sets a schedule knob (as etac tune would) in every kernel that has it.
 // --cpu-time times CPU time instead of the wall clock (see gCpuTime).
@@ -15,6 +16,7 @@
 // --dump DIR also writes each kernel's assembly and lowered statement
 // (DIR/linear_MxKxN.s, .stmt) to see the inner loop.
 #include <cblas.h>
+#include <malloc.h>
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -23,6 +25,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <filesystem>
 #include <map>
 #include <optional>
 #include <random>
@@ -33,6 +36,7 @@
 #include <vector>
 
 #include "etac/codegen/Kernel.h"
+#include "etac/codegen/Tune.h"
 #include "etac/ir/Graph.h"
 #include "etac/ir/OpRegistry.h"
 
@@ -135,6 +139,22 @@ Halide::Buffer<float> view(float *data, std::vector<int64_t> shape) {
 
 int gThreads = 1;  // --threads, for the baseline's SiLU
 std::string dumpDir;
+// --precision bf16: the kernels as `etac compile --precision bf16` builds
+// them (bf16 weights and products, vdpbf16ps where the host has it).
+codegen::Precision gPrecision = codegen::Precision::FP32;
+
+// The largest |etac - baseline| accepted, relative to the largest |baseline|
+// (at least 1): bf16 rounds the operands of every product (2^-9 each).
+double tolerance() {
+  return gPrecision == codegen::Precision::BF16 ? 2e-2 : 1e-4;
+}
+
+codegen::KernelOptions benchOptions() {
+  codegen::KernelOptions opts;
+  opts.target = codegen::parseTargetSpec("host");
+  opts.precision = gPrecision;
+  return opts;
+}
 std::map<std::string, int> gKnobs;  // --knob NAME=V: schedule knobs set for every kernel that has them
 std::set<std::string> gKnobsUsed, gKnobsSeen;  // --knob names some kernel had; all knobs the kernels had
 
@@ -181,8 +201,7 @@ int run(const Shape &s, int repeat) {
             ->output());
   Op *op = g.addOp(s.swiglu ? "SwiGLU" : "Linear", operands, {}, {{"y", TensorType::unranked(DType::F32)}});
   op->output()->type = inferOpTypes(*op).at(0);
-  codegen::KernelOptions opts;
-  opts.target = Halide::get_jit_target_from_environment();
+  codegen::KernelOptions opts = benchOptions();
   std::optional<codegen::HalideKernel> k = kernelFor(*op, opts);
   if (!k) {
     std::fprintf(stderr, "etac_gemm_bench: no Linear kernel\n");
@@ -235,7 +254,7 @@ int run(const Shape &s, int repeat) {
               gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs, gflop / blasMs * 1e3, gflop / tb[0] * 1e3,
               blasMs / etacMs, tb[0] / te[0], err / std::max(ref, 1e-30));
   std::fflush(stdout);
-  if (err > 1e-4 * std::max(ref, 1.0)) {
+  if (err > tolerance() * std::max(ref, 1.0)) {
     std::fprintf(stderr, "etac_gemm_bench: %lldx%lldx%lld: etac and OpenBLAS differ (max |diff| %g)\n",
                  (long long)s.m, (long long)s.k, (long long)s.n, err);
     return 1;
@@ -262,8 +281,7 @@ int runAttention(const AttentionShape &s, int repeat) {
                    {{"heads", s.h}, {"scale", scale}, {"causal", int64_t(s.causal ? 1 : 0)}},
                    {{"y", TensorType::unranked(DType::F32)}});
   op->output()->type = inferOpTypes(*op).at(0);
-  codegen::KernelOptions opts;
-  opts.target = Halide::get_jit_target_from_environment();
+  codegen::KernelOptions opts = benchOptions();
   std::optional<codegen::HalideKernel> k = kernelFor(*op, opts);
   if (!k) {
     std::fprintf(stderr, "etac_gemm_bench: no Attention kernel\n");
@@ -333,7 +351,7 @@ int runAttention(const AttentionShape &s, int repeat) {
       gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs, gflop / blasMs * 1e3, gflop / tb[0] * 1e3,
       blasMs / etacMs, tb[0] / te[0], err / std::max(ref, 1e-30));
   std::fflush(stdout);
-  if (err > 1e-4 * std::max(ref, 1.0)) {
+  if (err > tolerance() * std::max(ref, 1.0)) {
     std::fprintf(stderr,
                  "etac_gemm_bench: attention: etac and the OpenBLAS baseline differ (max |diff| %g)\n", err);
     return 1;
@@ -345,6 +363,13 @@ int runAttention(const AttentionShape &s, int repeat) {
 }  // namespace
 
 int main(int argc, char **argv) {
+  // A generated library serves its kernels' buffers from slabs allocated at
+  // construction (runtime/Scratch.h); the JIT kernels here use malloc. Keep
+  // freed blocks in the heap, so that the timed runs do not fault in fresh
+  // pages for each megabyte-sized buffer (kernel time on this VM, 4x the
+  // ViT attention kernel's own).
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   int threads = 0, repeat = 10;
   std::vector<Shape> shapes;
   std::vector<AttentionShape> attention;
@@ -352,6 +377,21 @@ int main(int argc, char **argv) {
     std::string arg = argv[i];
     if (arg == "--dump" && i + 1 < argc) {
       dumpDir = argv[++i];
+      std::error_code ec;
+      std::filesystem::create_directories(dumpDir, ec);
+      if (ec) {
+        std::fprintf(stderr, "etac_gemm_bench: --dump %s: %s\n", dumpDir.c_str(), ec.message().c_str());
+        return 1;
+      }
+      continue;
+    }
+    if (arg == "--precision" && i + 1 < argc) {
+      std::string p = argv[++i];
+      if (p != "fp32" && p != "bf16") {
+        std::fprintf(stderr, "etac_gemm_bench: --precision %s: expected fp32 or bf16\n", p.c_str());
+        return 1;
+      }
+      gPrecision = p == "bf16" ? codegen::Precision::BF16 : codegen::Precision::FP32;
       continue;
     }
     if (arg == "--cpu-time") {

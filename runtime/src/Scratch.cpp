@@ -42,7 +42,10 @@ void spinAcquire(std::atomic<bool> &flag) {
   }
 }
 
-struct Slab {
+// A cache-line pair of its own: each thread writes its slab's header on
+// every allocation, and slabs that shared a line made every lock cmpxchg on
+// `busy` a cross-core miss (3 % of bench's run in scratchAlloc/Free).
+struct alignas(128) Slab {
   char *base = nullptr;
   size_t capacity = 0, top = 0, last = kNone;
   size_t heapLive = 0;  // bytes of the live blocks the heap served

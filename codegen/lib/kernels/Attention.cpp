@@ -1,12 +1,19 @@
 // Attention(q, k, v, mask?, positions?, inv_freq?) {heads, scale, causal,
-// kv_heads, interleaved}: one
-// fused kernel. Per batch, query tile of T rows and head: the scores of the
-// tile against the keys (a T x Lk strip, never the whole [B,H,Lq,Lk]), their
-// softmax and the product with v, then the next tile. A causal op iterates
-// keys j <= i only (the predicate bounds the key loops, and the score strip of
-// a tile stops at its last query). RoPE is applied once to k (a transposed,
-// rotated copy, keys innermost, so the score block reads keys as vectors) and
-// per tile to q.
+// kv_heads, interleaved}: one fused kernel. Per batch, query tile of T rows
+// and head: the scores of the tile against the keys (a strip of Lk x T, never
+// the whole [B,H,Lq,Lk]), their softmax and the product with v, then the next
+// tile.
+//
+// The strip is stored keys-major with the tile's queries as the vector lanes
+// (s[j][u], query u of the tile): the score block broadcasts keys against a
+// vector of queries, the softmax's max and sum are vector operations over
+// keys (no horizontal reductions), and the PV block broadcasts the
+// probabilities of one key, T consecutive floats, against vectors of v. Every
+// stage is indexed by the tile t, so a causal op bounds each key loop by the
+// tile's last query (t T + T - 1) and masks the keys past each query (p = 0);
+// keys are rounded up to whole score blocks, the ones past Lk masked alike.
+// RoPE is applied once to k (a transposed, rotated copy, keys innermost, so
+// the score block broadcasts them from one row) and per tile to q.
 #include <limits>
 
 #include "Kernels.h"
@@ -17,17 +24,23 @@ namespace {
 
 // The tunable constants of the kernel, chosen by attentionTiles.
 struct AttentionTiles {
-  int queries = 8;    // query tile: the score strip's rows, parallel with the batch
-  int pvVectors = 2;  // v vectors per key in the PV block (accumulators: queries x pvVectors)
+  int queries = 8;    // T: the query tile, the vector lanes of the strip
+  int keys = 8;       // keys per score block: accumulators T/vec x keys
+  int pvQueries = 4;  // queries per PV block
+  int pvVectors = 2;  // v vectors per key in the PV block (accumulators: pvQueries x pvVectors)
 };
 
-// On AVX-512 a 16-query tile reads each key vector for twice the queries
-// (about 9 % faster on bench's LLM attention than 8, measured in CPU time;
-// its 32 PV accumulators spill a little but still win); AVX2's 16 vector
-// registers keep the 8-query tile.
+// AVX-512 has 32 vector registers: a 16-key score block (16 accumulators of
+// 16 queries) and an 8 x 2 PV block (16 accumulators, each v vector read once
+// for 8 queries; 16 x 2 would spill). AVX2 and NEON have 16 (NEON 32 of half
+// the width): 8-query tiles, 8-key blocks and 4 x 2 PV blocks.
 AttentionTiles attentionTiles(TargetFamily f) {
   AttentionTiles t;
-  if (f == TargetFamily::X86Avx512) t.queries = 16;
+  if (f == TargetFamily::X86Avx512) {
+    t.queries = 16;
+    t.keys = 16;
+    t.pvQueries = 8;
+  }
   return t;
 }
 
@@ -52,7 +65,36 @@ HalideKernel attentionKernel(Builder &b) {
   ImageParam q = b.in(0), k = b.in(1), v = b.in(2);
   Expr lq = q.dim(1).extent(), lk = k.dim(1).extent();
 
-  Var e("e"), i("i"), j("j"), h("h"), bb("b"), c("c"), l("l");
+  // Knobs: "tq" (queries per tile), "kb" (keys per score block), "pvq"
+  // (queries per PV block) and "pv" (v vectors per key in it). None changes
+  // the results: every sum runs over the keys in order, and the keys a tile
+  // adds past a query (causal) or past Lk have p = 0. Short static sequences
+  // (the temporal attention has 3 frames) get tiles and blocks no larger than
+  // they are.
+  int64_t slq = staticExtent(b.inType(0), 1), slk = staticExtent(b.inType(1), 1);
+  AttentionTiles tiles = attentionTiles(b.family());
+  auto fit = [](int64_t n, int def) { return n >= 1 && n < def ? static_cast<int>(n) : def; };
+  int tq = fit(slq, tiles.queries);
+  if (tq == tiles.queries) {
+    std::vector<int> sizes;
+    for (int c : {4, 8, 12, 16, 32})
+      if (slq < 1 || c <= slq) sizes.push_back(c);
+    tq = b.knob("tq", tiles.queries, sizes);
+  }
+  int kb = fit(slk, tiles.keys);
+  if (kb == tiles.keys) {
+    std::vector<int> sizes;
+    for (int c : {4, 8, 12, 16})
+      if (slk < 1 || c <= slk) sizes.push_back(c);
+    kb = b.knob("kb", tiles.keys, sizes);
+  }
+  int pvq = std::min(tq, tiles.pvQueries);
+  pvq = b.knob("pvq", pvq, dividing(tq, {1, 2, 4, 8, 12, 16}));
+  tiles.pvVectors = b.knob("pv", tiles.pvVectors, {1, 2, 4});
+
+  Var e("e"), u("u"), t("t"), j("j"), h("h"), bb("b"), c("c"), l("l"), i("i");
+  Expr query = t * tq + u;                           // query u of tile t
+  Expr lastKey = Halide::min(lk, (t + 1) * tq) - 1;  // a tile's last key (causal)
   // RoPE tables over the d/2 angles: angle = float(pos) * inv_freq in f32, as
   // the reference computes it. Element e pairs with e +- d/2 (rotate-half,
   // angle e % (d/2)) or with e ^ 1 (interleaved, angle e / 2).
@@ -81,97 +123,47 @@ HalideKernel attentionKernel(Builder &b) {
     sinT(e, l) = Halide::sin(angle(e, l));
   }
   Func qr("q_rot"), kt("k_rot_t");
-  qr(e, i, h, bb) = rotated(q, e, i, h, bb);
+  qr(u, e, t, h, bb) = rotated(q, e, query, h, bb);
   kt(j, e, h, bb) = rotated(k, e, j, h, bb);  // h: the kv head
 
-  // Scores of the tile: dot(j, i) accumulated over the head dim.
+  // Keys are iterated in whole score blocks: [0, lkr), lkr = Lk rounded up
+  // to kb; a causal loop stops at the block that holds the tile's last key.
+  Expr lkr = (lk + kb - 1) / kb * kb;
+  auto keys = [&](const char *name) {
+    RDom r(0, lkr, name);
+    if (causal) r.where(r <= (lastKey / kb) * kb + (kb - 1));
+    return r;
+  };
+  // Scores of the tile: dot(u, j) accumulated over the head dim.
   RDom r(0, dk, "r");
   Func dot("dot");
-  dot(j, i, h, bb) = 0.f;
-  dot(j, i, h, bb) += qr(r, i, h, bb) * kt(j, r, h / group, bb);
-  Expr score = dot(j, i, h, bb) * scale;
+  dot(u, j, t, h, bb) = 0.f;
+  dot(u, j, t, h, bb) += qr(u, r, t, h, bb) * kt(clampRow(j, lk), r, h / group, bb);
+  Expr score = dot(u, j, t, h, bb) * scale;
   if (b.has(3)) {
     // The mask broadcasts to [B, H, Lq, Lk] from the right; unit dims read 0.
     const TensorType &mt = b.inType(3);
-    std::vector<Expr> full = {clampRow(j, lk), clampRow(i, lq), h, bb}, idx;
+    std::vector<Expr> full = {clampRow(j, lk), clampRow(query, lq), h, bb}, idx;
     for (size_t d = 0; d < mt.rank(); ++d)
       idx.push_back(staticExtent(mt, hdim(mt.rank(), d)) == 1 ? Expr(0) : full[d]);
     score = score + b.in(3)(idx);
   }
-  Func s("scores");
-  s(j, i, h, bb) = score;
-  auto keys = [&](const char *name) {
-    RDom rj(0, lk, name);
-    if (causal) rj.where(rj <= i);
-    return rj;
-  };
-  RDom rm = keys("rm"), rl = keys("rl");
-  // PV runs the keys outside a tile's queries (one v vector feeds all of
-  // them), so a causal bound can only be the tile's last query; the keys
-  // past each query have p = 0.
-  // Short static sequences (the temporal attention has 3 frames) get tiles
-  // and key vectors no larger than they are.
-  int64_t slq = staticExtent(b.inType(0), 1), slk = staticExtent(b.inType(1), 1);
-  // Knobs: "tq" (queries per tile; it bounds the causal PV loop, past each
-  // query p = 0, so it never changes the result), "pv" (v vectors per key in
-  // the PV block) and "kv" (keys per score-block vector) below. The softmax
-  // sum's lane-wise partials keep the native width: their count sets the
-  // summation order.
-  AttentionTiles tiles = attentionTiles(b.family());
-  int tq = slq >= 1 && slq < tiles.queries ? static_cast<int>(slq) : tiles.queries;
-  if (tq == tiles.queries) {
-    std::vector<int> sizes;
-    for (int c : {4, 8, 12, 16})
-      if (slq < 1 || c <= slq) sizes.push_back(c);
-    tq = b.knob("tq", tiles.queries, sizes);
-  }
-  tiles.pvVectors = b.knob("pv", tiles.pvVectors, {1, 2, 4});
-  RDom ro(0, lk, "ro");
-  if (causal) ro.where(ro <= (i / tq) * tq + (tq - 1));
-  // The lanes of the row max and row sum's partials (a vector of keys): the
-  // native width, so that their count, which sets the summation order, does
-  // not depend on a knob.
-  const int lanes = slk >= 1 && slk < b.vec() ? static_cast<int>(slk) : b.vec();
+  Expr valid = j < lk;
+  if (causal) valid = valid && j <= query;
   const Expr minusInf = Expr(-std::numeric_limits<float>::infinity());
-  Func mx("row_max"), p("probs"), sum("row_sum"), o("pv");
-  Func mxLanes("row_max_lanes"), sumLanes("row_sum_lanes");
-  Var u("u");
-  if (causal) {
-    // Lane u of the partials reduces keys g*lanes + u over the key vectors g
-    // that start at or before query i; keys past i are masked (-inf, p = 0).
-    // The bound on g is a whole vector, so bounds inference keeps the score
-    // strip at the tile's last query, and the lanes vectorise.
-    RDom g(0, (lk + lanes - 1) / lanes, "g");
-    g.where(g * lanes <= i);
-    Expr key = g * lanes + u;
-    mxLanes(u, i, h, bb) = minusInf;
-    mxLanes(u, i, h, bb) =
-        Halide::max(mxLanes(u, i, h, bb), Halide::select(key <= i, s(key, i, h, bb), minusInf));
-    RDom ru(0, lanes, "ru");
-    mx(i, h, bb) = minusInf;
-    mx(i, h, bb) = Halide::max(mx(i, h, bb), mxLanes(ru, i, h, bb));
-  } else {
-    mx(i, h, bb) = minusInf;
-    mx(i, h, bb) = Halide::max(mx(i, h, bb), s(rm, i, h, bb));
-  }
-  Expr prob = Halide::exp(s(j, i, h, bb) - mx(i, h, bb));
-  p(j, i, h, bb) = causal ? Halide::select(j <= i, prob, 0.f) : prob;
-  if (causal) {
-    RDom g(0, (lk + lanes - 1) / lanes, "g");
-    g.where(g * lanes <= i);
-    sumLanes(u, i, h, bb) = 0.f;
-    sumLanes(u, i, h, bb) += p(g * lanes + u, i, h, bb);
-    RDom ru(0, lanes, "ru");
-    sum(i, h, bb) = 0.f;
-    sum(i, h, bb) += sumLanes(ru, i, h, bb);
-  } else {
-    sum(i, h, bb) = 0.f;
-    sum(i, h, bb) += p(rl, i, h, bb);
-  }
-  o(e, i, h, bb) = 0.f;
-  o(e, i, h, bb) += p(ro, i, h, bb) * v(h / group * dv + e, ro, bb);
+  Func s("scores"), mx("row_max"), p("probs"), sum("row_sum"), o("pv");
+  s(u, j, t, h, bb) = Halide::select(valid, score, minusInf);
+  RDom rm = keys("rm"), rl = keys("rl"), ro = keys("ro");
+  mx(u, t, h, bb) = minusInf;
+  mx(u, t, h, bb) = Halide::max(mx(u, t, h, bb), s(u, rm, t, h, bb));
+  // exp(-inf - max) is 0: the masked keys add nothing below.
+  p(u, j, t, h, bb) = Halide::exp(s(u, j, t, h, bb) - mx(u, t, h, bb));
+  sum(u, t, h, bb) = 0.f;
+  sum(u, t, h, bb) += p(u, rl, t, h, bb);
+  o(e, u, t, h, bb) = 0.f;
+  o(e, u, t, h, bb) += p(u, ro, t, h, bb) * v(h / group * dv + e, clampRow(ro, lk), bb);
   Func out("attention");
-  out(c, i, bb) = o(c % dv, i, c / dv, bb) / sum(i, c / dv, bb);
+  out(c, i, bb) = o(c % dv, i % tq, i / tq, c / dv, bb) / sum(i % tq, i / tq, c / dv, bb);
 
   if (!b.manual()) {
     b.output(out);
@@ -179,71 +171,57 @@ HalideKernel attentionKernel(Builder &b) {
   }
   // Schedule: out loops (b, query tile) fused and parallel, then head, then
   // the tile's rows and the head's features (vectorised).
-  int vec = slk >= 1 && slk < b.vec() ? static_cast<int>(slk) : b.vec(), ve = b.vec();
-  int kv = vec;
-  if (kv == b.vec()) {
-    std::vector<int> widths;
-    for (int c : {b.vec() / 2, b.vec(), 2 * b.vec()})
-      if (c >= 1 && (slk < 1 || c <= slk)) widths.push_back(c);
-    kv = b.knob("kv", vec, widths);
-  }
+  int ve = b.vec();
   while (ve > 1 && dv % ve) ve /= 2;
-  Var hh("hh"), ev("ev"), io("io"), ii("ii"), t("t");
+  int vq = std::min(tq, b.vec());  // the query lanes
+  Var hh("hh"), ev("ev"), io("io"), ii("ii"), tb("tb");
   out.split(c, hh, ev, dv).split(i, io, ii, tq, Halide::TailStrategy::GuardWithIf);
-  out.reorder(ev, ii, hh, io, bb).fuse(io, bb, t).parallel(t).vectorize(ev, ve);
-  qr.compute_at(out, hh);
-  // Row max and row sum as lane-wise partials over vectors of keys. When
-  // causal the algorithm has them already (mxLanes, sumLanes): rfactor of
-  // split keys would hide the bound j <= i from bounds inference, and the
-  // score strip would run over all keys instead of stopping at the tile's
-  // last query (twice the work of the strip).
-  for (auto [f, rk] : {std::pair{mx, rm}, std::pair{sum, rl}}) {
-    f.compute_at(out, hh);
-    if (causal) continue;
-    Halide::RVar ko("ko"), ki("ki");
-    Func partial = f.update().split(rk.x, ko, ki, lanes).rfactor(ki, u);
-    partial.compute_at(out, hh).reorder_storage(u, i, h, bb).vectorize(u);
-    partial.update().vectorize(u);
-  }
-  if (causal)
-    for (Func f : {mxLanes, sumLanes}) {
-      f.compute_at(out, hh).vectorize(u);
-      f.update().vectorize(u);
-    }
-  p.compute_at(out, hh).vectorize(j, kv);
-  o.compute_at(out, hh).vectorize(e, ve);
-  // The PV block: per key one or two vectors of v times the tile's queries
-  // (accumulators in registers), keys outside the queries, feature chunks
-  // outermost.
+  out.reorder(ev, ii, hh, io, bb).fuse(io, bb, tb).parallel(tb).vectorize(ev, ve);
+  // The tile's rotated queries, transposed (queries innermost).
+  qr.compute_at(out, hh).vectorize(u, vq);
+  // The score block: kb keys x the tile's queries in registers, head dim
+  // inside the key blocks.
   {
-    Var eo("eo"), ei("ei"), ev2("ev2"), evi("evi"), ot("ot"), ou("ou");
+    Var jo("jo"), ji("ji");
+    dot.compute_at(out, hh).vectorize(u, vq);
+    dot.update().split(j, jo, ji, kb).reorder(u, ji, r, jo).vectorize(u, vq).unroll(ji);
+  }
+  for (Func f : {mx, sum}) {
+    f.compute_at(out, hh).vectorize(u, vq);
+    f.update().vectorize(u, vq);
+  }
+  p.compute_at(out, hh).vectorize(u, vq);
+  // The PV block: per key pvVectors vectors of v times pvq queries
+  // (accumulators in registers), keys inside, feature chunks and query
+  // blocks outside.
+  o.compute_at(out, hh).vectorize(e, ve);
+  {
+    Var eo("eo"), ei("ei"), ev2("ev2"), evi("evi"), uo("uo"), ui("ui");
     int chunk = dv % (tiles.pvVectors * ve) == 0 ? tiles.pvVectors * ve : ve;
     o.update()
         .split(e, eo, ei, chunk)
         .split(ei, ev2, evi, ve)
-        .split(i, ot, ou, tq)
-        .reorder(evi, ev2, ou, ro, ot, eo)
+        .split(u, uo, ui, pvq)
+        .reorder(evi, ev2, ui, ro, uo, eo)
         .vectorize(evi)
         .unroll(ev2)
-        .unroll(ou);
+        .unroll(ui);
   }
-  // The score block: vec keys x T queries in registers, head dim outermost.
-  Var jo("jo"), ji("ji"), it("it"), iu("iu");
-  dot.compute_at(out, hh).vectorize(j, kv);
-  dot.update().split(j, jo, ji, kv).split(i, it, iu, tq).reorder(ji, iu, r, jo, it).vectorize(ji).unroll(iu);
   // One parallel loop over (head, batch): many small batches (the temporal
   // attention has 1536) must not each start a parallel loop of their own.
   Var hb("hb");
-  kt.compute_root().reorder(j, e, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(j, vec);
+  int vk = fit(slk, b.vec());
+  kt.compute_root().reorder(j, e, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(j, vk);
   if (rope) {
     cosT.compute_root();
     sinT.compute_root();
   }
   b.output(out);
   b.schedule = std::string("fused flash-style: parallel over (batch, ") + std::to_string(tq) +
-               "-query tile), per head a " + std::to_string(kv) + "x" + std::to_string(tq) +
-               " register-blocked score strip, softmax and PV in the tile" +
-               (causal ? ", keys bounded by query" : "") +
+               "-query tile), per head a keys-major score strip (queries as vector lanes, " +
+               std::to_string(kb) + "-key register blocks), softmax over keys, PV blocks of " +
+               std::to_string(pvq) + " queries x " + std::to_string(tiles.pvVectors) + " v vectors" +
+               (causal ? ", keys bounded by the tile" : "") +
                (rope ? ", RoPE on q per tile and on k once (transposed)" : "");
   return b.finish();
 }
