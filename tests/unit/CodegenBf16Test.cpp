@@ -6,9 +6,14 @@
 // to vdpbf16ps (targets with avx512_sapphirerapids, where the host has
 // AVX512-BF16) and the widening one (AVX-512 / AVX2 without it). SwiGLU also
 // rounds its hidden activations, so it is checked against the fp32 evaluator
-// within bf16's error (2e-2). The packed weights must be bf16.
+// within bf16's error (2e-2). The packed weights must be bf16. Attention's
+// two products (QK^T, PV) run as vdpbf16ps where the target has it (within
+// 2e-2 of the fp32 evaluator, and not equal to it); elsewhere, and for
+// tiles of other than 4, 8 or 16 queries, they stay f32 (the evaluator's
+// numbers up to summation order).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 
 #include "HalideView.h"
@@ -131,6 +136,87 @@ TEST(CodegenBf16, SwiGLUWithinBf16Error) {
                 k.schedule.c_str());
     EXPECT_LE(err, 2e-2) << k.key;
     EXPECT_GT(err, 1e-6) << "bf16 gave fp32's numbers: nothing was rounded";
+  }
+}
+
+// Attention over inputs q, k, v (and RoPE positions and frequencies when
+// `rope`) compiled at bf16 for `target`, and the fp32 evaluator's result.
+struct AttentionRun {
+  Tensor got, ref;
+  codegen::HalideKernel kernel;
+};
+AttentionRun runAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t kvHeads, int64_t d,
+                          bool causal, bool rope, const Halide::Target &target) {
+  std::vector<Tensor> ins = {randn({b, lq, heads * d}, 11), randn({b, lk, kvHeads * d}, 12),
+                             randn({b, lk, kvHeads * d}, 13)};
+  if (rope) {
+    Ints pos(lq);
+    for (int64_t i = 0; i < lq; ++i) pos[i] = 2 * i + 1;
+    Floats f(d / 2);
+    for (int64_t i = 0; i < d / 2; ++i) f[i] = std::pow(10000.f, -2.f * i / d);
+    ins.push_back(i64s(pos));
+    ins.push_back(f32s({d / 2}, f));
+  }
+  Graph g;
+  std::vector<Value *> vs;
+  for (size_t i = 0; i < ins.size(); ++i) {
+    if (i == 3) vs.push_back(nullptr);  // no mask
+    vs.push_back(g.addInput("in" + std::to_string(i), ins[i].type()));
+  }
+  Op *op = g.addOp("Attention", vs,
+                   {{"heads", heads},
+                    {"kv_heads", kvHeads},
+                    {"scale", 1.0 / std::sqrt(double(d))},
+                    {"causal", int64_t(causal)}},
+                   {{"r", TensorType::unranked(DType::F32)}});
+  op->output()->type = inferOpTypes(*op).at(0);
+  std::vector<const Tensor *> args;
+  for (size_t i = 0; i < ins.size(); ++i) {
+    if (i == 3) args.push_back(nullptr);
+    args.push_back(&ins[i]);
+  }
+  AttentionRun r;
+  r.ref = evaluateOp(*op, args).at(0);
+  codegen::KernelOptions opts;
+  opts.target = target;
+  opts.precision = codegen::Precision::BF16;
+  std::optional<codegen::HalideKernel> k = codegen::makeKernel(*op, opts);
+  EXPECT_TRUE(k);
+  EXPECT_EQ(k->params.size(), ins.size());
+  for (size_t i = 0; i < ins.size(); ++i) k->params.at(i).set(view(ins[i]));
+  r.got = Tensor(DType::F32, r.ref.shape());
+  std::vector<Halide::Buffer<>> obs = {view(r.got)};
+  Halide::Realization rz(obs);
+  k->pipeline.realize(rz, target);
+  r.kernel = *k;
+  return r;
+}
+
+TEST(CodegenBf16, AttentionProductsWithinBf16Error) {
+  std::vector<Halide::Target> targets = bf16Targets();
+  if (targets.empty()) GTEST_SKIP() << "no x86 AVX2 host";
+  struct Case {
+    int64_t b, lq, lk, heads, kvHeads, d;
+    bool causal, rope;
+  };
+  for (const Case &c : {Case{2, 32, 32, 2, 2, 16, false, false},    // ViT
+                        Case{1, 37, 37, 4, 2, 32, true, true},      // LLM: causal, RoPE, GQA, a partial tile
+                        Case{1, 8, 13, 2, 2, 16, false, false},     // cross-attention: keys past Lk masked
+                        Case{32, 3, 3, 2, 2, 16, false, false}}) {  // temporal: a 4-key block, one masked
+    for (const Halide::Target &t : targets) {
+      AttentionRun r = runAttention(c.b, c.lq, c.lk, c.heads, c.kvHeads, c.d, c.causal, c.rope, t);
+      double err = relativeError(r.got, r.ref);
+      bool dot = codegen::hasBf16DotProduct(t) && c.lq > 3;
+      std::printf("  Attention lq %lld lk %lld %-34s vs fp32 %.3g  [%s]\n", (long long)c.lq, (long long)c.lk,
+                  t.to_string().substr(0, 34).c_str(), err, r.kernel.schedule.c_str());
+      EXPECT_EQ(r.kernel.schedule.find("vdpbf16ps") != std::string::npos, dot) << r.kernel.key;
+      if (dot) {
+        EXPECT_LE(err, 2e-2) << r.kernel.key;
+        EXPECT_GT(err, 1e-6) << "bf16 gave fp32's numbers: nothing was rounded";
+      } else {
+        EXPECT_LE(err, 1e-5) << r.kernel.key;
+      }
+    }
   }
 }
 

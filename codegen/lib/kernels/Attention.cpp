@@ -14,6 +14,13 @@
 // keys are rounded up to whole score blocks, the ones past Lk masked alike.
 // RoPE is applied once to k (a transposed, rotated copy, keys innermost, so
 // the score block broadcasts them from one row) and per tile to q.
+//
+// With --precision bf16 on a target with bf16 dot products (AVX512_BF16) the
+// two products run as vdpbf16ps, 2-way dot products of bf16 pairs into f32:
+// q (rotated, per tile) in pairs of features [d/2][T][2] against pairs of k
+// broadcast from its rotated bf16 copy, rows [Lk][d]; the probabilities in
+// pairs of keys [Lk/2][T][2] broadcast against v's bf16 copy in pairs of
+// keys [Lk/2][dv][2]. RoPE, the scores, the softmax and its sum stay f32.
 #include <limits>
 
 #include "Kernels.h"
@@ -91,6 +98,16 @@ HalideKernel attentionKernel(Builder &b) {
   int pvq = std::min(tq, tiles.pvQueries);
   pvq = b.knob("pvq", pvq, dividing(tq, {1, 2, 4, 8, 12, 16}));
   tiles.pvVectors = b.knob("pv", tiles.pvVectors, {1, 2, 4});
+  // bf16 products need pairs: an even head dim, and whole key pairs (a
+  // short odd sequence's block takes one masked key more). Their query
+  // lanes must be a whole vdpbf16ps (4, 8 or 16 lanes): Halide 14 computes
+  // garbage for other widths (3 queries, the temporal attention, gave inf).
+  const int vq = std::min(tq, b.vec());  // the query lanes
+  const bool bf16 = b.opts.precision == Precision::BF16 && hasBf16DotProduct(b.opts.target) && dk % 2 == 0 &&
+                    (vq == 4 || vq == 8 || vq == 16) && b.manual();
+  if (bf16 && kb % 2) ++kb;
+  auto f32 = [](Expr x) { return Halide::cast(Halide::Float(32), x); };
+  auto toBf16 = [](Expr x) { return Halide::cast(Halide::BFloat(16), x); };
 
   Var e("e"), u("u"), t("t"), j("j"), h("h"), bb("b"), c("c"), l("l"), i("i");
   Expr query = t * tq + u;                           // query u of tile t
@@ -134,11 +151,21 @@ HalideKernel attentionKernel(Builder &b) {
     if (causal) r.where(r <= (lastKey / kb) * kb + (kb - 1));
     return r;
   };
-  // Scores of the tile: dot(u, j) accumulated over the head dim.
-  RDom r(0, dk, "r");
-  Func dot("dot");
+  // Scores of the tile: dot(u, j) accumulated over the head dim (bf16: over
+  // feature pairs, rp.x the pair, innermost, so that vectorised with the
+  // queries it forms vdpbf16ps's 2-way dot products).
+  RDom r(0, dk, "r"), rp(0, 2, 0, dk / 2, "rp");
+  Func dot("dot"), qp("q_pairs"), kr("k_rot_bf16");
+  Var i2("i2"), r2("r2");
   dot(u, j, t, h, bb) = 0.f;
-  dot(u, j, t, h, bb) += qr(u, r, t, h, bb) * kt(clampRow(j, lk), r, h / group, bb);
+  if (bf16) {
+    qp(i2, u, r2, t, h, bb) = toBf16(qr(u, 2 * r2 + i2, t, h, bb));
+    kr(e, j, h, bb) = toBf16(rotated(k, e, j, h, bb));  // h: the kv head
+    dot(u, j, t, h, bb) +=
+        f32(kr(2 * rp.y + rp.x, clampRow(j, lk), h / group, bb)) * f32(qp(rp.x, u, rp.y, t, h, bb));
+  } else {
+    dot(u, j, t, h, bb) += qr(u, r, t, h, bb) * kt(clampRow(j, lk), r, h / group, bb);
+  }
   Expr score = dot(u, j, t, h, bb) * scale;
   if (b.has(3)) {
     // The mask broadcasts to [B, H, Lq, Lk] from the right; unit dims read 0.
@@ -161,7 +188,16 @@ HalideKernel attentionKernel(Builder &b) {
   sum(u, t, h, bb) = 0.f;
   sum(u, t, h, bb) += p(u, rl, t, h, bb);
   o(e, u, t, h, bb) = 0.f;
-  o(e, u, t, h, bb) += p(u, ro, t, h, bb) * v(h / group * dv + e, clampRow(ro, lk), bb);
+  Func pp("probs_pairs"), vp("v_pairs");
+  RDom rq(0, 2, 0, lkr / 2, "rq");  // bf16: key pairs, rq.x the pair
+  if (causal) rq.where(rq.y <= ((lastKey / kb) * kb + (kb - 1)) / 2);
+  if (bf16) {
+    pp(i2, u, r2, t, h, bb) = toBf16(p(u, 2 * r2 + i2, t, h, bb));
+    vp(i2, e, r2, h, bb) = toBf16(v(h * dv + e, clampRow(2 * r2 + i2, lk), bb));  // h: the kv head
+    o(e, u, t, h, bb) += f32(pp(rq.x, u, rq.y, t, h, bb)) * f32(vp(rq.x, e, rq.y, h / group, bb));
+  } else {
+    o(e, u, t, h, bb) += p(u, ro, t, h, bb) * v(h / group * dv + e, clampRow(ro, lk), bb);
+  }
   Func out("attention");
   out(c, i, bb) = o(c % dv, i % tq, i / tq, c / dv, bb) / sum(i % tq, i / tq, c / dv, bb);
 
@@ -173,7 +209,6 @@ HalideKernel attentionKernel(Builder &b) {
   // the tile's rows and the head's features (vectorised).
   int ve = b.vec();
   while (ve > 1 && dv % ve) ve /= 2;
-  int vq = std::min(tq, b.vec());  // the query lanes
   Var hh("hh"), ev("ev"), io("io"), ii("ii"), tb("tb");
   out.split(c, hh, ev, dv).split(i, io, ii, tq, Halide::TailStrategy::GuardWithIf);
   out.reorder(ev, ii, hh, io, bb).fuse(io, bb, tb).parallel(tb).vectorize(ev, ve);
@@ -184,7 +219,18 @@ HalideKernel attentionKernel(Builder &b) {
   {
     Var jo("jo"), ji("ji");
     dot.compute_at(out, hh).vectorize(u, vq);
-    dot.update().split(j, jo, ji, kb).reorder(u, ji, r, jo).vectorize(u, vq).unroll(ji);
+    if (bf16) {
+      qp.compute_at(out, hh).reorder(i2, u, r2).vectorize(i2).vectorize(u, vq);
+      dot.update()
+          .split(j, jo, ji, kb)
+          .reorder(rp.x, u, ji, rp.y, jo)
+          .atomic(true)
+          .vectorize(rp.x)
+          .vectorize(u, vq)
+          .unroll(ji);
+    } else {
+      dot.update().split(j, jo, ji, kb).reorder(u, ji, r, jo).vectorize(u, vq).unroll(ji);
+    }
   }
   for (Func f : {mx, sum}) {
     f.compute_at(out, hh).vectorize(u, vq);
@@ -198,20 +244,29 @@ HalideKernel attentionKernel(Builder &b) {
   {
     Var eo("eo"), ei("ei"), ev2("ev2"), evi("evi"), uo("uo"), ui("ui");
     int chunk = dv % (tiles.pvVectors * ve) == 0 ? tiles.pvVectors * ve : ve;
-    o.update()
-        .split(e, eo, ei, chunk)
-        .split(ei, ev2, evi, ve)
-        .split(u, uo, ui, pvq)
-        .reorder(evi, ev2, ui, ro, uo, eo)
-        .vectorize(evi)
-        .unroll(ev2)
-        .unroll(ui);
+    Halide::Stage pv = o.update();
+    pv.split(e, eo, ei, chunk).split(ei, ev2, evi, ve).split(u, uo, ui, pvq);
+    if (bf16) {
+      pp.compute_at(out, hh).reorder(i2, u, r2).vectorize(i2).vectorize(u, vq);
+      pv.reorder(rq.x, evi, ev2, ui, rq.y, uo, eo).atomic(true).vectorize(rq.x);
+    } else {
+      pv.reorder(evi, ev2, ui, ro, uo, eo);
+    }
+    pv.vectorize(evi).unroll(ev2).unroll(ui);
   }
   // One parallel loop over (head, batch): many small batches (the temporal
   // attention has 1536) must not each start a parallel loop of their own.
   Var hb("hb");
   int vk = fit(slk, b.vec());
-  kt.compute_root().reorder(j, e, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(j, vk);
+  if (bf16) {
+    Var hb2("hb2");
+    kr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, ve);
+    vp.compute_root().reorder(i2, e, r2, h, bb).fuse(h, bb, hb2).parallel(hb2).vectorize(i2).vectorize(e, ve);
+    b.bf16DotProducts = true;
+    b.keyNote = "products:bf16";
+  } else {
+    kt.compute_root().reorder(j, e, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(j, vk);
+  }
   if (rope) {
     cosT.compute_root();
     sinT.compute_root();
@@ -221,6 +276,7 @@ HalideKernel attentionKernel(Builder &b) {
                "-query tile), per head a keys-major score strip (queries as vector lanes, " +
                std::to_string(kb) + "-key register blocks), softmax over keys, PV blocks of " +
                std::to_string(pvq) + " queries x " + std::to_string(tiles.pvVectors) + " v vectors" +
+               (bf16 ? ", both products bf16 pairs (vdpbf16ps)" : "") +
                (causal ? ", keys bounded by the tile" : "") +
                (rope ? ", RoPE on q per tile and on k once (transposed)" : "");
   return b.finish();

@@ -269,6 +269,7 @@ HalideKernel Builder::finish() {
   k.scheduleKey = key;
   // A packed operand changes the arguments the kernel takes.
   k.key = kernelKey(op, family(), packed);
+  if (!keyNote.empty()) k.key += " " + keyNote;
   for (ImageParam &p : params)
     if (p.defined()) k.params.push_back(p), k.arguments.push_back(p);
   k.pipeline = Halide::Pipeline(outputs);

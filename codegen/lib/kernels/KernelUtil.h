@@ -77,6 +77,9 @@ struct Builder {
   const TunedSchedule *tuned = nullptr;  // the database entry for `key`, if any
   std::string autoscheduler;             // non-empty: no hand-written schedule
   bool bf16DotProducts = false;          // products to lower to vdpbf16ps (MatMul.h: makeBf16BroadcastPass)
+  // Added to the kernel's key: what makes its code differ that the op and
+  // packed layouts do not show (bf16 products of activations only).
+  std::string keyNote;
 
   Builder(const Op &op, const KernelOptions &opts);
   // The value of schedule knob `name`: the database's if it lists this
