@@ -12,8 +12,8 @@
 // stage is indexed by the tile t, so a causal op bounds each key loop by the
 // tile's last query (t T + T - 1) and masks the keys past each query (p = 0);
 // keys are rounded up to whole score blocks, the ones past Lk masked alike.
-// RoPE is applied once to k (a transposed, rotated copy, keys innermost, so
-// the score block broadcasts them from one row) and per tile to q.
+// RoPE is applied once to k (a rotated copy, rows of keys as in k) and per
+// tile to q (transposed, queries innermost).
 //
 // With --precision bf16 on a target with bf16 dot products (AVX512_BF16) the
 // two products run as vdpbf16ps, 2-way dot products of bf16 pairs into f32:
@@ -139,9 +139,16 @@ HalideKernel attentionKernel(Builder &b) {
     cosT(e, l) = Halide::cos(angle(e, l));
     sinT(e, l) = Halide::sin(angle(e, l));
   }
-  Func qr("q_rot"), kt("k_rot_t");
+  // q per tile, transposed (queries innermost); k as rows [Lk][d] per head,
+  // the score block broadcasting one element of each of its keys (rows a
+  // static stride apart: one base register): read in place, or a rotated
+  // (RoPE) or bf16 copy made once.
+  Func qr("q_rot"), kr("k_rows");
   qr(u, e, t, h, bb) = rotated(q, e, query, h, bb);
-  kt(j, e, h, bb) = rotated(k, e, j, h, bb);  // h: the kv head
+  Expr krow = rotated(k, e, j, h, bb);  // h: the kv head
+  kr(e, j, h, bb) = bf16 ? toBf16(krow) : krow;
+  const bool kCopy = rope || bf16;
+  auto kAt = [&](Expr e, Expr j, Expr h) { return kCopy ? kr(e, j, h, bb) : k(h * dk + e, j, bb); };
 
   // Keys are iterated in whole score blocks: [0, lkr), lkr = Lk rounded up
   // to kb; a causal loop stops at the block that holds the tile's last key.
@@ -155,16 +162,15 @@ HalideKernel attentionKernel(Builder &b) {
   // feature pairs, rp.x the pair, innermost, so that vectorised with the
   // queries it forms vdpbf16ps's 2-way dot products).
   RDom r(0, dk, "r"), rp(0, 2, 0, dk / 2, "rp");
-  Func dot("dot"), qp("q_pairs"), kr("k_rot_bf16");
+  Func dot("dot"), qp("q_pairs");
   Var i2("i2"), r2("r2");
   dot(u, j, t, h, bb) = 0.f;
   if (bf16) {
     qp(i2, u, r2, t, h, bb) = toBf16(qr(u, 2 * r2 + i2, t, h, bb));
-    kr(e, j, h, bb) = toBf16(rotated(k, e, j, h, bb));  // h: the kv head
     dot(u, j, t, h, bb) +=
-        f32(kr(2 * rp.y + rp.x, clampRow(j, lk), h / group, bb)) * f32(qp(rp.x, u, rp.y, t, h, bb));
+        f32(kAt(2 * rp.y + rp.x, clampRow(j, lk), h / group)) * f32(qp(rp.x, u, rp.y, t, h, bb));
   } else {
-    dot(u, j, t, h, bb) += qr(u, r, t, h, bb) * kt(clampRow(j, lk), r, h / group, bb);
+    dot(u, j, t, h, bb) += qr(u, r, t, h, bb) * kAt(r, clampRow(j, lk), h / group);
   }
   Expr score = dot(u, j, t, h, bb) * scale;
   if (b.has(3)) {
@@ -211,7 +217,16 @@ HalideKernel attentionKernel(Builder &b) {
   while (ve > 1 && dv % ve) ve /= 2;
   Var hh("hh"), ev("ev"), io("io"), ii("ii"), tb("tb");
   out.split(c, hh, ev, dv).split(i, io, ii, tq, Halide::TailStrategy::GuardWithIf);
-  out.reorder(ev, ii, hh, io, bb).fuse(io, bb, tb).parallel(tb).vectorize(ev, ve);
+  out.reorder(ev, ii, hh, io, bb);
+  if (slq >= 1 && slq <= tq) {
+    // One tile per batch (the temporal attention: 3 frames, 1536 batches):
+    // tasks of 16 batches, not one parallel task per few hundred FLOPs.
+    Var bo("bo"), bi("bi");
+    out.split(bb, bo, bi, 16, Halide::TailStrategy::GuardWithIf).fuse(io, bi, tb).parallel(bo);
+  } else {
+    out.fuse(io, bb, tb).parallel(tb);
+  }
+  out.vectorize(ev, ve);
   // The tile's rotated queries, transposed (queries innermost).
   qr.compute_at(out, hh).vectorize(u, vq);
   // The score block: kb keys x the tile's queries in registers, head dim
@@ -257,15 +272,14 @@ HalideKernel attentionKernel(Builder &b) {
   // One parallel loop over (head, batch): many small batches (the temporal
   // attention has 1536) must not each start a parallel loop of their own.
   Var hb("hb");
-  int vk = fit(slk, b.vec());
+  int vk = b.vec();
+  while (vk > 1 && dk % vk) vk /= 2;
+  if (kCopy) kr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, vk);
   if (bf16) {
     Var hb2("hb2");
-    kr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, ve);
     vp.compute_root().reorder(i2, e, r2, h, bb).fuse(h, bb, hb2).parallel(hb2).vectorize(i2).vectorize(e, ve);
     b.bf16DotProducts = true;
     b.keyNote = "products:bf16";
-  } else {
-    kt.compute_root().reorder(j, e, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(j, vk);
   }
   if (rope) {
     cosT.compute_root();
@@ -278,7 +292,7 @@ HalideKernel attentionKernel(Builder &b) {
                std::to_string(pvq) + " queries x " + std::to_string(tiles.pvVectors) + " v vectors" +
                (bf16 ? ", both products bf16 pairs (vdpbf16ps)" : "") +
                (causal ? ", keys bounded by the tile" : "") +
-               (rope ? ", RoPE on q per tile and on k once (transposed)" : "");
+               (rope ? ", RoPE on q per tile and on k once" : "");
   return b.finish();
 }
 
