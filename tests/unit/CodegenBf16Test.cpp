@@ -39,12 +39,13 @@ bool hostHasBf16() {
 // The op `kind` over x (an input) and the constant weights, its kernel at
 // bf16 for `target`, run on x; returns the result and the kernel.
 Tensor runBf16(const std::string &kind, const Tensor &x, const std::vector<Tensor> &weights,
-               const Halide::Target &target, const Ints &outShape, codegen::HalideKernel *kernel) {
+               const Halide::Target &target, const Ints &outShape, codegen::HalideKernel *kernel,
+               const Attrs &attrs = {}) {
   Graph g;
   std::vector<Value *> vs = {g.addInput("x", x.type())};
   for (const Tensor &w : weights)
     vs.push_back(g.addOp("Constant", {}, {{"value", w}}, {{"c", w.type()}})->output());
-  Op *op = g.addOp(kind, vs, {}, {{"r", TensorType::unranked(DType::F32)}});
+  Op *op = g.addOp(kind, vs, attrs, {{"r", TensorType::unranked(DType::F32)}});
   op->output()->type = inferOpTypes(*op).at(0);
   codegen::KernelOptions opts;
   opts.target = target;
@@ -71,11 +72,12 @@ Tensor runBf16(const std::string &kind, const Tensor &x, const std::vector<Tenso
   return out;
 }
 
-Tensor reference(const std::string &kind, const Tensor &x, const std::vector<Tensor> &weights) {
+Tensor reference(const std::string &kind, const Tensor &x, const std::vector<Tensor> &weights,
+                 const Attrs &attrs = {}) {
   Graph g;
   std::vector<Value *> vs = {g.addInput("x", x.type())};
   for (const Tensor &w : weights) vs.push_back(g.addInput("w" + std::to_string(vs.size()), w.type()));
-  Op *op = g.addOp(kind, vs, {}, {{"r", TensorType::unranked(DType::F32)}});
+  Op *op = g.addOp(kind, vs, attrs, {{"r", TensorType::unranked(DType::F32)}});
   op->output()->type = inferOpTypes(*op).at(0);
   std::vector<const Tensor *> args = {&x};
   for (const Tensor &w : weights) args.push_back(&w);
@@ -136,6 +138,26 @@ TEST(CodegenBf16, SwiGLUWithinBf16Error) {
                 k.schedule.c_str());
     EXPECT_LE(err, 2e-2) << k.key;
     EXPECT_GT(err, 1e-6) << "bf16 gave fp32's numbers: nothing was rounded";
+  }
+}
+
+// The patch embedding (Conv with kernel = stride) runs as Linear's product:
+// equal to the evaluator on bf16-rounded input and filters (the bias stays
+// f32), as Linear is.
+TEST(CodegenBf16, PatchEmbeddingEqualsRoundedOperands) {
+  std::vector<Halide::Target> targets = bf16Targets();
+  if (targets.empty()) GTEST_SKIP() << "no x86 AVX2 host";
+  Attrs attrs{{"kernel_shape", Ints{14, 14}}, {"strides", Ints{14, 14}}};
+  Tensor x = randn({2, 3, 28, 42}, 31), w = randn({40, 3, 14, 14}, 32), b = randn({40}, 33);
+  Tensor ref = reference("Conv", roundedToBf16(x), {roundedToBf16(w), b}, attrs);
+  for (const Halide::Target &t : targets) {
+    codegen::HalideKernel k;
+    Tensor got = runBf16("Conv", x, {w, b}, t, ref.shape(), &k, attrs);
+    double err = relativeError(got, ref);
+    std::printf("  Conv %s vs bf16-rounded %.3g  [%s]\n", t.to_string().substr(0, 34).c_str(), err,
+                k.schedule.c_str());
+    EXPECT_NE(k.schedule.find("matrix product"), std::string::npos) << k.schedule;
+    EXPECT_LE(err, 1e-5) << k.key;
   }
 }
 

@@ -296,6 +296,13 @@ TEST(CodegenKernels, Conv) {
   check("Conv", {input(randn({2, 3, 16, 16}, 1)), input(randn({8, 3, 8, 8}, 2)), input(randn({8}, 3))},
         {{"kernel_shape", Ints{8, 8}}, {"strides", Ints{8, 8}}, {"pads", Ints{0, 0, 0, 0}}}, true);
   check("Conv", {input(randn({1, 2, 7, 7}, 4)), input(randn({5, 2, 3, 3}, 5))}, {{"pads", Ints{1, 1, 1, 1}}});
+  // Patch embeddings with constant filters: the matrix product (a partial
+  // register block of 40 filters; 30 x 30 leaves a 2-pixel remainder).
+  check("Conv",
+        {input(randn({2, 3, 28, 28}, 20)), constant(randn({40, 3, 14, 14}, 21)), constant(randn({40}, 22))},
+        {{"kernel_shape", Ints{14, 14}}, {"strides", Ints{14, 14}}});
+  check("Conv", {input(randn({3, 2, 30, 30}, 23)), constant(randn({64, 2, 7, 7}, 24))},
+        {{"kernel_shape", Ints{7, 7}}, {"strides", Ints{7, 7}}}, false, kAvx2);
   // The general kernel: 1-D, 3-D, grouped and depthwise.
   check("Conv", {input(randn({2, 3, 11}, 6)), input(randn({4, 3, 3}, 7)), input(randn({4}, 8))},
         {{"strides", Ints{2}}, {"pads", Ints{1, 2}}, {"dilations", Ints{2}}}, true);

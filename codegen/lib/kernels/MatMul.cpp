@@ -90,8 +90,14 @@ void useBf16(Builder &b, Tiles &t, int64_t k) {
 
 ImageParam packedPanels(Builder &b, size_t i, const Tiles &t) {
   const TensorType &wt = b.inType(i);
+  int64_t k = staticExtent(wt, 0), n = staticExtent(wt, 1);
+  return packedPanels(b, i, t, k, n, "", [n](int64_t r, int64_t c) { return r * n + c; });
+}
+
+ImageParam packedPanels(Builder &b, size_t i, const Tiles &t, int64_t k, int64_t n, const std::string &view,
+                        std::function<int64_t(int64_t, int64_t)> at) {
   int nr = t.nr;
-  int64_t k = staticExtent(wt, 0), n = staticExtent(wt, 1), panels = (n + nr - 1) / nr;
+  int64_t panels = (n + nr - 1) / nr;
   bool bf16 = t.bf16, pairs = t.pairs;
   ImageParam p(bf16 ? Halide::BFloat(16) : Halide::Float(32), pairs ? 4 : 3, "in" + std::to_string(i));
   int d = 0;
@@ -103,11 +109,11 @@ ImageParam packedPanels(Builder &b, size_t i, const Tiles &t) {
   PackedOperand pk;
   pk.operand = i;
   pk.shape = pairs ? std::vector<int64_t>{panels, k / 2, nr, 2} : std::vector<int64_t>{panels, k, nr};
-  pk.layout = (pairs ? "pairs" : "panels") + std::to_string(nr) + (bf16 ? "_bf16" : "");
+  pk.layout = view + (pairs ? "pairs" : "panels") + std::to_string(nr) + (bf16 ? "_bf16" : "");
   pk.dtype = bf16 ? DType::BF16 : DType::F32;
   // Element (column c, row r) goes where the kernel reads it; the same
   // offset in both layouts up to the pair interleave, zero past column N.
-  pk.pack = [k, n, nr, panels, bf16, pairs](const Tensor &w) {
+  pk.pack = [k, n, nr, panels, bf16, pairs, at](const Tensor &w) {
     Tensor out(bf16 ? DType::BF16 : DType::F32,
                pairs ? std::vector<int64_t>{panels, k / 2, nr, 2} : std::vector<int64_t>{panels, k, nr});
     const float *src = static_cast<const float *>(w.raw());
@@ -115,12 +121,12 @@ ImageParam packedPanels(Builder &b, size_t i, const Tiles &t) {
       for (int64_t r = 0; r < k; ++r)
         for (int64_t j = 0; j < nr; ++j) {
           int64_t c = q * nr + j;
-          float v = c < n ? src[r * n + c] : 0.f;
-          int64_t at = pairs ? ((q * (k / 2) + r / 2) * nr + j) * 2 + r % 2 : (q * k + r) * nr + j;
+          float v = c < n ? src[at(r, c)] : 0.f;
+          int64_t to = pairs ? ((q * (k / 2) + r / 2) * nr + j) * 2 + r % 2 : (q * k + r) * nr + j;
           if (bf16)
-            out.data<uint16_t>()[at] = floatToBf16(v);
+            out.data<uint16_t>()[to] = floatToBf16(v);
           else
-            out.data<float>()[at] = v;
+            out.data<float>()[to] = v;
         }
     return out;
   };

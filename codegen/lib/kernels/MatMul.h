@@ -7,6 +7,8 @@
 // panels, each reused by every row tile before the next one is read.
 #pragma once
 
+#include <functional>
+
 #include "KernelUtil.h"
 
 namespace etac::codegen::kernels {
@@ -57,6 +59,11 @@ void useBf16(Builder &b, Tiles &t, int64_t k);
 // panels hold bf16 (rounded to nearest even); with t.pairs they are
 // (i: 2, j: nr, k/2, p): the weights of k = 2*(k/2) + i side by side.
 ImageParam packedPanels(Builder &b, size_t i, const Tiles &t);
+// The same for a constant operand read as a [k, n] matrix: element (row r,
+// column c) is the constant's flat element at(r, c) (Conv's filters
+// [O, C, kh, kw] as [C kh kw, O]); `view` prefixes the layout's name.
+ImageParam packedPanels(Builder &b, size_t i, const Tiles &t, int64_t k, int64_t n, const std::string &view,
+                        std::function<int64_t(int64_t, int64_t)> at);
 
 // The activations a(k, m) of a bf16 product: rounded to bf16 (to nearest
 // even), as the products read them.
