@@ -11,6 +11,8 @@
 //   fuse-silu      x * sigmoid(a x) or x / (1 + exp(-a x)): SiLU {alpha = a} (QuickGELU: a = 1.702)
 //   fuse-softmax   exp(x - m) / sum(exp(x - m), a) (m constant along a, or absent): Softmax {axis = a}
 //   fuse-linear    MatMul(x, W[K,N] constant) (+ b[N] constant); Gemm (transB or not) likewise
+//   fuse-epilogue  GELU(Linear(...)) and SiLU(Linear(...)): Linear {activation} (a lowering pass,
+//                  after form-blocks has seen the MLPs: the kernel applies it to the output block)
 //   fuse-swiglu    Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd), after fuse-linear and fuse-silu;
 //                  also with gate and up two column blocks of one Linear(x, W) (fused gate_up_proj)
 // A norm without a weight gets a weight of ones; a constant factor folds
@@ -517,7 +519,32 @@ std::vector<Rewrite> swigluRewrites(Graph &g) {
           {op("Linear", {hBlocks, any("Wd")}), [&g](const Match &m) { return swigluOfColumnBlocks(g, m); }}};
 }
 
+// ---- epilogues: an activation of a Linear's result, computed on its output
+// block (the Linear's value must have no other reader: Pattern.h). ----
+std::vector<Rewrite> epilogueRewrites(Graph &) {
+  auto plain = [](const Op &o) { return o.getString("activation", "").empty(); };
+  P lin = oneOf({op("Linear", {any("x"), any("W"), any("b")}, "linear", plain),
+                 op("Linear", {any("x"), any("W")}, "linear", plain)});
+  auto fused = [](const std::string &act) {
+    return [act](const Match &m) -> std::optional<Replacement> {
+      Replacement r{"Linear", {m.value("x"), m.value("W")}, {{"activation", act}}};
+      if (m.values.count("b")) r.inputs.push_back(m.value("b"));
+      const Op &a = *m.root;
+      if (act == "GELU") r.attrs["approximate"] = a.getString("approximate", "none");
+      if (act == "SiLU" && a.hasAttr("alpha")) r.attrs["alpha"] = a.getFloat("alpha", 1.0);
+      return r;
+    };
+  };
+  return {{op("GELU", {lin}), fused("GELU")}, {op("SiLU", {lin}), fused("SiLU")}};
+}
+
 }  // namespace
+
+std::unique_ptr<Pass> createFuseEpiloguePass() {
+  return std::make_unique<FusePass>("fuse-epilogue",
+                                    "Fuse GELU or SiLU of a Linear's result into the Linear (activation)",
+                                    epilogueRewrites);
+}
 
 std::unique_ptr<Pass> createFuseLinearPass() {
   return std::make_unique<FusePass>(

@@ -8,6 +8,9 @@
 //     buffers: ILSAAttention as the causal RoPE Attention kernel and the
 //     runtime's anchor-row scoring (ILSAScore), so q, k and v are still
 //     computed once.
+//   fuse-epilogue (Fuse.cpp): an activation of a Linear's result becomes
+//     the Linear's epilogue, once the blocks (whose MLPs it would hide) are
+//     gone.
 #include "etac/ir/OpRegistry.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
@@ -61,7 +64,7 @@ std::unique_ptr<Pass> createDecomposeFusedPass() {
 }
 
 std::vector<std::string> loweringPipeline() {
-  return {"inline-blocks", "decompose-fused"};
+  return {"inline-blocks", "decompose-fused", "fuse-epilogue"};
 }
 
 }  // namespace etac

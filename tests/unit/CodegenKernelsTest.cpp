@@ -155,6 +155,21 @@ TEST(CodegenKernels, Linear) {
         kAvx2);
 }
 
+// The epilogues (fuse-epilogue): the activation on the output block, packed
+// weights and in place, as the evaluator applies the GELU / SiLU op.
+TEST(CodegenKernels, LinearEpilogue) {
+  Attrs gelu{{"activation", std::string("GELU")}, {"approximate", std::string("none")}};
+  Attrs geluTanh{{"activation", std::string("GELU")}, {"approximate", std::string("tanh")}};
+  Attrs quickGelu{{"activation", std::string("SiLU")}, {"alpha", 1.702}};
+  check("Linear", {input(randn({3, 40, 16}, 1)), constant(randn({16, 72}, 2)), constant(randn({72}, 3))},
+        gelu, true);
+  check("Linear", {input(dyn({1, 23, 64}, 1), randn({1, 23, 64}, 4)), constant(randn({64, 24}, 5))},
+        geluTanh);
+  check("Linear", {input(randn({2, 5, 33}, 6)), input(randn({33, 40}, 7)), input(randn({40}, 8))}, quickGelu);
+  check("Linear", {input(randn({2, 5, 33}, 6)), constant(randn({33, 40}, 7))},
+        {{"activation", std::string("SiLU")}}, false, kAvx2);
+}
+
 // Constant weights: packed into column panels [N/nr][K][nr] at compile time.
 // Column counts below the vector, not a multiple of nr (guarded tail),
 // dynamic rows, and one K x N large enough to be swept in L2 panels.

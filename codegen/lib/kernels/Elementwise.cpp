@@ -164,6 +164,15 @@ const std::map<std::string, Unary> &unaryOps() {
   return ops;
 }
 
+}  // namespace
+
+Expr activation(const Op &op, Expr x) {
+  std::string a = op.getString("activation", "");
+  return a.empty() ? x : unaryOps().at(a)(x, op);
+}
+
+namespace {
+
 // Python's remainder (sign of the divisor) from Halide's Euclidean one.
 Expr pyMod(Expr a, Expr b) {
   Expr r = a % b;

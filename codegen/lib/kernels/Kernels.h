@@ -11,8 +11,12 @@
 
 namespace etac::codegen::kernels {
 
-HalideKernel linearKernel(Builder &b);                      // Linear.cpp
-HalideKernel swiGluKernel(Builder &b);                      // SwiGLU.cpp
+HalideKernel linearKernel(Builder &b);  // Linear.cpp
+HalideKernel swiGluKernel(Builder &b);  // SwiGLU.cpp
+// Linear's epilogue: the op's "activation" (GELU or SiLU, read with their
+// attributes from the op) applied to x, as the GELU/SiLU kernels compute it
+// (Elementwise.cpp); x itself without one.
+Expr activation(const Op &op, Expr x);
 HalideKernel attentionKernel(Builder &b);                   // Attention.cpp
 HalideKernel rmsNormKernel(Builder &b);                     // Norm.cpp
 HalideKernel layerNormKernel(Builder &b);                   // Norm.cpp

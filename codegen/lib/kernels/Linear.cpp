@@ -34,7 +34,7 @@ HalideKernel linearKernel(Builder &b) {
     rowsA = activationRows(b, "", a, k, t.bf16 ? 2 : 4);
     ImageParam wp = packedPanels(b, 1, t);
     Func acc = packedBlock("acc", rowsA.rows, wp, static_cast<int>(k), bias, t, tile);
-    out(Builder::exprs(v)) = acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt));
+    out(Builder::exprs(v)) = activation(b.op, acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt)));
     std::string nr = std::to_string(t.nr);
     how = (t.pairs  ? "bf16 weights packed in k-pairs [N/" + nr + "][K/2][" + nr + "][2] (vdpbf16ps), "
            : t.bf16 ? "bf16 weights packed [N/" + nr + "][K][" + nr + "] (widened to f32), "
@@ -45,7 +45,7 @@ HalideKernel linearKernel(Builder &b) {
     Func w("w");
     w(nn, kk) = b.in(1)(nn, kk);
     Func acc = registerBlock("acc", x, w, static_cast<int>(k), bias, t, tile);
-    out(Builder::exprs(v)) = acc(v[0], flatRow(v, b.in(0), xt));
+    out(Builder::exprs(v)) = activation(b.op, acc(v[0], flatRow(v, b.in(0), xt)));
     how = "weights in place, ";
   }
   if (b.manual()) {
@@ -62,7 +62,10 @@ HalideKernel linearKernel(Builder &b) {
                " (cols x rows)" +
                (rowsA.copy.defined() ? ", rows copied per task one cache line apart" : "") + ", vector " +
                std::to_string(t.v) + ", K=" + std::to_string(k) +
-               (t.ku > 1 ? " unrolled by " + std::to_string(t.ku) : "") + ", row tiles parallel";
+               (t.ku > 1 ? " unrolled by " + std::to_string(t.ku) : "") + ", row tiles parallel" +
+               (b.op.getString("activation", "").empty()
+                    ? ""
+                    : ", " + b.op.getString("activation", "") + " on the output block (epilogue)");
   return b.finish();
 }
 

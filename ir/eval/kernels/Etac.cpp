@@ -26,18 +26,6 @@ RowMatrix<T> linear(const T *x, int64_t rows, const Tensor &w, const Tensor *b) 
   return y;
 }
 
-EvalResults linearKernel(const Op &op, const Args &in) {
-  const Tensor &x = *in[0], &w = *in[1];
-  const Tensor *b = in.size() > 2 ? in[2] : nullptr;
-  Tensor out(x.dtype(), resultShapes(op, in)[0]);
-  dispatchFloat(x.dtype(), [&](auto tag) {
-    using T = decltype(tag);
-    int64_t rows = product(x.shape(), 0, x.rank() - 1);
-    Eigen::Map<RowMatrix<T>>(out.data<T>(), rows, w.dim(1)) = linear(x.data<T>(), rows, w, b);
-  });
-  return {out};
-}
-
 EvalResults rmsNormKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &w = *in[1];
   double eps = op.getFloat("epsilon", 0.0);
@@ -97,6 +85,31 @@ EvalResults siluKernel(const Op &op, const Args &in) {
     }
   });
   return {y};
+}
+
+EvalResults linearKernel(const Op &op, const Args &in) {
+  const Tensor &x = *in[0], &w = *in[1];
+  const Tensor *b = in.size() > 2 ? in[2] : nullptr;
+  Tensor out(x.dtype(), resultShapes(op, in)[0]);
+  dispatchFloat(x.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    int64_t rows = product(x.shape(), 0, x.rank() - 1);
+    Eigen::Map<RowMatrix<T>>(out.data<T>(), rows, w.dim(1)) = linear(x.data<T>(), rows, w, b);
+  });
+  // The epilogue (fuse-epilogue), as the GELU or SiLU op computes it.
+  std::string a = op.getString("activation", "");
+  if (a.empty()) return {out};
+  bool tanhForm = op.getString("approximate", "none") == "tanh";
+  double alpha = op.getFloat("alpha", 1.0);
+  dispatchFloat(out.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    T *y = out.data<T>();
+    for (int64_t i = 0; i < out.numel(); ++i)
+      y[i] = a == "GELU"    ? gelu(y[i], tanhForm)
+             : alpha == 1.0 ? silu(y[i])
+                            : T(y[i] / (T(1) + std::exp(-T(alpha) * y[i])));
+  });
+  return {out};
 }
 
 EvalResults swiGluKernel(const Op &op, const Args &in) {

@@ -74,8 +74,11 @@ void requireInput(InferContext &c) {
   if (x.ranked && x.rank() == 0) c.error("operand 0 must not be a scalar");
 }
 
+void checkLinearActivation(InferContext &c);
+
 void inferLinear(InferContext &c) {
   requireInput(c);
+  checkLinearActivation(c);
   const TensorType &x = c.in(0);
   if (!x.ranked) {
     requireRank(c, 1, 2, "weight");
@@ -87,6 +90,17 @@ void inferLinear(InferContext &c) {
     if (c.in(2).ranked) dims.back() = mergeDims(dims.back(), c.in(2).dims[0], c, "bias size");
   }
   c.results.push_back(TensorType(x.dtype, dims));
+}
+
+// Linear's epilogue (fuse-epilogue): an activation applied to each output
+// element, GELU {approximate} or SiLU {alpha}, with those ops' attributes.
+void checkLinearActivation(InferContext &c) {
+  std::string a = c.op.getString("activation", "");
+  if (a.empty()) return;
+  if (a != "GELU" && a != "SiLU") c.error("activation must be GELU or SiLU, got '" + a + "'");
+  std::string approx = c.op.getString("approximate", "none");
+  if (a == "GELU" && approx != "none" && approx != "tanh")
+    c.error("approximate must be \"none\" or \"tanh\", got '" + approx + "'");
 }
 
 void inferRMSNorm(InferContext &c) {
@@ -235,9 +249,10 @@ void registerEtacOps(OpRegistry &r) {
          3,
          1,
          1,
-         {},
+         {{"activation", AttrKind::String}, {"approximate", AttrKind::String}, {"alpha", AttrKind::Float}},
          inferLinear,
-         "x[..., K] @ W[K, N] (+ b[N]): a linear layer, weights [in, out]"});
+         "x[..., K] @ W[K, N] (+ b[N]): a linear layer, weights [in, out]; activation GELU {approximate} or "
+         "SiLU {alpha} applied to the result (fuse-epilogue)"});
   r.add({"RMSNorm",
          2,
          2,
@@ -308,11 +323,13 @@ void registerEtacOps(OpRegistry &r) {
   r.describe("RMSNorm", 0, perResultElement(4));
   r.describe("RotaryEmbedding", 0, perResultElement(3));
   r.describe("Positions", kNoArithmetic);
-  r.describe("Linear", 0, [](const Op &, const CostShapes &s) {
+  r.describe("Linear", 0, [](const Op &op, const CostShapes &s) {
     const std::vector<int64_t> &x = s.in.at(0), &w = s.in.at(1);
     OpCost c = productCost(numel(x) / static_cast<double>(w[0]), static_cast<double>(w[0]),
                            static_cast<double>(w[1]));
     if (s.has(2)) c.flops += numel(s.out.at(0));
+    std::string a = op.getString("activation", "");
+    if (!a.empty()) c.flops += (a == "GELU" ? 8 : 4) * numel(s.out.at(0));  // as the ops alone
     return c;
   });
   r.describe("SwiGLU", 0, [](const Op &, const CostShapes &s) {
