@@ -141,13 +141,17 @@ HalideKernel attentionKernel(Builder &b) {
   }
   // q per tile, transposed (queries innermost); k as rows [Lk][d] per head,
   // the score block broadcasting one element of each of its keys (rows a
-  // static stride apart: one base register): read in place, or a rotated
-  // (RoPE) or bf16 copy made once.
+  // static stride apart: one base register): read in place, or a copy made
+  // once (rotated for RoPE, bf16, or rows moved closer).
   Func qr("q_rot"), kr("k_rows");
   qr(u, e, t, h, bb) = rotated(q, e, query, h, bb);
   Expr krow = rotated(k, e, j, h, bb);  // h: the kv head
   kr(e, j, h, bb) = bf16 ? toBf16(krow) : krow;
-  const bool kCopy = rope || bf16;
+  // In place, rows 4 KiB apart (bench's LLM: 16 heads of 64) put the score
+  // block's 16 keys into one set of the L1 (64-byte lines, 64 sets) and
+  // evict each other: then a copy too, rows of one head dk apart.
+  const bool aliased = int64_t(kvHeads) * dk * 4 % 4096 == 0;
+  const bool kCopy = rope || bf16 || aliased;
   auto kAt = [&](Expr e, Expr j, Expr h) { return kCopy ? kr(e, j, h, bb) : k(h * dk + e, j, bb); };
 
   // Keys are iterated in whole score blocks: [0, lkr), lkr = Lk rounded up
