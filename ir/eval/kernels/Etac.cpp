@@ -60,30 +60,36 @@ T silu(T x) {
   return x / (T(1) + std::exp(-x));
 }
 
-EvalResults geluKernel(const Op &op, const Args &in) {
-  const Tensor &x = *in[0];
-  resultShapes(op, in);
+// y = GELU {approximate} or SiLU {alpha} of x elementwise, the attributes
+// read from `op`: the GELU and SiLU ops, and a Linear's epilogue
+// (fuse-epilogue). y may be x.
+void activate(const std::string &kind, const Op &op, const Tensor &x, Tensor &y) {
   bool tanhForm = op.getString("approximate", "none") == "tanh";
-  Tensor y(x.dtype(), x.shape());
+  double alpha = op.getFloat("alpha", 1.0);
   dispatchFloat(x.dtype(), [&](auto tag) {
     using T = decltype(tag);
-    for (int64_t i = 0; i < x.numel(); ++i) y.data<T>()[i] = gelu(x.data<T>()[i], tanhForm);
+    const T *src = x.data<T>();
+    T *dst = y.data<T>();
+    for (int64_t i = 0; i < x.numel(); ++i) {
+      T v = src[i];
+      dst[i] = kind == "GELU" ? gelu(v, tanhForm)
+               : alpha == 1.0 ? silu(v)
+                              : T(v / (T(1) + std::exp(-T(alpha) * v)));
+    }
   });
+}
+
+EvalResults geluKernel(const Op &op, const Args &in) {
+  resultShapes(op, in);
+  Tensor y(in[0]->dtype(), in[0]->shape());
+  activate("GELU", op, *in[0], y);
   return {y};
 }
 
 EvalResults siluKernel(const Op &op, const Args &in) {
-  const Tensor &x = *in[0];
   resultShapes(op, in);
-  Tensor y(x.dtype(), x.shape());
-  double alpha = op.getFloat("alpha", 1.0);
-  dispatchFloat(x.dtype(), [&](auto tag) {
-    using T = decltype(tag);
-    for (int64_t i = 0; i < x.numel(); ++i) {
-      T v = x.data<T>()[i];
-      y.data<T>()[i] = alpha == 1.0 ? silu(v) : T(v / (T(1) + std::exp(-T(alpha) * v)));
-    }
-  });
+  Tensor y(in[0]->dtype(), in[0]->shape());
+  activate("SiLU", op, *in[0], y);
   return {y};
 }
 
@@ -97,18 +103,7 @@ EvalResults linearKernel(const Op &op, const Args &in) {
     Eigen::Map<RowMatrix<T>>(out.data<T>(), rows, w.dim(1)) = linear(x.data<T>(), rows, w, b);
   });
   // The epilogue (fuse-epilogue), as the GELU or SiLU op computes it.
-  std::string a = op.getString("activation", "");
-  if (a.empty()) return {out};
-  bool tanhForm = op.getString("approximate", "none") == "tanh";
-  double alpha = op.getFloat("alpha", 1.0);
-  dispatchFloat(out.dtype(), [&](auto tag) {
-    using T = decltype(tag);
-    T *y = out.data<T>();
-    for (int64_t i = 0; i < out.numel(); ++i)
-      y[i] = a == "GELU"    ? gelu(y[i], tanhForm)
-             : alpha == 1.0 ? silu(y[i])
-                            : T(y[i] / (T(1) + std::exp(-T(alpha) * y[i])));
-  });
+  if (std::string a = op.getString("activation", ""); !a.empty()) activate(a, op, out, out);
   return {out};
 }
 
