@@ -12,6 +12,7 @@
 
 #include "HalideView.h"
 #include "OpTestUtil.h"
+#include "ScratchBound.h"
 #include "etac/codegen/Kernel.h"
 
 namespace etac::test {
@@ -185,6 +186,38 @@ TEST(CodegenKernels, LinearPackedWeights) {
         {input(randn({1, 29, 1024}, 16)), constant(randn({1024, 1024}, 17)), constant(randn({1024}, 18))});
   check("Linear", {input(randn({2, 5, 33}, 4)), constant(randn({33, 40}, 5))}, {}, false, kAvx2);
   check("Linear", {input(randn({1, 29, 512}, 16)), constant(randn({512, 1000}, 17))}, {}, false, kAvx2);
+}
+
+// A register block's accumulators have a fixed size, but bounds inference
+// gives their extents as lets; the kernels' lowering pass makes them literal
+// so that Halide puts them on the stack: a Linear over several images calls
+// no halide_malloc (before, it called it once per block). The reference is
+// the lowered IR itself: the heap Allocates peakScratchBytes sums.
+TEST(CodegenKernels, RegisterBlocksOnTheStack) {
+  std::unique_ptr<OneOp> o = build(
+      "Linear", {input(randn({4, 40, 64}, 1)), constant(randn({64, 96}, 2)), constant(randn({96}, 3))}, {});
+  KernelOptions opts;
+  opts.target = Halide::get_jit_target_from_environment();
+  std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
+  ASSERT_TRUE(k);
+  Halide::Internal::Stmt body;
+  codegen::captureLoweredBody(k->pipeline, &body);
+  Halide::Module m = k->pipeline.compile_to_module(k->arguments, "k", opts.target);
+  std::vector<std::string> names;
+  std::vector<std::vector<std::pair<int64_t, int64_t>>> extents;
+  for (const Halide::Internal::LoweredFunc &f : m.functions())
+    if (f.name == "k")
+      for (const Halide::Internal::LoweredArgument &a : f.args) names.push_back(a.name);
+  // The operands' shapes (the packed weights' as packed), then the result's.
+  std::vector<Ints> shapes = {{4, 40, 64}, {64, 96}, {96}, {4, 40, 96}};
+  for (const codegen::PackedOperand &pk : k->packed) shapes.at(pk.operand) = pk.shape;
+  for (const Ints &shape : shapes) {
+    extents.emplace_back();
+    for (auto d = shape.rbegin(); d != shape.rend(); ++d) extents.back().push_back({*d, *d});
+  }
+  std::optional<uint64_t> heap = codegen::peakScratchBytes(body, names, extents);
+  ASSERT_TRUE(heap);
+  EXPECT_EQ(*heap, 0u) << k->schedule;
 }
 
 TEST(CodegenKernels, SwiGLU) {

@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "MatMul.h"
+#include "StackAllocations.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/OpKinds.h"
 #include "etac/ir/Printer.h"
@@ -273,6 +274,9 @@ HalideKernel Builder::finish() {
   for (ImageParam &p : params)
     if (p.defined()) k.params.push_back(p), k.arguments.push_back(p);
   k.pipeline = Halide::Pipeline(outputs);
+  // Before any other custom pass (the scratch bound's capture among them):
+  // fixed-size temporaries go on the stack, not through halide_malloc.
+  k.pipeline.add_custom_lowering_pass(makeConstantExtentsPass());
   if (bf16DotProducts) k.pipeline.add_custom_lowering_pass(makeBf16BroadcastPass());
   k.packed = packed;
   k.knobs = knobs;
