@@ -11,8 +11,10 @@
 //   fuse-silu      x * sigmoid(a x) or x / (1 + exp(-a x)): SiLU {alpha = a} (QuickGELU: a = 1.702)
 //   fuse-softmax   exp(x - m) / sum(exp(x - m), a) (m constant along a, or absent): Softmax {axis = a}
 //   fuse-linear    MatMul(x, W[K,N] constant) (+ b[N] constant); Gemm (transB or not) likewise
-//   fuse-epilogue  GELU(Linear(...)) and SiLU(Linear(...)): Linear {activation} (a lowering pass,
-//                  after form-blocks has seen the MLPs: the kernel applies it to the output block)
+//   fuse-epilogue  GELU(Linear(...)) and SiLU(Linear(...)): Linear {activation}; Add(Linear(...), r)
+//                  and Add(SwiGLU(...), r), r of the sum's type: the product with residual r (a
+//                  lowering pass, after form-blocks has seen the blocks: the kernel applies both to
+//                  the output block)
 //   fuse-swiglu    Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd), after fuse-linear and fuse-silu;
 //                  also with gate and up two column blocks of one Linear(x, W) (fused gate_up_proj)
 // A norm without a weight gets a weight of ones; a constant factor folds
@@ -40,23 +42,34 @@ class FusePass : public Pass {
  public:
   // The rewrites are made per graph: some builders add constants to it.
   using Rewrites = std::function<std::vector<Rewrite>(Graph &)>;
+  // toFixpoint: sweep until nothing changes, for rewrites that enable each
+  // other (an activation fused into a Linear lets the Add after it fuse).
   FusePass(std::string name, std::string description, Rewrites rewrites, std::vector<std::string> needs = {},
-           std::vector<std::string> establishes = {})
+           std::vector<std::string> establishes = {}, bool toFixpoint = false)
       : name_(std::move(name)),
         description_(std::move(description)),
         rewrites_(std::move(rewrites)),
         needs_(std::move(needs)),
-        establishes_(std::move(establishes)) {}
+        establishes_(std::move(establishes)),
+        toFixpoint_(toFixpoint) {}
   std::string name() const override { return name_; }
   std::string description() const override { return description_; }
   std::vector<std::string> needs() const override { return needs_; }
   std::vector<std::string> establishes() const override { return establishes_; }
-  bool run(Graph &g) override { return applyRewrites(g, rewrites_(g)) > 0; }
+  bool run(Graph &g) override {
+    bool changed = false;
+    do {
+      if (applyRewrites(g, rewrites_(g)) == 0) break;
+      changed = true;
+    } while (toFixpoint_);
+    return changed;
+  }
 
  private:
   std::string name_, description_;
   Rewrites rewrites_;
   std::vector<std::string> needs_, establishes_;
+  bool toFixpoint_ = false;
 };
 
 // The replacement `kind` with the captured values `names` as operands.
@@ -519,8 +532,9 @@ std::vector<Rewrite> swigluRewrites(Graph &g) {
           {op("Linear", {hBlocks, any("Wd")}), [&g](const Match &m) { return swigluOfColumnBlocks(g, m); }}};
 }
 
-// ---- epilogues: an activation of a Linear's result, computed on its output
-// block (the Linear's value must have no other reader: Pattern.h). ----
+// ---- epilogues: an activation of a Linear's result, and a residual added
+// to a Linear's or SwiGLU's, computed on the output block (the product's
+// value must have no other reader: Pattern.h). ----
 std::vector<Rewrite> epilogueRewrites(Graph &) {
   auto plain = [](const Op &o) { return o.getString("activation", "").empty(); };
   P lin = oneOf({op("Linear", {any("x"), any("W"), any("b")}, "linear", plain),
@@ -535,15 +549,37 @@ std::vector<Rewrite> epilogueRewrites(Graph &) {
       return r;
     };
   };
-  return {{op("GELU", {lin}), fused("GELU")}, {op("SiLU", {lin}), fused("SiLU")}};
+  // The residual: Add(product, r) with r of the sum's type (no broadcast;
+  // typesAgree checks the replacement against the Add's type). A product
+  // with a residual already has one operand more, so neither the patterns
+  // above nor these match it again.
+  auto residual = [](const char *kind, size_t at) {
+    return [kind, at](const Match &m) -> std::optional<Replacement> {
+      const Op &p = *m.capturedOp("product");
+      const Value *r = m.value("r");
+      if (!(r->type == m.root->outputs[0]->type) || !(p.output()->type == r->type)) return std::nullopt;
+      Replacement out{kind, p.inputs, p.attrs};
+      out.inputs.resize(at, nullptr);  // absent optional operands (Linear's bias) before it
+      out.inputs.push_back(m.value("r"));
+      return out;
+    };
+  };
+  P linear = oneOf({op("Linear", {any(), any(), any()}, "product"), op("Linear", {any(), any()}, "product")});
+  P swiglu = op("SwiGLU", {any(), any(), any(), any()}, "product");
+  return {{op("GELU", {lin}), fused("GELU")},
+          {op("SiLU", {lin}), fused("SiLU")},
+          {op("Add", {linear, any("r")}), residual("Linear", 3)},
+          {op("Add", {swiglu, any("r")}), residual("SwiGLU", 4)}};
 }
 
 }  // namespace
 
 std::unique_ptr<Pass> createFuseEpiloguePass() {
   return std::make_unique<FusePass>("fuse-epilogue",
-                                    "Fuse GELU or SiLU of a Linear's result into the Linear (activation)",
-                                    epilogueRewrites);
+                                    "Fuse GELU or SiLU of a Linear's result into the Linear (activation), "
+                                    "and a residual Add into the Linear or SwiGLU before it",
+                                    epilogueRewrites, std::vector<std::string>{}, std::vector<std::string>{},
+                                    /*toFixpoint=*/true);
 }
 
 std::unique_ptr<Pass> createFuseLinearPass() {

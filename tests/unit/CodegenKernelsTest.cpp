@@ -171,6 +171,31 @@ TEST(CodegenKernels, LinearEpilogue) {
         {{"activation", std::string("SiLU")}}, false, kAvx2);
 }
 
+// The residual epilogue (fuse-epilogue): r added to the output block, after
+// the activation; packed and in-place weights, without a bias (absent
+// operand 2), dynamic rows, a guarded column tail; SwiGLU likewise.
+TEST(CodegenKernels, ResidualEpilogue) {
+  Attrs gelu{{"activation", std::string("GELU")}, {"approximate", std::string("none")}};
+  check("Linear",
+        {input(randn({3, 40, 16}, 1)), constant(randn({16, 72}, 2)), constant(randn({72}, 3)),
+         input(randn({3, 40, 72}, 4))},
+        gelu, true);
+  check("Linear", {input(dyn({1, 23, 64}, 1), randn({1, 23, 64}, 5)), constant(randn({64, 24}, 6)), absent(),
+                   input(dyn({1, 23, 24}, 1), randn({1, 23, 24}, 7))});
+  check("Linear", {input(randn({2, 5, 33}, 8)), input(randn({33, 40}, 9)), input(randn({40}, 10)),
+                   input(randn({2, 5, 40}, 11))});
+  check("Linear",
+        {input(randn({7, 33}, 12)), constant(randn({33, 13}, 13)), absent(), input(randn({7, 13}, 14))}, {},
+        false, kAvx2);
+  check("SwiGLU", {input(dyn({1, 17, 32}, 1), randn({1, 17, 32}, 15)), constant(randn({32, 44}, 16)),
+                   constant(randn({32, 44}, 17)), constant(randn({44, 24}, 18)),
+                   input(dyn({1, 17, 24}, 1), randn({1, 17, 24}, 19))});
+  check("SwiGLU",
+        {input(randn({7, 16}, 20)), input(randn({16, 13}, 21)), input(randn({16, 13}, 22)),
+         input(randn({13, 9}, 23)), input(randn({7, 9}, 24))},
+        {}, true);
+}
+
 // Constant weights: packed into column panels [N/nr][K][nr] at compile time.
 // Column counts below the vector, not a multiple of nr (guarded tail),
 // dynamic rows, and one K x N large enough to be swept in L2 panels.

@@ -1,5 +1,7 @@
-// Linear(x[..., K], W[K, N], b?[N]): the weights arrive as a buffer (the
+// Linear(x[..., K], W[K, N], b?[N], r?): the weights arrive as a buffer (the
 // generated library maps them from its weights file), their shape is static.
+// The epilogue (fuse-epilogue) is applied to each output block as it leaves
+// the registers: the activation, then the residual r read at the block.
 // A constant W (every weight of a model) is packed into column panels at
 // compile time; a W computed at run time is read in place.
 #include "Kernels.h"
@@ -28,13 +30,17 @@ HalideKernel linearKernel(Builder &b) {
   }
   Halide::LoopLevel tile;  // one output block, bound once out is scheduled
   Func out("linear");
+  auto epilogue = [&](Expr e) {
+    e = activation(b.op, e);
+    return b.has(3) ? e + b.in(3)(Builder::exprs(v)) : e;
+  };
   std::string how;
   ActivationRows rowsA;
   if (t.packed) {
     rowsA = activationRows(b, "", a, k, t.bf16 ? 2 : 4);
     ImageParam wp = packedPanels(b, 1, t);
     Func acc = packedBlock("acc", rowsA.rows, wp, static_cast<int>(k), bias, t, tile);
-    out(Builder::exprs(v)) = activation(b.op, acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt)));
+    out(Builder::exprs(v)) = epilogue(acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt)));
     std::string nr = std::to_string(t.nr);
     how = (t.pairs  ? "bf16 weights packed in k-pairs [N/" + nr + "][K/2][" + nr + "][2] (vdpbf16ps), "
            : t.bf16 ? "bf16 weights packed [N/" + nr + "][K][" + nr + "] (widened to f32), "
@@ -45,7 +51,7 @@ HalideKernel linearKernel(Builder &b) {
     Func w("w");
     w(nn, kk) = b.in(1)(nn, kk);
     Func acc = registerBlock("acc", x, w, static_cast<int>(k), bias, t, tile);
-    out(Builder::exprs(v)) = activation(b.op, acc(v[0], flatRow(v, b.in(0), xt)));
+    out(Builder::exprs(v)) = epilogue(acc(v[0], flatRow(v, b.in(0), xt)));
     how = "weights in place, ";
   }
   if (b.manual()) {
@@ -65,7 +71,8 @@ HalideKernel linearKernel(Builder &b) {
                (t.ku > 1 ? " unrolled by " + std::to_string(t.ku) : "") + ", row tiles parallel" +
                (b.op.getString("activation", "").empty()
                     ? ""
-                    : ", " + b.op.getString("activation", "") + " on the output block (epilogue)");
+                    : ", " + b.op.getString("activation", "") + " on the output block (epilogue)") +
+               (b.has(3) ? ", residual added to the output block" : "");
   return b.finish();
 }
 

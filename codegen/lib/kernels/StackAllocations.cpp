@@ -18,9 +18,7 @@ class ConstantExtents : public IRMutator {
   // The integer lets in scope whose values fold to constants.
   std::map<std::string, Expr> constants;
 
-  Expr folded(const Expr &e) const {
-    return simplify(constants.empty() ? e : substitute(constants, e));
-  }
+  Expr folded(const Expr &e) const { return simplify(constants.empty() ? e : substitute(constants, e)); }
 
   Stmt visit(const LetStmt *op) override {
     Expr value = mutate(op->value);

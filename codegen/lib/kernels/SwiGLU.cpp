@@ -49,7 +49,9 @@ HalideKernel swiGluKernel(Builder &b) {
 
   std::vector<Var> v = Builder::vars(xt.rank());
   Func out("swiglu");
-  out(Builder::exprs(v)) = down(v[0] % tn.nr, v[0] / tn.nr, flatRow(v, b.in(0), xt));
+  Expr y = down(v[0] % tn.nr, v[0] / tn.nr, flatRow(v, b.in(0), xt));
+  // The residual (fuse-epilogue), added to each output block.
+  out(Builder::exprs(v)) = b.has(4) ? y + b.in(4)(Builder::exprs(v)) : y;
   if (!b.manual()) {
     b.output(out);
     return b.finish();
@@ -99,7 +101,7 @@ HalideKernel swiGluKernel(Builder &b) {
                " with gate/up register blocks " + blocks(th) + panelText(th) + precision(th) +
                (rowsA.copy.defined() ? " (x rows copied per task one cache line apart)" : "") +
                ", then h Wd with register blocks " + blocks(tn) + panelText(tn) + precision(tn) +
-               "; row tiles parallel";
+               (b.has(4) ? ", residual added to the output block" : "") + "; row tiles parallel";
   return b.finish();
 }
 

@@ -93,6 +93,16 @@ EvalResults siluKernel(const Op &op, const Args &in) {
   return {y};
 }
 
+// A fused product's residual operand (fuse-epilogue), of the result's type.
+void addResidual(const Tensor *r, Tensor &out) {
+  if (!r) return;
+  dispatchFloat(out.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    Eigen::Map<Eigen::Array<T, Eigen::Dynamic, 1>>(out.data<T>(), out.numel()) +=
+        Eigen::Map<const Eigen::Array<T, Eigen::Dynamic, 1>>(r->data<T>(), r->numel());
+  });
+}
+
 EvalResults linearKernel(const Op &op, const Args &in) {
   const Tensor &x = *in[0], &w = *in[1];
   const Tensor *b = in.size() > 2 ? in[2] : nullptr;
@@ -102,8 +112,10 @@ EvalResults linearKernel(const Op &op, const Args &in) {
     int64_t rows = product(x.shape(), 0, x.rank() - 1);
     Eigen::Map<RowMatrix<T>>(out.data<T>(), rows, w.dim(1)) = linear(x.data<T>(), rows, w, b);
   });
-  // The epilogue (fuse-epilogue), as the GELU or SiLU op computes it.
+  // The epilogue (fuse-epilogue), as the GELU or SiLU op computes it, then
+  // the residual as the Add did.
   if (std::string a = op.getString("activation", ""); !a.empty()) activate(a, op, out, out);
+  addResidual(in.size() > 3 ? in[3] : nullptr, out);
   return {out};
 }
 
@@ -118,6 +130,7 @@ EvalResults swiGluKernel(const Op &op, const Args &in) {
     RowMatrix<T> h = gate.unaryExpr([](T v) { return silu(v); }).cwiseProduct(up);
     Eigen::Map<RowMatrix<T>>(out.data<T>(), rows, wd.dim(1)) = linear(h.data(), rows, wd, nullptr);
   });
+  addResidual(in.size() > 4 ? in[4] : nullptr, out);
   return {out};
 }
 

@@ -1,11 +1,12 @@
 // etac's own fused ops (family Etac), made by the fusion passes from the ONNX
 // op trees they replace (passes/lib/Fuse*.cpp):
-//   Linear(x, W, b?)            x[..., K] @ W[K, N] (+ b[N])
+//   Linear(x, W, b?, r?)        x[..., K] @ W[K, N] (+ b[N]), then {activation}, then + r
+//                               (r: a residual of the result's type, fuse-epilogue)
 //   RMSNorm(x, weight) {epsilon} x / sqrt(mean(x^2, -1) + epsilon) * weight[D]
 //   GELU(x) {approximate}       x * Phi(x), "none" (erf) or "tanh"
 //   SiLU(x) {alpha}             x * sigmoid(alpha * x); alpha 1 (default) is SiLU,
 //                               1.702 is QuickGELU (CLIP)
-//   SwiGLU(x, Wg, Wu, Wd)       Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd)
+//   SwiGLU(x, Wg, Wu, Wd, r?)   Linear(SiLU(Linear(x, Wg)) * Linear(x, Wu), Wd) (+ r)
 //   RotaryEmbedding(x, pos, inv_freq) {interleaved}  rotate-half or GPT-J pairs
 //   Attention(q, k, v, mask?, pos?, inv_freq?) {heads, scale, causal, kv_heads, interleaved}
 //                               multi-head softmax(scale q k^T + mask) v, heads
@@ -76,6 +77,20 @@ void requireInput(InferContext &c) {
 
 void checkLinearActivation(InferContext &c);
 
+// The residual operand `i` of a fused product (fuse-epilogue): added to the
+// result element by element, so it has the result's type exactly.
+void requireResidual(InferContext &c, size_t i, const TensorType &result) {
+  if (!c.has(i)) return;
+  const TensorType &r = c.in(i);
+  if (r.dtype != result.dtype)
+    c.error(std::string("the residual must be ") + dtypeName(result.dtype) + ", got " + r.str());
+  if (!r.ranked || !result.ranked) return;
+  if (r.rank() != result.rank())
+    c.error("the residual must have the result's shape " + result.str() + ", got " + r.str());
+  for (size_t d = 0; d < r.rank(); ++d)
+    mergeDims(result.dims[d], r.dims[d], c, "residual dim " + str(int64_t(d)));
+}
+
 void inferLinear(InferContext &c) {
   requireInput(c);
   checkLinearActivation(c);
@@ -89,6 +104,7 @@ void inferLinear(InferContext &c) {
     requireRank(c, 2, 1, "bias");
     if (c.in(2).ranked) dims.back() = mergeDims(dims.back(), c.in(2).dims[0], c, "bias size");
   }
+  requireResidual(c, 3, TensorType(x.dtype, dims));
   c.results.push_back(TensorType(x.dtype, dims));
 }
 
@@ -134,7 +150,9 @@ void inferSwiGLU(InferContext &c) {
   Dims gate = linearDims(c, x.dims, 1, "gate weight");
   Dims up = linearDims(c, x.dims, 2, "up weight");
   gate.back() = mergeDims(gate.back(), up.back(), c, "hidden size of gate and up weights");
-  c.results.push_back(TensorType(x.dtype, linearDims(c, gate, 3, "down weight")));
+  TensorType result(x.dtype, linearDims(c, gate, 3, "down weight"));
+  requireResidual(c, 4, result);
+  c.results.push_back(result);
 }
 
 // inv_freq f32[d/2] or [1, d/2] for heads of size d (an even dim).
@@ -246,13 +264,14 @@ void inferPositions(InferContext &c) {
 void registerEtacOps(OpRegistry &r) {
   r.add({"Linear",
          2,
-         3,
+         4,
          1,
          1,
          {{"activation", AttrKind::String}, {"approximate", AttrKind::String}, {"alpha", AttrKind::Float}},
          inferLinear,
          "x[..., K] @ W[K, N] (+ b[N]): a linear layer, weights [in, out]; activation GELU {approximate} or "
-         "SiLU {alpha} applied to the result (fuse-epilogue)"});
+         "SiLU {alpha} applied to the result, then the residual r (same type as the result) added "
+         "(fuse-epilogue)"});
   r.add({"RMSNorm",
          2,
          2,
@@ -279,12 +298,13 @@ void registerEtacOps(OpRegistry &r) {
          "x * sigmoid(alpha * x), alpha 1 by default (1.702: QuickGELU)"});
   r.add({"SwiGLU",
          4,
-         4,
+         5,
          1,
          1,
          {},
          inferSwiGLU,
-         "the LLaMA MLP: Linear(SiLU(Linear(x, Wgate)) * Linear(x, Wup), Wdown), no biases"});
+         "the LLaMA MLP: Linear(SiLU(Linear(x, Wgate)) * Linear(x, Wup), Wdown), no biases; a residual r "
+         "(same type as the result) added (fuse-epilogue)"});
   r.add({"RotaryEmbedding",
          3,
          3,
@@ -330,14 +350,16 @@ void registerEtacOps(OpRegistry &r) {
     if (s.has(2)) c.flops += numel(s.out.at(0));
     std::string a = op.getString("activation", "");
     if (!a.empty()) c.flops += (a == "GELU" ? 8 : 4) * numel(s.out.at(0));  // as the ops alone
+    if (s.has(3)) c.flops += numel(s.out.at(0));                            // the residual Add
     return c;
   });
   r.describe("SwiGLU", 0, [](const Op &, const CostShapes &s) {
     const std::vector<int64_t> &x = s.in.at(0), &wg = s.in.at(1);
     double m = numel(x) / static_cast<double>(wg[0]), d = static_cast<double>(wg[0]),
            f = static_cast<double>(wg[1]);
-    OpCost c = productCost(m, d, 3 * f);  // gate, up and down: 3 * m*d*f multiply-adds
-    c.flops += 5 * m * f;                 // SiLU and the gating product
+    OpCost c = productCost(m, d, 3 * f);          // gate, up and down: 3 * m*d*f multiply-adds
+    c.flops += 5 * m * f;                         // SiLU and the gating product
+    if (s.has(4)) c.flops += numel(s.out.at(0));  // the residual Add
     return c;
   });
   r.describe("Attention", 0, attentionCost);
