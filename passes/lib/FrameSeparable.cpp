@@ -2,6 +2,7 @@
 #include "etac/passes/FrameSeparable.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <set>
@@ -214,10 +215,11 @@ class Tracker {
   // ops that call this they do not broadcast over the data's frame axis
   // (weights, biases and scales of other axes, Conv kernels, pads, masks of
   // the rows), so they are the same for every frame.
-  Verdict constantOperands(const Op &op, size_t data, const FrameFactor &f) {
+  // `skip`: an operand checked by the caller (a Linear's residual).
+  Verdict constantOperands(const Op &op, size_t data, const FrameFactor &f, size_t skip = SIZE_MAX) {
     for (size_t i = 0; i < op.inputs.size(); ++i) {
       const Value *v = op.input(i);
-      if (i == data || !v) continue;
+      if (i == data || i == skip || !v) continue;
       if (factors.count(v)) return mixing("reads the frame index in an operand other than its data");
       if (!constantDerived(v)) return sameForEveryFrame(v, 0, f);
     }
@@ -395,7 +397,18 @@ Verdict Tracker::verdict(const Op &op) {
   }
   if (k == kind::Linear || k == kind::RMSNorm) {
     if (f.axis == static_cast<int64_t>(r) - 1) return mixing("mixes along the frame axis (its last)");
-    return constantOperands(op, 0, f);
+    // A Linear's residual (fuse-epilogue) is added element by element to
+    // the result: it carries the frame index as the result does, or is the
+    // same for every frame, as an Add's operands.
+    size_t residual = k == kind::Linear ? 3 : SIZE_MAX;
+    if (op.input(residual)) {
+      if (std::optional<FrameFactor> g = aligned(op, residual, r)) {
+        if (*g != f) return mixing("adds a residual that carries the frame index on another axis");
+      } else if (Verdict d = sameForEveryFrame(op.input(residual), r, f); !d.why.empty()) {
+        return d;
+      }
+    }
+    return constantOperands(op, 0, f, residual);
   }
   if (k == kind::Gemm) {
     int64_t rows = op.getInt("transA", 0) ? 1 : 0;
