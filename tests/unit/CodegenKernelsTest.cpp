@@ -274,6 +274,11 @@ TEST(CodegenKernels, SwiGLUPackedWeights) {
   // Panels on both products (2 * K x F and F x N beyond half of L2).
   check("SwiGLU", {input(randn({1, 30, 256}, 13)), constant(randn({256, 1400}, 14)),
                    constant(randn({256, 1400}, 15)), constant(randn({1400, 256}, 16))});
+  // K = 768: on AVX-512, 12 activation rows exceed the L1 budget and 8 fit,
+  // so the gate/up blocks are 48 x 8 (dynamic rows, fewer than 8 too).
+  for (int64_t rows : {21, 5})
+    check("SwiGLU", {input(dyn({1, rows, 768}, 1), randn({1, rows, 768}, 17)), constant(randn({768, 96}, 18)),
+                     constant(randn({768, 96}, 19)), constant(randn({96, 64}, 20))});
 }
 
 void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal,

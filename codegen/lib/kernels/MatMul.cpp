@@ -37,6 +37,16 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
       nvec = 2, mr = 4;
       break;
   }
+  // A block reads mr activation rows of K elements once per column block.
+  // When 12 of them exceed two thirds of a 48 KiB L1 but 8 fit, 8 rows by
+  // 3 vectors keep the 24 accumulators and the rows in L1 (bench's SwiGLU
+  // gate/up product, K = 1024: 3 % of the whole run), unless 3-vector
+  // blocks leave a column tail of N/32 or more (a Linear of N = 1024).
+  if (b.family() == TargetFamily::X86Avx512 && (rows < 0 || rows >= 8) && n >= 3 * vec) {
+    int64_t eb = b.opts.precision == Precision::BF16 && b.isConstant(1) ? 2 : 4, l1 = 32 << 10;
+    int64_t tail = (n + 3 * vec - 1) / (3 * vec) * (3 * vec) - n;
+    if (12 * k * eb > l1 && 8 * k * eb <= l1 && tail * 32 < n) nvec = 3, mr = 8;
+  }
   if (n < vec) {
     t.v = static_cast<int>(n);
     t.nr = static_cast<int>(n);
