@@ -6,7 +6,8 @@
 # load: each round gives each runner 2 warm-ups and the median of --repeat
 # runs. The tuned library's outputs are checked against the default one's
 # (every output, 1e-6) before anything is reported. Prints a Markdown table
-# and writes it to RESULTS/tune.md. Not a test: run it on a quiet machine.
+# and writes it to RESULTS/tune.md (and, for bench at the default budget, to
+# bench/TUNE.md, committed). Not a test: run it on a quiet machine.
 # usage: bench/tune.sh [--model DIR] [--config bench] [--budget-seconds N] [--threads K]
 #                      [--repeat N] [--rounds R] [--results DIR]
 set -euo pipefail
@@ -101,3 +102,16 @@ median=$(printf '%s\n' "${gains[@]}" | sort -n |
 } >>"$table"
 mv "$table" "$results/tune.md"
 cat "$results/tune.md"
+# The published record, as bench/run.sh writes bench/RESULTS.md: only a run
+# on bench with the default budget and at least 3 rounds.
+if [ "$config" = bench ] && [ "$budget" = 600 ] && [ "$rounds" -ge 3 ]; then
+  features=$(grep -m1 -o -w -E 'avx2|avx512f|avx512_bf16|avx512_fp16|amx_bf16|amx_tile|asimd|bf16' /proc/cpuinfo |
+    sort -u | tr '\n' ' ' | sed 's/ $//')
+  { echo "# bench/TUNE.md"
+    echo
+    echo "Written by \`bash bench/tune.sh\` on $(date -u +%Y-%m-%d) (UTC) at $(git -C "$repo" rev-parse --short HEAD):" \
+      "$cpu, $(nproc) cores, features: $features. Do not edit: rerun the script."
+    echo
+    cat "$results/tune.md"; } >"$repo/bench/TUNE.md"
+  echo "bench/tune.sh: wrote bench/TUNE.md" >&2
+fi
