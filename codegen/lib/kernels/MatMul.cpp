@@ -40,7 +40,7 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
   // A block reads mr activation rows of K elements once per column block.
   // When 12 of them exceed two thirds of a 48 KiB L1 but 8 fit, 8 rows by
   // 3 vectors keep the 24 accumulators and the rows in L1 (bench's SwiGLU
-  // gate/up product, K = 1024: 3 % of the whole run), unless 3-vector
+  // gate/up product, K = 1024, as etac tune found), unless 3-vector
   // blocks leave a column tail of N/32 or more (a Linear of N = 1024).
   if (b.family() == TargetFamily::X86Avx512 && (rows < 0 || rows >= 8) && n >= 3 * vec) {
     int64_t eb = b.opts.precision == Precision::BF16 && b.isConstant(1) ? 2 : 4, l1 = 32 << 10;
