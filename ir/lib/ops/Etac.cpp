@@ -77,6 +77,12 @@ void requireInput(InferContext &c) {
 
 void checkLinearActivation(InferContext &c);
 
+// GELU's form, on the GELU op and on a Linear with activation GELU.
+void checkApproximate(InferContext &c) {
+  std::string a = c.op.getString("approximate", "none");
+  if (a != "none" && a != "tanh") c.error("approximate must be \"none\" or \"tanh\", got \"" + a + "\"");
+}
+
 // The residual operand `i` of a fused product (fuse-epilogue): added to the
 // result element by element, so it has the result's type exactly.
 void requireResidual(InferContext &c, size_t i, const TensorType &result) {
@@ -114,9 +120,7 @@ void checkLinearActivation(InferContext &c) {
   std::string a = c.op.getString("activation", "");
   if (a.empty()) return;
   if (a != "GELU" && a != "SiLU") c.error("activation must be GELU or SiLU, got '" + a + "'");
-  std::string approx = c.op.getString("approximate", "none");
-  if (a == "GELU" && approx != "none" && approx != "tanh")
-    c.error("approximate must be \"none\" or \"tanh\", got '" + approx + "'");
+  if (a == "GELU") checkApproximate(c);
 }
 
 void inferRMSNorm(InferContext &c) {
@@ -130,8 +134,7 @@ void inferRMSNorm(InferContext &c) {
 
 void inferGELU(InferContext &c) {
   requireFloat(c);
-  std::string a = c.op.getString("approximate", "none");
-  if (a != "none" && a != "tanh") c.error("approximate must be \"none\" or \"tanh\", got \"" + a + "\"");
+  checkApproximate(c);
   c.results.push_back(c.in(0));
 }
 
@@ -343,14 +346,15 @@ void registerEtacOps(OpRegistry &r) {
   r.describe("RMSNorm", 0, perResultElement(4));
   r.describe("RotaryEmbedding", 0, perResultElement(3));
   r.describe("Positions", kNoArithmetic);
-  r.describe("Linear", 0, [](const Op &op, const CostShapes &s) {
+  r.describe("Linear", 0, [&r](const Op &op, const CostShapes &s) {
     const std::vector<int64_t> &x = s.in.at(0), &w = s.in.at(1);
     OpCost c = productCost(numel(x) / static_cast<double>(w[0]), static_cast<double>(w[0]),
                            static_cast<double>(w[1]));
     if (s.has(2)) c.flops += numel(s.out.at(0));
-    std::string a = op.getString("activation", "");
-    if (!a.empty()) c.flops += (a == "GELU" ? 8 : 4) * numel(s.out.at(0));  // as the ops alone
-    if (s.has(3)) c.flops += numel(s.out.at(0));                            // the residual Add
+    // The activation costs what its op costs alone, on the result.
+    if (std::string a = op.getString("activation", ""); !a.empty())
+      c.flops += r.at(a).cost(op, CostShapes{{s.out.at(0)}, {s.out.at(0)}}).flops;
+    if (s.has(3)) c.flops += numel(s.out.at(0));  // the residual Add
     return c;
   });
   r.describe("SwiGLU", 0, [](const Op &, const CostShapes &s) {
