@@ -281,6 +281,30 @@ TEST(CodegenKernels, SwiGLUPackedWeights) {
                      constant(randn({768, 96}, 19)), constant(randn({96, 64}, 20))});
 }
 
+// The AVX-512 register block of the gate/up product, from the rule in
+// matmulTiles: 48x8 when 12 activation rows of K floats exceed 32 KiB and 8
+// fit, unless 48-column blocks leave a tail of F/32 or more; else 32x12.
+// Compiled for AVX-512 (not run), so any host checks it.
+TEST(CodegenKernels, SwiGLUBlocksFollowTheL1Rule) {
+  auto blocks = [](int64_t k, int64_t f) {
+    std::unique_ptr<OneOp> o =
+        build("SwiGLU",
+              {input(dyn({1, 30, k}, 1), randn({1, 30, k}, 1)), constant(randn({k, f}, 2)),
+               constant(randn({k, f}, 3)), constant(randn({f, 64}, 4))},
+              {});
+    KernelOptions opts;
+    opts.target = Halide::Target("x86-64-linux-avx512_skylake");
+    std::optional<HalideKernel> k_ = codegen::makeKernel(*o->op, opts);
+    EXPECT_TRUE(k_);
+    return k_ ? k_->schedule : std::string();
+  };
+  EXPECT_NE(blocks(768, 96).find("gate/up register blocks 48x8"), std::string::npos);    // 36 KiB, 24 KiB
+  EXPECT_NE(blocks(1024, 96).find("gate/up register blocks 48x8"), std::string::npos);   // 48 KiB, 32 KiB
+  EXPECT_NE(blocks(512, 96).find("gate/up register blocks 32x12"), std::string::npos);   // 12 rows fit
+  EXPECT_NE(blocks(1536, 96).find("gate/up register blocks 32x12"), std::string::npos);  // 8 do not fit
+  EXPECT_NE(blocks(768, 128).find("gate/up register blocks 32x12"), std::string::npos);  // tail 16 of 128
+}
+
 void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal,
                     bool rope, bool dynamic, bool cross = false, std::optional<Ints> maskShape = {},
                     const char *jit = nullptr, int64_t kvHeads = 0, bool interleaved = false) {
