@@ -318,6 +318,7 @@ class Importer {
     // first, with the messages a current-opset model would get.
     checkStructure();
     checkSchemas(model_.graph(), opset);
+    if (opset < 7) checkGemmShapes(model_.graph(), opset);
     try {
       model_ = ::onnx::version_conversion::ConvertVersion(model_, kMinOpset);
     } catch (const std::exception &e) {
@@ -375,6 +376,35 @@ class Importer {
 
   // Names are defined once, every input is defined, no cycles, every graph
   // output is defined: what import checks as it goes, up front.
+  // ONNX's Gemm 6 -> 7 adapter indexes the shapes of A and B as matrices and
+  // reads C's (found by fuzzing: an unknown or rank-1 shape crashed it), so
+  // before it runs each of them must have a recorded shape, A and B rank 2.
+  void checkGemmShapes(const ::onnx::GraphProto &g, int64_t opset) {
+    std::map<std::string, int> rank;  // values whose type records a shape
+    auto note = [&](const ::onnx::ValueInfoProto &v) {
+      if (v.type().has_tensor_type() && v.type().tensor_type().has_shape())
+        rank[v.name()] = v.type().tensor_type().shape().dim_size();
+    };
+    for (const auto &v : g.input()) note(v);
+    for (const auto &v : g.value_info()) note(v);
+    for (const auto &v : g.output()) note(v);
+    for (const auto &t : g.initializer()) rank[t.name()] = t.dims_size();
+    for (const auto &n : g.node()) {
+      if (n.op_type() != "Gemm" || !(n.domain().empty() || n.domain() == "ai.onnx")) continue;
+      for (int i = 0; i < n.input_size() && i < 3; ++i) {
+        const std::string &v = n.input(i);
+        auto it = rank.find(v);
+        std::string what = it == rank.end() ? std::string("has no recorded shape")
+                                            : "has rank " + std::to_string(it->second);
+        if (it != rank.end() && (i == 2 || it->second == 2)) continue;
+        failNode(n, "in opset " + std::to_string(opset) + " needs ONNX's version converter, which needs " +
+                        (i == 2 ? std::string("the shape of C") : std::string("A and B as matrices")) +
+                        ", but input '" + v + "' " + what +
+                        " (give its shape in value_info, or export at opset 7 or later)");
+      }
+    }
+  }
+
   void checkStructure() {
     const auto &graph = model_.graph();
     std::set<std::string> defined;
