@@ -6,11 +6,12 @@
 // both and their ratio, medians of --repeat runs after two warm-ups (in
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
-//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time]
+//   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time] [--cold]
 //                   [--precision fp32|bf16]
 //                   M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...
 // --knob sets a schedule knob (as etac tune would) in every kernel that has it.
 // --cpu-time times CPU time instead of the wall clock (see gCpuTime).
+// --cold evicts the caches before each timed call (see gCold).
 // swiglu:M,K,F times the SwiGLU kernel (x[M,K], gate and up [K,F], down
 // [F,K]; 6 M K F FLOPs) against two sgemm, SiLU(gate) * up, and one sgemm.
 // --dump DIR also writes each kernel's assembly and lowered statement
@@ -82,6 +83,17 @@ void siluTimes(std::vector<float> &gate, const std::vector<float> &up, int threa
 // included, so it compares schedules, not runtimes.
 bool gCpuTime = false;
 
+// --cold: before each timed call, write a buffer larger than any cache (not
+// timed), so the call reads its weights and operands from memory, as a
+// model's run does, where each layer's weights are read once per run.
+bool gCold = false;
+void evictCaches() {
+  static std::vector<char> junk(size_t(256) << 20);
+  static char v = 0;
+  ++v;
+  for (size_t i = 0; i < junk.size(); i += 64) junk[i] = v;
+}
+
 // As every runtime of bench/run.sh: the mean of the two middle values for an even count.
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
@@ -99,6 +111,7 @@ std::pair<std::vector<double>, std::vector<double>> timeBoth(F &&f, G &&g, int r
   }
   std::vector<double> a, b;
   auto ms = [](auto &&fn) {
+    if (gCold) evictCaches();
     if (gCpuTime) {  // the process's CPU time: what other jobs on the machine take is not counted
       timespec t0{}, t1{};
       clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t0);
@@ -396,6 +409,10 @@ int main(int argc, char **argv) {
     }
     if (arg == "--cpu-time") {
       gCpuTime = true;
+      continue;
+    }
+    if (arg == "--cold") {
+      gCold = true;
       continue;
     }
     if (arg == "--knob" && i + 1 < argc) {
