@@ -252,6 +252,20 @@ old([helper.make_node("Trilu", ["x"], ["y"], name="tri0")], "old_trilu_opset12.o
 old([helper.make_node("Unsqueeze", ["x", "x"], ["y"], name="unsq0", axes=[0])], "old_unsqueeze_two_inputs.onnx", 11)
 old([helper.make_node("Reshape", ["x"], ["y"], name="rs0")], "old_reshape_one_input.onnx", 5)
 
+# Found by fuzzing: ONNX's Gemm 6 -> 7 adapter indexes the recorded shapes
+# of A and B as matrices and reads C's, so an opset-6 Gemm whose A has no
+# recorded shape, or whose B is rank 1, crashed it; one with shapes converts.
+GW = [numpy_helper.from_array(np.arange(12, dtype=np.float32).reshape(3, 4), "w"),
+      numpy_helper.from_array(np.ones(4, np.float32), "c")]
+X23 = helper.make_tensor_value_info("x", TensorProto.FLOAT, [2, 3])
+save(model([helper.make_node("Neg", ["x"], ["a"], name="neg0"),
+            helper.make_node("Gemm", ["a", "w", "c"], ["y"], name="gemm0", broadcast=1)], [X23], [Y], GW, 6),
+     "old_gemm_no_shape.onnx")
+save(model([helper.make_node("Gemm", ["x", "v", "c"], ["y"], name="gemm0", broadcast=1)], [X23], [Y],
+           [numpy_helper.from_array(np.ones(3, np.float32), "v"), GW[1]], 6), "old_gemm_rank1.onnx")
+save(model([helper.make_node("Gemm", ["x", "w", "c"], ["y"], name="gemm0", broadcast=1)], [X23], [Y], GW, 6),
+     "old_gemm_ok.onnx")
+
 # Values whose size cannot exist: a graph input of 2^120 elements (compiled
 # with exit 0 and a 0 KiB arena before); one of 2^62 f32 (2^64 bytes); a
 # node result of 2^40 * 2^40 * 2^40 elements from a small input (Expand
