@@ -305,6 +305,27 @@ TEST(CodegenKernels, SwiGLUBlocksFollowTheL1Rule) {
   EXPECT_NE(blocks(768, 128).find("gate/up register blocks 32x12"), std::string::npos);  // tail 16 of 128
 }
 
+// Parallel tasks are claimed in groups where they are small (about 4 MFLOP
+// per claim while 32 claims remain): a ViT-sized Linear of K = N = 256 (381
+// row tiles of 12 rows, 1.6 MFLOP each) in claims of 4, the last one short;
+// an LLM-sized one (256-column panels of K = 1024, 6.3 MFLOP) one by one.
+TEST(CodegenKernels, SmallTasksAreClaimedInGroups) {
+  auto schedule = [](int64_t rows, int64_t k, int64_t n) {
+    std::unique_ptr<OneOp> o =
+        build("Linear", {input(randn({1, rows, k}, 1)), constant(randn({k, n}, 2))}, {});
+    KernelOptions opts;
+    opts.target = Halide::Target("x86-64-linux-avx512_skylake");
+    std::optional<HalideKernel> kernel = codegen::makeKernel(*o->op, opts);
+    EXPECT_TRUE(kernel);
+    return kernel ? kernel->schedule : std::string();
+  };
+  EXPECT_NE(schedule(4570, 256, 256).find("row tiles parallel, 4 tasks per claim"), std::string::npos);
+  EXPECT_EQ(schedule(448, 1024, 1024).find("per claim"), std::string::npos);
+  // The claims' tail (381 = 4 * 95 + 1 tasks) on the host, against the evaluator.
+  check("Linear",
+        {input(randn({1, 4570, 256}, 3)), constant(randn({256, 256}, 4)), constant(randn({256}, 5))});
+}
+
 void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal,
                     bool rope, bool dynamic, bool cross = false, std::optional<Ints> maskShape = {},
                     const char *jit = nullptr, int64_t kvHeads = 0, bool interleaved = false) {

@@ -69,8 +69,8 @@ HalideKernel patchEmbedding(Builder &b, int64_t o, int64_t c, int64_t kh, int64_
                (t.pairs  ? "in bf16 k-pairs (vdpbf16ps)"
                 : t.bf16 ? "bf16 (widened)"
                          : "in column panels") +
-               ", patches gathered per row tile, register block " + nr + "x" + std::to_string(t.mr) +
-               ", row tiles parallel, then transposed to NCHW";
+               ", patches gathered per row tile, register block " + nr + "x" + std::to_string(t.mr) + ", " +
+               parallelText(t) + ", then transposed to NCHW";
   return b.finish();
 }
 

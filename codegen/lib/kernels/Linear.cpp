@@ -68,7 +68,7 @@ HalideKernel linearKernel(Builder &b) {
                " (cols x rows)" +
                (rowsA.copy.defined() ? ", rows copied per task one cache line apart" : "") + ", vector " +
                std::to_string(t.v) + ", K=" + std::to_string(k) +
-               (t.ku > 1 ? " unrolled by " + std::to_string(t.ku) : "") + ", row tiles parallel" +
+               (t.ku > 1 ? " unrolled by " + std::to_string(t.ku) : "") + ", " + parallelText(t) +
                (b.op.getString("activation", "").empty()
                     ? ""
                     : ", " + b.op.getString("activation", "") + " on the output block (epilogue)") +

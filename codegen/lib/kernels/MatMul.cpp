@@ -90,6 +90,14 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
       if (blocks % d == 0 && d <= fit) t.panel = static_cast<int>(d);
     if (t.panel == blocks) t.panel = 0;  // everything fits: no panel loop
   }
+  {
+    int64_t cols = (t.panel ? t.panel : blocks) * t.nr, panels = t.panel ? blocks / t.panel : 1;
+    int64_t tiles = rows >= 0 ? (rows + t.mr - 1) / t.mr : 8;
+    double flops = 2.0 * t.mr * double(cols) * double(panelK);
+    int group = 1;
+    while (group < 8 && flops * group < 4e6 && tiles * panels / (2 * group) >= 32) group *= 2;
+    t.group = b.knob(prefix + "group", group, {1, 2, 4, 8});
+  }
   return t;
 }
 
@@ -320,6 +328,21 @@ Expr flatRow(const std::vector<Var> &v, const ImageParam &x, const TensorType &t
   return row;
 }
 
+Var parallelTasks(Halide::Stage s, const Var &tasks, int group) {
+  if (group <= 1) {
+    s.parallel(tasks);
+    return tasks;
+  }
+  Var claim(tasks.name() + "_claim"), task(tasks.name() + "_task");
+  // Guarded: the task count need not be a multiple of the group.
+  s.split(tasks, claim, task, group, Halide::TailStrategy::GuardWithIf).parallel(claim);
+  return task;
+}
+
+std::string parallelText(const Tiles &t) {
+  return "row tiles parallel" + (t.group > 1 ? ", " + std::to_string(t.group) + " tasks per claim" : "");
+}
+
 RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,
                          const ImageParam &x) {
   // The row dims that are not statically one, innermost first. The tiled row
@@ -373,12 +396,12 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
         // take neighbouring tasks, so they share a panel at a time, and many
         // cores have (row tiles x panels) tasks to balance, not row tiles only.
         Var tp("tiles_panels");
-        s.reorder(ni, mi, no, tiles, pn).fuse(tiles, pn, tp).parallel(tp);
-        task = Halide::LoopLevel(out, tp);
+        s.reorder(ni, mi, no, tiles, pn).fuse(tiles, pn, tp);
+        tiles = tp;
       } else {
-        s.reorder(ni, mi, no, tiles).parallel(tiles);
-        task = Halide::LoopLevel(out, tiles);
+        s.reorder(ni, mi, no, tiles);
       }
+      task = Halide::LoopLevel(out, parallelTasks(s, tiles, t.group));
     } else if (panels) {
       s.reorder(ni, no, pn);
     }

@@ -22,6 +22,10 @@ struct Tiles {
   // sweep one panel of panel*nr columns (its K x panel*nr weights sized to
   // stay in L2) before the next; 0 = one panel of all columns.
   int panel = 0;
+  // Parallel tasks per claim: each worker takes `group` neighbouring
+  // (row tile, panel) tasks at once. A claim takes the thread pool's lock,
+  // and tasks of a few microseconds made that lock 2 % of bench's run.
+  int group = 1;
   bool packed = false;  // the blocks read packed panels (set by the kernel writer)
   // bf16 products (Precision::BF16, packed weights only; useBf16 sets them):
   // bf16 weights and activations, f32 accumulators. `pairs`: the weights
@@ -45,7 +49,9 @@ int64_t staticRows(const TensorType &type);
 // AVX2 and NEON) of the panel's weights (`panelK` rows of them: 2K when two
 // products share the panel). Each is a knob of `b`, named prefix + "vec"
 // (lanes), "nvec" (native vectors per block row), "mr" (rows per block),
-// "ku" (K unroll) and "panel_kib" (the panel's weight budget; 0: one panel).
+// "ku" (K unroll), "panel_kib" (the panel's weight budget; 0: one panel) and
+// "group" (Tiles::group: by default tasks of about 4 MFLOP, while at least
+// 32 claims remain; a dynamic row count is taken as 8 row tiles).
 Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows, int64_t k, int64_t panelK);
 
 // Sets t.bf16 / t.pairs for a product over K with packed weights: bf16
@@ -130,6 +136,12 @@ Expr flatRow(const std::vector<Var> &v, const ImageParam &x, const TensorType &t
 // schedule specialised for at least mr rows. With packed panels the columns
 // are split into panels outside the row tiles, and (panel, row tile) is the
 // parallel loop.
+// Makes `tasks` a parallel loop of claims of `group` tasks each (a serial
+// loop inside); returns the var of one task.
+Var parallelTasks(Halide::Stage s, const Var &tasks, int group);
+// "row tiles parallel", with the tasks per claim where more than one.
+std::string parallelText(const Tiles &t);
+
 struct RowLoops {
   Halide::LoopLevel block;  // one nr x mr output block
   Halide::LoopLevel tile;   // one parallel task: a row tile (of a panel); root without rows

@@ -74,11 +74,11 @@ HalideKernel swiGluKernel(Builder &b) {
   Halide::LoopLevel hTask;
   if (th.panel) {
     Var tp("tiles_panels");
-    h.reorder(fi, mi, fo, mo, pn).fuse(mo, pn, tp).parallel(tp);
-    hTask = Halide::LoopLevel(h, tp);
+    h.reorder(fi, mi, fo, mo, pn).fuse(mo, pn, tp);
+    hTask = Halide::LoopLevel(h, parallelTasks(h, tp, th.group));
   } else {
-    h.reorder(fi, mi, fo, mo).parallel(mo);
-    hTask = Halide::LoopLevel(h, mo);
+    h.reorder(fi, mi, fo, mo);
+    hTask = Halide::LoopLevel(h, parallelTasks(h, mo, th.group));
   }
   // The activations rounded (and padded) once per task, not per block.
   if (rowsA.copy.defined())
@@ -99,9 +99,10 @@ HalideKernel swiGluKernel(Builder &b) {
   b.schedule = std::string(packed ? "weights packed in column panels; " : "weights in place; ") +
                "h = SiLU(x Wg) * (x Wu) [rows, " + std::to_string(f) + "]" + (tn.bf16 ? " bf16" : "") +
                " with gate/up register blocks " + blocks(th) + panelText(th) + precision(th) +
+               (th.group > 1 ? ", " + std::to_string(th.group) + " tasks per claim" : "") +
                (rowsA.copy.defined() ? " (x rows copied per task one cache line apart)" : "") +
                ", then h Wd with register blocks " + blocks(tn) + panelText(tn) + precision(tn) +
-               (b.has(4) ? ", residual added to the output block" : "") + "; row tiles parallel";
+               (b.has(4) ? ", residual added to the output block" : "") + "; " + parallelText(tn);
   return b.finish();
 }
 
