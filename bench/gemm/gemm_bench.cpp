@@ -140,14 +140,27 @@ std::pair<std::vector<double>, std::vector<double>> timeBoth(F &&f, G &&g, int r
   return {a, b};
 }
 
-Halide::Buffer<float> view(float *data, std::vector<int64_t> shape) {
+std::vector<halide_dimension_t> denseDims(const std::vector<int64_t> &shape) {
   std::vector<halide_dimension_t> dims;
   int stride = 1;
   for (size_t a = shape.size(); a-- > 0;) {
     dims.push_back({0, static_cast<int32_t>(shape[a]), stride, 0});
     stride *= static_cast<int>(shape[a]);
   }
+  return dims;
+}
+
+Halide::Buffer<float> view(float *data, const std::vector<int64_t> &shape) {
+  std::vector<halide_dimension_t> dims = denseDims(shape);
   return Halide::Buffer<float>(data, static_cast<int>(dims.size()), dims.data());
+}
+
+// An operand as bound: f32, or bf16 where the kernel packs its weights so.
+Halide::Buffer<> view(Tensor &t) {
+  std::vector<halide_dimension_t> dims = denseDims(t.shape());
+  halide_type_t type =
+      t.dtype() == DType::BF16 ? halide_type_t(halide_type_bfloat, 16) : halide_type_of<float>();
+  return Halide::Buffer<>(type, t.raw(), static_cast<int>(dims.size()), dims.data());
 }
 
 int gThreads = 1;  // --threads, for the baseline's SiLU
@@ -227,8 +240,7 @@ int run(const Shape &s, int repeat) {
     for (const codegen::PackedOperand &pk : k->packed)
       if (pk.operand == i) bound.back() = pk.pack(*values[i]);
   }
-  for (size_t i = 0; i < bound.size(); ++i)
-    k->params.at(i).set(view(bound[i].data<float>(), bound[i].shape()));
+  for (size_t i = 0; i < bound.size(); ++i) k->params.at(i).set(view(bound[i]));
   std::vector<float> ce(s.m * cols), cb(s.m * cols), gate, up;
   if (s.swiglu) gate.resize(s.m * s.n), up.resize(s.m * s.n);
   Halide::Buffer<float> out = view(ce.data(), {s.m, cols});
