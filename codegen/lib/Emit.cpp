@@ -360,8 +360,9 @@ std::string memoryMap(const EmitInput &in) {
   const Program &p = in.program;
   std::ostringstream os;
   os << "  // Memory, at the compiled maxima of the dynamic dims. Everything is\n"
-     << "  // allocated (or mapped) at construction; run() allocates nothing.\n"
-     << "  //   weights: the mapped weights file (or the embedded copy);\n"
+     << "  // allocated at construction; run() allocates nothing.\n"
+     << "  //   weights: the weights file, read into the Model's own pages (or the\n"
+     << "  //     embedded copy, used in place);\n"
      << "  //   arena: every intermediate value, planned;\n"
      << "  //   scratch: the kernels' temporaries, one slab per kernel thread and one\n"
      << "  //     per live Model, shared by the process's models;\n"
@@ -575,7 +576,7 @@ std::string header(const EmitInput &in) {
      << "// refuses a buffer smaller than the output before computing anything).\n"
      << "struct Outputs {\n  Tensor t[kNumOutputs];\n  OutputBuffer into[kNumOutputs];\n};\n\n"
      << "class Model {\n public:\n"
-     << "  // Maps the weights file written beside the library (weights.bin).\n"
+     << "  // Reads the weights file written beside the library (weights.bin).\n"
      << "  explicit Model(const std::string &weights_path);\n"
      << "  // Uses the weights compiled into the library (etac compile --embed-weights).\n"
      << "  Model();\n  ~Model();\n  Model(const Model &) = delete;\n  Model &operator=(const Model &) = "
@@ -693,8 +694,8 @@ std::string source(const EmitInput &in) {
      << (in.opts.profile ? "#include <algorithm>\n#include <chrono>\n#include <vector>\n" : "") << "\n"
      << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Weights.h\"\n#include "
         "\"etac/runtime/Fallbacks.h\"\n"
-     << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Parallel.h\"\n#include "
-        "\"etac/runtime/Scratch.h\"\n\n";
+     << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Pages.h\"\n#include "
+        "\"etac/runtime/Parallel.h\"\n#include \"etac/runtime/Scratch.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
   const std::vector<EmittedVariant> variants = variantsOf(in);
   std::vector<const Program *> programs;

@@ -68,8 +68,9 @@ struct Model::Impl {
   int variant = -1;  // into kVariantNames: whose kernels run() calls
   char *arena = nullptr;
   const char *weights = nullptr;
-  void *map = nullptr;  // the mapped weights file, if any
-  size_t mapBytes = 0;
+  // weights.bin read into whole pages (runtime/.../Pages.h), if any.
+  void *pages = nullptr;
+  size_t pageBytes = 0;
 #if ETAC_PROFILED
   ProfileData prof;  // --profile: time per step
 #endif
@@ -91,19 +92,20 @@ struct Model::Impl {
     status = Status::error("the weights file " + what);
     return false;
   }
+  // The activations' arena (and the frame ring) in whole pages too: the
+  // products' row panels stream through the L2 like the weights.
   bool allocateArena() {
-    void *p = nullptr;
-    if (posix_memalign(&p, 64, kArenaBytes ? kArenaBytes : 64) != 0) {
+    arena = static_cast<char *>(etac::rt::allocatePages(kArenaBytes));
+    if (!arena) {
       status = Status::error("cannot allocate the arena (" + std::to_string(kArenaBytes) + " bytes)");
       return false;
     }
-    arena = static_cast<char *>(p);
 #ifdef ETAC_STREAM
-    if (posix_memalign(&p, 64, kRingBytes ? kRingBytes : 64) != 0) {
+    ring = static_cast<char *>(etac::rt::allocatePages(kRingBytes));
+    if (!ring) {
       status = Status::error("cannot allocate the frame ring (" + std::to_string(kRingBytes) + " bytes)");
       return false;
     }
-    ring = static_cast<char *>(p);
 #endif
     return true;
   }
@@ -119,21 +121,34 @@ Model::Model(const std::string &weights_path) : impl_(new Impl) {
     return;
   }
   size_t size = static_cast<size_t>(st.st_size);
-  if (size < 64) {  // shorter than the header (mmap of an empty file fails)
+  if (size < 64) {  // shorter than the header
     close(fd);
     impl_->checkWeights("", size);
     impl_->status.message = weights_path + ": " + impl_->status.message;
     return;
   }
-  void *m = mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
-  close(fd);
-  if (m == MAP_FAILED) {
-    impl_->status = Status::error(weights_path + ": cannot map the weights file");
+  // Read into this Model's own pages, not mapped from the page cache, whose
+  // 4 KiB pages would place the panels in the L2 by chance (Pages.h).
+  char *m = static_cast<char *>(etac::rt::allocatePages(size));
+  if (!m) {
+    close(fd);
+    impl_->status =
+        Status::error(weights_path + ": cannot allocate " + std::to_string(size) + " bytes for the weights");
     return;
   }
-  impl_->map = m;
-  impl_->mapBytes = size;
-  if (!impl_->checkWeights(static_cast<const char *>(m), size)) {
+  impl_->pages = m;
+  impl_->pageBytes = size;
+  for (size_t done = 0; done < size;) {
+    ssize_t got = pread(fd, m + done, size - done, static_cast<off_t>(done));
+    if (got <= 0) {
+      close(fd);
+      impl_->status = Status::error(weights_path + ": cannot read the weights file");
+      return;
+    }
+    done += static_cast<size_t>(got);
+  }
+  close(fd);
+  if (!impl_->checkWeights(m, size)) {
     impl_->status.message = weights_path + ": " + impl_->status.message;
     return;
   }
@@ -153,10 +168,10 @@ Model::Model() : impl_(new Impl) {
 }
 
 Model::~Model() {
-  if (impl_->map) munmap(impl_->map, impl_->mapBytes);
-  std::free(impl_->arena);
+  etac::rt::freePages(impl_->pages, impl_->pageBytes);
+  etac::rt::freePages(impl_->arena, kArenaBytes);
 #ifdef ETAC_STREAM
-  std::free(impl_->ring);
+  etac::rt::freePages(impl_->ring, kRingBytes);
 #endif
   delete impl_;
 }
