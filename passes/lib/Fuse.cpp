@@ -549,15 +549,14 @@ std::vector<Rewrite> epilogueRewrites(Graph &) {
       return r;
     };
   };
-  // The residual: Add(product, r) with r of the sum's type (no broadcast;
-  // typesAgree checks the replacement against the Add's type). A product
+  // The residual: Add(product, r) with r of the sum's type. No check here:
+  // the op's shape function refuses a residual that broadcasts
+  // (requireResidual), so typesAgree drops such a replacement. A product
   // with a residual already has one operand more, so neither the patterns
   // above nor these match it again.
   auto residual = [](const char *kind, size_t at) {
     return [kind, at](const Match &m) -> std::optional<Replacement> {
       const Op &p = *m.capturedOp("product");
-      const Value *r = m.value("r");
-      if (!(r->type == m.root->outputs[0]->type) || !(p.output()->type == r->type)) return std::nullopt;
       Replacement out{kind, p.inputs, p.attrs};
       out.inputs.resize(at, nullptr);  // absent optional operands (Linear's bias) before it
       out.inputs.push_back(m.value("r"));
