@@ -321,6 +321,16 @@ TEST(CodegenKernels, SmallTasksAreClaimedInGroups) {
   };
   EXPECT_NE(schedule(4570, 256, 256).find("row tiles parallel, 4 tasks per claim"), std::string::npos);
   EXPECT_EQ(schedule(448, 1024, 1024).find("per claim"), std::string::npos);
+  // One row has no row tiles to claim: no knob for etac tune to try.
+  {
+    std::unique_ptr<OneOp> o =
+        build("Linear", {input(randn({1, 256}, 1)), constant(randn({256, 256}, 2))}, {});
+    KernelOptions opts;
+    opts.target = Halide::Target("x86-64-linux-avx512_skylake");
+    std::optional<HalideKernel> kernel = codegen::makeKernel(*o->op, opts);
+    ASSERT_TRUE(kernel);
+    for (const auto &knob : kernel->knobs) EXPECT_NE(knob.name, "group");
+  }
   // The claims' tail (381 = 4 * 95 + 1 tasks) on the host, against the evaluator.
   check("Linear",
         {input(randn({1, 4570, 256}, 3)), constant(randn({256, 256}, 4)), constant(randn({256}, 5))});

@@ -15,7 +15,7 @@ using etac::rt::allocatePages;
 using etac::rt::freePages;
 using etac::rt::kHugePageBytes;
 
-// Whether [p, p + bytes) is advised for huge pages: its mapping in
+// Whether the mapping that holds p is advised for huge pages: its entry in
 // /proc/self/smaps lists "hg" among its VmFlags (Linux).
 bool advisedHuge(const void *p) {
   std::ifstream smaps("/proc/self/smaps");

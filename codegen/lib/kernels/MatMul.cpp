@@ -90,7 +90,7 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
       if (blocks % d == 0 && d <= fit) t.panel = static_cast<int>(d);
     if (t.panel == blocks) t.panel = 0;  // everything fits: no panel loop
   }
-  {
+  if (rows != 1) {  // one row: no row tiles to claim
     int64_t cols = (t.panel ? t.panel : blocks) * t.nr, panels = t.panel ? blocks / t.panel : 1;
     int64_t tiles = rows >= 0 ? (rows + t.mr - 1) / t.mr : 8;
     double flops = 2.0 * t.mr * double(cols) * double(panelK);
@@ -339,8 +339,12 @@ Var parallelTasks(Halide::Stage s, const Var &tasks, int group) {
   return task;
 }
 
+std::string claimText(int group) {
+  return group > 1 ? ", " + std::to_string(group) + " tasks per claim" : "";
+}
+
 std::string parallelText(const Tiles &t) {
-  return "row tiles parallel" + (t.group > 1 ? ", " + std::to_string(t.group) + " tasks per claim" : "");
+  return "row tiles parallel" + claimText(t.group);
 }
 
 RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,

@@ -51,7 +51,8 @@ int64_t staticRows(const TensorType &type);
 // (lanes), "nvec" (native vectors per block row), "mr" (rows per block),
 // "ku" (K unroll), "panel_kib" (the panel's weight budget; 0: one panel) and
 // "group" (Tiles::group: by default tasks of about 4 MFLOP, while at least
-// 32 claims remain; a dynamic row count is taken as 8 row tiles).
+// 32 claims remain; a dynamic row count is taken as 8 row tiles; no knob
+// where there is a single row, so no parallel loop of row tiles).
 Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows, int64_t k, int64_t panelK);
 
 // Sets t.bf16 / t.pairs for a product over K with packed weights: bf16
@@ -130,18 +131,20 @@ Func clampedRows(const ImageParam &x, const TensorType &type, const std::string 
 // read through `x`'s extents (dims of extent one are skipped).
 Expr flatRow(const std::vector<Var> &v, const ImageParam &x, const TensorType &type);
 
+// Makes `tasks` a parallel loop of claims of `group` tasks each (a serial
+// loop inside); returns the var of one task.
+Var parallelTasks(Halide::Stage s, const Var &tasks, int group);
+// ", N tasks per claim" where a claim takes more than one, else "".
+std::string claimText(int group);
+// "row tiles parallel" + claimText(t.group).
+std::string parallelText(const Tiles &t);
+
 // Schedules out(n, rows...) = acc(n, flatRow(...)) of IR type `type` (x:
 // the operand whose extents give the rows): tiled nr x mr, columns
 // vectorised, row tiles in parallel; a dynamic row count gets the tiled
 // schedule specialised for at least mr rows. With packed panels the columns
 // are split into panels outside the row tiles, and (panel, row tile) is the
 // parallel loop.
-// Makes `tasks` a parallel loop of claims of `group` tasks each (a serial
-// loop inside); returns the var of one task.
-Var parallelTasks(Halide::Stage s, const Var &tasks, int group);
-// "row tiles parallel", with the tasks per claim where more than one.
-std::string parallelText(const Tiles &t);
-
 struct RowLoops {
   Halide::LoopLevel block;  // one nr x mr output block
   Halide::LoopLevel tile;   // one parallel task: a row tile (of a panel); root without rows

@@ -99,7 +99,7 @@ HalideKernel swiGluKernel(Builder &b) {
   b.schedule = std::string(packed ? "weights packed in column panels; " : "weights in place; ") +
                "h = SiLU(x Wg) * (x Wu) [rows, " + std::to_string(f) + "]" + (tn.bf16 ? " bf16" : "") +
                " with gate/up register blocks " + blocks(th) + panelText(th) + precision(th) +
-               (th.group > 1 ? ", " + std::to_string(th.group) + " tasks per claim" : "") +
+               claimText(th.group) +
                (rowsA.copy.defined() ? " (x rows copied per task one cache line apart)" : "") +
                ", then h Wd with register blocks " + blocks(tn) + panelText(tn) + precision(tn) +
                (b.has(4) ? ", residual added to the output block" : "") + "; " + parallelText(tn);
