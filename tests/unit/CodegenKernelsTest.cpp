@@ -336,6 +336,36 @@ TEST(CodegenKernels, SmallTasksAreClaimedInGroups) {
         {input(randn({1, 4570, 256}, 3)), constant(randn({256, 256}, 4)), constant(randn({256}, 5))});
 }
 
+// Attention copies v per head where its rows lie a multiple of 4 KiB apart,
+// and runs one task per (query tile, head) where one batch's k and v exceed
+// half the assumed L2 (1 MiB on AVX-512): bench's LLM attention (448 keys, 16
+// heads of 64), not its ViT attention (256 keys, 4 heads: 512 KiB).
+TEST(CodegenKernels, AttentionCopiesAliasedVAndSplitsLongSequencesByHead) {
+  auto kernel = [](int64_t b, int64_t l, int64_t heads) {
+    Tensor x = randn({b, l, heads * 64}, 1);
+    std::unique_ptr<OneOp> o = build("Attention", {input(x), input(x), input(x)},
+                                     {{"heads", heads}, {"scale", 0.125}, {"causal", int64_t(1)}});
+    KernelOptions opts;
+    opts.target = Halide::Target("x86-64-linux-avx512_skylake");
+    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
+    EXPECT_TRUE(k);
+    return k ? *k : HalideKernel();
+  };
+  auto knob = [](const HalideKernel &k, const std::string &name) {
+    for (const auto &kn : k.knobs)
+      if (kn.name == name) return kn.value;
+    return -1;
+  };
+  HalideKernel llm = kernel(1, 448, 16), vit = kernel(18, 256, 4), temporal = kernel(96, 3, 4);
+  EXPECT_EQ(knob(llm, "head_tasks"), 1);
+  EXPECT_EQ(knob(kernel(1, 192, 16), "head_tasks"), 1);  // 1.5 MiB
+  EXPECT_EQ(knob(kernel(1, 96, 16), "head_tasks"), 0);   // 768 KiB
+  EXPECT_NE(llm.schedule.find("v copied per head"), std::string::npos);
+  EXPECT_EQ(knob(vit, "head_tasks"), 0);
+  EXPECT_EQ(vit.schedule.find("v copied"), std::string::npos);
+  EXPECT_EQ(knob(temporal, "head_tasks"), -1);  // one tile per batch: nothing to order
+}
+
 void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal,
                     bool rope, bool dynamic, bool cross = false, std::optional<Ints> maskShape = {},
                     const char *jit = nullptr, int64_t kvHeads = 0, bool interleaved = false) {
@@ -380,6 +410,11 @@ TEST(CodegenKernels, Attention) {
   for (int64_t l : {5, 17, 120}) checkAttention(1, l, l, 4, 32, 32, true, true, true, l == 17);  // LLM
   checkAttention(1, 9, 9, 3, 8, 10, true, false, false);  // odd head sizes, causal without RoPE
   checkAttention(1, 19, 19, 4, 32, 32, true, true, true, false, {}, kAvx2);
+  // 16 heads of 64: k and v rows 4 KiB apart, both copied per head; at 160
+  // keys one batch's k and v (1.3 MB) exceed half the assumed L2, so one
+  // task per (tile, head).
+  checkAttention(1, 37, 37, 16, 64, 64, true, true, true);
+  checkAttention(1, 160, 160, 16, 64, 64, false, false, false);
 }
 
 TEST(CodegenKernels, Norms) {

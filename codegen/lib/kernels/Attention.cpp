@@ -13,7 +13,9 @@
 // tile's last query (t T + T - 1) and masks the keys past each query (p = 0);
 // keys are rounded up to whole score blocks, the ones past Lk masked alike.
 // RoPE is applied once to k (a rotated copy, rows of keys as in k) and per
-// tile to q (transposed, queries innermost).
+// tile to q (transposed, queries innermost). k and v rows that lie a multiple
+// of 4 KiB apart are copied per head first (they would share one L1 set).
+// Long sequences of many heads run one task per (tile, head) (head_tasks).
 //
 // With --precision bf16 on a target with bf16 dot products (AVX512_BF16) the
 // two products run as vdpbf16ps, 2-way dot products of bf16 pairs into f32:
@@ -98,6 +100,27 @@ HalideKernel attentionKernel(Builder &b) {
   int pvq = std::min(tq, tiles.pvQueries);
   pvq = b.knob("pvq", pvq, dividing(tq, {1, 2, 4, 8, 12, 16}));
   tiles.pvVectors = b.knob("pv", tiles.pvVectors, {1, 2, 4});
+  // "head_tasks": one parallel task per (query tile, head), heads outside
+  // the tiles, instead of one per query tile with every head inside. A tile
+  // reads the k and v of every key, so tasks of all heads stream all of them
+  // per tile; per head, consecutive tasks reuse one head's k and v from the
+  // L2. Default: where one batch's k and v exceed half the assumed L2 (a
+  // dynamic key length at its smallest, every symbol 1): bench's LLM
+  // attention (448 keys, 16 heads of 64: 3.7 MB), not its ViT attention (256
+  // keys, 4 heads: 512 KiB). With the v copy, alternating libraries of the
+  // bench model: 18.6-19.6 -> 16.2-16.6 ms per run in one sitting, 22.1-24.1
+  // -> 20.3-22.9 in a slower one; etac_gemm_bench, 2 threads: +2-4 %.
+  int64_t minKeys = 1;
+  if (const Dim &d = b.inType(1).dims[1]; d.isConstant()) {
+    minKeys = d.value();
+  } else if (!d.isUnknown()) {
+    minKeys = d.constantPart();
+    for (const auto &[sym, coef] : d.terms()) minKeys += coef;
+  }
+  const int64_t kvBytes = minKeys * kvHeads * (dk + dv) * 4;
+  const bool oneTile = slq >= 1 && slq <= tq;  // no tiles to order (the temporal attention)
+  const bool headTasks =
+      !oneTile && b.knob("head_tasks", kvBytes > assumedL2Bytes(b.family()) / 2 ? 1 : 0, {0, 1}) != 0;
   // bf16 products need pairs: an even head dim, and whole key pairs (a
   // short odd sequence's block takes one masked key more). Their query
   // lanes must be a whole vdpbf16ps (4, 8 or 16 lanes): Halide 14 computes
@@ -150,9 +173,17 @@ HalideKernel attentionKernel(Builder &b) {
   // In place, rows 4 KiB apart (bench's LLM: 16 heads of 64) put the score
   // block's 16 keys into one set of the L1 (64-byte lines, 64 sets) and
   // evict each other: then a copy too, rows of one head dk apart.
-  const bool aliased = int64_t(kvHeads) * dk * 4 % 4096 == 0;
-  const bool kCopy = rope || bf16 || aliased;
+  auto aliases = [](int64_t rowFloats) { return rowFloats * 4 % 4096 == 0; };
+  const bool kCopy = rope || bf16 || aliases(int64_t(kvHeads) * dk);
   auto kAt = [&](Expr e, Expr j, Expr h) { return kCopy ? kr(e, j, h, bb) : k(h * dk + e, j, bb); };
+  // v likewise: the PV block walks the keys' v rows, which 4 KiB apart all
+  // fall into one L1 set. A copy per head, rows dv apart, read contiguously
+  // (etac_gemm_bench, 16 heads of 64, L = 448, one thread, alternating:
+  // 123-125 -> 150-151 GFLOP/s). bf16 has its own copy in key pairs (vp).
+  const bool vCopy = !bf16 && aliases(int64_t(kvHeads) * dv);
+  Func vr("v_rows");
+  vr(e, j, h, bb) = v(h * dv + e, clampRow(j, lk), bb);  // h: the kv head
+  auto vAt = [&](Expr e, Expr j, Expr h) { return vCopy ? vr(e, j, h, bb) : v(h * dv + e, j, bb); };
 
   // Keys are iterated in whole score blocks: [0, lkr), lkr = Lk rounded up
   // to kb; a causal loop stops at the block that holds the tile's last key.
@@ -206,7 +237,7 @@ HalideKernel attentionKernel(Builder &b) {
     vp(i2, e, r2, h, bb) = toBf16(v(h * dv + e, clampRow(2 * r2 + i2, lk), bb));  // h: the kv head
     o(e, u, t, h, bb) += f32(pp(rq.x, u, rq.y, t, h, bb)) * f32(vp(rq.x, e, rq.y, h / group, bb));
   } else {
-    o(e, u, t, h, bb) += p(u, ro, t, h, bb) * v(h / group * dv + e, clampRow(ro, lk), bb);
+    o(e, u, t, h, bb) += p(u, ro, t, h, bb) * vAt(e, clampRow(ro, lk), h / group);
   }
   Func out("attention");
   out(c, i, bb) = o(c % dv, i % tq, i / tq, c / dv, bb) / sum(i % tq, i / tq, c / dv, bb);
@@ -219,27 +250,31 @@ HalideKernel attentionKernel(Builder &b) {
   // the tile's rows and the head's features (vectorised).
   int ve = b.vec();
   while (ve > 1 && dv % ve) ve /= 2;
-  Var hh("hh"), ev("ev"), io("io"), ii("ii"), tb("tb");
+  Var hh("hh"), ev("ev"), io("io"), ii("ii"), tb("tb"), th("th");
+  Var at = hh;  // where each (tile, head)'s strips are computed
   out.split(c, hh, ev, dv).split(i, io, ii, tq, Halide::TailStrategy::GuardWithIf);
   out.reorder(ev, ii, hh, io, bb);
-  if (slq >= 1 && slq <= tq) {
+  if (oneTile) {
     // One tile per batch (the temporal attention: 3 frames, 1536 batches):
     // tasks of 16 batches, not one parallel task per few hundred FLOPs.
     Var bo("bo"), bi("bi");
     out.split(bb, bo, bi, 16, Halide::TailStrategy::GuardWithIf).fuse(io, bi, tb).parallel(bo);
+  } else if (headTasks) {
+    out.reorder(ev, ii, io, hh, bb).fuse(io, hh, th).fuse(th, bb, tb).parallel(tb);
+    at = tb;
   } else {
     out.fuse(io, bb, tb).parallel(tb);
   }
   out.vectorize(ev, ve);
   // The tile's rotated queries, transposed (queries innermost).
-  qr.compute_at(out, hh).vectorize(u, vq);
+  qr.compute_at(out, at).vectorize(u, vq);
   // The score block: kb keys x the tile's queries in registers, head dim
   // inside the key blocks.
   {
     Var jo("jo"), ji("ji");
-    dot.compute_at(out, hh).vectorize(u, vq);
+    dot.compute_at(out, at).vectorize(u, vq);
     if (bf16) {
-      qp.compute_at(out, hh).reorder(i2, u, r2).vectorize(i2).vectorize(u, vq);
+      qp.compute_at(out, at).reorder(i2, u, r2).vectorize(i2).vectorize(u, vq);
       dot.update()
           .split(j, jo, ji, kb)
           .reorder(rp.x, u, ji, rp.y, jo)
@@ -252,21 +287,21 @@ HalideKernel attentionKernel(Builder &b) {
     }
   }
   for (Func f : {mx, sum}) {
-    f.compute_at(out, hh).vectorize(u, vq);
+    f.compute_at(out, at).vectorize(u, vq);
     f.update().vectorize(u, vq);
   }
-  p.compute_at(out, hh).vectorize(u, vq);
+  p.compute_at(out, at).vectorize(u, vq);
   // The PV block: per key pvVectors vectors of v times pvq queries
   // (accumulators in registers), keys inside, feature chunks and query
   // blocks outside.
-  o.compute_at(out, hh).vectorize(e, ve);
+  o.compute_at(out, at).vectorize(e, ve);
   {
     Var eo("eo"), ei("ei"), ev2("ev2"), evi("evi"), uo("uo"), ui("ui");
     int chunk = dv % (tiles.pvVectors * ve) == 0 ? tiles.pvVectors * ve : ve;
     Halide::Stage pv = o.update();
     pv.split(e, eo, ei, chunk).split(ei, ev2, evi, ve).split(u, uo, ui, pvq);
     if (bf16) {
-      pp.compute_at(out, hh).reorder(i2, u, r2).vectorize(i2).vectorize(u, vq);
+      pp.compute_at(out, at).reorder(i2, u, r2).vectorize(i2).vectorize(u, vq);
       pv.reorder(rq.x, evi, ev2, ui, rq.y, uo, eo).atomic(true).vectorize(rq.x);
     } else {
       pv.reorder(evi, ev2, ui, ro, uo, eo);
@@ -278,6 +313,7 @@ HalideKernel attentionKernel(Builder &b) {
   Var hb("hb");
   int vk = b.vec();
   while (vk > 1 && dk % vk) vk /= 2;
+  if (vCopy) vr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, vk);
   if (kCopy) kr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, vk);
   if (bf16) {
     Var hb2("hb2");
@@ -290,13 +326,14 @@ HalideKernel attentionKernel(Builder &b) {
     sinT.compute_root();
   }
   b.output(out);
-  b.schedule = std::string("fused flash-style: parallel over (batch, ") + std::to_string(tq) +
-               "-query tile), per head a keys-major score strip (queries as vector lanes, " +
-               std::to_string(kb) + "-key register blocks), softmax over keys, PV blocks of " +
-               std::to_string(pvq) + " queries x " + std::to_string(tiles.pvVectors) + " v vectors" +
-               (bf16 ? ", both products bf16 pairs (vdpbf16ps)" : "") +
-               (causal ? ", keys bounded by the tile" : "") +
-               (rope ? ", RoPE on q per tile and on k once" : "");
+  b.schedule =
+      std::string("fused flash-style: parallel over (batch, ") + std::to_string(tq) +
+      (headTasks ? "-query tile, head), per task" : "-query tile), per head") +
+      " a keys-major score strip (queries as vector lanes, " + std::to_string(kb) +
+      "-key register blocks), softmax over keys, PV blocks of " + std::to_string(pvq) + " queries x " +
+      std::to_string(tiles.pvVectors) + " v vectors" + (vCopy ? " (v copied per head)" : "") +
+      (bf16 ? ", both products bf16 pairs (vdpbf16ps)" : "") + (causal ? ", keys bounded by the tile" : "") +
+      (rope ? ", RoPE on q per tile and on k once" : "");
   return b.finish();
 }
 

@@ -20,6 +20,19 @@ TargetFamily targetFamily(const Halide::Target &t) {
   return TargetFamily::Generic;
 }
 
+int64_t assumedL2Bytes(TargetFamily f) {
+  switch (f) {
+    case TargetFamily::X86Avx512:
+      return 2 << 20;
+    case TargetFamily::X86Avx2:
+    case TargetFamily::Arm64Neon:
+      return 1 << 20;
+    case TargetFamily::Generic:
+      break;
+  }
+  return 512 << 10;
+}
+
 const char *precisionName(Precision p) {
   return p == Precision::BF16 ? "bf16" : "fp32";
 }

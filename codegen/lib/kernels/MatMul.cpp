@@ -22,16 +22,16 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
   // Accumulators = (nr / v) * mr, leaving registers for the w vectors and the
   // broadcast a: 16 ymm on AVX2 (12 acc), 32 zmm on AVX-512 (24), 32 q on NEON (24).
   int nvec = 2, mr = 4;
-  int64_t l2 = 512 << 10;
+  const int64_t l2 = assumedL2Bytes(b.family());
   switch (b.family()) {
     case TargetFamily::X86Avx2:
-      nvec = 2, mr = 6, l2 = 1 << 20;
+      nvec = 2, mr = 6;
       break;
     case TargetFamily::X86Avx512:
-      nvec = 2, mr = 12, l2 = 2 << 20;
+      nvec = 2, mr = 12;
       break;
     case TargetFamily::Arm64Neon:
-      nvec = 4, mr = 6, l2 = 1 << 20;
+      nvec = 4, mr = 6;
       break;
     case TargetFamily::Generic:
       nvec = 2, mr = 4;

@@ -27,6 +27,10 @@ namespace etac::codegen {
 // The target family a schedule is written for.
 enum class TargetFamily { X86Avx2, X86Avx512, Arm64Neon, Generic };
 TargetFamily targetFamily(const Halide::Target &t);
+// The L2 per core that schedules assume for a family: 2 MiB on AVX-512
+// (server parts), 1 MiB on AVX2 and NEON, 512 KiB otherwise. A default for
+// blocking decisions, not a measurement: the knobs it sets are tunable.
+int64_t assumedL2Bytes(TargetFamily f);
 
 // A schedule knob: a named integer a kernel writer reads through its Builder
 // (block sizes, vector widths, unroll factors, parallel grain). Knobs change
