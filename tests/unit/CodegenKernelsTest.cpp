@@ -216,33 +216,45 @@ TEST(CodegenKernels, LinearPackedWeights) {
 // A register block's accumulators have a fixed size, but bounds inference
 // gives their extents as lets; the kernels' lowering pass makes them literal
 // so that Halide puts them on the stack: a Linear over several images calls
-// no halide_malloc (before, it called it once per block). The reference is
-// the lowered IR itself: the heap Allocates peakScratchBytes sums.
-TEST(CodegenKernels, RegisterBlocksOnTheStack) {
-  std::unique_ptr<OneOp> o = build(
-      "Linear", {input(randn({4, 40, 64}, 1)), constant(randn({64, 96}, 2)), constant(randn({96}, 3))}, {});
+// no halide_malloc (before, it called it once per block). Where the last
+// row tile of an image is shifted inwards, Halide could not prove the size
+// at all (bench's ViT: 256 patches in tiles of 12): boundBlockRows fixes it.
+// The reference is the lowered IR itself: the heap Allocates
+// peakScratchBytes sums.
+uint64_t linearHeapBytes(const Ints &xShape, int64_t n) {
+  int64_t k = xShape.back();
+  std::unique_ptr<OneOp> o =
+      build("Linear", {input(randn(xShape, 1)), constant(randn({k, n}, 2)), constant(randn({n}, 3))}, {});
   KernelOptions opts;
-  opts.target = Halide::get_jit_target_from_environment();
-  std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
-  ASSERT_TRUE(k);
+  opts.target = Halide::Target("x86-64-linux-avx2-avx512-avx512_skylake-fma-f16c-sse41");
+  std::optional<HalideKernel> kernel = codegen::makeKernel(*o->op, opts);
+  EXPECT_TRUE(kernel);
+  if (!kernel) return ~uint64_t(0);
   Halide::Internal::Stmt body;
-  codegen::captureLoweredBody(k->pipeline, &body);
-  Halide::Module m = k->pipeline.compile_to_module(k->arguments, "k", opts.target);
+  codegen::captureLoweredBody(kernel->pipeline, &body);
+  Halide::Module m = kernel->pipeline.compile_to_module(kernel->arguments, "k", opts.target);
   std::vector<std::string> names;
   std::vector<std::vector<std::pair<int64_t, int64_t>>> extents;
   for (const Halide::Internal::LoweredFunc &f : m.functions())
     if (f.name == "k")
       for (const Halide::Internal::LoweredArgument &a : f.args) names.push_back(a.name);
   // The operands' shapes (the packed weights' as packed), then the result's.
-  std::vector<Ints> shapes = {{4, 40, 64}, {64, 96}, {96}, {4, 40, 96}};
-  for (const codegen::PackedOperand &pk : k->packed) shapes.at(pk.operand) = pk.shape;
+  Ints out = xShape;
+  out.back() = n;
+  std::vector<Ints> shapes = {xShape, {k, n}, {n}, out};
+  for (const codegen::PackedOperand &pk : kernel->packed) shapes.at(pk.operand) = pk.shape;
   for (const Ints &shape : shapes) {
     extents.emplace_back();
     for (auto d = shape.rbegin(); d != shape.rend(); ++d) extents.back().push_back({*d, *d});
   }
   std::optional<uint64_t> heap = codegen::peakScratchBytes(body, names, extents);
-  ASSERT_TRUE(heap);
-  EXPECT_EQ(*heap, 0u) << k->schedule;
+  EXPECT_TRUE(heap) << kernel->schedule;
+  return heap ? *heap : ~uint64_t(0);
+}
+
+TEST(CodegenKernels, RegisterBlocksOnTheStack) {
+  EXPECT_EQ(linearHeapBytes({4, 40, 64}, 96), 0u);
+  EXPECT_EQ(linearHeapBytes({18, 256, 256}, 256), 0u);
 }
 
 TEST(CodegenKernels, SwiGLU) {

@@ -51,6 +51,7 @@ HalideKernel patchEmbedding(Builder &b, int64_t o, int64_t c, int64_t kh, int64_
   gemm(col, m) = acc(col % t.nr, col / t.nr, m);
   RowLoops loops = scheduleRowsOut(gemm, {col, m}, TensorType(DType::F32, {Dim(rows), Dim(o)}), t, x);
   block.set(loops.block);
+  boundBlockRows(acc, loops, t);
   gemm.compute_root();
   // The task's patches gathered once (and rounded to bf16), not per block;
   // split by the kernel width, each run of kw is a contiguous input row.

@@ -29,6 +29,7 @@ HalideKernel linearKernel(Builder &b) {
     bias(nn) = b.in(2)(t.packed ? Halide::min(nn, static_cast<int>(n) - 1) : Expr(nn));
   }
   Halide::LoopLevel tile;  // one output block, bound once out is scheduled
+  Func acc;                // the output block's accumulators
   Func out("linear");
   auto epilogue = [&](Expr e) {
     e = activation(b.op, e);
@@ -39,7 +40,7 @@ HalideKernel linearKernel(Builder &b) {
   if (t.packed) {
     rowsA = activationRows(b, "", a, k, t.bf16 ? 2 : 4);
     ImageParam wp = packedPanels(b, 1, t);
-    Func acc = packedBlock("acc", rowsA.rows, wp, static_cast<int>(k), bias, t, tile);
+    acc = packedBlock("acc", rowsA.rows, wp, static_cast<int>(k), bias, t, tile);
     out(Builder::exprs(v)) = epilogue(acc(v[0] % t.nr, v[0] / t.nr, flatRow(v, b.in(0), xt)));
     std::string nr = std::to_string(t.nr);
     how = (t.pairs  ? "bf16 weights packed in k-pairs [N/" + nr + "][K/2][" + nr + "][2] (vdpbf16ps), "
@@ -50,13 +51,14 @@ HalideKernel linearKernel(Builder &b) {
   } else {
     Func w("w");
     w(nn, kk) = b.in(1)(nn, kk);
-    Func acc = registerBlock("acc", x, w, static_cast<int>(k), bias, t, tile);
+    acc = registerBlock("acc", x, w, static_cast<int>(k), bias, t, tile);
     out(Builder::exprs(v)) = epilogue(acc(v[0], flatRow(v, b.in(0), xt)));
     how = "weights in place, ";
   }
   if (b.manual()) {
     RowLoops loops = scheduleRowsOut(out, v, xt, t, b.in(0));
     tile.set(loops.block);
+    boundBlockRows(acc, loops, t);
     // The activations rounded (and padded) once per task, not per block.
     if (rowsA.copy.defined())
       rowsA.schedule(loops.tile, t.v);

@@ -421,7 +421,15 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
   RowLoops loops;
   loops.block = Halide::LoopLevel(out, no);
   loops.tile = task;
+  // Exact where the tiled row var is one dim: mr of its rows are mr flat
+  // rows. A fused var's block is the box of the dims' ranges, which can be
+  // larger (2 images of 5 rows in 6-row blocks: one block spans 10).
+  loops.exact = hasRows && !guarded && fused == 1;
   return loops;
+}
+
+void boundBlockRows(Func acc, const RowLoops &loops, const Tiles &t) {
+  if (loops.exact && t.scheduled) acc.bound_extent(acc.args().back(), t.mr);
 }
 
 }  // namespace etac::codegen::kernels

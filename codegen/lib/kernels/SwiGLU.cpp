@@ -58,6 +58,7 @@ HalideKernel swiGluKernel(Builder &b) {
   }
   RowLoops loops = scheduleRowsOut(out, v, xt, tn, b.in(0));
   outTile.set(loops.block);
+  boundBlockRows(down, loops, tn);
 
   // h over all rows at once and all F columns, both rounded up to whole
   // tiles (x clamps the rows past the end; the down blocks read only the
