@@ -4,7 +4,7 @@
 # Linear shapes of the `bench` model, with the machine's peak GFLOP/s and,
 # given the model and its measured latency, the whole model's GFLOP/s.
 # Not a test: run it on a quiet machine.
-# usage: bench/gemm.sh [--threads K] [--repeat N] [--shapes "M,K,N swiglu:M,K,F ..."]
+# usage: bench/gemm.sh [--threads K] [--repeat N] [--shapes "[Bx]M,K,N swiglu:M,K,F ..."]
 #                      [--model MODEL.onnx --model-ms MS [--dim text_len=64]]
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -12,14 +12,16 @@ build=${ETAC_BUILD_DIR:-$repo/build}
 threads=$(nproc) repeat=10 model="" model_ms="" dims=()
 # bench's largest Linear shapes at text_len=64 (M = rows, from the kernel
 # keys in manifest.json): the ViT over 18 images x 256 patches (q/k/v/out,
-# MLP up, MLP down; the TFM over 1536 x 3 frames has the same shapes), the
+# MLP up, MLP down; BxM: x is [18, 256, K] as in the model, whose kernel tiles
+# the rows per image; the TFM over 1536 x 3 frames has the same products
+# over 4608 rows, tiled flat as 3 frames are fewer than a tile), the
 # adapter over 384 visual tokens, the LLM over 448 tokens (q/k/v/o; SwiGLU's
 # gate and up, and down, are the same products inside one kernel; the last
 # shape times that whole kernel against three sgemm and the SiLU product);
 # then the attention of the ViT (18 images x 256 patches, 4 heads of 64) and
 # of the LLM (448 tokens, 16 heads of 64, causal; without RoPE here) against
 # per-head sgemm + softmax + sgemm.
-shapes="4608,256,256 4608,256,1024 4608,1024,256 384,1024,1024 448,1024,1024 448,1024,2816 448,2816,1024
+shapes="18x256,256,256 18x256,256,1024 18x256,1024,256 384,1024,1024 448,1024,1024 448,1024,2816 448,2816,1024
         swiglu:448,1024,2816 attn:18,256,4,64 attn:1,448,16,64,causal"
 while [ $# -gt 0 ]; do
   case $1 in
@@ -35,19 +37,13 @@ done
 [ -f "$build/build.ninja" ] || { echo "bench/gemm.sh: no build in $build (run scripts/build.sh)" >&2; exit 1; }
 ninja -C "$build" etac_gemm_bench >&2
 
-# Peak: cores x FMA units per core x f32 lanes x 2 FLOPs per FMA x clock.
-# Lanes from the CPU flags (AVX-512: 16, AVX2: 8); 2 FMA units per core is
-# what Xeon Scalable parts with AVX-512 have (an assumption: it is not
-# visible from inside a VM); clock: lscpu's max MHz, else the nominal MHz.
-lanes=4
-grep -qw avx2 /proc/cpuinfo && lanes=8
-grep -qw avx512f /proc/cpuinfo && lanes=16
-mhz=$(lscpu | sed -n 's/^CPU max MHz: *//p' | head -1)
-[ -n "$mhz" ] || mhz=$(sed -n 's/^cpu MHz[^:]*: *//p' /proc/cpuinfo | head -1)
-fma=2
-peak=$(awk -v c="$threads" -v f="$fma" -v l="$lanes" -v m="$mhz" 'BEGIN { printf "%.1f", c * f * l * 2 * m / 1000 }')
+# Peak: measured, not derived from a clock (a VM may report its base clock,
+# not the one it runs at): independent FMA chains on every thread, the best
+# of 20 runs (etac_gemm_bench --peak).
+peak=$("$build/bench/gemm/etac_gemm_bench" --threads "$threads" --repeat 20 --peak | sed -n 's/^peak //p')
+[ -n "$peak" ] || { echo "bench/gemm.sh: etac_gemm_bench --peak printed no peak" >&2; exit 1; }
 echo "$(lscpu | sed -n 's/^Model name: *//p'), $threads threads; peak $peak GFLOP/s" \
-     "= $threads cores x $fma FMA units x $lanes f32 lanes x 2 x ${mhz} MHz; median of $repeat runs:"
+     "(f32 FMA chains on $threads threads, measured by etac_gemm_bench --peak); median of $repeat runs:"
 echo
 # shellcheck disable=SC2086
 "$build/bench/gemm/etac_gemm_bench" --threads "$threads" --repeat "$repeat" $shapes

@@ -7,11 +7,14 @@
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
 //   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time] [--cold]
-//                   [--precision fp32|bf16]
-//                   M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...
+//                   [--precision fp32|bf16] [--peak]
+//                   [Bx]M,K,N|swiglu:[Bx]M,K,F|attn:B,L,H,D[,causal] ...
+// BxM: x is [B, M, K], as a model's [images, patches, width] (the kernel
+// tiles rows per image); OpenBLAS multiplies its B*M rows at once.
 // --knob sets a schedule knob (as etac tune would) in every kernel that has it.
 // --cpu-time times CPU time instead of the wall clock (see gCpuTime).
 // --cold evicts the caches before each timed call (see gCold).
+// --peak prints the measured f32 FMA peak instead (see runPeak).
 // swiglu:M,K,F times the SwiGLU kernel (x[M,K], gate and up [K,F], down
 // [F,K]; 6 M K F FLOPs) against two sgemm, SiLU(gate) * up, and one sgemm.
 // --dump DIR also writes each kernel's assembly and lowered statement
@@ -49,6 +52,7 @@ using namespace etac;
 
 struct Shape {
   int64_t m, k, n;
+  int64_t batch = 1;    // BxM,K,N: x is [B, M, K] (a ViT's images of M patches), B*M rows in all
   bool swiglu = false;  // SwiGLU(x[m,k], Wg, Wu [k,n], Wd [n,k]): the fused kernel vs three sgemm
 };
 
@@ -206,7 +210,10 @@ std::optional<codegen::HalideKernel> kernelFor(const Op &op, const codegen::Kern
 int run(const Shape &s, int repeat) {
   std::mt19937 rng(42);
   std::normal_distribution<float> nd(0.f, 1.f);
-  Tensor a(DType::F32, {s.m, s.k}), w(DType::F32, {s.k, s.n});
+  const int64_t rows = s.batch * s.m;
+  Tensor a(DType::F32,
+           s.batch > 1 ? std::vector<int64_t>{s.batch, s.m, s.k} : std::vector<int64_t>{s.m, s.k}),
+      w(DType::F32, {s.k, s.n});
   for (int64_t i = 0; i < a.numel(); ++i) a.data<float>()[i] = nd(rng);
   for (int64_t i = 0; i < w.numel(); ++i) w.data<float>()[i] = nd(rng) / std::sqrt(float(s.k));
 
@@ -241,12 +248,13 @@ int run(const Shape &s, int repeat) {
       if (pk.operand == i) bound.back() = pk.pack(*values[i]);
   }
   for (size_t i = 0; i < bound.size(); ++i) k->params.at(i).set(view(bound[i]));
-  std::vector<float> ce(s.m * cols), cb(s.m * cols), gate, up;
-  if (s.swiglu) gate.resize(s.m * s.n), up.resize(s.m * s.n);
-  Halide::Buffer<float> out = view(ce.data(), {s.m, cols});
+  std::vector<float> ce(rows * cols), cb(rows * cols), gate, up;
+  if (s.swiglu) gate.resize(rows * s.n), up.resize(rows * s.n);
+  Halide::Buffer<float> out =
+      s.batch > 1 ? view(ce.data(), {s.batch, s.m, cols}) : view(ce.data(), {s.m, cols});
   if (!dumpDir.empty()) {
-    std::string base =
-        dumpDir + "/linear_" + std::to_string(s.m) + "x" + std::to_string(s.k) + "x" + std::to_string(s.n);
+    std::string base = dumpDir + "/linear_" + (s.batch > 1 ? std::to_string(s.batch) + "x" : std::string()) +
+                       std::to_string(s.m) + "x" + std::to_string(s.k) + "x" + std::to_string(s.n);
     k->pipeline.compile_to_assembly(base + ".s", k->arguments, "linear", opts.target);
     k->pipeline.compile_to_lowered_stmt(base + ".stmt", k->arguments, Halide::Text, opts.target);
   }
@@ -255,36 +263,37 @@ int run(const Shape &s, int repeat) {
       [&] { k->pipeline.realize(Halide::Realization({out}), opts.target); },
       [&] {
         if (!s.swiglu) {
-          cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
+          cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(rows), int(s.n), int(s.k), 1.f,
                       a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, cb.data(), int(s.n));
           return;
         }
         // gate and up, SiLU(gate) * up in place, then down.
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(rows), int(s.n), int(s.k), 1.f,
                     a.data<float>(), int(s.k), w.data<float>(), int(s.n), 0.f, gate.data(), int(s.n));
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.n), int(s.k), 1.f,
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(rows), int(s.n), int(s.k), 1.f,
                     a.data<float>(), int(s.k), wu.data<float>(), int(s.n), 0.f, up.data(), int(s.n));
         siluTimes(gate, up, gThreads);
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(s.m), int(s.k), int(s.n), 1.f, gate.data(),
-                    int(s.n), wd.data<float>(), int(s.k), 0.f, cb.data(), int(s.k));
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, int(rows), int(s.k), int(s.n), 1.f,
+                    gate.data(), int(s.n), wd.data<float>(), int(s.k), 0.f, cb.data(), int(s.k));
       },
       repeat);
   double etacMs = median(te), blasMs = median(tb);
   double err = 0, ref = 0;
   for (size_t i = 0; i < ce.size(); ++i)
     err = std::max<double>(err, std::abs(ce[i] - cb[i])), ref = std::max<double>(ref, std::abs(cb[i]));
-  double gflop = (s.swiglu ? 6.0 : 2.0) * double(s.m) * double(s.k) * double(s.n) / 1e9;
-  std::printf("| %s%lld | %lld | %lld | %.2f | %.1f (%.1f) | %.2f | %.1f (%.1f) | %.2f (%.2f) | %.1e |\n",
-              s.swiglu ? "SwiGLU " : "", (long long)s.m, (long long)s.k, (long long)s.n, etacMs,
+  double gflop = (s.swiglu ? 6.0 : 2.0) * double(rows) * double(s.k) * double(s.n) / 1e9;
+  std::string m = (s.batch > 1 ? std::to_string(s.batch) + "x" : std::string()) + std::to_string(s.m);
+  std::printf("| %s%s | %lld | %lld | %.2f | %.1f (%.1f) | %.2f | %.1f (%.1f) | %.2f (%.2f) | %.1e |\n",
+              s.swiglu ? "SwiGLU " : "", m.c_str(), (long long)s.k, (long long)s.n, etacMs,
               gflop / etacMs * 1e3, gflop / te[0] * 1e3, blasMs, gflop / blasMs * 1e3, gflop / tb[0] * 1e3,
               blasMs / etacMs, tb[0] / te[0], err / std::max(ref, 1e-30));
   std::fflush(stdout);
   if (err > tolerance() * std::max(ref, 1.0)) {
-    std::fprintf(stderr, "etac_gemm_bench: %lldx%lldx%lld: etac and OpenBLAS differ (max |diff| %g)\n",
-                 (long long)s.m, (long long)s.k, (long long)s.n, err);
+    std::fprintf(stderr, "etac_gemm_bench: %sx%lldx%lld: etac and OpenBLAS differ (max |diff| %g)\n",
+                 m.c_str(), (long long)s.k, (long long)s.n, err);
     return 1;
   }
-  std::fprintf(stderr, "  %lldx%lldx%lld schedule: %s\n", (long long)s.m, (long long)s.k, (long long)s.n,
+  std::fprintf(stderr, "  %sx%lldx%lld schedule: %s\n", m.c_str(), (long long)s.k, (long long)s.n,
                k->schedule.c_str());
   return 0;
 }
@@ -387,6 +396,47 @@ int runAttention(const AttentionShape &s, int repeat) {
 
 }  // namespace
 
+// --peak: the machine's f32 FMA rate, measured rather than derived from a
+// clock a VM may not report (this Zen 5 guest shows its 2.1 GHz base, not
+// the clock it runs at): per thread, 24 independent accumulator vectors of
+// the host's width, each updated by a multiply-add per step (enough chains
+// to cover the FMA latency on two units), T threads in parallel. Prints
+// "peak G" (GFLOP/s, the best of --repeat runs: the peak is what the
+// machine can do) to stdout.
+int runPeak(int repeat) {
+  codegen::KernelOptions opts = benchOptions();
+  const int lanes = opts.target.natural_vector_size<float>(), chains = 24, steps = 1 << 20;
+  Halide::Var l("l"), c("c"), t("t");
+  Halide::RDom r(0, steps, "step");
+  Halide::Func chain("chain"), acc("acc");
+  chain(l, c, t) = Halide::cast<float>(l + c + t) * 1e-3f;
+  // x * a + b with a just below 1: the values stay finite over any steps
+  // (the step's select names r for the loop and simplifies away).
+  chain(l, c, t) = chain(l, c, t) * Halide::select(r.x >= 0, 0.999999f, 1.f) + 1e-7f;
+  acc(l, c, t) = chain(l, c, t);
+  acc.bound(l, 0, lanes).bound(c, 0, chains).parallel(t);
+  // The chains of one thread in registers: a fixed block at the thread.
+  chain.compute_at(acc, t).bound_extent(l, lanes).bound_extent(c, chains).vectorize(l).unroll(c);
+  chain.update().reorder(l, c, r).vectorize(l).unroll(c);
+  acc.compile_jit(opts.target);
+  Halide::Buffer<float> out(lanes, chains, gThreads);
+  double best = 1e30;
+  for (int i = 0; i < repeat + 1; ++i) {  // the first run is a warm-up
+    auto t0 = std::chrono::steady_clock::now();
+    acc.realize(out);
+    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (i > 0) best = std::min(best, s);
+  }
+  for (size_t i = 0; i < out.number_of_elements(); ++i)
+    if (!std::isfinite(out.data()[i])) {
+      std::fprintf(stderr, "etac_gemm_bench: --peak: the accumulators are not finite\n");
+      return 1;
+    }
+  double flops = 2.0 * lanes * chains * double(steps) * gThreads;
+  std::printf("peak %.1f\n", flops / best / 1e9);
+  return 0;
+}
+
 int main(int argc, char **argv) {
   // A generated library serves its kernels' buffers from slabs allocated at
   // construction (runtime/Scratch.h); the JIT kernels here use malloc. Keep
@@ -396,6 +446,7 @@ int main(int argc, char **argv) {
   mallopt(M_MMAP_THRESHOLD, 1 << 30);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
   int threads = 0, repeat = 10;
+  bool peak = false;
   std::vector<Shape> shapes;
   std::vector<AttentionShape> attention;
   for (int i = 1; i < argc; ++i) {
@@ -427,6 +478,10 @@ int main(int argc, char **argv) {
       gCold = true;
       continue;
     }
+    if (arg == "--peak") {
+      peak = true;
+      continue;
+    }
     if (arg == "--knob" && i + 1 < argc) {
       std::string kv = argv[++i];
       size_t eq = kv.find('=');
@@ -456,20 +511,24 @@ int main(int argc, char **argv) {
     Shape s{};
     s.swiglu = arg.rfind("swiglu:", 0) == 0;
     if (s.swiglu) arg = arg.substr(7);
-    if (std::sscanf(arg.c_str(), "%ld,%ld,%ld", &s.m, &s.k, &s.n) != 3 || s.m < 1 || s.k < 1 || s.n < 1) {
-      std::fprintf(stderr,
-                   "etac_gemm_bench: '%s' is not M,K,N (usage: etac_gemm_bench [--threads T] [--repeat N] "
-                   "[--dump DIR] M,K,N ...)\n",
-                   arg.c_str());
+    bool batched = std::sscanf(arg.c_str(), "%ldx%ld,%ld,%ld", &s.batch, &s.m, &s.k, &s.n) == 4;
+    if (!batched) s.batch = 1;
+    if ((!batched && std::sscanf(arg.c_str(), "%ld,%ld,%ld", &s.m, &s.k, &s.n) != 3) || s.batch < 1 ||
+        s.m < 1 || s.k < 1 || s.n < 1) {
+      std::fprintf(
+          stderr,
+          "etac_gemm_bench: '%s' is not [Bx]M,K,N (usage: etac_gemm_bench [--threads T] [--repeat N] "
+          "[--dump DIR] [Bx]M,K,N ...)\n",
+          arg.c_str());
       return 2;
     }
     shapes.push_back(s);
   }
-  if (shapes.empty() && attention.empty()) {
+  if (shapes.empty() && attention.empty() && !peak) {
     std::fprintf(
         stderr,
         "usage: etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time] "
-        "M,K,N|swiglu:M,K,F|attn:B,L,H,D[,causal] ...\n");
+        "--peak | [Bx]M,K,N|swiglu:[Bx]M,K,F|attn:B,L,H,D[,causal] ...\n");
     return 2;
   }
   gThreads = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
@@ -478,6 +537,7 @@ int main(int argc, char **argv) {
     setenv("HL_NUM_THREADS", std::to_string(threads).c_str(), 1);
     openblas_set_num_threads(threads);
   }
+  if (peak) return runPeak(repeat);
   std::printf(
       "| M | K | N | etac ms | etac GFLOP/s (best) | OpenBLAS ms | OpenBLAS GFLOP/s (best) | etac / OpenBLAS "
       "(best) | max rel diff |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
