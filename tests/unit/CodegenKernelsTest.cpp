@@ -221,10 +221,14 @@ TEST(CodegenKernels, LinearPackedWeights) {
 // at all (bench's ViT: 256 patches in tiles of 12): boundBlockRows fixes it.
 // The reference is the lowered IR itself: the heap Allocates
 // peakScratchBytes sums.
-uint64_t linearHeapBytes(const Ints &xShape, int64_t n) {
+// dynamicRows: x's dim 1 is a symbol, up to xShape[1] rows.
+uint64_t linearHeapBytes(const Ints &xShape, int64_t n, bool dynamicRows = false) {
   int64_t k = xShape.back();
+  Tensor x = randn(xShape, 1);
   std::unique_ptr<OneOp> o =
-      build("Linear", {input(randn(xShape, 1)), constant(randn({k, n}, 2)), constant(randn({n}, 3))}, {});
+      build("Linear",
+            {dynamicRows ? input(dyn(xShape, 1), x) : input(x), constant(randn({k, n}, 2)), constant(randn({n}, 3))},
+            {});
   KernelOptions opts;
   opts.target = Halide::Target("x86-64-linux-avx2-avx512-avx512_skylake-fma-f16c-sse41");
   std::optional<HalideKernel> kernel = codegen::makeKernel(*o->op, opts);
@@ -243,9 +247,12 @@ uint64_t linearHeapBytes(const Ints &xShape, int64_t n) {
   out.back() = n;
   std::vector<Ints> shapes = {xShape, {k, n}, {n}, out};
   for (const codegen::PackedOperand &pk : kernel->packed) shapes.at(pk.operand) = pk.shape;
-  for (const Ints &shape : shapes) {
+  for (size_t i = 0; i < shapes.size(); ++i) {
     extents.emplace_back();
+    const Ints &shape = shapes[i];
     for (auto d = shape.rbegin(); d != shape.rend(); ++d) extents.back().push_back({*d, *d});
+    // x and the result: rows from 1 (Halide dims count from the innermost).
+    if (dynamicRows && (i == 0 || i == 3)) extents.back()[shape.size() - 2].first = 1;
   }
   std::optional<uint64_t> heap = codegen::peakScratchBytes(body, names, extents);
   EXPECT_TRUE(heap) << kernel->schedule;
@@ -255,6 +262,7 @@ uint64_t linearHeapBytes(const Ints &xShape, int64_t n) {
 TEST(CodegenKernels, RegisterBlocksOnTheStack) {
   EXPECT_EQ(linearHeapBytes({4, 40, 64}, 96), 0u);
   EXPECT_EQ(linearHeapBytes({18, 256, 256}, 256), 0u);
+  EXPECT_EQ(linearHeapBytes({1, 448, 1024}, 1024, true), 0u);
 }
 
 TEST(CodegenKernels, SwiGLU) {

@@ -421,15 +421,16 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
   RowLoops loops;
   loops.block = Halide::LoopLevel(out, no);
   loops.tile = task;
-  // Exact where the tiled row var is one dim: mr of its rows are mr flat
-  // rows. A fused var's block is the box of the dims' ranges, which can be
-  // larger (2 images of 5 rows in 6-row blocks: one block spans 10).
-  loops.exact = hasRows && !guarded && fused == 1;
+  // Where the tiled row var is one dim, a block is at most mr flat rows (mr
+  // of them, or fewer in a guarded tail). A fused var's block is the box of
+  // the dims' ranges, which can be larger (2 images of 5 rows in 6-row
+  // blocks: one block spans 10).
+  loops.mrRows = hasRows && fused == 1;
   return loops;
 }
 
 void boundBlockRows(Func acc, const RowLoops &loops, const Tiles &t) {
-  if (loops.exact && t.scheduled) acc.bound_extent(acc.args().back(), t.mr);
+  if (loops.mrRows && t.scheduled) acc.bound_extent(acc.args().back(), t.mr);
 }
 
 }  // namespace etac::codegen::kernels

@@ -148,19 +148,21 @@ std::string parallelText(const Tiles &t);
 struct RowLoops {
   Halide::LoopLevel block;  // one nr x mr output block
   Halide::LoopLevel tile;   // one parallel task: a row tile (of a panel); root without rows
-  bool exact = false;       // every block is mr rows (no guarded tail): see boundBlockRows
+  bool mrRows = false;      // no block spans more than mr rows: see boundBlockRows
 };
 RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,
                          const ImageParam &x);
 
 // Fixes the rows of a block's accumulators `acc` (packedBlock or
-// registerBlock, computed at loops.block) at t.mr where every block has mr
-// rows. Halide cannot always prove that itself: a row tile shifted inwards
-// inside an image of the outer row dims (bench's ViT: 256 patches in tiles
-// of 12, the last shifted) made it size the accumulators at run time, so
-// they lived on the heap instead of in registers (etac_gemm_bench
-// 18x256,256,256: 354-358 -> 420-434 GFLOP/s; 18x252, which 12 divides,
-// ran at 430 already).
+// registerBlock, computed at loops.block) at t.mr where no block spans more
+// rows. Halide cannot always prove that itself, and then sizes the
+// accumulators at run time, on the heap instead of in registers:
+// - a row tile shifted inwards inside an image of the outer row dims
+//   (bench's ViT: 256 patches in tiles of 12, the last shifted):
+//   etac_gemm_bench 18x256,256,256 354-358 -> 420-434 GFLOP/s (18x252,
+//   which 12 divides, ran at 430 already);
+// - a dynamic row count (the LLM's text_len + 384 tokens), whose tiles are
+//   shifted in one specialisation and guarded in the other.
 void boundBlockRows(Func acc, const RowLoops &loops, const Tiles &t);
 
 }  // namespace etac::codegen::kernels
