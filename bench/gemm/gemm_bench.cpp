@@ -7,7 +7,7 @@
 // parentheses: the best run, steadier on a busy machine). Not a test;
 // bench/gemm.sh runs it.
 //   etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time] [--cold]
-//                   [--precision fp32|bf16] [--peak]
+//                   [--precision fp32|bf16] [--dynamic-rows] [--peak]
 //                   [Bx]M,K,N|swiglu:[Bx]M,K,F|attn:B,L,H,D[,causal] ...
 // BxM: x is [B, M, K], as a model's [images, patches, width] (the kernel
 // tiles rows per image); OpenBLAS multiplies its B*M rows at once.
@@ -15,6 +15,7 @@
 // --cpu-time times CPU time instead of the wall clock (see gCpuTime).
 // --cold evicts the caches before each timed call (see gCold).
 // --peak prints the measured f32 FMA peak instead (see runPeak).
+// --dynamic-rows builds the Linear and SwiGLU kernels for any row count (see gDynamicRows).
 // swiglu:M,K,F times the SwiGLU kernel (x[M,K], gate and up [K,F], down
 // [F,K]; 6 M K F FLOPs) against two sgemm, SiLU(gate) * up, and one sgemm.
 // --dump DIR also writes each kernel's assembly and lowered statement
@@ -91,6 +92,10 @@ bool gCpuTime = false;
 // timed), so the call reads its weights and operands from memory, as a
 // model's run does, where each layer's weights are read once per run.
 bool gCold = false;
+// --dynamic-rows: x's row dim (M) is a symbol, as a model's sequence length
+// (text_len + 384 in bench's LLM): the kernel is built for any row count,
+// and run at M.
+bool gDynamicRows = false;
 void evictCaches() {
   static std::vector<char> junk(size_t(256) << 20);
   static char v = 0;
@@ -225,7 +230,9 @@ int run(const Shape &s, int repeat) {
   }
   int64_t cols = s.swiglu ? s.k : s.n;
   Graph g;
-  std::vector<Value *> operands = {g.addInput("x", a.type())};
+  TensorType xt = a.type();
+  if (gDynamicRows) xt.dims[xt.rank() - 2] = Dim::symbol("rows");
+  std::vector<Value *> operands = {g.addInput("x", xt)};
   std::vector<Tensor *> values = {&a, &w};
   if (s.swiglu) values = {&a, &w, &wu, &wd};
   for (size_t i = 1; i < values.size(); ++i)
@@ -476,6 +483,10 @@ int main(int argc, char **argv) {
     }
     if (arg == "--cold") {
       gCold = true;
+      continue;
+    }
+    if (arg == "--dynamic-rows") {
+      gDynamicRows = true;
       continue;
     }
     if (arg == "--peak") {
