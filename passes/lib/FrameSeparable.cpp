@@ -10,6 +10,7 @@
 #include "etac/ir/Error.h"
 #include "etac/ir/OpKinds.h"
 #include "etac/ir/OpRegistry.h"
+#include "etac/ir/PackedQkv.h"
 #include "etac/passes/CostModel.h"
 
 namespace etac {
@@ -306,13 +307,15 @@ Verdict Tracker::matmul(const Op &op) {
 
 Verdict Tracker::attention(const Op &op) {
   // q[B, Lq, E], k/v[B, Lk, E]: per batch row; a query row reads every key.
+  // Packed q, k, v (pack-qkv) are one operand.
+  const Value *kv[2] = {op.input(qkvOperand(op, 1)), op.input(qkvOperand(op, 2))};
   auto q = factors.find(op.input(0));
-  bool kTracked = factors.count(op.input(1)) || factors.count(op.input(2));
+  bool kTracked = factors.count(kv[0]) || factors.count(kv[1]);
   if (q != factors.end() && q->second.axis == 0) {
-    for (size_t i : {1, 2}) {
-      auto it = factors.find(op.input(i));
+    for (const Value *x : kv) {
+      auto it = factors.find(x);
       if (it == factors.end() || it->second != q->second)
-        return mixing("attends from a frame to keys of another frame (" + name(op.input(i)) + ")");
+        return mixing("attends from a frame to keys of another frame (" + name(x) + ")");
     }
     for (size_t i = 3; i < op.inputs.size(); ++i) {
       const Value *m = op.input(i);

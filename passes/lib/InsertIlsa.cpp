@@ -23,6 +23,7 @@
 #include "Values.h"
 #include "etac/ir/Error.h"
 #include "etac/ir/OpKinds.h"
+#include "etac/ir/PackedQkv.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/IlsaSpec.h"
 #include "etac/passes/Pass.h"
@@ -65,6 +66,9 @@ LayerParts layerParts(Op &block, bool fused = true) {
         fail("insert-ilsa: ", where("its attention '" + o->output()->name + "' has a mask operand '" +
                                     o->input(3)->name + "' besides causal = 1; ILSAAttention takes none"));
       if (!o->input(4)) fail("insert-ilsa: ", where("its attention '" + o->output()->name + "' has no RoPE"));
+      if (packedQkv(*o))
+        fail("insert-ilsa: ", where("its attention '" + o->output()->name +
+                                    "' reads packed q, k, v (pack-qkv); run insert-ilsa before pack-qkv"));
       p.attention = o.get();
       p.positions = o->input(4), p.invFreq = o->input(5);
     } else if (o->kind == kind::ILSAAttention) {

@@ -11,6 +11,8 @@
 //   fuse-epilogue (Fuse.cpp): an activation of a Linear's result becomes
 //     the Linear's epilogue, once the blocks (whose MLPs it would hide) are
 //     gone.
+//   pack-qkv (PackQkv.cpp): an Attention's q, k, v Linears of one input as
+//     one product, the Attention reading its column blocks.
 #include "etac/ir/OpRegistry.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
@@ -64,7 +66,7 @@ std::unique_ptr<Pass> createDecomposeFusedPass() {
 }
 
 std::vector<std::string> loweringPipeline() {
-  return {"inline-blocks", "decompose-fused", "fuse-epilogue"};
+  return {"inline-blocks", "decompose-fused", "fuse-epilogue", "pack-qkv"};
 }
 
 }  // namespace etac

@@ -113,6 +113,18 @@ TEST(AttentionOps, TypeFunctions) {
       rejection("Attention", {f32({1, 8, 64}), f32({1, 8, 64}), f32({1, 8, 64})}, {{"heads", int64_t{4}}}),
       "scale"));
 
+  // Packed q, k, v (pack-qkv): column blocks of operand 0.
+  Attrs packed = a;
+  packed["packed"] = std::vector<int64_t>{128, 128, 64};
+  EXPECT_EQ(infer("Attention", {f32({1, L, 320}), std::nullopt, std::nullopt}, packed), "f32[1,n+96,64]");
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 300}), std::nullopt, std::nullopt}, packed),
+                       "do not add up"));
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 320}), f32({1, 8, 128}), std::nullopt}, packed),
+                       "must be absent"));
+  packed["packed"] = std::vector<int64_t>{128, 192};
+  EXPECT_TRUE(mentions(rejection("Attention", {f32({1, 8, 320}), std::nullopt, std::nullopt}, packed),
+                       "three positive widths"));
+
   EXPECT_EQ(infer("Positions", {f32({1, L, 8})}, {{"axis", int64_t{1}}}), "i64[n+96]");
   EXPECT_EQ(infer("Positions", {f32({3, 5})}, {{"axis", int64_t{-1}}}), "i64[5]");
   EXPECT_TRUE(mentions(rejection("Positions", {f32({3, 5})}, {{"axis", int64_t{2}}}), "axis"));
@@ -156,6 +168,23 @@ TEST(AttentionOps, AttentionMatchesNaive) {
     while (!ins.back()) ins.pop_back();
     Tensor y = runOne("Attention", ins, attrs);
     expectMatches(y, naiveAttention(c, q, k, v, c.mask ? &mask : nullptr, &pos, &inv, scale));
+    // The same with q, k, v packed side by side in one operand: the same result.
+    Tensor qkv(DType::F32, {c.b, c.lq, c.h * (2 * c.dk + c.dv)});
+    if (c.lq == c.lk) {
+      for (int64_t r = 0; r < c.b * c.lq; ++r) {
+        float *dst = qkv.data<float>() + r * qkv.dim(2);
+        for (const Tensor *t : {&q, &k, &v}) {
+          int64_t w = t->dim(2);
+          std::copy(t->data<float>() + r * w, t->data<float>() + (r + 1) * w, dst);
+          dst += w;
+        }
+      }
+      Attrs pa = attrs;
+      pa["packed"] = std::vector<int64_t>{c.h * c.dk, c.h * c.dk, c.h * c.dv};
+      std::vector<const Tensor *> pins = ins;
+      pins[0] = &qkv, pins[1] = pins[2] = nullptr;
+      expectClose(runOne("Attention", pins, pa), y, 0);
+    }
   }
 }
 

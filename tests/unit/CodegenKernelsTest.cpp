@@ -225,10 +225,10 @@ TEST(CodegenKernels, LinearPackedWeights) {
 uint64_t linearHeapBytes(const Ints &xShape, int64_t n, bool dynamicRows = false) {
   int64_t k = xShape.back();
   Tensor x = randn(xShape, 1);
-  std::unique_ptr<OneOp> o =
-      build("Linear",
-            {dynamicRows ? input(dyn(xShape, 1), x) : input(x), constant(randn({k, n}, 2)), constant(randn({n}, 3))},
-            {});
+  std::unique_ptr<OneOp> o = build("Linear",
+                                   {dynamicRows ? input(dyn(xShape, 1), x) : input(x),
+                                    constant(randn({k, n}, 2)), constant(randn({n}, 3))},
+                                   {});
   KernelOptions opts;
   opts.target = Halide::Target("x86-64-linux-avx2-avx512-avx512_skylake-fma-f16c-sse41");
   std::optional<HalideKernel> kernel = codegen::makeKernel(*o->op, opts);
@@ -412,6 +412,36 @@ void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk
   if (kvHeads) attrs["kv_heads"] = kvHeads;
   if (interleaved) attrs["interleaved"] = int64_t{1};
   check(std::string("Attention"), ins, attrs, cross, jit);
+}
+
+// q, k, v packed in one operand (pack-qkv), against the evaluator (which
+// copies the blocks apart): the kernel reads them at column offsets.
+void checkPackedAttention(int64_t b, int64_t l, int64_t heads, int64_t kvHeads, int64_t dk, int64_t dv,
+                          bool causal, bool rope) {
+  int64_t wq = heads * dk, wk = kvHeads * dk, wv = kvHeads * dv;
+  Tensor qkv = randn({b, l, wq + wk + wv}, 5);
+  std::vector<In> ins = {input(dyn(qkv.shape(), 1), qkv), absent(), absent()};
+  if (rope) {
+    ins.push_back(absent());
+    Ints pos(l);
+    for (int64_t i = 0; i < l; ++i) pos[i] = 2 * i + 3;
+    ins.push_back(input(i64({Dim::symbol("n")}), i64s(pos)));
+    std::vector<float> f(dk / 2);
+    for (int64_t i = 0; i < dk / 2; ++i) f[i] = std::pow(10000.f, -2.f * i / dk);
+    ins.push_back(input(f32s({dk / 2}, f)));
+  }
+  Attrs attrs{{"heads", heads},
+              {"kv_heads", kvHeads},
+              {"scale", 1.0 / std::sqrt(double(dk))},
+              {"causal", int64_t(causal)},
+              {"packed", Ints{wq, wk, wv}}};
+  check(std::string("Attention"), ins, attrs);
+}
+
+TEST(CodegenKernels, PackedAttention) {
+  checkPackedAttention(1, 37, 16, 16, 64, 64, true, true);  // LLM: rows 12 KiB apart, k and v copied
+  checkPackedAttention(3, 20, 4, 4, 16, 16, false, false);  // ViT, read in place
+  checkPackedAttention(1, 19, 4, 2, 8, 12, true, true);     // GQA, dv != dk
 }
 
 TEST(CodegenKernels, AttentionGroupedQueryAndInterleavedRope) {

@@ -26,6 +26,7 @@
 #include <limits>
 
 #include "Kernels.h"
+#include "etac/ir/PackedQkv.h"
 
 namespace etac::codegen::kernels {
 
@@ -68,10 +69,18 @@ HalideKernel attentionKernel(Builder &b) {
   int kvHeads = static_cast<int>(op.getInt("kv_heads", heads)), group = heads / kvHeads;
   bool causal = op.getInt("causal", 0) != 0, rope = b.has(4), interleaved = op.getInt("interleaved", 0) != 0;
   float scale = static_cast<float>(op.getFloat("scale", 1.0));
-  int64_t qd = staticExtent(b.inType(0), 2), vd = staticExtent(b.inType(2), 2);
+  // q, k, v: operands 0-2, or column blocks of operand 0 (pack-qkv), read
+  // at column offsets qo, ko, vo of rows `rowFloats` apart.
+  std::optional<PackedQkv> packed = packedQkv(op);
+  const TensorType qt = packed ? qkvType(b.inType(0), *packed, 0) : b.inType(0),
+                   kt = packed ? qkvType(b.inType(0), *packed, 1) : b.inType(1),
+                   vt = packed ? qkvType(b.inType(0), *packed, 2) : b.inType(2);
+  const int qo = packed ? int(packed->offset[0]) : 0, ko = packed ? int(packed->offset[1]) : 0,
+            vo = packed ? int(packed->offset[2]) : 0;
+  int64_t qd = staticExtent(qt, 2), vd = staticExtent(vt, 2);
   if (qd < 0 || vd < 0) throw Error(op.describe() + ": the feature sizes of q and v must be static");
   int dk = static_cast<int>(qd / heads), dv = static_cast<int>(vd / kvHeads), half = dk / 2;
-  ImageParam q = b.in(0), k = b.in(1), v = b.in(2);
+  ImageParam q = b.in(0), k = b.in(qkvOperand(op, 1)), v = b.in(qkvOperand(op, 2));
   Expr lq = q.dim(1).extent(), lk = k.dim(1).extent();
 
   // Knobs: "tq" (queries per tile), "kb" (keys per score block), "pvq"
@@ -80,7 +89,7 @@ HalideKernel attentionKernel(Builder &b) {
   // adds past a query (causal) or past Lk have p = 0. Short static sequences
   // (the temporal attention has 3 frames) get tiles and blocks no larger than
   // they are.
-  int64_t slq = staticExtent(b.inType(0), 1), slk = staticExtent(b.inType(1), 1);
+  int64_t slq = staticExtent(qt, 1), slk = staticExtent(kt, 1);
   AttentionTiles tiles = attentionTiles(b.family());
   auto fit = [](int64_t n, int def) { return n >= 1 && n < def ? static_cast<int>(n) : def; };
   int tq = fit(slq, tiles.queries);
@@ -111,7 +120,7 @@ HalideKernel attentionKernel(Builder &b) {
   // bench model: 18.6-19.6 -> 16.2-16.6 ms per run in one sitting, 22.1-24.1
   // -> 20.3-22.9 in a slower one; etac_gemm_bench, 2 threads: +2-4 %.
   int64_t minKeys = 1;
-  if (const Dim &d = b.inType(1).dims[1]; d.isConstant()) {
+  if (const Dim &d = kt.dims[1]; d.isConstant()) {
     minKeys = d.value();
   } else if (!d.isUnknown()) {
     minKeys = d.constantPart();
@@ -139,18 +148,19 @@ HalideKernel attentionKernel(Builder &b) {
   // the reference computes it. Element e pairs with e +- d/2 (rotate-half,
   // angle e % (d/2)) or with e ^ 1 (interleaved, angle e / 2).
   Func cosT("rope_cos"), sinT("rope_sin");
-  auto rotated = [&](const ImageParam &x, Expr e, Expr row, Expr head, Expr batch) {
+  auto rotated = [&](const ImageParam &x, int col, Expr e, Expr row, Expr head, Expr batch) {
     Expr at = clampRow(row, x.dim(1).extent());
-    Expr val = x(head * dk + e, at, batch);
+    Expr val = x(col + head * dk + e, at, batch);
     if (!rope) return val;
     if (interleaved) {
       Expr odd = e % 2 == 1;
       // Clamped so that bounds inference keeps the reads inside the head.
-      Expr partner = x(head * dk + Halide::clamp(Halide::select(odd, e - 1, e + 1), 0, dk - 1), at, batch);
+      Expr partner =
+          x(col + head * dk + Halide::clamp(Halide::select(odd, e - 1, e + 1), 0, dk - 1), at, batch);
       Expr rot = Halide::select(odd, partner, -partner);
       return val * cosT(e / 2, at) + rot * sinT(e / 2, at);
     }
-    Expr partner = x(head * dk + (e + half) % dk, at, batch);
+    Expr partner = x(col + head * dk + (e + half) % dk, at, batch);
     Expr rot = Halide::select(e < half, -partner, partner);
     return val * cosT(e % half, at) + rot * sinT(e % half, at);
   };
@@ -167,23 +177,24 @@ HalideKernel attentionKernel(Builder &b) {
   // static stride apart: one base register): read in place, or a copy made
   // once (rotated for RoPE, bf16, or rows moved closer).
   Func qr("q_rot"), kr("k_rows");
-  qr(u, e, t, h, bb) = rotated(q, e, query, h, bb);
-  Expr krow = rotated(k, e, j, h, bb);  // h: the kv head
+  qr(u, e, t, h, bb) = rotated(q, qo, e, query, h, bb);
+  Expr krow = rotated(k, ko, e, j, h, bb);  // h: the kv head
   kr(e, j, h, bb) = bf16 ? toBf16(krow) : krow;
   // In place, rows 4 KiB apart (bench's LLM: 16 heads of 64) put the score
   // block's 16 keys into one set of the L1 (64-byte lines, 64 sets) and
   // evict each other: then a copy too, rows of one head dk apart.
-  auto aliases = [](int64_t rowFloats) { return rowFloats * 4 % 4096 == 0; };
+  const int64_t rowFloats = packed ? staticExtent(b.inType(0), 2) : -1;  // packed: one row stride
+  auto aliases = [&](int64_t floats) { return (packed ? rowFloats : floats) * 4 % 4096 == 0; };
   const bool kCopy = rope || bf16 || aliases(int64_t(kvHeads) * dk);
-  auto kAt = [&](Expr e, Expr j, Expr h) { return kCopy ? kr(e, j, h, bb) : k(h * dk + e, j, bb); };
+  auto kAt = [&](Expr e, Expr j, Expr h) { return kCopy ? kr(e, j, h, bb) : k(ko + h * dk + e, j, bb); };
   // v likewise: the PV block walks the keys' v rows, which 4 KiB apart all
   // fall into one L1 set. A copy per head, rows dv apart, read contiguously
   // (etac_gemm_bench, 16 heads of 64, L = 448, one thread, alternating:
   // 123-125 -> 150-151 GFLOP/s). bf16 has its own copy in key pairs (vp).
   const bool vCopy = !bf16 && aliases(int64_t(kvHeads) * dv);
   Func vr("v_rows");
-  vr(e, j, h, bb) = v(h * dv + e, clampRow(j, lk), bb);  // h: the kv head
-  auto vAt = [&](Expr e, Expr j, Expr h) { return vCopy ? vr(e, j, h, bb) : v(h * dv + e, j, bb); };
+  vr(e, j, h, bb) = v(vo + h * dv + e, clampRow(j, lk), bb);  // h: the kv head
+  auto vAt = [&](Expr e, Expr j, Expr h) { return vCopy ? vr(e, j, h, bb) : v(vo + h * dv + e, j, bb); };
 
   // Keys are iterated in whole score blocks: [0, lkr), lkr = Lk rounded up
   // to kb; a causal loop stops at the block that holds the tile's last key.
@@ -234,7 +245,7 @@ HalideKernel attentionKernel(Builder &b) {
   if (causal) rq.where(rq.y <= ((lastKey / kb) * kb + (kb - 1)) / 2);
   if (bf16) {
     pp(i2, u, r2, t, h, bb) = toBf16(p(u, 2 * r2 + i2, t, h, bb));
-    vp(i2, e, r2, h, bb) = toBf16(v(h * dv + e, clampRow(2 * r2 + i2, lk), bb));  // h: the kv head
+    vp(i2, e, r2, h, bb) = toBf16(v(vo + h * dv + e, clampRow(2 * r2 + i2, lk), bb));  // h: the kv head
     o(e, u, t, h, bb) += f32(pp(rq.x, u, rq.y, t, h, bb)) * f32(vp(rq.x, e, rq.y, h / group, bb));
   } else {
     o(e, u, t, h, bb) += p(u, ro, t, h, bb) * vAt(e, clampRow(ro, lk), h / group);

@@ -2,10 +2,13 @@
 // directly from their definitions; the matrix products go through Eigen.
 #include <Eigen/Core>
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "EvalUtil.h"
+#include "etac/ir/PackedQkv.h"
 
 namespace etac {
 
@@ -192,8 +195,28 @@ EvalResults rotaryEmbeddingKernel(const Op &op, const Args &in) {
 
 // Per batch and (query) head: softmax_j(scale q_i . k_j + mask) v_j, q and k rotated
 // first when positions are given; a causal op never looks at keys j > i.
+// Columns [offset, offset + width) of x's last axis.
+Tensor lastAxisColumns(const Tensor &x, int64_t offset, int64_t width) {
+  std::vector<int64_t> shape = x.shape();
+  int64_t n = shape.back(), rows = x.numel() / n;
+  shape.back() = width;
+  Tensor r(x.dtype(), shape);
+  size_t es = dtypeSize(x.dtype());
+  const char *src = static_cast<const char *>(x.raw());
+  char *dst = static_cast<char *>(r.raw());
+  for (int64_t i = 0; i < rows; ++i)
+    std::memcpy(dst + i * width * es, src + (i * n + offset) * es, width * es);
+  return r;
+}
+
 EvalResults attentionKernel(const Op &op, const Args &in) {
-  const Tensor &q = *in[0], &k = *in[1], &v = *in[2];
+  // Packed q, k, v (pack-qkv): the column blocks of operand 0, copied apart.
+  std::optional<PackedQkv> packed = packedQkv(op);
+  std::array<Tensor, 3> parts;
+  if (packed)
+    for (int i = 0; i < 3; ++i) parts[i] = lastAxisColumns(*in[0], packed->offset[i], packed->width[i]);
+  const Tensor &q = packed ? parts[0] : *in[0], &k = packed ? parts[1] : *in[1],
+               &v = packed ? parts[2] : *in[2];
   const Tensor *mask = in.size() > 3 ? in[3] : nullptr;
   bool rope = in.size() > 4 && in[4];
   Tensor out(q.dtype(), resultShapes(op, in)[0]);

@@ -11,20 +11,47 @@
 //   Attention(q, k, v, mask?, pos?, inv_freq?) {heads, scale, causal, kv_heads, interleaved}
 //                               multi-head softmax(scale q k^T + mask) v, heads
 //                               split from the last axis; optional RoPE on q, k;
-//                               kv_heads < heads: grouped-query attention
+//                               kv_heads < heads: grouped-query attention;
+//                               {packed = [wq, wk, wv]}: q, k, v are column
+//                               blocks of operand 0 (etac/ir/PackedQkv.h)
 //   Positions(x) {axis}         0, 1, ..., x.dims[axis]-1 (i64)
 // Weights are stored [in, out], as the ETA-VLA export does.
 #include <string>
 #include <vector>
 
 #include "OpUtil.h"
+#include "etac/ir/PackedQkv.h"
 
 namespace etac {
+
+std::optional<PackedQkv> packedQkv(const Op &op) {
+  if (!op.attrs.count("packed")) return std::nullopt;
+  std::vector<int64_t> w = op.getInts("packed");
+  PackedQkv p;
+  for (size_t i = 0; i < 3 && i < w.size(); ++i) {
+    p.width[i] = w[i];
+    p.offset[i] = i ? p.offset[i - 1] + p.width[i - 1] : 0;
+  }
+  return p;
+}
+
+size_t qkvOperand(const Op &op, int which) {
+  return op.attrs.count("packed") ? 0 : static_cast<size_t>(which);
+}
+
+TensorType qkvType(const TensorType &t, const PackedQkv &p, int which) {
+  TensorType r = t;
+  if (r.ranked && r.rank() >= 1) r.dims.back() = Dim(p.width[which]);
+  return r;
+}
 
 namespace ops {
 
 OpCost attentionCost(const Op &op, const CostShapes &s) {
-  const std::vector<int64_t> &q = s.in.at(0), &k = s.in.at(1), &v = s.in.at(2);
+  std::vector<int64_t> q = s.in.at(qkvOperand(op, 0)), k = s.in.at(qkvOperand(op, 1)),
+                       v = s.in.at(qkvOperand(op, 2));
+  if (std::optional<PackedQkv> p = packedQkv(op))
+    q.back() = p->width[0], k.back() = p->width[1], v.back() = p->width[2];
   double b = static_cast<double>(q[0]), lq = static_cast<double>(q[1]), lk = static_cast<double>(k[1]);
   double heads = static_cast<double>(op.getInt("heads"));
   double dk = static_cast<double>(q[2]) / heads, dv = static_cast<double>(v[2]) / heads;
@@ -201,6 +228,19 @@ void inferRotaryEmbedding(InferContext &c) {
 // kv_heads dividing H: query head h reads k/v head h / (H / G) (grouped-query
 // attention; G = H is multi-head attention).
 void inferAttention(InferContext &c) {
+  // Packed (pack-qkv): q, k, v are operand 0's column blocks.
+  std::optional<PackedQkv> packed = packedQkv(c.op);
+  if (packed) {
+    std::vector<int64_t> w = c.op.getInts("packed");
+    if (w.size() != 3 || w[0] < 1 || w[1] < 1 || w[2] < 1)
+      c.error("packed must be three positive widths [q, k, v], got " + str(int64_t(w.size())) + " values");
+    if (c.has(1) || c.has(2)) c.error("packed q, k, v are operand 0; operands 1 and 2 must be absent");
+    if (c.in(0).ranked && !c.in(0).dims.empty() && c.in(0).dims.back() != Dim(w[0] + w[1] + w[2]))
+      c.error("packed widths " + str(w[0]) + " + " + str(w[1]) + " + " + str(w[2]) +
+              " do not add up to operand 0's last dim, " + c.in(0).dims.back().str());
+  } else if (!c.has(1) || !c.has(2)) {
+    c.error("k and v (operands 1 and 2) are required, unless q, k, v are packed in operand 0");
+  }
   int64_t heads = c.op.getInt("heads");
   int64_t kvHeads = c.op.getInt("kv_heads", heads);
   int64_t causal = c.op.getInt("causal", 0);
@@ -212,12 +252,14 @@ void inferAttention(InferContext &c) {
   if (c.has(4) != c.has(5)) c.error("positions and inv_freq go together");
   requireSameDType(c, 0, 3);
   if (c.has(3)) requireSameDType(c, 0, 4);
-  for (size_t i = 0; i < 3; ++i) {
+  for (size_t i = 0; i < (packed ? 1 : 3); ++i) {
     if (!isFloat(c.in(i).dtype))
       c.error("operand " + str(i) + " must be floating-point, got " + c.in(i).str());
-    requireRank(c, i, 3, i == 0 ? "q" : i == 1 ? "k" : "v");
+    requireRank(c, i, 3, packed ? "packed q, k, v" : i == 0 ? "q" : i == 1 ? "k" : "v");
   }
-  const TensorType &q = c.in(0), &k = c.in(1), &v = c.in(2);
+  const TensorType q = packed ? qkvType(c.in(0), *packed, 0) : c.in(0),
+                   k = packed ? qkvType(c.in(0), *packed, 1) : c.in(1),
+                   v = packed ? qkvType(c.in(0), *packed, 2) : c.in(2);
   if (!q.ranked || !k.ranked || !v.ranked) return result(c, TensorType::unranked(q.dtype));
   auto perHead = [&](const Dim &e, int64_t n, const char *what) {
     if (e.isConstant() && e.value() % n)
@@ -318,7 +360,7 @@ void registerEtacOps(OpRegistry &r) {
          "RoPE of x[..., L, d] at positions[L]: x*cos(e) + rotate_half(x)*sin(e), e = concat(f, f), "
          "f = pos * inv_freq[d/2]; interleaved = 1: pairs (x[2i], x[2i+1]) rotated by f[i] (GPT-J)"});
   r.add({"Attention",
-         3,
+         1,  // k and v (operands 1 and 2) unless packed: inferAttention checks
          6,
          1,
          1,
@@ -326,11 +368,14 @@ void registerEtacOps(OpRegistry &r) {
           {"scale", AttrKind::Float, true},
           {"causal", AttrKind::Int},
           {"kv_heads", AttrKind::Int},
-          {"interleaved", AttrKind::Int}},
+          {"interleaved", AttrKind::Int},
+          {"packed", AttrKind::Ints}},
          inferAttention,
          "multi-head softmax(scale * q k^T + mask) v over q[B,Lq,H*dk], k[B,Lk,G*dk], v[B,Lk,G*dv], "
          "G = kv_heads (default H; query head h reads kv head h / (H/G)); optional additive mask, causal, "
-         "RoPE (positions, inv_freq; interleaved pairs if interleaved = 1) on q and k"});
+         "RoPE (positions, inv_freq; interleaved pairs if interleaved = 1) on q and k; packed = [wq, wk, "
+         "wv]: q, k, v "
+         "are the column blocks of operand 0, operands 1 and 2 absent (pack-qkv)"});
   r.add({"Positions",
          1,
          1,
