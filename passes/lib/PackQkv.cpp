@@ -5,7 +5,8 @@
 // One product reads x once, and its wider N keeps both cores busier: in
 // etac_gemm_bench at the bench LLM's shape, rows dynamic and weights cold
 // (as in a model's run), 448 x 1024 x 3072 ran at 400-407 GFLOP/s against
-// 317-370 for 448 x 1024 x 1024.
+// 317-370 for 448 x 1024 x 1024; in the bench model the LLM's q/k/v
+// products took 56.2-57.1 ms per run against 58.8-59.5 (docs/passes.md).
 //
 // Exact: each column of a product depends only on its weight column, so the
 // packed product's blocks are q, k and v bit for bit (the kernel sums over K
