@@ -406,13 +406,20 @@ int runAttention(const AttentionShape &s, int repeat) {
 // --peak: the machine's f32 FMA rate, measured rather than derived from a
 // clock a VM may not report (this Zen 5 guest shows its 2.1 GHz base, not
 // the clock it runs at): per thread, 24 independent accumulator vectors of
-// the host's width, each updated by a multiply-add per step (enough chains
-// to cover the FMA latency on two units), T threads in parallel. Prints
+// the host's width (12 on AVX2), each updated by a multiply-add per step
+// (enough chains to cover the FMA latency on two units), T threads in
+// parallel. Prints
 // "peak G" (GFLOP/s, the best of --repeat runs: the peak is what the
 // machine can do) to stdout.
 int runPeak(int repeat) {
   codegen::KernelOptions opts = benchOptions();
-  const int lanes = opts.target.natural_vector_size<float>(), chains = 24, steps = 1 << 20;
+  // 24 accumulators fit AVX-512's and NEON's 32 vector registers; AVX2
+  // (and SSE) have 16, so 12 there, which still cover the FMA latency.
+  const codegen::TargetFamily family = codegen::targetFamily(opts.target);
+  const int lanes = opts.target.natural_vector_size<float>(), steps = 1 << 20,
+            chains = family == codegen::TargetFamily::X86Avx512 || family == codegen::TargetFamily::Arm64Neon
+                         ? 24
+                         : 12;
   Halide::Var l("l"), c("c"), t("t");
   Halide::RDom r(0, steps, "step");
   Halide::Func chain("chain"), acc("acc");
@@ -536,10 +543,11 @@ int main(int argc, char **argv) {
     shapes.push_back(s);
   }
   if (shapes.empty() && attention.empty() && !peak) {
-    std::fprintf(
-        stderr,
-        "usage: etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] [--cpu-time] "
-        "--peak | [Bx]M,K,N|swiglu:[Bx]M,K,F|attn:B,L,H,D[,causal] ...\n");
+    std::fprintf(stderr,
+                 "usage: etac_gemm_bench [--threads T] [--repeat N] [--dump DIR] [--knob NAME=V ...] "
+                 "[--cpu-time] [--cold] "
+                 "[--dynamic-rows] [--precision fp32|bf16] --peak | "
+                 "[Bx]M,K,N|swiglu:[Bx]M,K,F|attn:B,L,H,D[,causal] ...\n");
     return 2;
   }
   gThreads = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));

@@ -43,6 +43,7 @@
 #include "etac/ir/Error.h"
 #include "etac/ir/OpKinds.h"
 #include "etac/ir/Outline.h"
+#include "etac/ir/PackedQkv.h"
 #include "etac/passes/Pass.h"
 #include "etac/passes/Remarks.h"
 
@@ -203,7 +204,7 @@ std::optional<Sublayer> sublayerOf(Structure &s, Op *a, std::string &why) {
                     ? sl.residual->input(0)
                     : sl.residual->input(1);
   sl.in = otherOperand(sl.residual, proj);
-  Value *q = a->input(0), *k = a->input(1);
+  Value *q = a->input(0), *k = a->input(qkvOperand(*a, 1));  // k: operand 0 if packed
   if (!dependsOn(q, sl.in) && !(isConstant(sl.in) && s.shapeOnly(q))) {
     why = "the residual Add '" + sl.residual->output()->name + "' adds '" + sl.in->name +
           "', from which the attention's q is not computed";

@@ -36,7 +36,8 @@ Op *packableLinear(const Graph &g, Value *v, const std::map<const Value *, int> 
 Tensor sideBySide(const std::vector<const Tensor *> &parts) {
   int64_t rows = parts[0]->rank() == 2 ? parts[0]->dim(0) : 1, cols = 0;
   for (const Tensor *t : parts) cols += t->numel() / rows;
-  std::vector<int64_t> shape = parts[0]->rank() == 2 ? std::vector<int64_t>{rows, cols} : std::vector<int64_t>{cols};
+  std::vector<int64_t> shape =
+      parts[0]->rank() == 2 ? std::vector<int64_t>{rows, cols} : std::vector<int64_t>{cols};
   Tensor r(parts[0]->dtype(), shape);
   size_t es = dtypeSize(r.dtype());
   char *dst = static_cast<char *>(r.raw());
@@ -73,8 +74,10 @@ class PackQkvPass : public Pass {
       Value *x = lin[0]->input(0);
       bool biases = lin[0]->input(2) != nullptr, same = true;
       for (Op *l : lin) {
+        DType wt = constantOf(lin[0]->input(1))->dtype();
         same = same && l->input(0) == x && (l->input(2) != nullptr) == biases &&
-               constantOf(l->input(1))->dtype() == constantOf(lin[0]->input(1))->dtype() &&
+               constantOf(l->input(1))->dtype() == wt &&
+               (!biases || constantOf(l->input(2))->dtype() == wt) &&
                constantOf(l->input(1))->dim(0) == constantOf(lin[0]->input(1))->dim(0);
       }
       if (!same) continue;

@@ -324,7 +324,7 @@ HalideKernel attentionKernel(Builder &b) {
   Var hb("hb");
   int vk = b.vec();
   while (vk > 1 && dk % vk) vk /= 2;
-  if (vCopy) vr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, vk);
+  if (vCopy) vr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, ve);
   if (kCopy) kr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, vk);
   if (bf16) {
     Var hb2("hb2");

@@ -193,8 +193,6 @@ EvalResults rotaryEmbeddingKernel(const Op &op, const Args &in) {
   return {y};
 }
 
-// Per batch and (query) head: softmax_j(scale q_i . k_j + mask) v_j, q and k rotated
-// first when positions are given; a causal op never looks at keys j > i.
 // Columns [offset, offset + width) of x's last axis.
 Tensor lastAxisColumns(const Tensor &x, int64_t offset, int64_t width) {
   std::vector<int64_t> shape = x.shape();
@@ -209,7 +207,11 @@ Tensor lastAxisColumns(const Tensor &x, int64_t offset, int64_t width) {
   return r;
 }
 
+// Per batch and (query) head: softmax_j(scale q_i . k_j + mask) v_j, q and k rotated
+// first when positions are given; a causal op never looks at keys j > i.
 EvalResults attentionKernel(const Op &op, const Args &in) {
+  // The type function checks the operands first (packed: the widths add up).
+  std::vector<std::vector<int64_t>> outShape = resultShapes(op, in);
   // Packed q, k, v (pack-qkv): the column blocks of operand 0, copied apart.
   std::optional<PackedQkv> packed = packedQkv(op);
   std::array<Tensor, 3> parts;
@@ -219,7 +221,7 @@ EvalResults attentionKernel(const Op &op, const Args &in) {
                &v = packed ? parts[2] : *in[2];
   const Tensor *mask = in.size() > 3 ? in[3] : nullptr;
   bool rope = in.size() > 4 && in[4];
-  Tensor out(q.dtype(), resultShapes(op, in)[0]);
+  Tensor out(q.dtype(), outShape[0]);
   int64_t heads = op.getInt("heads"), causal = op.getInt("causal", 0);
   double scale = op.getFloat("scale", 1.0);
   // Grouped-query attention: query head h reads k/v head h / group.

@@ -21,6 +21,7 @@
 
 #include "OpUtil.h"
 #include "etac/ir/PackedQkv.h"
+#include "etac/ir/Printer.h"
 
 namespace etac {
 
@@ -233,7 +234,7 @@ void inferAttention(InferContext &c) {
   if (packed) {
     std::vector<int64_t> w = c.op.getInts("packed");
     if (w.size() != 3 || w[0] < 1 || w[1] < 1 || w[2] < 1)
-      c.error("packed must be three positive widths [q, k, v], got " + str(int64_t(w.size())) + " values");
+      c.error("packed must be three positive widths [q, k, v], got " + printAttribute(Attribute(w)));
     if (c.has(1) || c.has(2)) c.error("packed q, k, v are operand 0; operands 1 and 2 must be absent");
     if (c.in(0).ranked && !c.in(0).dims.empty() && c.in(0).dims.back() != Dim(w[0] + w[1] + w[2]))
       c.error("packed widths " + str(w[0]) + " + " + str(w[1]) + " + " + str(w[2]) +

@@ -57,7 +57,8 @@ bool provablyLE(const Dim &a, const Dim &b);
 std::vector<std::string> addedSince(const OpRegistry &r, const std::vector<std::string> &before);
 // A matrix product of m x k by k x n: 2mkn FLOPs, mkn multiply-adds.
 OpCost productCost(double m, double k, double n);
-// Attention(q, k, v, mask?, positions?, inv_freq?) (Etac.cpp): QK^T and PV
+// Attention(q, k, v, mask?, positions?, inv_freq?) (Etac.cpp; q, k, v may be
+// packed in operand 0, etac/ir/PackedQkv.h): QK^T and PV
 // over the full score matrix, softmax, and RoPE on q and k when positions
 // are given; ILSAAttention costs it plus its scoring branch.
 OpCost attentionCost(const Op &op, const CostShapes &s);

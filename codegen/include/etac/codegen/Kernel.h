@@ -28,8 +28,9 @@ namespace etac::codegen {
 enum class TargetFamily { X86Avx2, X86Avx512, Arm64Neon, Generic };
 TargetFamily targetFamily(const Halide::Target &t);
 // The L2 per core that schedules assume for a family: 2 MiB on AVX-512
-// (server parts), 1 MiB on AVX2 and NEON, 512 KiB otherwise. A default for
-// blocking decisions, not a measurement: the knobs it sets are tunable.
+// (Intel server parts; AMD Zen 4/5 have 1 MiB), 1 MiB on AVX2 and NEON,
+// 512 KiB otherwise. A default for blocking decisions, not a measurement of
+// the host: the knobs it sets are tunable (etac tune).
 int64_t assumedL2Bytes(TargetFamily f);
 
 // A schedule knob: a named integer a kernel writer reads through its Builder
