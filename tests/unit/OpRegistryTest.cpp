@@ -65,7 +65,17 @@ TEST(OpRegistry, CostsComeFromTheDefinitions) {
   EXPECT_EQ(costOf(*mm.op).macs, 2.0 * 3 * 4 * 5);
   OneOp t("Transpose", {{3, 4}});
   EXPECT_EQ(costOf(*t.op).flops, 0);  // kNoArithmetic: counted, as 0
-  OneOp top("NonZero", {{8}});        // no rule: uncounted, never guessed
+  // Attention: per query head, QK^T over dk and PV over dv; under GQA v has
+  // kv_heads heads (4 query heads of dk 16 reading 2 kv heads of dv 12).
+  // Packed q, k, v cost the same.
+  Attrs gqa = {{"heads", int64_t{4}}, {"kv_heads", int64_t{2}}, {"scale", 0.25}};
+  OneOp attn("Attention", {{1, 8, 64}, {1, 8, 32}, {1, 8, 24}}, gqa);
+  EXPECT_EQ(costOf(*attn.op).macs, 1.0 * 4 * 8 * (8 * 16 + 8 * 12));
+  gqa["packed"] = std::vector<int64_t>{64, 32, 24};
+  OneOp packed("Attention", {{1, 8, 120}}, gqa);
+  EXPECT_EQ(costOf(*packed.op).macs, costOf(*attn.op).macs);
+  EXPECT_EQ(costOf(*packed.op).flops, costOf(*attn.op).flops);
+  OneOp top("NonZero", {{8}});  // no rule: uncounted, never guessed
   OpCost c;
   EXPECT_FALSE(opCost(*top.op, {}, c));
 }

@@ -54,8 +54,10 @@ OpCost attentionCost(const Op &op, const CostShapes &s) {
   if (std::optional<PackedQkv> p = packedQkv(op))
     q.back() = p->width[0], k.back() = p->width[1], v.back() = p->width[2];
   double b = static_cast<double>(q[0]), lq = static_cast<double>(q[1]), lk = static_cast<double>(k[1]);
-  double heads = static_cast<double>(op.getInt("heads"));
-  double dk = static_cast<double>(q[2]) / heads, dv = static_cast<double>(v[2]) / heads;
+  double heads = static_cast<double>(op.getInt("heads")),
+         kvHeads = static_cast<double>(op.getInt("kv_heads", op.getInt("heads")));
+  // v holds kv_heads heads of dv (grouped-query attention: fewer than q's).
+  double dk = static_cast<double>(q[2]) / heads, dv = static_cast<double>(v[2]) / kvHeads;
   OpCost c = productCost(b * heads * lq, dk, lk);
   OpCost pv = productCost(b * heads * lq, lk, dv);
   c.flops += pv.flops + 5 * b * heads * lq * lk;
