@@ -12,9 +12,9 @@
 // packed product's blocks are q, k and v bit for bit (the kernel sums over K
 // in the same order whatever N is). The Linears must have no activation or
 // residual, biases on all three or none, and no reader but this Attention.
-#include <cstring>
-
+#include "etac/eval/Evaluator.h"
 #include "etac/ir/OpKinds.h"
+#include "etac/ir/OpRegistry.h"
 #include "etac/ir/PackedQkv.h"
 #include "etac/passes/Pass.h"
 
@@ -32,23 +32,17 @@ Op *packableLinear(const Graph &g, Value *v, const std::map<const Value *, int> 
   return l;
 }
 
-// [K, N1], [K, N2], ... side by side (or [N1], [N2], ... end to end).
-Tensor sideBySide(const std::vector<const Tensor *> &parts) {
-  int64_t rows = parts[0]->rank() == 2 ? parts[0]->dim(0) : 1, cols = 0;
-  for (const Tensor *t : parts) cols += t->numel() / rows;
-  std::vector<int64_t> shape =
-      parts[0]->rank() == 2 ? std::vector<int64_t>{rows, cols} : std::vector<int64_t>{cols};
-  Tensor r(parts[0]->dtype(), shape);
-  size_t es = dtypeSize(r.dtype());
-  char *dst = static_cast<char *>(r.raw());
-  int64_t at = 0;
-  for (const Tensor *t : parts) {
-    int64_t n = t->numel() / rows;
-    const char *src = static_cast<const char *>(t->raw());
-    for (int64_t i = 0; i < rows; ++i) std::memcpy(dst + (i * cols + at) * es, src + i * n * es, n * es);
-    at += n;
-  }
-  return r;
+// The constants `parts` concatenated along `axis`, by the evaluator's Concat
+// (the op is made only to be evaluated, then erased).
+Tensor concatenated(Graph &g, const std::vector<Value *> &parts, int64_t axis, const Op *before) {
+  Op *c = g.addOp("Concat", parts, {{"axis", axis}},
+                  {{"qkv.concat", TensorType::unranked(parts[0]->type.dtype)}}, before);
+  c->output()->type = inferOpTypes(*c).at(0);
+  std::vector<const Tensor *> in;
+  for (const Value *v : parts) in.push_back(constantOf(v));
+  Tensor t = evaluateOp(*c, in).at(0);
+  g.eraseOps({c});
+  return t;
 }
 
 class PackQkvPass : public Pass {
@@ -81,18 +75,18 @@ class PackQkvPass : public Pass {
                constantOf(l->input(1))->dim(0) == constantOf(lin[0]->input(1))->dim(0);
       }
       if (!same) continue;
-      std::vector<const Tensor *> ws, bs;
+      std::vector<Value *> ws, bs;
       std::vector<int64_t> widths;
       for (Op *l : lin) {
-        ws.push_back(constantOf(l->input(1)));
-        widths.push_back(ws.back()->dim(1));
-        if (biases) bs.push_back(constantOf(l->input(2)));
+        ws.push_back(l->input(1));
+        widths.push_back(constantOf(ws.back())->dim(1));
+        if (biases) bs.push_back(l->input(2));
       }
       auto constant = [&](const Tensor &t, const std::string &hint) {
         return g.addOp("Constant", {}, {{"value", t}}, {{hint, t.type()}}, a)->output();
       };
-      std::vector<Value *> operands = {x, constant(sideBySide(ws), q->name + ".qkv_weight")};
-      if (biases) operands.push_back(constant(sideBySide(bs), q->name + ".qkv_bias"));
+      std::vector<Value *> operands = {x, constant(concatenated(g, ws, 1, a), q->name + ".qkv_weight")};
+      if (biases) operands.push_back(constant(concatenated(g, bs, 0, a), q->name + ".qkv_bias"));
       TensorType packedType = q->type;
       if (packedType.ranked) packedType.dims.back() = Dim(widths[0] + widths[1] + widths[2]);
       Op *product = g.addOp("Linear", operands, {}, {{q->name + ".qkv", packedType}}, a);
