@@ -8,6 +8,7 @@
 #include <climits>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <random>
 
 #include "HalideView.h"
@@ -628,6 +629,77 @@ TEST(CodegenKnobs, ExtremeCandidatesGiveTheSameResults) {
              {{"heads", int64_t(2)}, {"scale", 0.17}, {"causal", int64_t(1)}});
   checkKnobs("GELU", {input(randn({3, 17, 40}, 2))}, {{"approximate", std::string("none")}});
   checkKnobs("RMSNorm", {input(randn({3, 5, 33}, 3)), input(randn({33}, 4))}, {{"epsilon", 1e-6}});
+}
+
+// Where a product has at least 8 column panels, each panel is one parallel
+// task with its row tiles inside it (Tiles::panelTasks): by default bench's
+// LLM q/k/v (448 x 1024 x 3072, 16 panels of 192 columns on AVX-512) and
+// SwiGLU's two products, not its o_proj (1024 x 1024: 4 panels). Forced on
+// with small panels, the results match the evaluator: rows that mr does not
+// divide, dynamic rows (fewer than mr too), rows over several images.
+TEST(CodegenKnobs, PanelsRunAsParallelTasks) {
+  auto schedule = [](const std::string &kind, std::vector<In> ins) {
+    std::unique_ptr<OneOp> o = build(kind, ins, {});
+    KernelOptions opts;
+    opts.target = Halide::Target("x86-64-linux-avx512_skylake");
+    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
+    EXPECT_TRUE(k);
+    return k ? k->schedule : std::string();
+  };
+  const std::string tasks = "panels parallel (all row tiles of a panel in one task)";
+  EXPECT_NE(
+      schedule("Linear", {input(randn({1, 448, 1024}, 1)), constant(randn({1024, 3072}, 2))}).find(tasks),
+      std::string::npos);
+  EXPECT_EQ(
+      schedule("Linear", {input(randn({1, 448, 1024}, 1)), constant(randn({1024, 1024}, 2))}).find(tasks),
+      std::string::npos);
+  std::string swiglu =
+      schedule("SwiGLU", {input(randn({1, 122, 1024}, 1)), constant(randn({1024, 2816}, 2)),
+                          constant(randn({1024, 2816}, 3)), constant(randn({2816, 1024}, 4))});
+  EXPECT_NE(swiglu.find("48x8, L2 panels of 48 columns, panels parallel"), std::string::npos) << swiglu;
+  EXPECT_NE(swiglu.find(tasks), std::string::npos) << swiglu;
+
+  auto forced = [](const std::string &kind, std::vector<In> ins, const std::map<std::string, int> &knobs) {
+    std::unique_ptr<OneOp> o = build(kind, ins, {});
+    Tensor ref = evaluateOp(*o->op, o->args).at(0);
+    KernelOptions opts;
+    opts.target = Halide::get_jit_target_from_environment();
+    std::optional<HalideKernel> def = codegen::makeKernel(*o->op, opts);
+    ASSERT_TRUE(def);
+    codegen::ScheduleDatabase db;
+    db.path = "test.json";
+    for (const auto &[name, value] : knobs) db.kernels[def->scheduleKey].knobs[name] = value;
+    opts.schedules = &db;
+    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
+    ASSERT_TRUE(k && k->tuned);
+    EXPECT_NE(k->schedule.find("panels parallel"), std::string::npos) << k->schedule;
+    Tensor got = run(*k, *o, ins, ref, opts.target);
+    EXPECT_LE(relativeError(got, ref), 1e-5) << k->key << " " << k->schedule;
+    std::printf("  %-8s %-22s matches  [%s]\n", kind.c_str(), o->op->output()->type.str().c_str(),
+                k->schedule.c_str());
+  };
+  const std::map<std::string, int> linear = {{"panel_kib", 256}, {"panel_tasks", 1}};
+  // 400 columns: a guarded column tail in the last panel.
+  for (const Ints &shape :
+       {Ints{1, 29, 256}, Ints{1, 17, 256}, Ints{1, 5, 256}, Ints{3, 7, 256}, Ints{2, 29, 256}}) {
+    Tensor x = randn(shape, 3);
+    for (bool dynamic : {false, true})
+      forced("Linear",
+             {input(dynamic ? dyn(shape, 1) : x.type(), x), constant(randn({256, 400}, 4)),
+              constant(randn({400}, 5))},
+             linear);
+  }
+  const std::map<std::string, int> both = {
+      {"h_panel_kib", 256}, {"h_panel_tasks", 1}, {"panel_kib", 256}, {"panel_tasks", 1}};
+  for (int64_t rows : {21, 5})
+    forced("SwiGLU",
+           {input(dyn({1, rows, 128}, 1), randn({1, rows, 128}, 6)), constant(randn({128, 272}, 7)),
+            constant(randn({128, 272}, 8)), constant(randn({272, 352}, 9))},
+           both);
+  forced("SwiGLU",
+         {input(randn({2, 13, 128}, 10)), constant(randn({128, 272}, 11)), constant(randn({128, 272}, 12)),
+          constant(randn({272, 352}, 13))},
+         both);
 }
 
 // A database value outside a knob's candidates, or a knob the kernel does not

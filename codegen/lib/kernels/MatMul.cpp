@@ -79,8 +79,8 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
   int64_t blocks = (n + t.nr - 1) / t.nr;
   int budgetKib = static_cast<int>(l2 / 2 / 1024);
   // Panels are used by packed Linear weights and by SwiGLU's products.
-  if (b.isConstant(1) || b.op.kind == kind::SwiGLU)
-    budgetKib = b.knob(prefix + "panel_kib", budgetKib, {0, 256, 512, 1024, 2048, 4096});
+  bool panelled = b.isConstant(1) || b.op.kind == kind::SwiGLU;
+  if (panelled) budgetKib = b.knob(prefix + "panel_kib", budgetKib, {0, 256, 512, 1024, 2048, 4096});
   if (budgetKib == 0) {
     t.panel = 0;
   } else {
@@ -93,9 +93,15 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
   if (rows != 1) {  // one row: no row tiles to claim
     int64_t cols = (t.panel ? t.panel : blocks) * t.nr, panels = t.panel ? blocks / t.panel : 1;
     int64_t tiles = rows >= 0 ? (rows + t.mr - 1) / t.mr : 8;
-    double flops = 2.0 * t.mr * double(cols) * double(panelK);
+    // Panel tasks measured on the Zen 5 host (etac_gemm_bench --cold, 2
+    // threads): 122x1024x3072 352 -> 373 GFLOP/s, 448x1024x3072 393-414 ->
+    // 417-420, SwiGLU 448x1024x2816 395 -> 410.
+    if (panelled)
+      t.panelTasks = b.knob(prefix + "panel_tasks", t.panel && panels >= 8 ? 1 : 0, {0, 1}) && t.panel;
+    double flops = 2.0 * (t.panelTasks ? tiles : 1) * t.mr * double(cols) * double(panelK);
+    int64_t tasks = t.panelTasks ? panels : tiles * panels;
     int group = 1;
-    while (group < 8 && flops * group < 4e6 && tiles * panels / (2 * group) >= 32) group *= 2;
+    while (group < 8 && flops * group < 4e6 && tasks / (2 * group) >= 32) group *= 2;
     t.group = b.knob(prefix + "group", group, {1, 2, 4, 8});
   }
   return t;
@@ -344,7 +350,9 @@ std::string claimText(int group) {
 }
 
 std::string parallelText(const Tiles &t) {
-  return "row tiles parallel" + claimText(t.group);
+  return std::string(t.panelTasks ? "panels parallel (all row tiles of a panel in one task)"
+                                  : "row tiles parallel") +
+         claimText(t.group);
 }
 
 RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,
@@ -395,17 +403,24 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
         s.fuse(tiles, v[dims[i]], f);
         tiles = f;
       }
-      if (panels) {
-        // (panel, row tile) as one parallel loop, panels outer: the workers
-        // take neighbouring tasks, so they share a panel at a time, and many
-        // cores have (row tiles x panels) tasks to balance, not row tiles only.
-        Var tp("tiles_panels");
-        s.reorder(ni, mi, no, tiles, pn).fuse(tiles, pn, tp);
-        tiles = tp;
+      if (panels && t.panelTasks) {
+        // Panels parallel, each worker sweeping all row tiles of its panel.
+        s.reorder(ni, mi, no, tiles, pn);
+        parallelTasks(s, pn, t.group);
+        task = Halide::LoopLevel(out, tiles);
       } else {
-        s.reorder(ni, mi, no, tiles);
+        if (panels) {
+          // (panel, row tile) as one parallel loop, panels outer: the workers
+          // take neighbouring tasks, so they share a panel at a time, and many
+          // cores have (row tiles x panels) tasks to balance, not row tiles only.
+          Var tp("tiles_panels");
+          s.reorder(ni, mi, no, tiles, pn).fuse(tiles, pn, tp);
+          tiles = tp;
+        } else {
+          s.reorder(ni, mi, no, tiles);
+        }
+        task = Halide::LoopLevel(out, parallelTasks(s, tiles, t.group));
       }
-      task = Halide::LoopLevel(out, parallelTasks(s, tiles, t.group));
     } else if (panels) {
       s.reorder(ni, no, pn);
     }

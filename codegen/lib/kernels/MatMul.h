@@ -26,6 +26,13 @@ struct Tiles {
   // (row tile, panel) tasks at once. A claim takes the thread pool's lock,
   // and tasks of a few microseconds made that lock 2 % of bench's run.
   int group = 1;
+  // One parallel task per column panel (packed panels only), its row tiles
+  // serial inside, instead of one per (row tile, panel). A panel's weights
+  // then come from memory into one core's L2 once, and every row tile there
+  // reuses them; split by row tiles, each core fetches every panel, and the
+  // first tile of each claim waits on memory. Each layer's weights come
+  // from memory, so that first tile is in every product of a model.
+  bool panelTasks = false;
   bool packed = false;  // the blocks read packed panels (set by the kernel writer)
   // bf16 products (Precision::BF16, packed weights only; useBf16 sets them):
   // bf16 weights and activations, f32 accumulators. `pairs`: the weights
@@ -50,9 +57,11 @@ int64_t staticRows(const TensorType &type);
 // products share the panel). Each is a knob of `b`, named prefix + "vec"
 // (lanes), "nvec" (native vectors per block row), "mr" (rows per block),
 // "ku" (K unroll), "panel_kib" (the panel's weight budget; 0: one panel) and
-// "group" (Tiles::group: by default tasks of about 4 MFLOP, while at least
-// 32 claims remain; a dynamic row count is taken as 8 row tiles; no knob
-// where there is a single row, so no parallel loop of row tiles).
+// "panel_tasks" (Tiles::panelTasks: by default where there are at least 8
+// panels, enough to share among the cores) and "group" (Tiles::group: by
+// default tasks of about 4 MFLOP, while at least 32 claims remain; a dynamic
+// row count is taken as 8 row tiles; neither knob where there is a single
+// row, so no parallel loop of row tiles).
 Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows, int64_t k, int64_t panelK);
 
 // Sets t.bf16 / t.pairs for a product over K with packed weights: bf16
@@ -136,7 +145,7 @@ Expr flatRow(const std::vector<Var> &v, const ImageParam &x, const TensorType &t
 Var parallelTasks(Halide::Stage s, const Var &tasks, int group);
 // ", N tasks per claim" where a claim takes more than one, else "".
 std::string claimText(int group);
-// "row tiles parallel" + claimText(t.group).
+// "row tiles parallel" (or "panels parallel") + claimText(t.group).
 std::string parallelText(const Tiles &t);
 
 // Schedules out(n, rows...) = acc(n, flatRow(...)) of IR type `type` (x:

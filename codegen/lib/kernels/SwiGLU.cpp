@@ -73,7 +73,11 @@ HalideKernel swiGluKernel(Builder &b) {
   h.split(m, mo, mi, th.mr, Halide::TailStrategy::RoundUp);
   h.vectorize(fi, th.v);
   Halide::LoopLevel hTask;
-  if (th.panel) {
+  if (th.panel && th.panelTasks) {
+    h.reorder(fi, mi, fo, mo, pn);
+    parallelTasks(h, pn, th.group);
+    hTask = Halide::LoopLevel(h, mo);
+  } else if (th.panel) {
     Var tp("tiles_panels");
     h.reorder(fi, mi, fo, mo, pn).fuse(mo, pn, tp);
     hTask = Halide::LoopLevel(h, parallelTasks(h, tp, th.group));
@@ -100,7 +104,7 @@ HalideKernel swiGluKernel(Builder &b) {
   b.schedule = std::string(packed ? "weights packed in column panels; " : "weights in place; ") +
                "h = SiLU(x Wg) * (x Wu) [rows, " + std::to_string(f) + "]" + (tn.bf16 ? " bf16" : "") +
                " with gate/up register blocks " + blocks(th) + panelText(th) + precision(th) +
-               claimText(th.group) +
+               (th.panelTasks ? ", panels parallel" : "") + claimText(th.group) +
                (rowsA.copy.defined() ? " (x rows copied per task one cache line apart)" : "") +
                ", then h Wd with register blocks " + blocks(tn) + panelText(tn) + precision(tn) +
                (b.has(4) ? ", residual added to the output block" : "") + "; " + parallelText(tn);
