@@ -45,6 +45,12 @@ peak=$("$build/bench/gemm/etac_gemm_bench" --threads "$threads" --repeat 20 --pe
 echo "$(lscpu | sed -n 's/^Model name: *//p'), $threads threads; peak $peak GFLOP/s" \
      "(f32 FMA chains on $threads threads, measured by etac_gemm_bench --peak); median of $repeat runs:"
 echo
+# One untimed pass over the shapes first: run right after bench/run.sh's
+# model runs (ONNX Runtime and PyTorch free hundreds of MiB), the first rows
+# of the table ran at half speed, etac and OpenBLAS alike (twice on the Zen
+# 5 host: 18x256x256 at 219-221 GFLOP/s, 422-427 alone), and only those.
+# shellcheck disable=SC2086
+"$build/bench/gemm/etac_gemm_bench" --threads "$threads" --repeat 2 $shapes >/dev/null
 # shellcheck disable=SC2086
 "$build/bench/gemm/etac_gemm_bench" --threads "$threads" --repeat "$repeat" $shapes
 
