@@ -22,6 +22,7 @@ add_library(etac_passes STATIC
   lib/IlsaSpec.cpp
   lib/InsertIlsa.cpp
   lib/PrepareLowering.cpp
+  lib/FoldNormScale.cpp
   lib/PackQkv.cpp
   lib/TestPasses.cpp)
 target_include_directories(etac_passes PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include

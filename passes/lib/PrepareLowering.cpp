@@ -13,6 +13,9 @@
 //     gone.
 //   pack-qkv (PackQkv.cpp): an Attention's q, k, v Linears of one input as
 //     one product, the Attention reading its column blocks.
+//   fold-norm-scale (FoldNormScale.cpp): a norm's scale (and a
+//     LayerNormalization's bias) moved into the weights of the products
+//     that read the norm.
 #include "etac/ir/OpRegistry.h"
 #include "etac/ir/Outline.h"
 #include "etac/passes/Pass.h"
@@ -66,7 +69,7 @@ std::unique_ptr<Pass> createDecomposeFusedPass() {
 }
 
 std::vector<std::string> loweringPipeline() {
-  return {"inline-blocks", "decompose-fused", "fuse-epilogue", "pack-qkv"};
+  return {"inline-blocks", "decompose-fused", "fuse-epilogue", "pack-qkv", "fold-norm-scale"};
 }
 
 }  // namespace etac

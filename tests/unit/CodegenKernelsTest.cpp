@@ -477,6 +477,31 @@ TEST(CodegenKernels, Norms) {
   check("LayerNormalization", {input(randn({7, 13}, 8)), input(randn({13}, 9))}, {{"axis", int64_t(-1)}});
 }
 
+// A constant scale of ones (what fold-norm-scale leaves) is not multiplied
+// by, and the kernel's key says so; a constant scale of other values is.
+TEST(CodegenKernels, NormsSkipAUnitScale) {
+  Tensor ones = Tensor::fromVector(DType::F32, {64}, std::vector<float>(64, 1.f));
+  Tensor x = randn({3, 16, 64}, 1);
+  auto kernel = [](const std::string &kind, std::vector<In> ins) {
+    std::unique_ptr<OneOp> o = build(kind, ins, {{"epsilon", 1e-5}});
+    KernelOptions opts;
+    opts.target = Halide::get_jit_target_from_environment();
+    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
+    EXPECT_TRUE(k);
+    return k ? *k : HalideKernel();
+  };
+  const std::string skipped = "its scale of ones not multiplied by";
+  for (const char *kind : {"RMSNorm", "LayerNormalization"}) {
+    HalideKernel unit = kernel(kind, {input(x), constant(ones)});
+    HalideKernel scaled = kernel(kind, {input(x), constant(randn({64}, 2))});
+    EXPECT_NE(unit.schedule.find(skipped), std::string::npos) << unit.schedule;
+    EXPECT_EQ(scaled.schedule.find(skipped), std::string::npos) << scaled.schedule;
+    EXPECT_NE(unit.key, scaled.key);
+    check(kind, {input(x), constant(ones)}, {{"epsilon", 1e-5}});
+    check(kind, {input(x), constant(randn({64}, 2))}, {{"epsilon", 1e-5}});
+  }
+}
+
 TEST(CodegenKernels, Elementwise) {
   check("GELU", {input(randn({5, 37}, 1))}, {{"approximate", std::string("none")}}, true);
   check("GELU", {input(randn({1, 96, 128}, 2))}, {{"approximate", std::string("tanh")}});

@@ -57,6 +57,20 @@ int lastDim(const Builder &b) {
   return static_cast<int>(d);
 }
 
+// Whether operand i is a constant of ones (fold-norm-scale leaves such a
+// scale where it moved the scale into the next products' weights): the
+// kernel then does not multiply by it. Noted in the key, so that a norm of
+// the same types with a scale of its own gets its own kernel.
+bool unitScale(Builder &b, size_t i) {
+  const Tensor *t = constantOperand(b.op, i);
+  if (!t || t->isPlaceholder()) return false;
+  Tensor f = t->castTo(DType::F64);
+  for (int64_t e = 0; e < f.numel(); ++e)
+    if (f.data<double>()[e] != 1.0) return false;
+  b.keyNote = "unit_scale";
+  return true;
+}
+
 std::vector<Expr> withFirst(Expr e, const std::vector<Expr> &rest) {
   std::vector<Expr> a = {e};
   a.insert(a.end(), rest.begin(), rest.end());
@@ -82,11 +96,13 @@ HalideKernel rmsNormKernel(Builder &b) {
       },
       rank, d, vec, at);
   Expr inv = 1.f / Halide::sqrt(sq(rows) / static_cast<float>(d) + eps);
-  out(Builder::exprs(v)) = x(Builder::exprs(v)) * inv * w(v[0]);
+  bool unit = unitScale(b, 1);
+  out(Builder::exprs(v)) = unit ? x(Builder::exprs(v)) * inv : x(Builder::exprs(v)) * inv * w(v[0]);
   if (b.manual()) at.set(scheduleRows(out, v, d, vec, rowGrain(b)));
   b.output(out);
-  b.schedule = "per row: vector partial sums of x^2 (rfactor " + std::to_string(vec) +
-               "), then the scaled row vectorised; rows in parallel chunks";
+  b.schedule = "per row: vector partial sums of x^2 (rfactor " + std::to_string(vec) + "), then the " +
+               (unit ? "normalised" : "scaled") + " row vectorised" +
+               (unit ? " (its scale of ones not multiplied by)" : "") + "; rows in parallel chunks";
   return b.finish();
 }
 
@@ -123,7 +139,9 @@ HalideKernel layerNormKernel(Builder &b) {
       },
       rank, d, vec, at);
   Expr inv = 1.f / Halide::sqrt(sq(rows) / static_cast<float>(d) + eps);
-  Expr y = (x(Builder::exprs(v)) - mean(rows)) * inv * lane(1, v[0]);
+  bool unit = unitScale(b, 1);
+  Expr y = (x(Builder::exprs(v)) - mean(rows)) * inv;
+  if (!unit) y = y * lane(1, v[0]);
   if (b.has(2)) y = y + lane(2, v[0]);
   Func out("layernorm");
   out(Builder::exprs(v)) = y;
@@ -133,7 +151,8 @@ HalideKernel layerNormKernel(Builder &b) {
   }
   b.output(out);
   b.schedule = "per row: mean and squared deviations as vector partial sums (rfactor " + std::to_string(vec) +
-               "), then the normalised row vectorised; rows in parallel chunks";
+               "), then the normalised row vectorised" +
+               (unit ? " (its scale of ones not multiplied by)" : "") + "; rows in parallel chunks";
   return b.finish();
 }
 
