@@ -194,7 +194,10 @@ TuneResult tuneModel(Graph &g, const TuneOptions &opts) {
       for (const Dim &d : v->type.dims) n *= static_cast<double>(d.evaluate(dims).value_or(1));
       elements += n;
     }
-    auto [it, fresh] = byKey.try_emplace(k->key, groups.size());
+    // By the database's key: kernels whose code differs only by what the op
+    // does not show (Builder::keyNote, e.g. a norm's unit scale) read the
+    // same entry, so they are tuned as one.
+    auto [it, fresh] = byKey.try_emplace(k->scheduleKey, groups.size());
     if (fresh) groups.push_back({op.get(), std::move(*k), 0, 0, 0});
     Group &gr = groups[it->second];
     ++gr.calls;

@@ -102,7 +102,9 @@ class FoldNormScalePass : public Pass {
       if (axis != -1 && axis != static_cast<int64_t>(xt.rank()) - 1) return false;
     }
     const Tensor *scale = vectorConstant(n->input(1), dt, d);
+    // A bias of [1] would broadcast; it is taken only as D values (beta W).
     const Tensor *beta = layer && n->input(2) ? vectorConstant(n->input(2), dt, d) : nullptr;
+    if (beta && beta->dim(0) != d) return false;
     if (!scale || (layer && n->input(2) && !beta)) return false;
     if (beta && allEqual(*beta, 0.0)) beta = nullptr;
     if (allEqual(*scale, 1.0) && !beta) return false;  // nothing to fold
@@ -127,6 +129,7 @@ class FoldNormScalePass : public Pass {
     // beta W + b first (with the weights as they are), then diag(g) W: W's
     // rows times g, by the evaluator's broadcasting Mul.
     Tensor column = scale->reshaped({scale->dim(0), 1});
+    std::map<const Value *, Value *> scaled;  // readers sharing a W share its scaled copy
     for (Op *u : users) {
       if (beta) {
         // The Linear of beta as one row.
@@ -139,8 +142,9 @@ class FoldNormScalePass : public Pass {
       }
       size_t weights = u->kind == kind::SwiGLU ? 2 : 1;
       for (size_t i = 1; i <= weights; ++i) {
-        Value *w = u->inputs[i];
-        u->inputs[i] = constant(evaluated(g, "Mul", {*constantOf(w), column}, u), w->name + ".scaled", u);
+        Value *w = u->inputs[i], *&s = scaled[w];
+        if (!s) s = constant(evaluated(g, "Mul", {*constantOf(w), column}, u), w->name + ".scaled", u);
+        u->inputs[i] = s;
       }
     }
     int64_t k = scale->dim(0);

@@ -656,22 +656,31 @@ TEST(CodegenKnobs, ExtremeCandidatesGiveTheSameResults) {
   checkKnobs("RMSNorm", {input(randn({3, 5, 33}, 3)), input(randn({33}, 4))}, {{"epsilon", 1e-6}});
 }
 
-// Where a product has at least 8 column panels, each panel is one parallel
-// task with its row tiles inside it (Tiles::panelTasks): by default bench's
+// Where every thread gets at least 4 column panels, each panel is one
+// parallel task with its row tiles inside it (Tiles::panelTasks): on 2
+// threads by default bench's
 // LLM q/k/v (448 x 1024 x 3072, 16 panels of 192 columns on AVX-512) and
 // SwiGLU's two products, not its o_proj (1024 x 1024: 4 panels). Forced on
 // with small panels, the results match the evaluator: rows that mr does not
 // divide, dynamic rows (fewer than mr too), rows over several images.
 TEST(CodegenKnobs, PanelsRunAsParallelTasks) {
-  auto schedule = [](const std::string &kind, std::vector<In> ins) {
+  auto schedule = [](const std::string &kind, std::vector<In> ins, int threads = 2) {
     std::unique_ptr<OneOp> o = build(kind, ins, {});
     KernelOptions opts;
     opts.target = Halide::Target("x86-64-linux-avx512_skylake");
+    opts.parallelism = threads;
     std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
     EXPECT_TRUE(k);
     return k ? k->schedule : std::string();
   };
   const std::string tasks = "panels parallel (all row tiles of a panel in one task)";
+  // At least 4 panels per thread: 16 panels are enough for 4 threads, not 8.
+  EXPECT_NE(
+      schedule("Linear", {input(randn({1, 448, 1024}, 1)), constant(randn({1024, 3072}, 2))}, 4).find(tasks),
+      std::string::npos);
+  EXPECT_EQ(
+      schedule("Linear", {input(randn({1, 448, 1024}, 1)), constant(randn({1024, 3072}, 2))}, 8).find(tasks),
+      std::string::npos);
   EXPECT_NE(
       schedule("Linear", {input(randn({1, 448, 1024}, 1)), constant(randn({1024, 3072}, 2))}).find(tasks),
       std::string::npos);

@@ -260,6 +260,11 @@ Halide::Region estimates(const TensorType &t, const KernelOptions &opts) {
 
 }  // namespace
 
+int machineThreads(const KernelOptions &opts) {
+  return opts.parallelism > 0 ? opts.parallelism
+                              : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
 HalideKernel Builder::finish() {
   if (outputs.size() != op.outputs.size())
     throw Error(op.describe() + ": kernel defines " + std::to_string(outputs.size()) + " of " +
@@ -309,8 +314,7 @@ HalideKernel Builder::finish() {
       params[i].set_estimates(r);
     }
     for (size_t i = 0; i < outputs.size(); ++i) outputs[i].set_estimates(estimates(outType(i), opts));
-    int par = opts.parallelism > 0 ? opts.parallelism
-                                   : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    int par = machineThreads(opts);
     // Parallelism, last-level cache, and the cost of a load vs. an op (Halide's default balance).
     Halide::MachineParams machine(par, 16 * 1024 * 1024, 40);
     try {

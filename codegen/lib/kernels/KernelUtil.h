@@ -50,6 +50,10 @@ Halide::Type halideType(DType t);
 // f32 lanes per native vector of the target (8 on AVX2, 16 on AVX-512, 4 on NEON).
 int vectorWidth(const Halide::Target &t);
 
+// The threads the kernels are scheduled for: KernelOptions::parallelism, or
+// the compiling host's hardware threads when that is 0.
+int machineThreads(const KernelOptions &opts);
+
 // Extent of IR axis `axis` of `t` if it is a compile-time constant, else -1.
 int64_t staticExtent(const TensorType &t, int64_t axis);
 

@@ -93,11 +93,15 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
   if (rows != 1) {  // one row: no row tiles to claim
     int64_t cols = (t.panel ? t.panel : blocks) * t.nr, panels = t.panel ? blocks / t.panel : 1;
     int64_t tiles = rows >= 0 ? (rows + t.mr - 1) / t.mr : 8;
-    // Panel tasks measured on the Zen 5 host (etac_gemm_bench --cold, 2
-    // threads): 122x1024x3072 352 -> 373 GFLOP/s, 448x1024x3072 393-414 ->
-    // 417-420, SwiGLU 448x1024x2816 395 -> 410.
+    // Panel tasks by default where every thread gets at least 4 panels (8 on
+    // 2 threads). Measured on the Zen 5 host (etac_gemm_bench --cold, 2
+    // threads): SwiGLU 122x1024x2816 345 -> 366-377 GFLOP/s, 448x1024x2816
+    // 395 -> 415-420, 122x1024x3072 352 -> 367-375, 448x1024x3072 within
+    // the noise (393-414 -> 404-406).
     if (panelled)
-      t.panelTasks = b.knob(prefix + "panel_tasks", t.panel && panels >= 8 ? 1 : 0, {0, 1}) && t.panel;
+      t.panelTasks =
+          b.knob(prefix + "panel_tasks", t.panel && panels >= 4 * machineThreads(b.opts) ? 1 : 0, {0, 1}) &&
+          t.panel;
     double flops = 2.0 * (t.panelTasks ? tiles : 1) * t.mr * double(cols) * double(panelK);
     int64_t tasks = t.panelTasks ? panels : tiles * panels;
     int group = 1;

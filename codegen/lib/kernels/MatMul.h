@@ -57,8 +57,8 @@ int64_t staticRows(const TensorType &type);
 // products share the panel). Each is a knob of `b`, named prefix + "vec"
 // (lanes), "nvec" (native vectors per block row), "mr" (rows per block),
 // "ku" (K unroll), "panel_kib" (the panel's weight budget; 0: one panel) and
-// "panel_tasks" (Tiles::panelTasks: by default where there are at least 8
-// panels, enough to share among the cores) and "group" (Tiles::group: by
+// "panel_tasks" (Tiles::panelTasks: by default where every thread gets at
+// least 4 panels, machineThreads) and "group" (Tiles::group: by
 // default tasks of about 4 MFLOP, while at least 32 claims remain; a dynamic
 // row count is taken as 8 row tiles; neither knob where there is a single
 // row, so no parallel loop of row tiles).
@@ -156,8 +156,10 @@ std::string parallelText(const Tiles &t);
 // parallel loop.
 struct RowLoops {
   Halide::LoopLevel block;  // one nr x mr output block
-  Halide::LoopLevel tile;   // one parallel task: a row tile (of a panel); root without rows
-  bool mrRows = false;      // no block spans more than mr rows: see boundBlockRows
+  // One row tile's loop: a parallel task (a row tile of a panel), or with
+  // panel tasks one row tile inside its panel's task; root without rows.
+  Halide::LoopLevel tile;
+  bool mrRows = false;  // no block spans more than mr rows: see boundBlockRows
 };
 RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,
                          const ImageParam &x);

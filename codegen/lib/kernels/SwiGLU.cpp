@@ -20,6 +20,9 @@ HalideKernel swiGluKernel(Builder &b) {
   Tiles tn = matmulTiles(b, "", n, rows, f, f), th = matmulTiles(b, "h_", f, rows, k, 2 * k);
   bool packed = b.isConstant(1) && b.isConstant(2) && b.isConstant(3);
   tn.packed = th.packed = packed;
+  // The down product's output tiles use panels only over packed weights
+  // (scheduleRowsOut); the hidden product's loops are SwiGLU's own.
+  tn.panelTasks = tn.panelTasks && packed;
   useBf16(b, th, k);
   useBf16(b, tn, f);
 
