@@ -205,4 +205,10 @@ bool Tensor::bitwiseEqual(const Tensor &o) const {
   return dtype_ == o.dtype_ && shape_ == o.shape_ && std::memcmp(raw(), o.raw(), nbytes()) == 0;
 }
 
+bool Tensor::allEqual(double v) const {
+  for (int64_t i = 0; i < numel_; ++i)
+    if (getDouble(i) != v) return false;
+  return true;
+}
+
 }  // namespace etac

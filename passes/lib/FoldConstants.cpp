@@ -8,12 +8,34 @@
 // it that exports build) folds too, whatever its operands.
 #include <optional>
 
+#include "EvalConstants.h"
 #include "etac/eval/Evaluator.h"
 #include "etac/ir/OpKinds.h"
+#include "etac/ir/OpRegistry.h"
 #include "etac/ir/Verifier.h"
 #include "etac/passes/Pass.h"
 
 namespace etac {
+
+Tensor evaluateOnConstants(Graph &g, const std::string &kind, const std::vector<Tensor> &operands,
+                           std::map<std::string, Attribute> attrs, const Op *before) {
+  std::vector<Value *> vs;
+  std::set<const Op *> made;
+  for (const Tensor &t : operands) {
+    Op *c = g.addOp("Constant", {}, {{"value", t}}, {{"eval.operand", t.type()}}, before);
+    made.insert(c);
+    vs.push_back(c->output());
+  }
+  Op *op = g.addOp(kind, vs, std::move(attrs),
+                   {{"eval.result", TensorType::unranked(operands.at(0).dtype())}}, before);
+  made.insert(op);
+  op->output()->type = inferOpTypes(*op).at(0);
+  std::vector<const Tensor *> in;
+  for (const Tensor &t : operands) in.push_back(&t);
+  Tensor r = evaluateOp(*op, in).at(0);
+  g.eraseOps(made);
+  return r;
+}
 
 namespace {
 

@@ -15,34 +15,13 @@
 // Only where every reader of the norm's result reads it as that operand 0
 // (never as a residual or a weight) and the result is not a graph output:
 // each reader then computes the same function of x as before.
-#include "etac/eval/Evaluator.h"
+#include "EvalConstants.h"
 #include "etac/ir/OpKinds.h"
-#include "etac/ir/OpRegistry.h"
 #include "etac/passes/Pass.h"
 
 namespace etac {
 
 namespace {
-
-// The result of op `kind` on constant operands, by the evaluator (the ops
-// are made only to be evaluated, then erased).
-Tensor evaluated(Graph &g, const std::string &kind, const std::vector<Tensor> &operands, const Op *before) {
-  std::vector<Value *> vs;
-  std::set<const Op *> made;
-  for (const Tensor &t : operands) {
-    Op *c = g.addOp("Constant", {}, {{"value", t}}, {{"fold.operand", t.type()}}, before);
-    made.insert(c);
-    vs.push_back(c->output());
-  }
-  Op *op = g.addOp(kind, vs, {}, {{"fold.result", TensorType::unranked(operands[0].dtype())}}, before);
-  made.insert(op);
-  op->output()->type = inferOpTypes(*op).at(0);
-  std::vector<const Tensor *> in;
-  for (const Tensor &t : operands) in.push_back(&t);
-  Tensor r = evaluateOp(*op, in).at(0);
-  g.eraseOps(made);
-  return r;
-}
 
 // A constant of rank 1 (D or 1 elements) of dtype `dt`, with real data.
 const Tensor *vectorConstant(const Value *v, DType dt, int64_t d) {
@@ -56,13 +35,6 @@ const Tensor *weightConstant(const Value *v, DType dt, int64_t d) {
   const Tensor *t = constantOf(v);
   if (!t || t->isPlaceholder() || t->dtype() != dt || t->rank() != 2 || t->dim(0) != d) return nullptr;
   return t;
-}
-
-bool allEqual(const Tensor &t, double value) {
-  Tensor f = t.castTo(DType::F64);
-  for (int64_t i = 0; i < f.numel(); ++i)
-    if (f.data<double>()[i] != value) return false;
-  return true;
 }
 
 class FoldNormScalePass : public Pass {
@@ -106,8 +78,8 @@ class FoldNormScalePass : public Pass {
     const Tensor *beta = layer && n->input(2) ? vectorConstant(n->input(2), dt, d) : nullptr;
     if (beta && beta->dim(0) != d) return false;
     if (!scale || (layer && n->input(2) && !beta)) return false;
-    if (beta && allEqual(*beta, 0.0)) beta = nullptr;
-    if (allEqual(*scale, 1.0) && !beta) return false;  // nothing to fold
+    if (beta && beta->allEqual(0.0)) beta = nullptr;
+    if (scale->allEqual(1.0) && !beta) return false;  // nothing to fold
     // Every reader takes y as operand 0 only, with constant weights to fold into.
     for (const Op *u : users) {
       for (size_t i = 1; i < u->inputs.size(); ++i)
@@ -135,7 +107,7 @@ class FoldNormScalePass : public Pass {
         // The Linear of beta as one row.
         std::vector<Tensor> operands = {beta->reshaped({1, beta->dim(0)}), *constantOf(u->input(1))};
         if (const Tensor *b = constantOf(u->input(2))) operands.push_back(*b);
-        Tensor shifted = evaluated(g, "Linear", operands, u);
+        Tensor shifted = evaluateOnConstants(g, "Linear", operands, {}, u);
         std::string hint = (u->input(2) ? u->input(2)->name : u->output()->name) + ".norm_bias";
         if (u->inputs.size() < 3) u->inputs.resize(3, nullptr);
         u->inputs[2] = constant(shifted.reshaped({shifted.numel()}), hint, u);
@@ -143,7 +115,9 @@ class FoldNormScalePass : public Pass {
       size_t weights = u->kind == kind::SwiGLU ? 2 : 1;
       for (size_t i = 1; i <= weights; ++i) {
         Value *w = u->inputs[i], *&s = scaled[w];
-        if (!s) s = constant(evaluated(g, "Mul", {*constantOf(w), column}, u), w->name + ".scaled", u);
+        if (!s)
+          s = constant(evaluateOnConstants(g, "Mul", {*constantOf(w), column}, {}, u), w->name + ".scaled",
+                       u);
         u->inputs[i] = s;
       }
     }

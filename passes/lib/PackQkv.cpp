@@ -12,9 +12,8 @@
 // packed product's blocks are q, k and v bit for bit (the kernel sums over K
 // in the same order whatever N is). The Linears must have no activation or
 // residual, biases on all three or none, and no reader but this Attention.
-#include "etac/eval/Evaluator.h"
+#include "EvalConstants.h"
 #include "etac/ir/OpKinds.h"
-#include "etac/ir/OpRegistry.h"
 #include "etac/ir/PackedQkv.h"
 #include "etac/passes/Pass.h"
 
@@ -32,17 +31,11 @@ Op *packableLinear(const Graph &g, Value *v, const std::map<const Value *, int> 
   return l;
 }
 
-// The constants `parts` concatenated along `axis`, by the evaluator's Concat
-// (the op is made only to be evaluated, then erased).
+// The constants behind `parts`, concatenated along `axis` by the evaluator's Concat.
 Tensor concatenated(Graph &g, const std::vector<Value *> &parts, int64_t axis, const Op *before) {
-  Op *c = g.addOp("Concat", parts, {{"axis", axis}},
-                  {{"qkv.concat", TensorType::unranked(parts[0]->type.dtype)}}, before);
-  c->output()->type = inferOpTypes(*c).at(0);
-  std::vector<const Tensor *> in;
-  for (const Value *v : parts) in.push_back(constantOf(v));
-  Tensor t = evaluateOp(*c, in).at(0);
-  g.eraseOps({c});
-  return t;
+  std::vector<Tensor> tensors;
+  for (const Value *v : parts) tensors.push_back(*constantOf(v));
+  return evaluateOnConstants(g, "Concat", tensors, {{"axis", axis}}, before);
 }
 
 class PackQkvPass : public Pass {

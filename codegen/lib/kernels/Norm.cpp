@@ -63,10 +63,7 @@ int lastDim(const Builder &b) {
 // the same types with a scale of its own gets its own kernel.
 bool unitScale(Builder &b, size_t i) {
   const Tensor *t = constantOperand(b.op, i);
-  if (!t || t->isPlaceholder()) return false;
-  Tensor f = t->castTo(DType::F64);
-  for (int64_t e = 0; e < f.numel(); ++e)
-    if (f.data<double>()[e] != 1.0) return false;
+  if (!t || t->isPlaceholder() || !t->allEqual(1.0)) return false;
   b.keyNote = "unit_scale";
   return true;
 }

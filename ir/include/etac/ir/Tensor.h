@@ -75,6 +75,8 @@ class Tensor {
   Tensor castTo(DType to) const;
 
   bool bitwiseEqual(const Tensor &o) const;
+  // Whether every element, converted to double, equals v (true when empty).
+  bool allEqual(double v) const;
 
  private:
   struct Uninitialized {};
