@@ -357,17 +357,22 @@ TEST(CodegenKernels, SmallTasksAreClaimedInGroups) {
         {input(randn({1, 4570, 256}, 3)), constant(randn({256, 256}, 4)), constant(randn({256}, 5))});
 }
 
-// Attention copies v per head where its rows lie a multiple of 4 KiB apart,
-// and runs one task per (query tile, head) where one batch's k and v exceed
-// half the assumed L2 (1 MiB on AVX-512): bench's LLM attention (448 keys, 16
-// heads of 64), not its ViT attention (256 keys, 4 heads: 512 KiB).
-TEST(CodegenKernels, AttentionCopiesAliasedVAndSplitsLongSequencesByHead) {
-  auto kernel = [](int64_t b, int64_t l, int64_t heads) {
+// How Attention splits its tasks (knob head_tasks) and which copies of k and
+// v it makes. On 2 threads, bench's LLM attention (448 keys, 16 heads of 64,
+// rows 4 KiB apart) and its ViT attention (256 keys, 4 heads of 64, rows 1
+// KiB apart: a score block's 16 keys in 4 L1 sets) run one task per (batch,
+// kv head) with the copies made in the task. With too few heads per thread
+// they fall back: the LLM to a task per (tile, head) (one batch's k and v,
+// 3.7 MB, exceed half the assumed L2, 1 MiB on AVX-512) with v still
+// copied (4 KiB), the ViT to a task per tile, reading k and v in place.
+TEST(CodegenKernels, AttentionTasksAndCopies) {
+  auto kernel = [](int64_t b, int64_t l, int64_t heads, int threads) {
     Tensor x = randn({b, l, heads * 64}, 1);
     std::unique_ptr<OneOp> o = build("Attention", {input(x), input(x), input(x)},
                                      {{"heads", heads}, {"scale", 0.125}, {"causal", int64_t(1)}});
     KernelOptions opts;
     opts.target = Halide::Target("x86-64-linux-avx512_skylake");
+    opts.parallelism = threads;
     std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
     EXPECT_TRUE(k);
     return k ? *k : HalideKernel();
@@ -377,14 +382,96 @@ TEST(CodegenKernels, AttentionCopiesAliasedVAndSplitsLongSequencesByHead) {
       if (kn.name == name) return kn.value;
     return -1;
   };
-  HalideKernel llm = kernel(1, 448, 16), vit = kernel(18, 256, 4), temporal = kernel(96, 3, 4);
-  EXPECT_EQ(knob(llm, "head_tasks"), 1);
-  EXPECT_EQ(knob(kernel(1, 192, 16), "head_tasks"), 1);  // 1.5 MiB
-  EXPECT_EQ(knob(kernel(1, 96, 16), "head_tasks"), 0);   // 768 KiB
-  EXPECT_NE(llm.schedule.find("v copied per head"), std::string::npos);
-  EXPECT_EQ(knob(vit, "head_tasks"), 0);
-  EXPECT_EQ(vit.schedule.find("v copied"), std::string::npos);
-  EXPECT_EQ(knob(temporal, "head_tasks"), -1);  // one tile per batch: nothing to order
+  const std::string inTask = "its k and v copied in the task", vCopied = "v copied per head";
+  HalideKernel llm = kernel(1, 448, 16, 2), vit = kernel(18, 256, 4, 2);
+  EXPECT_EQ(knob(llm, "head_tasks"), 2);
+  EXPECT_NE(llm.schedule.find(inTask), std::string::npos) << llm.schedule;
+  EXPECT_NE(llm.schedule.find(vCopied), std::string::npos) << llm.schedule;
+  EXPECT_EQ(knob(vit, "head_tasks"), 2);
+  EXPECT_NE(vit.schedule.find(vCopied), std::string::npos) << vit.schedule;
+  // 16 kv heads are 2 tasks per thread on 8 threads, not on 16.
+  EXPECT_EQ(knob(kernel(1, 448, 16, 8), "head_tasks"), 2);
+  HalideKernel llm16 = kernel(1, 448, 16, 16);
+  EXPECT_EQ(knob(llm16, "head_tasks"), 1);
+  EXPECT_NE(llm16.schedule.find(vCopied), std::string::npos) << llm16.schedule;
+  EXPECT_EQ(knob(kernel(1, 192, 16, 16), "head_tasks"), 1);  // 1.5 MiB
+  EXPECT_EQ(knob(kernel(1, 96, 16, 16), "head_tasks"), 0);   // 768 KiB
+  HalideKernel vit64 = kernel(18, 256, 4, 64);               // 72 tasks for 64 threads
+  EXPECT_EQ(knob(vit64, "head_tasks"), 0);
+  EXPECT_EQ(vit64.schedule.find("copied"), std::string::npos) << vit64.schedule;
+  // 15 heads of 64: rows 3840 bytes apart spread over 16 L1 sets, nothing to copy.
+  HalideKernel spread = kernel(1, 448, 15, 2);
+  EXPECT_EQ(knob(spread, "head_tasks"), 1);
+  EXPECT_EQ(spread.schedule.find("copied"), std::string::npos) << spread.schedule;
+  EXPECT_EQ(knob(kernel(96, 3, 4, 2), "head_tasks"), -1);  // one tile per batch: nothing to order
+}
+
+Tensor run(HalideKernel &k, OneOp &, std::vector<In> &ins, const Tensor &ref, const Halide::Target &t);
+
+// One task per (batch, kv head) forced (head_tasks = 2), against the
+// evaluator: RoPE (q rotated once per head), grouped-query heads, a mask,
+// dynamic lengths, a partial last tile, packed q/k/v, several batches.
+TEST(CodegenKernels, AttentionPerHeadTasks) {
+  auto forced = [](std::vector<In> ins, const Attrs &attrs) {
+    std::unique_ptr<OneOp> o = build("Attention", ins, attrs);
+    Tensor ref = evaluateOp(*o->op, o->args).at(0);
+    KernelOptions opts;
+    opts.target = Halide::get_jit_target_from_environment();
+    std::optional<HalideKernel> def = codegen::makeKernel(*o->op, opts);
+    ASSERT_TRUE(def);
+    codegen::ScheduleDatabase db;
+    db.path = "test.json";
+    db.kernels[def->scheduleKey].knobs["head_tasks"] = 2;
+    opts.schedules = &db;
+    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
+    ASSERT_TRUE(k && k->tuned);
+    EXPECT_NE(k->schedule.find("parallel over (batch, kv head)"), std::string::npos) << k->schedule;
+    Tensor got = run(*k, *o, ins, ref, opts.target);
+    EXPECT_LE(relativeError(got, ref), 1e-5) << k->key << " " << k->schedule;
+    std::printf("  Attention %-28s matches  [%s]\n", o->op->output()->type.str().c_str(),
+                k->schedule.c_str());
+  };
+  auto ropeInputs = [](int64_t l, int64_t dk, bool dynamic) {
+    Ints pos(l);
+    for (int64_t i = 0; i < l; ++i) pos[i] = 3 * i + 1;
+    std::vector<float> f(dk / 2);
+    for (int64_t i = 0; i < dk / 2; ++i) f[i] = std::pow(10000.f, -2.f * i / dk);
+    Tensor p = i64s(pos);
+    return std::vector<In>{input(dynamic ? i64({Dim::symbol("n")}) : p.type(), p), input(f32s({dk / 2}, f))};
+  };
+  for (bool interleaved : {false, true}) {
+    // 4 query heads over 2 kv heads of 16, causal, RoPE, 37 rows (dynamic).
+    Tensor q = randn({1, 37, 64}, 1), k = randn({1, 37, 32}, 2), v = randn({1, 37, 32}, 3);
+    std::vector<In> ins = {input(dyn(q.shape(), 1), q), input(dyn(k.shape(), 1), k),
+                           input(dyn(v.shape(), 1), v), absent()};
+    for (In &in : ropeInputs(37, 16, true)) ins.push_back(in);
+    forced(ins, {{"heads", int64_t(4)},
+                 {"kv_heads", int64_t(2)},
+                 {"scale", 0.25},
+                 {"causal", int64_t(1)},
+                 {"interleaved", int64_t(interleaved)}});
+  }
+  {
+    // Two batches, an additive mask [B, 1, Lq, Lk], 3 heads of 8 (dv 12),
+    // and one batch with a mask [1, 1, Lq, Lk]; 21 rows: a full tile and a
+    // partial one.
+    Tensor q = randn({2, 21, 24}, 4), k = randn({2, 21, 24}, 5), v = randn({2, 21, 36}, 6),
+           m = randn({2, 1, 21, 21}, 7), m1 = randn({1, 1, 21, 21}, 8);
+    forced({input(q), input(k), input(v), input(m)}, {{"heads", int64_t(3)}, {"scale", 0.35}});
+    forced({input(randn({1, 21, 24}, 9)), input(randn({1, 21, 24}, 10)), input(randn({1, 21, 24}, 11)),
+            input(m1)},
+           {{"heads", int64_t(3)}, {"scale", 0.35}});
+  }
+  {
+    // Packed q/k/v of 16 heads of 64 (rows 12 KiB apart), causal, RoPE.
+    Tensor qkv = randn({1, 40, 3072}, 8);
+    std::vector<In> ins = {input(dyn(qkv.shape(), 1), qkv), absent(), absent(), absent()};
+    for (In &in : ropeInputs(40, 64, true)) ins.push_back(in);
+    forced(ins, {{"heads", int64_t(16)},
+                 {"scale", 0.125},
+                 {"causal", int64_t(1)},
+                 {"packed", Ints{1024, 1024, 1024}}});
+  }
 }
 
 void checkAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t dk, int64_t dv, bool causal,
@@ -466,6 +553,19 @@ TEST(CodegenKernels, Attention) {
   // task per (tile, head).
   checkAttention(1, 37, 37, 16, 64, 64, true, true, true);
   checkAttention(1, 160, 160, 16, 64, 64, false, false, false);
+}
+
+// An additive mask over a sequence of a full query tile and a partial one,
+// in the default schedule (one task per tile), of every rank the mask
+// broadcasts from. Halide 14 gave NaN for the full tiles when the kernel
+// read the mask in place inside the softmax (see mask_tile).
+TEST(CodegenKernels, AttentionMasksWithAPartialTile) {
+  for (int64_t l : {21, 34}) {
+    Tensor q = randn({1, l, 24}, 1), k = randn({1, l, 24}, 2), v = randn({1, l, 24}, 3);
+    for (const Ints &mask : {Ints{l, l}, Ints{3, l, l}, Ints{1, 1, l, l}, Ints{1, 3, l, l}})
+      check("Attention", {input(q), input(k), input(v), input(randn(mask, 4))},
+            {{"heads", int64_t(3)}, {"scale", 0.35}});
+  }
 }
 
 TEST(CodegenKernels, Norms) {

@@ -12,10 +12,13 @@
 // stage is indexed by the tile t, so a causal op bounds each key loop by the
 // tile's last query (t T + T - 1) and masks the keys past each query (p = 0);
 // keys are rounded up to whole score blocks, the ones past Lk masked alike.
-// RoPE is applied once to k (a rotated copy, rows of keys as in k) and per
-// tile to q (transposed, queries innermost). k and v rows that lie a multiple
-// of 4 KiB apart are copied per head first (they would share one L1 set).
-// Long sequences of many heads run one task per (tile, head) (head_tasks).
+// RoPE is applied once to k (a rotated copy, rows of keys as in k) and to q
+// once per head or per tile (transposed, queries innermost). k and v rows
+// that fall into too few L1 sets are read from copies of one head. Where the
+// heads are enough tasks, one parallel task per (batch, kv head) makes these
+// copies in the L2 its tiles then read (head_tasks = 2); otherwise tasks are
+// tiles, or (tile, head) pairs for long sequences of many heads, and each
+// copy is a pass of its own.
 //
 // With --precision bf16 on a target with bf16 dot products (AVX512_BF16) the
 // two products run as vdpbf16ps, 2-way dot products of bf16 pairs into f32:
@@ -24,6 +27,7 @@
 // pairs of keys [Lk/2][T][2] broadcast against v's bf16 copy in pairs of
 // keys [Lk/2][dv][2]. RoPE, the scores, the softmax and its sum stay f32.
 #include <limits>
+#include <numeric>
 
 #include "Kernels.h"
 #include "etac/ir/PackedQkv.h"
@@ -58,6 +62,15 @@ AttentionTiles attentionTiles(TargetFamily f) {
 // the end are computed and thrown away.
 Expr clampRow(Expr i, Expr n) {
   return Halide::clamp(i, 0, n - 1);
+}
+
+// A dim's smallest value: a dynamic one with every symbol at 1 (unknown: 1).
+int64_t minExtent(const Dim &d) {
+  if (d.isConstant()) return d.value();
+  if (d.isUnknown()) return 1;
+  int64_t n = d.constantPart();
+  for (const auto &[sym, coef] : d.terms()) n += coef;
+  return std::max<int64_t>(n, 1);
 }
 
 }  // namespace
@@ -109,27 +122,6 @@ HalideKernel attentionKernel(Builder &b) {
   int pvq = std::min(tq, tiles.pvQueries);
   pvq = b.knob("pvq", pvq, dividing(tq, {1, 2, 4, 8, 12, 16}));
   tiles.pvVectors = b.knob("pv", tiles.pvVectors, {1, 2, 4});
-  // "head_tasks": one parallel task per (query tile, head), heads outside
-  // the tiles, instead of one per query tile with every head inside. A tile
-  // reads the k and v of every key, so tasks of all heads stream all of them
-  // per tile; per head, consecutive tasks reuse one head's k and v from the
-  // L2. Default: where one batch's k and v exceed half the assumed L2 (a
-  // dynamic key length at its smallest, every symbol 1): bench's LLM
-  // attention (448 keys, 16 heads of 64: 3.7 MB), not its ViT attention (256
-  // keys, 4 heads: 512 KiB). With the v copy, alternating libraries of the
-  // bench model: 18.6-19.6 -> 16.2-16.6 ms per run in one sitting, 22.1-24.1
-  // -> 20.3-22.9 in a slower one; etac_gemm_bench, 2 threads: +2-4 %.
-  int64_t minKeys = 1;
-  if (const Dim &d = kt.dims[1]; d.isConstant()) {
-    minKeys = d.value();
-  } else if (!d.isUnknown()) {
-    minKeys = d.constantPart();
-    for (const auto &[sym, coef] : d.terms()) minKeys += coef;
-  }
-  const int64_t kvBytes = minKeys * kvHeads * (dk + dv) * 4;
-  const bool oneTile = slq >= 1 && slq <= tq;  // no tiles to order (the temporal attention)
-  const bool headTasks =
-      !oneTile && b.knob("head_tasks", kvBytes > assumedL2Bytes(b.family()) / 2 ? 1 : 0, {0, 1}) != 0;
   // bf16 products need pairs: an even head dim, and whole key pairs (a
   // short odd sequence's block takes one masked key more). Their query
   // lanes must be a whole vdpbf16ps (4, 8 or 16 lanes): Halide 14 computes
@@ -138,6 +130,59 @@ HalideKernel attentionKernel(Builder &b) {
   const bool bf16 = b.opts.precision == Precision::BF16 && hasBf16DotProduct(b.opts.target) && dk % 2 == 0 &&
                     (vq == 4 || vq == 8 || vq == 16) && b.manual();
   if (bf16 && kb % 2) ++kb;
+  // k and v are read in place, or from copies of one head (rows dk, dv
+  // apart) made first. The score block broadcasts one element of each of
+  // its kb keys, k rows a static stride apart (one base register), and the
+  // PV block walks the keys' v rows. Rows 4 KiB apart (bench's LLM: 16 heads
+  // of 64) put all of them into one set of the L1 (64-byte lines, 64 sets):
+  // they evict each other, so there is a copy whatever the tasks (v:
+  // etac_gemm_bench, 16 heads of 64, L = 448, one thread, alternating:
+  // 123-125 -> 150-151 GFLOP/s). Rows in fewer sets than the block has keys
+  // (bench's ViT: packed rows 3 KiB apart, 4 sets) are copied where the
+  // copy is cheap, in per-head tasks (below): the bench model's ViT
+  // attention, alternating profiled libraries, 18.5-18.8 -> 17.2-17.6 ms
+  // per run. k is copied anyway for RoPE (rotated) and bf16. bf16 has its own
+  // copy of v, in key pairs (vp).
+  const int64_t rowFloats = packed ? staticExtent(b.inType(0), 2) : -1;  // packed: one row stride
+  auto l1Sets = [&](int64_t floats) {
+    int64_t bytes = (packed ? rowFloats : floats) * 4;
+    return bytes % 64 ? int64_t(64) : 64 / std::gcd(bytes / 64, int64_t(64));
+  };
+  const int64_t kSets = l1Sets(int64_t(kvHeads) * dk), vSets = l1Sets(int64_t(kvHeads) * dv);
+  // "head_tasks": how the parallel tasks split the work.
+  //   0: one task per (batch, query tile), every head inside.
+  //   1: one per (batch, query tile, head), heads outside the tiles. A tile
+  //      reads the k and v of every key, so tasks of all heads stream all of
+  //      them per tile; per head, consecutive tasks reuse one head's k and v
+  //      from the L2. Default where one batch's k and v exceed half the
+  //      assumed L2 (a dynamic length counted at its smallest, every symbol
+  //      1): bench's LLM attention (448 keys, 16 heads of 64: 3.7 MB), not
+  //      its ViT attention (256 keys, 4 heads: 512 KiB). With the v copy,
+  //      alternating libraries of the bench model: 18.6-19.6 -> 16.2-16.6 ms
+  //      per run in one sitting; etac_gemm_bench, 2 threads: +2-4 %.
+  //   2: one per (batch, kv head), the tiles of its query heads inside, and
+  //      the copies of k and v (and of q, rotated once, for RoPE) made in
+  //      the task, into the L2 that its tiles then read. Modes 0 and 1 make
+  //      each copy as a pass of its own over all heads before the tiles, a
+  //      round trip of every k and v through memory, and rotate q per tile
+  //      (four strided gathers per element). etac_gemm_bench, 2 threads,
+  //      Zen 5, causal, 448 keys, 16 heads of 64: 204-208 -> 264-268
+  //      GFLOP/s; the bench model's LLM attention 20.5 -> 15.2 ms per run.
+  //      Default where there is a copy to make, one task's copies fit in
+  //      half the assumed L2 and there are 2 tasks or more per thread (the
+  //      heads' tasks are of equal work).
+  const bool oneTile = slq >= 1 && slq <= tq;  // no tiles to order (the temporal attention)
+  const int64_t minKeys = minExtent(kt.dims[1]), minQueries = minExtent(qt.dims[1]),
+                minBatch = minExtent(qt.dims[0]);
+  const int64_t kvBytes = minKeys * kvHeads * (dk + dv) * 4;
+  const int64_t headBytes = (minKeys * (dk + dv) + (rope ? minQueries * dk * group : 0)) * 4;
+  int tasksDefault = kvBytes > assumedL2Bytes(b.family()) / 2 ? 1 : 0;
+  if ((rope || bf16 || kSets < kb || vSets < kb) && headBytes <= assumedL2Bytes(b.family()) / 2 &&
+      minBatch * kvHeads >= 2 * machineThreads(b.opts))
+    tasksDefault = 2;
+  const int tasks = oneTile ? 0 : b.knob("head_tasks", tasksDefault, {0, 1, 2});
+  const bool kCopy = rope || bf16 || kSets < (tasks == 2 ? kb : 2);
+  const bool vCopy = !bf16 && vSets < (tasks == 2 ? kb : 2);
   auto f32 = [](Expr x) { return Halide::cast(Halide::Float(32), x); };
   auto toBf16 = [](Expr x) { return Halide::cast(Halide::BFloat(16), x); };
 
@@ -176,22 +221,15 @@ HalideKernel attentionKernel(Builder &b) {
   // the score block broadcasting one element of each of its keys (rows a
   // static stride apart: one base register): read in place, or a copy made
   // once (rotated for RoPE, bf16, or rows moved closer).
-  Func qr("q_rot"), kr("k_rows");
-  qr(u, e, t, h, bb) = rotated(q, qo, e, query, h, bb);
+  // Per-head tasks rotate q once per head, rows as in q (q_rows), and the
+  // tiles transpose from that copy.
+  Func qr("q_rot"), kr("k_rows"), qrows("q_rows");
+  const bool qCopy = rope && tasks == 2;
+  qrows(e, l, h, bb) = rotated(q, qo, e, l, h, bb);
+  qr(u, e, t, h, bb) = qCopy ? qrows(e, clampRow(query, lq), h, bb) : rotated(q, qo, e, query, h, bb);
   Expr krow = rotated(k, ko, e, j, h, bb);  // h: the kv head
   kr(e, j, h, bb) = bf16 ? toBf16(krow) : krow;
-  // In place, rows 4 KiB apart (bench's LLM: 16 heads of 64) put the score
-  // block's 16 keys into one set of the L1 (64-byte lines, 64 sets) and
-  // evict each other: then a copy too, rows of one head dk apart.
-  const int64_t rowFloats = packed ? staticExtent(b.inType(0), 2) : -1;  // packed: one row stride
-  auto aliases = [&](int64_t floats) { return (packed ? rowFloats : floats) * 4 % 4096 == 0; };
-  const bool kCopy = rope || bf16 || aliases(int64_t(kvHeads) * dk);
   auto kAt = [&](Expr e, Expr j, Expr h) { return kCopy ? kr(e, j, h, bb) : k(ko + h * dk + e, j, bb); };
-  // v likewise: the PV block walks the keys' v rows, which 4 KiB apart all
-  // fall into one L1 set. A copy per head, rows dv apart, read contiguously
-  // (etac_gemm_bench, 16 heads of 64, L = 448, one thread, alternating:
-  // 123-125 -> 150-151 GFLOP/s). bf16 has its own copy in key pairs (vp).
-  const bool vCopy = !bf16 && aliases(int64_t(kvHeads) * dv);
   Func vr("v_rows");
   vr(e, j, h, bb) = v(vo + h * dv + e, clampRow(j, lk), bb);  // h: the kv head
   auto vAt = [&](Expr e, Expr j, Expr h) { return vCopy ? vr(e, j, h, bb) : v(vo + h * dv + e, j, bb); };
@@ -219,13 +257,20 @@ HalideKernel attentionKernel(Builder &b) {
     dot(u, j, t, h, bb) += qr(u, r, t, h, bb) * kAt(r, clampRow(j, lk), h / group);
   }
   Expr score = dot(u, j, t, h, bb) * scale;
+  // An additive mask is copied per tile and head into a strip shaped like
+  // the scores (mask_tile), which the softmax reads. Read in place there (a
+  // strided gather over the tile's query rows), Halide 14 gave NaN for every
+  // query of the full tiles whenever a partial tile followed (a [1, 1, 21,
+  // 21] mask; CodegenKernels.AttentionMasksWithAPartialTile).
+  Func maskT("mask_tile");
   if (b.has(3)) {
     // The mask broadcasts to [B, H, Lq, Lk] from the right; unit dims read 0.
     const TensorType &mt = b.inType(3);
     std::vector<Expr> full = {clampRow(j, lk), clampRow(query, lq), h, bb}, idx;
     for (size_t d = 0; d < mt.rank(); ++d)
       idx.push_back(staticExtent(mt, hdim(mt.rank(), d)) == 1 ? Expr(0) : full[d]);
-    score = score + b.in(3)(idx);
+    maskT(u, j, t, h, bb) = b.in(3)(idx);
+    score = score + maskT(u, j, t, h, bb);
   }
   Expr valid = j < lk;
   if (causal) valid = valid && j <= query;
@@ -270,7 +315,13 @@ HalideKernel attentionKernel(Builder &b) {
     // tasks of 16 batches, not one parallel task per few hundred FLOPs.
     Var bo("bo"), bi("bi");
     out.split(bb, bo, bi, 16, Halide::TailStrategy::GuardWithIf).fuse(io, bi, tb).parallel(bo);
-  } else if (headTasks) {
+  } else if (tasks == 2) {
+    // Query head hh = kv head hk * group + hg: a task per (batch, kv head).
+    Var hk("hk"), hg("hg");
+    out.split(hh, hk, hg, group).reorder(ev, ii, io, hg, hk, bb).fuse(hk, bb, tb).parallel(tb);
+    at = io;
+    if (qCopy) qrows.compute_at(out, hg).vectorize(e, std::min(b.vec(), dk));
+  } else if (tasks == 1) {
     out.reorder(ev, ii, io, hh, bb).fuse(io, hh, th).fuse(th, bb, tb).parallel(tb);
     at = tb;
   } else {
@@ -302,6 +353,7 @@ HalideKernel attentionKernel(Builder &b) {
     f.update().vectorize(u, vq);
   }
   p.compute_at(out, at).vectorize(u, vq);
+  if (maskT.defined()) maskT.compute_at(out, at).vectorize(u, vq);
   // The PV block: per key pvVectors vectors of v times pvq queries
   // (accumulators in registers), keys inside, feature chunks and query
   // blocks outside.
@@ -324,11 +376,25 @@ HalideKernel attentionKernel(Builder &b) {
   Var hb("hb");
   int vk = b.vec();
   while (vk > 1 && dk % vk) vk /= 2;
-  if (vCopy) vr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, ve);
-  if (kCopy) kr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, vk);
-  if (bf16) {
+  // Per-head tasks make the copies in the task; otherwise each is a pass
+  // of its own, parallel over (head, batch).
+  if (tasks == 2) {
+    if (vCopy) vr.compute_at(out, tb).vectorize(e, ve);
+    if (kCopy) kr.compute_at(out, tb).vectorize(e, vk);
+    if (bf16) vp.compute_at(out, tb).reorder(i2, e, r2).vectorize(i2).vectorize(e, ve);
+  } else {
     Var hb2("hb2");
-    vp.compute_root().reorder(i2, e, r2, h, bb).fuse(h, bb, hb2).parallel(hb2).vectorize(i2).vectorize(e, ve);
+    if (vCopy) vr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, ve);
+    if (kCopy) kr.compute_root().reorder(e, j, h, bb).fuse(h, bb, hb).parallel(hb).vectorize(e, vk);
+    if (bf16)
+      vp.compute_root()
+          .reorder(i2, e, r2, h, bb)
+          .fuse(h, bb, hb2)
+          .parallel(hb2)
+          .vectorize(i2)
+          .vectorize(e, ve);
+  }
+  if (bf16) {
     b.bf16DotProducts = true;
     b.keyNote = "products:bf16";
   }
@@ -338,13 +404,18 @@ HalideKernel attentionKernel(Builder &b) {
   }
   b.output(out);
   b.schedule =
-      std::string("fused flash-style: parallel over (batch, ") + std::to_string(tq) +
-      (headTasks ? "-query tile, head), per task" : "-query tile), per head") +
+      std::string("fused flash-style: parallel over (batch, ") +
+      (tasks == 2 ? "kv head), its k and v copied in the task, per query head and " + std::to_string(tq) +
+                        "-query tile"
+       : tasks == 1 ? std::to_string(tq) + "-query tile, head), per task"
+                    : std::to_string(tq) + "-query tile), per head") +
       " a keys-major score strip (queries as vector lanes, " + std::to_string(kb) +
       "-key register blocks), softmax over keys, PV blocks of " + std::to_string(pvq) + " queries x " +
       std::to_string(tiles.pvVectors) + " v vectors" + (vCopy ? " (v copied per head)" : "") +
       (bf16 ? ", both products bf16 pairs (vdpbf16ps)" : "") + (causal ? ", keys bounded by the tile" : "") +
-      (rope ? ", RoPE on q per tile and on k once" : "");
+      (qCopy  ? ", RoPE on q and k once per head"
+       : rope ? ", RoPE on q per tile and on k once"
+              : "");
   return b.finish();
 }
 
