@@ -566,6 +566,10 @@ TEST(CodegenKernels, AttentionMasksWithAPartialTile) {
       check("Attention", {input(q), input(k), input(v), input(randn(mask, 4))},
             {{"heads", int64_t(3)}, {"scale", 0.35}});
   }
+  // With causal and RoPE as well (a padding mask over an LLM's sequence), 16
+  // heads of 64 (per-head tasks, k and v copied).
+  checkAttention(1, 21, 21, 3, 8, 8, true, true, false, false, Ints{1, 1, 21, 21});
+  checkAttention(1, 37, 37, 16, 64, 64, true, true, false, false, Ints{1, 1, 37, 37});
 }
 
 TEST(CodegenKernels, Norms) {

@@ -225,8 +225,11 @@ HalideKernel attentionKernel(Builder &b) {
   // tiles transpose from that copy.
   Func qr("q_rot"), kr("k_rows"), qrows("q_rows");
   const bool qCopy = rope && tasks == 2;
-  qrows(e, l, h, bb) = rotated(q, qo, e, l, h, bb);
-  qr(u, e, t, h, bb) = qCopy ? qrows(e, clampRow(query, lq), h, bb) : rotated(q, qo, e, query, h, bb);
+  // q carries the scale: the score strip is then the product itself, with
+  // no multiply in the softmax's passes over it (exact for the 1/sqrt(d) of
+  // a power-of-4 d; otherwise one rounding of q more).
+  qrows(e, l, h, bb) = rotated(q, qo, e, l, h, bb) * scale;
+  qr(u, e, t, h, bb) = qCopy ? qrows(e, clampRow(query, lq), h, bb) : rotated(q, qo, e, query, h, bb) * scale;
   Expr krow = rotated(k, ko, e, j, h, bb);  // h: the kv head
   kr(e, j, h, bb) = bf16 ? toBf16(krow) : krow;
   auto kAt = [&](Expr e, Expr j, Expr h) { return kCopy ? kr(e, j, h, bb) : k(ko + h * dk + e, j, bb); };
@@ -256,7 +259,7 @@ HalideKernel attentionKernel(Builder &b) {
   } else {
     dot(u, j, t, h, bb) += qr(u, r, t, h, bb) * kAt(r, clampRow(j, lk), h / group);
   }
-  Expr score = dot(u, j, t, h, bb) * scale;
+  Expr score = dot(u, j, t, h, bb);
   // An additive mask is copied per tile and head into a strip shaped like
   // the scores (mask_tile), which the softmax reads. Read in place there (a
   // strided gather over the tile's query rows), Halide 14 gave NaN for every
