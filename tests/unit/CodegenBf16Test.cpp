@@ -167,8 +167,9 @@ struct AttentionRun {
   Tensor got, ref;
   codegen::HalideKernel kernel;
 };
+// headTasks >= 0: the knob head_tasks set to it (a schedule database).
 AttentionRun runAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int64_t kvHeads, int64_t d,
-                          bool causal, bool rope, const Halide::Target &target) {
+                          bool causal, bool rope, const Halide::Target &target, int headTasks = -1) {
   std::vector<Tensor> ins = {randn({b, lq, heads * d}, 11), randn({b, lk, kvHeads * d}, 12),
                              randn({b, lk, kvHeads * d}, 13)};
   if (rope) {
@@ -204,6 +205,14 @@ AttentionRun runAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int6
   opts.precision = codegen::Precision::BF16;
   std::optional<codegen::HalideKernel> k = codegen::makeKernel(*op, opts);
   EXPECT_TRUE(k);
+  codegen::ScheduleDatabase db;
+  if (k && headTasks >= 0) {
+    db.path = "test.json";
+    db.kernels[k->scheduleKey].knobs["head_tasks"] = headTasks;
+    opts.schedules = &db;
+    k = codegen::makeKernel(*op, opts);
+    EXPECT_TRUE(k && k->tuned);
+  }
   EXPECT_EQ(k->params.size(), ins.size());
   for (size_t i = 0; i < ins.size(); ++i) k->params.at(i).set(view(ins[i]));
   r.got = Tensor(DType::F32, r.ref.shape());
@@ -212,6 +221,27 @@ AttentionRun runAttention(int64_t b, int64_t lq, int64_t lk, int64_t heads, int6
   k->pipeline.realize(rz, target);
   r.kernel = *k;
   return r;
+}
+
+// Each task split (head_tasks 0, 1, 2: the bf16 copies of k and v made as
+// passes of their own or in per-head tasks) within bf16's error.
+TEST(CodegenBf16, AttentionTaskSplitsWithinBf16Error) {
+  std::vector<Halide::Target> targets = bf16Targets();
+  if (targets.empty()) GTEST_SKIP() << "no x86 AVX2 host";
+  bool ran = false;
+  for (const Halide::Target &t : targets) {
+    if (!codegen::hasBf16DotProduct(t)) continue;
+    ran = true;
+    for (int tasks : {0, 1, 2}) {
+      AttentionRun r = runAttention(1, 37, 37, 4, 2, 32, true, true, t, tasks);
+      double err = relativeError(r.got, r.ref);
+      std::printf("  Attention head_tasks=%d vs fp32 %.3g  [%s]\n", tasks, err, r.kernel.schedule.c_str());
+      EXPECT_NE(r.kernel.schedule.find("vdpbf16ps"), std::string::npos) << r.kernel.key;
+      EXPECT_LE(err, 2e-2) << r.kernel.key;
+      EXPECT_GT(err, 1e-6) << "bf16 gave fp32's numbers: nothing was rounded";
+    }
+  }
+  if (!ran) GTEST_SKIP() << "no target with bf16 dot products (AVX512-BF16) among the host's";
 }
 
 TEST(CodegenBf16, AttentionProductsWithinBf16Error) {
