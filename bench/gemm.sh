@@ -10,7 +10,8 @@ set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 build=${ETAC_BUILD_DIR:-$repo/build}
 threads=$(nproc) repeat=10 model="" model_ms="" dims=()
-# bench's largest Linear shapes at text_len=64 (M = rows, from the kernel
+# sgemm 2048^3 first (the machine's GEMM rate the whole model is compared
+# with below), then bench's largest Linear shapes at text_len=64 (M = rows, from the kernel
 # keys in manifest.json): the ViT over 18 images x 256 patches (q/k/v/out,
 # MLP up, MLP down; BxM: x is [18, 256, K] as in the model, whose kernel tiles
 # the rows per image; the TFM over 1536 x 3 frames has the same products
@@ -21,7 +22,7 @@ threads=$(nproc) repeat=10 model="" model_ms="" dims=()
 # then the attention of the ViT (18 images x 256 patches, 4 heads of 64) and
 # of the LLM (448 tokens, 16 heads of 64, causal; without RoPE here) against
 # per-head sgemm + softmax + sgemm.
-shapes="18x256,256,256 18x256,256,1024 18x256,1024,256 384,1024,1024 448,1024,1024 448,1024,2816 448,2816,1024
+shapes="2048,2048,2048 18x256,256,256 18x256,256,1024 18x256,1024,256 384,1024,1024 448,1024,1024 448,1024,2816 448,2816,1024
         swiglu:448,1024,2816 attn:18,256,4,64 attn:1,448,16,64,causal"
 while [ $# -gt 0 ]; do
   case $1 in
@@ -52,13 +53,19 @@ echo
 # shellcheck disable=SC2086
 "$build/bench/gemm/etac_gemm_bench" --threads "$threads" --repeat 2 $shapes >/dev/null
 # shellcheck disable=SC2086
-"$build/bench/gemm/etac_gemm_bench" --threads "$threads" --repeat "$repeat" $shapes
+table=$("$build/bench/gemm/etac_gemm_bench" --threads "$threads" --repeat "$repeat" $shapes) || { echo "$table"; exit 1; }
+echo "$table"
+# OpenBLAS's median GFLOP/s at 2048^3 in this table (empty if --shapes left it out).
+blas2048=$(echo "$table" | awk -F'|' '{ for (i = 2; i <= 4; i++) gsub(/ /, "", $i) }
+  $2 == "2048" && $3 == "2048" && $4 == "2048" { split($8, a, "("); gsub(/ /, "", a[1]); print a[1] }')
 
 if [ -n "$model" ]; then
   [ -n "$model_ms" ] || { echo "bench/gemm.sh: --model needs --model-ms (the measured latency)" >&2; exit 2; }
   flops=$("$build/bin/etac" analyze "$model" --json "${dims[@]}" | /usr/bin/python3 -c \
           'import json, sys; print(json.load(sys.stdin)["configs"][0]["flops"])')
-  awk -v f="$flops" -v ms="$model_ms" -v p="$peak" 'BEGIN {
+  awk -v f="$flops" -v ms="$model_ms" -v p="$peak" -v b="$blas2048" 'BEGIN {
     g = f / ms / 1e6
-    printf "\nwhole model: %.2f GFLOP in %.1f ms = %.1f GFLOP/s, %.0f%% of the %.1f GFLOP/s peak\n", f / 1e9, ms, g, 100 * g / p, p }'
+    printf "\nwhole model: %.2f GFLOP in %.1f ms = %.1f GFLOP/s, %.0f%% of the %.1f GFLOP/s peak", f / 1e9, ms, g, 100 * g / p, p
+    if (b != "") printf "; %.2fx OpenBLAS sgemm 2048^3 (%.1f GFLOP/s in the table)", g / b, b
+    printf "\n" }'
 fi
