@@ -408,28 +408,36 @@ TEST(CodegenKernels, AttentionTasksAndCopies) {
 
 Tensor run(HalideKernel &k, OneOp &, std::vector<In> &ins, const Tensor &ref, const Halide::Target &t);
 
+// Runs the kernel of `kind` with `knobs` set through a schedule database (as
+// one of etac tune's would) against the evaluator; its schedule must say
+// `says`.
+void checkForcedKnobs(const std::string &kind, std::vector<In> ins, const Attrs &attrs,
+                      const std::map<std::string, int> &knobs, const std::string &says) {
+  std::unique_ptr<OneOp> o = build(kind, ins, attrs);
+  Tensor ref = evaluateOp(*o->op, o->args).at(0);
+  KernelOptions opts;
+  opts.target = Halide::get_jit_target_from_environment();
+  std::optional<HalideKernel> def = codegen::makeKernel(*o->op, opts);
+  ASSERT_TRUE(def);
+  codegen::ScheduleDatabase db;
+  db.path = "test.json";
+  for (const auto &[name, value] : knobs) db.kernels[def->scheduleKey].knobs[name] = value;
+  opts.schedules = &db;
+  std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
+  ASSERT_TRUE(k && k->tuned);
+  EXPECT_NE(k->schedule.find(says), std::string::npos) << k->schedule;
+  Tensor got = run(*k, *o, ins, ref, opts.target);
+  EXPECT_LE(relativeError(got, ref), 1e-5) << k->key << " " << k->schedule;
+  std::printf("  %-9s %-28s matches  [%s]\n", kind.c_str(), o->op->output()->type.str().c_str(),
+              k->schedule.c_str());
+}
+
 // One task per (batch, kv head) forced (head_tasks = 2), against the
 // evaluator: RoPE (q rotated once per head), grouped-query heads, a mask,
 // dynamic lengths, a partial last tile, packed q/k/v, several batches.
 TEST(CodegenKernels, AttentionPerHeadTasks) {
   auto forced = [](std::vector<In> ins, const Attrs &attrs) {
-    std::unique_ptr<OneOp> o = build("Attention", ins, attrs);
-    Tensor ref = evaluateOp(*o->op, o->args).at(0);
-    KernelOptions opts;
-    opts.target = Halide::get_jit_target_from_environment();
-    std::optional<HalideKernel> def = codegen::makeKernel(*o->op, opts);
-    ASSERT_TRUE(def);
-    codegen::ScheduleDatabase db;
-    db.path = "test.json";
-    db.kernels[def->scheduleKey].knobs["head_tasks"] = 2;
-    opts.schedules = &db;
-    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
-    ASSERT_TRUE(k && k->tuned);
-    EXPECT_NE(k->schedule.find("parallel over (batch, kv head)"), std::string::npos) << k->schedule;
-    Tensor got = run(*k, *o, ins, ref, opts.target);
-    EXPECT_LE(relativeError(got, ref), 1e-5) << k->key << " " << k->schedule;
-    std::printf("  Attention %-28s matches  [%s]\n", o->op->output()->type.str().c_str(),
-                k->schedule.c_str());
+    checkForcedKnobs("Attention", ins, attrs, {{"head_tasks", 2}}, "parallel over (batch, kv head)");
   };
   auto ropeInputs = [](int64_t l, int64_t dk, bool dynamic) {
     Ints pos(l);
@@ -798,23 +806,7 @@ TEST(CodegenKnobs, PanelsRunAsParallelTasks) {
   EXPECT_NE(swiglu.find(tasks), std::string::npos) << swiglu;
 
   auto forced = [](const std::string &kind, std::vector<In> ins, const std::map<std::string, int> &knobs) {
-    std::unique_ptr<OneOp> o = build(kind, ins, {});
-    Tensor ref = evaluateOp(*o->op, o->args).at(0);
-    KernelOptions opts;
-    opts.target = Halide::get_jit_target_from_environment();
-    std::optional<HalideKernel> def = codegen::makeKernel(*o->op, opts);
-    ASSERT_TRUE(def);
-    codegen::ScheduleDatabase db;
-    db.path = "test.json";
-    for (const auto &[name, value] : knobs) db.kernels[def->scheduleKey].knobs[name] = value;
-    opts.schedules = &db;
-    std::optional<HalideKernel> k = codegen::makeKernel(*o->op, opts);
-    ASSERT_TRUE(k && k->tuned);
-    EXPECT_NE(k->schedule.find("panels parallel"), std::string::npos) << k->schedule;
-    Tensor got = run(*k, *o, ins, ref, opts.target);
-    EXPECT_LE(relativeError(got, ref), 1e-5) << k->key << " " << k->schedule;
-    std::printf("  %-8s %-22s matches  [%s]\n", kind.c_str(), o->op->output()->type.str().c_str(),
-                k->schedule.c_str());
+    checkForcedKnobs(kind, ins, {}, knobs, "panels parallel");
   };
   const std::map<std::string, int> linear = {{"panel_kib", 256}, {"panel_tasks", 1}};
   // 400 columns: a guarded column tail in the last panel.
