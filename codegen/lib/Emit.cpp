@@ -128,6 +128,8 @@ class RunWriter {
           << "] (the model's minimum, the maximum it was compiled for)\");\n";
     for (size_t i = 0; i < g.inputs.size(); ++i) checkInputDims(i);
     checkBytes();
+    os_ << "\n  // set_num_threads() restarts the kernels' pool only while no run is in flight.\n"
+        << "  std::shared_lock<std::shared_mutex> pool(poolLock());\n";
     os_ << "\n  char *const A = impl_->arena;\n  const char *const W = impl_->weights;\n";
     os_ << "  // Every buffer: its bytes and its shape.\n";
     for (size_t b = 0; b < p_.buffers.size(); ++b) declareBuffer(int(b));
@@ -599,7 +601,8 @@ std::string header(const EmitInput &in) {
      << "  static int num_dynamic_dims();\n  static const char *dynamic_dim_name(int i);\n"
      << "  static int64_t dynamic_dim_min(int i);\n  static int64_t dynamic_dim_max(int i);\n\n"
      << memoryMap(in) << "  size_t arena_bytes() const { return kArenaBytes; }\n"
-     << "  // Threads of the kernels' thread pool (process-wide).\n"
+     << "  // Threads of the kernels' thread pool (process-wide; 0: HL_NUM_THREADS or\n"
+     << "  // the hardware's). A smaller count restarts the pool once no run is in flight.\n"
      << "  void set_num_threads(int n);\n\n"
      << "  // Compiled with etac compile --profile: run() times every step, and\n"
      << "  // profile_report() lists the `top` kernels and steps by time per run\n"
@@ -690,7 +693,8 @@ std::string source(const EmitInput &in) {
      << "#include <fcntl.h>\n#include <sys/mman.h>\n#include <sys/stat.h>\n#include <unistd.h>\n"
      << "#if defined(__x86_64__) || defined(__i386__)\n#include <cpuid.h>\n"
      << "#elif defined(__aarch64__) && defined(__linux__)\n#include <sys/auxv.h>\n#endif\n\n"
-     << "#include <cstdio>\n#include <cstdlib>\n#include <cstring>\n#include <mutex>\n#include <new>\n"
+     << "#include <cstdio>\n#include <cstdlib>\n#include <cstring>\n#include <mutex>\n#include "
+        "<new>\n#include <shared_mutex>\n"
      << (in.opts.profile ? "#include <algorithm>\n#include <chrono>\n#include <vector>\n" : "") << "\n"
      << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Weights.h\"\n#include "
         "\"etac/runtime/Fallbacks.h\"\n"

@@ -16,6 +16,13 @@ const char *dtype_name(DType t) {
   return i >= 0 && i < int(sizeof names / sizeof names[0]) ? names[i] : "?";
 }
 
+// The kernels' thread pool is in use: every run holds it shared, and
+// set_num_threads() exclusively when it restarts the pool.
+static std::shared_mutex &poolLock() {
+  static std::shared_mutex m;
+  return m;
+}
+
 struct Model::Impl {
   // The kernels' temporaries come from per-thread slabs, not the heap
   // (runtime/include/etac/runtime/Scratch.h); process-wide, idempotent.
@@ -35,7 +42,8 @@ struct Model::Impl {
     halide_set_error_handler(etac_halide_error);
     etac::rt::scratchAttach(kScratchBytesPerThread, etac::rt::defaultKernelThreads());
     etac::rt::setParallelFor(parallelFor);
-    startThreadPool();
+    static std::once_flag once;
+    std::call_once(once, [] { startThreadPool(etac::rt::defaultKernelThreads()); });
   }
   // The runtime's steps (ILSA scoring) run their tasks on the kernels' pool.
   static void parallelFor(int tasks, etac::rt::ParallelTask task, void *closure) {
@@ -55,13 +63,10 @@ struct Model::Impl {
   ~Impl() {
     if (variant >= 0) etac::rt::scratchDetach();
   }
-  static void startThreadPool() {
-    static std::once_flag once;
-    std::call_once(once, [] {
-      halide_do_par_for(
-          nullptr, [](void *, int, uint8_t *) { return 0; }, 0, 4 * etac::rt::defaultKernelThreads(),
-          nullptr);
-    });
+  // Starts the pool's workers (threads - 1 of them: the caller is the other).
+  static void startThreadPool(int threads) {
+    halide_do_par_for(
+        nullptr, [](void *, int, uint8_t *) { return 0; }, 0, 4 * threads, nullptr);
   }
 
   Status status;
@@ -224,9 +229,23 @@ const char *Model::variant_name(int i) {
   return i >= 0 && i < kNumVariants ? kVariantNames[i] : nullptr;
 }
 
+// Halide 14's pool never retires a worker: a smaller count only wakes fewer
+// of them when all are asleep, and between a run's steps they spin, so every
+// worker kept working (--threads 1 ran on 2 cores). A smaller count therefore
+// shuts the pool down and starts it again, once no run is in flight (each
+// holds poolLock() shared). The pool is the process's: another library's
+// kernels running meanwhile would not be waited for.
 void Model::set_num_threads(int n) {
-  halide_set_num_threads(n);
-  etac::rt::scratchThreads(n > 0 ? n : etac::rt::defaultKernelThreads());
+  const int want = n > 0 ? n : etac::rt::defaultKernelThreads();
+  {
+    std::unique_lock<std::shared_mutex> lock(poolLock());
+    if (halide_set_num_threads(want) > want) {
+      halide_shutdown_thread_pool();
+      halide_set_num_threads(want);
+      Impl::startThreadPool(want);
+    }
+  }
+  etac::rt::scratchThreads(want);
 }
 
 #if ETAC_PROFILED

@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
@@ -29,6 +30,13 @@
 namespace {
 
 int g_failures = 0;
+
+// The threads of this process (Linux: /proc/self/task).
+int processThreads() {
+  int n = 0;
+  for (const auto &e : std::filesystem::directory_iterator("/proc/self/task")) n += e.is_directory();
+  return n;
+}
 
 void expect(bool ok, const std::string &what) {
   std::printf("%s %s\n", ok ? "ok  " : "FAIL", what.c_str());
@@ -273,6 +281,40 @@ int main(int argc, char **argv) {
   badCalls(m, a);
   s = m.run(a.in, out);
   expect(s && trajectory(out) == goldA, "after the refused calls the model still gives the same result");
+
+  // set_num_threads(): the kernels' pool has exactly that many threads (the
+  // caller and n - 1 workers) after a run, also below the count it started
+  // with, and the results do not depend on it.
+  for (int n : {1, 3, 2}) {
+    m.set_num_threads(n);
+    s = m.run(a.in, out);
+    int threads = processThreads();
+    expect(s && trajectory(out) == goldA && threads == n,
+           "set_num_threads(" + std::to_string(n) + "): " + std::to_string(threads) +
+               " threads in the process after a run, result " +
+               (s && trajectory(out) == goldA ? "identical" : "different: " + s.message));
+  }
+  // Resized while other threads run: each run keeps its pool, results identical.
+  {
+    std::atomic<int> differ{0};
+    std::atomic<bool> done{false};
+    std::vector<std::thread> runners;
+    for (int t = 0; t < 2; ++t)
+      runners.emplace_back([&] {
+        tiny::Model mt(weights);
+        tiny::Outputs o;
+        for (int r = 0; r < 6; ++r)
+          if (!mt.run(a.in, o) || trajectory(o) != goldA) ++differ;
+      });
+    std::thread resizer([&] {
+      for (int r = 0; !done; ++r) m.set_num_threads(1 + r % 3);
+    });
+    for (std::thread &th : runners) th.join();
+    done = true;
+    resizer.join();
+    expect(differ == 0, "set_num_threads() in a loop while 2 threads run models: " +
+                            std::to_string(differ.load()) + " of 12 runs differ");
+  }
   std::vector<float> mine(goldA.size() + 5, -1.f);
   out.into[tiny::kOutput_trajectory] = {mine.data(), mine.size() * sizeof(float)};
   s = m.run(a.in, out);
