@@ -326,10 +326,39 @@ TEST(CodegenKernels, SwiGLUBlocksFollowTheL1Rule) {
   EXPECT_NE(blocks(768, 128).find("gate/up register blocks 32x12"), std::string::npos);  // tail 16 of 128
 }
 
+// Rows a multiple of 4 KiB apart share one L1 set, so on AVX-512 a block
+// takes at most 8 of them (matmulTiles): 64x6 where 4-vector blocks leave a
+// small column tail, else 32x8; rows in two sets or more keep 32x12. The
+// schedules are compiled for AVX-512 (any host); the blocks run against the
+// evaluator where the host has AVX-512 (its own target), over images of 3
+// rows fused with the next dim (the TFM's layout), 7 (not fused) and a
+// dynamic count.
+TEST(CodegenKernels, LinearBlocksAvoidOneL1Set) {
+  auto schedule = [](std::vector<int64_t> x, int64_t n) {
+    int64_t k = x.back();
+    std::unique_ptr<OneOp> o = build("Linear", {input(randn(x, 1)), constant(randn({k, n}, 2))}, {});
+    KernelOptions opts;
+    opts.target = Halide::Target("x86-64-linux-avx512_skylake");
+    std::optional<HalideKernel> kernel = codegen::makeKernel(*o->op, opts);
+    EXPECT_TRUE(kernel);
+    return kernel ? kernel->schedule : std::string();
+  };
+  EXPECT_NE(schedule({1, 448, 1024}, 1024).find("register block 64x6"), std::string::npos);
+  EXPECT_NE(schedule({1536, 3, 1024}, 256).find("register block 64x6"), std::string::npos);
+  EXPECT_NE(schedule({1, 448, 2048}, 512).find("register block 64x6"), std::string::npos);
+  EXPECT_NE(schedule({1, 448, 1024}, 80).find("register block 32x8"), std::string::npos);    // tail 48 of 80
+  EXPECT_NE(schedule({1, 448, 512}, 1024).find("register block 32x12"), std::string::npos);  // 2 sets
+  EXPECT_NE(schedule({1, 448, 768}, 1024).find("register block 32x12"), std::string::npos);  // 4 sets
+  check("Linear", {input(randn({5, 3, 1024}, 3)), constant(randn({1024, 128}, 4))});
+  check("Linear", {input(randn({2, 7, 1024}, 5)), constant(randn({1024, 80}, 6)), input(randn({80}, 7))});
+  check("Linear", {input(dyn({1, 19, 1024}, 1), randn({1, 19, 1024}, 8)), constant(randn({1024, 64}, 9))});
+}
+
 // Parallel tasks are claimed in groups where they are small (about 4 MFLOP
 // per claim while 32 claims remain): a ViT-sized Linear of K = N = 256 (381
 // row tiles of 12 rows, 1.6 MFLOP each) in claims of 4, the last one short;
-// an LLM-sized one (256-column panels of K = 1024, 6.3 MFLOP) one by one.
+// an LLM-sized one (256-column panels of K = 768, 12-row tiles: 4.7 MFLOP)
+// one by one.
 TEST(CodegenKernels, SmallTasksAreClaimedInGroups) {
   auto schedule = [](int64_t rows, int64_t k, int64_t n) {
     std::unique_ptr<OneOp> o =
@@ -341,7 +370,7 @@ TEST(CodegenKernels, SmallTasksAreClaimedInGroups) {
     return kernel ? kernel->schedule : std::string();
   };
   EXPECT_NE(schedule(4570, 256, 256).find("row tiles parallel, 4 tasks per claim"), std::string::npos);
-  EXPECT_EQ(schedule(448, 1024, 1024).find("per claim"), std::string::npos);
+  EXPECT_EQ(schedule(448, 768, 1024).find("per claim"), std::string::npos);
   // One row has no row tiles to claim: no knob for etac tune to try.
   {
     std::unique_ptr<OneOp> o =

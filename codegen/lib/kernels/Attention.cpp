@@ -27,7 +27,6 @@
 // pairs of keys [Lk/2][T][2] broadcast against v's bf16 copy in pairs of
 // keys [Lk/2][dv][2]. RoPE, the scores, the softmax and its sum stay f32.
 #include <limits>
-#include <numeric>
 
 #include "Kernels.h"
 #include "etac/ir/PackedQkv.h"
@@ -144,10 +143,7 @@ HalideKernel attentionKernel(Builder &b) {
   // per run. k is copied anyway for RoPE (rotated) and bf16. bf16 has its own
   // copy of v, in key pairs (vp).
   const int64_t rowFloats = packed ? staticExtent(b.inType(0), 2) : -1;  // packed: one row stride
-  auto l1Sets = [&](int64_t floats) {
-    int64_t bytes = (packed ? rowFloats : floats) * 4;
-    return bytes % 64 ? int64_t(64) : 64 / std::gcd(bytes / 64, int64_t(64));
-  };
+  auto l1Sets = [&](int64_t floats) { return l1SetsOfRows((packed ? rowFloats : floats) * 4); };
   const int64_t kSets = l1Sets(int64_t(kvHeads) * dk), vSets = l1Sets(int64_t(kvHeads) * dv);
   // "head_tasks": how the parallel tasks split the work.
   //   0: one task per (batch, query tile), every head inside.

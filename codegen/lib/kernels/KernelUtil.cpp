@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <iostream>
 #include <mutex>
+#include <numeric>
 #include <set>
 #include <thread>
 
@@ -144,6 +145,10 @@ std::vector<int> dividing(int64_t n, const std::vector<int> &values) {
   for (int v : values)
     if (v > 0 && n % v == 0) r.push_back(v);
   return r;
+}
+
+int64_t l1SetsOfRows(int64_t strideBytes) {
+  return strideBytes % 64 ? 64 : 64 / std::gcd(strideBytes / 64, int64_t(64));
 }
 
 Builder::Builder(const Op &op, const KernelOptions &opts) : op(op), opts(opts) {

@@ -115,6 +115,11 @@ struct Builder {
 // The divisors of n among `values` (for unroll and split knobs that must divide).
 std::vector<int> dividing(int64_t n, const std::vector<int> &values);
 
+// How many sets of an L1 data cache of 64-byte lines and 64 sets (the x86
+// cores we target) rows `strideBytes` apart fall into: 1 for a multiple of
+// 4 KiB, 64 for a stride that is not a whole number of lines.
+int64_t l1SetsOfRows(int64_t strideBytes);
+
 // An index read from the data (Gather*, Scatter*) into a dim of extent n:
 // negative ones count from the end, as ONNX says; one outside [-n, n) fails
 // the kernel (Halide::require: run() returns an error naming `op`) instead of

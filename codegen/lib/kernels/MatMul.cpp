@@ -46,6 +46,25 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
     int64_t eb = b.opts.precision == Precision::BF16 && b.isConstant(1) ? 2 : 4, l1 = 32 << 10;
     int64_t tail = (n + 3 * vec - 1) / (3 * vec) * (3 * vec) - n;
     if (12 * k * eb > l1 && 8 * k * eb <= l1 && tail * 32 < n) nvec = 3, mr = 8;
+    // The block reads one line of each of its mr rows at a time. Rows a
+    // multiple of 4 KiB apart (K = 1024 floats) all map to one set of a
+    // 64-set L1, and 12 of them fill a 12-way set (Zen 5, Sapphire Rapids),
+    // so the weight stream evicts a row line the next k needs. At most 8
+    // rows per set leave ways for the weights: 4 vectors x 6 rows where
+    // 4-vector blocks leave a small column tail, else 8 rows. Measured on
+    // the Zen 5 host (etac_gemm_bench, 2 threads), 32x12 -> 64x6:
+    // 18x256x1024x256 (bench's ViT MLP down) 346-365 -> 385-392 GFLOP/s,
+    // 448x1024x1024 (its LLM o_proj) 366-369 -> 394-399; 32x8 measured the
+    // same. 6 rows, not 8, also keep a block whole over images of 2 or 3
+    // rows fused with the next dim (the TFM's [1536, 3, 1024]: 8-row blocks
+    // made its Linear half as fast).
+    if (mr > 8 * l1SetsOfRows(k * eb)) {
+      int64_t tail4 = (n + 4 * vec - 1) / (4 * vec) * (4 * vec) - n;
+      if (n >= 4 * vec && tail4 * 32 < n)
+        nvec = 4, mr = 6;
+      else
+        mr = static_cast<int>(std::min<int64_t>(mr, 8 * l1SetsOfRows(k * eb)));
+    }
   }
   if (n < vec) {
     t.v = static_cast<int>(n);
