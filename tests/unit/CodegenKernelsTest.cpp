@@ -297,7 +297,9 @@ TEST(CodegenKernels, SwiGLUPackedWeights) {
                    constant(randn({256, 1400}, 15)), constant(randn({1400, 256}, 16))});
   // K = 768: on AVX-512, 12 activation rows exceed the L1 budget and 8 fit,
   // so the gate/up blocks are 48 x 8 (dynamic rows, fewer than 8 too).
-  for (int64_t rows : {21, 5})
+  // 8-row gate/up blocks, 12-row down blocks: 12 and 21 rows are read
+  // unclamped (wholeBlocks), 9 between the two and 5 below both clamped.
+  for (int64_t rows : {21, 12, 9, 5})
     check("SwiGLU", {input(dyn({1, rows, 768}, 1), randn({1, rows, 768}, 17)), constant(randn({768, 96}, 18)),
                      constant(randn({768, 96}, 19)), constant(randn({96, 64}, 20))});
 }
@@ -351,7 +353,10 @@ TEST(CodegenKernels, LinearBlocksAvoidOneL1Set) {
   EXPECT_NE(schedule({1, 448, 768}, 1024).find("register block 32x12"), std::string::npos);  // 4 sets
   check("Linear", {input(randn({5, 3, 1024}, 3)), constant(randn({1024, 128}, 4))});
   check("Linear", {input(randn({2, 7, 1024}, 5)), constant(randn({1024, 80}, 6)), input(randn({80}, 7))});
-  check("Linear", {input(dyn({1, 19, 1024}, 1), randn({1, 19, 1024}, 8)), constant(randn({1024, 64}, 9))});
+  // Dynamic rows: whole 6-row blocks read unclamped from 6 rows on.
+  for (int64_t rows : {19, 6, 5})
+    check("Linear",
+          {input(dyn({1, rows, 1024}, 1), randn({1, rows, 1024}, 8)), constant(randn({1024, 64}, 9))});
 }
 
 // Parallel tasks are claimed in groups where they are small (about 4 MFLOP

@@ -19,7 +19,7 @@ HalideKernel linearKernel(Builder &b) {
   useBf16(b, t, k);
 
   std::vector<Var> v = Builder::vars(xt.rank());
-  Func x = clampedRows(b.in(0), xt, "x_rows");
+  Func x = clampedRows(b.in(0), xt, "x_rows", b.manual() ? wholeBlocks(xt, b.in(0), t.mr) : Expr());
   Func a = t.bf16 ? bf16Rows(x, "x_bf16") : x;
   Var kk("k"), nn("n");
   Func bias;

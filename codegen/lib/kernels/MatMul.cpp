@@ -332,12 +332,15 @@ Expr extentOf(const ImageParam &x, const TensorType &type, int h) {
 
 }  // namespace
 
-Func clampedRows(const ImageParam &x, const TensorType &type, const std::string &name) {
+Func clampedRows(const ImageParam &x, const TensorType &type, const std::string &name, const Expr &exact) {
   Var k("k"), m("m");
   std::vector<int> dims = rowDims(type);
   Expr rows = 1;
   for (int h : dims) rows = rows * extentOf(x, type, h);
   Expr row = Halide::min(m, rows - 1);
+  // Inside the specialisation on `exact` the simplifier knows it true, and
+  // the rows are read unclamped.
+  if (exact.defined()) row = Halide::select(exact, m, row);
   std::vector<Expr> idx(type.rank(), Expr(0));
   idx[0] = k;
   for (size_t i = 0; i < dims.size(); ++i) {
@@ -378,26 +381,54 @@ std::string parallelText(const Tiles &t) {
          claimText(t.group);
 }
 
+namespace {
+
+// The row var scheduleRowsOut tiles: the row dims that are not statically
+// one, innermost first, fused outward only while they are shorter than a
+// tile: the block then indexes its rows as i + E*j without a modulo hiding
+// them (fusing a dim of E >= mr rows would make each tile's block span E
+// rows).
+struct TiledRows {
+  std::vector<int> dims;  // rowDims(type)
+  size_t fused = 0;       // dims[0, fused) form the tiled var
+  int64_t extent = 1;     // its static extent (-1: dynamic)
+  Expr rows = 1;          // its extent
+};
+
+TiledRows tiledRows(const TensorType &type, const ImageParam &x, int mr) {
+  TiledRows r;
+  r.dims = rowDims(type);
+  if (r.dims.empty()) return r;
+  r.fused = 1;
+  r.extent = staticExtent(type, hdim(type.rank(), r.dims[0]));
+  r.rows = extentOf(x, type, r.dims[0]);
+  while (r.fused < r.dims.size() && r.extent >= 0 && r.extent < mr) {
+    int64_t e = staticExtent(type, hdim(type.rank(), r.dims[r.fused]));
+    r.extent = e < 0 ? -1 : r.extent * e;
+    r.rows = r.rows * extentOf(x, type, r.dims[r.fused]);
+    ++r.fused;
+  }
+  return r;
+}
+
+}  // namespace
+
+Expr wholeBlocks(const TensorType &type, const ImageParam &x, int mr) {
+  TiledRows r = tiledRows(type, x, mr);
+  return !r.dims.empty() && (r.extent < 0 || r.extent < mr) ? r.rows >= mr : Expr();
+}
+
 RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &type, const Tiles &t,
                          const ImageParam &x) {
-  // The row dims that are not statically one, innermost first. The tiled row
-  // var fuses them outward only while they are shorter than a tile: the
-  // block then indexes its rows as i + E*j without a modulo hiding them
-  // (fusing a dim of E >= mr rows would make each tile's block span E rows).
-  std::vector<int> dims = rowDims(type);
+  TiledRows r = tiledRows(type, x, t.mr);
+  const std::vector<int> &dims = r.dims;
+  const size_t fused = r.fused;
   Var no("no"), ni("ni"), mo("mo"), mi("mi");
   Var m = dims.empty() ? Var("m1") : v[dims[0]];
-  size_t fused = dims.empty() ? 0 : 1;
-  int64_t extent = dims.empty() ? 1 : staticExtent(type, hdim(type.rank(), dims[0]));
-  Expr rows = dims.empty() ? Expr(1) : extentOf(x, type, dims[0]);
-  while (fused < dims.size() && extent >= 0 && extent < t.mr) {
-    Var f("rows" + std::to_string(fused));
-    out.fuse(m, v[dims[fused]], f);
+  for (size_t i = 1; i < fused; ++i) {
+    Var f("rows" + std::to_string(i));
+    out.fuse(m, v[dims[i]], f);
     m = f;
-    int64_t e = staticExtent(type, hdim(type.rank(), dims[fused]));
-    extent = e < 0 ? -1 : extent * e;
-    rows = rows * extentOf(x, type, dims[fused]);
-    ++fused;
   }
   bool hasRows = !dims.empty();
   // Row tiles shifted inwards keep every block exactly nr x mr, so the
@@ -449,9 +480,9 @@ RowLoops scheduleRowsOut(Func out, const std::vector<Var> &v, const TensorType &
     }
     s.vectorize(ni, t.v);
   };
-  bool guarded = hasRows && (extent < 0 || extent < t.mr);
-  if (guarded) {
-    tile(out.specialize(rows >= t.mr), Halide::TailStrategy::ShiftInwards);
+  Expr whole = wholeBlocks(type, x, t.mr);
+  if (whole.defined()) {
+    tile(out.specialize(whole), Halide::TailStrategy::ShiftInwards);
     tile(out, Halide::TailStrategy::GuardWithIf);
   } else {
     tile(out, Halide::TailStrategy::ShiftInwards);

@@ -133,8 +133,19 @@ Func registerBlock(const std::string &name, const Func &a, const Func &w, int k,
                    const Tiles &t, const Halide::LoopLevel &at);
 
 // The rows of x (all Halide dims but 0) as one flattened index m, clamped to
-// the last row so register blocks may read past the end: f(k, m).
-Func clampedRows(const ImageParam &x, const TensorType &type, const std::string &name);
+// the last row so register blocks may read past the end: f(k, m). Where
+// `exact` holds (wholeBlocks: no block reaches past the rows) they are read
+// unclamped. The clamp, min(row, rows - 1) per row of a block, is not affine
+// in the row, so LLVM computed the mr row addresses in vectors and moved
+// them to scalar registers in every K step (about 20 extra instructions per
+// 96 FMAs in the LLM's products, whose row count is dynamic).
+Func clampedRows(const ImageParam &x, const TensorType &type, const std::string &name,
+                 const Expr &exact = Expr());
+
+// The condition under which scheduleRowsOut tiles a dynamic row count with
+// whole blocks (row tiles shifted inwards), which then never read past the
+// rows; undefined where the row count is static or one (no specialisation).
+Expr wholeBlocks(const TensorType &type, const ImageParam &x, int mr);
 
 // The flattened row index of the row vars v[1..] of a value of type `type`
 // read through `x`'s extents (dims of extent one are skipped).

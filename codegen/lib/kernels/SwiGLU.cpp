@@ -27,7 +27,11 @@ HalideKernel swiGluKernel(Builder &b) {
   useBf16(b, tn, f);
 
   Var kk("k"), nn("n"), m("m"), j("j"), q("p");
-  Func x = clampedRows(b.in(0), xt, "x_rows");
+  // With at least as many rows as both products' blocks (a dynamic count:
+  // the specialisations below), h is computed over exactly the rows and x is
+  // read unclamped (clampedRows).
+  Expr whole = b.manual() ? wholeBlocks(xt, b.in(0), std::max(th.mr, tn.mr)) : Expr();
+  Func x = clampedRows(b.in(0), xt, "x_rows", whole);
   Func a = th.bf16 ? bf16Rows(x, "x_bf16") : x;
   Func wg("wg"), wu("wu"), wd("wd");
   if (packed) {
@@ -63,31 +67,39 @@ HalideKernel swiGluKernel(Builder &b) {
   outTile.set(loops.block);
   boundBlockRows(down, loops, tn);
 
-  // h over all rows at once and all F columns, both rounded up to whole
-  // tiles (x clamps the rows past the end; the down blocks read only the
-  // first F columns), columns in L2 panels outside the parallel row tiles.
+  // h over all rows at once and all F columns, the columns rounded up to
+  // whole tiles (the down blocks read only the first F columns) and in L2
+  // panels outside the parallel row tiles; the rows in whole tiles shifted
+  // inwards where `whole` holds, else rounded up (x clamps the rows past the
+  // end).
   Var pn("pn"), fIn("f_in"), fo("fo"), fi("fi"), mo("mo"), mi("mi");
   h.compute_root();
-  auto up_ = Halide::TailStrategy::RoundUp;
-  if (th.panel)
-    h.split(nn, pn, fIn, th.panel * th.nr, up_).split(fIn, fo, fi, th.nr, up_);
-  else
-    h.split(nn, fo, fi, th.nr, up_);
-  h.split(m, mo, mi, th.mr, Halide::TailStrategy::RoundUp);
-  h.vectorize(fi, th.v);
   Halide::LoopLevel hTask;
-  if (th.panel && th.panelTasks) {
-    h.reorder(fi, mi, fo, mo, pn);
-    parallelTasks(h, pn, th.group);
-    hTask = Halide::LoopLevel(h, mo);
-  } else if (th.panel) {
-    Var tp("tiles_panels");
-    h.reorder(fi, mi, fo, mo, pn).fuse(mo, pn, tp);
-    hTask = Halide::LoopLevel(h, parallelTasks(h, tp, th.group));
-  } else {
-    h.reorder(fi, mi, fo, mo);
-    hTask = Halide::LoopLevel(h, parallelTasks(h, mo, th.group));
-  }
+  auto tile = [&](Halide::Stage s, Halide::TailStrategy rowTail) {
+    auto up_ = Halide::TailStrategy::RoundUp;
+    if (th.panel)
+      s.split(nn, pn, fIn, th.panel * th.nr, up_).split(fIn, fo, fi, th.nr, up_);
+    else
+      s.split(nn, fo, fi, th.nr, up_);
+    s.split(m, mo, mi, th.mr, rowTail);
+    s.vectorize(fi, th.v);
+    if (th.panel && th.panelTasks) {
+      s.reorder(fi, mi, fo, mo, pn);
+      parallelTasks(s, pn, th.group);
+      hTask = Halide::LoopLevel(h, mo);
+    } else if (th.panel) {
+      Var tp("tiles_panels");
+      s.reorder(fi, mi, fo, mo, pn).fuse(mo, pn, tp);
+      hTask = Halide::LoopLevel(h, parallelTasks(s, tp, th.group));
+    } else {
+      s.reorder(fi, mi, fo, mo);
+      hTask = Halide::LoopLevel(h, parallelTasks(s, mo, th.group));
+    }
+  };
+  // Whole row tiles (shifted inwards) where the rows allow, else rounded up
+  // past the end (x clamped).
+  if (whole.defined()) tile(h.specialize(whole), Halide::TailStrategy::ShiftInwards);
+  tile(h, Halide::TailStrategy::RoundUp);
   // The activations rounded (and padded) once per task, not per block.
   if (rowsA.copy.defined())
     rowsA.schedule(hTask, th.v);
