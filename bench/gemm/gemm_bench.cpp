@@ -22,6 +22,7 @@
 // (DIR/linear_MxKxN.s, .stmt) to see the inner loop.
 #include <cblas.h>
 #include <malloc.h>
+#include <unistd.h>
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -452,6 +453,18 @@ int runPeak(int repeat) {
 }
 
 int main(int argc, char **argv) {
+  // OpenBLAS's workers spin for about 2^28 cycles after each call (its
+  // default THREAD_TIMEOUT), on the cores the next etac call runs on: whole
+  // rows of etac timings came out at half speed (SwiGLU 448x1024x2816 median
+  // 214 GFLOP/s, best 419, Zen 5 host). OpenBLAS reads the timeout when it
+  // loads, so the process starts again with the shortest (2^4 cycles) unless
+  // the caller chose one. OpenBLAS's own rates did not change (within 1 %).
+  if (!std::getenv("OPENBLAS_THREAD_TIMEOUT")) {
+    setenv("OPENBLAS_THREAD_TIMEOUT", "4", 1);
+    execv("/proc/self/exe", argv);
+    std::perror("etac_gemm_bench: execv /proc/self/exe");
+    return 1;
+  }
   // A generated library serves its kernels' buffers from slabs allocated at
   // construction (runtime/Scratch.h); the JIT kernels here use malloc. Keep
   // freed blocks in the heap, so that the timed runs do not fault in fresh
