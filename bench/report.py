@@ -5,7 +5,9 @@ usage: report.py RESULTS.tsv --out DIR --title TEXT [--bounds BOUNDS.tsv] [--bas
                  [--checks CHECKS.txt] [--versions NAME=V ...]
 
 RESULTS.tsv: one line per measurement, "runtime<TAB>config<TAB>median_ms<TAB>peak_rss_mib",
-config "dense" or an ILSA spec "layer=L,prune=P". BOUNDS.tsv: "config<TAB>FLOPs bound on the
+config "dense" or an ILSA spec "layer=L,prune=P"; several lines of one runtime and config
+(bench/run.sh's rounds) give the median of their medians, written with the count of rounds to
+DIR/medians.tsv. BOUNDS.tsv: "config<TAB>FLOPs bound on the
 speedup over dense". BASE.tsv: "runtime<TAB>idle peak RSS MiB". Ratios are speedups: other /
 this, so > 1 means the row is faster. Prints results.md.
 """
@@ -23,6 +25,13 @@ def spec(config):
         return 0, 0.0
     kv = dict(part.split("=", 1) for part in config.split(","))
     return int(kv["layer"]), float(kv["prune"])
+
+
+def median(values):
+    """The middle value; for an even count the mean of the two middle ones."""
+    v = sorted(values)
+    n = len(v)
+    return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2
 
 
 def read_tsv(path, columns):
@@ -50,9 +59,16 @@ def main():
     a = ap.parse_args()
     versions = dict(v.split("=", 1) for v in a.versions)
 
-    ms, rss = {}, {}  # (runtime, config) -> value
-    for runtime, config, median, mem in read_tsv(a.tsv, 4):
-        ms[(runtime, config)], rss[(runtime, config)] = float(median), int(mem)
+    # Several lines of one (runtime, config): bench/run.sh's rounds. The row
+    # is the median of the rounds' medians, its peak RSS the largest.
+    rounds = {}  # (runtime, config) -> [(median ms, peak RSS MiB)]
+    for runtime, config, med, mem in read_tsv(a.tsv, 4):
+        rounds.setdefault((runtime, config), []).append((float(med), int(mem)))
+    ms = {key: median([m for m, _ in v]) for key, v in rounds.items()}
+    rss = {key: max(r for _, r in v) for key, v in rounds.items()}
+    with open(os.path.join(a.out, "medians.tsv"), "w") as f:
+        for (runtime, config), v in sorted(rounds.items()):
+            f.write(f"{runtime}\t{config}\t{ms[(runtime, config)]:.1f}\t{len(v)}\n")
     bounds = {c: float(b) for c, b in read_tsv(a.bounds, 2)}
     idle = {r: int(m) for r, m in read_tsv(a.baselines, 2)}
     if (ORT, "dense") not in ms:
@@ -78,6 +94,12 @@ def main():
                 t = ms[(runtime, c)]
                 md.append(f"| {label(runtime)} | {c} | {t:.1f} | {ort / t:.2f}x | {memory(runtime, c)} |")
     md += ["", "idle: the runtime's process with its library loaded and no model; net = peak - idle.", ""]
+    if any(len(v) > 1 for v in rounds.values()):
+        md += ["Each round's median (ms), in the order measured:", ""]
+        for (runtime, config), v in sorted(rounds.items(), key=lambda kv: (kv[0][0], spec(kv[0][1]))):
+            if len(v) > 1:
+                md.append(f"- {runtime}, {config}: " + ", ".join(f"{m:.1f}" for m, _ in v))
+        md.append("")
 
     if (ETAC, "dense") in ms and any(c != "dense" for c in configs):
         dense = ms[(ETAC, "dense")]

@@ -19,17 +19,18 @@
 # it by hand on a quiet machine. Setup (Debian packages, onnxruntime-node
 # from npm): bench/setup.sh, which this script runs first.
 #
-# usage: bench/run.sh [--threads K] [--repeat N] [--config bench] [--model DIR]
+# usage: bench/run.sh [--threads K] [--repeat N] [--rounds R] [--config bench] [--model DIR]
 #                     [--layers "2 4"] [--prunes "0.35 0.6 0.85"] [--no-torch]
 #                     [--results DIR] [--smoke] [--prepare]
 #   --model DIR  an existing export of --config (models/export.py) instead of exporting one
 #   --prepare    export and compile everything a run needs, then stop (nothing is timed):
 #                compiling can share the machine, the timed run that follows cannot
+#   --rounds R   ONNX Runtime and etac take turns R times (default 3); each row: the median of its rounds
 #   --no-torch   PyTorch is not timed (it still gives the ILSA rows' reference outputs)
 #   --smoke      a few seconds once compiled: tiny, ONNX Runtime + etac dense, 1 run each
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
-threads=$(nproc) repeat=10 warmup=2 config=bench model="" layers="2 4" prunes="0.35 0.6 0.85" torch=1 smoke=0
+threads=$(nproc) repeat=10 rounds="" warmup=2 config=bench model="" layers="2 4" prunes="0.35 0.6 0.85" torch=1 smoke=0
 prepare=0
 default_sweep="$layers|$prunes"
 results=${ETAC_BENCH_RESULTS:-$repo/bench/results}
@@ -37,6 +38,7 @@ while [ $# -gt 0 ]; do
   case $1 in
     --threads) threads=$2; shift 2 ;;
     --repeat) repeat=$2; shift 2 ;;
+    --rounds) rounds=$2; shift 2 ;;
     --config) config=$2; shift 2 ;;
     --model) model=$2; shift 2 ;;
     --layers) layers=$2; shift 2 ;;
@@ -50,8 +52,11 @@ while [ $# -gt 0 ]; do
   esac
 done
 if [ $smoke = 1 ]; then
+  rounds=${rounds:-1}
   config=tiny repeat=1 warmup=0 prunes="" torch=0 results=$results/smoke
 fi
+rounds=${rounds:-3}
+[[ $rounds =~ ^[1-9][0-9]*$ ]] || { echo "bench/run.sh: --rounds $rounds: expected a positive count" >&2; exit 2; }
 py=/usr/bin/python3
 build=${ETAC_BUILD_DIR:-$repo/build}
 work=${ETAC_BENCH_DIR:-$repo/models-out/bench-run}
@@ -146,8 +151,6 @@ fi
 
 ort_version=$(node -p "require('$repo/bench/node_modules/onnxruntime-node/package.json').version")
 export NODE_PATH="$repo/bench/node_modules"
-measure "ONNX Runtime" dense node "$repo/bench/ort_run.js" "$model/model.onnx" \
-  "${inputs[@]}" --output-dir "$work/got-$config-ort" --warmup "$warmup" --repeat "$repeat" --threads "$threads"
 baseline "ONNX Runtime" node -e "require('onnxruntime-node')"
 torch_version=$("$py" -c 'import torch; print(torch.__version__)')
 for cfg in "${configs[@]}"; do
@@ -162,18 +165,30 @@ for cfg in "${configs[@]}"; do
   fi
 done
 [ $torch = 1 ] && baseline "PyTorch eager" "$py" -c "import sys; sys.path.insert(0, '$repo/models'); import torch, eta_vla"
-for cfg in "${configs[@]}"; do
-  build_etac "$cfg"
-  measure etac "$cfg" "${etac_run[@]}" "${inputs[@]}" --output-dir "$work/got-$config-etac-$(slug "$cfg")" \
-    --warmup "$warmup" --repeat "$repeat" --threads "$threads"
+# ONNX Runtime and etac (every configuration, and bf16) take turns, --rounds
+# times: the VM's speed drifts over minutes (ONNX Runtime's median moved
+# 408-466 ms between runs on the Zen 5 host), so that each sees the same
+# drift, and report.py gives each row the median of its rounds' medians.
+for round in $(seq "$rounds"); do
+  [ "$rounds" = 1 ] || echo "bench: round $round of $rounds" >&2
+  measure "ONNX Runtime" dense node "$repo/bench/ort_run.js" "$model/model.onnx" \
+    "${inputs[@]}" --output-dir "$work/got-$config-ort" --warmup "$warmup" --repeat "$repeat" --threads "$threads"
+  for cfg in "${configs[@]}"; do
+    build_etac "$cfg"
+    measure etac "$cfg" "${etac_run[@]}" "${inputs[@]}" --output-dir "$work/got-$config-etac-$(slug "$cfg")" \
+      --warmup "$warmup" --repeat "$repeat" --threads "$threads"
+  done
+  # etac with bf16 products (--precision bf16), dense, against the same fp32 runtimes.
+  if [ $smoke = 0 ]; then
+    build_etac dense bf16
+    measure "etac bf16" dense "${etac_run[@]}" "${inputs[@]}" --output-dir "$work/got-$config-etac-dense_bf16" \
+      --warmup "$warmup" --repeat "$repeat" --threads "$threads"
+  fi
 done
 build_etac dense
 baseline etac "${etac_run[@]}"  # the library linked, no input: exits before constructing a model
-# etac with bf16 products (--precision bf16), dense, against the same fp32 runtimes.
 if [ $smoke = 0 ]; then
   build_etac dense bf16
-  measure "etac bf16" dense "${etac_run[@]}" "${inputs[@]}" --output-dir "$work/got-$config-etac-dense_bf16" \
-    --warmup "$warmup" --repeat "$repeat" --threads "$threads"
   baseline "etac bf16" "${etac_run[@]}"
 fi
 
@@ -224,7 +239,7 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p')
 features=$(grep -m1 -o -w -E 'avx2|avx512f|avx512_bf16|avx512_fp16|amx_bf16|amx_tile|asimd|bf16' /proc/cpuinfo |
   sort -u | tr '\n' ' ' | sed 's/ $//')
 "$py" "$repo/bench/report.py" "$tsv" --out "$results" --bounds "$bounds" --baselines "$baselines" \
-  --title "$config on $(nproc) cores ($cpu), $threads threads, $warmup warm-up runs then the median of $repeat" \
+  --title "$config on $(nproc) cores ($cpu), $threads threads, $warmup warm-up runs then the median of $repeat$([ "$rounds" = 1 ] || echo ", ONNX Runtime and etac in $rounds alternating rounds (each row: the median of its rounds' medians)")" \
   --checks "$checks" --versions "ONNX Runtime=$ort_version" "PyTorch eager=$torch_version"
 
 # ---- hook: GEMM microbenchmark ------------------------------------------------
@@ -235,7 +250,7 @@ features=$(grep -m1 -o -w -E 'avx2|avx512f|avx512_bf16|avx512_fp16|amx_bf16|amx_
 # appended to results.md and printed. A failure there is reported but does
 # not lose the results above.
 if [ $smoke = 0 ] && [ -f "$repo/bench/gemm.sh" ]; then
-  dense_ms=$(awk -F '\t' '$1 == "etac" && $2 == "dense" { print $3 }' "$tsv")
+  dense_ms=$(awk -F '\t' '$1 == "etac" && $2 == "dense" { print $3 }' "$results/medians.tsv")
   gemm_args=(--threads "$threads" --model "$model/model.onnx" --model-ms "$dense_ms" --dim "text_len=$text_len")
   echo "bench: bench/gemm.sh ${gemm_args[*]}" >&2
   if gemm=$(bash "$repo/bench/gemm.sh" "${gemm_args[@]}"); then
