@@ -142,9 +142,11 @@ Func registerBlock(const std::string &name, const Func &a, const Func &w, int k,
 Func clampedRows(const ImageParam &x, const TensorType &type, const std::string &name,
                  const Expr &exact = Expr());
 
-// The condition under which scheduleRowsOut tiles a dynamic row count with
-// whole blocks (row tiles shifted inwards), which then never read past the
-// rows; undefined where the row count is static or one (no specialisation).
+// The condition under which scheduleRowsOut tiles the rows with whole blocks
+// (row tiles shifted inwards), which then never read past the rows: the
+// tiled rows (a dynamic count, or static ones fewer than mr) >= mr.
+// Undefined where static rows fill whole blocks, or there are no rows
+// (no specialisation).
 Expr wholeBlocks(const TensorType &type, const ImageParam &x, int mr);
 
 // The flattened row index of the row vars v[1..] of a value of type `type`
