@@ -103,7 +103,9 @@ TEST(CodegenBf16, LinearEqualsRoundedOperands) {
     bool bias;
   };
   for (const Case &c : {Case{{1, 37, 64}, {64, 96}, true}, Case{{2, 5, 34}, {34, 40}, false},
-                        Case{{7, 33}, {33, 13}, true}, Case{{1, 120, 128}, {128, 344}, true}}) {
+                        Case{{7, 33}, {33, 13}, true}, Case{{1, 120, 128}, {128, 344}, true},
+                        // bf16 rows 4 KiB apart: 64x6 blocks on AVX-512 (matmulTiles)
+                        Case{{1, 14, 2048}, {2048, 128}, true}}) {
     Tensor x = randn(c.x, 1), w = randn(c.w, 2), b = randn({c.w[1]}, 3);
     std::vector<Tensor> ws = {w};
     if (c.bias) ws.push_back(b);

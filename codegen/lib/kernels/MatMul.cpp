@@ -56,9 +56,9 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
     // 18x256x1024x256 (bench's ViT MLP down) 346-365 -> 385-392 GFLOP/s,
     // 448x1024x1024 (its LLM o_proj) 366-369 -> 394-399; 32x8 measured the
     // same. In the bench model, alternating profiled libraries, within the
-    // noise (those two products: 45 -> 44-45 ms per run). 6 rows, not 8, also keep a block whole over images
-    // of 2 or 3 rows fused with the next dim (the TFM's [1536, 3, 1024]: 8-row blocks made its Linear half as
-    // fast).
+    // noise (those two products: 45-46 -> 45-45.5 ms per run). 6 rows, not 8, also keep a block whole over
+    // images of 2 or 3 rows fused with the next dim (the TFM's [1536, 3, 1024]: 8-row blocks made its Linear
+    // half as fast).
     if (mr > 8 * l1SetsOfRows(k * eb)) {
       int64_t tail4 = (n + 4 * vec - 1) / (4 * vec) * (4 * vec) - n;
       if (n >= 4 * vec && tail4 * 32 < n)
