@@ -234,16 +234,19 @@ const char *Model::variant_name(int i) {
 // worker kept working (--threads 1 ran on 2 cores). A smaller count therefore
 // shuts the pool down and starts it again, once no run is in flight (each
 // holds poolLock() shared). The pool is the process's: another library's
-// kernels running meanwhile would not be waited for.
+// kernels running meanwhile would not be waited for. Either way the workers
+// start here, as at construction: a thread's creation allocates, and run()
+// does not.
 void Model::set_num_threads(int n) {
   const int want = n > 0 ? n : etac::rt::defaultKernelThreads();
   {
     std::unique_lock<std::shared_mutex> lock(poolLock());
-    if (halide_set_num_threads(want) > want) {
+    const int old = halide_set_num_threads(want);
+    if (old > want) {
       halide_shutdown_thread_pool();
       halide_set_num_threads(want);
-      Impl::startThreadPool(want);
     }
+    if (old != want) Impl::startThreadPool(want);
   }
   etac::rt::scratchThreads(want);
 }

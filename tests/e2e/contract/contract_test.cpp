@@ -283,15 +283,17 @@ int main(int argc, char **argv) {
   expect(s && trajectory(out) == goldA, "after the refused calls the model still gives the same result");
 
   // set_num_threads(): the kernels' pool has exactly that many threads (the
-  // caller and n - 1 workers) after a run, also below the count it started
-  // with, and the results do not depend on it.
+  // caller and n - 1 workers), started by the call itself (not by the next
+  // run, where a thread's creation would allocate), also below the count it
+  // started with; a run keeps them, and the results do not depend on it.
   for (int n : {1, 3, 2}) {
     m.set_num_threads(n);
+    int before = processThreads();
     s = m.run(a.in, out);
-    int threads = processThreads();
-    expect(s && trajectory(out) == goldA && threads == n,
-           "set_num_threads(" + std::to_string(n) + "): " + std::to_string(threads) +
-               " threads in the process after a run, result " +
+    int after = processThreads();
+    expect(s && trajectory(out) == goldA && before == n && after == n,
+           "set_num_threads(" + std::to_string(n) + "): " + std::to_string(before) + " threads, " +
+               std::to_string(after) + " after a run, result " +
                (s && trajectory(out) == goldA ? "identical" : "different: " + s.message));
   }
   // Resized while other threads run: each run keeps its pool, results identical.
