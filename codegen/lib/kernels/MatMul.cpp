@@ -59,12 +59,13 @@ Tiles matmulTiles(Builder &b, const std::string &prefix, int64_t n, int64_t rows
     // noise (those two products: 45-46 -> 45-45.5 ms per run). 6 rows, not 8, also keep a block whole over
     // images of 2 or 3 rows fused with the next dim (the TFM's [1536, 3, 1024]: 8-row blocks made its Linear
     // half as fast).
-    if (mr > 8 * l1SetsOfRows(k * eb)) {
+    const int64_t rowsFit = 8 * l1SetsOfRows(k * eb);
+    if (mr > rowsFit) {
       int64_t tail4 = (n + 4 * vec - 1) / (4 * vec) * (4 * vec) - n;
       if (n >= 4 * vec && tail4 * 32 < n)
         nvec = 4, mr = 6;
       else
-        mr = static_cast<int>(std::min<int64_t>(mr, 8 * l1SetsOfRows(k * eb)));
+        mr = static_cast<int>(rowsFit);
     }
   }
   if (n < vec) {

@@ -29,7 +29,10 @@ HalideKernel swiGluKernel(Builder &b) {
   Var kk("k"), nn("n"), m("m"), j("j"), q("p");
   // With at least as many rows as both products' blocks (a dynamic count:
   // the specialisations below), h is computed over exactly the rows and x is
-  // read unclamped (clampedRows).
+  // read unclamped (clampedRows). This condition implies the output's own
+  // (wholeBlocks at the down blocks' mr): fusing short row dims stops at the
+  // first dynamic one for either height, so both count the same rows, and
+  // the down blocks then read no row of h past the end.
   Expr whole = b.manual() ? wholeBlocks(xt, b.in(0), std::max(th.mr, tn.mr)) : Expr();
   Func x = clampedRows(b.in(0), xt, "x_rows", whole);
   Func a = th.bf16 ? bf16Rows(x, "x_bf16") : x;
