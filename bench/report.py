@@ -9,7 +9,8 @@ config "dense" or an ILSA spec "layer=L,prune=P"; several lines of one runtime a
 (bench/run.sh's rounds) give the median of their medians, written with the count of rounds to
 DIR/medians.tsv. BOUNDS.tsv: "config<TAB>FLOPs bound on the
 speedup over dense". BASE.tsv: "runtime<TAB>idle peak RSS MiB". Ratios are speedups: other /
-this, so > 1 means the row is faster. Prints results.md.
+this, so > 1 means the row is faster; speedups have three decimals (at two, 1.196x read as
+1.20x against a 1.2x goal). Prints results.md.
 """
 import argparse
 import os
@@ -92,7 +93,7 @@ def main():
         for c in configs:
             if (runtime, c) in ms:
                 t = ms[(runtime, c)]
-                md.append(f"| {label(runtime)} | {c} | {t:.1f} | {ort / t:.2f}x | {memory(runtime, c)} |")
+                md.append(f"| {label(runtime)} | {c} | {t:.1f} | {ort / t:.3f}x | {memory(runtime, c)} |")
     md += ["", "idle: the runtime's process with its library loaded and no model; net = peak - idle.", ""]
     if any(len(v) > 1 for v in rounds.values()):
         md += ["Each round's median (ms), in the order measured:", ""]
@@ -111,8 +112,8 @@ def main():
                 continue
             s = dense / ms[(ETAC, c)]
             b = bounds.get(c)
-            bound = f"{b:.2f}x | {100 * s / b:.0f} %" if b else "- | -"
-            md.append(f"| {c} | {s:.2f}x | {bound} | {ort / ms[(ETAC, c)]:.2f}x |")
+            bound = f"{b:.3f}x | {100 * s / b:.0f} %" if b else "- | -"
+            md.append(f"| {c} | {s:.3f}x | {bound} | {ort / ms[(ETAC, c)]:.3f}x |")
         md.append("")
 
     md += ["Pair by pair (speedup of etac: the other's median / etac's; peak RSS of etac / the other's):", "",
@@ -124,14 +125,14 @@ def main():
             net = "-"
             if ETAC in idle and other[0] in idle:
                 net = f"{(rss[(ETAC, c)] - idle[ETAC]) / max(1, rss[other] - idle[other[0]]):.2f}"
-            md.append(f"| {c} | {other[0]} {other[1]} | {ms[other] / ms[(ETAC, c)]:.2f}x "
+            md.append(f"| {c} | {other[0]} {other[1]} | {ms[other] / ms[(ETAC, c)]:.3f}x "
                       f"| {rss[(ETAC, c)] / rss[other]:.2f} | {net} |")
     if (ETAC_BF16, "dense") in ms:
         mine = (ETAC_BF16, "dense")
         net = "-"
         if ETAC_BF16 in idle and ORT in idle:
             net = f"{(rss[mine] - idle[ETAC_BF16]) / max(1, rss[(ORT, 'dense')] - idle[ORT]):.2f}"
-        md.append(f"| bf16 dense | {ORT} dense (fp32) | {ort / ms[mine]:.2f}x | {rss[mine] / rss[(ORT, 'dense')]:.2f} "
+        md.append(f"| bf16 dense | {ORT} dense (fp32) | {ort / ms[mine]:.3f}x | {rss[mine] / rss[(ORT, 'dense')]:.2f} "
                   f"| {net} |")
     if a.checks:
         with open(a.checks) as f:
