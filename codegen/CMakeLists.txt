@@ -23,6 +23,8 @@ set(ETAC_EMBEDDED
     "etac_rt/Scratch.cpp=${_rt}/src/Scratch.cpp"
     "etac_rt/include/etac/runtime/Parallel.h=${_rt}/include/etac/runtime/Parallel.h"
     "etac_rt/Parallel.cpp=${_rt}/src/Parallel.cpp"
+    "etac_rt/include/etac/runtime/ThreadPool.h=${_rt}/include/etac/runtime/ThreadPool.h"
+    "etac_rt/ThreadPool.cpp=${_rt}/src/ThreadPool.cpp"
     "etac_rt/include/etac/runtime/Pages.h=${_rt}/include/etac/runtime/Pages.h"
     "etac_rt/Pages.cpp=${_rt}/src/Pages.cpp"
     "HalideRuntime.h=${ETAC_HALIDE_RUNTIME_H}"

@@ -128,7 +128,7 @@ class RunWriter {
           << "] (the model's minimum, the maximum it was compiled for)\");\n";
     for (size_t i = 0; i < g.inputs.size(); ++i) checkInputDims(i);
     checkBytes();
-    os_ << "\n  // set_num_threads() restarts the kernels' pool only while no run is in flight.\n"
+    os_ << "\n  // set_num_threads() resizes the kernels' pool only while no run is in flight.\n"
         << "  std::shared_lock<std::shared_mutex> pool(poolLock());\n";
     os_ << "\n  char *const A = impl_->arena;\n  const char *const W = impl_->weights;\n";
     os_ << "  // Every buffer: its bytes and its shape.\n";
@@ -602,7 +602,7 @@ std::string header(const EmitInput &in) {
      << "  static int64_t dynamic_dim_min(int i);\n  static int64_t dynamic_dim_max(int i);\n\n"
      << memoryMap(in) << "  size_t arena_bytes() const { return kArenaBytes; }\n"
      << "  // Threads of the kernels' thread pool (process-wide; 0: HL_NUM_THREADS or\n"
-     << "  // the hardware's). A smaller count restarts the pool once no run is in flight.\n"
+     << "  // the hardware's), resized once no run is in flight.\n"
      << "  void set_num_threads(int n);\n\n"
      << "  // Compiled with etac compile --profile: run() times every step, and\n"
      << "  // profile_report() lists the `top` kernels and steps by time per run\n"
@@ -699,7 +699,8 @@ std::string source(const EmitInput &in) {
      << "#include \"HalideRuntime.h\"\n#include \"etac/runtime/Weights.h\"\n#include "
         "\"etac/runtime/Fallbacks.h\"\n"
      << "#include \"etac/runtime/Ilsa.h\"\n#include \"etac/runtime/Pages.h\"\n#include "
-        "\"etac/runtime/Parallel.h\"\n#include \"etac/runtime/Scratch.h\"\n\n";
+        "\"etac/runtime/Parallel.h\"\n#include \"etac/runtime/Scratch.h\"\n#include "
+        "\"etac/runtime/ThreadPool.h\"\n\n";
   os << "// The Halide kernels (kernels/*.o), one per distinct kernel key.\nextern \"C\" {\n";
   const std::vector<EmittedVariant> variants = variantsOf(in);
   std::vector<const Program *> programs;
@@ -840,8 +841,7 @@ std::string source(const EmitInput &in) {
      << "size_t " << n << "_output_max_bytes(int j) { return " << n << "::Model::output_max_bytes(j); }\n"
      << "size_t " << n << "_arena_bytes(void) { return " << n << "::Model::kArenaBytes; }\n"
      << "void " << n << "_set_num_threads(int n) {\n"
-     << "  halide_set_num_threads(n);\n"
-     << "  etac::rt::scratchThreads(n > 0 ? n : etac::rt::defaultKernelThreads());\n"
+     << "  " << n << "::setKernelThreads(n);\n"
      << "}\n";
   if (in.stream) {
     const std::string M = n + "::Model";

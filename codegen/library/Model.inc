@@ -16,8 +16,8 @@ const char *dtype_name(DType t) {
   return i >= 0 && i < int(sizeof names / sizeof names[0]) ? names[i] : "?";
 }
 
-// The kernels' thread pool is in use: every run holds it shared, and
-// set_num_threads() exclusively when it restarts the pool.
+// The kernels' thread pool (etac/runtime/ThreadPool.h) is in use: every run
+// holds it shared, and set_num_threads() exclusively when it resizes the pool.
 static std::shared_mutex &poolLock() {
   static std::shared_mutex m;
   return m;
@@ -27,7 +27,8 @@ struct Model::Impl {
   // The kernels' temporaries come from per-thread slabs, not the heap
   // (runtime/include/etac/runtime/Scratch.h); process-wide, idempotent.
   // The slabs are sized here, for the largest legal input; the kernels'
-  // thread pool is started here too (a thread's creation allocates). First
+  // thread pool, the runtime's (Halide's parallel loops run on it), is
+  // started here too (a thread's creation allocates). First
   // of all, the kernel variant this CPU runs (CpuFeatures.inc): without one,
   // no Halide code runs at all and status() says what the CPU lacks.
   Impl() {
@@ -42,8 +43,9 @@ struct Model::Impl {
     halide_set_error_handler(etac_halide_error);
     etac::rt::scratchAttach(kScratchBytesPerThread, etac::rt::defaultKernelThreads());
     etac::rt::setParallelFor(parallelFor);
+    halide_set_custom_do_par_for(etac::rt::poolParallelFor);
     static std::once_flag once;
-    std::call_once(once, [] { startThreadPool(etac::rt::defaultKernelThreads()); });
+    std::call_once(once, [] { etac::rt::poolSetThreads(etac::rt::defaultKernelThreads()); });
   }
   // The runtime's steps (ILSA scoring) run their tasks on the kernels' pool.
   static void parallelFor(int tasks, etac::rt::ParallelTask task, void *closure) {
@@ -62,11 +64,6 @@ struct Model::Impl {
   }
   ~Impl() {
     if (variant >= 0) etac::rt::scratchDetach();
-  }
-  // Starts the pool's workers (threads - 1 of them: the caller is the other).
-  static void startThreadPool(int threads) {
-    halide_do_par_for(
-        nullptr, [](void *, int, uint8_t *) { return 0; }, 0, 4 * threads, nullptr);
   }
 
   Status status;
@@ -229,26 +226,22 @@ const char *Model::variant_name(int i) {
   return i >= 0 && i < kNumVariants ? kVariantNames[i] : nullptr;
 }
 
-// Halide 14's pool never retires a worker: a smaller count only wakes fewer
-// of them when all are asleep, and between a run's steps they spin, so every
-// worker kept working (--threads 1 ran on 2 cores). A smaller count therefore
-// shuts the pool down and starts it again, once no run is in flight (each
-// holds poolLock() shared). The pool is the process's: another library's
-// kernels running meanwhile would not be waited for. Either way the workers
-// start here, as at construction: a thread's creation allocates, and run()
-// does not.
-void Model::set_num_threads(int n) {
+// The pool is resized once no run is in flight (each holds poolLock()
+// shared): its workers start or are joined here, as at construction (a
+// thread's creation allocates, and run() does not). The pool is the
+// process's: another library's kernels running meanwhile would not be
+// waited for.
+// Model::set_num_threads and the C API's NAME_set_num_threads.
+static void setKernelThreads(int n) {
   const int want = n > 0 ? n : etac::rt::defaultKernelThreads();
   {
     std::unique_lock<std::shared_mutex> lock(poolLock());
-    const int old = halide_set_num_threads(want);
-    if (old > want) {
-      halide_shutdown_thread_pool();
-      halide_set_num_threads(want);
-    }
-    if (old != want) Impl::startThreadPool(want);
+    etac::rt::poolSetThreads(want);
   }
   etac::rt::scratchThreads(want);
+}
+void Model::set_num_threads(int n) {
+  setKernelThreads(n);
 }
 
 #if ETAC_PROFILED

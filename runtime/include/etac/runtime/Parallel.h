@@ -1,7 +1,7 @@
 // The parallel loop the runtime's own steps (ILSA scoring) run their tasks
-// on. The runtime stands alone, so it owns no threads: a generated library
-// installs its kernels' thread pool (Halide's halide_do_par_for) at
-// construction. Until one is installed, the tasks run in order on the caller.
+// on: a generated library installs its kernels' thread pool (ThreadPool.h,
+// through halide_do_par_for) at construction. Until one is installed, the
+// tasks run in order on the caller.
 //
 // Callers split their work into a fixed number of tasks, independent of the
 // thread count, and combine the tasks' partial results in task order: the

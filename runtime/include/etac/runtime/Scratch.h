@@ -45,7 +45,7 @@ void scratchDetach();
 // The kernels' thread pool was resized: enough slabs for it.
 void scratchThreads(int kernelThreads);
 
-// The thread count Halide's pool starts with: HL_NUM_THREADS, else the
+// The thread count the kernels' pool starts with: HL_NUM_THREADS, else the
 // hardware threads.
 int defaultKernelThreads();
 
