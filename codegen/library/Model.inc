@@ -53,7 +53,7 @@ struct Model::Impl {
       etac::rt::ParallelTask task;
       void *closure;
     } call{task, closure};
-    halide_do_par_for(
+    etac::rt::poolParallelFor(
         nullptr,
         [](void *, int i, uint8_t *c) {
           const Call *call = reinterpret_cast<const Call *>(c);
@@ -226,12 +226,11 @@ const char *Model::variant_name(int i) {
   return i >= 0 && i < kNumVariants ? kVariantNames[i] : nullptr;
 }
 
-// The pool is resized once no run is in flight (each holds poolLock()
-// shared): its workers start or are joined here, as at construction (a
-// thread's creation allocates, and run() does not). The pool is the
-// process's: another library's kernels running meanwhile would not be
-// waited for.
-// Model::set_num_threads and the C API's NAME_set_num_threads.
+// Model::set_num_threads and the C API's NAME_set_num_threads. The pool is
+// resized once no run is in flight (each holds poolLock() shared): its
+// workers start or are joined here, as at construction (a thread's creation
+// allocates, and run() does not). The pool is the process's: another
+// library's kernels running meanwhile would not be waited for.
 static void setKernelThreads(int n) {
   const int want = n > 0 ? n : etac::rt::defaultKernelThreads();
   {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <mutex>
 #include <set>
 #include <thread>
@@ -34,6 +35,17 @@ int threadsOfProcess() {
     while (dirent *e = readdir(d))
       if (e->d_name[0] != '.') ++n;
     closedir(d);
+  }
+  return n;
+}
+
+// The thread count once it reaches `want`, or after 1 s: a joined thread can
+// stay listed in /proc/self/task for a moment after pthread_join returns.
+int threadsSettledAt(int want) {
+  int n = threadsOfProcess();
+  for (int i = 0; i < 1000 && n != want; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    n = threadsOfProcess();
   }
   return n;
 }
@@ -132,9 +144,9 @@ TEST(ThreadPool, ResizingStartsAndJoinsTheWorkers) {
   poolParallelFor(nullptr, Counts::task, 0, 100, reinterpret_cast<uint8_t *>(&c));
   EXPECT_EQ(threadsOfProcess(), base + 3);
   poolSetThreads(2);
-  EXPECT_EQ(threadsOfProcess(), base + 1);
+  EXPECT_EQ(threadsSettledAt(base + 1), base + 1);
   poolSetThreads(1);
-  EXPECT_EQ(threadsOfProcess(), base);
+  EXPECT_EQ(threadsSettledAt(base), base);
   poolSetThreads(2);
 }
 
